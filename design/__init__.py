@@ -1,0 +1,1 @@
+"""Design files, their loader, the pipeline, the report and the `hexalign` command."""

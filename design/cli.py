@@ -1,0 +1,165 @@
+"""The ``hexalign`` command.
+
+Numbers on the command line are in mm and degrees; JSON output carries the unit
+in every key name. Any problem with the input prints one message naming what
+was wrong and exits with code 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+
+from design.outputs import pose_mm_deg, pose_si, to_json
+from design.spec import BASELINE, Design, load_design
+from models.errors import HexalignError
+from models.geometry import StewartGeometry
+from models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
+
+__all__ = ["main"]
+
+EXIT_USAGE = 2
+
+
+def _add_design(parser: argparse.ArgumentParser, positional: bool) -> None:
+    if positional:
+        parser.add_argument("design", nargs="?", default=None, metavar="DESIGN",
+                            help=f"design file (TOML); default: the paper's baseline {BASELINE.name}")
+    else:
+        parser.add_argument("--design", default=None, metavar="DESIGN",
+                            help="design file (TOML); default: the paper's baseline")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hexalign", description="Controller-design workbench for dual-Stewart posture adjustment.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("check", help="validate a design file and summarise its kinematics")
+    _add_design(p, positional=True)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("ik", help="leg lengths of a platform pose")
+    p.add_argument("pose", nargs=6, type=float, metavar="POSE",
+                   help="x y z (mm) phi theta Phi (deg) of {P} in {B}")
+    _add_design(p, positional=False)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("fk", help="platform pose from six leg lengths")
+    p.add_argument("lengths", nargs=6, type=float, metavar="LENGTH", help="leg lengths, mm")
+    p.add_argument("--guess", nargs=6, type=float, metavar="G",
+                   help="starting pose x y z (mm) phi theta Phi (deg); default: home")
+    p.add_argument("--method", choices=("newton", "broyden"), default="newton")
+    p.add_argument("--tol-mm", type=float, default=1e-9, help="leg-length tolerance, mm (default 1e-9)")
+    _add_design(p, positional=False)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
+    _add_design(p, positional=True)
+    p.add_argument("--out", default="out", help="output folder (default: out/)")
+    return parser
+
+
+def _emit(data: dict[str, Any], as_json: bool, lines: Sequence[str]) -> None:
+    if as_json:
+        sys.stdout.write(to_json(data))
+    else:
+        sys.stdout.write("\n".join(lines) + "\n")
+
+
+def _fmt(values: Sequence[float], digits: int = 4) -> str:
+    return ", ".join(f"{v:.{digits}f}" for v in values)
+
+
+def _cmd_check(args: argparse.Namespace, design: Design) -> int:
+    from design.pipeline import kinematic_study  # noqa: PLC0415 - heavy, only for this command
+
+    geometry = StewartGeometry.from_design(design)
+    study = kinematic_study(design)
+    lines = [f"{design.source}: valid design '{design.name}' (sha256 {design.sha256[:12]})",
+             f"home leg length {geometry.home_lengths[0] * 1e3:.3f} mm, stroke window "
+             f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm, "
+             f"{len(design.conditions)} conditions"]
+    for name, entry in study["targets"].items():
+        for label in ("primary", "secondary"):
+            e = entry[label]
+            lines.append(f"  target {name:<10} {label:<9} max extension {e['max_extension_mm']:8.3f} mm, "
+                         f"margin {e['min_stroke_margin_mm']:7.3f} mm, cond J {e['jacobian_condition']:6.1f}")
+    _emit({"valid": True, **study}, args.json, lines)
+    return 0
+
+
+def _cmd_ik(args: argparse.Namespace, design: Design) -> int:
+    geometry = StewartGeometry.from_design(design)
+    pose = pose_si(args.pose)
+    lengths = inverse_kinematics(geometry, pose)
+    stroke = stroke_check(geometry, lengths)
+    data = {"pose_mm_deg": list(args.pose), "leg_lengths_mm": (lengths * 1e3).tolist(),
+            "extension_mm": (stroke.extension * 1e3).tolist(),
+            "within_stroke": bool(stroke.within),
+            "min_stroke_margin_mm": float(stroke.min_margin * 1e3),
+            "jacobian_condition": float(condition_number(geometry, pose))}
+    lines = [f"leg lengths (mm): {_fmt(data['leg_lengths_mm'])}",
+             f"extension (mm):   {_fmt(data['extension_mm'])}",
+             f"within stroke: {'yes' if data['within_stroke'] else 'NO'} "
+             f"(min margin {data['min_stroke_margin_mm']:.3f} mm), cond J {data['jacobian_condition']:.1f}"]
+    _emit(data, args.json, lines)
+    return 0
+
+
+def _cmd_fk(args: argparse.Namespace, design: Design) -> int:
+    geometry = StewartGeometry.from_design(design)
+    lengths = np.asarray(args.lengths) * 1e-3
+    if not np.all(lengths > 0):
+        raise HexalignError(f"fk: leg lengths must be > 0 mm, got {args.lengths}")
+    if not args.tol_mm > 0:
+        raise HexalignError(f"fk: --tol-mm must be > 0, got {args.tol_mm}")
+    guess = pose_si(args.guess) if args.guess is not None else None
+    fk = forward_kinematics(geometry, lengths, guess=guess, method=args.method, tol=args.tol_mm * 1e-3)
+    if not fk.converged:
+        raise HexalignError(f"fk: no pose found for leg lengths {args.lengths} mm "
+                            f"({args.method}): {fk.reason[0]}")
+    stroke = stroke_check(geometry, lengths)
+    data = {"pose_mm_deg": pose_mm_deg(fk.pose), "method": fk.method, "iterations": int(fk.iterations),
+            "residual_mm": float(fk.residual * 1e3), "converged": True,
+            "within_stroke": bool(stroke.within)}
+    lines = [f"pose (x, y, z mm; phi, theta, Phi deg): {_fmt(data['pose_mm_deg'], 6)}",
+             f"{fk.method}: {data['iterations']} iterations, residual {data['residual_mm']:.2e} mm"
+             + ("" if stroke.within else "  (WARNING: lengths outside the stroke window)")]
+    _emit(data, args.json, lines)
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
+    from design.pipeline import reproduce  # noqa: PLC0415
+
+    result = reproduce(design, args.out)
+    print(f"wrote {', '.join(str(f) for f in result.files)} "
+          f"({result.results['wall_s']:.1f} s)")
+    for name, entry in result.results["kinematics"]["targets"].items():
+        fails = sum(entry[p]["tracking"][m]["failures"] for p in ("primary", "secondary")
+                    for m in ("newton", "broyden"))
+        print(f"  {name:<10} primary max extension {entry['primary']['max_extension_mm']:8.3f} mm, "
+              f"secondary {entry['secondary']['max_extension_mm']:8.3f} mm, FK tracking failures {fails}")
+    return 0
+
+
+_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "reproduce": _cmd_reproduce}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hexalign`` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    try:
+        design = load_design(args.design)
+        return _COMMANDS[args.command](args, design)
+    except HexalignError as exc:
+        print(f"hexalign: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

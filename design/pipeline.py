@@ -1,0 +1,169 @@
+"""The workbench pipeline as plain function calls.
+
+So far: the kinematic study of a design. For every target of the design, both
+platforms' leg extensions, stroke margins and Jacobian conditioning at the
+target; forward kinematics of the target's leg lengths from home by Newton and
+by inverse Broyden, checked against the target; and FK tracking of the planned
+rest-to-rest trajectory at the control period, warm-started from the previous
+sample, checked for assembly-mode changes. Synthesis, certificates and the
+closed loop join here as they land.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from design.outputs import atomic_write_text, pose_mm_deg, prepare_output_dir, to_json
+from design.spec import Design
+from models.geometry import StewartGeometry, WorkpieceGeometry
+from models.kinematics import (condition_number, forward_kinematics, inverse_kinematics,
+                               stroke_check)
+from verify.trajectory import rest_to_rest
+
+__all__ = ["kinematic_study", "reproduce", "PipelineResult"]
+
+_PLATFORMS = ("primary", "secondary")
+
+
+def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray) -> dict[str, Any]:
+    lengths = inverse_kinematics(geometry, pose)
+    stroke = stroke_check(geometry, lengths)
+    out: dict[str, Any] = {
+        "pose_mm_deg": pose_mm_deg(pose),
+        "leg_lengths_mm": (lengths * 1e3).tolist(),
+        "extension_mm": (stroke.extension * 1e3).tolist(),
+        "max_extension_mm": float(stroke.extension.max() * 1e3),
+        "min_stroke_margin_mm": float(stroke.min_margin * 1e3),
+        "within_stroke": bool(stroke.within),
+        "jacobian_condition": float(condition_number(geometry, pose)),
+    }
+    for method in ("newton", "broyden"):
+        fk = forward_kinematics(geometry, lengths, method=method)
+        out[f"fk_{method}"] = {
+            "converged": bool(fk.converged),
+            "iterations": int(fk.iterations),
+            "residual_mm": float(fk.residual * 1e3),
+            "pose_error_mm_deg": (np.asarray(pose_mm_deg(fk.pose)) - pose_mm_deg(pose)).tolist(),
+        }
+    return out
+
+
+def _track(geometry: StewartGeometry, poses: np.ndarray, method: str) -> dict[str, Any]:
+    """FK along sampled poses (N, 6), each solve warm-started from the previous solution."""
+    lengths = inverse_kinematics(geometry, poses)
+    guess = poses[0]
+    worst_error = 0.0
+    iterations = []
+    failures = 0
+    start = time.perf_counter()
+    for k in range(poses.shape[0]):
+        fk = forward_kinematics(geometry, lengths[k], guess=guess, method=method)
+        failures += int(not fk.converged)
+        iterations.append(int(fk.iterations))
+        worst_error = max(worst_error, float(np.max(np.abs(fk.pose - poses[k]))))
+        guess = fk.pose
+    wall = time.perf_counter() - start
+    return {"samples": int(poses.shape[0]), "failures": failures,
+            "mean_iterations": float(np.mean(iterations)), "max_iterations": int(np.max(iterations)),
+            "max_pose_error": worst_error, "wall_s": wall}
+
+
+def kinematic_study(design: Design) -> dict[str, Any]:
+    """Kinematics of every target of ``design`` (see the module docstring).
+
+    Returns
+    -------
+    dict
+        JSON-ready, lengths in mm and angles in degrees.
+    """
+    geometry = StewartGeometry.from_design(design)
+    workpiece = WorkpieceGeometry.from_design(design)
+    sim = design.simulation
+    targets = {}
+    for name, target in design.targets.items():
+        poses = workpiece.platform_poses(target.pose)
+        entry: dict[str, Any] = {"workpiece_pose_mm_deg": pose_mm_deg(target.pose)}
+        trajectory = rest_to_rest(workpiece.home_pose, target.pose, sim.motion_time, sim.duration,
+                                  sim.control_period)
+        path = workpiece.platform_poses(trajectory.position)
+        for label, pose, along in zip(_PLATFORMS, poses, path):
+            entry[label] = _platform_at_target(geometry, pose)
+            path_stroke = stroke_check(geometry, inverse_kinematics(geometry, along))
+            entry[label]["trajectory_within_stroke"] = bool(np.all(path_stroke.within))
+            entry[label]["trajectory_min_stroke_margin_mm"] = float(path_stroke.min_margin.min() * 1e3)
+            entry[label]["tracking"] = {m: _track(geometry, along, m) for m in ("newton", "broyden")}
+        targets[name] = entry
+    return {
+        "design": design.name,
+        "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),
+        "stroke_window_mm": [geometry.stroke_min * 1e3, geometry.stroke_max * 1e3],
+        "control_period_s": sim.control_period,
+        "targets": targets,
+        "conditions": [{"id": c.id, "load": c.load, "mass_kg": c.mass, "target": c.target.name}
+                       for c in design.conditions],
+    }
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """What :func:`reproduce` wrote: the output folder and the results."""
+
+    out_dir: Path
+    results: dict[str, Any]
+    files: tuple[Path, ...]
+
+
+def _report_markdown(design: Design, results: dict[str, Any]) -> str:
+    kin = results["kinematics"]
+    lines = [
+        f"# hexalign report: {design.name}",
+        "",
+        f"Design file `{design.source}` (sha256 `{design.sha256[:16]}…`).",
+        "",
+        "## Kinematics",
+        "",
+        f"Home leg length: {kin['home_leg_length_mm'][0]:.3f} mm (all six legs); stroke window "
+        f"[{kin['stroke_window_mm'][0]:.1f}, {kin['stroke_window_mm'][1]:.1f}] mm about home.",
+        "",
+        "| target | platform | max extension (mm) | min margin (mm) | cond J | FK Newton it. | "
+        "FK Broyden it. | tracking failures | tracking max error (m) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, entry in kin["targets"].items():
+        for label in _PLATFORMS:
+            e = entry[label]
+            tr = e["tracking"]
+            lines.append(
+                f"| {name} | {label} | {e['max_extension_mm']:.3f} | {e['min_stroke_margin_mm']:.3f} | "
+                f"{e['jacobian_condition']:.1f} | {e['fk_newton']['iterations']} | "
+                f"{e['fk_broyden']['iterations']} | "
+                f"{tr['newton']['failures'] + tr['broyden']['failures']} | "
+                f"{max(tr['newton']['max_pose_error'], tr['broyden']['max_pose_error']):.2e} |")
+    lines += ["", "Tracking: FK of the planned trajectory at the control period, each solve "
+              "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.",
+              "", "Not yet in this report: H-infinity synthesis, certificates, the closed loop "
+              "(Tables 3-7).", ""]
+    return "\n".join(lines)
+
+
+def reproduce(design: Design, out_dir: str | Path = "out") -> PipelineResult:
+    """Run the pipeline on ``design`` and write ``results.json`` and ``report.md`` to ``out_dir``.
+
+    Raises
+    ------
+    OutputError
+        When ``out_dir`` cannot be written (nothing is written then).
+    """
+    out = prepare_output_dir(out_dir)
+    start = time.perf_counter()
+    results = {"design": {"name": design.name, "source": str(design.source), "sha256": design.sha256},
+               "kinematics": kinematic_study(design)}
+    results["wall_s"] = time.perf_counter() - start
+    files = (atomic_write_text(out / "results.json", to_json(results)),
+             atomic_write_text(out / "report.md", _report_markdown(design, results)))
+    return PipelineResult(out, results, files)

@@ -1,0 +1,477 @@
+"""Typed, validated, unit-explicit loading of design files.
+
+``load_design(path=None)`` reads a TOML design file (None: the paper's baseline,
+``design/specs/ms17_657.toml``), checks every key against the schema below, and
+returns a frozen :class:`Design` whose numbers are all SI (m, kg, s, rad, N,
+N*m). Nothing below this module sees mm or degrees.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from design.schema import DesignError, Field, NamedTables, Table, TableArray, _Context, read_table
+from models.errors import KinematicsError
+from models.geometry import StewartGeometry, WorkpieceGeometry
+from models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
+
+__all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition"]
+
+BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
+
+F = Field
+_VEC_POS = dict(kind="vec", bound="positive")
+
+SCHEMA = Table((
+    ("meta", Table((F("name", kind="str"), F("description", kind="str", required=False),
+                    F("reference", kind="str", required=False)))),
+    ("platform", Table((
+        F("moving_radius", "mm", bound="positive"),
+        F("fixed_radius", "mm", bound="positive"),
+        F("moving_pair_separation", "deg", bound="open_0_120"),
+        F("fixed_pair_separation", "deg", bound="open_0_120"),
+        F("moving_pair_centre", "deg"),
+        F("home_height", "mm", bound="positive"),
+        F("stroke", "mm", bound="positive"),
+        F("stroke_min_extension", "mm"),
+        F("stroke_max_extension", "mm"),
+        F("max_jacobian_condition", bound="positive"),
+        F("platform_mass", "kg", bound="positive"),
+        F("cylinder_mass", "kg", bound="positive"),
+        F("rod_mass", "kg", bound="positive"),
+    ))),
+    ("placement", Table((F("primary_base", "mm", kind="vec"), F("secondary_base", "mm", kind="vec")))),
+    ("workpiece", Table((
+        F("size", "mm", **_VEC_POS),
+        F("home_centre", "mm", kind="vec"),
+        F("primary_attachment", "mm", kind="vec"),
+        F("secondary_attachment", "mm", kind="vec"),
+    ))),
+    ("loads", NamedTables(Table((F("mass", "kg", bound="positive"),)))),
+    ("targets", NamedTables(Table((F("position", "mm", kind="vec"), F("orientation", "deg", kind="vec"))))),
+    ("conditions", TableArray(Table((F("id", kind="int", bound="positive"), F("load", kind="str"),
+                                     F("target", kind="str"))))),
+    ("actuator", Table((F("a0", bound="positive"), F("a1", "per_s", bound="positive"),
+                        F("a2", "per_s2", bound="positive"), F("b0", "per_s2", bound="positive")))),
+    ("weights", Table(tuple(
+        (name, Table((F("numerator", "coeffs", kind="coeffs"), F("denominator", "coeffs", kind="coeffs")),
+                     required=(name == "W1")))
+        for name in ("W1", "W2", "W3")))),
+    ("admittance", Table((
+        F("mass_translation", "N_s2_per_mm", **_VEC_POS),
+        F("mass_rotation", "N_mm_s2_per_rad", **_VEC_POS),
+        F("damping_translation", "N_s_per_mm", **_VEC_POS),
+        F("damping_rotation", "N_mm_s_per_rad", **_VEC_POS),
+        F("stiffness_translation", "N_per_mm", **_VEC_POS),
+        F("stiffness_rotation", "N_mm_per_rad", **_VEC_POS),
+        F("desired_force", "N", kind="vec"),
+        F("desired_moment", "N_mm", kind="vec"),
+        F("force_source", kind="str", choices=("bushing", "legs")),
+    ))),
+    ("bushing", Table((
+        F("stiffness_translation", "N_per_mm", **_VEC_POS),
+        F("damping_translation", "N_s_per_mm", kind="vec", bound="nonneg"),
+        F("stiffness_rotation", "N_mm_per_deg", **_VEC_POS),
+        F("damping_rotation", "N_mm_s_per_deg", kind="vec", bound="nonneg"),
+        F("preload_force", "N", kind="vec"),
+        F("preload_torque", "N_mm", kind="vec"),
+    ))),
+    ("disturbances", Table((
+        ("asynchrony", Table((
+            F("seed", kind="int", bound="nonneg"),
+            F("knot_interval", "s", bound="positive"),
+            F("mean_abs_translation", "mm", kind="vec", bound="nonneg"),
+            F("mean_abs_rotation", "deg", kind="vec", bound="nonneg"),
+            F("noise_fraction", bound="nonneg"),
+        ))),
+        ("clearance", Table((F("seed", kind="int", bound="nonneg"),
+                             F("radial_clearance", "mm", bound="nonneg")))),
+        ("step", Table((F("leg", kind="int", bound="positive"), F("size", "mm"),
+                        F("time", "s", bound="nonneg")))),
+        ("drift", Table((F("seed", kind="int", bound="nonneg"), F("segments", kind="int", bound="positive"),
+                         F("fraction", bound="nonneg")))),
+    ))),
+    ("simulation", Table((
+        F("control_period", "s", bound="positive"),
+        F("duration", "s", bound="positive"),
+        F("motion_time", "s", bound="positive"),
+        F("fidelity", kind="str", choices=("rigid-drive", "multibody")),
+        F("seeds", kind="int", bound="positive"),
+    ))),
+    ("acceptance", Table((
+        F("position", "mm", bound="positive"),
+        F("orientation", "deg", bound="positive"),
+        F("leg_length", "mm", bound="positive"),
+        F("suppression", "percent", bound="positive"),
+    ))),
+))
+
+
+# --------------------------------------------------------------------------- typed design
+
+
+def _arr(values: Any) -> np.ndarray:
+    out = np.array(values, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class PlatformSpec:
+    """Platform geometry and masses (m, rad, kg); both platforms are identical."""
+
+    moving_radius: float
+    fixed_radius: float
+    moving_pair_separation: float
+    fixed_pair_separation: float
+    moving_pair_centre: float
+    home_height: float
+    stroke: float
+    stroke_min_extension: float
+    stroke_max_extension: float
+    max_jacobian_condition: float
+    platform_mass: float
+    cylinder_mass: float
+    rod_mass: float
+
+
+@dataclass(frozen=True)
+class PlacementSpec:
+    """Origins of the primary's and the secondary's fixed frames {B} in {W}, m (3,)."""
+
+    primary_base: np.ndarray
+    secondary_base: np.ndarray
+
+
+@dataclass(frozen=True)
+class WorkpieceSpec:
+    """Workpiece box (m) and its attachment frames in the workpiece frame (m)."""
+
+    size: np.ndarray
+    home_centre: np.ndarray
+    primary_attachment: np.ndarray
+    secondary_attachment: np.ndarray
+
+
+@dataclass(frozen=True)
+class Target:
+    """A workpiece target pose in {W}: ``pose`` (6,) in m and rad."""
+
+    name: str
+    pose: np.ndarray
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A working condition of Table 5: a load (kg) and a target."""
+
+    id: int
+    load: str
+    mass: float
+    target: Target
+
+
+@dataclass(frozen=True)
+class ActuatorSpec:
+    """Electric cylinder of eq. (16): ``G(s) = b0 / (a0 s^2 + a1 s + a2)``, s in rad/s."""
+
+    a0: float
+    a1: float
+    a2: float
+    b0: float
+
+
+@dataclass(frozen=True)
+class WeightSpec:
+    """A weighting function as coefficient tuples in descending powers of s."""
+
+    numerator: tuple[float, ...]
+    denominator: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class WeightsSpec:
+    W1: WeightSpec
+    W2: WeightSpec | None
+    W3: WeightSpec | None
+
+
+@dataclass(frozen=True)
+class AdmittanceSpec:
+    """Diagonal admittance of eq. (19) in SI, axes (x, y, z, phi, theta, Phi).
+
+    ``mass`` in kg and kg*m^2/rad, ``damping`` in N*s/m and N*m*s/rad,
+    ``stiffness`` in N/m and N*m/rad, ``desired_wrench`` F_d in N and N*m; all (6,).
+    """
+
+    mass: np.ndarray
+    damping: np.ndarray
+    stiffness: np.ndarray
+    desired_wrench: np.ndarray
+    force_source: str
+
+
+@dataclass(frozen=True)
+class BushingSpec:
+    """Bushing of Table 2 (SI), (6,) each: N/m and N*m/rad, N*s/m and N*m*s/rad, N and N*m."""
+
+    stiffness: np.ndarray
+    damping: np.ndarray
+    preload: np.ndarray
+
+
+@dataclass(frozen=True)
+class AsynchronySpec:
+    """Asynchrony disturbance: mean absolute size per axis (6,) in m and rad."""
+
+    seed: int
+    knot_interval: float
+    mean_abs: np.ndarray
+    noise_fraction: float
+
+
+@dataclass(frozen=True)
+class ClearanceSpec:
+    seed: int
+    radial_clearance: float
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """Leg-length step (Fig. 7b, d): ``leg`` is 1-based, ``size`` m, ``time`` s."""
+
+    leg: int
+    size: float
+    time: float
+
+
+@dataclass(frozen=True)
+class DriftSpec:
+    seed: int
+    segments: int
+    fraction: float
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    asynchrony: AsynchronySpec
+    clearance: ClearanceSpec
+    step: StepSpec
+    drift: DriftSpec
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    control_period: float
+    duration: float
+    motion_time: float
+    fidelity: str
+    seeds: int
+
+
+@dataclass(frozen=True)
+class AcceptanceSpec:
+    """Table 1 specs: position m, orientation rad, leg length m, suppression fraction (0.9)."""
+
+    position: float
+    orientation: float
+    leg_length: float
+    suppression: float
+
+
+@dataclass(frozen=True)
+class Design:
+    """A validated design, SI throughout.
+
+    ``source`` is the file it came from and ``sha256`` the hash of its bytes.
+    """
+
+    source: Path
+    sha256: str
+    name: str
+    description: str
+    platform: PlatformSpec
+    placement: PlacementSpec
+    workpiece: WorkpieceSpec
+    loads: dict[str, float]
+    targets: dict[str, Target]
+    conditions: tuple[Condition, ...]
+    actuator: ActuatorSpec
+    weights: WeightsSpec
+    admittance: AdmittanceSpec
+    bushing: BushingSpec
+    disturbances: DisturbanceSpec
+    simulation: SimulationSpec
+    acceptance: AcceptanceSpec
+
+    def condition(self, condition_id: int) -> Condition:
+        """The condition with Table 5 number ``condition_id``."""
+        for cond in self.conditions:
+            if cond.id == condition_id:
+                return cond
+        ids = ", ".join(str(c.id) for c in self.conditions)
+        raise DesignError(f"{self.source}: no condition {condition_id}; the design has {ids}")
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _parse(path: Path) -> dict[str, Any]:
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise DesignError(f"{path}: no such design file; give the path of a .toml design "
+                          f"(the paper's baseline is {BASELINE})") from None
+    except OSError as exc:
+        raise DesignError(f"{path}: cannot read the design file ({exc.strerror}); "
+                          "check the path and its permissions") from None
+    try:
+        return tomllib.loads(data.decode("utf-8")) | {"__sha256__": hashlib.sha256(data).hexdigest()}
+    except UnicodeDecodeError:
+        raise DesignError(f"{path}: not a text file (not UTF-8); a design file is TOML text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"{path}: TOML syntax error: {exc}; fix the file at that line") from None
+
+
+def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
+    ctx = _Context(str(path))
+    v = read_table(ctx, SCHEMA, raw)
+    p = v["platform"]
+    w = v["workpiece"]
+    ad = v["admittance"]
+    bu = v["bushing"]
+    dist = v["disturbances"]
+    targets = {name: Target(name, _arr(t["position"] + t["orientation"]))
+               for name, t in v["targets"].items()}
+    loads = {name: t["mass"] for name, t in v["loads"].items()}
+    conditions = []
+    seen: set[int] = set()
+    for i, c in enumerate(v["conditions"]):
+        where = f"{path}: [[conditions]] #{i + 1}"
+        if c["id"] in seen:
+            raise DesignError(f"{where} id {c['id']} is used twice; give each condition its own id")
+        seen.add(c["id"])
+        if c["load"] not in loads:
+            raise DesignError(f"{where} load {c['load']!r} is not defined; "
+                              f"define [loads.{c['load']}] or use one of {sorted(loads)}")
+        if c["target"] not in targets:
+            raise DesignError(f"{where} target {c['target']!r} is not defined; "
+                              f"define [targets.{c['target']}] or use one of {sorted(targets)}")
+        conditions.append(Condition(c["id"], c["load"], loads[c["load"]], targets[c["target"]]))
+    weights = WeightsSpec(*(WeightSpec(**v["weights"][n]) if v["weights"][n] else None
+                            for n in ("W1", "W2", "W3")))
+    a = dist["asynchrony"]
+    design = Design(
+        source=path, sha256=sha256, name=v["meta"]["name"],
+        description=v["meta"]["description"] or "",
+        platform=PlatformSpec(**p),
+        placement=PlacementSpec(_arr(v["placement"]["primary_base"]),
+                                _arr(v["placement"]["secondary_base"])),
+        workpiece=WorkpieceSpec(*(_arr(w[k]) for k in ("size", "home_centre", "primary_attachment",
+                                                       "secondary_attachment"))),
+        loads=loads, targets=targets, conditions=tuple(conditions),
+        actuator=ActuatorSpec(**v["actuator"]),
+        weights=weights,
+        admittance=AdmittanceSpec(
+            mass=_arr(ad["mass_translation"] + ad["mass_rotation"]),
+            damping=_arr(ad["damping_translation"] + ad["damping_rotation"]),
+            stiffness=_arr(ad["stiffness_translation"] + ad["stiffness_rotation"]),
+            desired_wrench=_arr(ad["desired_force"] + ad["desired_moment"]),
+            force_source=ad["force_source"]),
+        bushing=BushingSpec(
+            stiffness=_arr(bu["stiffness_translation"] + bu["stiffness_rotation"]),
+            damping=_arr(bu["damping_translation"] + bu["damping_rotation"]),
+            preload=_arr(bu["preload_force"] + bu["preload_torque"])),
+        disturbances=DisturbanceSpec(
+            asynchrony=AsynchronySpec(a["seed"], a["knot_interval"],
+                                      _arr(a["mean_abs_translation"] + a["mean_abs_rotation"]),
+                                      a["noise_fraction"]),
+            clearance=ClearanceSpec(**dist["clearance"]),
+            step=StepSpec(**dist["step"]),
+            drift=DriftSpec(**dist["drift"])),
+        simulation=SimulationSpec(**v["simulation"]),
+        acceptance=AcceptanceSpec(**v["acceptance"]),
+    )
+    _check_consistency(design)
+    return design
+
+
+def _check_consistency(d: Design) -> None:
+    """Checks across keys: stroke window, timing, weights, step leg, reachable targets."""
+    src = d.source
+    p = d.platform
+    if not p.stroke_min_extension <= 0 <= p.stroke_max_extension:
+        raise DesignError(f"{src}: [platform] stroke window [stroke_min_extension_mm, "
+                          "stroke_max_extension_mm] must contain the home length (0 mm); "
+                          f"got [{p.stroke_min_extension * 1e3:g}, {p.stroke_max_extension * 1e3:g}] mm")
+    if p.stroke_max_extension - p.stroke_min_extension > p.stroke * (1 + 1e-12):
+        raise DesignError(f"{src}: [platform] the stroke window is "
+                          f"{(p.stroke_max_extension - p.stroke_min_extension) * 1e3:g} mm wide, more "
+                          f"than stroke_mm = {p.stroke * 1e3:g}; narrow the window or raise stroke_mm")
+    s = d.simulation
+    if s.control_period >= s.duration:
+        raise DesignError(f"{src}: [simulation] control_period_s ({s.control_period:g}) must be "
+                          f"shorter than duration_s ({s.duration:g})")
+    if s.motion_time > s.duration:
+        raise DesignError(f"{src}: [simulation] motion_time_s ({s.motion_time:g}) must not exceed "
+                          f"duration_s ({s.duration:g})")
+    if not 1 <= d.disturbances.step.leg <= 6:
+        raise DesignError(f"{src}: [disturbances.step] leg must be 1..6, got {d.disturbances.step.leg}")
+    for name in ("W1", "W2", "W3"):
+        wt = getattr(d.weights, name)
+        if wt is not None and not any(c != 0 for c in wt.denominator):
+            raise DesignError(f"{src}: [weights.{name}] denominator_coeffs is all zeros; "
+                              "give a non-zero denominator")
+    _check_targets(d)
+
+
+def _check_targets(d: Design) -> None:
+    geometry = StewartGeometry.from_design(d)
+    workpiece = WorkpieceGeometry.from_design(d)
+    home_p, home_s = workpiece.platform_poses(workpiece.home_pose)
+    for label, pose in (("primary", home_p), ("secondary", home_s)):
+        if np.max(np.abs(pose - geometry.home_pose)) > 1e-9:
+            raise DesignError(
+                f"{d.source}: [workpiece] at home the {label} attachment frame is at "
+                f"{np.round(pose[:3] * 1e3, 4).tolist()} mm in its base frame, not at the platform's "
+                f"home {np.round(geometry.home_pose[:3] * 1e3, 4).tolist()} mm; make "
+                "home_centre_mm, the attachments and [placement] agree")
+    for target in d.targets.values():
+        for label, pose in zip(("primary", "secondary"), workpiece.platform_poses(target.pose)):
+            try:
+                require_within_stroke(geometry, inverse_kinematics(geometry, pose),
+                                      what=f"{label} platform at the target")
+                require_well_conditioned(geometry, pose, d.platform.max_jacobian_condition)
+            except KinematicsError as exc:
+                raise DesignError(f"{d.source}: [targets.{target.name}] {exc}") from None
+
+
+def load_design(path: str | Path | None = None) -> Design:
+    """Load and validate a design file.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A TOML design file; None loads the paper's baseline
+        (``design/specs/ms17_657.toml``).
+
+    Returns
+    -------
+    Design
+        Frozen, SI units.
+
+    Raises
+    ------
+    DesignError
+        For anything wrong with the file, naming the file, the key and the fix.
+    """
+    path = BASELINE if path is None else Path(path)
+    raw = _parse(path)
+    sha256 = raw.pop("__sha256__")
+    return _build(path, raw, sha256)

@@ -1,0 +1,4 @@
+"""Physics of the dual-Stewart cell: geometry, kinematics (and later dynamics, actuators, coupling).
+
+Nothing in this package knows about controllers.
+"""

@@ -1,0 +1,1 @@
+"""Controllers and their certificates (H-infinity synthesis, admittance, LMI certificates)."""

@@ -1,0 +1,84 @@
+"""The CLI: ik and fk invert each other, JSON keys carry units, reproduce writes its files."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from design.cli import main
+
+
+def _json(capsys, argv):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_ik_then_fk_round_trip(capsys):
+    pose = [3.0, -2.0, 380.0, 1.5, -2.0, 0.7]
+    ik = _json(capsys, ["ik", *map(str, pose), "--json"])
+    assert len(ik["leg_lengths_mm"]) == 6 and ik["within_stroke"]
+    for method in ("newton", "broyden"):
+        fk = _json(capsys, ["fk", *map(str, ik["leg_lengths_mm"]), "--method", method, "--json"])
+        np.testing.assert_allclose(fk["pose_mm_deg"], pose, atol=1e-7)
+        assert fk["converged"] and fk["residual_mm"] < 1e-9
+
+
+def test_ik_home_is_spec_leg_length(capsys):
+    ik = _json(capsys, ["ik", "0", "0", "315.4599", "0", "0", "0", "--json"])
+    np.testing.assert_allclose(ik["leg_lengths_mm"], 337.909, atol=5e-4)
+    np.testing.assert_allclose(ik["extension_mm"], 0, atol=1e-9)
+
+
+def test_fk_failure_is_a_clear_error(capsys):
+    assert main(["fk", "10", "10", "10", "10", "10", "10"]) == 2
+    err = capsys.readouterr().err
+    assert "fk: no pose found" in err and "Traceback" not in err
+
+
+def test_bad_numbers_are_usage_errors(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["ik", "1", "2", "x", "4", "5", "6"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["fk", "1", "2"])
+    assert exc.value.code == 2
+
+
+def test_check_json_reports_targets(capsys):
+    data = _json(capsys, ["check", "--json"])
+    assert data["valid"]
+    assert data["targets"]["extensive"]["primary"]["max_extension_mm"] == pytest.approx(177.3, abs=0.05)
+
+
+def test_reproduce_writes_report(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["reproduce", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    assert "# hexalign report" in (out / "report.md").read_text()
+    for entry in results["kinematics"]["targets"].values():
+        for platform in ("primary", "secondary"):
+            tracking = entry[platform]["tracking"]
+            assert tracking["newton"]["failures"] == 0 and tracking["broyden"]["failures"] == 0
+    assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
+
+
+def test_reproduce_unwritable_out(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["reproduce", "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write there" in err and "Traceback" not in err
+
+
+def test_console_script_exit_code(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[meta\n")
+    proc = subprocess.run([sys.executable, "-m", "design.cli", "check", str(bad)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "TOML syntax error" in proc.stderr and "Traceback" not in proc.stderr

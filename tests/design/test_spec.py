@@ -1,0 +1,130 @@
+"""The design loader: SI conversion against hand-computed values, and every validation class."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+
+import pytest
+
+from design.cli import main
+from design.spec import BASELINE, DesignError, load_design
+
+BASE_TEXT = BASELINE.read_text()
+
+
+def test_baseline_loads_in_si(design):
+    assert design.platform.moving_radius == pytest.approx(0.125)
+    assert design.platform.moving_pair_separation == pytest.approx(math.radians(20))
+    assert design.platform.home_height == pytest.approx(0.3154599)
+    assert design.placement.secondary_base.tolist() == pytest.approx([1.3, 0, 0])
+    assert design.loads["heavy"] == pytest.approx(1387.1412)
+    # admittance (SPEC.md units N, mm, rad): 10 N s^2/mm = 1e4 kg; 1e5 N mm s^2/rad = 100 kg m^2
+    assert design.admittance.mass.tolist() == pytest.approx([1e4] * 3 + [100.0] * 3)
+    assert design.admittance.damping.tolist() == pytest.approx([2.5e6] * 3 + [1e4] * 3)
+    assert design.admittance.stiffness.tolist() == pytest.approx([1e5] * 3 + [1e3] * 3)
+    # bushing: 3.5e4 N/mm = 3.5e7 N/m; 8.73e6 N mm/deg ~ 5.0e8 N mm/rad = 5.0e5 N m/rad
+    assert design.bushing.stiffness[:3].tolist() == pytest.approx([3.5e7] * 3)
+    assert design.bushing.stiffness[3] == pytest.approx(5.0e5, rel=1e-3)
+    assert design.bushing.damping[3] == pytest.approx(200.0, rel=1e-3)
+    assert design.acceptance.suppression == pytest.approx(0.9)
+    assert design.acceptance.orientation == pytest.approx(math.radians(0.05))
+    cond6 = design.condition(6)
+    assert (cond6.load, cond6.target.name) == ("medium", "extensive")
+    assert cond6.target.pose.tolist() == pytest.approx([0.66, -0.01, 0.4654599] + [math.radians(5)] * 3)
+    assert [c.id for c in design.conditions] == list(range(1, 10))
+
+
+def test_design_is_frozen(design):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        design.platform.home_height = 1.0
+    with pytest.raises(ValueError):
+        design.admittance.mass[0] = 1.0
+
+
+def _variant(tmp_path, old, new, count=1):
+    assert BASE_TEXT.count(old) >= 1, old
+    path = tmp_path / "variant.toml"
+    path.write_text(BASE_TEXT.replace(old, new, count))
+    return path
+
+
+CASES = {
+    "unknown key": ("home_height_mm = 315.4599", "home_height_mm = 315.4599\nhome_heigth_mm = 1.0",
+                    r"\[platform\] home_heigth_mm is not a known key; did you mean 'home_height_mm'"),
+    "missing key": ("fixed_radius_mm = 200.0", "",
+                    r"\[platform\] fixed_radius_mm is missing"),
+    "missing table": ("[actuator]", "[actuator_x]", r"actuator_x is not a known key"),
+    "wrong type": ("moving_radius_mm = 125.0", 'moving_radius_mm = "125"',
+                   r"\[platform\] moving_radius_mm must be a number, got a string"),
+    "wrong vector length": ("size_mm = [2000.0, 450.0, 100.0]", "size_mm = [2000.0, 450.0]",
+                            r"\[workpiece\] size_mm must have 3 entries"),
+    "unit-less key": ("moving_radius_mm = 125.0", "moving_radius = 125.0",
+                      r"\[platform\] moving_radius has no unit: write it as 'moving_radius_mm'"),
+    "wrong unit": ("moving_radius_mm = 125.0", "moving_radius_m = 0.125",
+                   r"moving_radius_m is in the wrong unit: write it as 'moving_radius_mm'"),
+    "negative mass": ("platform_mass_kg = 25.0", "platform_mass_kg = -25.0",
+                      r"\[platform\] platform_mass_kg must be > 0, got -25.0"),
+    "zero load mass": ("mass_kg = 346.7853", "mass_kg = 0.0",
+                       r"\[loads.light\] mass_kg must be > 0, got 0.0"),
+    "zero length": ("home_height_mm = 315.4599", "home_height_mm = 0",
+                    r"home_height_mm must be > 0, got 0"),
+    "negative stiffness": ("stiffness_translation_N_per_mm = [3.5e4, 3.5e4, 3.5e4]",
+                           "stiffness_translation_N_per_mm = [3.5e4, -3.5e4, 3.5e4]",
+                           r"\[bushing\] stiffness_translation_N_per_mm must be > 0"),
+    "alpha out of range": ("moving_pair_separation_deg = 20.0", "moving_pair_separation_deg = 120.0",
+                           r"moving_pair_separation_deg must lie strictly between 0 and 120"),
+    "beta out of range": ("fixed_pair_separation_deg = 30.0", "fixed_pair_separation_deg = 0.0",
+                          r"fixed_pair_separation_deg must lie strictly between 0 and 120"),
+    "target out of stroke": ("position_mm = [660.0, -10.0, 465.4599]",
+                             "position_mm = [660.0, -10.0, 475.4599]",
+                             r"\[targets.extensive\] primary platform at the target: leg \d needs an "
+                             r"extension of 18\d.\d+ mm, outside the stroke window"),
+    "undefined load": ('load = "heavy"', 'load = "huge"', r"load 'huge' is not defined"),
+    "duplicate condition id": ("id = 2", "id = 1", r"id 1 is used twice"),
+    "bad choice": ('fidelity = "rigid-drive"', 'fidelity = "adams"',
+                   r"\[simulation\] fidelity must be one of 'rigid-drive', 'multibody'"),
+    "toml syntax": ("[platform]", "[platform", r"TOML syntax error"),
+    "window wider than stroke": ("stroke_max_extension_mm = 179.0", "stroke_max_extension_mm = 189.0",
+                                 r"stroke window is 190 mm wide, more than stroke_mm = 180"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_validation_through_cli(tmp_path, capsys, case):
+    old, new, pattern = CASES[case]
+    path = _variant(tmp_path, old, new)
+    with pytest.raises(DesignError, match=pattern):
+        load_design(path)
+    assert main(["check", str(path)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert str(path) in captured.err and re.search(pattern, captured.err)
+    assert "Traceback" not in captured.err
+
+
+def test_unreadable_files(tmp_path, capsys):
+    missing = tmp_path / "nope.toml"
+    assert main(["check", str(missing)]) == 2
+    assert f"{missing}: no such design file" in capsys.readouterr().err
+    assert main(["check", str(tmp_path)]) == 2  # a folder
+    assert "cannot read the design file" in capsys.readouterr().err
+    binary = tmp_path / "bin.toml"
+    binary.write_bytes(b"\xff\xfe\x00")
+    assert main(["check", str(binary)]) == 2
+    assert "not a text file" in capsys.readouterr().err
+
+
+def test_design_text_is_never_executed(tmp_path):
+    path = _variant(tmp_path, 'name = "ms17_657"', 'name = "__import__(\'os\').system(\'false\')"')
+    assert load_design(path).name == "__import__('os').system('false')"
+
+
+def test_optional_weights_may_be_left_out(tmp_path):
+    text = BASE_TEXT
+    start = text.index("[weights.W3]")
+    end = text.index("[admittance]")
+    path = tmp_path / "no_w3.toml"
+    path.write_text(text[:start] + text[end:])
+    assert load_design(path).weights.W3 is None

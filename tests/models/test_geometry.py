@@ -1,0 +1,66 @@
+"""Geometry against SPEC.md's layout reading and closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from models.geometry import euler_zyx, pose_to_transform, rotation_zyx, transform_to_pose
+
+
+def _polar_deg(points):
+    return np.rad2deg(np.arctan2(points[:, 1], points[:, 0])) % 360
+
+
+def test_layout_matches_spec_reading(geometry):
+    # SPEC.md: a_i at 80, 100, 200, 220, 320, 340 deg; b_i at 45, 135, 165, 255, 285, 15 deg
+    np.testing.assert_allclose(_polar_deg(geometry.moving_points), [80, 100, 200, 220, 320, 340])
+    np.testing.assert_allclose(_polar_deg(geometry.fixed_points), [45, 135, 165, 255, 285, 15])
+    np.testing.assert_allclose(np.linalg.norm(geometry.moving_points, axis=1), 0.125)
+    np.testing.assert_allclose(np.linalg.norm(geometry.fixed_points, axis=1), 0.200)
+
+
+def test_rotation_is_eq1_product_of_elementary_rotations():
+    phi, theta, big_phi = 0.3, -0.7, 1.1
+    c, s = np.cos, np.sin
+    rx = np.array([[1, 0, 0], [0, c(phi), -s(phi)], [0, s(phi), c(phi)]])
+    ry = np.array([[c(theta), 0, s(theta)], [0, 1, 0], [-s(theta), 0, c(theta)]])
+    rz = np.array([[c(big_phi), -s(big_phi), 0], [s(big_phi), c(big_phi), 0], [0, 0, 1]])
+    np.testing.assert_allclose(rotation_zyx([phi, theta, big_phi]), rz @ ry @ rx, atol=1e-15)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=3))
+def test_euler_round_trip(angles):
+    angles = np.array(angles)
+    np.testing.assert_allclose(euler_zyx(rotation_zyx(angles)), angles, atol=1e-9)
+
+
+def test_pose_transform_round_trip_batched():
+    rng = np.random.default_rng(3)
+    poses = rng.uniform(-1, 1, (50, 6))
+    np.testing.assert_allclose(transform_to_pose(pose_to_transform(poses)), poses, atol=1e-12)
+
+
+def test_workpiece_home_puts_both_platforms_at_home(geometry, workpiece):
+    primary, secondary = workpiece.platform_poses(workpiece.home_pose)
+    np.testing.assert_allclose(primary, [0, 0, 0.3154599, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(secondary, [0, 0, 0.3154599, 0, 0, 0], atol=1e-12)
+
+
+def test_workpiece_pose_recovered_from_primary(workpiece, design):
+    target = design.targets["extensive"].pose
+    primary, _ = workpiece.platform_poses(target)
+    np.testing.assert_allclose(workpiece.workpiece_pose_from_primary(primary), target, atol=1e-12)
+
+
+def test_secondary_pose_is_rigid_offset(workpiece, design):
+    # the two attachment frames are 1300 mm apart along the workpiece x axis
+    target = design.targets["medium"].pose
+    primary, secondary = workpiece.platform_poses(target)
+    p_world = primary[:3] + workpiece.primary_base
+    s_world = secondary[:3] + workpiece.secondary_base
+    x_axis = rotation_zyx(target[3:])[:, 0]
+    np.testing.assert_allclose(s_world - p_world, 1.3 * x_axis, atol=1e-12)
+    np.testing.assert_allclose(primary[3:], secondary[3:], atol=1e-12)

@@ -1,0 +1,1 @@
+"""Time-domain evidence: trajectories, disturbances, the primary-secondary loop, metrics."""
