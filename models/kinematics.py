@@ -315,7 +315,8 @@ def _broyden(fns: _FKFunctions, q: np.ndarray, lengths: np.ndarray, tol: float,
 def forward_kinematics(geometry: StewartGeometry, lengths: np.ndarray,
                        guess: np.ndarray | None = None,
                        method: Literal["newton", "broyden"] = "newton",
-                       tol: float = 1.0e-12, max_iter: int = 50) -> FKResult:
+                       tol: float = 1.0e-12, max_iter: int = 50,
+                       backend: str | None = None) -> FKResult:
     """Pose from leg lengths by Newton or inverse Broyden (eq. 5) iterations.
 
     Parameters
@@ -331,6 +332,9 @@ def forward_kinematics(geometry: StewartGeometry, lengths: np.ndarray,
         Max leg-length error accepted, m.
     max_iter : int
         Iterations allowed per pose.
+    backend : {"auto", "compiled", "vm"}, optional
+        How the CasADi functions run (see :mod:`models.batched`); default
+        ``$HEXALIGN_CASADI_BACKEND`` or ``auto``.
 
     Returns
     -------
@@ -351,7 +355,7 @@ def forward_kinematics(geometry: StewartGeometry, lengths: np.ndarray,
         guess2 = np.broadcast_to(geometry.home_pose, (n, 6))
     else:
         guess2 = np.broadcast_to(np.asarray(guess, dtype=float), (n, 6))
-    fns = _fk_functions(geometry)
+    fns = _fk_functions(geometry, backend)
     q = np.array(guess2, dtype=float, order="C")
     solver = _newton if method == "newton" else _broyden
     pose, iterations, det_guess, det_pose = solver(fns, q, np.ascontiguousarray(lengths2), tol,

@@ -1,0 +1,30 @@
+"""Write one benchmark's section of BENCHMARKS.md (between its markers), leaving the others."""
+
+from __future__ import annotations
+
+import platform
+import re
+import sys
+from datetime import datetime, timezone
+from pathlib import Path
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "BENCHMARKS.md"
+
+
+def machine() -> str:
+    import numpy as np
+
+    return (f"{platform.machine()}, Python {sys.version.split()[0]}, numpy {np.__version__}, "
+            f"{datetime.now(timezone.utc):%Y-%m-%d}")
+
+
+def record(section: str, body: str) -> None:
+    """Replace (or append) the section ``section`` of BENCHMARKS.md with ``body``."""
+    begin, end = f"<!-- {section}:begin -->", f"<!-- {section}:end -->"
+    text = BENCHMARKS.read_text() if BENCHMARKS.exists() else "# Benchmarks\n\n"
+    block = f"{begin}\n{body.strip()}\n{end}"
+    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
+    text = pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    tmp = BENCHMARKS.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(BENCHMARKS)
