@@ -1,0 +1,536 @@
+"""H-infinity synthesis: LMIs (cvxpy + Clarabel) with a Riccati (SLICOT) cross-check.
+
+Two routes give an :class:`HinfResult` for a generalized plant ``P``:
+
+``lmi``
+    1. *Scaling.* Frequency scaling ``s = w0 s'`` (w0 the geometric mean of the
+       plant's pole magnitudes), a state transform that balances the Gramians of
+       the (shifted, if needed) scaled plant, and unit-norm scaling of the control
+       and measurement channels. The H-infinity norm is invariant under all three.
+    2. *gamma_opt.* The projected LMIs of Gahinet & Apkarian (1994) in (R, S)
+       minimise gamma; any solver status but ``optimal`` is a failure.
+    3. *Controller.* Scherer's change-of-variables LMI at the relaxed level
+       ``gamma_d = gamma_opt (1 + relaxation)``, centred by minimising a bound on
+       the H2 norm of the weighted outputs (this picks, among the gamma_d-suboptimal
+       controllers, one with good low-frequency behaviour, and keeps I - XY
+       invertible with ``[[X, I], [I, Y]] >= tau I``); explicit reconstruction.
+    4. Poles far above the plant's band (``|p| > far_factor * w_max``) are
+       residualised (their DC contribution kept), as are those of the Riccati route.
+    5. The delivered controller is checked independently: closed-loop poles and the
+       H-infinity norm of ``lft(P, K)`` by python-control's ``linfnorm`` (SLICOT ab13dd).
+
+``riccati``
+    python-control's ``hinfsyn`` (SLICOT sb10ad) for gamma_opt, SLICOT sb10fd for
+    the central controller at gamma_d. Problems that violate the Glover-Doyle
+    assumptions are refused with the violated assumption named, before SLICOT runs.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import control as ct
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+import slycot
+
+from models.errors import HexalignError
+from synthesis.plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
+
+__all__ = ["HinfError", "HinfResult", "hinf_synthesis", "mixed_sensitivity", "closed_loop",
+           "hinf_norm", "remove_far_poles", "tidy_realization"]
+
+# Clarabel settings: tight first, the defaults as a second try
+_TIGHT = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, tol_ktratio=1e-8, max_iter=500)
+
+
+class HinfError(HexalignError):
+    """A synthesis problem that cannot be solved as asked; the message says why."""
+
+
+@dataclass(frozen=True)
+class HinfResult:
+    """Outcome of an H-infinity synthesis.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        Continuous-time controller ``u = K y`` (far poles removed).
+    gamma_opt : float
+        The optimal (infimal) gamma the method reached.
+    relaxation : float
+        The delivered controller was designed for ``gamma_opt * (1 + relaxation)``.
+    closed_loop_norm : float
+        H-infinity norm of ``lft(P, controller)``, computed independently of the synthesis.
+    closed_loop_poles : ndarray
+        Poles of the closed loop with the delivered controller.
+    method : str
+    status : str
+        Solver status of the gamma minimisation (``optimal`` for the LMI route).
+    solve_time : float
+        Wall time of the whole synthesis, s.
+    scaling : dict
+        Scalings used (frequency w0 in rad/s, state transform, channel scales).
+    singular : bool
+        The problem violates a regularity assumption (D12/D21 rank, jw-axis zeros):
+        gamma_opt is an infimum that no controller attains.
+    notes : tuple of str
+        What was done on the way (removed poles, fallbacks, violated assumptions).
+    """
+
+    controller: ct.StateSpace
+    gamma_opt: float
+    relaxation: float
+    closed_loop_norm: float
+    closed_loop_poles: np.ndarray
+    method: str
+    status: str
+    solve_time: float
+    scaling: dict[str, Any] = field(default_factory=dict)
+    singular: bool = False
+    notes: tuple[str, ...] = ()
+
+    @property
+    def stable(self) -> bool:
+        return bool(np.all(self.closed_loop_poles.real < 0))
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def closed_loop(P: ct.StateSpace, K: ct.StateSpace) -> ct.StateSpace:
+    """Lower LFT ``F_l(P, K)`` (python-control's ``StateSpace.lft``)."""
+    return ct.ss(P).lft(ct.ss(K))
+
+
+def hinf_norm(sys: ct.StateSpace) -> float:
+    """H-infinity norm of a stable system (python-control ``linfnorm``, SLICOT ab13dd)."""
+    if sys.nstates and np.max(np.linalg.eigvals(np.asarray(sys.A)).real) >= 0:
+        return float("inf")
+    return float(ct.linfnorm(sys)[0])
+
+
+def _nullspace(m: np.ndarray) -> np.ndarray:
+    _, s, vt = np.linalg.svd(m)
+    rank = int(np.sum(s > 1e-12 * max(1.0, s.max(initial=0.0))))
+    return vt[rank:].T
+
+
+def remove_far_poles(K: ct.StateSpace, limit: float) -> tuple[ct.StateSpace, np.ndarray]:
+    """Residualise the controller poles with ``|p| > limit`` (rad/s).
+
+    The controller is split into a slow and a fast modal part (ordered real Schur
+    form and a Sylvester equation); the fast part is replaced by its DC gain.
+
+    Returns
+    -------
+    controller, removed : control.StateSpace, ndarray
+    """
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
+    if a.shape[0] == 0:
+        return K, np.array([])
+    eig = np.linalg.eigvals(a)
+    fast = np.abs(eig) > limit
+    if not np.any(fast):
+        return K, np.array([])
+    t, z, k = sla.schur(a, output="real", sort=lambda re, im: abs(complex(re, im)) <= limit)
+    a11, a12, a22 = t[:k, :k], t[:k, k:], t[k:, k:]
+    # decouple: T = [[I, X], [0, I]] with a11 X - X a22 + a12 = 0
+    x = sla.solve_sylvester(a11, -a22, -a12)
+    bz, cz = z.T @ b, c @ z
+    b1 = bz[:k] - x @ bz[k:]
+    b2 = bz[k:]
+    c1 = cz[:, :k]
+    c2 = cz[:, :k] @ x + cz[:, k:]
+    d_new = d - c2 @ np.linalg.solve(a22, b2)
+    return ct.ss(a11, b1, c1, d_new), eig[fast]
+
+
+def tidy_realization(K: ct.StateSpace) -> ct.StateSpace:
+    """A well-scaled realization of the same controller.
+
+    LMI reconstructions can come out with B ~ 1e9 and C ~ 1e-5; a balanced
+    realization (stable K) or a diagonal scaling that equalises each state's
+    input and output gains (otherwise) keeps later interconnections accurate.
+    """
+    K = ct.ss(K)
+    if K.nstates == 0:
+        return K
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
+    if np.max(np.linalg.eigvals(a).real) < 0:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return ct.balred(K, K.nstates, method="truncate")
+        except (ValueError, np.linalg.LinAlgError, ArithmeticError):
+            pass
+    t = np.sqrt(np.maximum(np.linalg.norm(c, axis=0), 1e-300) / np.maximum(np.linalg.norm(b, axis=1), 1e-300))
+    a, b, c = a * t[None, :] / t[:, None], b / t[:, None], c * t[None, :]
+    _, (sc, _) = sla.matrix_balance(a, permute=False, separate=True)
+    return ct.ss(a * sc[None, :] / sc[:, None], b / sc[:, None], c * sc[None, :], d)
+
+
+def _band_limit(P: ct.StateSpace) -> float:
+    """Largest natural frequency among the plant's poles and zeros-of-weights, rad/s."""
+    eig = np.abs(np.linalg.eigvals(np.asarray(P.A)))
+    return float(max(eig.max(initial=0.0), 1.0))
+
+
+# --------------------------------------------------------------------------- scaling
+
+
+@dataclass(frozen=True)
+class _Scaled:
+    p: Partition
+    w0: float
+    su: np.ndarray
+    sy: np.ndarray
+
+    def unscale(self, ak, bk, ck, dk) -> ct.StateSpace:
+        # controller for the scaled plant: u_s = K_s y_s with u = su u_s, y_s = sy y, s = w0 s'
+        su, sy = np.diag(self.su), np.diag(self.sy)
+        return ct.ss(ak * self.w0, bk @ sy * self.w0, su @ ck, su @ dk @ sy)
+
+
+def _scale(p: Partition) -> tuple[_Scaled, dict[str, Any]]:
+    eig = np.linalg.eigvals(p.A)
+    mags = np.abs(eig)[np.abs(eig) > 1e-12]
+    w0 = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+    a = p.A / w0
+    b1, b2 = p.B1 / w0, p.B2 / w0
+    # channel scaling: unit-norm control columns and measurement rows
+    su = 1.0 / np.maximum(np.linalg.norm(np.vstack([b2, p.D12]), axis=0), 1e-300)
+    sy = 1.0 / np.maximum(np.linalg.norm(np.hstack([p.C2, p.D21]), axis=1), 1e-300)
+    b2, d12, d22 = b2 * su, p.D12 * su, (p.D22 * su) * sy[:, None]
+    c2, d21 = p.C2 * sy[:, None], p.D21 * sy[:, None]
+    # state transform that balances the Gramians of the (shifted) scaled plant
+    max_re = float(np.max(np.linalg.eigvals(a).real))
+    a_s = a - (max_re + 1.0) * np.eye(p.n) if max_re > -1e-6 else a  # Gramians need a stable A
+    bb = np.hstack([b1, b2])
+    cc = np.vstack([p.C1, c2])
+    how = "gramian-balanced"
+    try:
+        wc = sla.solve_continuous_lyapunov(a_s, -bb @ bb.T)
+        wo = sla.solve_continuous_lyapunov(a_s.T, -cc.T @ cc)
+        lc = np.linalg.cholesky((wc + wc.T) / 2)
+        u, sv, _ = np.linalg.svd(lc.T @ wo @ lc)
+        if sv.min() <= 1e-14 * sv.max():
+            raise np.linalg.LinAlgError("near-singular Gramian product")
+        t = lc @ u @ np.diag(sv ** -0.25)
+    except (np.linalg.LinAlgError, ValueError):
+        how = "diagonally balanced"
+        _, (sc, _perm) = sla.matrix_balance(a, permute=False, separate=True)
+        t = np.diag(sc)
+    ti = np.linalg.inv(t)
+    scaled = Partition(ti @ a @ t, ti @ b1, ti @ b2, p.C1 @ t, c2 @ t, p.D11, d12, d21, d22)
+    info = {"frequency_rad_s": w0, "state": how, "state_condition": float(np.linalg.cond(t)),
+            "control_scale": su.tolist(), "measurement_scale": sy.tolist()}
+    return _Scaled(scaled, w0, su, sy), info
+
+
+# --------------------------------------------------------------------------- LMIs
+
+
+def _solve(problem: cp.Problem) -> str:
+    for settings in (_TIGHT, {}):
+        try:
+            problem.solve(solver=cp.CLARABEL, **settings)
+        except cp.error.SolverError:
+            continue
+        if problem.status == cp.OPTIMAL:
+            return problem.status
+    return problem.status or "solver_error"
+
+
+def _projected_lmis(p: Partition, r, s, g):
+    """The two projected matrices of Gahinet-Apkarian (affine in r, s, g; numpy or cvxpy)."""
+    nw, nz = p.B1.shape[1], p.C1.shape[0]
+    stack = cp.bmat if isinstance(r, cp.Expression) else np.block
+    lr = stack([[p.A @ r + r @ p.A.T, r @ p.C1.T, p.B1],
+                [p.C1 @ r, -g * np.eye(nz), p.D11],
+                [p.B1.T, p.D11.T, -g * np.eye(nw)]])
+    ls = stack([[p.A.T @ s + s @ p.A, s @ p.B1, p.C1.T],
+                [p.B1.T @ s, -g * np.eye(nw), p.D11.T],
+                [p.C1, p.D11, -g * np.eye(nz)]])
+    e_r = sla.block_diag(_nullspace(np.hstack([p.B2.T, p.D12.T])), np.eye(nw))
+    e_s = sla.block_diag(_nullspace(np.hstack([p.C2, p.D21])), np.eye(nz))
+    out = []
+    for e, m in ((e_r, lr), (e_s, ls)):
+        if e.shape[1]:
+            q = e.T @ m @ e
+            out.append((q + q.T) / 2)
+    return out
+
+
+def _ga_min(p: Partition) -> float | None:
+    """gamma minimising the projected LMIs, or None when the solver is not sure."""
+    n = p.n
+    r = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable((n, n), symmetric=True)
+    g = cp.Variable()
+    cons = [cp.bmat([[r, np.eye(n)], [np.eye(n), s]]) >> 0]
+    cons += [m << 0 for m in _projected_lmis(p, r, s, g)]
+    prob = cp.Problem(cp.Minimize(g), cons)
+    if _solve(prob) != cp.OPTIMAL:
+        return None
+    return float(g.value)
+
+
+def _ga_feasible(p: Partition, gamma: float) -> tuple[bool, str]:
+    """Is gamma achievable? Maximise the margin t of the projected LMIs at fixed gamma.
+
+    Feasible only when the solver reports ``optimal`` with t > 0 *and* numpy's
+    eigenvalues of the LMIs at the returned (R, S) confirm strict feasibility.
+    """
+    n = p.n
+    r = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    coupling = cp.bmat([[r, np.eye(n)], [np.eye(n), s]])
+    cons = [coupling >> t * np.eye(2 * n)]
+    cons += [m << -t * np.eye(m.shape[0]) for m in _projected_lmis(p, r, s, gamma)]
+    prob = cp.Problem(cp.Maximize(t), cons + [t <= 1.0])
+    status = _solve(prob)
+    if status != cp.OPTIMAL:
+        return False, status
+    if not t.value > 0:
+        return False, "margin <= 0"
+    return _ga_recheck(p, r.value, s.value, gamma), status
+
+
+def _ga_recheck(p: Partition, r: np.ndarray, s: np.ndarray, g: float) -> bool:
+    """Strict feasibility of (R, S, gamma), re-verified with numpy eigenvalues."""
+    n = p.n
+    coupling = np.block([[r, np.eye(n)], [np.eye(n), s]])
+    ok = np.linalg.eigvalsh((coupling + coupling.T) / 2).min() > 0
+    for m in _projected_lmis(p, r, s, g):
+        ok &= np.linalg.eigvalsh(m).max() < 0
+    return bool(ok)
+
+
+def _gamma_lmi(p: Partition, gamma_tol: float) -> tuple[float, str, int]:
+    """Optimal gamma of the projected LMIs (Gahinet-Apkarian), by verified bisection.
+
+    The gamma minimisation gives a first estimate; bisection on strict
+    feasibility (each verdict re-checked with numpy) then brackets the optimum
+    to ``gamma_tol / 10`` relative. The returned gamma is the least one found
+    verified-feasible: an upper bound on the true optimum. Returns gamma, a
+    status and the number of LMI solves.
+    """
+    solves = 1
+    estimate = _ga_min(p)
+    hi = lo = None
+    if estimate is not None and estimate > 0:
+        for factor in (1 + 1e-6, 1 + 1e-4, 1 + 1e-2):
+            solves += 1
+            if _ga_feasible(p, estimate * factor)[0]:
+                hi = estimate * factor
+                break
+        lo = estimate * (1 - 1e-2)
+    if hi is None:
+        hi = 1.0 if estimate is None or not estimate > 0 else estimate
+        for _ in range(40):
+            solves += 1
+            if _ga_feasible(p, hi)[0]:
+                break
+            hi *= 4.0
+        else:
+            raise HinfError("the H-infinity LMIs are infeasible for every gamma tried (up to "
+                            f"{hi:.3g}): the plant cannot be stabilised through these channels")
+        lo = 0.0
+    while True:  # make sure lo is infeasible
+        solves += 1
+        if lo <= 0 or not _ga_feasible(p, lo)[0]:
+            break
+        hi, lo = lo, lo * 0.5
+    while hi - lo > gamma_tol / 10 * hi:
+        mid = 0.5 * (lo + hi)
+        solves += 1
+        if _ga_feasible(p, mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return hi, cp.OPTIMAL, solves
+
+
+def _controller_lmi(p: Partition, gamma: float) -> tuple[np.ndarray, ...]:
+    """Scherer's LMI at fixed gamma, H2-centred; returns (AK, BK, CK, DK) for p."""
+    n, nw, nz = p.n, p.B1.shape[1], p.C1.shape[0]
+    nu, ny = p.B2.shape[1], p.C2.shape[0]
+    x = cp.Variable((n, n), symmetric=True)
+    y = cp.Variable((n, n), symmetric=True)
+    ah = cp.Variable((n, n))
+    bh = cp.Variable((n, ny))
+    ch = cp.Variable((nu, n))
+    dh = cp.Variable((nu, ny))
+    eye = np.eye(n)
+    m11 = p.A @ x + x @ p.A.T + p.B2 @ ch + (p.B2 @ ch).T
+    m21 = ah + (p.A + p.B2 @ dh @ p.C2).T
+    m22 = p.A.T @ y + y @ p.A + bh @ p.C2 + (bh @ p.C2).T
+    m31 = (p.B1 + p.B2 @ dh @ p.D21).T
+    m32 = (y @ p.B1 + bh @ p.D21).T
+    m41 = p.C1 @ x + p.D12 @ ch
+    m42 = p.C1 + p.D12 @ dh @ p.C2
+    m43 = p.D11 + p.D12 @ dh @ p.D21
+    lmi = cp.bmat([[m11, m21.T, m31.T, m41.T], [m21, m22, m32.T, m42.T],
+                   [m31, m32, -gamma * np.eye(nw), m43.T], [m41, m42, m43, -gamma * np.eye(nz)]])
+    # H2 bound of the weighted outputs (needs no feedthrough from w to z through D)
+    w = cp.Variable((nz, nz), symmetric=True)
+    h2 = cp.bmat([[w, m41, m42], [m41.T, x, eye], [m42.T, eye, y]])
+    coupling = cp.bmat([[x, eye], [eye, y]])
+    base = [(lmi + lmi.T) / 2 << 0]
+    attempts = []
+    if np.allclose(p.D11, 0):
+        attempts += [([coupling >> tau * np.eye(2 * n), (h2 + h2.T) / 2 >> 0, m43 == 0], cp.trace(w))
+                     for tau in (1e-3, 1e-4, 1e-5)]
+    attempts.append(([coupling >> 0], 0))
+    status = "not run"
+    for extra, objective in attempts:
+        prob = cp.Problem(cp.Minimize(objective), base + extra)
+        status = _solve(prob)
+        if status == cp.OPTIMAL:
+            break
+    else:
+        raise HinfError(f"no controller LMI solution at gamma = {gamma:.6g} (Clarabel status "
+                        f"{status!r}); raise the relaxation")
+    xv, yv, ahv, bhv, chv, dhv = (v.value for v in (x, y, ah, bh, ch, dh))
+    mm = eye - xv @ yv  # M N^T = I - X Y with N = I
+    dk = dhv
+    ck = np.linalg.solve(mm, (chv - dk @ p.C2 @ xv).T).T
+    bk = bhv - yv @ p.B2 @ dk
+    ak = ahv - bk @ p.C2 @ xv - yv @ p.B2 @ ck @ mm.T - yv @ (p.A + p.B2 @ dk @ p.C2) @ xv
+    ak = np.linalg.solve(mm, ak.T).T
+    return ak, bk, ck, dk
+
+
+# --------------------------------------------------------------------------- routes
+
+
+def _riccati_refusal(p: Partition) -> list[str]:
+    return list(check_assumptions(p).violations)
+
+
+def _loop_shift(K0: ct.StateSpace, d22: np.ndarray) -> ct.StateSpace:
+    """Controller for a plant with feedthrough D22 from one designed for D22 = 0."""
+    if not np.any(d22):
+        return K0
+    return ct.feedback(K0, ct.ss(d22), sign=-1)
+
+
+def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
+    p = partition(P, nmeas, ncon)
+    violations = check_assumptions(p).violations
+    stabilizable = [v for v in violations if "stabilizable" in v or "detectable" in v]
+    if stabilizable:
+        raise HinfError(f"no stabilising controller exists: {'; '.join(stabilizable)}")
+    scaled, info = _scale(p)
+    gamma_opt, status, solves = _gamma_lmi(scaled.p, gamma_tol)
+    info["lmi_solves"] = solves
+    ak, bk, ck, dk = _controller_lmi(scaled.p, gamma_opt * (1 + relaxation))
+    K = _loop_shift(scaled.unscale(ak, bk, ck, dk), p.D22)
+    notes = [f"singular problem: {v}" for v in violations]
+    return gamma_opt, status, K, info, bool(violations), notes
+
+
+def _riccati_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
+    p = partition(P, nmeas, ncon)
+    refusal = _riccati_refusal(p)
+    if refusal:
+        raise HinfError("the Riccati route needs the Glover-Doyle assumptions, and this plant "
+                        f"violates: {'; '.join(refusal)}; use method='lmi', which solves it")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            _, _, gamma_opt, _ = ct.hinfsyn(P, nmeas, ncon)
+        except (ValueError, ct.ControlArgument, slycot.exceptions.SlycotError) as exc:
+            raise HinfError(f"SLICOT sb10ad failed: {exc}") from None
+        n, m, npo = p.n, P.ninputs, P.noutputs
+        try:
+            ak, bk, ck, dk, _ = slycot.sb10fd(n, m, npo, ncon, nmeas, gamma_opt * (1 + relaxation),
+                                              np.asarray(P.A), np.asarray(P.B), np.asarray(P.C),
+                                              np.asarray(P.D))
+        except slycot.exceptions.SlycotError as exc:
+            raise HinfError(f"SLICOT sb10fd failed at gamma = {gamma_opt * (1 + relaxation):.6g}: "
+                            f"{exc}") from None
+    K = ct.ss(ak, bk, ck, dk)
+    return float(gamma_opt), "slicot", K, {"frequency_rad_s": 1.0, "state": "none"}, False, []
+
+
+def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
+                   method: Literal["lmi", "riccati"] = "lmi", gamma_tol: float = 1e-4,
+                   relaxation: float = 0.005, far_factor: float = 100.0) -> HinfResult:
+    """H-infinity synthesis on a generalized plant.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Inputs ``[w; u]``, outputs ``[z; y]``.
+    nmeas, ncon : int
+        Number of measurements y (last outputs) and controls u (last inputs).
+    method : {"lmi", "riccati"}
+    gamma_tol : float
+        Relative tolerance accepted between the delivered controller's closed-loop
+        norm and ``gamma_opt * (1 + relaxation)``.
+    relaxation : float
+        gamma margin for the delivered controller (0 < relaxation <= 0.01 by default use).
+    far_factor : float
+        Controller poles with ``|p| > far_factor * w_max`` (w_max the largest pole
+        magnitude of P) are residualised.
+
+    Returns
+    -------
+    HinfResult
+
+    Raises
+    ------
+    HinfError
+        The problem is infeasible, not stabilisable, refused by the Riccati route, or the
+        delivered controller fails the independent check.
+    """
+    if method not in ("lmi", "riccati"):
+        raise ValueError(f"method must be 'lmi' or 'riccati', got {method!r}")
+    if not 0 < relaxation <= 0.5:
+        raise ValueError(f"relaxation must be in (0, 0.5], got {relaxation}")
+    P = ct.ss(P)
+    start = time.perf_counter()
+    route = _lmi_route if method == "lmi" else _riccati_route
+    gamma_opt, status, K, scaling, singular, notes = route(P, nmeas, ncon, relaxation, gamma_tol)
+    bound = gamma_opt * (1 + relaxation) * (1 + gamma_tol)
+    K = tidy_realization(K)
+    K_reduced, removed = remove_far_poles(K, far_factor * _band_limit(P))
+    if removed.size:
+        K_reduced = tidy_realization(K_reduced)
+        if hinf_norm(closed_loop(P, K_reduced)) <= bound:
+            K = K_reduced
+            notes.append("removed far controller poles at " + ", ".join(f"{r:.3g}" for r in removed)
+                         + " rad/s (residualised)")
+        else:
+            notes.append("kept far controller poles at " + ", ".join(f"{r:.3g}" for r in removed)
+                         + " rad/s: residualising them would break the gamma bound")
+    cl = closed_loop(P, K)
+    poles = np.linalg.eigvals(np.asarray(cl.A)) if cl.nstates else np.array([])
+    norm = hinf_norm(cl)
+    elapsed = time.perf_counter() - start
+    if not np.all(poles.real < 0):
+        raise HinfError(f"{method}: the delivered controller does not stabilise the plant "
+                        f"(closed-loop pole at {poles[np.argmax(poles.real)]:.4g}); synthesis failed")
+    if norm > bound:
+        raise HinfError(f"{method}: the delivered controller's closed-loop norm {norm:.6g} exceeds "
+                        f"gamma_opt (1 + relaxation) = {gamma_opt * (1 + relaxation):.6g}")
+    return HinfResult(K, gamma_opt, relaxation, norm, poles, method, status, elapsed, scaling,
+                      singular, tuple(notes))
+
+
+def mixed_sensitivity(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None = None, W3: ct.LTI | None = None,
+                      method: Literal["lmi", "riccati"] = "lmi", **kwargs: Any) -> HinfResult:
+    """Mixed-sensitivity synthesis ``|| [W1 S; W2 K S; W3 T] ||_inf -> min`` (eq. 12).
+
+    ``kwargs`` go to :func:`hinf_synthesis`. The controller acts on ``e = r - y``.
+    """
+    P = mixed_sensitivity_plant(G, W1, W2, W3)
+    G = ct.ss(G)
+    return hinf_synthesis(P, G.noutputs, G.ninputs, method=method, **kwargs)

@@ -1,0 +1,135 @@
+"""The H-infinity position controller made ready for the sampled loop.
+
+``discretize`` turns a continuous controller into a discrete one at the control
+period (Tustin, prewarped at the loop's crossover) and reports the margins of
+the sampled loop with the ZOH-discretised plant; ``per_leg_controller`` stacks
+it for the six cylinders; ``frequency_data`` gives S, T, KS and their bounds
+gamma/|W| for the report.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from synthesis.hinf import HinfError, HinfResult
+
+__all__ = ["DiscreteController", "discretize", "per_leg_controller", "frequency_data",
+           "crossover_frequency"]
+
+
+@dataclass(frozen=True)
+class DiscreteController:
+    """A controller discretised for the loop, with the margins of the sampled loop.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        Discrete controller (``dt = period``), ``u = K e``.
+    period : float
+        Sampling period, s.
+    prewarp_frequency : float
+        Tustin prewarping frequency, rad/s (the continuous loop's crossover).
+    gain_margin : float
+        Gain margin of ``Gd Kd`` (absolute; inf when the phase never crosses -180 deg).
+    phase_margin_deg : float
+    crossover_frequency : float
+        Gain crossover of the sampled loop, rad/s.
+    delay_margin : float
+        Extra loop delay tolerated, s (phase margin / crossover).
+    spectral_radius : float
+        Largest closed-loop pole magnitude of the sampled loop (< 1: stable).
+    """
+
+    controller: ct.StateSpace
+    period: float
+    prewarp_frequency: float
+    gain_margin: float
+    phase_margin_deg: float
+    crossover_frequency: float
+    delay_margin: float
+    spectral_radius: float
+
+    @property
+    def delay_margin_samples(self) -> float:
+        return self.delay_margin / self.period
+
+
+def crossover_frequency(loop: ct.LTI) -> float:
+    """Gain crossover frequency (rad/s) of a SISO loop, or nan if |L| never crosses 1."""
+    _, _, _, _, wc, _ = ct.stability_margins(loop)
+    return float(wc)
+
+
+def discretize(result: HinfResult | ct.StateSpace, period: float, plant: ct.LTI) -> DiscreteController:
+    """Discretise a SISO position controller for the sampled loop.
+
+    Parameters
+    ----------
+    result : HinfResult or control.StateSpace
+        The continuous controller (far poles already removed).
+    period : float
+        Control period, s.
+    plant : control.LTI
+        Continuous plant G(s); discretised with a zero-order hold for the margins.
+
+    Raises
+    ------
+    HinfError
+        When the continuous crossover lies above the Nyquist frequency, or the sampled
+        loop is unstable.
+    """
+    K = result.controller if isinstance(result, HinfResult) else ct.ss(result)
+    G = ct.ss(plant)
+    wc = crossover_frequency(G * K)
+    nyquist = np.pi / period
+    if not np.isfinite(wc) or wc >= nyquist:
+        raise HinfError(f"the loop's crossover ({wc:.4g} rad/s) is not below the Nyquist frequency "
+                        f"{nyquist:.4g} rad/s of the period {period:g} s; sample faster")
+    Kd = ct.c2d(K, period, method="tustin", prewarp_frequency=wc)
+    Gd = ct.c2d(G, period, method="zoh")
+    loop = ct.ss(Gd) * ct.ss(Kd)
+    gm, pm, _, _, wgc, _ = ct.stability_margins(loop)
+    cl = ct.feedback(loop, 1)
+    rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(cl.A))))) if cl.nstates else 0.0
+    if rho >= 1:
+        raise HinfError(f"the sampled loop at {period:g} s is unstable (spectral radius {rho:.6f})")
+    return DiscreteController(ct.ss(Kd), period, float(wc), float(gm), float(pm), float(wgc),
+                              float(np.deg2rad(pm) / wgc), rho)
+
+
+def per_leg_controller(controller: ct.StateSpace, legs: int = 6) -> ct.StateSpace:
+    """Block-diagonal controller: the same SISO controller on each of ``legs`` cylinders."""
+    return ct.append(*([ct.ss(controller)] * legs))
+
+
+def frequency_data(plant: ct.LTI, controller: ct.LTI, gamma: float, W1: ct.LTI,
+                   W2: ct.LTI | None = None, W3: ct.LTI | None = None,
+                   omega: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Magnitudes of S, T, KS and the bounds gamma/|W| over ``omega`` (rad/s).
+
+    Returns
+    -------
+    dict
+        ``omega``, ``S``, ``T``, ``KS``, ``bound_S`` (gamma/|W1|), ``bound_KS``
+        (gamma/|W2|, if W2), ``bound_T`` (gamma/|W3|, if W3); each (N,).
+    """
+    omega = np.logspace(-3, 6, 600) if omega is None else np.asarray(omega, dtype=float)
+    def response(sys):
+        return np.squeeze(ct.ss(sys)(1j * omega))
+
+    def mag(sys):
+        return np.abs(response(sys))
+
+    # pointwise from the frequency responses: no series realization to lose accuracy in
+    g, k = response(plant), response(controller)
+    s = 1.0 / (1.0 + g * k)
+    out = {"omega": omega, "S": np.abs(s), "T": np.abs(g * k * s), "KS": np.abs(k * s),
+           "bound_S": gamma / mag(W1)}
+    if W2 is not None:
+        out["bound_KS"] = gamma / mag(W2)
+    if W3 is not None:
+        out["bound_T"] = gamma / mag(W3)
+    return out

@@ -1,0 +1,44 @@
+"""A set of mixed-sensitivity problems for testing and benchmarking the synthesis routes.
+
+Each entry: a plant G and weights W1, W2, W3 (W3 may be None), chosen to stress the
+numerics: an unstable plant, a lightly damped mode, time constants over six
+decades, a 2x2 MIMO plant, and the paper's own problem (from the design file).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import control as ct
+
+from models.actuator import cylinder_transfer_function
+from synthesis.weights import make_weight, weights_from_design
+
+__all__ = ["test_problems"]
+
+
+def _performance_weight(peak: float, bandwidth: float, dc_gain: float) -> ct.TransferFunction:
+    """Skogestad's W1 = (s/M + wb) / (s + wb A): |S| <= 1/|W1| with peak M and DC level A."""
+    return make_weight([1.0 / peak, bandwidth], [1.0, bandwidth * dc_gain], "W1")
+
+
+def test_problems(design: Any | None = None) -> dict[str, tuple]:
+    """Named problems ``(G, W1, W2, W3)``; the paper's problems when ``design`` is given."""
+    problems: dict[str, tuple] = {}
+    if design is not None:
+        G = cylinder_transfer_function(design.actuator)
+        W1, W2, W3 = weights_from_design(design)
+        problems["paper"] = (G, W1, W2, W3)
+        problems["paper_no_W3"] = (G, W1, W2, None)
+    problems["first_order"] = (ct.tf([2.0], [1.0, 1.0]), _performance_weight(2.0, 1.0, 1e-3),
+                               make_weight([0.1], [1.0], "W2"), None)
+    problems["unstable"] = (ct.tf([1.0], [1.0, -2.0]), _performance_weight(2.0, 10.0, 1e-3),
+                            make_weight([0.05], [1.0], "W2"), make_weight([0.1, 1e-3], [0.001, 1.0], "W3"))
+    problems["lightly_damped"] = (ct.tf([100.0], [1.0, 0.02, 100.0]), _performance_weight(2.0, 1.0, 1e-2),
+                                  make_weight([0.1], [1.0], "W2"), None)
+    problems["six_decades"] = (ct.tf([1e3], [1.0 / (1e-2 * 1e4), 1.0 / 1e-2 + 1.0 / 1e4, 1.0]),
+                               _performance_weight(2.0, 1e2, 1e-4), make_weight([1e-3, 1e-2], [1e-5, 1.0], "W2"),
+                               make_weight([1.0 / 1e3, 0.0], [1.0 / 1e5, 1.0], "W3"))
+    G2 = ct.tf([[[1.0], [0.5]], [[0.2], [1.0]]], [[[1.0, 1.0], [1.0, 2.0]], [[1.0, 3.0], [1.0, 1.0]]])
+    problems["mimo_2x2"] = (G2, _performance_weight(2.0, 0.5, 1e-3), make_weight([0.1], [1.0], "W2"), None)
+    return problems
