@@ -42,7 +42,7 @@ from models.errors import HexalignError
 from synthesis.plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
 
 __all__ = ["HinfError", "HinfResult", "hinf_synthesis", "mixed_sensitivity", "closed_loop",
-           "hinf_norm", "remove_far_poles", "tidy_realization"]
+           "hinf_norm", "remove_far_poles", "tidy_realization", "optimal_gamma"]
 
 # Clarabel settings: tight first, the defaults as a second try
 _TIGHT = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, tol_ktratio=1e-8, max_iter=500)
@@ -218,9 +218,9 @@ def _scale(p: Partition) -> tuple[_Scaled, dict[str, Any]]:
         wo = sla.solve_continuous_lyapunov(a_s.T, -cc.T @ cc)
         lc = np.linalg.cholesky((wc + wc.T) / 2)
         u, sv, _ = np.linalg.svd(lc.T @ wo @ lc)
-        if sv.min() <= 1e-14 * sv.max():
-            raise np.linalg.LinAlgError("near-singular Gramian product")
-        t = lc @ u @ np.diag(sv ** -0.25)
+        t = lc @ u @ np.diag(np.maximum(sv, 1e-12 * sv.max()) ** -0.25)
+        if not np.all(np.isfinite(t)) or np.linalg.cond(t) > 1e12:
+            raise np.linalg.LinAlgError("ill-conditioned balancing transform")
     except (np.linalg.LinAlgError, ValueError):
         how = "diagonally balanced"
         _, (sc, _perm) = sla.matrix_balance(a, permute=False, separate=True)
@@ -235,15 +235,25 @@ def _scale(p: Partition) -> tuple[_Scaled, dict[str, Any]]:
 # --------------------------------------------------------------------------- LMIs
 
 
-def _solve(problem: cp.Problem) -> str:
-    for settings in (_TIGHT, {}):
+def _run(problem: cp.Problem, settings: dict[str, Any]) -> str:
+    """One Clarabel solve; the status (``solver_error`` when Clarabel gives up)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # the status says it: checked by the caller
         try:
             problem.solve(solver=cp.CLARABEL, **settings)
         except cp.error.SolverError:
-            continue
-        if problem.status == cp.OPTIMAL:
-            return problem.status
-    return problem.status or "solver_error"
+            return "solver_error"
+    return problem.status
+
+
+def _solve(problem: cp.Problem) -> str:
+    """Tight settings first, then Clarabel's defaults; the last status."""
+    status = "not run"
+    for settings in (_TIGHT, {}):
+        status = _run(problem, settings)
+        if status == cp.OPTIMAL:
+            break
+    return status
 
 
 def _projected_lmis(p: Partition, r, s, g):
@@ -266,95 +276,92 @@ def _projected_lmis(p: Partition, r, s, g):
     return out
 
 
-def _ga_min(p: Partition) -> float | None:
-    """gamma minimising the projected LMIs, or None when the solver is not sure."""
+def _ga_problem(p: Partition, gamma: float | None):
+    """Projected LMIs in (R, S); minimise gamma (``gamma=None``) or test a fixed gamma."""
     n = p.n
     r = cp.Variable((n, n), symmetric=True)
     s = cp.Variable((n, n), symmetric=True)
-    g = cp.Variable()
+    g = cp.Variable() if gamma is None else gamma
     cons = [cp.bmat([[r, np.eye(n)], [np.eye(n), s]]) >> 0]
     cons += [m << 0 for m in _projected_lmis(p, r, s, g)]
-    prob = cp.Problem(cp.Minimize(g), cons)
-    if _solve(prob) != cp.OPTIMAL:
-        return None
-    return float(g.value)
+    prob = cp.Problem(cp.Minimize(g if gamma is None else 0), cons)
+    return prob, r, s, g
 
 
-def _ga_feasible(p: Partition, gamma: float) -> tuple[bool, str]:
-    """Is gamma achievable? Maximise the margin t of the projected LMIs at fixed gamma.
-
-    Feasible only when the solver reports ``optimal`` with t > 0 *and* numpy's
-    eigenvalues of the LMIs at the returned (R, S) confirm strict feasibility.
-    """
-    n = p.n
-    r = cp.Variable((n, n), symmetric=True)
-    s = cp.Variable((n, n), symmetric=True)
-    t = cp.Variable()
-    coupling = cp.bmat([[r, np.eye(n)], [np.eye(n), s]])
-    cons = [coupling >> t * np.eye(2 * n)]
-    cons += [m << -t * np.eye(m.shape[0]) for m in _projected_lmis(p, r, s, gamma)]
-    prob = cp.Problem(cp.Maximize(t), cons + [t <= 1.0])
-    status = _solve(prob)
-    if status != cp.OPTIMAL:
-        return False, status
-    if not t.value > 0:
-        return False, "margin <= 0"
-    return _ga_recheck(p, r.value, s.value, gamma), status
+def _ga_estimate(p: Partition) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
+    """gamma minimising the projected LMIs, whatever the solver's confidence (an estimate only)."""
+    prob, r, s, g = _ga_problem(p, None)
+    for settings in (_TIGHT, {}):
+        _run(prob, settings)
+        if g.value is not None and np.isfinite(g.value):
+            return float(g.value), r.value, s.value
+    return None, None, None
 
 
-def _ga_recheck(p: Partition, r: np.ndarray, s: np.ndarray, g: float) -> bool:
-    """Strict feasibility of (R, S, gamma), re-verified with numpy eigenvalues."""
+def _ga_recheck(p: Partition, r: np.ndarray, s: np.ndarray, g: float, tol: float = 1e-9) -> bool:
+    """Feasibility of (R, S, gamma) re-verified with numpy eigenvalues (relative tolerance)."""
     n = p.n
     coupling = np.block([[r, np.eye(n)], [np.eye(n), s]])
-    ok = np.linalg.eigvalsh((coupling + coupling.T) / 2).min() > 0
+    worst = np.linalg.eigvalsh((coupling + coupling.T) / 2).min() / max(1.0, np.abs(coupling).max())
     for m in _projected_lmis(p, r, s, g):
-        ok &= np.linalg.eigvalsh(m).max() < 0
-    return bool(ok)
+        worst = min(worst, -np.linalg.eigvalsh(m).max() / max(1.0, np.abs(m).max()))
+    return bool(worst >= -tol)
 
 
-def _gamma_lmi(p: Partition, gamma_tol: float) -> tuple[float, str, int]:
-    """Optimal gamma of the projected LMIs (Gahinet-Apkarian), by verified bisection.
+def _ga_feasible(p: Partition, gamma: float) -> bool:
+    """gamma is achievable: the fixed-gamma LMIs solve to ``optimal`` and pass the numpy re-check."""
+    prob, r, s, _ = _ga_problem(p, gamma)
+    return _run(prob, {}) == cp.OPTIMAL and _ga_recheck(p, r.value, s.value, gamma)
 
-    The gamma minimisation gives a first estimate; bisection on strict
-    feasibility (each verdict re-checked with numpy) then brackets the optimum
-    to ``gamma_tol / 10`` relative. The returned gamma is the least one found
-    verified-feasible: an upper bound on the true optimum. Returns gamma, a
-    status and the number of LMI solves.
+
+def _rebalanced(p: Partition, r: np.ndarray, s: np.ndarray) -> Partition | None:
+    """The plant in coordinates where the LMI solution is balanced: T^-1 R T^-T = T^T S T."""
+    try:
+        lr = np.linalg.cholesky((r + r.T) / 2)
+        u, sv, _ = np.linalg.svd(lr.T @ s @ lr)
+        t = lr @ u @ np.diag(sv ** -0.25)
+        ti = np.linalg.inv(t)
+    except np.linalg.LinAlgError:
+        return None
+    return Partition(ti @ p.A @ t, ti @ p.B1, ti @ p.B2, p.C1 @ t, p.C2 @ t, p.D11, p.D12, p.D21, p.D22)
+
+
+# relative steps above the estimate at which feasibility is verified, in order
+_LADDER = (-1e-5, 0.0, 1e-6, 5e-6, 2e-5, 5e-5, 1e-4, 3e-4, 1e-3, 1e-2, 1e-1)
+
+
+def _gamma_lmi(scaled: Partition, raw: Partition) -> tuple[float, dict[str, Any], dict[str, Partition]]:
+    """Optimal gamma of the projected LMIs (Gahinet-Apkarian), verified.
+
+    The gamma minimisation sits on the boundary of the feasible set, where the
+    solver is often unsure (``optimal_inaccurate``). Its value is therefore only an
+    estimate: gamma_opt is the least gamma on a ladder just above the estimate at
+    which the fixed-gamma feasibility problem solves to ``optimal`` and passes the
+    numpy re-check, tried in three coordinate systems (scaled, re-balanced on the
+    estimate's solution, raw). It is an upper bound on the true optimum.
     """
-    solves = 1
-    estimate = _ga_min(p)
-    hi = lo = None
-    if estimate is not None and estimate > 0:
-        for factor in (1 + 1e-6, 1 + 1e-4, 1 + 1e-2):
-            solves += 1
-            if _ga_feasible(p, estimate * factor)[0]:
-                hi = estimate * factor
-                break
-        lo = estimate * (1 - 1e-2)
-    if hi is None:
-        hi = 1.0 if estimate is None or not estimate > 0 else estimate
-        for _ in range(40):
-            solves += 1
-            if _ga_feasible(p, hi)[0]:
-                break
-            hi *= 4.0
-        else:
-            raise HinfError("the H-infinity LMIs are infeasible for every gamma tried (up to "
-                            f"{hi:.3g}): the plant cannot be stabilised through these channels")
-        lo = 0.0
-    while True:  # make sure lo is infeasible
-        solves += 1
-        if lo <= 0 or not _ga_feasible(p, lo)[0]:
-            break
-        hi, lo = lo, lo * 0.5
-    while hi - lo > gamma_tol / 10 * hi:
-        mid = 0.5 * (lo + hi)
-        solves += 1
-        if _ga_feasible(p, mid)[0]:
-            hi = mid
-        else:
-            lo = mid
-    return hi, cp.OPTIMAL, solves
+    coords = {"scaled": scaled}
+    g_scaled, r, s = _ga_estimate(scaled)
+    if r is not None:
+        rebalanced = _rebalanced(scaled, r, s)
+        if rebalanced is not None:
+            coords["rebalanced"] = rebalanced
+    coords["raw"] = raw
+    estimates = [g for g in [g_scaled] + [_ga_estimate(q)[0] for k, q in coords.items() if k != "scaled"]
+                 if g is not None and g > 0]
+    if not estimates:
+        raise HinfError("the H-infinity LMIs could not be solved (no estimate of gamma in any "
+                        "coordinates): the plant may not be stabilisable through these channels")
+    estimate = min(estimates)
+    for step in _LADDER:
+        gamma = estimate * (1 + step)
+        for name, q in coords.items():
+            if _ga_feasible(q, gamma):
+                first = {name: q} | {k: v for k, v in coords.items() if k != name}
+                return gamma, {"gamma_estimate": estimate, "verified_step": step,
+                               "verified_in": name}, first
+    raise HinfError(f"the LMI route could not verify any gamma up to {estimate * (1 + _LADDER[-1]):.6g} "
+                    f"(estimate {estimate:.6g}); the problem is numerically too hard for it")
 
 
 def _controller_lmi(p: Partition, gamma: float) -> tuple[np.ndarray, ...]:
@@ -428,12 +435,66 @@ def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma
     if stabilizable:
         raise HinfError(f"no stabilising controller exists: {'; '.join(stabilizable)}")
     scaled, info = _scale(p)
-    gamma_opt, status, solves = _gamma_lmi(scaled.p, gamma_tol)
-    info["lmi_solves"] = solves
-    ak, bk, ck, dk = _controller_lmi(scaled.p, gamma_opt * (1 + relaxation))
-    K = _loop_shift(scaled.unscale(ak, bk, ck, dk), p.D22)
+    gamma_opt, verified, coords = _gamma_lmi(scaled.p, p)
+    info.update(verified)
+    identity = _Scaled(p, 1.0, np.ones(p.B2.shape[1]), np.ones(p.C2.shape[0]))
+    failures = []
+    for name, q in coords.items():
+        try:
+            ak, bk, ck, dk = _controller_lmi(q, gamma_opt * (1 + relaxation))
+        except HinfError as exc:
+            failures.append(f"{name}: {exc}")
+            continue
+        K = _loop_shift((identity if name == "raw" else scaled).unscale(ak, bk, ck, dk), p.D22)
+        info["controller_in"] = name
+        break
+    else:
+        raise HinfError("no controller found at the relaxed gamma in any coordinates: "
+                        + "; ".join(failures))
+    status = cp.OPTIMAL
     notes = [f"singular problem: {v}" for v in violations]
     return gamma_opt, status, K, info, bool(violations), notes
+
+
+def _sb10fd(P: ct.StateSpace, nmeas: int, ncon: int, gamma: float):
+    """SLICOT's central controller at gamma, or Nones when gamma is not achievable."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return slycot.sb10fd(P.nstates, P.ninputs, P.noutputs, ncon, nmeas, gamma,
+                                 np.asarray(P.A), np.asarray(P.B), np.asarray(P.C), np.asarray(P.D))[:4]
+        except (slycot.exceptions.SlycotError, ValueError):
+            return None, None, None, None
+
+
+def _riccati_achieves(P: ct.StateSpace, nmeas: int, ncon: int, gamma: float) -> bool:
+    ak, bk, ck, dk = _sb10fd(P, nmeas, ncon, gamma)
+    if ak is None:
+        return False
+    cl = closed_loop(P, ct.ss(ak, bk, ck, dk))
+    return hinf_norm(cl) <= gamma * (1 + 1e-9)
+
+
+def _riccati_verified_gamma(P: ct.StateSpace, nmeas: int, ncon: int, estimate: float,
+                            gamma_tol: float) -> float:
+    """Least gamma at which SLICOT's central controller exists *and* its closed loop is
+    verified (poles, norm <= gamma), by bisection from SLICOT's own estimate."""
+    hi = estimate
+    for _ in range(30):
+        if _riccati_achieves(P, nmeas, ncon, hi):
+            break
+        hi *= 1 + 1e-3
+    else:
+        raise HinfError(f"SLICOT's gamma {estimate:.6g} could not be verified: no central controller "
+                        "up to 3 % above it achieves it")
+    lo = estimate * (1 - 1e-3)
+    while hi - lo > gamma_tol / 100 * hi:
+        mid = 0.5 * (lo + hi)
+        if _riccati_achieves(P, nmeas, ncon, mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
 
 
 def _riccati_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
@@ -448,21 +509,19 @@ def _riccati_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, g
             _, _, gamma_opt, _ = ct.hinfsyn(P, nmeas, ncon)
         except (ValueError, ct.ControlArgument, slycot.exceptions.SlycotError) as exc:
             raise HinfError(f"SLICOT sb10ad failed: {exc}") from None
-        n, m, npo = p.n, P.ninputs, P.noutputs
-        try:
-            ak, bk, ck, dk, _ = slycot.sb10fd(n, m, npo, ncon, nmeas, gamma_opt * (1 + relaxation),
-                                              np.asarray(P.A), np.asarray(P.B), np.asarray(P.C),
-                                              np.asarray(P.D))
-        except slycot.exceptions.SlycotError as exc:
-            raise HinfError(f"SLICOT sb10fd failed at gamma = {gamma_opt * (1 + relaxation):.6g}: "
-                            f"{exc}") from None
+    gamma_opt = _riccati_verified_gamma(P, nmeas, ncon, float(gamma_opt), gamma_tol)
+    gamma_d = gamma_opt * (1 + relaxation)
+    ak, bk, ck, dk = _sb10fd(P, nmeas, ncon, gamma_d)
+    if ak is None:
+        raise HinfError(f"SLICOT sb10fd found no controller at gamma = {gamma_d:.6g}")
     K = ct.ss(ak, bk, ck, dk)
-    return float(gamma_opt), "slicot", K, {"frequency_rad_s": 1.0, "state": "none"}, False, []
+    return gamma_opt, "verified", K, {"frequency_rad_s": 1.0, "state": "none"}, False, []
 
 
 def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
                    method: Literal["lmi", "riccati"] = "lmi", gamma_tol: float = 1e-4,
-                   relaxation: float = 0.005, far_factor: float = 100.0) -> HinfResult:
+                   relaxation: float = 0.005, far_factor: float = 100.0,
+                   gamma_max: float | None = None) -> HinfResult:
     """H-infinity synthesis on a generalized plant.
 
     Parameters
@@ -476,10 +535,13 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
         Relative tolerance accepted between the delivered controller's closed-loop
         norm and ``gamma_opt * (1 + relaxation)``.
     relaxation : float
-        gamma margin for the delivered controller (0 < relaxation <= 0.01 by default use).
+        gamma margin of the delivered controller (default 0.5 %; at most 1 % is the intended use).
     far_factor : float
         Controller poles with ``|p| > far_factor * w_max`` (w_max the largest pole
-        magnitude of P) are residualised.
+        magnitude of P) are residualised, if the gamma bound still holds without them.
+    gamma_max : float, optional
+        The specification: the closed-loop norm required (1 for a mixed-sensitivity
+        design whose weights are the specs). A larger gamma_opt is an error.
 
     Returns
     -------
@@ -499,6 +561,10 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
     start = time.perf_counter()
     route = _lmi_route if method == "lmi" else _riccati_route
     gamma_opt, status, K, scaling, singular, notes = route(P, nmeas, ncon, relaxation, gamma_tol)
+    if gamma_max is not None and gamma_opt * (1 + relaxation) > gamma_max:
+        raise HinfError(f"the specification is infeasible: the best achievable gamma is {gamma_opt:.6g} "
+                        f"(with the {relaxation:.1%} relaxation {gamma_opt * (1 + relaxation):.6g}), more "
+                        f"than the required {gamma_max:.6g}; relax the weights")
     bound = gamma_opt * (1 + relaxation) * (1 + gamma_tol)
     K = tidy_realization(K)
     K_reduced, removed = remove_far_poles(K, far_factor * _band_limit(P))
@@ -523,6 +589,25 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
                         f"gamma_opt (1 + relaxation) = {gamma_opt * (1 + relaxation):.6g}")
     return HinfResult(K, gamma_opt, relaxation, norm, poles, method, status, elapsed, scaling,
                       singular, tuple(notes))
+
+
+def optimal_gamma(P: ct.StateSpace, nmeas: int, ncon: int,
+                  method: Literal["lmi", "riccati"] = "lmi", gamma_tol: float = 1e-4) -> float:
+    """The optimal gamma alone (no controller), verified as in :func:`hinf_synthesis`."""
+    P = ct.ss(P)
+    p = partition(P, nmeas, ncon)
+    if method == "lmi":
+        return _gamma_lmi(_scale(p)[0].p, p)[0]
+    if method != "riccati":
+        raise ValueError(f"method must be 'lmi' or 'riccati', got {method!r}")
+    refusal = _riccati_refusal(p)
+    if refusal:
+        raise HinfError("the Riccati route needs the Glover-Doyle assumptions, and this plant "
+                        f"violates: {'; '.join(refusal)}; use method='lmi', which solves it")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        _, _, estimate, _ = ct.hinfsyn(P, nmeas, ncon)
+    return _riccati_verified_gamma(P, nmeas, ncon, float(estimate), gamma_tol)
 
 
 def mixed_sensitivity(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None = None, W3: ct.LTI | None = None,

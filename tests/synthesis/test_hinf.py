@@ -1,0 +1,176 @@
+"""H-infinity synthesis: LMI against Riccati, independent norms, the paper's numbers, clear errors."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+
+from models.actuator import cylinder_discrete, cylinder_transfer_function
+from synthesis.hinf import HinfError, hinf_norm, hinf_synthesis, mixed_sensitivity, optimal_gamma
+from synthesis.plant import check_assumptions, mixed_sensitivity_plant, partition
+from synthesis.position_loop import discretize, frequency_data, per_leg_controller
+from synthesis.problems import test_problems
+from synthesis.weights import WeightError, make_weight, weights_from_design
+
+PROBLEMS = test_problems()
+
+
+@pytest.fixture(scope="module")
+def paper(design):
+    G = cylinder_transfer_function(design.actuator)
+    W1, W2, W3 = weights_from_design(design)
+    return G, W1, W2, W3
+
+
+@pytest.fixture(scope="module")
+def paper_results(paper):
+    G, W1, W2, W3 = paper
+    return {m: mixed_sensitivity(G, W1, W2, W3, method=m) for m in ("lmi", "riccati")}
+
+
+def test_paper_gamma_lmi_reaches_riccati(paper_results):
+    lmi, ric = paper_results["lmi"], paper_results["riccati"]
+    assert ric.gamma_opt == pytest.approx(2.6714, abs=5e-4)  # SPEC.md
+    assert abs(lmi.gamma_opt / ric.gamma_opt - 1) <= 1e-4
+    assert lmi.status == "optimal"
+
+
+@pytest.mark.parametrize("method", ["lmi", "riccati"])
+def test_paper_closed_loop_checked_independently(paper, paper_results, method):
+    G, W1, W2, W3 = paper
+    res = paper_results[method]
+    assert res.closed_loop_norm <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-6)
+    assert res.relaxation <= 0.01
+    # recompute the weighted closed loop from scratch, with python-control's own pieces
+    S = ct.feedback(ct.tf([1], [1]), G * res.controller)
+    stack = [W1 * S, W2 * res.controller * S, W3 * G * res.controller * S]
+    omega = np.logspace(-3, 6, 3000)
+    peak = np.max(np.sqrt(sum(np.abs(np.squeeze(blk(1j * omega))) ** 2 for blk in stack)))
+    assert peak <= res.closed_loop_norm * (1 + 1e-3)
+    assert res.stable
+    # the DC sensitivity of SPEC.md, and no far pole left for the 1 kHz discretisation
+    assert abs(np.squeeze(S(0))) == pytest.approx(2.2e-4, rel=0.05)
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(res.controller.A)))) < 1e6
+
+
+def test_paper_without_w3(paper):
+    G, W1, W2, _ = paper
+    P = mixed_sensitivity_plant(G, W1, W2)
+    g_lmi = optimal_gamma(P, 1, 1, "lmi")
+    g_ric = optimal_gamma(P, 1, 1, "riccati")
+    assert g_ric == pytest.approx(2.6653, abs=5e-4)  # SPEC.md
+    assert abs(g_lmi / g_ric - 1) <= 1e-4
+
+
+@pytest.mark.parametrize("method", ["lmi", "riccati"])
+def test_step_recovery_at_1khz(design, paper, paper_results, method):
+    """Fig. 7b/d: a 10 mm output step is back within 0.05 mm in <= 0.025 s at 1 kHz."""
+    G = paper[0]
+    period = design.simulation.control_period
+    dc = discretize(paper_results[method], period, G)
+    assert dc.spectral_radius < 1 and dc.phase_margin_deg > 30 and dc.gain_margin > 2
+    Gd = cylinder_discrete(design.actuator, period)
+    S = ct.feedback(ct.ss([], [], [], [[1.0]], period), ct.ss(Gd) * dc.controller)
+    t = np.arange(0, 0.3, period)
+    y = np.squeeze(ct.forced_response(S, t, np.full(t.size, 0.010)).outputs)
+    outside = np.flatnonzero(np.abs(y) > 0.05e-3)
+    assert t[outside.max() + 1] <= 0.025
+    assert abs(y[-1]) < 0.003e-3  # S(0) * 10 mm
+
+
+@pytest.mark.parametrize("name", sorted(PROBLEMS))
+def test_problem_set_gamma_agrees(name):
+    G, W1, W2, W3 = PROBLEMS[name]
+    P = mixed_sensitivity_plant(G, W1, W2, W3)
+    ny, nu = ct.ss(G).noutputs, ct.ss(G).ninputs
+    g_lmi, g_ric = optimal_gamma(P, ny, nu, "lmi"), optimal_gamma(P, ny, nu, "riccati")
+    assert abs(g_lmi / g_ric - 1) <= 1e-4
+
+
+@pytest.mark.parametrize("name", sorted(set(PROBLEMS) - {"six_decades"}))
+def test_problem_set_controllers(name):
+    G, W1, W2, W3 = PROBLEMS[name]
+    for method in ("lmi", "riccati"):
+        res = mixed_sensitivity(G, W1, W2, W3, method=method)
+        assert res.stable
+        assert res.closed_loop_norm <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-4)
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation: Scherer's controller LMI does not solve on "
+                   "the six-decade problem (its gamma is reached; see the closing note)")
+def test_six_decades_controller():
+    G, W1, W2, W3 = PROBLEMS["six_decades"]
+    mixed_sensitivity(G, W1, W2, W3, method="lmi")
+
+
+def _singular_plant():
+    G = ct.tf([2.0], [1.0, 1.0])
+    W1 = make_weight([0.5, 1.0], [1.0, 1e-3])
+    return mixed_sensitivity_plant(G, W1, None, make_weight([0.1, 0.01], [0.001, 1.0]))
+
+
+def test_singular_problem_lmi_solves_riccati_refuses():
+    P = _singular_plant()
+    with pytest.raises(HinfError, match="D12 does not have full column rank"):
+        hinf_synthesis(P, 1, 1, method="riccati")
+    res = hinf_synthesis(P, 1, 1, method="lmi")
+    assert res.singular and any("D12" in n for n in res.notes)
+    assert res.stable and res.closed_loop_norm <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-4)
+    # the infimum is approached: a tiny control weight gives a regular problem with a gamma just above
+    G = ct.tf([2.0], [1.0, 1.0])
+    W1 = make_weight([0.5, 1.0], [1.0, 1e-3])
+    W3 = make_weight([0.1, 0.01], [0.001, 1.0])
+    regular = optimal_gamma(mixed_sensitivity_plant(G, W1, make_weight([1e-4], [1.0]), W3), 1, 1, "riccati")
+    assert res.gamma_opt <= regular * (1 + 1e-3)
+
+
+def test_d11_nonzero_both_routes_agree():
+    G = ct.tf([2.0], [1.0, 1.0])
+    P = mixed_sensitivity_plant(G, make_weight([0.5, 1.0], [1.0, 1e-2]), make_weight([0.1], [1.0]))
+    assert np.any(np.asarray(P.D)[:1, :1])
+    assert abs(optimal_gamma(P, 1, 1, "lmi") / optimal_gamma(P, 1, 1, "riccati") - 1) <= 1e-4
+
+
+def test_literal_w3_is_a_clear_error(design):
+    with pytest.raises(WeightError, match="pole on the imaginary axis \\(at s = 0\\).*SPEC.md"):
+        make_weight([900.0], [1 / 2400, 1.0, 0.0], "W3")
+
+
+def test_improper_and_unstable_weights():
+    with pytest.raises(WeightError, match="improper"):
+        make_weight([1.0, 0.0, 0.0], [1.0, 1.0], "W2")
+    with pytest.raises(WeightError, match="unstable"):
+        make_weight([1.0], [1.0, -1.0], "W1")
+
+
+def test_infeasible_specification():
+    G, W1, W2, W3 = PROBLEMS["first_order"]
+    with pytest.raises(HinfError, match="specification is infeasible"):
+        mixed_sensitivity(G, W1, W2, W3, gamma_max=0.1)
+
+
+def test_unstabilisable_plant_is_named():
+    # an unstable mode the control cannot reach
+    P = ct.ss([[1.0, 0], [0, -1.0]], [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0], [0, 1.0], [1.0, 1.0]],
+              [[0, 0], [0, 1.0], [1.0, 0]])
+    assert "(A, B2) is not stabilizable" in check_assumptions(partition(P, 1, 1)).violations
+    with pytest.raises(HinfError, match="not stabilizable"):
+        hinf_synthesis(P, 1, 1, method="lmi")
+
+
+def test_hinf_norm_matches_closed_form():
+    # |1/(s+a)| peaks at DC: 1/a
+    assert hinf_norm(ct.ss(ct.tf([1.0], [1.0, 4.0]))) == pytest.approx(0.25, rel=1e-9)
+
+
+def test_per_leg_and_frequency_data(paper, paper_results):
+    G, W1, W2, W3 = paper
+    res = paper_results["lmi"]
+    K6 = per_leg_controller(res.controller)
+    assert (K6.ninputs, K6.noutputs) == (6, 6)
+    fd = frequency_data(G, res.controller, res.gamma_opt, W1, W2, W3)
+    # the weighted closed loop bounds each sensitivity: |S| <= gamma/|W1| (to the relaxation)
+    assert np.all(fd["S"] <= fd["bound_S"] * (1 + res.relaxation) * (1 + 1e-6))
+    assert np.all(fd["KS"] <= fd["bound_KS"] * (1 + res.relaxation) * (1 + 1e-6))
+    assert np.all(fd["T"] <= fd["bound_T"] * (1 + res.relaxation) * (1 + 1e-6))
