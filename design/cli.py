@@ -57,6 +57,11 @@ def _parser() -> argparse.ArgumentParser:
     _add_design(p, positional=False)
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("synthesize", help="H-infinity position controller of a design (LMI + Riccati)")
+    _add_design(p, positional=True)
+    p.add_argument("--method", choices=("lmi", "riccati"), default="lmi")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
@@ -133,6 +138,28 @@ def _cmd_fk(args: argparse.Namespace, design: Design) -> int:
     return 0
 
 
+def _cmd_synthesize(args: argparse.Namespace, design: Design) -> int:
+    from design.pipeline import position_design  # noqa: PLC0415
+
+    summary = position_design(design, args.method).summary()
+    d, cross = summary["discrete"], summary["cross_check"]
+    lines = [f"gamma_opt ({summary['method']}): {summary['gamma_opt']:.6f}  "
+             f"[{summary['solve_time_s']:.2f} s, status {summary['status']}]"]
+    if "gamma_opt" in cross:
+        lines.append(f"gamma_opt ({cross['method']}): {cross['gamma_opt']:.6f}  gap {cross['gamma_gap']:+.2e}")
+    else:
+        lines.append(f"cross-check: {cross['error']}")
+    lines += [f"delivered controller: order {summary['controller_order']}, closed-loop norm "
+              f"{summary['closed_loop_norm']:.6f} (relaxation {summary['relaxation']:.1%})",
+              f"sampled at {d['period_s'] * 1e3:g} ms: gain margin {d['gain_margin']:.2f}, phase margin "
+              f"{d['phase_margin_deg']:.1f} deg, delay margin {d['delay_margin_s'] * 1e3:.2f} ms",
+              f"leg step {design.disturbances.step.size * 1e3:g} mm: within "
+              f"{design.acceptance.leg_length * 1e3:g} mm after {summary['step_recovery_s'] * 1e3:.0f} ms"]
+    lines += [f"note: {n}" for n in summary["notes"]]
+    _emit(summary, args.json, lines)
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     from design.pipeline import reproduce  # noqa: PLC0415
 
@@ -144,10 +171,14 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
                     for m in ("newton", "broyden"))
         print(f"  {name:<10} primary max extension {entry['primary']['max_extension_mm']:8.3f} mm, "
               f"secondary {entry['secondary']['max_extension_mm']:8.3f} mm, FK tracking failures {fails}")
+    pos = result.results["position_controller"]
+    print(f"  H-infinity: gamma_opt {pos['gamma_opt']:.6f} ({pos['method']}), step recovery "
+          f"{pos['step_recovery_s'] * 1e3:.0f} ms, phase margin {pos['discrete']['phase_margin_deg']:.1f} deg")
     return 0
 
 
-_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "reproduce": _cmd_reproduce}
+_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
+             "reproduce": _cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

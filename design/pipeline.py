@@ -1,12 +1,15 @@
 """The workbench pipeline as plain function calls.
 
-So far: the kinematic study of a design. For every target of the design, both
+So far: the kinematic study of a design and the position controller. For every target of the design, both
 platforms' leg extensions, stroke margins and Jacobian conditioning at the
 target; forward kinematics of the target's leg lengths from home by Newton and
 by inverse Broyden, checked against the target; and FK tracking of the planned
 rest-to-rest trajectory at the control period, warm-started from the previous
-sample, checked for assembly-mode changes. Synthesis, certificates and the
-closed loop join here as they land.
+sample, checked for assembly-mode changes. The position controller: H-infinity
+mixed sensitivity of the cylinder G(s) with the design's weights by LMI, with the
+Riccati route as cross-check, discretised at the control period, with its margins
+and the recovery from the design's leg step. Certificates and the closed loop
+join here as they land.
 """
 
 from __future__ import annotations
@@ -20,12 +23,16 @@ import numpy as np
 
 from design.outputs import atomic_write_text, pose_mm_deg, prepare_output_dir, to_json
 from design.spec import Design
+from models.actuator import cylinder_transfer_function
 from models.geometry import StewartGeometry, WorkpieceGeometry
 from models.kinematics import (condition_number, forward_kinematics, inverse_kinematics,
                                stroke_check)
+from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
+from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
+from synthesis.weights import weights_from_design
 from verify.trajectory import rest_to_rest
 
-__all__ = ["kinematic_study", "reproduce", "PipelineResult"]
+__all__ = ["kinematic_study", "position_design", "PositionDesign", "reproduce", "PipelineResult"]
 
 _PLATFORMS = ("primary", "secondary")
 
@@ -110,6 +117,74 @@ def kinematic_study(design: Design) -> dict[str, Any]:
 
 
 @dataclass(frozen=True)
+class PositionDesign:
+    """The per-leg position controller of a design and the evidence for it.
+
+    ``result`` is the synthesis by ``method``, ``cross_check`` the other route (None
+    when it refused the problem, with ``cross_check_error`` saying why).
+    """
+
+    result: HinfResult
+    cross_check: HinfResult | None
+    cross_check_error: str
+    discrete: DiscreteController
+    recovery_time: float
+    recovery_final_error: float
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready numbers (units in the keys)."""
+        r, d = self.result, self.discrete
+        out: dict[str, Any] = {
+            "method": r.method, "gamma_opt": r.gamma_opt, "relaxation": r.relaxation,
+            "closed_loop_norm": r.closed_loop_norm, "status": r.status, "solve_time_s": r.solve_time,
+            "singular": r.singular, "notes": list(r.notes), "scaling": r.scaling,
+            "controller_order": int(r.controller.nstates),
+            "controller_poles_rad_s": [[float(p.real), float(p.imag)]
+                                       for p in np.linalg.eigvals(np.asarray(r.controller.A))],
+            "discrete": {"period_s": d.period, "prewarp_rad_s": d.prewarp_frequency,
+                         "gain_margin": d.gain_margin, "phase_margin_deg": d.phase_margin_deg,
+                         "crossover_rad_s": d.crossover_frequency, "delay_margin_s": d.delay_margin,
+                         "delay_margin_samples": d.delay_margin_samples,
+                         "spectral_radius": d.spectral_radius},
+            "step_recovery_s": self.recovery_time,
+            "step_final_error_mm": self.recovery_final_error * 1e3,
+        }
+        if self.cross_check is not None:
+            out["cross_check"] = {"method": self.cross_check.method,
+                                  "gamma_opt": self.cross_check.gamma_opt,
+                                  "closed_loop_norm": self.cross_check.closed_loop_norm,
+                                  "gamma_gap": r.gamma_opt / self.cross_check.gamma_opt - 1}
+        else:
+            out["cross_check"] = {"error": self.cross_check_error}
+        return out
+
+
+def position_design(design: Design, method: str = "lmi") -> PositionDesign:
+    """Synthesize, cross-check and discretise the position controller of ``design``.
+
+    The step-recovery band is the design's leg-length spec and the step its
+    ``[disturbances.step]`` size.
+
+    Raises
+    ------
+    HinfError, WeightError
+        When the weights or the synthesis fail (the message says why).
+    """
+    G = cylinder_transfer_function(design.actuator)
+    W1, W2, W3 = weights_from_design(design)
+    result = mixed_sensitivity(G, W1, W2, W3, method=method)
+    other = "riccati" if method == "lmi" else "lmi"
+    try:
+        cross, cross_error = mixed_sensitivity(G, W1, W2, W3, method=other), ""
+    except HinfError as exc:
+        cross, cross_error = None, str(exc)
+    discrete = discretize(result, design.simulation.control_period, G)
+    recovery, final = output_step_recovery(discrete, G, design.disturbances.step.size,
+                                           design.acceptance.leg_length)
+    return PositionDesign(result, cross, cross_error, discrete, recovery, final)
+
+
+@dataclass(frozen=True)
 class PipelineResult:
     """What :func:`reproduce` wrote: the output folder and the results."""
 
@@ -145,9 +220,28 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
                 f"{tr['newton']['failures'] + tr['broyden']['failures']} | "
                 f"{max(tr['newton']['max_pose_error'], tr['broyden']['max_pose_error']):.2e} |")
     lines += ["", "Tracking: FK of the planned trajectory at the control period, each solve "
-              "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.",
-              "", "Not yet in this report: H-infinity synthesis, certificates, the closed loop "
-              "(Tables 3-7).", ""]
+              "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", ""]
+    pos = results["position_controller"]
+    d = pos["discrete"]
+    cross = pos["cross_check"]
+    lines += [
+        "## Position controller (H-infinity mixed sensitivity, eqs. 9-12, 16, 17)", "",
+        "| quantity | value |", "|---|---|",
+        f"| gamma_opt ({pos['method']}) | {pos['gamma_opt']:.6f} |",
+        (f"| gamma_opt ({cross['method']}, cross-check) | {cross['gamma_opt']:.6f} (gap "
+         f"{cross['gamma_gap']:+.1e}) |" if "gamma_opt" in cross else
+         f"| cross-check | refused: {cross['error']} |"),
+        f"| closed-loop norm of the delivered controller | {pos['closed_loop_norm']:.6f} "
+        f"(relaxation {pos['relaxation']:.1%}) |",
+        f"| controller order | {pos['controller_order']} |",
+        f"| sampled loop at {d['period_s'] * 1e3:g} ms: gain margin | {d['gain_margin']:.2f} |",
+        f"| phase margin | {d['phase_margin_deg']:.1f} deg at {d['crossover_rad_s']:.0f} rad/s |",
+        f"| delay margin | {d['delay_margin_s'] * 1e3:.2f} ms ({d['delay_margin_samples']:.1f} samples) |",
+        f"| {design.disturbances.step.size * 1e3:g} mm output step back within "
+        f"{design.acceptance.leg_length * 1e3:g} mm after | {pos['step_recovery_s'] * 1e3:.0f} ms "
+        "(paper: about 20 ms) |",
+        "",
+        "Not yet in this report: certificates, the closed loop (Tables 3-7).", ""]
     return "\n".join(lines)
 
 
@@ -162,7 +256,8 @@ def reproduce(design: Design, out_dir: str | Path = "out") -> PipelineResult:
     out = prepare_output_dir(out_dir)
     start = time.perf_counter()
     results = {"design": {"name": design.name, "source": str(design.source), "sha256": design.sha256},
-               "kinematics": kinematic_study(design)}
+               "kinematics": kinematic_study(design),
+               "position_controller": position_design(design).summary()}
     results["wall_s"] = time.perf_counter() - start
     files = (atomic_write_text(out / "results.json", to_json(results)),
              atomic_write_text(out / "report.md", _report_markdown(design, results)))

@@ -417,8 +417,20 @@ def _controller_lmi(p: Partition, gamma: float) -> tuple[np.ndarray, ...]:
 # --------------------------------------------------------------------------- routes
 
 
-def _riccati_refusal(p: Partition) -> list[str]:
-    return list(check_assumptions(p).violations)
+def _riccati_gamma(P: ct.StateSpace, nmeas: int, ncon: int, gamma_tol: float) -> float:
+    """Verified Riccati gamma_opt; refuses, before SLICOT runs, a plant that violates
+    the Glover-Doyle assumptions (SLICOT can hang on those)."""
+    violations = check_assumptions(partition(P, nmeas, ncon)).violations
+    if violations:
+        raise HinfError("the Riccati route needs the Glover-Doyle assumptions, and this plant "
+                        f"violates: {'; '.join(violations)}; use method='lmi', which solves it")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            _, _, estimate, _ = ct.hinfsyn(P, nmeas, ncon)
+        except (ValueError, ct.ControlArgument, slycot.exceptions.SlycotError) as exc:
+            raise HinfError(f"SLICOT sb10ad failed: {exc}") from None
+    return _riccati_verified_gamma(P, nmeas, ncon, float(estimate), gamma_tol)
 
 
 def _loop_shift(K0: ct.StateSpace, d22: np.ndarray) -> ct.StateSpace:
@@ -498,18 +510,7 @@ def _riccati_verified_gamma(P: ct.StateSpace, nmeas: int, ncon: int, estimate: f
 
 
 def _riccati_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
-    p = partition(P, nmeas, ncon)
-    refusal = _riccati_refusal(p)
-    if refusal:
-        raise HinfError("the Riccati route needs the Glover-Doyle assumptions, and this plant "
-                        f"violates: {'; '.join(refusal)}; use method='lmi', which solves it")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            _, _, gamma_opt, _ = ct.hinfsyn(P, nmeas, ncon)
-        except (ValueError, ct.ControlArgument, slycot.exceptions.SlycotError) as exc:
-            raise HinfError(f"SLICOT sb10ad failed: {exc}") from None
-    gamma_opt = _riccati_verified_gamma(P, nmeas, ncon, float(gamma_opt), gamma_tol)
+    gamma_opt = _riccati_gamma(P, nmeas, ncon, gamma_tol)
     gamma_d = gamma_opt * (1 + relaxation)
     ak, bk, ck, dk = _sb10fd(P, nmeas, ncon, gamma_d)
     if ak is None:
@@ -600,14 +601,7 @@ def optimal_gamma(P: ct.StateSpace, nmeas: int, ncon: int,
         return _gamma_lmi(_scale(p)[0].p, p)[0]
     if method != "riccati":
         raise ValueError(f"method must be 'lmi' or 'riccati', got {method!r}")
-    refusal = _riccati_refusal(p)
-    if refusal:
-        raise HinfError("the Riccati route needs the Glover-Doyle assumptions, and this plant "
-                        f"violates: {'; '.join(refusal)}; use method='lmi', which solves it")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        _, _, estimate, _ = ct.hinfsyn(P, nmeas, ncon)
-    return _riccati_verified_gamma(P, nmeas, ncon, float(estimate), gamma_tol)
+    return _riccati_gamma(P, nmeas, ncon, gamma_tol)
 
 
 def mixed_sensitivity(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None = None, W3: ct.LTI | None = None,

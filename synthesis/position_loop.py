@@ -17,7 +17,7 @@ import numpy as np
 from synthesis.hinf import HinfError, HinfResult
 
 __all__ = ["DiscreteController", "discretize", "per_leg_controller", "frequency_data",
-           "crossover_frequency"]
+           "crossover_frequency", "output_step_recovery"]
 
 
 @dataclass(frozen=True)
@@ -133,3 +133,26 @@ def frequency_data(plant: ct.LTI, controller: ct.LTI, gamma: float, W1: ct.LTI,
     if W3 is not None:
         out["bound_T"] = gamma / mag(W3)
     return out
+
+
+def output_step_recovery(controller: DiscreteController, plant: ct.LTI, size: float, band: float,
+                         horizon: float = 0.5) -> tuple[float, float]:
+    """Recovery of the sampled loop from an output step ``size`` (m) at the plant output.
+
+    Returns
+    -------
+    recovery_time, final_error : float
+        Time (s) after which ``|y| <= band`` for the rest of ``horizon``, and ``|y|`` at
+        the horizon (m). ``recovery_time`` is inf when the band is never reached.
+    """
+    period = controller.period
+    Gd = ct.c2d(ct.ss(plant), period, method="zoh")
+    S = ct.feedback(ct.ss([], [], [], [[1.0]], period), ct.ss(Gd) * controller.controller)
+    t = np.arange(0.0, horizon, period)
+    y = np.squeeze(ct.forced_response(S, t, np.full(t.size, size)).outputs)
+    outside = np.flatnonzero(np.abs(y) > band)
+    if outside.size == 0:
+        return 0.0, float(abs(y[-1]))
+    if outside[-1] == t.size - 1:
+        return float("inf"), float(abs(y[-1]))
+    return float(t[outside[-1] + 1]), float(abs(y[-1]))

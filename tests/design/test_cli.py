@@ -82,3 +82,24 @@ def test_console_script_exit_code(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "TOML syntax error" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_synthesize_json(capsys):
+    data = _json(capsys, ["synthesize", "--json"])
+    assert abs(data["cross_check"]["gamma_gap"]) <= 1e-4
+    assert data["step_recovery_s"] <= 0.025
+    assert data["discrete"]["spectral_radius"] < 1
+
+
+def test_synthesize_literal_w3_is_a_clear_error(tmp_path, capsys):
+    from design.spec import BASELINE
+
+    text = BASELINE.read_text().replace(
+        "numerator_coeffs = [1.1111111111111111e-3, 0.0]\ndenominator_coeffs = [4.1666666666666665e-4, 1.0]",
+        "numerator_coeffs = [900.0]\ndenominator_coeffs = [4.1666666666666665e-4, 1.0, 0.0]")
+    path = tmp_path / "literal_w3.toml"
+    path.write_text(text)
+    assert main(["synthesize", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "[weights.W3] has a pole on the imaginary axis (at s = 0)" in err and "SPEC.md" in err
+    assert "Traceback" not in err

@@ -9,7 +9,7 @@ import pytest
 from models.actuator import cylinder_discrete, cylinder_transfer_function
 from synthesis.hinf import HinfError, hinf_norm, hinf_synthesis, mixed_sensitivity, optimal_gamma
 from synthesis.plant import check_assumptions, mixed_sensitivity_plant, partition
-from synthesis.position_loop import discretize, frequency_data, per_leg_controller
+from synthesis.position_loop import discretize, frequency_data, output_step_recovery, per_leg_controller
 from synthesis.problems import test_problems
 from synthesis.weights import WeightError, make_weight, weights_from_design
 
@@ -70,6 +70,7 @@ def test_step_recovery_at_1khz(design, paper, paper_results, method):
     period = design.simulation.control_period
     dc = discretize(paper_results[method], period, G)
     assert dc.spectral_radius < 1 and dc.phase_margin_deg > 30 and dc.gain_margin > 2
+    # simulate the sampled loop directly (ZOH plant of the design, discrete controller)
     Gd = cylinder_discrete(design.actuator, period)
     S = ct.feedback(ct.ss([], [], [], [[1.0]], period), ct.ss(Gd) * dc.controller)
     t = np.arange(0, 0.3, period)
@@ -77,6 +78,8 @@ def test_step_recovery_at_1khz(design, paper, paper_results, method):
     outside = np.flatnonzero(np.abs(y) > 0.05e-3)
     assert t[outside.max() + 1] <= 0.025
     assert abs(y[-1]) < 0.003e-3  # S(0) * 10 mm
+    recovery, final = output_step_recovery(dc, G, 0.010, 0.05e-3, horizon=0.3)
+    assert recovery == pytest.approx(t[outside.max() + 1]) and final == pytest.approx(abs(y[-1]))
 
 
 @pytest.mark.parametrize("name", sorted(PROBLEMS))
