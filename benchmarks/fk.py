@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from design.spec import load_design  # noqa: E402
 from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
-from models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, jacobian  # noqa: E402
+from models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, pose_jacobian  # noqa: E402
 from record import machine, record  # noqa: E402
 from verify.trajectory import rest_to_rest  # noqa: E402
 
@@ -49,14 +49,6 @@ def tracking_problems(batch: int):
     return geometry, guesses[keep], targets[keep]
 
 
-def euler_rate_map(angles):
-    theta, big_phi = angles[1], angles[2]
-    # omega = E @ (phi_dot, theta_dot, Phi_dot) for R = Rz(Phi) Ry(theta) Rx(phi)
-    return np.array([[np.cos(theta) * np.cos(big_phi), -np.sin(big_phi), 0.0],
-                     [np.cos(theta) * np.sin(big_phi), np.cos(big_phi), 0.0],
-                     [-np.sin(theta), 0.0, 1.0]])
-
-
 def scipy_loop(geometry, guesses, lengths):
     poses = np.empty_like(guesses)
     iters = []
@@ -65,8 +57,7 @@ def scipy_loop(geometry, guesses, lengths):
             return inverse_kinematics(geometry, q) - lengths[i]
 
         def jac(q):
-            jm = jacobian(geometry, q)
-            return np.hstack([jm[:, :3], jm[:, 3:] @ euler_rate_map(q[3:])])
+            return pose_jacobian(geometry, q)
 
         sol = root(fun, guesses[i], jac=jac, method="hybr", options={"xtol": 1e-14})
         poses[i] = sol.x

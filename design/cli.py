@@ -16,6 +16,7 @@ import numpy as np
 from design.outputs import pose_mm_deg, pose_si, to_json
 from design.spec import BASELINE, Design, load_design
 from models.errors import HexalignError
+from synthesis.hinf import HinfError
 from models.geometry import StewartGeometry
 from models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
 
@@ -60,6 +61,13 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("synthesize", help="H-infinity position controller of a design (LMI + Riccati)")
     _add_design(p, positional=True)
     p.add_argument("--method", choices=("lmi", "riccati"), default="lmi")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("certify", help="stability certificates of the admittance loop (LMI, re-checked)")
+    _add_design(p, positional=True)
+    p.add_argument("--drift", type=float, default=None,
+                   help="drift delta of M, D, K (default: the design's [disturbances.drift] fraction)")
+    p.add_argument("--along", type=int, default=5, help="poses per target trajectory (default 5)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
@@ -160,6 +168,28 @@ def _cmd_synthesize(args: argparse.Namespace, design: Design) -> int:
     return 0
 
 
+def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
+    from design.pipeline import certify_design  # noqa: PLC0415
+
+    if args.drift is not None and not 0 <= args.drift < 1:
+        raise HinfError(f"certify: --drift must be in [0, 1), got {args.drift}")
+    if args.along < 1:
+        raise HinfError(f"certify: --along must be >= 1, got {args.along}")
+    out = certify_design(design, drift=args.drift, along_samples=args.along)
+    lines = [f"{'CERTIFIED' if out['certified'] else 'NOT CERTIFIED'}"
+             + (f": {out['reason']}" if out["reason"] else "")]
+    for kind in ("nominal", "robust", "passivity"):
+        c = out[kind]
+        rate = f", decay rate {c['decay_rate']:.9f}" if c["decay_rate"] else ""
+        lines.append(f"  {kind:<10} {'certified' if c['certified'] else 'NOT certified'}{rate}: {c['claim']}"
+                     + (f" -- {c['reason']}" if c["reason"] else ""))
+    ok = sum(a["certified"] for a in out["along_motion"])
+    lines.append(f"  along the motion: {ok}/{len(out['along_motion'])} poses certified at drift {out['drift']:g}")
+    lines.append(f"  largest certified drift: {out['max_drift']:.3f}")
+    _emit(out, args.json, lines)
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     from design.pipeline import reproduce  # noqa: PLC0415
 
@@ -178,7 +208,7 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
 
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
-             "reproduce": _cmd_reproduce}
+             "certify": _cmd_certify, "reproduce": _cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -15,7 +15,7 @@ join here as they land.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,12 +27,16 @@ from models.actuator import cylinder_transfer_function
 from models.geometry import StewartGeometry, WorkpieceGeometry
 from models.kinematics import (condition_number, forward_kinematics, inverse_kinematics,
                                stroke_check)
+from synthesis.admittance import AdmittanceGains
+from synthesis.certificate import (Certificate, certify, certify_passivity, loop_parts_from_design,
+                                   max_certified_drift, secondary_poses_along)
 from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from synthesis.weights import weights_from_design
 from verify.trajectory import rest_to_rest
 
-__all__ = ["kinematic_study", "position_design", "PositionDesign", "reproduce", "PipelineResult"]
+__all__ = ["kinematic_study", "position_design", "PositionDesign", "certify_design", "reproduce",
+           "PipelineResult"]
 
 _PLATFORMS = ("primary", "secondary")
 
@@ -182,6 +186,57 @@ def position_design(design: Design, method: str = "lmi") -> PositionDesign:
     recovery, final = output_step_recovery(discrete, G, design.disturbances.step.size,
                                            design.acceptance.leg_length)
     return PositionDesign(result, cross, cross_error, discrete, recovery, final)
+
+
+def certify_design(design: Design, controller=None, drift: float | None = None,
+                   along_samples: int = 5, search_max_drift: bool = True) -> dict[str, Any]:
+    """Certificates of the secondary's compensation loop (see :mod:`synthesis.certificate`).
+
+    Parameters
+    ----------
+    controller : control.StateSpace, optional
+        Discrete per-leg position controller; synthesized from the design when omitted.
+    drift : float, optional
+        Drift delta for the robust certificate; default the design's ``[disturbances.drift]``.
+    along_samples : int
+        Poses per target trajectory (home to target) at which the robust certificate is repeated.
+
+    Returns
+    -------
+    dict
+        ``certified`` (all of them), ``decay_rate``, ``max_drift``, ``reason`` and the
+        certificates (``nominal``, ``robust``, ``passivity``, ``along_motion``) as dicts.
+    """
+    if controller is None:
+        controller = position_design(design).discrete.controller
+    drift = design.disturbances.drift.fraction if drift is None else drift
+    workpiece = WorkpieceGeometry.from_design(design)
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    parts = loop_parts_from_design(design, controller, home)
+    nominal = certify(parts, 0.0)
+    robust = certify(parts, drift)
+    passivity = certify_passivity(AdmittanceGains.from_design(design), drift)
+    along: list[dict[str, Any]] = []
+    failed_at = ""
+    for name, target in design.targets.items():
+        for k, pose in enumerate(secondary_poses_along(design, target.pose, along_samples)):
+            cert = certify(loop_parts_from_design(design, controller, pose), drift, grid=1)
+            along.append({"target": name, "sample": k, "secondary_pose_mm_deg": pose_mm_deg(pose),
+                          "certified": cert.certified, "decay_rate": cert.decay_rate, "reason": cert.reason})
+            if not cert.certified and not failed_at:
+                failed_at = f"along the motion to '{name}', sample {k}: {cert.reason}"
+    max_drift = max_certified_drift(parts) if search_max_drift else None
+    certs: list[Certificate] = [nominal, robust, passivity]
+    reasons = [f"{c.kind}: {c.reason}" for c in certs if not c.certified] + ([failed_at] if failed_at else [])
+    return {
+        "certified": not reasons,
+        "decay_rate": robust.decay_rate,
+        "max_drift": max_drift,
+        "drift": drift,
+        "reason": "; ".join(reasons),
+        "nominal": asdict(nominal), "robust": asdict(robust), "passivity": asdict(passivity),
+        "along_motion": along,
+    }
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ __all__ = [
     "crossed_layout",
     "rotation_zyx",
     "euler_zyx",
+    "euler_rate_matrix",
     "pose_to_transform",
     "transform_to_pose",
 ]
@@ -51,6 +52,16 @@ def rotation_zyx(angles: np.ndarray) -> np.ndarray:
         [ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp],
         [-st, sf * ct, cf * ct],
     ]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
+    """E (..., 3, 3) with ``omega = E @ (phi', theta', Phi')`` for R of eq. (1); omega in the fixed frame."""
+    angles = np.asarray(angles, dtype=float)
+    ct_, st = np.cos(angles[..., 1]), np.sin(angles[..., 1])
+    cp, sp = np.cos(angles[..., 2]), np.sin(angles[..., 2])
+    zero, one = np.zeros_like(ct_), np.ones_like(ct_)
+    rows = [[ct_ * cp, -sp, zero], [ct_ * sp, cp, zero], [-st, zero, one]]
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
 
 

@@ -19,13 +19,14 @@ import numpy as np
 
 from models.batched import BatchedFunction, default_backend
 from models.errors import KinematicsError
-from models.geometry import StewartGeometry, rotation_zyx
+from models.geometry import StewartGeometry, euler_rate_matrix, rotation_zyx
 
 __all__ = [
     "FKResult",
     "StrokeReport",
     "inverse_kinematics",
     "jacobian",
+    "pose_jacobian",
     "forward_kinematics",
     "stroke_check",
     "require_within_stroke",
@@ -79,6 +80,18 @@ def jacobian(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:
     legs, arms = _leg_vectors(geometry, pose)
     unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
     return np.concatenate([unit, np.cross(arms, unit)], axis=-1)
+
+
+def pose_jacobian(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:
+    """dl/dq (..., 6, 6): leg rates from pose-coordinate rates ``(x', y', z', phi', theta', Phi')``.
+
+    ``J @ blockdiag(I, E)`` with J of eq. (3) and E the Euler-rate matrix.
+    """
+    pose = np.asarray(pose, dtype=float)
+    jac = jacobian(geometry, pose)
+    out = jac.copy()
+    out[..., 3:] = jac[..., 3:] @ euler_rate_matrix(pose[..., 3:])
+    return out
 
 
 def condition_number(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:

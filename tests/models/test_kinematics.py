@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from models.errors import KinematicsError
 from models.geometry import euler_zyx, rotation_zyx
-from models.kinematics import (_FKFunctions, forward_kinematics, inverse_kinematics, jacobian,
+from models.kinematics import (_FKFunctions, forward_kinematics, inverse_kinematics, jacobian, pose_jacobian,
                                require_well_conditioned, require_within_stroke, stroke_check)
 from verify.trajectory import rest_to_rest
 
@@ -62,6 +62,14 @@ def test_jacobian_against_finite_difference(geometry, seed):
     numeric = (inverse_kinematics(geometry, _displace(pose, twist, h))
                - inverse_kinematics(geometry, _displace(pose, twist, -h))) / (2 * h)
     np.testing.assert_allclose(jacobian(geometry, pose) @ twist, numeric, rtol=1e-7, atol=1e-9)
+
+
+def test_pose_jacobian_against_finite_difference(geometry):
+    pose = geometry.home_pose + _OFFSET + np.array([0.01, -0.01, 0.01, 0.05, -0.04, 0.06])
+    h = 1e-7
+    numeric = np.stack([(inverse_kinematics(geometry, pose + h * e) - inverse_kinematics(geometry, pose - h * e))
+                        / (2 * h) for e in np.eye(6)], axis=1)
+    np.testing.assert_allclose(pose_jacobian(geometry, pose), numeric, rtol=1e-6, atol=1e-9)
 
 
 @settings(max_examples=60, deadline=None)

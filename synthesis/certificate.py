@@ -1,0 +1,461 @@
+"""Stability certificates of the secondary platform's compensation loop (LMIs, re-checked by numpy).
+
+The loop (paper Fig. 4, linearised about an operating pose of the secondary):
+
+    F_in -> admittance (exact ZOH, eq. 15) -> q_c -> dl = (dl/dq) q_c -> six discrete
+    per-leg position loops (H-infinity controller + ZOH cylinder) -> leg extensions and
+    rates -> platform deviation (dl/dq)^-1 -> bushing wrench (Table 2 stiffness and
+    damping, in the bushing frame) -> generalised force on the pose coordinates -> F_in
+
+with the one-sample delay of the strictly proper admittance and ``delay`` more
+samples of measurement delay. It is one discrete state-space matrix built from the
+same objects the simulation uses (admittance, controller, discretised cylinder).
+
+Certificates (:class:`Certificate`):
+
+- nominal: P > 0 with A^T P A - rho^2 P < 0;
+- robust to drift: one common P for the 8 vertices of the box where M, D and K are each
+  scaled by their own factor in [1 - delta, 1 + delta]. The claim: stability under
+  arbitrary switching among those vertex gain sets. The sampled loop is not affine in
+  (M, D, K), so for gains strictly inside the box the same P is *checked* (numpy) on a
+  grid, which is evidence, not proof; the certificate says so.
+- passivity of the continuous admittance dF -> q_c' (KYP lemma), environment-independent.
+
+Every "certified" is re-checked after the solver with numpy alone: eigenvalues of P,
+the largest eigenvalue of every vertex inequality, and the spectral radius of every
+vertex closed loop. Any solver status but ``optimal`` or a failed re-check gives
+"not certified" with the reason.
+
+Numerics: the position controller keeps a slow pole (W1's corner at 0.05 rad/s) and the
+sampled loop's spectral radius is about 1 - 1e-5. The LMIs are posed in coordinates
+where the nominal loop is in real Schur form with a diagonal balancing, P is
+normalised (I <= P), and the margin is measured relative to ||P||.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import control as ct
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from models.geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
+from models.kinematics import pose_jacobian
+from synthesis.admittance import AdmittanceGains, admittance_discrete
+
+__all__ = ["LoopParts", "compensation_loop", "Certificate", "certify", "max_certified_drift",
+           "certify_passivity", "loop_parts_from_design", "spectral_radius"]
+
+
+def spectral_radius(a: np.ndarray) -> float:
+    """Largest eigenvalue magnitude of a square matrix."""
+    return float(np.max(np.abs(np.linalg.eigvals(a)))) if a.size else 0.0
+
+
+@dataclass(frozen=True)
+class LoopParts:
+    """The pieces of the compensation loop at one operating pose (SI).
+
+    Attributes
+    ----------
+    gains : AdmittanceGains
+    period : float
+        Control period, s.
+    controller : control.StateSpace
+        Discrete per-leg position controller (``dt = period``), u = K e.
+    cylinder : control.StateSpace
+        Discrete (ZOH) cylinder with state and outputs ``[extension, extension rate]``.
+    leg_jacobian : ndarray (6, 6)
+        dl/dq of the secondary at the operating pose.
+    bushing_map : ndarray (6, 6)
+        T: pose-coordinate deviation -> relative pose in the bushing frame.
+    bushing_stiffness, bushing_damping : ndarray (6,)
+        Table 2, in the bushing frame.
+    delay : int
+        Extra samples of measurement delay.
+    """
+
+    gains: AdmittanceGains
+    period: float
+    controller: ct.StateSpace
+    cylinder: ct.StateSpace
+    leg_jacobian: np.ndarray
+    bushing_map: np.ndarray
+    bushing_stiffness: np.ndarray
+    bushing_damping: np.ndarray
+    delay: int = 0
+
+
+def cylinder_physical_discrete(actuator: Any, period: float) -> ct.StateSpace:
+    """ZOH cylinder of eq. (16) in physical coordinates: state and outputs ``[l, l']``."""
+    a = np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]])
+    b = np.array([[0.0], [actuator.b0 / actuator.a0]])
+    return ct.c2d(ct.ss(a, b, np.eye(2), np.zeros((2, 1))), period, method="zoh")
+
+
+def bushing_map(pose: np.ndarray) -> np.ndarray:
+    """T (6, 6): small pose-coordinate deviation of the secondary's {P} -> relative pose of the
+    bushing frame (translation and small rotation in the frame aligned with {P})."""
+    rot_t = rotation_zyx(pose[3:]).T
+    return sla.block_diag(rot_t, rot_t @ euler_rate_matrix(pose[3:]))
+
+
+def loop_parts_from_design(design: Any, controller: ct.StateSpace, secondary_pose: np.ndarray,
+                           gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
+    """The loop parts of ``design`` at a secondary pose (6,) in its base frame."""
+    geometry = StewartGeometry.from_design(design)
+    period = design.simulation.control_period
+    return LoopParts(
+        gains=gains or AdmittanceGains.from_design(design), period=period,
+        controller=ct.ss(controller), cylinder=cylinder_physical_discrete(design.actuator, period),
+        leg_jacobian=pose_jacobian(geometry, secondary_pose), bushing_map=bushing_map(secondary_pose),
+        bushing_stiffness=np.asarray(design.bushing.stiffness),
+        bushing_damping=np.asarray(design.bushing.damping), delay=delay)
+
+
+def secondary_poses_along(design: Any, target_pose: np.ndarray, samples: int) -> np.ndarray:
+    """Secondary platform poses (samples, 6) along the straight blend from home to a target."""
+    workpiece = WorkpieceGeometry.from_design(design)
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    path = workpiece.home_pose + s * (target_pose - workpiece.home_pose)
+    return workpiece.platform_poses(path)[1]
+
+
+def compensation_loop(parts: LoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
+    """State matrix (n, n) of the autonomous sampled compensation loop.
+
+    State: admittance (12), cylinders (6 x 2), controllers (6 x nk), delay line (6 x delay).
+    """
+    gains = gains or parts.gains
+    adm = admittance_discrete(gains, parts.period)
+    a_a, b_a = np.asarray(adm.A), np.asarray(adm.B)
+    ak, bk, ck, dk = (np.asarray(m) for m in (parts.controller.A, parts.controller.B,
+                                              parts.controller.C, parts.controller.D))
+    ag, bg = np.asarray(parts.cylinder.A), np.asarray(parts.cylinder.B)
+    nk = ak.shape[0]
+    i6 = np.eye(6)
+    Ag, Bg = np.kron(i6, ag), np.kron(i6, bg)              # (12, 12), (12, 6)
+    Ak, Bk, Ck, Dk = (np.kron(i6, m) for m in (ak, bk, ck, dk))
+    pick_l = np.kron(i6, np.array([[1.0, 0.0]]))            # l from cylinder states (6, 12)
+    pick_v = np.kron(i6, np.array([[0.0, 1.0]]))
+    jq_inv = np.linalg.inv(parts.leg_jacobian)
+    t = parts.bushing_map
+    f_pos = -t.T @ np.diag(parts.bushing_stiffness) @ t @ jq_inv @ pick_l   # F from cylinder states
+    f_vel = -t.T @ np.diag(parts.bushing_damping) @ t @ jq_inv @ pick_v
+    f_of_g = f_pos + f_vel                                                  # (6, 12)
+    cmd_of_a = parts.leg_jacobian @ np.hstack([i6, np.zeros((6, 6))])       # l_c from admittance (6, 12)
+    na, ng, nkk, nd = 12, 12, 6 * nk, 6 * parts.delay
+    n = na + ng + nkk + nd
+    A = np.zeros((n, n))
+    ia, ig, ik = slice(0, na), slice(na, na + ng), slice(na + ng, na + ng + nkk)
+    # error e = l_c - l ; controller and cylinder updates
+    A[ik, ia] = Bk @ cmd_of_a
+    A[ik, ig] = -Bk @ pick_l
+    A[ik, ik] = Ak
+    A[ig, ig] = Ag - Bg @ Dk @ pick_l
+    A[ig, ia] = Bg @ Dk @ cmd_of_a
+    A[ig, ik] = Bg @ Ck
+    # admittance driven by the measured wrench, directly or through the delay line
+    A[ia, ia] = a_a
+    if parts.delay == 0:
+        A[ia, ig] = b_a @ f_of_g
+    else:
+        # delay line d_1 .. d_D: d_1 <- F (newest), d_j <- d_(j-1); the admittance reads d_D
+        block = [slice(na + ng + nkk + 6 * j, na + ng + nkk + 6 * (j + 1)) for j in range(parts.delay)]
+        A[block[0], ig] = f_of_g
+        for j in range(1, parts.delay):
+            A[block[j], block[j - 1]] = i6
+        A[ia, block[-1]] = b_a
+    return A
+
+
+def _vertex_factors(delta: float) -> list[tuple[float, float, float]]:
+    return [tuple(1 + delta * s for s in signs) for signs in itertools.product((-1, 1), repeat=3)]
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A stability verdict and what backs it.
+
+    ``claim`` says exactly what is certified; ``reason`` why not, when not.
+    ``vertex_spectral_radii`` and ``lmi_margins`` (largest eigenvalue of each vertex
+    inequality A^T P A - rho^2 P, relative to ||P|| ||A||^2, in the LMI's coordinates;
+    must be below -1e-9) are the numpy re-checks.
+    """
+
+    kind: str
+    certified: bool
+    claim: str
+    reason: str
+    drift: float
+    decay_rate: float | None
+    vertex_spectral_radii: list[float]
+    lmi_margins: list[float]
+    p_min_eig: float | None
+    grid_checked: int
+    grid_max_margin: float | None
+    solver_status: str
+    solve_time_s: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2, default=float)
+
+    def summary(self) -> str:
+        verdict = "CERTIFIED" if self.certified else "NOT CERTIFIED"
+        lines = [f"{self.kind}: {verdict}" + (f" (decay rate {self.decay_rate:.9f})" if self.decay_rate else ""),
+                 f"  claim: {self.claim}"]
+        if self.reason:
+            lines.append(f"  reason: {self.reason}")
+        radius = (f"worst vertex spectral radius {max(self.vertex_spectral_radii):.9f}, "
+                  if self.vertex_spectral_radii else "")
+        lines.append(f"  {radius}solver {self.solver_status}, {self.solve_time_s:.2f} s")
+        return "\n".join(lines)
+
+
+def _balancing(a: np.ndarray) -> np.ndarray:
+    """Coordinates for an LMI: real Schur vectors of the nominal loop, then diagonal balancing."""
+    t, z = sla.schur(a, output="real")
+    _, (sc, _) = sla.matrix_balance(t, permute=False, separate=True)
+    return z @ np.diag(sc)
+
+
+def _lyapunov_lmi(mats: list[np.ndarray], rho: float) -> tuple[str, np.ndarray | None]:
+    """Common P with I <= P <= kappa I and A^T P A - rho^2 P <= -I for every A, kappa minimised.
+
+    Minimising the condition bound kappa keeps the problem bounded and P well
+    conditioned, which is what the numpy re-check needs.
+    """
+    n = mats[0].shape[0]
+    p = cp.Variable((n, n), symmetric=True)
+    kappa = cp.Variable()
+    cons = [p >> np.eye(n), p << kappa * np.eye(n)]
+    for a in mats:
+        m = a.T @ p @ a - rho**2 * p
+        cons.append((m + m.T) / 2 << -np.eye(n))
+    prob = cp.Problem(cp.Minimize(kappa), cons)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            prob.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError:
+            return "solver_error", None
+    return prob.status, p.value
+
+
+def _recheck(mats: list[np.ndarray], p: np.ndarray, rho: float) -> tuple[float, list[float]]:
+    """numpy: min eigenvalue of P and, per matrix, max eigenvalue of A^T P A - rho^2 P over ||P||."""
+    p = (p + p.T) / 2
+    scale = np.linalg.norm(p, 2)
+    margins = []
+    for a in mats:
+        m = a.T @ p @ a - rho**2 * p
+        margins.append(float(np.linalg.eigvalsh((m + m.T) / 2).max() / scale))
+    return float(np.linalg.eigvalsh(p).min()), margins
+
+
+def axis_transform(parts: LoopParts) -> tuple[np.ndarray, list[np.ndarray]]:
+    """S with x_axis = S x, and the state indices of each pose axis in x_axis.
+
+    The six leg loops are identical SISO systems, so they commute with the leg
+    Jacobian: in the coordinates ``(dl/dq)^-1 x_legs`` each pose axis has its own copy
+    of the leg loop, driven by its own q_c. The loop then couples the axes only through
+    the bushing wrench; with an isotropic bushing and admittance, not at all.
+    """
+    nk = parts.controller.nstates
+    jq_inv = np.linalg.inv(parts.leg_jacobian)
+    s = sla.block_diag(np.eye(12), np.kron(jq_inv, np.eye(2)), np.kron(jq_inv, np.eye(nk)),
+                       np.eye(6 * parts.delay))
+    order, axes = [], []
+    for j in range(6):
+        idx = [j, 6 + j] + [12 + 2 * j, 12 + 2 * j + 1] + [24 + nk * j + i for i in range(nk)] \
+            + [24 + 6 * nk + 6 * d + j for d in range(parts.delay)]
+        axes.append(np.arange(len(order), len(order) + len(idx)))
+        order += idx
+    return s[order], axes
+
+
+def _components(mats: list[np.ndarray], axes: list[np.ndarray], tol: float = 1e-9) -> list[np.ndarray]:
+    """Groups of pose axes the loop couples (entries above tol * ||A|| between their states)."""
+    parent = list(range(6))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for a in mats:
+        scale = np.abs(a).max()
+        for i in range(6):
+            for j in range(6):
+                if i != j and np.abs(a[np.ix_(axes[i], axes[j])]).max() > tol * scale:
+                    parent[find(i)] = find(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(6):
+        groups.setdefault(find(i), []).append(i)
+    return [np.concatenate([axes[i] for i in g]) for g in groups.values()]
+
+
+def _certify_block(mats: list[np.ndarray], worst: float) -> tuple[float | None, np.ndarray | None, str]:
+    """Common P for one block of all vertex matrices, on a ladder of decay rates."""
+    t = _balancing(mats[0])
+    ti = np.linalg.inv(t)
+    mats_t = [ti @ a @ t for a in mats]
+    reason = ""
+    for rho in (1 - 0.5 * (1 - worst), 1 - 0.1 * (1 - worst), 1.0):
+        status, p = _lyapunov_lmi(mats_t, rho)
+        if status != cp.OPTIMAL or p is None:
+            reason = f"LMI at rho = {rho:.9f}: solver status {status!r}"
+            continue
+        pmin, margins = _recheck(mats_t, p, rho)
+        if pmin <= 0 or max(margins) >= 0:
+            reason = (f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
+                      f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
+            continue
+        return rho, (p, t), cp.OPTIMAL  # P in the balanced coordinates of the block, and t
+    return None, None, reason
+
+
+def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | None = None) -> Certificate:
+    """Certify the compensation loop, nominally (``drift=0``) or robustly to M, D, K drift.
+
+    The LMIs are solved per group of coupled pose axes (:func:`axis_transform`), with a
+    block-diagonal P; the re-check then uses the full loop matrices, untouched.
+
+    Parameters
+    ----------
+    parts : LoopParts
+    drift : float
+        delta: each of M, D, K scaled by a factor in [1 - delta, 1 + delta].
+    grid : int
+        Points per parameter of the interior grid on which the common P is re-checked.
+    """
+    start = time.perf_counter()
+    factors = [(1.0, 1.0, 1.0)] if drift == 0 else _vertex_factors(drift)
+    mats = [compensation_loop(parts, parts.gains.scaled(*f)) for f in factors]
+    radii = [spectral_radius(a) for a in mats]
+    kind = kind or ("nominal" if drift == 0 else "robust")
+    claim = ("the nominal sampled loop is exponentially stable with the reported decay rate"
+             if drift == 0 else
+             f"one quadratic Lyapunov function for all 8 gain sets with M, D, K each scaled by "
+             f"1 +- {drift:g}: stable under arbitrary switching among them; re-checked (numpy, not a "
+             f"proof) at {grid ** 3} gain sets inside the box")
+
+    def verdict(ok: bool, reason: str, rho=None, margins=(), pmin=None, status="", checked=0,
+                grid_margin=None, extra=None) -> Certificate:
+        return Certificate(kind, ok, claim, reason, drift, rho, radii, list(margins), pmin, checked,
+                           grid_margin, status, time.perf_counter() - start, extra or {})
+
+    worst = max(radii)
+    if worst >= 1:
+        i = int(np.argmax(radii))
+        eig = np.linalg.eigvals(mats[i])
+        lam = eig[np.argmax(np.abs(eig))]
+        return verdict(False, f"gain set (M, D, K factors) {factors[i]} is unstable: eigenvalue "
+                              f"{lam:.6g} (|lambda| = {abs(lam):.9f} >= 1)")
+    s, axes = axis_transform(parts)
+    s_inv = np.linalg.inv(s)
+    mats_axis = [s @ a @ s_inv for a in mats]
+    blocks = _components(mats_axis, axes)
+    n = mats[0].shape[0]
+    p_lmi, w = np.zeros((n, n)), np.zeros((n, n))  # P and x_lmi = w x_axis, block by block
+    rho = 0.0
+    for idx in blocks:
+        sub = [a[np.ix_(idx, idx)] for a in mats_axis]
+        rho_b, found, why = _certify_block(sub, max(spectral_radius(a) for a in sub))
+        if rho_b is None:
+            return verdict(False, f"pose axes block of {idx.size} states: {why}", status=why)
+        p_b, t_b = found
+        p_lmi[np.ix_(idx, idx)] = p_b / np.linalg.norm(p_b, 2)
+        w[np.ix_(idx, idx)] = np.linalg.inv(t_b)
+        rho = max(rho, rho_b)
+    # the re-check: every full vertex matrix (couplings the blocks dropped included), in the
+    # LMI's coordinates x_lmi = W S x, with a margin far above the rounding of W S A (W S)^-1
+    to_lmi = w @ s
+    from_lmi = np.linalg.inv(to_lmi)
+    mats_lmi = [to_lmi @ a @ from_lmi for a in mats]
+    pmin, margins = _recheck(mats_lmi, p_lmi, rho)
+    margins = [m / max(1.0, np.linalg.norm(a, 2) ** 2) for m, a in zip(margins, mats_lmi)]
+    cond = float(np.linalg.cond(to_lmi))
+    tol = 1e-9
+    if pmin <= 0 or max(margins) >= -tol:
+        return verdict(False, f"numpy re-check of the assembled P failed (min eig P {pmin:.3g}, worst "
+                              f"vertex margin {max(margins):.3g}, needed < {-tol:g})", status="recheck_failed")
+    p = p_lmi
+    mats = mats_lmi
+    grid_margin, checked = None, 0
+    if drift > 0 and grid > 1:
+        levels = np.linspace(1 - drift, 1 + drift, grid)
+        inner = [to_lmi @ compensation_loop(parts, parts.gains.scaled(*f)) @ from_lmi
+                 for f in itertools.product(levels, repeat=3)]
+        grid_margin = max(m / max(1.0, np.linalg.norm(a, 2) ** 2)
+                          for m, a in zip(_recheck(inner, p, rho)[1], inner))
+        checked = len(inner)
+    return verdict(True, "", rho, margins, pmin, cp.OPTIMAL, checked, grid_margin,
+                   {"blocks": [int(b.size) for b in blocks], "states": int(p.shape[0]),
+                    "transform_condition": cond})
+
+
+def max_certified_drift(parts: LoopParts, upper: float = 0.9, tol: float = 0.005) -> float:
+    """Largest drift delta (to ``tol``) for which :func:`certify` certifies, by bisection."""
+    lo, hi = 0.0, upper
+    if not certify(parts, 0.0).certified:
+        return 0.0
+    if certify(parts, hi, grid=1).certified:
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if certify(parts, mid, grid=1).certified:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def certify_passivity(gains: AdmittanceGains, drift: float = 0.0) -> Certificate:
+    """KYP certificate that the continuous admittance dF -> q_c' is passive at every drift vertex.
+
+    LMI: P > 0, A^T P + P A <= 0, P B = C^T (the map has no feedthrough).
+    """
+    start = time.perf_counter()
+    factors = [(1.0, 1.0, 1.0)] if drift == 0 else _vertex_factors(drift)
+    margins, status = [], ""
+    for f in factors:
+        g = gains.scaled(*f)
+        m_inv = np.diag(1 / g.mass)
+        a = np.block([[np.zeros((6, 6)), np.eye(6)], [-m_inv @ np.diag(g.stiffness), -m_inv @ np.diag(g.damping)]])
+        b = np.vstack([np.zeros((6, 6)), m_inv])
+        c = np.hstack([np.zeros((6, 6)), np.eye(6)])
+        p = cp.Variable((12, 12), symmetric=True)
+        prob = cp.Problem(cp.Minimize(0), [p >> 1e-9 * np.eye(12), (a.T @ p + p @ a + (a.T @ p + p @ a).T) / 2 << 0,
+                                           p @ b == c.T])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            try:
+                prob.solve(solver=cp.CLARABEL)
+                status = prob.status
+            except cp.error.SolverError:
+                status = "solver_error"
+        if status != cp.OPTIMAL:
+            return Certificate("passivity", False, "dF -> q_c' passive (KYP)", f"solver status {status!r} at {f}",
+                               drift, None, [], margins, None, 0, None, status, time.perf_counter() - start)
+        pv = (p.value + p.value.T) / 2
+        scale = np.linalg.norm(pv, 2)
+        lyap = np.linalg.eigvalsh((a.T @ pv + pv @ a + (a.T @ pv + pv @ a).T) / 2).max() / scale
+        eq = np.abs(pv @ b - c.T).max()
+        margins.append(float(lyap))
+        if np.linalg.eigvalsh(pv).min() <= 0 or lyap > 1e-9 or eq > 1e-6:
+            return Certificate("passivity", False, "dF -> q_c' passive (KYP)",
+                               f"numpy re-check failed at {f}: min eig P {np.linalg.eigvalsh(pv).min():.3g}, "
+                               f"Lyapunov {lyap:.3g}, |PB - C^T| {eq:.3g}", drift, None, [], margins, None, 0,
+                               None, status, time.perf_counter() - start)
+    return Certificate("passivity", True, f"the continuous admittance dF -> q_c' is passive (KYP) at "
+                       f"every vertex of the +-{drift:g} drift box", "", drift, None, [], margins, None, 0,
+                       None, status, time.perf_counter() - start)

@@ -1,0 +1,162 @@
+"""Admittance and its certificates: exact discretisation, an independent loop build, no false
+certificates, the paper's design certified, the destabilised design refused."""
+
+from __future__ import annotations
+
+import json
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from design.pipeline import certify_design, position_design
+from synthesis.admittance import (AdmittanceController, AdmittanceError, AdmittanceGains,
+                                  admittance_discrete)
+from synthesis.certificate import (certify, certify_passivity, compensation_loop, loop_parts_from_design,
+                                   secondary_poses_along, spectral_radius)
+
+
+@pytest.fixture(scope="module")
+def controller(design):
+    return position_design(design).discrete.controller
+
+
+@pytest.fixture(scope="module")
+def home_parts(design, workpiece, controller):
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    return loop_parts_from_design(design, controller, home)
+
+
+def test_discrete_admittance_matches_continuous_step(design):
+    gains = AdmittanceGains.from_design(design)
+    period = design.simulation.control_period
+    sysd = admittance_discrete(gains, period)
+    steps = 400
+    x = np.zeros(12)
+    force = np.array([1e3, -2e3, 5e2, 10.0, -20.0, 5.0])
+    out = []
+    for _ in range(steps):
+        x = np.asarray(sysd.A) @ x + np.asarray(sysd.B) @ force
+        out.append(x[:6].copy())
+
+    def rhs(_, y):  # M q'' + D q' + K q = F, independently of the state-space code
+        q, v = y[:6], y[6:]
+        return np.concatenate([v, (force - gains.damping * v - gains.stiffness * q) / gains.mass])
+
+    t = period * np.arange(1, steps + 1)
+    ref = solve_ivp(rhs, (0, t[-1]), np.zeros(12), t_eval=t, rtol=1e-12, atol=1e-18, method="DOP853").y[:6].T
+    scale = np.abs(ref).max(axis=0)
+    np.testing.assert_array_less(np.abs(np.array(out) - ref).max(axis=0) / scale, 1e-6)
+
+
+def test_admittance_rejects_bad_gains():
+    ones = np.ones(6)
+    with pytest.raises(AdmittanceError, match="mass must be > 0"):
+        AdmittanceGains(np.r_[ones[:5], 0.0], ones, ones)
+    with pytest.raises(AdmittanceError, match="damping must be >= 0"):
+        AdmittanceGains(ones, -ones, ones)
+    with pytest.raises(AdmittanceError, match="6 diagonal entries"):
+        AdmittanceGains(np.ones(5), ones, ones)
+
+
+def test_admittance_limits_raise_events(design):
+    ctrl = AdmittanceController(AdmittanceGains.from_design(design), 1e-3, limits=np.full(6, 1e-4))
+    for _ in range(200):
+        q = ctrl.step(np.array([1e5, 0, 0, 0, 0, 0]))
+    assert np.all(np.abs(q) <= 1e-4 + 1e-15)
+    assert ctrl.events and ctrl.events[0].axis == 0
+
+
+def _pc_loop(parts, gains):
+    """The same loop interconnected with python-control blocks (independent of compensation_loop)."""
+    adm = admittance_discrete(gains, parts.period)
+    adm_q = ct.ss(adm.A, adm.B, np.asarray(adm.C)[:6], np.zeros((6, 6)), parts.period)
+    leg_open = ct.ss(parts.cylinder) * ct.ss(parts.controller)  # e -> [l, l']
+    leg = ct.feedback(leg_open, ct.ss([], [], [], [[1.0, 0.0]], parts.period))  # l_c -> [l, l']
+    legs = ct.append(*([leg] * 6))  # inputs l_c (6), outputs [l1, l1', l2, l2', ...]
+    jq = parts.leg_jacobian
+    pick = np.zeros((12, 12))
+    pick[:6, 0::2] = np.eye(6)[:, :6] @ np.eye(6)
+    sel_l = np.kron(np.eye(6), [[1.0, 0.0]])
+    sel_v = np.kron(np.eye(6), [[0.0, 1.0]])
+    t = parts.bushing_map
+    wrench = -(t.T @ np.diag(parts.bushing_stiffness) @ t @ np.linalg.inv(jq) @ sel_l
+               + t.T @ np.diag(parts.bushing_damping) @ t @ np.linalg.inv(jq) @ sel_v)
+    forward = ct.ss([], [], [], wrench, parts.period) * legs * ct.ss([], [], [], jq, parts.period) * adm_q
+    closed = ct.feedback(forward, ct.ss([], [], [], np.eye(6), parts.period), sign=+1)
+    return np.asarray(closed.A)
+
+
+@pytest.mark.parametrize("factors", [(1, 1, 1), (1, 1e-3, 1), (2.0, 0.5, 3.0)])
+def test_loop_matrix_matches_python_control_interconnection(home_parts, design, workpiece, controller, factors):
+    _, pose = workpiece.platform_poses(design.targets["extensive"].pose)
+    for parts in (home_parts, loop_parts_from_design(design, controller, pose)):
+        gains = parts.gains.scaled(*factors)
+        mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(parts, gains))))
+        theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(parts, gains))))
+        np.testing.assert_allclose(mine, theirs, atol=1e-7)
+
+
+def test_paper_design_is_certified(home_parts):
+    nominal = certify(home_parts, 0.0)
+    robust = certify(home_parts, 0.05)
+    assert nominal.certified and robust.certified, (nominal.reason, robust.reason)
+    assert nominal.decay_rate < 1 and robust.decay_rate < 1
+    assert max(robust.vertex_spectral_radii) < robust.decay_rate
+    assert max(robust.lmi_margins) < -1e-9 and robust.grid_max_margin < 0
+    assert json.loads(robust.to_json())["certified"] is True
+    assert "CERTIFIED" in robust.summary()
+
+
+def test_damping_cut_1000x_is_not_certified(home_parts):
+    bad = certify(home_parts.__class__(**{**home_parts.__dict__,
+                                          "gains": home_parts.gains.scaled(1.0, 1e-3, 1.0)}), 0.0)
+    assert not bad.certified
+    assert "unstable: eigenvalue" in bad.reason and "|lambda| = 1.0" in bad.reason
+
+
+def test_no_false_certificates(home_parts):
+    rng = np.random.default_rng(20261215)
+    base = home_parts.gains
+    stable = unstable = 0
+    for _ in range(200):
+        # spread chosen so that about half the draws are unstable (low damping, high mass)
+        gains = AdmittanceGains(base.mass * 10 ** rng.uniform(-0.3, 0.3, 6),
+                                base.damping * 10 ** rng.uniform(-1.0, 1.0, 6),
+                                base.stiffness * 10 ** rng.uniform(-1, 1, 6))
+        parts = home_parts.__class__(**{**home_parts.__dict__, "gains": gains})
+        cert = certify(parts, 0.05, grid=1)
+        if cert.certified:
+            # every vertex loop, built independently with python-control, is stable
+            vertices = [gains.scaled(*f) for f in np.array(np.meshgrid([0.95, 1.05], [0.95, 1.05],
+                                                                       [0.95, 1.05])).T.reshape(-1, 3)]
+            assert max(spectral_radius(_pc_loop(parts, g)) for g in vertices) < 1
+            stable += 1
+        else:
+            unstable += max(cert.vertex_spectral_radii) >= 1
+    assert stable > 40 and unstable > 40  # the sample spans both sides
+
+
+def test_measurement_delay_line(home_parts):
+    # d extra samples of delay in the wrench: the loop has 6 d more states and a larger radius
+    delayed = home_parts.__class__(**{**home_parts.__dict__, "delay": 3})
+    a0, a3 = compensation_loop(home_parts), compensation_loop(delayed)
+    assert a3.shape[0] == a0.shape[0] + 18
+    assert spectral_radius(a3) != pytest.approx(spectral_radius(a0))
+
+
+def test_passivity(design):
+    cert = certify_passivity(AdmittanceGains.from_design(design), 0.05)
+    assert cert.certified and max(cert.lmi_margins) <= 1e-9
+
+
+def test_along_motion_poses_reach_target(design, workpiece):
+    poses = secondary_poses_along(design, design.targets["medium"].pose, 4)
+    np.testing.assert_allclose(poses[-1], workpiece.platform_poses(design.targets["medium"].pose)[1])
+
+
+def test_certify_design_summary(design, controller):
+    out = certify_design(design, controller, along_samples=2, search_max_drift=False)
+    assert out["certified"], out["reason"]
+    assert len(out["along_motion"]) == 2 * len(design.targets)
