@@ -1,0 +1,87 @@
+"""Time to certify the paper's compensation loop: nominal, robust (drift 0.05), along the motion,
+max certified drift; and the full 54-state single LMI as the peer the block decomposition replaces.
+
+Run: ``.venv/bin/python benchmarks/certificate.py [--repeats 5] [--full-lmi]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from design.pipeline import position_design  # noqa: E402
+from design.spec import load_design  # noqa: E402
+from models.geometry import WorkpieceGeometry  # noqa: E402
+from record import machine, record  # noqa: E402
+from synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,  # noqa: E402
+                                   loop_parts_from_design, max_certified_drift, secondary_poses_along,
+                                   spectral_radius)
+
+
+def median(fn, repeats):
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--full-lmi", action="store_true", help="also time one full 54-state LMI")
+    parser.add_argument("--no-record", action="store_true")
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    design = load_design()
+    controller = position_design(design).discrete.controller
+    workpiece = WorkpieceGeometry.from_design(design)
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    parts = loop_parts_from_design(design, controller, home)
+    t_nom, nom = median(lambda: certify(parts, 0.0), args.repeats)
+    t_rob, rob = median(lambda: certify(parts, 0.05), args.repeats)
+
+    def along():
+        return [certify(loop_parts_from_design(design, controller, pose), 0.05, grid=1).certified
+                for target in design.targets.values()
+                for pose in secondary_poses_along(design, target.pose, 5)]
+
+    t_along, ok = median(along, max(1, args.repeats // 2))
+    t_max, dmax = median(lambda: max_certified_drift(parts), 1)
+    full = "not run (pass --full-lmi; about 60 s for 17 Clarabel iterations here)"
+    if args.full_lmi:
+        a = compensation_loop(parts)
+        start = time.perf_counter()
+        status, _ = _lyapunov_lmi([a], 1 - 0.5 * (1 - spectral_radius(a)))
+        full = f"{time.perf_counter() - start:.1f} s (status {status})"
+    body = f"""## Certificates (benchmarks/certificate.py)
+
+Command: `.venv/bin/python benchmarks/certificate.py --repeats {args.repeats}` ({machine()}; medians).
+The loop has {{a_n}} states; the LMIs are solved per group of coupled pose axes (blocks {rob.extra.get('blocks')}),
+because the six identical leg loops commute with the leg Jacobian.
+
+| certificate | time | verdict |
+|---|---|---|
+| nominal | {t_nom:.2f} s | {'certified' if nom.certified else 'not'}, decay rate {nom.decay_rate:.6f} |
+| robust, drift 0.05 (8 vertices + 27 grid re-checks) | {t_rob:.2f} s | {'certified' if rob.certified else 'not'}, decay rate {rob.decay_rate:.6f} |
+| along the motion (3 targets x 5 poses, robust) | {t_along:.2f} s | {sum(ok)}/{len(ok)} certified |
+| largest certified drift (bisection to 0.005) | {t_max:.1f} s | {dmax:.3f} |
+| peer: one full-state LMI, nominal | {full} | |
+
+Target: robust certificate ≤ 5 s.
+""".replace("{a_n}", str(compensation_loop(parts).shape[0]))
+    print(body)
+    if not args.no_record:
+        record("certificate", body)
+
+
+if __name__ == "__main__":
+    main()
