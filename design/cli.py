@@ -70,6 +70,22 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--along", type=int, default=5, help="poses per target trajectory (default 5)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("simulate", help="one condition of Table 5 in the primary-secondary loop")
+    _add_design(p, positional=True)
+    p.add_argument("--condition", type=int, required=True, help="condition id of Table 5 (1-9)")
+    p.add_argument("--fidelity", choices=("rigid-drive", "multibody"), default=None)
+    p.add_argument("--no-admittance", action="store_true", help="only the run without admittance")
+    p.add_argument("--seed", type=int, default=0, help="disturbance draw (added to the design's seeds)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("campaign", help="the nine conditions, with and without admittance, over seeds")
+    _add_design(p, positional=True)
+    p.add_argument("--conditions", default=None, help="comma-separated ids (default: all)")
+    p.add_argument("--seeds", type=int, default=None, help="disturbance draws (default: the design's)")
+    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--fidelity", choices=("rigid-drive", "multibody"), default=None)
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
@@ -190,6 +206,78 @@ def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
     return 0
 
 
+def _condition_lines(rows: list[dict[str, Any]]) -> list[str]:
+    lines = ["  id load    target     final error x y z (mm) / phi theta Phi (deg)          legs(mm)  "
+             "suppression % Fx Fy Fz Mx My Mz (mean; worst)   spec"]
+    for r in rows:
+        sup = " ".join(f"{v:5.1f}" for v in r["suppression_percent"].values())
+        worst = " ".join(f"{v:5.1f}" for v in r["suppression_percent_worst"].values())
+        err = " ".join(f"{v:+.4f}" for v in r["final_error_mm"] + r["final_error_deg"])
+        lines.append(f"  {r['id']:>2} {r['load']:<7} {r['target']:<10} {err}  {r['leg_error_final_max_mm']:.4f}  "
+                     f"{sup}; {worst}  {'ok' if r['acceptance']['all'] else 'MISS'}")
+    return lines
+
+
+def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
+    from design.pipeline import position_design  # noqa: PLC0415
+    from verify.campaign import CampaignError, run_specs, simulate_runs  # noqa: PLC0415
+    from verify.loop import LoopModel  # noqa: PLC0415
+    from verify.metrics import final_leg_error, final_pose_error, mean_abs_internal  # noqa: PLC0415
+
+    design.condition(args.condition)
+    fidelity = args.fidelity or design.simulation.fidelity
+    if fidelity != "rigid-drive":
+        raise CampaignError(f"fidelity '{fidelity}' is not available yet: the multibody plant has not "
+                            "landed; use --fidelity rigid-drive")
+    controller = position_design(design).discrete.controller
+    model = LoopModel.from_design(design, controller)
+    modes = (False,) if args.no_admittance else (True, False)
+    specs = run_specs(design, [args.condition], 1, admittance=modes, seed_offset=args.seed)
+    records = simulate_runs(model, specs, workers=1)
+    out: dict[str, Any] = {"id": args.condition, "fidelity": fidelity, "seed": args.seed, "runs": {}}
+    lines = [f"condition {args.condition} ({fidelity}, seed {args.seed})"]
+    for rec in records:
+        mode = "with_admittance" if "/adm/" in rec.label else "without_admittance"
+        err = final_pose_error(rec)
+        entry = {"final_error_mm": (err[:3] * 1e3).tolist(), "final_error_deg": np.rad2deg(err[3:]).tolist(),
+                 "leg_error_final_max_mm": float(np.abs(final_leg_error(rec)).max() * 1e3),
+                 "internal_force_mean_abs_N_Nm": mean_abs_internal(rec).tolist(),
+                 "duration_s": float(rec.time[-1]), "sim_wall_s": rec.wall_time,
+                 "stroke_events": rec.info["stroke_events"]}
+        out["runs"][mode] = entry
+        lines.append(f"  {mode}: final error {_fmt(entry['final_error_mm'])} mm, "
+                     f"{_fmt(entry['final_error_deg'])} deg; mean |F_in| "
+                     f"{', '.join(f'{v:.4g}' for v in entry['internal_force_mean_abs_N_Nm'])}")
+    if len(records) == 2:
+        w, wo = (np.array(out["runs"][m]["internal_force_mean_abs_N_Nm"]) for m in
+                 ("with_admittance", "without_admittance"))
+        out["suppression_percent"] = ((1 - w / wo) * 100).tolist()
+        lines.append(f"  suppression %: {_fmt(out['suppression_percent'], 1)}")
+    _emit(out, args.json, lines)
+    return 0
+
+
+def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
+    from design.pipeline import position_design  # noqa: PLC0415
+    from verify.campaign import CampaignError, run_campaign, stderr_progress  # noqa: PLC0415
+
+    ids = None
+    if args.conditions:
+        try:
+            ids = [int(v) for v in args.conditions.split(",") if v.strip()]
+        except ValueError:
+            raise CampaignError(f"--conditions must be comma-separated integers, got {args.conditions!r}") from None
+    if args.workers < 1:
+        raise CampaignError(f"--workers must be >= 1, got {args.workers}")
+    controller = position_design(design).discrete.controller
+    out = run_campaign(design, controller, ids, args.seeds, args.workers, args.fidelity,
+                       progress=None if args.json else stderr_progress)
+    lines = [f"{out['runs']} runs ({out['fidelity']}, {out['seeds']} seeds) in {out['wall_s']:.1f} s"]
+    lines += _condition_lines(out["conditions"])
+    _emit(out, args.json, lines)
+    return 0
+
+
 def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     from design.pipeline import reproduce  # noqa: PLC0415
 
@@ -208,7 +296,8 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
 
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
-             "certify": _cmd_certify, "reproduce": _cmd_reproduce}
+             "certify": _cmd_certify, "simulate": _cmd_simulate, "campaign": _cmd_campaign,
+             "reproduce": _cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -102,6 +102,7 @@ SCHEMA = Table((
         F("duration", "s", bound="positive"),
         F("motion_time", "s", bound="positive"),
         F("fidelity", kind="str", choices=("rigid-drive", "multibody")),
+        F("stroke_overrun", kind="str", choices=("stop", "record")),
         F("seeds", kind="int", bound="positive"),
     ))),
     ("acceptance", Table((
@@ -272,6 +273,7 @@ class SimulationSpec:
     duration: float
     motion_time: float
     fidelity: str
+    stroke_overrun: str
     seeds: int
 
 

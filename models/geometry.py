@@ -47,12 +47,17 @@ def rotation_zyx(angles: np.ndarray) -> np.ndarray:
     cf, sf = np.cos(angles[..., 0]), np.sin(angles[..., 0])
     ct, st = np.cos(angles[..., 1]), np.sin(angles[..., 1])
     cp, sp = np.cos(angles[..., 2]), np.sin(angles[..., 2])
-    rows = [
-        [ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp],
-        [ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp],
-        [-st, sf * ct, cf * ct],
-    ]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    out = np.empty(angles.shape[:-1] + (3, 3))
+    out[..., 0, 0] = ct * cp
+    out[..., 0, 1] = -cf * sp + sf * st * cp
+    out[..., 0, 2] = sf * sp + cf * st * cp
+    out[..., 1, 0] = ct * sp
+    out[..., 1, 1] = cf * cp + sf * st * sp
+    out[..., 1, 2] = -sf * cp + cf * st * sp
+    out[..., 2, 0] = -st
+    out[..., 2, 1] = sf * ct
+    out[..., 2, 2] = cf * ct
+    return out
 
 
 def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
@@ -60,9 +65,11 @@ def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
     angles = np.asarray(angles, dtype=float)
     ct_, st = np.cos(angles[..., 1]), np.sin(angles[..., 1])
     cp, sp = np.cos(angles[..., 2]), np.sin(angles[..., 2])
-    zero, one = np.zeros_like(ct_), np.ones_like(ct_)
-    rows = [[ct_ * cp, -sp, zero], [ct_ * sp, cp, zero], [-st, zero, one]]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    out = np.zeros(angles.shape[:-1] + (3, 3))
+    out[..., 0, 0], out[..., 0, 1] = ct_ * cp, -sp
+    out[..., 1, 0], out[..., 1, 1] = ct_ * sp, cp
+    out[..., 2, 0], out[..., 2, 2] = -st, 1.0
+    return out
 
 
 def euler_zyx(rotation: np.ndarray) -> np.ndarray:

@@ -101,10 +101,14 @@ def cylinder_physical_discrete(actuator: Any, period: float) -> ct.StateSpace:
 
 
 def bushing_map(pose: np.ndarray) -> np.ndarray:
-    """T (6, 6): small pose-coordinate deviation of the secondary's {P} -> relative pose of the
-    bushing frame (translation and small rotation in the frame aligned with {P})."""
-    rot_t = rotation_zyx(pose[3:]).T
-    return sla.block_diag(rot_t, rot_t @ euler_rate_matrix(pose[3:]))
+    """T (..., 6, 6): small pose-coordinate deviation of the secondary's {P} -> relative pose of
+    the bushing frame (translation and small rotation in the frame aligned with {P})."""
+    pose = np.asarray(pose, dtype=float)
+    rot_t = np.swapaxes(rotation_zyx(pose[..., 3:]), -1, -2)
+    out = np.zeros(pose.shape[:-1] + (6, 6))
+    out[..., :3, :3] = rot_t
+    out[..., 3:, 3:] = rot_t @ euler_rate_matrix(pose[..., 3:])
+    return out
 
 
 def loop_parts_from_design(design: Any, controller: ct.StateSpace, secondary_pose: np.ndarray,

@@ -1,0 +1,127 @@
+"""The primary-secondary loop (rigid-drive) and the campaign, against the paper and closed forms."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import control as ct
+import numpy as np
+import pytest
+
+from design.pipeline import position_design
+from models.kinematics import forward_kinematics, inverse_kinematics
+from verify.campaign import CampaignError, run_campaign, run_specs, simulate_runs
+from verify.disturbance import asynchrony, drift_schedule
+from verify.loop import LoopError, LoopModel, simulate
+from verify.metrics import final_leg_error, final_pose_error, mean_abs_internal
+
+TABLE4_WITHOUT = np.array([1.7568e4, 1.7599e5, 1.7488e5, 4.2555e3, 3.5933e3, 3.8073e3])
+
+
+@pytest.fixture(scope="module")
+def controller(design):
+    return position_design(design).discrete.controller
+
+
+@pytest.fixture(scope="module")
+def model(design, controller):
+    return LoopModel.from_design(design, controller)
+
+
+@pytest.fixture(scope="module")
+def headline(design, model):
+    """Condition 6, with and without admittance, over the design's 8 seeds."""
+    specs = run_specs(design, [6], design.simulation.seeds)
+    return {r.label: r for r in simulate_runs(model, specs, workers=2)}
+
+
+def test_asynchrony_is_seeded_and_sized(design):
+    a = design.disturbances.asynchrony
+    t = np.arange(4001) * 1e-3
+    dq = asynchrony(a.mean_abs, a.knot_interval, a.noise_fraction, t, 5)
+    np.testing.assert_array_equal(dq, asynchrony(a.mean_abs, a.knot_interval, a.noise_fraction, t, 5))
+    assert not np.allclose(dq, asynchrony(a.mean_abs, a.knot_interval, a.noise_fraction, t, 6))
+    np.testing.assert_allclose(np.mean(np.abs(dq), axis=0), a.mean_abs, rtol=0.02)
+    np.testing.assert_array_equal(dq[0], 0.0)
+
+
+def test_drift_schedule_one_jump_per_segment():
+    sched = drift_schedule(4001, 10, 0.05, 3)
+    edges = np.linspace(0, 4001, 11)
+    assert np.all((sched.steps >= edges[:-1]) & (sched.steps < edges[1:]))
+    assert np.all(np.abs(sched.factors - 1) <= 0.05)
+    np.testing.assert_array_equal(sched.factors_at(int(sched.steps[0]) - 1), 1.0)
+    np.testing.assert_array_equal(sched.factors_at(int(sched.steps[3])), sched.factors[3])
+
+
+def test_headline_meets_specs(design, headline):
+    spec = design.acceptance
+    sup, without = [], []
+    for s in range(design.simulation.seeds):
+        w, wo = headline[f"c6/adm/s{s}"], headline[f"c6/none/s{s}"]
+        err = final_pose_error(w)
+        assert np.all(np.abs(err[:3]) <= spec.position) and np.all(np.abs(err[3:]) <= spec.orientation)
+        legs = np.abs(final_leg_error(w))
+        # the primary tracks its plan (Fig. 7a); the secondary still follows a moving Delta q at
+        # 4 s (a tracking lag, reported by the campaign, not judged against the leg spec)
+        assert np.all(legs[:6] <= spec.leg_length)
+        sup.append(1 - mean_abs_internal(w) / mean_abs_internal(wo))
+        without.append(mean_abs_internal(wo))
+    assert np.all(np.mean(sup, axis=0) >= spec.suppression)
+    # without admittance the internal forces are of the order of Table 4 (mean over the seeds)
+    ratio = np.mean(without, axis=0) / TABLE4_WITHOUT
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+    # the paper's Table 3 z error (target - actual 0.0218 mm), with the design's clearance
+    assert -final_pose_error(headline["c6/adm/s0"])[2] * 1e3 == pytest.approx(0.0218, abs=1e-3)
+
+
+def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model):
+    """After the motion each leg settles at (1 - S(0)) of its commanded extension; FK of those
+    legs predicts the final workpiece pose (an independent, static computation). The clearance
+    is switched off here: it moves the workpiece by a few um over the 650 mm arm."""
+    G = ct.c2d(ct.ss(ct.tf([design.actuator.b0], [design.actuator.a0, design.actuator.a1, design.actuator.a2])),
+               design.simulation.control_period, "zoh")
+    K = position_design(design).discrete.controller
+    s0 = float(np.real(np.squeeze(ct.feedback(ct.ss([], [], [], [[1.0]], K.dt), G * K)(1.0))))
+    target = design.condition(6).target.pose
+    primary, _ = workpiece.platform_poses(target)
+    ext = inverse_kinematics(geometry, primary) - geometry.home_lengths
+    settled = forward_kinematics(geometry, geometry.home_lengths + (1 - s0) * ext, guess=primary)
+    predicted = workpiece.workpiece_pose_from_primary(settled.pose) - target
+    run = simulate(dataclasses.replace(model, clearance=0.0), run_specs(design, [6], 1, admittance=(True,)))[0]
+    np.testing.assert_allclose(final_pose_error(run), predicted, atol=2e-7)
+    # SPEC.md: the final errors are -S(0) dq to within a few 1e-4 mm (z: dq = 100 mm)
+    assert predicted[2] == pytest.approx(-s0 * (target[2] - workpiece.home_pose[2]), abs=6e-7)
+
+
+def test_same_seed_same_numbers_other_seed_other_draw(design, model, headline):
+    again = {r.label: r for r in simulate(model, run_specs(design, [6], 1))}
+    np.testing.assert_array_equal(again["c6/adm/s0"].internal_force, headline["c6/adm/s0"].internal_force)
+    assert not np.allclose(headline["c6/adm/s1"].internal_force, headline["c6/adm/s0"].internal_force)
+
+
+def test_admittance_compensates_and_primary_is_untouched(headline):
+    w, wo = headline["c6/adm/s0"], headline["c6/none/s0"]
+    assert np.abs(wo.compensation).max() == 0 and np.abs(w.compensation).max() > 1e-4
+    # the primary does not see the secondary in the primary-secondary scheme
+    np.testing.assert_allclose(w.workpiece_pose, wo.workpiece_pose, atol=1e-15)
+
+
+def test_stroke_overrun_stops_with_time_and_leg(design, controller):
+    model = LoopModel.from_design(design, controller)
+    model = dataclasses.replace(model, stroke_overrun="stop")
+    specs = run_specs(design, [1], 1, admittance=(False,))
+    big = dataclasses.replace(specs[0], asynchrony=specs[0].asynchrony * 20)
+    with pytest.raises(LoopError, match=r"run 'c1/none/s0' at t = \d+\.\d{3} s: .* leg \d .*stroke window"):
+        simulate(model, [big])
+
+
+def test_campaign_rows_and_errors(design, controller):
+    out = run_campaign(design, controller, [3], seeds=1, workers=1)
+    row = out["conditions"][0]
+    assert row["id"] == 3 and set(row["suppression_percent"]) == {"Fx", "Fy", "Fz", "Mx", "My", "Mz"}
+    assert row["internal_force_units"]["Mx"] == "N m" and row["duration_s"] == pytest.approx(4.0)
+    with pytest.raises(CampaignError, match="no condition"):
+        run_campaign(design, controller, [12], seeds=1)
+    with pytest.raises(CampaignError, match="multibody"):
+        run_campaign(design, controller, [3], seeds=1, fidelity="multibody")

@@ -1,0 +1,270 @@
+"""The primary-secondary loop of Fig. 4 at the control period, rigid-drive fidelity, batched.
+
+Primary: q_d -> IK -> leg extensions -> per-leg discrete H-infinity controller -> cylinder.
+Secondary: its planned leg extensions from q_d + Delta q -> FK -> + q_c -> IK -> per-leg
+controller -> cylinder. Admittance driven by F_in = F_mea - F_sync (eq. 18): F_mea the bushing
+wrench of Table 2 from the relative pose and twist of the two attachment frames, F_sync the
+same wrench at the planned (synchronized) poses of the model.
+
+Rigid-drive plant (paper Sect. 4.2: irreversible cylinders): leg length = home length +
+cylinder extension (+ U-joint clearance); platform poses by warm-started FK; workpiece pose
+from the primary (welded); leg forces quasi-static (gravity through J^-T), for the record and
+for the clearance model. Many runs advance together: every array has a leading run axis and
+each FK call solves all platforms of all runs at once.
+
+The loop acts on extensions (SPEC.md): G maps commanded to actual extension.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from models.errors import HexalignError
+from models.geometry import StewartGeometry, WorkpieceGeometry, pose_to_transform
+from models.kinematics import forward_kinematics, inverse_kinematics, jacobian
+from synthesis.admittance import AdmittanceGains, admittance_discrete
+from synthesis.certificate import bushing_map, cylinder_physical_discrete
+from verify.disturbance import DriftSchedule, clearance_offset
+
+__all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate"]
+
+GRAVITY = 9.80665
+
+
+class LoopError(HexalignError):
+    """A run that had to stop: NaN, FK failure or stroke overrun (time, run, platform and leg named)."""
+
+
+@dataclass(frozen=True)
+class LoopModel:
+    """Everything fixed for a design: geometry, controller, cylinder, admittance, bushing (SI)."""
+
+    geometry: StewartGeometry
+    workpiece: WorkpieceGeometry
+    controller: tuple[np.ndarray, ...]   # discrete per-leg controller (A, B, C, D), u = K e
+    cylinder: tuple[np.ndarray, ...]     # discrete ZOH cylinder (A, B), state [l, l']
+    gains: AdmittanceGains
+    bushing_stiffness: np.ndarray
+    bushing_damping: np.ndarray
+    period: float
+    platform_mass: float
+    clearance: float
+    stroke_overrun: str = "stop"
+
+    @classmethod
+    def from_design(cls, design: Any, controller: Any) -> "LoopModel":
+        """``controller``: the discrete per-leg controller (python-control, dt = control period)."""
+        period = design.simulation.control_period
+        cyl = cylinder_physical_discrete(design.actuator, period)
+        ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
+        return cls(StewartGeometry.from_design(design), WorkpieceGeometry.from_design(design), ctrl,
+                   (np.asarray(cyl.A), np.asarray(cyl.B)), AdmittanceGains.from_design(design),
+                   np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping), period,
+                   design.platform.platform_mass, design.disturbances.clearance.radial_clearance,
+                   design.simulation.stroke_overrun)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run: workpiece trajectory (N, 6) in {W}, asynchrony (N, 6), and what is switched on.
+
+    ``leg_step`` (N, 12) is an output disturbance on the cylinders (primary legs 0-5,
+    secondary 6-11); ``drift`` the admittance gain schedule (None: no drift).
+    """
+
+    label: str
+    workpiece_path: np.ndarray
+    asynchrony: np.ndarray
+    admittance: bool = True
+    load_mass: float = 0.0
+    drift: DriftSchedule | None = None
+    leg_step: np.ndarray | None = None
+
+
+@dataclass
+class RunRecord:
+    """Time series of one run (SI). Shapes (N, k)."""
+
+    label: str
+    time: np.ndarray
+    workpiece_pose: np.ndarray
+    workpiece_target: np.ndarray
+    leg_error: np.ndarray            # commanded - actual extension, primary 0-5, secondary 6-11
+    bushing_wrench: np.ndarray       # F_mea in the bushing frame (N, N m)
+    internal_force: np.ndarray       # F_in = F_mea - F_sync (N, N m)
+    compensation: np.ndarray         # q_c (m, rad)
+    leg_force: np.ndarray            # quasi-static axial forces (N), 12 legs
+    wall_time: float = 0.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _rotvec(rot: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3) (small or not)."""
+    vee = 0.5 * np.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
+                          rot[..., 1, 0] - rot[..., 0, 1]], axis=-1)
+    sin = np.linalg.norm(vee, axis=-1, keepdims=True)
+    cos = 0.5 * (np.trace(rot, axis1=-2, axis2=-1)[..., None] - 1.0)
+    angle = np.arctan2(sin, cos)
+    factor = np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
+    return vee * factor
+
+
+def _relative(att_pose: np.ndarray, plat_pose: np.ndarray) -> np.ndarray:
+    """Pose (R, 6) of the platform frame relative to the attachment frame: translation in the
+    attachment frame and rotation vector."""
+    t_att, t_pl = pose_to_transform(att_pose), pose_to_transform(plat_pose)
+    rel = np.linalg.solve(t_att, t_pl)
+    return np.concatenate([rel[..., :3, 3], _rotvec(rel[..., :3, :3])], axis=-1)
+
+
+def _twist(geometry: StewartGeometry, pose: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """Platform twist (R, 6) = (v, omega) in {B} from leg rates (R, 6)."""
+    return np.linalg.solve(jacobian(geometry, pose), rates[..., None])[..., 0]
+
+
+def _static_leg_forces(geometry: StewartGeometry, pose: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """Axial leg forces (R, 6), N, holding ``mass`` (R,) kg at the platform origin against gravity."""
+    wrench = np.zeros(pose.shape[:-1] + (6,))
+    wrench[..., 2] = mass * GRAVITY
+    return np.linalg.solve(np.swapaxes(jacobian(geometry, pose), -1, -2), wrench[..., None])[..., 0]
+
+
+def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t: float,
+                  labels: list[str], policy: str, events: list[list[str]]) -> None:
+    """Stop (policy ``stop``) or note in ``events[run]`` (``record``) legs outside the window."""
+    bad = (extension < geometry.stroke_min) | (extension > geometry.stroke_max)
+    if not np.any(bad):
+        return
+    for r, leg in np.argwhere(bad):
+        platform = "primary" if leg < 6 else "secondary"
+        message = (f"run '{labels[r]}' at t = {t:.3f} s: {what} of the {platform} leg {leg % 6 + 1} "
+                   f"is {extension[r, leg] * 1e3:.3f} mm, outside the stroke window "
+                   f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm")
+        if policy == "stop":
+            raise LoopError(message)
+        events[r].append(message)
+
+
+def simulate(model: LoopModel, runs: list[RunSpec]) -> list[RunRecord]:
+    """Simulate the runs together (same length N) and return their records.
+
+    Raises
+    ------
+    LoopError
+        On a NaN state, an FK failure or a stroke overrun, naming the time, run, platform and leg.
+    """
+    start = _time.perf_counter()
+    g, wp = model.geometry, model.workpiece
+    n = runs[0].workpiece_path.shape[0]
+    if any(r.workpiece_path.shape[0] != n or r.asynchrony.shape[0] != n for r in runs):
+        raise ValueError("all runs must have the same number of samples")
+    nr = len(runs)
+    labels = [r.label for r in runs]
+    time = np.arange(n) * model.period
+    home = g.home_lengths
+    path = np.stack([r.workpiece_path for r in runs], axis=1)               # (N, R, 6)
+    p1_plan, p2_plan = wp.platform_poses(path)                               # (N, R, 6)
+    l1_cmd = inverse_kinematics(g, p1_plan) - home                           # primary commands
+    # secondary: its planned leg curves (with the asynchrony) turned back into poses by FK (Fig. 4)
+    p2_async = p2_plan + np.stack([r.asynchrony for r in runs], axis=1)
+    fk_plan = forward_kinematics(g, inverse_kinematics(g, p2_async).reshape(-1, 6),
+                                 guess=p2_async.reshape(-1, 6))
+    if not fk_plan.all_converged:
+        i = int(np.flatnonzero(~fk_plan.converged)[0])
+        raise LoopError(f"run '{labels[i % nr]}' at t = {time[i // nr]:.3f} s: FK of the secondary's "
+                        f"planned legs failed: {fk_plan.reason[i]}")
+    p2_cmd_plan = fk_plan.pose.reshape(n, nr, 6)
+    leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
+    use_adm = np.array([r.admittance for r in runs])
+    masses = np.array([r.load_mass for r in runs])
+    # F_sync: the bushing wrench at the planned, synchronized poses (zero for a consistent plan)
+    att_plan = wp.platform_poses(wp.workpiece_pose_from_primary(p1_plan))[1]
+    f_sync = -_relative(att_plan, p2_plan) * model.bushing_stiffness
+
+    ak, bk, ck, dk = model.controller
+    ag, bg = model.cylinder
+    xk = np.zeros((nr, 12, ak.shape[0]))
+    xg = np.zeros((nr, 12, 2))
+    xa = np.zeros((nr, 12))
+    adm_a = np.empty((nr, 12, 12))
+    adm_b = np.empty((nr, 12, 6))
+    factors_now = np.full((nr, 3), np.nan)
+
+    def set_gains(r: int, factors: np.ndarray) -> None:
+        sysd = admittance_discrete(model.gains.scaled(*factors), model.period)
+        adm_a[r], adm_b[r] = np.asarray(sysd.A), np.asarray(sysd.B)
+        factors_now[r] = factors
+
+    for r in range(nr):
+        set_gains(r, np.ones(3))
+    k_b, d_b = model.bushing_stiffness, model.bushing_damping
+    rec_pose = np.empty((n, nr, 6))
+    rec_err = np.empty((n, nr, 12))
+    rec_fb = np.empty((n, nr, 6))
+    rec_fin = np.empty((n, nr, 6))
+    rec_qc = np.empty((n, nr, 6))
+    rec_force = np.empty((n, nr, 12))
+    guess = np.concatenate([p1_plan[0], p2_plan[0]])                        # (2R, 6)
+    platform_masses = np.concatenate([masses + model.platform_mass, np.full(nr, model.platform_mass)])
+    events: list[list[str]] = [[] for _ in runs]
+    for k in range(n):
+        t = time[k]
+        for r, run in enumerate(runs):
+            if run.drift is not None:
+                f = run.drift.factors_at(k)
+                if not np.array_equal(f, factors_now[r]):
+                    set_gains(r, f)
+        q_c = np.where(use_adm[:, None], xa[:, :6], 0.0)
+        l2_cmd = inverse_kinematics(g, p2_cmd_plan[k] + q_c) - home
+        cmd = np.concatenate([l1_cmd[k], l2_cmd], axis=1)                      # (R, 12)
+        ext = xg[..., 0] + leg_step[k]                                         # measured extensions
+        rate = xg[..., 1]
+        _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
+        _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
+        # plant: poses from the actual legs (clearance taken up by the quasi-static loads)
+        force = _static_leg_forces(g, guess, platform_masses).reshape(2, nr, 6)
+        force = np.concatenate([force[0], force[1]], axis=1)
+        lengths = np.tile(home, 2) + ext + clearance_offset(force, model.clearance)
+        fk = forward_kinematics(g, np.concatenate([lengths[:, :6], lengths[:, 6:]]), guess=guess)
+        if not fk.all_converged:
+            i = int(np.flatnonzero(~fk.converged)[0])
+            raise LoopError(f"run '{labels[i % nr]}' at t = {t:.3f} s: FK of the "
+                            f"{'primary' if i < nr else 'secondary'} platform failed: {fk.reason[i]}")
+        guess = fk.pose
+        p1, p2 = fk.pose[:nr], fk.pose[nr:]
+        workpiece = wp.workpiece_pose_from_primary(p1)
+        att = wp.platform_poses(workpiece)[1]
+        # bushing: relative pose and twist of the secondary frame w.r.t. the workpiece's attachment
+        delta = _relative(att, p2)
+        tw1 = _twist(g, p1, rate[:, :6])
+        tw2 = _twist(g, p2, rate[:, 6:])
+        arm = att[:, :3] + wp.secondary_base - (p1[:, :3] + wp.primary_base)
+        v_att = tw1[:, :3] + np.cross(tw1[:, 3:], arm)
+        rot_att_t = np.swapaxes(pose_to_transform(att)[:, :3, :3], -1, -2)
+        dv = tw2[:, :3] - v_att - np.cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
+        rel_twist = np.concatenate([np.einsum("rij,rj->ri", rot_att_t, dv),
+                                    np.einsum("rij,rj->ri", rot_att_t, tw2[:, 3:] - tw1[:, 3:])], axis=1)
+        f_mea = -k_b * delta - d_b * rel_twist
+        f_in = f_mea - f_sync[k]
+        gen_force = np.einsum("rji,rj->ri", bushing_map(p2), f_in)
+        # controllers and cylinders (ZOH), then the admittance with this sample's wrench
+        err = cmd - ext
+        u = np.einsum("ij,rlj->rli", ck, xk)[..., 0] + dk[0, 0] * err
+        xk = np.einsum("ij,rlj->rli", ak, xk) + bk[:, 0] * err[..., None]
+        xg = np.einsum("ij,rlj->rli", ag, xg) + bg[:, 0] * u[..., None]
+        xa = np.einsum("rij,rj->ri", adm_a, xa) + np.einsum("rij,rj->ri", adm_b, gen_force)
+        if not (np.all(np.isfinite(xg)) and np.all(np.isfinite(xa))):
+            r = int(np.argwhere(~np.isfinite(np.concatenate([xg.reshape(nr, -1), xa], axis=1)))[0, 0])
+            raise LoopError(f"run '{labels[r]}' at t = {t:.3f} s: the state is not finite (NaN/inf)")
+        rec_pose[k], rec_err[k], rec_fb[k], rec_fin[k], rec_qc[k], rec_force[k] = (
+            workpiece, err, f_mea, f_in, q_c, force)
+    wall = _time.perf_counter() - start
+    return [RunRecord(run.label, time, rec_pose[:, r], run.workpiece_path, rec_err[:, r], rec_fb[:, r],
+                      rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
+                      {"batch": nr, "stroke_events": len(events[r]),
+                       "first_stroke_event": events[r][0] if events[r] else ""})
+            for r, run in enumerate(runs)]

@@ -1,0 +1,64 @@
+"""Metrics of a run against the Table 1 specs: pose error (Table 3), leg error (Fig. 7),
+internal force and its suppression (Table 4)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from verify.loop import RunRecord
+
+__all__ = ["final_pose_error", "final_leg_error", "mean_abs_internal", "suppression", "Acceptance",
+           "acceptance"]
+
+COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+
+
+def final_pose_error(record: RunRecord) -> np.ndarray:
+    """Workpiece pose at the end minus the target (6,), m and rad."""
+    return record.workpiece_pose[-1] - record.workpiece_target[-1]
+
+
+def final_leg_error(record: RunRecord) -> np.ndarray:
+    """Commanded minus actual extension of the 12 legs at the end (12,), m."""
+    return record.leg_error[-1]
+
+
+def mean_abs_internal(record: RunRecord) -> np.ndarray:
+    """Mean absolute internal force and moment over the run (6,), N and N m."""
+    return np.mean(np.abs(record.internal_force), axis=0)
+
+
+def suppression(with_admittance: np.ndarray, without: np.ndarray) -> np.ndarray:
+    """Suppression rate 1 - mean|F_in| with / without admittance, per component (fraction)."""
+    return 1.0 - np.asarray(with_admittance) / np.asarray(without)
+
+
+@dataclass(frozen=True)
+class Acceptance:
+    """Per-cell verdicts against Table 1 (True = within spec)."""
+
+    position: np.ndarray
+    orientation: np.ndarray
+    leg_length: np.ndarray
+    suppression: np.ndarray
+
+    @property
+    def all(self) -> bool:
+        return bool(all(np.all(v) for v in (self.position, self.orientation, self.leg_length,
+                                            self.suppression)))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"position": self.position.tolist(), "orientation": self.orientation.tolist(),
+                "leg_length": self.leg_length.tolist(), "suppression": self.suppression.tolist(),
+                "all": self.all}
+
+
+def acceptance(spec: Any, pose_error: np.ndarray, leg_error: np.ndarray,
+               suppression_rate: np.ndarray) -> Acceptance:
+    """Verdicts of the cells against an acceptance spec (``position``, ``orientation``,
+    ``leg_length`` in m/rad, ``suppression`` as a fraction)."""
+    return Acceptance(np.abs(pose_error[:3]) <= spec.position, np.abs(pose_error[3:]) <= spec.orientation,
+                      np.abs(leg_error) <= spec.leg_length, np.asarray(suppression_rate) >= spec.suppression)
