@@ -89,6 +89,8 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
+    p.add_argument("--seeds", type=int, default=None, help="campaign seeds (default: the design's)")
+    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
     return parser
 
 
@@ -281,7 +283,9 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
 def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     from design.pipeline import reproduce  # noqa: PLC0415
 
-    result = reproduce(design, args.out)
+    if args.seeds is not None and args.seeds < 1:
+        raise HexalignError(f"reproduce: --seeds must be >= 1, got {args.seeds}")
+    result = reproduce(design, args.out, seeds=args.seeds, workers=max(1, args.workers))
     print(f"wrote {', '.join(str(f) for f in result.files)} "
           f"({result.results['wall_s']:.1f} s)")
     for name, entry in result.results["kinematics"]["targets"].items():
@@ -292,6 +296,12 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     pos = result.results["position_controller"]
     print(f"  H-infinity: gamma_opt {pos['gamma_opt']:.6f} ({pos['method']}), step recovery "
           f"{pos['step_recovery_s'] * 1e3:.0f} ms, phase margin {pos['discrete']['phase_margin_deg']:.1f} deg")
+    cert = result.results["certificates"]
+    print(f"  certificates: {'certified' if cert['certified'] else 'NOT certified'}, decay rate "
+          f"{cert['decay_rate']:.6f}, largest certified drift {cert['max_drift']:.3f}")
+    camp = result.results["campaign"]
+    print(f"  campaign: {camp['runs']} runs, {camp['seeds']} seeds, {camp['wall_s']:.1f} s")
+    print("\n".join(_condition_lines(camp["conditions"])))
     return 0
 
 

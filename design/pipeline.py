@@ -33,6 +33,7 @@ from synthesis.certificate import (Certificate, certify, certify_passivity, loop
 from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from synthesis.weights import weights_from_design
+from verify.campaign import run_campaign
 from verify.trajectory import rest_to_rest
 
 __all__ = ["kinematic_study", "position_design", "PositionDesign", "certify_design", "reproduce",
@@ -276,6 +277,8 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
                 f"{max(tr['newton']['max_pose_error'], tr['broyden']['max_pose_error']):.2e} |")
     lines += ["", "Tracking: FK of the planned trajectory at the control period, each solve "
               "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", ""]
+    lines += _certificate_markdown(results["certificates"])
+    lines += _campaign_markdown(design, results["campaign"])
     pos = results["position_controller"]
     d = pos["discrete"]
     cross = pos["cross_check"]
@@ -296,12 +299,75 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
         f"{design.acceptance.leg_length * 1e3:g} mm after | {pos['step_recovery_s'] * 1e3:.0f} ms "
         "(paper: about 20 ms) |",
         "",
-        "Not yet in this report: certificates, the closed loop (Tables 3-7).", ""]
+        "Not yet in this report: figures, the multibody fidelity.", ""]
     return "\n".join(lines)
 
 
-def reproduce(design: Design, out_dir: str | Path = "out") -> PipelineResult:
+# the paper's Table 7 is not in the seed text as numbers per cell; Table 4 (condition 6) is
+PAPER_TABLE4 = {"Fx": 94.0135, "Fy": 96.8041, "Fz": 96.8998, "Mx": 98.7399, "My": 98.3256, "Mz": 98.4955}
+PAPER_TABLE3_ERROR = {"x_mm": -0.0012, "y_mm": 0.0013, "z_mm": -0.0218, "phi_deg": -0.0011,
+                      "theta_deg": -0.0009, "Phi_deg": -0.0016}  # actual - target
+
+
+def _certificate_markdown(cert: dict[str, Any]) -> list[str]:
+    lines = ["## Stability certificates of the admittance loop", "",
+             f"Verdict: **{'certified' if cert['certified'] else 'NOT certified'}**"
+             + (f" ({cert['reason']})" if cert["reason"] else ""), "",
+             "| certificate | verdict | decay rate | claim |", "|---|---|---|---|"]
+    for kind in ("nominal", "robust", "passivity"):
+        c = cert[kind]
+        rate = f"{c['decay_rate']:.6f}" if c["decay_rate"] else "-"
+        lines.append(f"| {kind} | {'certified' if c['certified'] else 'not certified'} | {rate} | {c['claim']} |")
+    ok = sum(a["certified"] for a in cert["along_motion"])
+    lines += ["", f"Along the motion: {ok}/{len(cert['along_motion'])} poses certified at drift "
+              f"{cert['drift']:g}. Largest certified drift: {cert['max_drift']:.3f}.", ""]
+    return lines
+
+
+def _mark(ok: bool) -> str:
+    return "" if ok else " ✗"
+
+
+def _campaign_markdown(design: Design, camp: dict[str, Any]) -> list[str]:
+    acc = design.acceptance
+    lines = ["## Nine working conditions (Tables 5-7)", "",
+             f"{camp['runs']} runs ({camp['fidelity']}, {camp['seeds']} disturbance seeds, mean and worst "
+             f"over the seeds) in {camp['wall_s']:.1f} s. ✗ marks a cell outside Table 1 "
+             f"(±{acc.position * 1e3:g} mm, ±{np.rad2deg(acc.orientation):g} deg, ≥ {acc.suppression:.0%}).", "",
+             "### Table 6: final workpiece pose error (actual − target, mean over seeds)", "",
+             "| id | load | range | x (mm) | y (mm) | z (mm) | φ (deg) | θ (deg) | Φ (deg) | legs at 4 s (mm) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in camp["conditions"]:
+        a = r["acceptance"]
+        cells = [f"{v:+.4f}{_mark(ok)}" for v, ok in zip(r["final_error_mm"], a["position"])]
+        cells += [f"{v:+.4f}{_mark(ok)}" for v, ok in zip(r["final_error_deg"], a["orientation"])]
+        legs = f"{r['leg_error_final_max_mm']:.4f}{_mark(all(a['leg_length']))}"
+        lines.append(f"| {r['id']} | {r['load']} | {r['target']} | " + " | ".join(cells) + f" | {legs} |")
+    lines += ["", "Paper, Table 3 (condition 6): " + ", ".join(f"{k} {v:+.4f}" for k, v in PAPER_TABLE3_ERROR.items()),
+              "", "### Table 7: internal force-moment suppression, % (mean; worst over seeds)", "",
+              "| id | load | range | Fx | Fy | Fz | Mx | My | Mz |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in camp["conditions"]:
+        ok = r["acceptance"]["suppression"]
+        cells = [f"{m:.1f}; {w:.1f}{_mark(o)}" for m, w, o in zip(r["suppression_percent"].values(),
+                                                                  r["suppression_percent_worst"].values(), ok)]
+        lines.append(f"| {r['id']} | {r['load']} | {r['target']} | " + " | ".join(cells) + " |")
+    lines += ["", "Paper, Table 4 (condition 6): " + ", ".join(f"{k} {v:.1f}" for k, v in PAPER_TABLE4.items()),
+              "", "Mean |F_in| without admittance (N, N m), condition by condition:", "",
+              "| id | Fx | Fy | Fz | Mx | My | Mz |", "|---|---|---|---|---|---|---|"]
+    for r in camp["conditions"]:
+        lines.append(f"| {r['id']} | " + " | ".join(f"{v:.4g}" for v in r["internal_force_mean_abs_without"].values())
+                     + " |")
+    lines += ["", "In the rigid-drive plant the load does not enter the loop (irreversible drives), so "
+              "conditions that share a target give the same numbers; the secondary's legs at 4 s still "
+              "follow the moving asynchrony and are reported in results.json, not judged.", ""]
+    return lines
+
+
+def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,
+              workers: int = 2) -> PipelineResult:
     """Run the pipeline on ``design`` and write ``results.json`` and ``report.md`` to ``out_dir``.
+
+    ``seeds`` disturbance draws for the campaign (default: the design's), on ``workers`` processes.
 
     Raises
     ------
@@ -310,9 +376,13 @@ def reproduce(design: Design, out_dir: str | Path = "out") -> PipelineResult:
     """
     out = prepare_output_dir(out_dir)
     start = time.perf_counter()
+    position = position_design(design)
+    controller = position.discrete.controller
     results = {"design": {"name": design.name, "source": str(design.source), "sha256": design.sha256},
                "kinematics": kinematic_study(design),
-               "position_controller": position_design(design).summary()}
+               "position_controller": position.summary(),
+               "certificates": certify_design(design, controller),
+               "campaign": run_campaign(design, controller, seeds=seeds, workers=workers)}
     results["wall_s"] = time.perf_counter() - start
     files = (atomic_write_text(out / "results.json", to_json(results)),
              atomic_write_text(out / "report.md", _report_markdown(design, results)))

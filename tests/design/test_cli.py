@@ -57,7 +57,7 @@ def test_check_json_reports_targets(capsys):
 
 def test_reproduce_writes_report(tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["reproduce", "--out", str(out)]) == 0
+    assert main(["reproduce", "--out", str(out), "--seeds", "1"]) == 0
     results = json.loads((out / "results.json").read_text())
     assert "# hexalign report" in (out / "report.md").read_text()
     for entry in results["kinematics"]["targets"].values():
@@ -65,6 +65,11 @@ def test_reproduce_writes_report(tmp_path, capsys):
             tracking = entry[platform]["tracking"]
             assert tracking["newton"]["failures"] == 0 and tracking["broyden"]["failures"] == 0
     assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
+    assert results["certificates"]["certified"]
+    rows = results["campaign"]["conditions"]
+    assert [r["id"] for r in rows] == list(range(1, 10))
+    report = (out / "report.md").read_text()
+    assert "Table 7" in report and "Stability certificates" in report
 
 
 def test_reproduce_unwritable_out(tmp_path, capsys):
