@@ -23,7 +23,7 @@ import numpy as np
 
 from design.outputs import atomic_write_text, pose_mm_deg, prepare_output_dir, to_json
 from design.spec import Design
-from models.actuator import cylinder_transfer_function
+from models.actuator import cylinder_transfer_function, identify_actuator, step_response
 from models.geometry import StewartGeometry, WorkpieceGeometry
 from models.kinematics import (condition_number, forward_kinematics, inverse_kinematics,
                                stroke_check)
@@ -164,6 +164,19 @@ class PositionDesign:
         return out
 
 
+def actuator_identification(design: Design) -> dict[str, Any]:
+    """Re-identify eq. (16) from a simulated step of the design's cylinder (seeded noise)."""
+    a = design.actuator
+    t = np.linspace(0.0, 0.02, 401)
+    size = design.disturbances.step.size
+    rng = np.random.default_rng(a.identification_seed)
+    y = step_response(a, t, size) + rng.normal(size=t.size) * a.identification_noise_fraction * size
+    fit = identify_actuator(t, np.full(t.size, size), y)
+    return {"identified": fit, "design": {"a1": a.a1 / a.a0, "a2": a.a2 / a.a0, "b0": a.b0 / a.a0},
+            "relative_error": {k: fit[k] / (getattr(a, k) / a.a0) - 1 for k in ("a1", "a2", "b0")},
+            "noise_fraction": a.identification_noise_fraction, "samples": int(t.size)}
+
+
 def position_design(design: Design, method: str = "lmi") -> PositionDesign:
     """Synthesize, cross-check and discretise the position controller of ``design``.
 
@@ -279,6 +292,11 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
               "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", ""]
     lines += _certificate_markdown(results["certificates"])
     lines += _campaign_markdown(design, results["campaign"])
+    ident = results["actuator_identification"]
+    lines += ["## Electric cylinder (eq. 16), re-identified from a simulated step", "",
+              f"{ident['samples']} samples, {ident['noise_fraction']:.0%} noise: "
+              + ", ".join(f"{k} = {ident['identified'][k]:.6g} (design {ident['design'][k]:.6g}, "
+                          f"{ident['relative_error'][k]:+.2%})" for k in ("a1", "a2", "b0")), ""]
     pos = results["position_controller"]
     d = pos["discrete"]
     cross = pos["cross_check"]
@@ -380,6 +398,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     controller = position.discrete.controller
     results = {"design": {"name": design.name, "source": str(design.source), "sha256": design.sha256},
                "kinematics": kinematic_study(design),
+               "actuator_identification": actuator_identification(design),
                "position_controller": position.summary(),
                "certificates": certify_design(design, controller),
                "campaign": run_campaign(design, controller, seeds=seeds, workers=workers)}

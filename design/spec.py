@@ -58,7 +58,9 @@ SCHEMA = Table((
     ("conditions", TableArray(Table((F("id", kind="int", bound="positive"), F("load", kind="str"),
                                      F("target", kind="str"))))),
     ("actuator", Table((F("a0", bound="positive"), F("a1", "per_s", bound="positive"),
-                        F("a2", "per_s2", bound="positive"), F("b0", "per_s2", bound="positive")))),
+                        F("a2", "per_s2", bound="positive"), F("b0", "per_s2", bound="positive"),
+                        F("identification_noise_fraction", bound="nonneg"),
+                        F("identification_seed", kind="int", bound="nonneg")))),
     ("weights", Table(tuple(
         (name, Table((F("numerator", "coeffs", kind="coeffs"), F("denominator", "coeffs", kind="coeffs")),
                      required=(name == "W1")))
@@ -186,6 +188,8 @@ class ActuatorSpec:
     a1: float
     a2: float
     b0: float
+    identification_noise_fraction: float
+    identification_seed: int
 
 
 @dataclass(frozen=True)
