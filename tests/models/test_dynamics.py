@@ -1,0 +1,80 @@
+"""Pinocchio closed-chain dynamics of one platform against virtual work, Newton and energy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from models.dynamics import Masses, StewartDynamics
+from models.kinematics import inverse_kinematics, jacobian, pose_jacobian
+
+G = 9.80665
+POSE_OFFSET = np.array([0.01, -0.005, 0.05, 0.03, -0.02, 0.04])
+
+
+@pytest.fixture(scope="module")
+def massless(geometry):
+    return StewartDynamics(geometry, Masses(25.0, 0.0, 0.0))
+
+
+@pytest.fixture(scope="module")
+def heavy_legs(geometry):
+    return StewartDynamics(geometry, Masses(25.0, 3.0, 3.0))
+
+
+def test_configuration_closes_the_chain(geometry, heavy_legs):
+    pose = geometry.home_pose + POSE_OFFSET
+    q = heavy_legs.configuration(pose)
+    assert heavy_legs.closure_error(q) < 1e-12
+    np.testing.assert_allclose(heavy_legs.extensions(q), inverse_kinematics(geometry, pose) - geometry.home_lengths,
+                               atol=1e-14)
+    np.testing.assert_allclose(heavy_legs.platform_pose(q), pose, atol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_static_massless_legs_is_virtual_work(geometry, massless, seed):
+    rng = np.random.default_rng(seed)
+    pose = geometry.home_pose + POSE_OFFSET * rng.uniform(-1, 1, 6)
+    wrench = rng.normal(size=6) * np.array([50, 50, 50, 5, 5, 5])
+    tau, _ = massless.inverse_dynamics(pose, wrench=wrench)
+    weight = np.array([0, 0, -25.0 * G, 0, 0, 0])
+    # virtual work: J^T tau + applied wrench = 0 at rest (J of eq. 3)
+    np.testing.assert_allclose(tau, np.linalg.solve(jacobian(geometry, pose).T, -(wrench + weight)), rtol=1e-9)
+
+
+def test_static_with_leg_masses_is_energy_gradient(geometry, heavy_legs):
+    """At rest the actuators' virtual work balances the potential energy: (dl/dq)^T tau = dV/dq,
+    with dV/dq by finite differences of the mechanism's potential energy."""
+    pose = geometry.home_pose + POSE_OFFSET
+    tau, _ = heavy_legs.inverse_dynamics(pose)
+    h = 1e-6
+    grad = np.array([(pin.computePotentialEnergy(heavy_legs.model, heavy_legs.data, heavy_legs.configuration(pose + h * e))
+                      - pin.computePotentialEnergy(heavy_legs.model, heavy_legs.data, heavy_legs.configuration(pose - h * e)))
+                     / (2 * h) for e in np.eye(6)])
+    np.testing.assert_allclose(pose_jacobian(geometry, pose).T @ tau, grad, rtol=1e-6, atol=1e-6)
+    # the legs' own weight changes the forces against the massless-leg solution
+    weight = np.array([0, 0, -25.0 * G, 0, 0, 0])
+    assert not np.allclose(tau, np.linalg.solve(jacobian(geometry, pose).T, -weight), rtol=1e-3)
+
+
+def test_inverse_then_forward_dynamics(geometry, heavy_legs):
+    pose = geometry.home_pose + POSE_OFFSET
+    rate = np.array([0.01, 0.02, -0.01, 0.05, -0.03, 0.02])
+    acc = np.array([0.1, -0.2, 0.3, 0.5, 0.4, -0.3])
+    tau, _ = heavy_legs.inverse_dynamics(pose, rate, acc)
+    q = heavy_legs.configuration(pose)
+    v = heavy_legs.velocity(q, rate, pose)
+    expected = heavy_legs.acceleration(q, v, pose, rate, acc)
+    np.testing.assert_allclose(heavy_legs.forward_dynamics(q, v, tau), expected, atol=1e-8)
+
+
+def test_passive_run_conserves_energy(geometry):
+    dyn = StewartDynamics(geometry, Masses(25.0, 3.0, 3.0), gravity=0.0)
+    pose = geometry.home_pose + POSE_OFFSET
+    q = dyn.configuration(pose)
+    v = dyn.velocity(q, np.array([0.02, -0.01, 0.03, 0.1, -0.05, 0.08]), pose)
+    run = dyn.simulate(q, v, np.zeros(6), duration=1.0, step=1e-3)
+    drift = np.abs(run.energy - run.energy[0]).max() / run.energy[0]
+    assert drift < 1e-4
+    assert run.closure_error.max() < 1e-9
