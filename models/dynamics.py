@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
 
-__all__ = ["StewartDynamics", "Masses", "SimulationResult"]
+__all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,66 @@ def _rod_inertia(mass: float, length: float, radius: float = 0.02) -> pin.Inerti
     return pin.Inertia(mass, np.array([0.0, 0.0, 0.5 * length]), np.diag([ixx, ixx, izz]))
 
 
+@dataclass
+class _PlatformIds:
+    platform_joint: int
+    leg_rotations: list
+    u_joints: list
+    prismatic: list
+    rod_ends: list
+
+
+def _add_platform(model: pin.Model, geometry: StewartGeometry, masses: Masses, base: pin.SE3, prefix: str,
+                  platform_joint: int) -> _PlatformIds:
+    """Add the six legs of a platform whose base frame is ``base`` in the world (the moving
+    platform's free joint ``platform_joint`` already exists)."""
+    home = geometry.home_pose
+    home_length = geometry.home_lengths
+    ids = _PlatformIds(platform_joint, [], [], [], [])
+    for i in range(6):
+        b = geometry.fixed_points[i]
+        a_home = rotation_zyx(home[3:]) @ geometry.moving_points[i] + home[:3]
+        rot = _leg_frame(a_home - b)
+        ids.leg_rotations.append(rot)
+        ju1 = model.addJoint(0, pin.JointModelRX(), base * pin.SE3(rot, b), f"{prefix}leg{i + 1}_u1")
+        ju2 = model.addJoint(ju1, pin.JointModelRY(), pin.SE3.Identity(), f"{prefix}leg{i + 1}_u2")
+        model.appendBodyToJoint(ju2, _rod_inertia(masses.cylinder, 0.5 * home_length[i]), pin.SE3.Identity())
+        jp = model.addJoint(ju2, pin.JointModelPZ(), pin.SE3.Identity(), f"{prefix}leg{i + 1}_cylinder")
+        model.appendBodyToJoint(jp, _rod_inertia(masses.rod, 0.5 * home_length[i]),
+                                pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5 * home_length[i]])))
+        ids.u_joints.append((ju1, ju2))
+        ids.prismatic.append(jp)
+        ids.rod_ends.append((jp, pin.SE3(np.eye(3), np.array([0.0, 0.0, home_length[i]]))))
+    return ids
+
+
+def _add_platform_body(model: pin.Model, geometry: StewartGeometry, mass: float, base: pin.SE3,
+                       name: str) -> int:
+    joint = model.addJoint(0, pin.JointModelFreeFlyer(), base, name)
+    radius, thick = float(np.linalg.norm(geometry.moving_points[0, :2])), 0.02
+    model.appendBodyToJoint(joint, pin.Inertia(
+        mass, np.zeros(3), np.diag([mass * (3 * radius**2 + thick**2) / 12] * 2 + [mass * radius**2 / 2])),
+        pin.SE3.Identity())
+    return joint
+
+
+def _platform_configuration(model: pin.Model, ids: _PlatformIds, geometry: StewartGeometry, pose: np.ndarray,
+                            q: np.ndarray) -> None:
+    """Write the free joint and the leg joints of one platform at ``pose`` (in its base frame) into q."""
+    rot = rotation_zyx(pose[3:])
+    iq = model.joints[ids.platform_joint].idx_q
+    q[iq:iq + 3] = pose[:3]
+    q[iq + 3:iq + 7] = pin.Quaternion(rot).coeffs()
+    for i in range(6):
+        leg = rot @ geometry.moving_points[i] + pose[:3] - geometry.fixed_points[i]
+        d = ids.leg_rotations[i].T @ leg / np.linalg.norm(leg)
+        # z of Rx(alpha) Ry(beta) = (sin b, -sin a cos b, cos a cos b)
+        ju1, ju2 = ids.u_joints[i]
+        q[model.joints[ju1].idx_q] = np.arctan2(-d[1], d[2])
+        q[model.joints[ju2].idx_q] = np.arcsin(np.clip(d[0], -1, 1))
+        q[model.joints[ids.prismatic[i]].idx_q] = np.linalg.norm(leg) - geometry.home_lengths[i]
+
+
 class StewartDynamics:
     """Pinocchio model of one platform, built once; reuse it (its ``data``) in loops.
 
@@ -88,33 +148,12 @@ class StewartDynamics:
         self.masses = masses
         model = pin.Model()
         model.gravity = pin.Motion(np.array([0, 0, -gravity, 0, 0, 0]))
-        self.platform_joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "platform")
-        radius, thick = float(np.linalg.norm(geometry.moving_points[0, :2])), 0.02
-        m = max(masses.platform, 0.0)
-        model.appendBodyToJoint(self.platform_joint, pin.Inertia(
-            m, np.zeros(3), np.diag([m * (3 * radius**2 + thick**2) / 12] * 2 + [m * radius**2 / 2])),
-            pin.SE3.Identity())
-        home = geometry.home_pose
+        self.platform_joint = _add_platform_body(model, geometry, masses.platform, pin.SE3.Identity(), "platform")
+        ids = _add_platform(model, geometry, masses, pin.SE3.Identity(), "", self.platform_joint)
         self.home_length = geometry.home_lengths
-        self.leg_rotations = []
-        self.prismatic_joints = []
-        self.u_joints = []
-        rod_ends = []
-        for i in range(6):
-            b = geometry.fixed_points[i]
-            a_home = rotation_zyx(home[3:]) @ geometry.moving_points[i] + home[:3]
-            rot = _leg_frame(a_home - b)
-            self.leg_rotations.append(rot)
-            ju1 = model.addJoint(0, pin.JointModelRX(), pin.SE3(rot, b), f"leg{i + 1}_u1")
-            ju2 = model.addJoint(ju1, pin.JointModelRY(), pin.SE3.Identity(), f"leg{i + 1}_u2")
-            model.appendBodyToJoint(ju2, _rod_inertia(masses.cylinder, 0.5 * self.home_length[i]),
-                                    pin.SE3.Identity())
-            jp = model.addJoint(ju2, pin.JointModelPZ(), pin.SE3.Identity(), f"leg{i + 1}_cylinder")
-            model.appendBodyToJoint(jp, _rod_inertia(masses.rod, 0.5 * self.home_length[i]),
-                                    pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.5 * self.home_length[i]])))
-            self.u_joints.append((ju1, ju2))
-            self.prismatic_joints.append(jp)
-            rod_ends.append((jp, pin.SE3(np.eye(3), np.array([0.0, 0.0, self.home_length[i]]))))
+        self.leg_rotations, self.u_joints, self.prismatic_joints = ids.leg_rotations, ids.u_joints, ids.prismatic
+        rod_ends = ids.rod_ends
+        self._ids = ids
         self.model = model
         self.data = model.createData()
         # constraints are created after the model is complete (Pinocchio 4 requirement)
@@ -139,22 +178,8 @@ class StewartDynamics:
 
     def configuration(self, pose: np.ndarray) -> np.ndarray:
         """Full configuration q (nq,) of the mechanism at a platform pose (6,) (leg joints by IK)."""
-        g = self.geometry
-        rot = rotation_zyx(pose[3:])
         q = pin.neutral(self.model)
-        iq = self.model.joints[self.platform_joint].idx_q
-        q[iq:iq + 3] = pose[:3]
-        q[iq + 3:iq + 7] = pin.Quaternion(rot).coeffs()
-        for i in range(6):
-            leg = rot @ g.moving_points[i] + pose[:3] - g.fixed_points[i]
-            d = self.leg_rotations[i].T @ leg / np.linalg.norm(leg)
-            # z of Rx(alpha) Ry(beta) = (sin b, -sin a cos b, cos a cos b)
-            beta = np.arcsin(np.clip(d[0], -1, 1))
-            alpha = np.arctan2(-d[1], d[2])
-            ju1, ju2 = self.u_joints[i]
-            q[self.model.joints[ju1].idx_q] = alpha
-            q[self.model.joints[ju2].idx_q] = beta
-            q[self.model.joints[self.prismatic_joints[i]].idx_q] = np.linalg.norm(leg) - self.home_length[i]
+        _platform_configuration(self.model, self._ids, self.geometry, np.asarray(pose, dtype=float), q)
         return q
 
     def platform_pose(self, q: np.ndarray) -> np.ndarray:
@@ -314,3 +339,162 @@ class StewartDynamics:
             energy.append(self.energy(q, v))
         return SimulationResult(np.arange(n + 1) * step, np.array(qs), np.array(vs), np.array(closure),
                                 np.array(energy))
+
+
+class DualAssembly:
+    """Both platforms at their world placements and the workpiece between them.
+
+    The workpiece (a uniform box of the condition's mass) is welded to the primary's moving
+    platform (``CONTACT_6D``) and tied to the secondary's by the bushing wrench of
+    :func:`models.coupling.bushing_wrench`, applied as generalised forces. World frame {W} =
+    the primary's fixed frame.
+
+    Parameters
+    ----------
+    geometry : StewartGeometry
+    workpiece : WorkpieceGeometry
+    masses : Masses
+    load_mass : float
+        Workpiece mass, kg.
+    bushing_stiffness, bushing_damping : ndarray (6,)
+    """
+
+    def __init__(self, geometry: StewartGeometry, workpiece: Any, masses: Masses, load_mass: float,
+                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, gravity: float = 9.80665) -> None:
+        self.geometry, self.workpiece = geometry, workpiece
+        self.k_b, self.d_b = np.asarray(bushing_stiffness), np.asarray(bushing_damping)
+        model = pin.Model()
+        model.gravity = pin.Motion(np.array([0, 0, -gravity, 0, 0, 0]))
+        self.bases = [pin.SE3(np.eye(3), np.asarray(workpiece.primary_base)),
+                      pin.SE3(np.eye(3), np.asarray(workpiece.secondary_base))]
+        self.platform_joints, self.ids = [], []
+        for k, (base, name) in enumerate(zip(self.bases, ("primary", "secondary"))):
+            joint = _add_platform_body(model, geometry, masses.platform, base, f"{name}_platform")
+            self.platform_joints.append(joint)
+            self.ids.append(_add_platform(model, geometry, masses, base, f"{name}_", joint))
+        self.workpiece_joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "workpiece")
+        sx, sy, sz = np.asarray(workpiece.size)
+        model.appendBodyToJoint(self.workpiece_joint, pin.Inertia(load_mass, np.zeros(3), np.diag(
+            [load_mass * (sy**2 + sz**2) / 12, load_mass * (sx**2 + sz**2) / 12,
+             load_mass * (sx**2 + sy**2) / 12])), pin.SE3.Identity())
+        self.model, self.data = model, model.createData()
+        self.primary_attachment = pin.SE3(np.eye(3), np.asarray(workpiece.primary_attachment))
+        self.secondary_attachment = pin.SE3(np.eye(3), np.asarray(workpiece.secondary_attachment))
+        self.constraints = pin.StdVec_RigidConstraintModel()
+        for ids in self.ids:
+            for i, (jp, placement) in enumerate(ids.rod_ends):
+                self.constraints.append(pin.RigidConstraintModel(
+                    pin.ContactType.CONTACT_3D, model, jp, placement, ids.platform_joint,
+                    pin.SE3(np.eye(3), geometry.moving_points[i]), pin.ReferenceFrame.LOCAL))
+        self.weld_index = len(self.constraints)
+        self.constraints.append(pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_6D, model, self.workpiece_joint, self.primary_attachment,
+            self.platform_joints[0], pin.SE3.Identity(), pin.ReferenceFrame.LOCAL))
+        self.constraint_datas = pin.StdVec_RigidConstraintData()
+        for c in self.constraints:
+            self.constraint_datas.append(c.createData())
+        pin.initConstraintDynamics(self.model, self.data, self.constraints, self.constraint_datas)
+        self.v_index_prismatic = [model.joints[j].idx_v for ids in self.ids for j in ids.prismatic]
+
+    def configuration(self, primary_pose: np.ndarray, secondary_pose: np.ndarray,
+                      workpiece_pose: np.ndarray | None = None) -> np.ndarray:
+        """q of the assembly: platform poses in their base frames; the workpiece welded to the
+        primary unless ``workpiece_pose`` (in {W}) is given."""
+        q = pin.neutral(self.model)
+        # the free joints are placed at their bases, so platform poses are in their own {B}
+        for ids, pose in zip(self.ids, (primary_pose, secondary_pose)):
+            _platform_configuration(self.model, ids, self.geometry, np.asarray(pose, dtype=float), q)
+        if workpiece_pose is None:
+            workpiece_pose = self.workpiece.workpiece_pose_from_primary(np.asarray(primary_pose, dtype=float))
+        iq = self.model.joints[self.workpiece_joint].idx_q
+        q[iq:iq + 3] = workpiece_pose[:3]
+        q[iq + 3:iq + 7] = pin.Quaternion(rotation_zyx(workpiece_pose[3:])).coeffs()
+        return q
+
+    def bushing(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bushing wrench (6,) on the secondary platform in the bushing frame, and the generalised
+        forces (nv,) of it and of its reaction on the workpiece."""
+        from models.coupling import bushing_wrench, rotation_vector  # noqa: PLC0415 (models-internal)
+
+        pin.forwardKinematics(self.model, self.data, q, v)
+        pin.computeJointJacobians(self.model, self.data, q)
+        o_att = self.data.oMi[self.workpiece_joint] * self.secondary_attachment
+        o_plat = self.data.oMi[self.platform_joints[1]]
+        rel = o_att.inverse() * o_plat
+        delta = np.concatenate([rel.translation, rotation_vector(rel.rotation)])
+        # relative twist in attachment axes: both bodies' spatial velocities at the platform origin
+        v_plat = o_plat.act(self.data.v[self.platform_joints[1]])           # world axes, about world origin
+        v_att = self.data.oMi[self.workpiece_joint].act(self.data.v[self.workpiece_joint])
+        dv = v_plat - v_att
+        r_att = o_att.rotation.T
+        lin = dv.linear + np.cross(dv.angular, o_plat.translation)          # velocity of the platform origin
+        twist = np.concatenate([r_att @ lin, r_att @ dv.angular])
+        wrench = bushing_wrench(delta, twist, self.k_b, self.d_b)
+        # wrench on the platform at its origin, in attachment axes -> world -> generalised forces
+        f_world = pin.Force(o_att.rotation @ wrench[:3], o_att.rotation @ wrench[3:])
+        j_plat = pin.getJointJacobian(self.model, self.data, self.platform_joints[1], pin.ReferenceFrame.LOCAL)
+        j_wp = pin.getJointJacobian(self.model, self.data, self.workpiece_joint, pin.ReferenceFrame.LOCAL)
+        f_plat = o_plat.actInv(pin.SE3(np.eye(3), o_plat.translation).act(f_world))
+        o_wp = self.data.oMi[self.workpiece_joint]
+        f_wp = o_wp.actInv(pin.SE3(np.eye(3), o_plat.translation).act(-f_world))
+        generalised = j_plat.T @ f_plat.vector + j_wp.T @ f_wp.vector
+        return wrench, generalised
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray,
+                         actuator_force: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Accelerations (nv,), the weld wrench (6,) on the workpiece in its attachment frame (N, N m),
+        and the bushing wrench (6,), under the 12 actuator forces (primary legs, then secondary)."""
+        wrench, generalised = self.bushing(q, v)
+        tau = generalised.copy()
+        tau[self.v_index_prismatic] += actuator_force
+        prox = pin.ProximalSettings(1e-12, 1e-10, 20)
+        a = pin.constraintDynamics(self.model, self.data, q, v, tau, self.constraints, self.constraint_datas,
+                                   prox).copy()
+        weld = np.asarray(self.constraint_datas[self.weld_index].contact_force.vector).copy()
+        return a, weld, wrench
+
+    def simulate(self, q0: np.ndarray, v0: np.ndarray, actuator_force: np.ndarray, duration: float,
+                 step: float) -> SimulationResult:
+        """Fixed-step RK4 under held actuator forces (12,); closure error and energy recorded
+        (the energy excludes the bushing's elastic energy)."""
+        n = int(round(duration / step))
+        q, v = q0.copy(), v0.copy()
+        qs, vs, closure, energy = [q.copy()], [v.copy()], [], []
+
+        def f(qq, vv):
+            return vv, self.forward_dynamics(qq, vv, actuator_force)[0]
+
+        def record(qq, vv):
+            pin.forwardKinematics(self.model, self.data, qq)
+            closure.append(max(np.linalg.norm((self.data.oMi[c.joint1_id] * c.joint1_placement).translation
+                                              - (self.data.oMi[c.joint2_id] * c.joint2_placement).translation)
+                               for c in self.constraints))
+            energy.append(float(pin.computeKineticEnergy(self.model, self.data, qq, vv)
+                                + pin.computePotentialEnergy(self.model, self.data, qq)))
+
+        record(q, v)
+        for _ in range(n):
+            k1q, k1v = f(q, v)
+            k2q, k2v = f(pin.integrate(self.model, q, 0.5 * step * k1q), v + 0.5 * step * k1v)
+            k3q, k3v = f(pin.integrate(self.model, q, 0.5 * step * k2q), v + 0.5 * step * k2v)
+            k4q, k4v = f(pin.integrate(self.model, q, step * k3q), v + step * k3v)
+            q = pin.integrate(self.model, q, step / 6 * (k1q + 2 * k2q + 2 * k3q + k4q))
+            v = v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            qs.append(q.copy())
+            vs.append(v.copy())
+            record(q, v)
+        return SimulationResult(np.arange(n + 1) * step, np.array(qs), np.array(vs), np.array(closure),
+                                np.array(energy))
+
+
+def static_actuator_forces(single: StewartDynamics, workpiece: Any, primary_pose: np.ndarray,
+                           secondary_pose: np.ndarray, load_mass: float,
+                           gravity: float = 9.80665) -> np.ndarray:
+    """Actuator forces (12,) that hold the assembly at rest with no bushing load: the primary
+    carries the welded workpiece (its weight at the workpiece centre), the secondary itself."""
+    wp_pose = workpiece.workpiece_pose_from_primary(primary_pose)
+    arm = wp_pose[:3] - np.asarray(workpiece.primary_base) - primary_pose[:3]
+    weight = np.array([0.0, 0.0, -load_mass * gravity])
+    payload = np.concatenate([weight, np.cross(arm, weight)])
+    return np.concatenate([single.inverse_dynamics(primary_pose, wrench=payload)[0],
+                           single.inverse_dynamics(secondary_pose)[0]])

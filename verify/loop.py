@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from models.coupling import bushing_wrench, rotation_vector
 from models.errors import HexalignError
 from models.geometry import StewartGeometry, WorkpieceGeometry, pose_to_transform
 from models.kinematics import forward_kinematics, inverse_kinematics, jacobian
@@ -102,23 +103,12 @@ class RunRecord:
     info: dict[str, Any] = field(default_factory=dict)
 
 
-def _rotvec(rot: np.ndarray) -> np.ndarray:
-    """Rotation vectors (..., 3) of rotation matrices (..., 3, 3) (small or not)."""
-    vee = 0.5 * np.stack([rot[..., 2, 1] - rot[..., 1, 2], rot[..., 0, 2] - rot[..., 2, 0],
-                          rot[..., 1, 0] - rot[..., 0, 1]], axis=-1)
-    sin = np.linalg.norm(vee, axis=-1, keepdims=True)
-    cos = 0.5 * (np.trace(rot, axis1=-2, axis2=-1)[..., None] - 1.0)
-    angle = np.arctan2(sin, cos)
-    factor = np.where(sin > 1e-12, angle / np.where(sin > 1e-12, sin, 1.0), 1.0)
-    return vee * factor
-
-
 def _relative(att_pose: np.ndarray, plat_pose: np.ndarray) -> np.ndarray:
     """Pose (R, 6) of the platform frame relative to the attachment frame: translation in the
     attachment frame and rotation vector."""
     t_att, t_pl = pose_to_transform(att_pose), pose_to_transform(plat_pose)
     rel = np.linalg.solve(t_att, t_pl)
-    return np.concatenate([rel[..., :3, 3], _rotvec(rel[..., :3, :3])], axis=-1)
+    return np.concatenate([rel[..., :3, 3], rotation_vector(rel[..., :3, :3])], axis=-1)
 
 
 def _twist(geometry: StewartGeometry, pose: np.ndarray, rates: np.ndarray) -> np.ndarray:
@@ -248,7 +238,7 @@ def simulate(model: LoopModel, runs: list[RunSpec]) -> list[RunRecord]:
         dv = tw2[:, :3] - v_att - np.cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
         rel_twist = np.concatenate([np.einsum("rij,rj->ri", rot_att_t, dv),
                                     np.einsum("rij,rj->ri", rot_att_t, tw2[:, 3:] - tw1[:, 3:])], axis=1)
-        f_mea = -k_b * delta - d_b * rel_twist
+        f_mea = bushing_wrench(delta, rel_twist, k_b, d_b)
         f_in = f_mea - f_sync[k]
         gen_force = np.einsum("rji,rj->ri", bushing_map(p2), f_in)
         # controllers and cylinders (ZOH), then the admittance with this sample's wrench

@@ -10,6 +10,7 @@ from models.dynamics import Masses, StewartDynamics
 from models.kinematics import inverse_kinematics, jacobian, pose_jacobian
 
 G = 9.80665
+TABLE2_ROT_STIFFNESS = 8.73e6 * 1e-3 * 180 / np.pi  # Table 2: 8.73e6 N mm/deg, in N m/rad
 POSE_OFFSET = np.array([0.01, -0.005, 0.05, 0.03, -0.02, 0.04])
 
 
@@ -78,3 +79,47 @@ def test_passive_run_conserves_energy(geometry):
     drift = np.abs(run.energy - run.energy[0]).max() / run.energy[0]
     assert drift < 1e-4
     assert run.closure_error.max() < 1e-9
+
+
+@pytest.fixture(scope="module")
+def assembly(design, geometry, workpiece):
+    from models.dynamics import DualAssembly
+
+    return DualAssembly(geometry, workpiece, Masses.from_design(design), design.condition(6).mass,
+                        design.bushing.stiffness, design.bushing.damping)
+
+
+def test_assembly_at_rest_weld_carries_the_workpiece(design, geometry, workpiece, assembly):
+    from models.dynamics import static_actuator_forces
+
+    mass = design.condition(6).mass
+    p1, p2 = workpiece.platform_poses(workpiece.home_pose)
+    q = assembly.configuration(p1, p2)
+    v = np.zeros(assembly.model.nv)
+    forces = static_actuator_forces(StewartDynamics(geometry, Masses.from_design(design)), workpiece, p1, p2, mass)
+    acc, weld, bushing = assembly.forward_dynamics(q, v, forces)
+    assert np.abs(acc).max() < 1e-8                    # the single-platform statics hold it still
+    np.testing.assert_allclose(bushing, 0.0, atol=1e-9)  # no mismatch, no bushing force
+    # the weld carries the weight, and its moment about the attachment (centre 650 mm along x)
+    np.testing.assert_allclose(weld[:3], [0, 0, mass * G], atol=1e-6)
+    np.testing.assert_allclose(weld[3:], [0, -mass * G * 0.65, 0], atol=1e-5)
+
+
+def test_assembly_bushing_mismatch(workpiece, assembly):
+    p1, p2 = workpiece.platform_poses(workpiece.home_pose)
+    v = np.zeros(assembly.model.nv)
+    wrench, _ = assembly.bushing(assembly.configuration(p1, p2 + np.array([0.001, 0, 0, 0, 0, 0])), v)
+    np.testing.assert_allclose(wrench, [-3.5e4, 0, 0, 0, 0, 0], atol=1e-6)
+    wrench, _ = assembly.bushing(assembly.configuration(p1, p2 + np.array([0, 0, 0, 0, 0, 1e-3])), v)
+    np.testing.assert_allclose(wrench[5], -TABLE2_ROT_STIFFNESS * 1e-3, rtol=1e-6)
+
+
+def test_assembly_short_run_keeps_closure(design, geometry, workpiece, assembly):
+    from models.dynamics import static_actuator_forces
+
+    p1, p2 = workpiece.platform_poses(workpiece.home_pose)
+    q = assembly.configuration(p1, p2 + np.array([0.0002, 0, 0, 0, 0, 0]))
+    forces = static_actuator_forces(StewartDynamics(geometry, Masses.from_design(design)), workpiece, p1, p2,
+                                    design.condition(6).mass)
+    run = assembly.simulate(q, np.zeros(assembly.model.nv), forces, duration=0.02, step=2e-4)
+    assert run.closure_error.max() < 1e-9 and np.all(np.isfinite(run.q))
