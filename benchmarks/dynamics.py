@@ -74,7 +74,7 @@ Command: `.venv/bin/python benchmarks/dynamics.py --repeats {args.repeats} --ste
 | assembly (2 platforms + welded workpiece, bushing wrench), forward dynamics | {t_afd:.0f} |
 
 A {args.duration:g} s assembly run, RK4 at {args.step * 1e3:g} ms under held forces: {wall:.1f} s wall,
-real-time factor {args.duration / wall:.2f}× (target ≥ 1×); {'stable' if stable else 'DIVERGED (closure lost: take a smaller step)'},
+real-time factor {args.duration / wall:.2f}× (target ≥ 1×); {'stable' if stable else 'closure NOT kept below 1e-6 m'},
 largest closure error {np.nanmax(run.closure_error):.1e} m. The inverse dynamics is dominated by Python
 (configuration and the closure Jacobian assembled per call), not by Pinocchio.
 """

@@ -48,6 +48,12 @@ def main() -> None:
             run_specs(design, [6], batch_seeds // 2)
         t = median(lambda: simulate(model, specs), args.repeats)
         rows.append(f"| {len(specs)} run(s), one process | {t:.2f} s | {len(specs) * duration / t:.1f}× |")
+    import dataclasses  # noqa: PLC0415
+    short = [dataclasses.replace(sp, workpiece_path=sp.workpiece_path[:501], asynchrony=sp.asynchrony[:501])
+             for sp in run_specs(design, [6], 1, admittance=(True,))]
+    t_mb = median(lambda: simulate(model, short, "multibody"), 1)
+    rows.append(f"| multibody, 1 run of 0.5 s ({design.simulation.multibody_substeps} RK4 substeps/period) | "
+                f"{t_mb:.2f} s | {0.5 / t_mb:.2f}× |")
     t1 = median(lambda: run_campaign(design, controller, seeds=1, workers=1), args.repeats)
     t2 = median(lambda: run_campaign(design, controller, seeds=1, workers=2), args.repeats)
     body = f"""## Closed loop (benchmarks/loop.py)
@@ -66,7 +72,8 @@ Targets: rigid-drive ≥ 50× real time for one run — not reached: a step cost
 Python/numpy overhead (some twenty small array operations and one FK call) nearly whatever the batch,
 which is why batching runs pays and one run does not. Campaign ≤ 10 s on two cores: met; at 18 runs
 a second process does not pay for its start-up and for sending the records back (it does at 144 runs).
-The multibody fidelity has not landed.
+Multibody: ≥ 1× real time not reached (Pinocchio forward dynamics ~150 µs per call, 4 per RK4 step,
+10 steps per period, plus Python around it).
 """
     print(body)
     if not args.no_record:

@@ -222,20 +222,17 @@ def _condition_lines(rows: list[dict[str, Any]]) -> list[str]:
 
 def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
     from design.pipeline import position_design  # noqa: PLC0415
-    from verify.campaign import CampaignError, run_specs, simulate_runs  # noqa: PLC0415
+    from verify.campaign import run_specs, simulate_runs  # noqa: PLC0415
     from verify.loop import LoopModel  # noqa: PLC0415
     from verify.metrics import final_leg_error, final_pose_error, mean_abs_internal  # noqa: PLC0415
 
     design.condition(args.condition)
     fidelity = args.fidelity or design.simulation.fidelity
-    if fidelity != "rigid-drive":
-        raise CampaignError(f"fidelity '{fidelity}' is not available yet: the multibody plant has not "
-                            "landed; use --fidelity rigid-drive")
     controller = position_design(design).discrete.controller
     model = LoopModel.from_design(design, controller)
     modes = (False,) if args.no_admittance else (True, False)
     specs = run_specs(design, [args.condition], 1, admittance=modes, seed_offset=args.seed)
-    records = simulate_runs(model, specs, workers=1)
+    records = simulate_runs(model, specs, workers=2 if fidelity == "multibody" else 1, fidelity=fidelity)
     out: dict[str, Any] = {"id": args.condition, "fidelity": fidelity, "seed": args.seed, "runs": {}}
     lines = [f"condition {args.condition} ({fidelity}, seed {args.seed})"]
     for rec in records:

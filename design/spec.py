@@ -59,6 +59,8 @@ SCHEMA = Table((
                                      F("target", kind="str"))))),
     ("actuator", Table((F("a0", bound="positive"), F("a1", "per_s", bound="positive"),
                         F("a2", "per_s2", bound="positive"), F("b0", "per_s2", bound="positive"),
+                        F("servo_stiffness", "N_per_mm", bound="positive"),
+                        F("servo_damping", "N_s_per_mm", bound="nonneg"),
                         F("identification_noise_fraction", bound="nonneg"),
                         F("identification_seed", kind="int", bound="nonneg")))),
     ("weights", Table(tuple(
@@ -106,6 +108,7 @@ SCHEMA = Table((
         F("fidelity", kind="str", choices=("rigid-drive", "multibody")),
         F("stroke_overrun", kind="str", choices=("stop", "record")),
         F("seeds", kind="int", bound="positive"),
+        F("multibody_substeps", kind="int", bound="positive"),
     ))),
     ("acceptance", Table((
         F("position", "mm", bound="positive"),
@@ -188,6 +191,8 @@ class ActuatorSpec:
     a1: float
     a2: float
     b0: float
+    servo_stiffness: float
+    servo_damping: float
     identification_noise_fraction: float
     identification_seed: int
 
@@ -279,6 +284,7 @@ class SimulationSpec:
     fidelity: str
     stroke_overrun: str
     seeds: int
+    multibody_substeps: int
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ import control as ct
 import numpy as np
 
 __all__ = ["cylinder_transfer_function", "cylinder_discrete", "natural_frequency_damping",
+           "cylinder_physical_discrete", "servo_force",
            "step_response", "identify_actuator", "IdentificationError"]
 
 
@@ -24,6 +25,25 @@ def cylinder_transfer_function(actuator: Any) -> ct.TransferFunction:
 def cylinder_discrete(actuator: Any, period: float) -> ct.TransferFunction:
     """G(s) discretised exactly for a zero-order-hold input at ``period`` s."""
     return ct.c2d(cylinder_transfer_function(actuator), period, method="zoh")
+
+
+def cylinder_physical_discrete(actuator: Any, period: float) -> ct.StateSpace:
+    """ZOH G(s) in physical coordinates: state and outputs ``[extension, extension rate]``."""
+    a = np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]])
+    b = np.array([[0.0], [actuator.b0 / actuator.a0]])
+    return ct.c2d(ct.ss(a, b, np.eye(2), np.zeros((2, 1))), period, method="zoh")
+
+
+def servo_force(actuator: Any, motor: np.ndarray, leg: np.ndarray, leg_rate: np.ndarray) -> np.ndarray:
+    """Axial force (…,) N of the servo on its leg for the multibody plant.
+
+    The motor side follows G(s) (``motor`` = [position, rate] of the motor-side extension, the
+    unloaded response to the command); the screw ties it to the leg with the design's
+    ``servo_stiffness`` and ``servo_damping``, so an unloaded leg follows G(s) and a loaded one
+    yields by force / stiffness until the position loop takes it back.
+    """
+    return (actuator.servo_stiffness * (motor[..., 0] - leg)
+            + actuator.servo_damping * (motor[..., 1] - leg_rate))
 
 
 def natural_frequency_damping(actuator: Any) -> tuple[float, float]:

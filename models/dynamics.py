@@ -387,14 +387,18 @@ class DualAssembly:
                     pin.ContactType.CONTACT_3D, model, jp, placement, ids.platform_joint,
                     pin.SE3(np.eye(3), geometry.moving_points[i]), pin.ReferenceFrame.LOCAL))
         self.weld_index = len(self.constraints)
+        baumgarte = (1e4, 200.0)  # stabilises the closure drift of long runs (rad/s^2, 1/s)
         self.constraints.append(pin.RigidConstraintModel(
             pin.ContactType.CONTACT_6D, model, self.workpiece_joint, self.primary_attachment,
             self.platform_joints[0], pin.SE3.Identity(), pin.ReferenceFrame.LOCAL))
+        for c in self.constraints:
+            c.m_baumgarte_parameters.Kp, c.m_baumgarte_parameters.Kd = baumgarte
         self.constraint_datas = pin.StdVec_RigidConstraintData()
         for c in self.constraints:
             self.constraint_datas.append(c.createData())
         pin.initConstraintDynamics(self.model, self.data, self.constraints, self.constraint_datas)
         self.v_index_prismatic = [model.joints[j].idx_v for ids in self.ids for j in ids.prismatic]
+        self.q_index_prismatic = [model.joints[j].idx_q for ids in self.ids for j in ids.prismatic]
 
     def configuration(self, primary_pose: np.ndarray, secondary_pose: np.ndarray,
                       workpiece_pose: np.ndarray | None = None) -> np.ndarray:

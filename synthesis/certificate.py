@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from models.geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
+from models.actuator import cylinder_physical_discrete
 from models.kinematics import pose_jacobian
 from synthesis.admittance import AdmittanceGains, admittance_discrete
 
@@ -91,13 +92,6 @@ class LoopParts:
     bushing_stiffness: np.ndarray
     bushing_damping: np.ndarray
     delay: int = 0
-
-
-def cylinder_physical_discrete(actuator: Any, period: float) -> ct.StateSpace:
-    """ZOH cylinder of eq. (16) in physical coordinates: state and outputs ``[l, l']``."""
-    a = np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]])
-    b = np.array([[0.0], [actuator.b0 / actuator.a0]])
-    return ct.c2d(ct.ss(a, b, np.eye(2), np.zeros((2, 1))), period, method="zoh")
 
 
 def bushing_map(pose: np.ndarray) -> np.ndarray:

@@ -60,16 +60,17 @@ def run_specs(design: Any, condition_ids: list[int], seeds: int, admittance: tup
     return specs
 
 
-def _simulate_chunk(args: tuple[LoopModel, list[RunSpec]]) -> list[RunRecord]:
-    model, specs = args
-    return simulate(model, specs)
+def _simulate_chunk(args: tuple[LoopModel, list[RunSpec], str]) -> list[RunRecord]:
+    model, specs, fidelity = args
+    return simulate(model, specs, fidelity)
 
 
 def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
-                  progress: Callable[[str], None] | None = None) -> list[RunRecord]:
+                  progress: Callable[[str], None] | None = None,
+                  fidelity: str = "rigid-drive") -> list[RunRecord]:
     """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept."""
     if workers <= 1 or len(specs) < 2:
-        out = simulate(model, specs)
+        out = simulate(model, specs, fidelity)
         if progress:
             progress(f"{len(specs)}/{len(specs)} runs")
         return out
@@ -77,7 +78,7 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
     records: dict[str, RunRecord] = {}
     with ProcessPoolExecutor(max_workers=workers) as pool:
         done = 0
-        for chunk_records in pool.map(_simulate_chunk, [(model, c) for c in chunks if c]):
+        for chunk_records in pool.map(_simulate_chunk, [(model, c, fidelity) for c in chunks if c]):
             for rec in chunk_records:
                 records[rec.label] = rec
             done += len(chunk_records)
@@ -153,12 +154,12 @@ def run_campaign(design: Any, controller: Any, condition_ids: list[int] | None =
     if seeds < 1:
         raise CampaignError(f"--seeds must be >= 1, got {seeds}")
     fidelity = fidelity or design.simulation.fidelity
-    if fidelity != "rigid-drive":
-        raise CampaignError(f"fidelity '{fidelity}' is not available yet: the multibody plant (Pinocchio "
-                            "assembly) has not landed; use --fidelity rigid-drive")
+    if fidelity not in ("rigid-drive", "multibody"):
+        raise CampaignError(f"fidelity must be 'rigid-drive' or 'multibody', got {fidelity!r}")
     model = LoopModel.from_design(design, controller)
     start = time.perf_counter()
-    records = simulate_runs(model, run_specs(design, ids, seeds, seed_offset=seed_offset), workers, progress)
+    records = simulate_runs(model, run_specs(design, ids, seeds, seed_offset=seed_offset), workers, progress,
+                            fidelity)
     wall = time.perf_counter() - start
     return {"fidelity": fidelity, "seeds": seeds, "wall_s": wall, "runs": len(records),
             "conditions": condition_table(design, records, ids, seeds, seed_offset)}

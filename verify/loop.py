@@ -6,11 +6,12 @@ controller -> cylinder. Admittance driven by F_in = F_mea - F_sync (eq. 18): F_m
 wrench of Table 2 from the relative pose and twist of the two attachment frames, F_sync the
 same wrench at the planned (synchronized) poses of the model.
 
-Rigid-drive plant (paper Sect. 4.2: irreversible cylinders): leg length = home length +
-cylinder extension (+ U-joint clearance); platform poses by warm-started FK; workpiece pose
-from the primary (welded); leg forces quasi-static (gravity through J^-T), for the record and
-for the clearance model. Many runs advance together: every array has a leading run axis and
-each FK call solves all platforms of all runs at once.
+Two plants behind one loop: ``rigid-drive`` (paper Sect. 4.2: irreversible cylinders): leg
+length = home length + cylinder extension (+ U-joint clearance); platform poses by warm-started
+FK; workpiece pose from the primary (welded); leg forces quasi-static (gravity through J^-T), for
+the record and for the clearance model. Many runs advance together: every array has a leading run
+axis and each FK call solves all platforms of all runs at once. ``multibody``: the Pinocchio
+assembly (models.dynamics.DualAssembly) with the servo as a force source, RK4 substeps.
 
 The loop acts on extensions (SPEC.md): G maps commanded to actual extension.
 """
@@ -22,13 +23,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from models.coupling import bushing_wrench, rotation_vector
 from models.errors import HexalignError
-from models.geometry import StewartGeometry, WorkpieceGeometry, pose_to_transform
+from models.dynamics import Masses
+from models.geometry import StewartGeometry, WorkpieceGeometry, euler_zyx, pose_to_transform
 from models.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from synthesis.admittance import AdmittanceGains, admittance_discrete
-from synthesis.certificate import bushing_map, cylinder_physical_discrete
+from models.actuator import cylinder_physical_discrete
+from synthesis.certificate import bushing_map
 from verify.disturbance import DriftSchedule, clearance_offset
 
 __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate"]
@@ -55,6 +59,9 @@ class LoopModel:
     platform_mass: float
     clearance: float
     stroke_overrun: str = "stop"
+    actuator: Any = None      # ActuatorSpec with the servo (multibody only)
+    masses: Any = None        # models.dynamics.Masses (multibody only)
+    substeps: int = 4         # plant RK4 steps per control period (multibody only)
 
     @classmethod
     def from_design(cls, design: Any, controller: Any) -> "LoopModel":
@@ -66,7 +73,8 @@ class LoopModel:
                    (np.asarray(cyl.A), np.asarray(cyl.B)), AdmittanceGains.from_design(design),
                    np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping), period,
                    design.platform.platform_mass, design.disturbances.clearance.radial_clearance,
-                   design.simulation.stroke_overrun)
+                   design.simulation.stroke_overrun, design.actuator, Masses.from_design(design),
+                   design.simulation.multibody_substeps)
 
 
 @dataclass(frozen=True)
@@ -139,14 +147,149 @@ def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t
         events[r].append(message)
 
 
-def simulate(model: LoopModel, runs: list[RunSpec]) -> list[RunRecord]:
-    """Simulate the runs together (same length N) and return their records.
+class RigidDrivePlant:
+    """Irreversible cylinders: leg = home + cylinder output (+ clearance); poses by batched FK."""
+
+    def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
+        self.model = model
+        self.nr = len(runs)
+        self.xg = np.zeros((self.nr, 12, 2))
+        self.guess = np.concatenate([p1, p2])
+        masses = np.array([r.load_mass for r in runs])
+        self.platform_masses = np.concatenate([masses + model.platform_mass, np.full(self.nr, model.platform_mass)])
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Actual extensions and rates (R, 12)."""
+        return self.xg[..., 0], self.xg[..., 1]
+
+    def observe(self, ext: np.ndarray, rate: np.ndarray, t: float, labels: list[str]):
+        """Platform poses, workpiece pose, bushing wrench (bushing frame) and leg forces (R, ...)."""
+        g, wp, nr = self.model.geometry, self.model.workpiece, self.nr
+        force = _static_leg_forces(g, self.guess, self.platform_masses).reshape(2, nr, 6)
+        force = np.concatenate([force[0], force[1]], axis=1)
+        lengths = np.tile(g.home_lengths, 2) + ext + clearance_offset(force, self.model.clearance)
+        fk = forward_kinematics(g, np.concatenate([lengths[:, :6], lengths[:, 6:]]), guess=self.guess)
+        if not fk.all_converged:
+            i = int(np.flatnonzero(~fk.converged)[0])
+            raise LoopError(f"run '{labels[i % nr]}' at t = {t:.3f} s: FK of the "
+                            f"{'primary' if i < nr else 'secondary'} platform failed: {fk.reason[i]}")
+        self.guess = fk.pose
+        p1, p2 = fk.pose[:nr], fk.pose[nr:]
+        workpiece = wp.workpiece_pose_from_primary(p1)
+        att = wp.platform_poses(workpiece)[1]
+        # bushing: relative pose and twist of the secondary frame w.r.t. the workpiece's attachment
+        delta = _relative(att, p2)
+        tw1 = _twist(g, p1, rate[:, :6])
+        tw2 = _twist(g, p2, rate[:, 6:])
+        arm = att[:, :3] + wp.secondary_base - (p1[:, :3] + wp.primary_base)
+        v_att = tw1[:, :3] + np.cross(tw1[:, 3:], arm)
+        rot_att_t = np.swapaxes(pose_to_transform(att)[:, :3, :3], -1, -2)
+        dv = tw2[:, :3] - v_att - np.cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
+        rel_twist = np.concatenate([np.einsum("rij,rj->ri", rot_att_t, dv),
+                                    np.einsum("rij,rj->ri", rot_att_t, tw2[:, 3:] - tw1[:, 3:])], axis=1)
+        f_mea = bushing_wrench(delta, rel_twist, self.model.bushing_stiffness, self.model.bushing_damping)
+        return p2, workpiece, f_mea, force
+
+    def advance(self, u: np.ndarray) -> None:
+        ag, bg = self.model.cylinder
+        self.xg = np.einsum("ij,rlj->rli", ag, self.xg) + bg[:, 0] * u[..., None]
+
+    def finite(self) -> np.ndarray:
+        return np.all(np.isfinite(self.xg.reshape(self.nr, -1)), axis=1)
+
+
+class MultibodyPlant:
+    """Pinocchio assembly per run, the servo as a force source (motor side follows G(s), the screw
+    ties it to the leg), RK4 substeps per control period."""
+
+    def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
+        from models.actuator import servo_force  # noqa: PLC0415
+        from models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces  # noqa: PLC0415
+
+        if model.actuator is None or model.masses is None:
+            raise LoopError("the multibody plant needs the actuator servo and the masses: build the "
+                            "LoopModel with LoopModel.from_design")
+        self.model, self.nr, self._servo = model, len(runs), servo_force
+        single = StewartDynamics(model.geometry, model.masses)
+        self.assemblies, self.q, self.v, self.motor, self.feedforward = [], [], [], [], []
+        for r, run in enumerate(runs):
+            asm = DualAssembly(model.geometry, model.workpiece, model.masses, run.load_mass,
+                               model.bushing_stiffness, model.bushing_damping)
+            self.assemblies.append(asm)
+            self.q.append(asm.configuration(p1[r], p2[r]))
+            self.v.append(np.zeros(asm.model.nv))
+            # the drive's load feedforward: the static forces of the home pose
+            self.feedforward.append(static_actuator_forces(single, model.workpiece, p1[r], p2[r], run.load_mass))
+            self.motor.append(np.zeros((12, 2)))
+        sub = model.period / model.substeps
+        cyl = cylinder_physical_discrete(model.actuator, sub)
+        self._am, self._bm = np.asarray(cyl.A), np.asarray(cyl.B)
+        self._last_force = np.zeros((self.nr, 12))
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        ext = np.array([q[a.q_index_prismatic] for a, q in zip(self.assemblies, self.q)])
+        rate = np.array([v[a.v_index_prismatic] for a, v in zip(self.assemblies, self.v)])
+        return ext, rate
+
+    def observe(self, ext: np.ndarray, rate: np.ndarray, t: float, labels: list[str]):
+        del ext, rate, t, labels
+        p2, workpiece, f_mea = [], [], []
+        for asm, q, v in zip(self.assemblies, self.q, self.v):
+            wrench, _ = asm.bushing(q, v)
+            f_mea.append(wrench)
+            iq = asm.model.joints[asm.workpiece_joint].idx_q
+            rot = pin.Quaternion(q[iq + 3:iq + 7]).toRotationMatrix()
+            workpiece.append(np.concatenate([q[iq:iq + 3], euler_zyx(rot)]))
+            ip = asm.model.joints[asm.platform_joints[1]].idx_q
+            rot2 = pin.Quaternion(q[ip + 3:ip + 7]).toRotationMatrix()
+            p2.append(np.concatenate([q[ip:ip + 3], euler_zyx(rot2)]))
+        return np.array(p2), np.array(workpiece), np.array(f_mea), self._last_force.copy()
+
+    def advance(self, u: np.ndarray) -> None:
+        step = self.model.period / self.model.substeps
+        for r, asm in enumerate(self.assemblies):
+            q, v, motor = self.q[r], self.v[r], self.motor[r]
+            for _ in range(self.model.substeps):
+                ext, rate = q[asm.q_index_prismatic], v[asm.v_index_prismatic]
+                force = self._servo(self.model.actuator, motor, ext, rate) + self.feedforward[r]
+                motor = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
+                q, v = _rk4(asm, q, v, force, step)
+            self.q[r], self.v[r], self.motor[r] = q, v, motor
+            self._last_force[r] = force
+
+    def finite(self) -> np.ndarray:
+        return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
+
+
+def _rk4(asm: Any, q: np.ndarray, v: np.ndarray, force: np.ndarray, step: float):
+    def f(qq, vv):
+        return vv, asm.forward_dynamics(qq, vv, force)[0]
+
+    k1q, k1v = f(q, v)
+    k2q, k2v = f(pin.integrate(asm.model, q, 0.5 * step * k1q), v + 0.5 * step * k1v)
+    k3q, k3v = f(pin.integrate(asm.model, q, 0.5 * step * k2q), v + 0.5 * step * k2v)
+    k4q, k4v = f(pin.integrate(asm.model, q, step * k3q), v + step * k3v)
+    return (pin.integrate(asm.model, q, step / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)),
+            v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
+
+
+PLANTS = {"rigid-drive": RigidDrivePlant, "multibody": MultibodyPlant}
+
+
+def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive") -> list[RunRecord]:
+    """Simulate the runs together (same length N) on a plant fidelity and return their records.
+
+    The loop (commands, controllers, admittance, F_in) is the same for every fidelity; the plant
+    (``rigid-drive`` or ``multibody``) turns controller outputs into leg motion, poses and the
+    bushing wrench.
 
     Raises
     ------
     LoopError
         On a NaN state, an FK failure or a stroke overrun, naming the time, run, platform and leg.
     """
+    if fidelity not in PLANTS:
+        raise LoopError(f"fidelity must be one of {sorted(PLANTS)}, got {fidelity!r}")
     start = _time.perf_counter()
     g, wp = model.geometry, model.workpiece
     n = runs[0].workpiece_path.shape[0]
@@ -170,15 +313,13 @@ def simulate(model: LoopModel, runs: list[RunSpec]) -> list[RunRecord]:
     p2_cmd_plan = fk_plan.pose.reshape(n, nr, 6)
     leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
     use_adm = np.array([r.admittance for r in runs])
-    masses = np.array([r.load_mass for r in runs])
     # F_sync: the bushing wrench at the planned, synchronized poses (zero for a consistent plan)
     att_plan = wp.platform_poses(wp.workpiece_pose_from_primary(p1_plan))[1]
     f_sync = -_relative(att_plan, p2_plan) * model.bushing_stiffness
 
+    plant = PLANTS[fidelity](model, runs, p1_plan[0], p2_plan[0])
     ak, bk, ck, dk = model.controller
-    ag, bg = model.cylinder
     xk = np.zeros((nr, 12, ak.shape[0]))
-    xg = np.zeros((nr, 12, 2))
     xa = np.zeros((nr, 12))
     adm_a = np.empty((nr, 12, 12))
     adm_b = np.empty((nr, 12, 6))
@@ -191,15 +332,12 @@ def simulate(model: LoopModel, runs: list[RunSpec]) -> list[RunRecord]:
 
     for r in range(nr):
         set_gains(r, np.ones(3))
-    k_b, d_b = model.bushing_stiffness, model.bushing_damping
     rec_pose = np.empty((n, nr, 6))
     rec_err = np.empty((n, nr, 12))
     rec_fb = np.empty((n, nr, 6))
     rec_fin = np.empty((n, nr, 6))
     rec_qc = np.empty((n, nr, 6))
     rec_force = np.empty((n, nr, 12))
-    guess = np.concatenate([p1_plan[0], p2_plan[0]])                        # (2R, 6)
-    platform_masses = np.concatenate([masses + model.platform_mass, np.full(nr, model.platform_mass)])
     events: list[list[str]] = [[] for _ in runs]
     for k in range(n):
         t = time[k]
@@ -211,50 +349,28 @@ def simulate(model: LoopModel, runs: list[RunSpec]) -> list[RunRecord]:
         q_c = np.where(use_adm[:, None], xa[:, :6], 0.0)
         l2_cmd = inverse_kinematics(g, p2_cmd_plan[k] + q_c) - home
         cmd = np.concatenate([l1_cmd[k], l2_cmd], axis=1)                      # (R, 12)
-        ext = xg[..., 0] + leg_step[k]                                         # measured extensions
-        rate = xg[..., 1]
+        actual, rate = plant.legs()
+        ext = actual + leg_step[k]                                             # measured extensions
         _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
         _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
-        # plant: poses from the actual legs (clearance taken up by the quasi-static loads)
-        force = _static_leg_forces(g, guess, platform_masses).reshape(2, nr, 6)
-        force = np.concatenate([force[0], force[1]], axis=1)
-        lengths = np.tile(home, 2) + ext + clearance_offset(force, model.clearance)
-        fk = forward_kinematics(g, np.concatenate([lengths[:, :6], lengths[:, 6:]]), guess=guess)
-        if not fk.all_converged:
-            i = int(np.flatnonzero(~fk.converged)[0])
-            raise LoopError(f"run '{labels[i % nr]}' at t = {t:.3f} s: FK of the "
-                            f"{'primary' if i < nr else 'secondary'} platform failed: {fk.reason[i]}")
-        guess = fk.pose
-        p1, p2 = fk.pose[:nr], fk.pose[nr:]
-        workpiece = wp.workpiece_pose_from_primary(p1)
-        att = wp.platform_poses(workpiece)[1]
-        # bushing: relative pose and twist of the secondary frame w.r.t. the workpiece's attachment
-        delta = _relative(att, p2)
-        tw1 = _twist(g, p1, rate[:, :6])
-        tw2 = _twist(g, p2, rate[:, 6:])
-        arm = att[:, :3] + wp.secondary_base - (p1[:, :3] + wp.primary_base)
-        v_att = tw1[:, :3] + np.cross(tw1[:, 3:], arm)
-        rot_att_t = np.swapaxes(pose_to_transform(att)[:, :3, :3], -1, -2)
-        dv = tw2[:, :3] - v_att - np.cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
-        rel_twist = np.concatenate([np.einsum("rij,rj->ri", rot_att_t, dv),
-                                    np.einsum("rij,rj->ri", rot_att_t, tw2[:, 3:] - tw1[:, 3:])], axis=1)
-        f_mea = bushing_wrench(delta, rel_twist, k_b, d_b)
+        p2, workpiece, f_mea, force = plant.observe(ext, rate, t, labels)
         f_in = f_mea - f_sync[k]
         gen_force = np.einsum("rji,rj->ri", bushing_map(p2), f_in)
-        # controllers and cylinders (ZOH), then the admittance with this sample's wrench
+        # controllers, then the plant over one period, then the admittance with this sample's wrench
         err = cmd - ext
         u = np.einsum("ij,rlj->rli", ck, xk)[..., 0] + dk[0, 0] * err
         xk = np.einsum("ij,rlj->rli", ak, xk) + bk[:, 0] * err[..., None]
-        xg = np.einsum("ij,rlj->rli", ag, xg) + bg[:, 0] * u[..., None]
+        plant.advance(u)
         xa = np.einsum("rij,rj->ri", adm_a, xa) + np.einsum("rij,rj->ri", adm_b, gen_force)
-        if not (np.all(np.isfinite(xg)) and np.all(np.isfinite(xa))):
-            r = int(np.argwhere(~np.isfinite(np.concatenate([xg.reshape(nr, -1), xa], axis=1)))[0, 0])
-            raise LoopError(f"run '{labels[r]}' at t = {t:.3f} s: the state is not finite (NaN/inf)")
+        bad = ~(plant.finite() & np.all(np.isfinite(xa), axis=1))
+        if np.any(bad):
+            raise LoopError(f"run '{labels[int(np.flatnonzero(bad)[0])]}' at t = {t:.3f} s: the state is not "
+                            "finite (NaN/inf)")
         rec_pose[k], rec_err[k], rec_fb[k], rec_fin[k], rec_qc[k], rec_force[k] = (
             workpiece, err, f_mea, f_in, q_c, force)
     wall = _time.perf_counter() - start
     return [RunRecord(run.label, time, rec_pose[:, r], run.workpiece_path, rec_err[:, r], rec_fb[:, r],
                       rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
-                      {"batch": nr, "stroke_events": len(events[r]),
+                      {"batch": nr, "fidelity": fidelity, "stroke_events": len(events[r]),
                        "first_stroke_event": events[r][0] if events[r] else ""})
             for r, run in enumerate(runs)]

@@ -123,5 +123,16 @@ def test_campaign_rows_and_errors(design, controller):
     assert row["internal_force_units"]["Mx"] == "N m" and row["duration_s"] == pytest.approx(4.0)
     with pytest.raises(CampaignError, match="no condition"):
         run_campaign(design, controller, [12], seeds=1)
-    with pytest.raises(CampaignError, match="multibody"):
-        run_campaign(design, controller, [3], seeds=1, fidelity="multibody")
+    with pytest.raises(CampaignError, match="fidelity must be"):
+        run_campaign(design, controller, [3], seeds=1, fidelity="adams")
+
+
+def test_multibody_plant_short_run(design, model):
+    """The same loop on the Pinocchio assembly, the plan held at home without disturbance: the
+    load feedforward holds the assembly still and the bushing stays unloaded."""
+    specs = run_specs(design, [6], 1, admittance=(False,))
+    short = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:150], asynchrony=s.asynchrony[:150] * 0)
+             for s in specs]
+    rest = simulate(model, short, "multibody")[0]
+    assert np.abs(rest.internal_force[:, :3]).max() < 50.0      # N, against ~1e5 N of a 5 mm mismatch
+    assert np.abs(rest.workpiece_pose[-1] - rest.workpiece_target[-1]).max() < 5e-6
