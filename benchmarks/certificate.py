@@ -7,7 +7,6 @@ Run: ``.venv/bin/python benchmarks/certificate.py [--repeats 5] [--full-lmi]``
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import time
 import warnings
@@ -19,19 +18,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from design.pipeline import position_design  # noqa: E402
 from design.spec import load_design  # noqa: E402
 from models.geometry import WorkpieceGeometry  # noqa: E402
-from record import machine, record  # noqa: E402
+from record import machine, median_time, record  # noqa: E402
 from synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,  # noqa: E402
                                    loop_parts_from_design, max_certified_drift, secondary_poses_along,
                                    spectral_radius)
-
-
-def median(fn, repeats):
-    times, out = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), out
 
 
 def main() -> None:
@@ -46,16 +36,16 @@ def main() -> None:
     workpiece = WorkpieceGeometry.from_design(design)
     _, home = workpiece.platform_poses(workpiece.home_pose)
     parts = loop_parts_from_design(design, controller, home)
-    t_nom, nom = median(lambda: certify(parts, 0.0), args.repeats)
-    t_rob, rob = median(lambda: certify(parts, 0.05), args.repeats)
+    t_nom, nom = median_time(lambda: certify(parts, 0.0), args.repeats)
+    t_rob, rob = median_time(lambda: certify(parts, 0.05), args.repeats)
 
     def along():
         return [certify(loop_parts_from_design(design, controller, pose), 0.05, grid=1).certified
                 for target in design.targets.values()
                 for pose in secondary_poses_along(design, target.pose, 5)]
 
-    t_along, ok = median(along, max(1, args.repeats // 2))
-    t_max, dmax = median(lambda: max_certified_drift(parts), 1)
+    t_along, ok = median_time(along, max(1, args.repeats // 2))
+    t_max, dmax = median_time(lambda: max_certified_drift(parts), 1)
     full = "not run (pass --full-lmi; about 60 s for 17 Clarabel iterations here)"
     if args.full_lmi:
         a = compensation_loop(parts)

@@ -16,9 +16,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
-import statistics  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -30,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from design.spec import load_design  # noqa: E402
 from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
 from models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, pose_jacobian  # noqa: E402
-from record import machine, record  # noqa: E402
+from record import machine, median_time, record  # noqa: E402
 from verify.trajectory import rest_to_rest  # noqa: E402
 
 
@@ -63,15 +61,6 @@ def scipy_loop(geometry, guesses, lengths):
         poses[i] = sol.x
         iters.append(sol.nfev)
     return poses, float(np.mean(iters))
-
-
-def median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), out
 
 
 def main() -> None:

@@ -7,9 +7,7 @@ Run: ``.venv/bin/python benchmarks/loop.py [--repeats 3]``
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -18,18 +16,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from design.pipeline import position_design  # noqa: E402
 from design.spec import load_design  # noqa: E402
-from record import machine, record  # noqa: E402
+from record import machine, median_time, record  # noqa: E402
 from verify.campaign import run_campaign, run_specs  # noqa: E402
 from verify.loop import LoopModel, simulate  # noqa: E402
-
-
-def median(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def main() -> None:
@@ -46,16 +35,16 @@ def main() -> None:
     for batch_seeds in (1, 4, 8):
         specs = run_specs(design, [6], batch_seeds, admittance=(True,)) if batch_seeds == 1 else \
             run_specs(design, [6], batch_seeds // 2)
-        t = median(lambda: simulate(model, specs), args.repeats)
+        t = median_time(lambda: simulate(model, specs), args.repeats)[0]
         rows.append(f"| {len(specs)} run(s), one process | {t:.2f} s | {len(specs) * duration / t:.1f}× |")
     import dataclasses  # noqa: PLC0415
     short = [dataclasses.replace(sp, workpiece_path=sp.workpiece_path[:501], asynchrony=sp.asynchrony[:501])
              for sp in run_specs(design, [6], 1, admittance=(True,))]
-    t_mb = median(lambda: simulate(model, short, "multibody"), 1)
+    t_mb = median_time(lambda: simulate(model, short, "multibody"), 1)[0]
     rows.append(f"| multibody, 1 run of 0.5 s ({design.simulation.multibody_substeps} RK4 substeps/period) | "
                 f"{t_mb:.2f} s | {0.5 / t_mb:.2f}× |")
-    t1 = median(lambda: run_campaign(design, controller, seeds=1, workers=1), args.repeats)
-    t2 = median(lambda: run_campaign(design, controller, seeds=1, workers=2), args.repeats)
+    t1 = median_time(lambda: run_campaign(design, controller, seeds=1, workers=1), args.repeats)[0]
+    t2 = median_time(lambda: run_campaign(design, controller, seeds=1, workers=2), args.repeats)[0]
     body = f"""## Closed loop (benchmarks/loop.py)
 
 Command: `.venv/bin/python benchmarks/loop.py --repeats {args.repeats}` ({machine()}; medians).

@@ -18,6 +18,19 @@ def machine() -> str:
             f"{datetime.now(timezone.utc):%Y-%m-%d}")
 
 
+def median_time(fn, repeats: int):
+    """Median wall time (s) of ``repeats`` calls of ``fn`` and the last result."""
+    import statistics
+    import time
+
+    times, out = [], None
+    for _ in range(max(1, repeats)):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), out
+
+
 def record(section: str, body: str) -> None:
     """Replace (or append) the section ``section`` of BENCHMARKS.md with ``body``."""
     begin, end = f"<!-- {section}:begin -->", f"<!-- {section}:end -->"

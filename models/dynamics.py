@@ -27,7 +27,8 @@ import pinocchio as pin
 
 from models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
 
-__all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces"]
+__all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
+           "rk4_step"]
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,19 @@ class SimulationResult:
     v: np.ndarray
     closure_error: np.ndarray
     energy: np.ndarray
+
+
+def rk4_step(model: pin.Model, q: np.ndarray, v: np.ndarray, acceleration, step: float):
+    """One classical RK4 step on the configuration manifold: ``acceleration(q, v) -> a``."""
+    k1v = acceleration(q, v)
+    q2, v2 = pin.integrate(model, q, 0.5 * step * v), v + 0.5 * step * k1v
+    k2v = acceleration(q2, v2)
+    q3, v3 = pin.integrate(model, q, 0.5 * step * v2), v + 0.5 * step * k2v
+    k3v = acceleration(q3, v3)
+    q4, v4 = pin.integrate(model, q, step * v3), v + step * k3v
+    k4v = acceleration(q4, v4)
+    return (pin.integrate(model, q, step / 6 * (v + 2 * v2 + 2 * v3 + v4)),
+            v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
 
 
 def _leg_frame(direction: np.ndarray) -> np.ndarray:
@@ -323,16 +337,11 @@ class StewartDynamics:
         q, v = q0.copy(), v0.copy()
         qs, vs, closure, energy = [q.copy()], [v.copy()], [self.closure_error(q)], [self.energy(q, v)]
 
-        def f(qq, vv):
-            return vv, self.forward_dynamics(qq, vv, actuator_force, baumgarte)
+        def accel(qq, vv):
+            return self.forward_dynamics(qq, vv, actuator_force, baumgarte)
 
         for _ in range(n):
-            k1q, k1v = f(q, v)
-            k2q, k2v = f(pin.integrate(self.model, q, 0.5 * step * k1q), v + 0.5 * step * k1v)
-            k3q, k3v = f(pin.integrate(self.model, q, 0.5 * step * k2q), v + 0.5 * step * k2v)
-            k4q, k4v = f(pin.integrate(self.model, q, step * k3q), v + step * k3v)
-            q = pin.integrate(self.model, q, step / 6 * (k1q + 2 * k2q + 2 * k3q + k4q))
-            v = v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            q, v = rk4_step(self.model, q, v, accel, step)
             qs.append(q.copy())
             vs.append(v.copy())
             closure.append(self.closure_error(q))
@@ -465,8 +474,8 @@ class DualAssembly:
         q, v = q0.copy(), v0.copy()
         qs, vs, closure, energy = [q.copy()], [v.copy()], [], []
 
-        def f(qq, vv):
-            return vv, self.forward_dynamics(qq, vv, actuator_force)[0]
+        def accel(qq, vv):
+            return self.forward_dynamics(qq, vv, actuator_force)[0]
 
         def record(qq, vv):
             pin.forwardKinematics(self.model, self.data, qq)
@@ -478,12 +487,7 @@ class DualAssembly:
 
         record(q, v)
         for _ in range(n):
-            k1q, k1v = f(q, v)
-            k2q, k2v = f(pin.integrate(self.model, q, 0.5 * step * k1q), v + 0.5 * step * k1v)
-            k3q, k3v = f(pin.integrate(self.model, q, 0.5 * step * k2q), v + 0.5 * step * k2v)
-            k4q, k4v = f(pin.integrate(self.model, q, step * k3q), v + step * k3v)
-            q = pin.integrate(self.model, q, step / 6 * (k1q + 2 * k2q + 2 * k3q + k4q))
-            v = v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            q, v = rk4_step(self.model, q, v, accel, step)
             qs.append(q.copy())
             vs.append(v.copy())
             record(q, v)

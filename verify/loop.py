@@ -27,7 +27,7 @@ import pinocchio as pin
 
 from models.coupling import bushing_wrench, rotation_vector
 from models.errors import HexalignError
-from models.dynamics import Masses
+from models.dynamics import Masses, rk4_step
 from models.geometry import StewartGeometry, WorkpieceGeometry, euler_zyx, pose_to_transform
 from models.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from synthesis.admittance import AdmittanceGains, admittance_discrete
@@ -253,24 +253,12 @@ class MultibodyPlant:
                 ext, rate = q[asm.q_index_prismatic], v[asm.v_index_prismatic]
                 force = self._servo(self.model.actuator, motor, ext, rate) + self.feedforward[r]
                 motor = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
-                q, v = _rk4(asm, q, v, force, step)
+                q, v = rk4_step(asm.model, q, v, lambda qq, vv: asm.forward_dynamics(qq, vv, force)[0], step)
             self.q[r], self.v[r], self.motor[r] = q, v, motor
             self._last_force[r] = force
 
     def finite(self) -> np.ndarray:
         return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
-
-
-def _rk4(asm: Any, q: np.ndarray, v: np.ndarray, force: np.ndarray, step: float):
-    def f(qq, vv):
-        return vv, asm.forward_dynamics(qq, vv, force)[0]
-
-    k1q, k1v = f(q, v)
-    k2q, k2v = f(pin.integrate(asm.model, q, 0.5 * step * k1q), v + 0.5 * step * k1v)
-    k3q, k3v = f(pin.integrate(asm.model, q, 0.5 * step * k2q), v + 0.5 * step * k2v)
-    k4q, k4v = f(pin.integrate(asm.model, q, step * k3q), v + step * k3v)
-    return (pin.integrate(asm.model, q, step / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)),
-            v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
 
 
 PLANTS = {"rigid-drive": RigidDrivePlant, "multibody": MultibodyPlant}
