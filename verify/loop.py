@@ -12,6 +12,9 @@ FK; workpiece pose from the primary (welded); leg forces quasi-static (gravity t
 the record and for the clearance model. Many runs advance together: every array has a leading run
 axis and each FK call solves all platforms of all runs at once. ``multibody``: the Pinocchio
 assembly (models.dynamics.DualAssembly) with the servo as a force source, RK4 substeps.
+The multibody plant is experimental: with the design's compliant servo (2e7 N/m, explicit RK4
+needs a soft screw) the closed loop of the headline condition is unstable after ~1 s; a stiff
+servo needs an implicit integrator first.
 
 The loop acts on extensions (SPEC.md): G maps commanded to actual extension.
 """
