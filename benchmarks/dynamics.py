@@ -19,7 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from design.spec import load_design  # noqa: E402
-from models.dynamics import DualAssembly, Masses, StewartDynamics, static_actuator_forces  # noqa: E402
+from models.dynamics import (DualAssembly, Masses, StewartDynamics, implicit_step,  # noqa: E402
+                             static_actuator_forces)
 from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
 from record import machine, record  # noqa: E402
 
@@ -63,6 +64,15 @@ def main() -> None:
     run = asm.simulate(qa, va, forces, args.duration, args.step)
     wall = time.perf_counter() - start
     stable = bool(np.all(np.isfinite(run.q))) and float(np.nanmax(run.closure_error)) < 1e-6
+    # the same assembly with the servo screws, linearly implicit at the control period
+    act = design.actuator
+    q_i, v_i, motor = qa.copy(), va.copy(), np.zeros((12, 2))
+    period = design.simulation.control_period
+    start = time.perf_counter()
+    for _ in range(int(round(args.duration / period))):
+        q_i, v_i, _ = implicit_step(asm, q_i, v_i, act.servo_stiffness, act.servo_damping, motor, forces, period)
+    wall_i = time.perf_counter() - start
+    implicit_ok = bool(np.all(np.isfinite(q_i)))
     body = f"""## Dynamics (benchmarks/dynamics.py)
 
 Command: `.venv/bin/python benchmarks/dynamics.py --repeats {args.repeats} --step {args.step:g}` ({machine()}; medians).
@@ -75,8 +85,11 @@ Command: `.venv/bin/python benchmarks/dynamics.py --repeats {args.repeats} --ste
 
 A {args.duration:g} s assembly run, RK4 at {args.step * 1e3:g} ms under held forces: {wall:.1f} s wall,
 real-time factor {args.duration / wall:.2f}× (target ≥ 1×); {'stable' if stable else 'closure NOT kept below 1e-6 m'},
-largest closure error {np.nanmax(run.closure_error):.1e} m. The inverse dynamics is dominated by Python
-(configuration and the closure Jacobian assembled per call), not by Pinocchio.
+largest closure error {np.nanmax(run.closure_error):.1e} m (RK4 at 1 ms diverges: the bushing is too stiff).
+With the servo screws ({act.servo_stiffness:.0e} N/m) and the linearly implicit step the multibody plant uses,
+at {period * 1e3:g} ms: {wall_i:.1f} s wall, real-time factor {args.duration / wall_i:.2f}×
+({'stable' if implicit_ok else 'DIVERGED'}). The inverse dynamics is dominated by Python (configuration and
+the closure Jacobian assembled per call), not by Pinocchio.
 """
     print(body)
     if not args.no_record:

@@ -41,7 +41,7 @@ def main() -> None:
     short = [dataclasses.replace(sp, workpiece_path=sp.workpiece_path[:501], asynchrony=sp.asynchrony[:501])
              for sp in run_specs(design, [6], 1, admittance=(True,))]
     t_mb = median_time(lambda: simulate(model, short, "multibody"), 1)[0]
-    rows.append(f"| multibody, 1 run of 0.5 s ({design.simulation.multibody_substeps} RK4 substeps/period) | "
+    rows.append(f"| multibody, 1 run of 0.5 s ({design.simulation.multibody_substeps} implicit step(s)/period) | "
                 f"{t_mb:.2f} s | {0.5 / t_mb:.2f}× |")
     t1 = median_time(lambda: run_campaign(design, controller, seeds=1, workers=1), args.repeats)[0]
     t2 = median_time(lambda: run_campaign(design, controller, seeds=1, workers=2), args.repeats)[0]
@@ -61,8 +61,8 @@ Targets: rigid-drive ≥ 50× real time for one run — not reached: a step cost
 Python/numpy overhead (some twenty small array operations and one FK call) nearly whatever the batch,
 which is why batching runs pays and one run does not. Campaign ≤ 10 s on two cores: met; at 18 runs
 a second process does not pay for its start-up and for sending the records back (it does at 144 runs).
-Multibody: ≥ 1× real time not reached (Pinocchio forward dynamics ~150 µs per call, 4 per RK4 step,
-10 steps per period, plus Python around it).
+Multibody (target ≥ 1×): one linearly implicit step per period, each a forward-dynamics call, its
+derivatives and a 54×54 solve (~0.8 ms), plus the loop around it.
 """
     print(body)
     if not args.no_record:

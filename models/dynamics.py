@@ -28,7 +28,7 @@ import pinocchio as pin
 from models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
 
 __all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
-           "rk4_step"]
+           "rk4_step", "implicit_step"]
 
 
 @dataclass(frozen=True)
@@ -453,6 +453,23 @@ class DualAssembly:
         generalised = j_plat.T @ f_plat.vector + j_wp.T @ f_wp.vector
         return wrench, generalised
 
+    def relative_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J (6, nv): relative twist of the secondary platform frame w.r.t. the workpiece's
+        attachment frame, in attachment axes (linear at the platform origin, angular)."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        o_att = self.data.oMi[self.workpiece_joint] * self.secondary_attachment
+        o_plat = self.data.oMi[self.platform_joints[1]]
+        jp = pin.getJointJacobian(self.model, self.data, self.platform_joints[1],
+                                  pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        jw = pin.getJointJacobian(self.model, self.data, self.workpiece_joint,
+                                  pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        # workpiece twist moved to the platform origin: v_p = v_w + w x (p - o_w)
+        r = o_plat.translation - self.data.oMi[self.workpiece_joint].translation
+        jw_at_p = np.vstack([jw[:3] - pin.skew(r) @ jw[3:], jw[3:]])
+        rt = o_att.rotation.T
+        rel = jp - jw_at_p
+        return np.vstack([rt @ rel[:3], rt @ rel[3:]])
+
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray,
                          actuator_force: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Accelerations (nv,), the weld wrench (6,) on the workpiece in its attachment frame (N, N m),
@@ -506,3 +523,35 @@ def static_actuator_forces(single: StewartDynamics, workpiece: Any, primary_pose
     payload = np.concatenate([weight, np.cross(arm, weight)])
     return np.concatenate([single.inverse_dynamics(primary_pose, wrench=payload)[0],
                            single.inverse_dynamics(secondary_pose)[0]])
+
+
+def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, servo_stiffness: float,
+                  servo_damping: float, motor: np.ndarray, feedforward: np.ndarray, step: float):
+    """One linearly implicit (Rosenbrock-Euler) step of the assembly with the servo forces
+    ``k (motor - leg) + c (motor' - leg') + feedforward`` and the bushing treated implicitly.
+
+    The stiff parts are the servo springs and the bushing; their Jacobians are exact for the
+    servo (diagonal on the cylinder coordinates) and ``-J^T K J``, ``-J^T D J`` for the bushing
+    (J the relative Jacobian of the bushing frames), the rest from Pinocchio's constraint dynamics
+    derivatives. Stable at the control period for screws far stiffer than explicit RK4 allows.
+    """
+    nv = asm.model.nv
+    idx_q, idx_v = asm.q_index_prismatic, asm.v_index_prismatic
+    leg, rate = q[idx_q], v[idx_v]
+    force = servo_stiffness * (motor[:, 0] - leg) + servo_damping * (motor[:, 1] - rate) + feedforward
+    a, _, _ = asm.forward_dynamics(q, v, force)
+    da_dq, da_dv, da_dtau = pin.computeConstraintDynamicsDerivatives(
+        asm.model, asm.data, asm.constraints, asm.constraint_datas)[:3]
+    dtau_dq = np.zeros((nv, nv))
+    dtau_dv = np.zeros((nv, nv))
+    dtau_dq[idx_v, idx_v] = -servo_stiffness
+    dtau_dv[idx_v, idx_v] = -servo_damping
+    jrel = asm.relative_jacobian(q)
+    dtau_dq -= jrel.T @ np.diag(asm.k_b) @ jrel
+    dtau_dv -= jrel.T @ np.diag(asm.d_b) @ jrel
+    jq = da_dq + da_dtau @ dtau_dq
+    jv = da_dv + da_dtau @ dtau_dv
+    lhs = np.eye(nv) - step * jv - step**2 * jq
+    dv = np.linalg.solve(lhs, step * (a + step * jq @ v))
+    v_next = v + dv
+    return pin.integrate(asm.model, q, step * v_next), v_next, force

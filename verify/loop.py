@@ -11,10 +11,12 @@ length = home length + cylinder extension (+ U-joint clearance); platform poses 
 FK; workpiece pose from the primary (welded); leg forces quasi-static (gravity through J^-T), for
 the record and for the clearance model. Many runs advance together: every array has a leading run
 axis and each FK call solves all platforms of all runs at once. ``multibody``: the Pinocchio
-assembly (models.dynamics.DualAssembly) with the servo as a force source, RK4 substeps.
-The multibody plant is experimental: with the design's compliant servo (2e7 N/m, explicit RK4
-needs a soft screw) the closed loop of the headline condition is unstable after ~1 s; a stiff
-servo needs an implicit integrator first.
+assembly (models.dynamics.DualAssembly) with the servo as a force source, integrated linearly
+implicitly (the servo screws and the bushing are the stiff parts). The multibody plant is
+experimental: on the headline condition it follows the rigid-drive run for ~2 s (leg errors
+and internal forces of the same size) and then a growing oscillation makes it diverge at
+about 2.3 s; smaller steps make it diverge sooner, so this is the closed loop, not the
+integrator, and it is not understood yet.
 
 The loop acts on extensions (SPEC.md): G maps commanded to actual extension.
 """
@@ -30,7 +32,7 @@ import pinocchio as pin
 
 from models.coupling import bushing_wrench, rotation_vector
 from models.errors import HexalignError
-from models.dynamics import Masses, rk4_step
+from models.dynamics import Masses, implicit_step
 from models.geometry import StewartGeometry, WorkpieceGeometry, euler_zyx, pose_to_transform
 from models.kinematics import forward_kinematics, inverse_kinematics, jacobian
 from synthesis.admittance import AdmittanceGains, admittance_discrete
@@ -203,16 +205,16 @@ class RigidDrivePlant:
 
 class MultibodyPlant:
     """Pinocchio assembly per run, the servo as a force source (motor side follows G(s), the screw
-    ties it to the leg), RK4 substeps per control period."""
+    ties it to the leg, with the drive's static load feedforward), linearly implicit steps
+    (:func:`models.dynamics.implicit_step`) per control period."""
 
     def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
-        from models.actuator import servo_force  # noqa: PLC0415
         from models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces  # noqa: PLC0415
 
         if model.actuator is None or model.masses is None:
             raise LoopError("the multibody plant needs the actuator servo and the masses: build the "
                             "LoopModel with LoopModel.from_design")
-        self.model, self.nr, self._servo = model, len(runs), servo_force
+        self.model, self.nr = model, len(runs)
         single = StewartDynamics(model.geometry, model.masses)
         self.assemblies, self.q, self.v, self.motor, self.feedforward = [], [], [], [], []
         for r, run in enumerate(runs):
@@ -250,13 +252,13 @@ class MultibodyPlant:
 
     def advance(self, u: np.ndarray) -> None:
         step = self.model.period / self.model.substeps
+        act = self.model.actuator
         for r, asm in enumerate(self.assemblies):
             q, v, motor = self.q[r], self.v[r], self.motor[r]
             for _ in range(self.model.substeps):
-                ext, rate = q[asm.q_index_prismatic], v[asm.v_index_prismatic]
-                force = self._servo(self.model.actuator, motor, ext, rate) + self.feedforward[r]
+                q, v, force = implicit_step(asm, q, v, act.servo_stiffness, act.servo_damping, motor,
+                                            self.feedforward[r], step)
                 motor = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
-                q, v = rk4_step(asm.model, q, v, lambda qq, vv: asm.forward_dynamics(qq, vv, force)[0], step)
             self.q[r], self.v[r], self.motor[r] = q, v, motor
             self._last_force[r] = force
 

@@ -123,3 +123,31 @@ def test_assembly_short_run_keeps_closure(design, geometry, workpiece, assembly)
                                     design.condition(6).mass)
     run = assembly.simulate(q, np.zeros(assembly.model.nv), forces, duration=0.02, step=2e-4)
     assert run.closure_error.max() < 1e-9 and np.all(np.isfinite(run.q))
+
+
+def test_relative_jacobian_is_the_bushing_twist(workpiece, assembly):
+    p1, p2 = workpiece.platform_poses(workpiece.home_pose)
+    q = assembly.configuration(p1, p2 + np.array([0.0003, -0.0002, 0.0001, 0.001, 0, -0.001]))
+    v = np.random.default_rng(4).normal(size=assembly.model.nv) * 0.01
+    with_v, _ = assembly.bushing(q, v)
+    without, _ = assembly.bushing(q, np.zeros_like(v))
+    np.testing.assert_allclose(with_v - without, -assembly.d_b * (assembly.relative_jacobian(q) @ v),
+                               rtol=1e-9, atol=1e-9)
+
+
+def test_implicit_step_is_stable_at_the_control_period(design, geometry, workpiece, assembly):
+    from models.dynamics import implicit_step, static_actuator_forces
+
+    p1, p2 = workpiece.platform_poses(workpiece.home_pose)
+    q = assembly.configuration(p1, p2 + np.array([0.0002, 0, 0, 0, 0, 0]))
+    v = np.zeros(assembly.model.nv)
+    forces = static_actuator_forces(StewartDynamics(geometry, Masses.from_design(design)), workpiece, p1, p2,
+                                    design.condition(6).mass)
+    start, _ = assembly.bushing(q, v)
+    act = design.actuator
+    for _ in range(300):  # 0.3 s at 1 ms, a step at which explicit RK4 diverges
+        q, v, _ = implicit_step(assembly, q, v, act.servo_stiffness, act.servo_damping, np.zeros((12, 2)),
+                                forces, 1e-3)
+    end, _ = assembly.bushing(q, v)
+    assert np.all(np.isfinite(q))
+    assert np.abs(end).max() < 0.01 * np.abs(start).max()   # the screws take up the mismatch
