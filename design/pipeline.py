@@ -33,7 +33,11 @@ from synthesis.certificate import (Certificate, certify, certify_passivity, loop
 from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from synthesis.weights import weights_from_design
-from verify.campaign import run_campaign
+from design.figures import leg_tracking, loop_shapes, workpiece_and_forces
+from design.report import write_report
+from synthesis.position_loop import frequency_data
+from verify.campaign import run_campaign, run_specs
+from verify.loop import LoopModel, simulate
 from verify.trajectory import rest_to_rest
 
 __all__ = ["kinematic_study", "position_design", "PositionDesign", "certify_design", "reproduce",
@@ -316,8 +320,16 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
         f"| {design.disturbances.step.size * 1e3:g} mm output step back within "
         f"{design.acceptance.leg_length * 1e3:g} mm after | {pos['step_recovery_s'] * 1e3:.0f} ms "
         "(paper: about 20 ms) |",
+        f"| the same step on leg {design.disturbances.step.leg} in the closed loop (condition "
+        f"{results['figure_runs']['condition']}) | {results['figure_runs']['step_recovery_in_loop_s'] * 1e3:.0f} ms |",
         "",
-        "Not yet in this report: figures, the multibody fidelity.", ""]
+        "![Loop shapes: S, T, KS against gamma/|W|](loop_shapes.png)",
+        "",
+        "![Leg tracking errors of both platforms, with and without the leg step (Fig. 7a-d)](leg_tracking.png)",
+        "",
+        "![Workpiece pose and internal force and moment over time (Fig. 8a-d)](workpiece_forces.png)",
+        "",
+        "Not yet in this report: the multibody fidelity (experimental).", ""]
     return "\n".join(lines)
 
 
@@ -381,6 +393,32 @@ def _campaign_markdown(design: Design, camp: dict[str, Any]) -> list[str]:
     return lines
 
 
+def figure_runs(design: Design, controller) -> dict[str, Any]:
+    """The runs behind Figs. 7 and 8 of the report (condition 6, seed 0).
+
+    Fig. 7: each platform on its plan (no asynchrony, no admittance), with and without the
+    leg step of ``[disturbances.step]``. Fig. 8: the disturbed headline run with and without
+    admittance.
+    """
+    import dataclasses  # noqa: PLC0415
+
+    cond = 6 if any(c.id == 6 for c in design.conditions) else design.conditions[0].id
+    plain = run_specs(design, [cond], 1, admittance=(False,))[0]
+    stepped = run_specs(design, [cond], 1, admittance=(False,), with_step=True)[0]
+    fig7 = [dataclasses.replace(plain, label="fig7/no step", asynchrony=plain.asynchrony * 0),
+            dataclasses.replace(stepped, label="fig7/step", asynchrony=stepped.asynchrony * 0)]
+    fig8 = run_specs(design, [cond], 1)
+    records = simulate(LoopModel.from_design(design, controller), fig7 + fig8)
+    by = {r.label: r for r in records}
+    step = design.disturbances.step
+    err = by["fig7/step"].leg_error
+    t = by["fig7/step"].time
+    after = (t >= step.time) & np.any(np.abs(err) > design.acceptance.leg_length, axis=1)
+    recovery = float(t[np.flatnonzero(after)[-1] + 1] - step.time) if np.any(after) else 0.0
+    return {"condition": cond, "records": by, "step_recovery_in_loop_s": recovery,
+            "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"])}
+
+
 def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,
               workers: int = 2) -> PipelineResult:
     """Run the pipeline on ``design`` and write ``results.json`` and ``report.md`` to ``out_dir``.
@@ -402,7 +440,22 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
                "position_controller": position.summary(),
                "certificates": certify_design(design, controller),
                "campaign": run_campaign(design, controller, seeds=seeds, workers=workers)}
+    figs = figure_runs(design, controller)
+    results["figure_runs"] = {"condition": figs["condition"],
+                              "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]}
+    W1, W2, W3 = weights_from_design(design)
+    freq = frequency_data(cylinder_transfer_function(design.actuator), position.result.controller,
+                          position.result.gamma_opt, W1, W2, W3)
+    by = figs["records"]
+    images = {
+        "loop_shapes.png": loop_shapes(freq, position.result.gamma_opt),
+        "leg_tracking.png": leg_tracking(by["fig7/no step"].time,
+                                         {"no step": by["fig7/no step"].leg_error,
+                                          "step": by["fig7/step"].leg_error},
+                                         design.acceptance.leg_length * 1e3),
+        "workpiece_forces.png": workpiece_and_forces(*figs["fig8"]),
+    }
     results["wall_s"] = time.perf_counter() - start
-    files = (atomic_write_text(out / "results.json", to_json(results)),
-             atomic_write_text(out / "report.md", _report_markdown(design, results)))
-    return PipelineResult(out, results, files)
+    files = [atomic_write_text(out / "results.json", to_json(results))]
+    files += write_report(out, _report_markdown(design, results), images, f"hexalign report: {design.name}")
+    return PipelineResult(out, results, tuple(files))

@@ -70,6 +70,27 @@ def test_reproduce_writes_report(tmp_path, capsys):
     assert [r["id"] for r in rows] == list(range(1, 10))
     report = (out / "report.md").read_text()
     assert "Table 7" in report and "Stability certificates" in report
+    # the HTML is self-contained: every figure embedded as PNG data, every table rendered
+    from html.parser import HTMLParser
+
+    class Collect(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.images, self.tables = [], 0
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "img":
+                self.images.append(dict(attrs)["src"])
+            self.tables += tag == "table"
+
+    page = Collect()
+    page.feed((out / "report.html").read_text())
+    assert len(page.images) == 3 and all(src.startswith("data:image/png;base64,") for src in page.images)
+    assert page.tables == sum(line.startswith("|---") for line in report.splitlines()) >= 6
+    import base64
+    for src in page.images:
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "loop_shapes.png").stat().st_size > 1000
 
 
 def test_reproduce_unwritable_out(tmp_path, capsys):

@@ -1,0 +1,87 @@
+"""Figures of the report (matplotlib, Agg): loop shapes, leg tracking (Fig. 7), workpiece pose and
+internal force over time (Fig. 8). Each function returns PNG bytes."""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["loop_shapes", "leg_tracking", "workpiece_and_forces"]
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def loop_shapes(freq: dict[str, np.ndarray], gamma: float) -> bytes:
+    """|S|, |T|, |KS| against their bounds gamma/|W| over frequency."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    w = freq["omega"]
+    for key, bound, colour, label in (("S", "bound_S", "C0", "S"), ("KS", "bound_KS", "C1", "KS"),
+                                      ("T", "bound_T", "C2", "T")):
+        ax.loglog(w, freq[key], color=colour, label=f"|{label}|")
+        if bound in freq:
+            ax.loglog(w, freq[bound], color=colour, ls="--", label=f"γ/|W| for {label}")
+    ax.set_xlabel("frequency (rad/s)")
+    ax.set_ylabel("magnitude")
+    ax.set_title(f"Mixed-sensitivity loop shapes (γ = {gamma:.4f})")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    return _png(fig)
+
+
+def leg_tracking(time: np.ndarray, errors: dict[str, np.ndarray], spec_mm: float) -> bytes:
+    """Fig. 7a-d: leg tracking errors (mm) of both platforms, with and without the leg step."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    panels = (("primary", "no step", 0, 0), ("primary", "step", 0, 1),
+              ("secondary", "no step", 1, 0), ("secondary", "step", 1, 1))
+    for platform, case, i, j in panels:
+        ax = axes[i, j]
+        err = errors[case][:, :6] if platform == "primary" else errors[case][:, 6:]
+        ax.plot(time, err * 1e3, lw=0.8)
+        ax.axhline(spec_mm, color="k", ls=":", lw=0.8)
+        ax.axhline(-spec_mm, color="k", ls=":", lw=0.8)
+        ax.set_title(f"({'abcd'[2 * i + j]}) {platform} legs, {case}", fontsize=9)
+        ax.set_ylabel("leg error (mm)")
+        ax.set_ylim(-max(1.0, 3 * spec_mm), max(1.0, 3 * spec_mm))
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle("Leg tracking errors (Fig. 7), ±spec dotted", fontsize=10)
+    return _png(fig)
+
+
+def workpiece_and_forces(record_with: Any, record_without: Any) -> bytes:
+    """Fig. 8a-d: workpiece position and attitude, internal force and moment, with and without admittance."""
+    t = record_with.time
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    pose = record_with.workpiece_pose
+    for k, name in enumerate("xyz"):
+        axes[0, 0].plot(t, pose[:, k] * 1e3, label=name)
+    for k, name in enumerate(("φ", "θ", "Φ")):
+        axes[0, 1].plot(t, np.rad2deg(pose[:, 3 + k]), label=name)
+    for k, name in enumerate(("Fx", "Fy", "Fz")):
+        axes[1, 0].plot(t, record_without.internal_force[:, k], lw=0.6, alpha=0.5, color=f"C{k}")
+        axes[1, 0].plot(t, record_with.internal_force[:, k], lw=1.0, color=f"C{k}", label=name)
+    for k, name in enumerate(("Mx", "My", "Mz")):
+        axes[1, 1].plot(t, record_without.internal_force[:, 3 + k], lw=0.6, alpha=0.5, color=f"C{k}")
+        axes[1, 1].plot(t, record_with.internal_force[:, 3 + k], lw=1.0, color=f"C{k}", label=name)
+    titles = ("(a) workpiece position (mm)", "(b) workpiece attitude (deg)",
+              "(c) internal force (N): with admittance bold, without faint",
+              "(d) internal moment (N m): with admittance bold, without faint")
+    for ax, title in zip(axes.ravel(), titles):
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    return _png(fig)
