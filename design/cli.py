@@ -86,6 +86,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fidelity", choices=("rigid-drive", "multibody"), default=None)
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("regress", help="compare a reduced run's key numbers with a stored baseline")
+    _add_design(p, positional=True)
+    p.add_argument("--baseline", required=True, help="baseline JSON (e.g. tests/baselines/ms17_657.json)")
+    p.add_argument("--update", action="store_true", help="write the fresh numbers as the new baseline")
+    p.add_argument("--seeds", type=int, default=None, help="seeds of the reduced campaign (default: the baseline's, or 1)")
+    p.add_argument("--conditions", default=None, help="comma-separated ids (default: the baseline's, or all)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
@@ -280,6 +288,31 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
     return 0
 
 
+def _cmd_regress(args: argparse.Namespace, design: Design) -> int:
+    from design.regress import compare, key_numbers, load_baseline, write_baseline  # noqa: PLC0415
+
+    baseline = None if args.update else load_baseline(args.baseline)
+    seeds = args.seeds or (baseline or {}).get("seeds") or 1
+    conditions = ([int(v) for v in args.conditions.split(",") if v.strip()] if args.conditions
+                  else (baseline or {}).get("conditions"))
+    if seeds < 1:
+        raise HexalignError(f"regress: --seeds must be >= 1, got {seeds}")
+    fresh = key_numbers(design, seeds, conditions)
+    if args.update:
+        path = write_baseline(args.baseline, design, fresh, seeds, conditions)
+        _emit({"updated": str(path), "values": fresh}, args.json,
+              [f"baseline updated: {path} ({len(fresh)} key numbers, {seeds} seed(s))"])
+        return 0
+    moved = compare(baseline["values"], fresh)
+    lines = [f"{len(fresh)} key numbers against {args.baseline}: "
+             + ("all within tolerance" if not moved else f"{len(moved)} moved")]
+    if baseline.get("design_sha256") != design.sha256:
+        lines.append("note: the design file differs from the one the baseline was made with")
+    lines += [f"  {m}" for m in moved]
+    _emit({"moved": [m.__dict__ for m in moved], "checked": len(fresh)}, args.json, lines)
+    return 1 if moved else 0
+
+
 def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     from design.pipeline import reproduce  # noqa: PLC0415
 
@@ -307,6 +340,7 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
              "certify": _cmd_certify, "simulate": _cmd_simulate, "campaign": _cmd_campaign,
+             "regress": _cmd_regress,
              "reproduce": _cmd_reproduce}
 
 

@@ -1,0 +1,114 @@
+"""Design regression: a run's key numbers against a stored baseline, under stated tolerances.
+
+Key numbers: the synthesized gamma (LMI and Riccati), the certificates' decay rates (nominal,
+robust at the design's drift), and every cell of Tables 6 (final pose error) and 7 (suppression)
+of a reduced campaign. A baseline stores the numbers, the reduced run that made them (seeds,
+conditions) and the design's hash; ``--update`` rewrites it and says so.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from design.outputs import atomic_write_text, to_json
+from design.spec import Design
+from models.errors import HexalignError
+
+__all__ = ["TOLERANCES", "key_numbers", "compare", "Moved", "load_baseline", "write_baseline", "RegressionError"]
+
+# absolute tolerance per family of key numbers (gamma: relative)
+TOLERANCES = {"gamma": 1e-4, "decay_rate": 1e-6, "final_error_mm": 2e-4, "final_error_deg": 2e-4,
+              "suppression_percent": 0.5}
+
+
+class RegressionError(HexalignError):
+    """A baseline that cannot be used (missing, unreadable, for another reduced run)."""
+
+
+@dataclass(frozen=True)
+class Moved:
+    """A key number outside its tolerance: ``name``, baseline and fresh values, tolerance."""
+
+    name: str
+    baseline: float
+    fresh: float
+    tolerance: float
+
+    def __str__(self) -> str:
+        return (f"{self.name}: {self.baseline:.6g} -> {self.fresh:.6g} "
+                f"(moved {self.fresh - self.baseline:+.3g}, tolerance {self.tolerance:g})")
+
+
+def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = None,
+                workers: int = 1) -> dict[str, float]:
+    """The key numbers of a reduced run of ``design`` (flat name -> value)."""
+    from design.pipeline import position_design  # noqa: PLC0415 (the pipeline imports this module's users)
+    from models.geometry import WorkpieceGeometry  # noqa: PLC0415
+    from synthesis.certificate import certify, loop_parts_from_design  # noqa: PLC0415
+    from verify.campaign import run_campaign  # noqa: PLC0415
+
+    position = position_design(design)
+    out: dict[str, float] = {"gamma/lmi": position.result.gamma_opt}
+    if position.cross_check is not None:
+        out["gamma/riccati"] = position.cross_check.gamma_opt
+    controller = position.discrete.controller
+    workpiece = WorkpieceGeometry.from_design(design)
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    parts = loop_parts_from_design(design, controller, home)
+    for kind, drift in (("nominal", 0.0), ("robust", design.disturbances.drift.fraction)):
+        cert = certify(parts, drift, grid=1)
+        out[f"decay_rate/{kind}"] = cert.decay_rate if cert.certified else float("nan")
+    camp = run_campaign(design, controller, conditions, seeds=seeds, workers=workers)
+    for row in camp["conditions"]:
+        for axis, value in zip("xyz", row["final_error_mm"]):
+            out[f"final_error_mm/c{row['id']}/{axis}"] = value
+        for axis, value in zip(("phi", "theta", "Phi"), row["final_error_deg"]):
+            out[f"final_error_deg/c{row['id']}/{axis}"] = value
+        for comp, value in row["suppression_percent"].items():
+            out[f"suppression_percent/c{row['id']}/{comp}"] = value
+    return out
+
+
+def _tolerance(name: str, value: float) -> float:
+    family = name.split("/")[0]
+    tol = TOLERANCES[family]
+    return tol * abs(value) if family == "gamma" else tol
+
+
+def compare(baseline: dict[str, float], fresh: dict[str, float]) -> list[Moved]:
+    """Every key number that moved beyond its tolerance (missing on either side counts as moved)."""
+    moved = []
+    for name in sorted(set(baseline) | set(fresh)):
+        b, f = baseline.get(name, float("nan")), fresh.get(name, float("nan"))
+        tol = _tolerance(name, b if np.isfinite(b) else f)
+        if not (np.isfinite(b) and np.isfinite(f)) or abs(f - b) > tol:
+            if np.isnan(b) and np.isnan(f):
+                continue
+            moved.append(Moved(name, b, f, tol))
+    return moved
+
+
+def load_baseline(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise RegressionError(f"--baseline {path}: no such file; create it with --update") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise RegressionError(f"--baseline {path}: not a readable baseline ({exc}); recreate it with "
+                              "--update") from None
+    if not isinstance(data, dict) or not isinstance(data.get("values"), dict):
+        raise RegressionError(f"--baseline {path}: no 'values' table; recreate it with --update")
+    return data
+
+
+def write_baseline(path: str | Path, design: Design, values: dict[str, float], seeds: int,
+                   conditions: list[int] | None) -> Path:
+    data = {"design": design.name, "design_sha256": design.sha256, "seeds": seeds,
+            "conditions": conditions, "tolerances": TOLERANCES, "values": values}
+    return atomic_write_text(Path(path), to_json(data))

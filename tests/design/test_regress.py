@@ -1,0 +1,47 @@
+"""Design regression against the stored baseline of the paper's design."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from design.cli import main
+from design.regress import Moved, compare
+from design.spec import BASELINE
+
+STORED = Path(__file__).resolve().parent.parent / "baselines" / "ms17_657.json"
+
+
+def test_paper_design_matches_its_baseline(capsys):
+    assert main(["regress", "--baseline", str(STORED)]) == 0, capsys.readouterr().out
+    assert "all within tolerance" in capsys.readouterr().out
+
+
+def test_a_changed_design_is_reported(tmp_path, capsys):
+    # a softer bushing changes the internal forces and the suppression cells
+    text = BASELINE.read_text().replace("stiffness_translation_N_per_mm = [3.5e4, 3.5e4, 3.5e4]",
+                                        "stiffness_translation_N_per_mm = [1.0e4, 1.0e4, 1.0e4]")
+    design = tmp_path / "soft.toml"
+    design.write_text(text)
+    assert main(["regress", str(design), "--baseline", str(STORED), "--json"]) == 1
+    moved = json.loads(capsys.readouterr().out)["moved"]
+    assert any(m["name"].startswith("suppression_percent/") for m in moved)
+    assert not any(m["name"].startswith("gamma/") for m in moved)  # the position loop did not change
+
+
+def test_update_writes_and_missing_baseline_is_a_clear_error(tmp_path, capsys):
+    missing = tmp_path / "none.json"
+    assert main(["regress", "--baseline", str(missing)]) == 2
+    assert "no such file; create it with --update" in capsys.readouterr().err
+    assert main(["regress", "--baseline", str(missing), "--update", "--conditions", "6"]) == 0
+    assert "baseline updated" in capsys.readouterr().out
+    assert json.loads(missing.read_text())["conditions"] == [6]
+
+
+def test_compare_tolerances():
+    base = {"gamma/lmi": 2.6714, "suppression_percent/c6/Fx": 97.0, "final_error_mm/c6/z": -0.0217}
+    assert compare(base, dict(base)) == []
+    moved = compare(base, {**base, "gamma/lmi": 2.6714 * (1 + 2e-4), "suppression_percent/c6/Fx": 97.4})
+    assert [m.name for m in moved] == ["gamma/lmi"] and isinstance(moved[0], Moved)
+    assert [m.name for m in compare(base, {k: v for k, v in base.items() if k != "final_error_mm/c6/z"})] \
+        == ["final_error_mm/c6/z"]
