@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from design.outputs import pose_mm_deg, pose_si, to_json
+from design.outputs import pose_mm_deg, pose_si, prepare_output_dir, to_json
 from design.spec import BASELINE, Design, load_design
 from models.errors import HexalignError
 from synthesis.hinf import HinfError
@@ -82,8 +82,13 @@ def _parser() -> argparse.ArgumentParser:
     _add_design(p, positional=True)
     p.add_argument("--conditions", default=None, help="comma-separated ids (default: all)")
     p.add_argument("--seeds", type=int, default=None, help="disturbance draws (default: the design's)")
-    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
     p.add_argument("--fidelity", choices=("rigid-drive", "multibody"), default=None)
+    p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
+                   help="Monte-Carlo: N seeds, statistics, resumable store in --out")
+    p.add_argument("--workers", type=int, default=None, help="Monte-Carlo on a Dask LocalCluster of K workers")
+    p.add_argument("--scheduler", default=None, help="Monte-Carlo on the Dask scheduler at ADDRESS")
+    p.add_argument("--out", default="out/montecarlo", help="Monte-Carlo store folder (default out/montecarlo)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("regress", help="compare a reduced run's key numbers with a stored baseline")
@@ -98,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
     p.add_argument("--seeds", type=int, default=None, help="campaign seeds (default: the design's)")
-    p.add_argument("--workers", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
     return parser
 
 
@@ -277,10 +282,30 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
             ids = [int(v) for v in args.conditions.split(",") if v.strip()]
         except ValueError:
             raise CampaignError(f"--conditions must be comma-separated integers, got {args.conditions!r}") from None
-    if args.workers < 1:
+    if args.processes < 1:
+        raise CampaignError(f"--processes must be >= 1, got {args.processes}")
+    if args.monte_carlo is None and (args.workers is not None or args.scheduler is not None):
+        raise CampaignError("--workers and --scheduler go with --monte-carlo N")
+    if args.workers is not None and args.scheduler is not None:
+        raise CampaignError("give --workers (a local Dask cluster) or --scheduler (an existing one), not both")
+    if args.workers is not None and args.workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {args.workers}")
     controller = position_design(design).discrete.controller
-    out = run_campaign(design, controller, ids, args.seeds, args.workers, args.fidelity,
+    if args.monte_carlo is not None:
+        from verify.montecarlo import run_monte_carlo  # noqa: PLC0415
+
+        prepare_output_dir(args.out)
+        out = run_monte_carlo(design, controller, args.monte_carlo, args.out, ids, args.processes,
+                              args.workers, args.scheduler, None if args.json else stderr_progress)
+        lines = [f"Monte-Carlo: {out['records']} records ({out['seeds']} seeds) in {out['store']}",
+                 "  id  suppression % mean (worst, p5..p95) Fx Fy Fz Mx My Mz"]
+        for row in out["conditions"]:
+            cells = "  ".join(f"{v['mean']:.1f} ({v['worst']:.1f}, {v['p5']:.1f}..{v['p95']:.1f})"
+                              for v in row["suppression_percent"].values())
+            lines.append(f"  {row['id']:>2}  {cells}")
+        _emit(out, args.json, lines)
+        return 0
+    out = run_campaign(design, controller, ids, args.seeds, args.processes, args.fidelity,
                        progress=None if args.json else stderr_progress)
     lines = [f"{out['runs']} runs ({out['fidelity']}, {out['seeds']} seeds) in {out['wall_s']:.1f} s"]
     lines += _condition_lines(out["conditions"])
@@ -318,7 +343,7 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
 
     if args.seeds is not None and args.seeds < 1:
         raise HexalignError(f"reproduce: --seeds must be >= 1, got {args.seeds}")
-    result = reproduce(design, args.out, seeds=args.seeds, workers=max(1, args.workers))
+    result = reproduce(design, args.out, seeds=args.seeds, workers=max(1, args.processes))
     print(f"wrote {', '.join(str(f) for f in result.files)} "
           f"({result.results['wall_s']:.1f} s)")
     for name, entry in result.results["kinematics"]["targets"].items():

@@ -1,0 +1,73 @@
+"""Monte-Carlo campaigns: the resumable store survives SIGKILL, Dask gives the local numbers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from design.cli import main
+from design.pipeline import position_design
+from verify.montecarlo import read_store, run_monte_carlo
+
+
+@pytest.fixture(scope="module")
+def controller(design):
+    return position_design(design).discrete.controller
+
+
+@pytest.fixture(scope="module")
+def reference(design, controller, tmp_path_factory):
+    store = tmp_path_factory.mktemp("mc_ref")
+    out = run_monte_carlo(design, controller, 3, store, conditions=[6], processes=1)
+    return store, out
+
+
+def test_statistics_cover_every_metric(reference):
+    _, out = reference
+    row = out["conditions"][0]
+    assert row["seeds"] == 3 and out["records"] == 3
+    for key in ("suppression_percent", "final_error_mm", "internal_force_mean_abs_without"):
+        for stats in row[key].values():
+            assert stats["p5"] <= stats["mean"] <= stats["p95"] or abs(stats["p5"] - stats["p95"]) < 1e-12
+    fx = row["suppression_percent"]["Fx"]
+    assert fx["worst"] <= fx["p5"]  # worst suppression is the minimum
+
+
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
+    store = tmp_path / "store"
+    cmd = [sys.executable, "-m", "design.cli", "campaign", "--monte-carlo", "3", "--conditions", "6",
+           "--out", str(store), "--processes", "1", "--json"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(store.glob("seed*_c*.json"))) < 1:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = read_store(store)
+    assert 1 <= len(partial) < 3  # killed midway, whole records only
+    assert subprocess.run(cmd, capture_output=True).returncode == 0
+    assert read_store(store) == read_store(reference[0])
+    assert len(list(store.glob("seed*_c*.json"))) == 3  # nothing duplicated
+
+
+def test_dask_local_cluster_matches_local(tmp_path, design, controller, reference):
+    pytest.importorskip("dask.distributed")
+    store = tmp_path / "dask"
+    run_monte_carlo(design, controller, 3, store, conditions=[6], workers=2)
+    assert read_store(store) == read_store(reference[0])
+
+
+def test_bad_requests(tmp_path, capsys):
+    assert main(["campaign", "--monte-carlo", "2", "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path)]) == 2
+    assert "no Dask scheduler answers" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["campaign", "--monte-carlo", "2", "--out", str(blocker / "sub")]) == 2
+    assert "cannot write there" in capsys.readouterr().err
+    assert main(["campaign", "--workers", "2"]) == 2
+    assert "go with --monte-carlo" in capsys.readouterr().err

@@ -1,0 +1,174 @@
+"""Monte-Carlo campaigns: N disturbance seeds x the conditions, resumable, local or on Dask.
+
+One task simulates every condition (with and without admittance) for one seed — the draw of
+the asynchrony and the drift schedule — and returns one record per condition. Records go to an
+append-only store, a folder of JSON files named by (seed, condition), each written to a
+temporary name and renamed: a killed campaign leaves only whole records, and rerunning the same
+command skips the seeds whose records are all there and never writes a record twice.
+
+The same task function runs on local processes (default), on a Dask ``LocalCluster``
+(``workers``) or on an existing Dask cluster (``scheduler``).
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from verify.files import atomic_write_text, to_json
+from models.errors import HexalignError
+from verify.campaign import run_specs
+from verify.loop import LoopModel, simulate
+from verify.metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
+
+__all__ = ["MonteCarloError", "seed_task", "run_monte_carlo", "read_store", "statistics"]
+
+
+class MonteCarloError(HexalignError):
+    """A Monte-Carlo request that cannot run (bad counts, a scheduler that does not answer)."""
+
+
+def seed_task(design: Any, model: LoopModel, conditions: list[int], seed: int) -> list[dict[str, Any]]:
+    """Records (one per condition) of one disturbance seed; pure function of its arguments."""
+    specs = run_specs(design, conditions, 1, seed_offset=seed)
+    by = {r.label: r for r in simulate(model, specs)}
+    out = []
+    for cid in conditions:
+        w, wo = by[f"c{cid}/adm/s{seed}"], by[f"c{cid}/none/s{seed}"]
+        mw, mwo = mean_abs_internal(w), mean_abs_internal(wo)
+        err = final_pose_error(w)
+        out.append({"seed": seed, "condition": cid,
+                    "final_error_mm": (err[:3] * 1e3).tolist(), "final_error_deg": np.rad2deg(err[3:]).tolist(),
+                    "leg_error_final_max_mm": float(np.abs(final_leg_error(w)[:6]).max() * 1e3),
+                    "suppression_percent": ((1 - mw / mwo) * 100).tolist(),
+                    "internal_force_mean_abs_with": mw.tolist(), "internal_force_mean_abs_without": mwo.tolist()})
+    return out
+
+
+def _record_path(store: Path, seed: int, condition: int) -> Path:
+    return store / f"seed{seed:06d}_c{condition:02d}.json"
+
+
+def read_store(store: str | Path) -> list[dict[str, Any]]:
+    """Every record in a store, ordered by (seed, condition)."""
+    records = [json.loads(p.read_text()) for p in sorted(Path(store).glob("seed*_c*.json"))]
+    return sorted(records, key=lambda r: (r["seed"], r["condition"]))
+
+
+def _write(store: Path, records: list[dict[str, Any]]) -> None:
+    for rec in records:
+        atomic_write_text(_record_path(store, rec["seed"], rec["condition"]), to_json(rec))
+
+
+def _local_task(args):
+    design, model, conditions, seed = args
+    return seed_task(design, model, conditions, seed)
+
+
+def run_monte_carlo(design: Any, controller: Any, seeds: int, store: str | Path,
+                    conditions: list[int] | None = None, processes: int = 1, workers: int | None = None,
+                    scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run (or resume) a Monte-Carlo campaign into ``store`` and return its statistics.
+
+    Parameters
+    ----------
+    seeds : int
+        Disturbance draws 0 .. seeds-1 (each added to the design's seeds).
+    processes : int
+        Local processes, when neither ``workers`` nor ``scheduler`` is given.
+    workers : int, optional
+        Start a Dask ``LocalCluster`` with this many single-threaded workers.
+    scheduler : str, optional
+        Address of a running Dask scheduler.
+
+    Raises
+    ------
+    MonteCarloError
+        Bad counts, Dask not installed, or a scheduler that does not answer.
+    """
+    if seeds < 1:
+        raise MonteCarloError(f"--monte-carlo must be >= 1, got {seeds}")
+    conditions = [c.id for c in design.conditions] if conditions is None else list(conditions)
+    store = Path(store)
+    store.mkdir(parents=True, exist_ok=True)
+    done = {(r["seed"], r["condition"]) for r in read_store(store)}
+    todo = [s for s in range(seeds) if not all((s, c) in done for c in conditions)]
+    model = LoopModel.from_design(design, controller)
+    if progress:
+        progress(f"{seeds - len(todo)}/{seeds} seeds already in {store}")
+    finished = seeds - len(todo)
+    if todo and (workers or scheduler):
+        try:
+            from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
+        except ImportError:
+            raise MonteCarloError("Dask is not installed: pip install 'hexalign[cluster]'") from None
+        cluster = None
+        try:
+            if scheduler:
+                try:
+                    client = Client(scheduler, timeout="5s")
+                except (OSError, TimeoutError) as exc:
+                    raise MonteCarloError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc}); "
+                                          "check the address or start one") from None
+            else:
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+                client = Client(cluster)
+            with client:
+                futures = [client.submit(seed_task, design, model, conditions, s, pure=False) for s in todo]
+                for future in as_completed(futures):
+                    _write(store, future.result())
+                    finished += 1
+                    if progress:
+                        progress(f"{finished}/{seeds} seeds")
+        finally:
+            if cluster is not None:
+                cluster.close()
+    elif todo:
+        if processes <= 1:
+            for s in todo:
+                _write(store, seed_task(design, model, conditions, s))
+                finished += 1
+                if progress:
+                    progress(f"{finished}/{seeds} seeds")
+        else:
+            with ProcessPoolExecutor(max_workers=processes) as pool:
+                for records in pool.map(_local_task, [(design, model, conditions, s) for s in todo]):
+                    _write(store, records)
+                    finished += 1
+                    if progress:
+                        progress(f"{finished}/{seeds} seeds")
+    records = [r for r in read_store(store) if r["seed"] < seeds and r["condition"] in conditions]
+    return {"seeds": seeds, "records": len(records), "store": str(store),
+            "conditions": statistics(records, conditions)}
+
+
+def statistics(records: list[dict[str, Any]], conditions: list[int]) -> list[dict[str, Any]]:
+    """Mean, worst, 5th and 95th percentile of every metric, per condition."""
+    out = []
+    for cid in conditions:
+        rows = [r for r in records if r["condition"] == cid]
+        if not rows:
+            continue
+        entry: dict[str, Any] = {"id": cid, "seeds": len(rows)}
+        for key, names, worst in (("suppression_percent", COMPONENTS, np.min),
+                                  ("final_error_mm", ("x", "y", "z"), None),
+                                  ("final_error_deg", ("phi", "theta", "Phi"), None),
+                                  ("internal_force_mean_abs_without", COMPONENTS, np.max),
+                                  ("internal_force_mean_abs_with", COMPONENTS, np.max)):
+            values = np.array([r[key] for r in rows])
+            worst_values = (worst(values, axis=0) if worst is not None
+                            else values[np.argmax(np.abs(values), axis=0), np.arange(values.shape[1])])
+            entry[key] = {name: {"mean": float(np.mean(values[:, i])), "worst": float(worst_values[i]),
+                                 "p5": float(np.percentile(values[:, i], 5)),
+                                 "p95": float(np.percentile(values[:, i], 95))}
+                          for i, name in enumerate(names)}
+        legs = np.array([r["leg_error_final_max_mm"] for r in rows])
+        entry["leg_error_final_max_mm"] = {"mean": float(legs.mean()), "worst": float(legs.max()),
+                                           "p5": float(np.percentile(legs, 5)), "p95": float(np.percentile(legs, 95))}
+        out.append(entry)
+    return out
