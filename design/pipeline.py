@@ -266,12 +266,30 @@ class PipelineResult:
     files: tuple[Path, ...]
 
 
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages the results depend on."""
+    import importlib.metadata as md  # noqa: PLC0415
+    import platform  # noqa: PLC0415
+
+    out = {"python": platform.python_version()}
+    for name in ("hexalign", "numpy", "scipy", "casadi", "cvxpy", "clarabel", "control", "slycot", "pin",
+                 "matplotlib"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
 def _report_markdown(design: Design, results: dict[str, Any]) -> str:
     kin = results["kinematics"]
+    versions = ", ".join(f"{k} {v}" for k, v in results["versions"].items())
     lines = [
         f"# hexalign report: {design.name}",
         "",
-        f"Design file `{design.source}` (sha256 `{design.sha256[:16]}…`).",
+        f"Design file `{design.source}` (sha256 `{design.sha256}`).",
+        "",
+        f"Versions: {versions}.",
         "",
         "## Kinematics",
         "",
@@ -435,6 +453,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     position = position_design(design)
     controller = position.discrete.controller
     results = {"design": {"name": design.name, "source": str(design.source), "sha256": design.sha256},
+               "versions": package_versions(),
                "kinematics": kinematic_study(design),
                "actuator_identification": actuator_identification(design),
                "position_controller": position.summary(),

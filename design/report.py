@@ -53,8 +53,12 @@ def markdown_to_html(markdown: str, images: dict[str, bytes], title: str) -> str
         elif line.strip():
             body.append(f"<p>{_inline(line)}</p>")
         i += 1
+    # marks how many figures the browser decoded (read by the headless-browser test)
+    script = ("<script>window.addEventListener('load',()=>{const n=[...document.images].filter("
+              "i=>i.complete&&i.naturalWidth>0).length;document.body.setAttribute('data-images-rendered',n)})"
+              "</script>")
     return (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-            f"<style>{_CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+            f"<style>{_CSS}</style></head><body>\n" + "\n".join(body) + f"\n{script}\n</body></html>\n")
 
 
 def write_report(out: Path, markdown: str, images: dict[str, bytes], title: str) -> list[Path]:

@@ -55,9 +55,38 @@ def test_check_json_reports_targets(capsys):
     assert data["targets"]["extensive"]["primary"]["max_extension_mm"] == pytest.approx(177.3, abs=0.05)
 
 
-def test_reproduce_writes_report(tmp_path, capsys):
-    out = tmp_path / "out"
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce") / "out"
     assert main(["reproduce", "--out", str(out), "--seeds", "1"]) == 0
+    return out
+
+
+def test_report_renders_in_headless_chromium(reproduced, tmp_path):
+    """The HTML report in a real browser: every figure decoded, every table in the DOM."""
+    import shutil
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        if os.environ.get("CI"):
+            pytest.fail("chromium is missing in CI: .ci/run installs it (apt-get install chromium)")
+        pytest.skip("chromium not installed (apt-get install chromium)")
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
+    url = (reproduced / "report.html").resolve().as_uri()
+    dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
+    assert 'data-images-rendered="3"' in dom
+    md = (reproduced / "report.md").read_text()
+    assert dom.count("<table>") == sum(line.startswith("|---") for line in md.splitlines())
+    shot = tmp_path / "shot.png"
+    subprocess.run([browser, *flags, f"--screenshot={shot}", "--window-size=1200,2400", url],
+                   capture_output=True, timeout=120)
+    assert shot.exists() and shot.stat().st_size > 20_000
+
+
+def test_reproduce_writes_report(reproduced, capsys):
+    out = reproduced
     results = json.loads((out / "results.json").read_text())
     assert "# hexalign report" in (out / "report.md").read_text()
     for entry in results["kinematics"]["targets"].values():
