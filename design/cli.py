@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from typing import Any, Sequence
 
 import numpy as np
@@ -104,6 +105,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder (default: out/)")
     p.add_argument("--seeds", type=int, default=None, help="campaign seeds (default: the design's)")
     p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--strict", action="store_true", help="exit 1 when a cell misses Table 1 or a certificate fails")
     return parser
 
 
@@ -343,7 +345,12 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
 
     if args.seeds is not None and args.seeds < 1:
         raise HexalignError(f"reproduce: --seeds must be >= 1, got {args.seeds}")
-    result = reproduce(design, args.out, seeds=args.seeds, workers=max(1, args.processes))
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - started:6.1f} s] {message} ...", file=sys.stderr, flush=True)
+
+    result = reproduce(design, args.out, seeds=args.seeds, workers=max(1, args.processes), progress=progress)
     print(f"wrote {', '.join(str(f) for f in result.files)} "
           f"({result.results['wall_s']:.1f} s)")
     for name, entry in result.results["kinematics"]["targets"].items():
@@ -360,6 +367,10 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     camp = result.results["campaign"]
     print(f"  campaign: {camp['runs']} runs, {camp['seeds']} seeds, {camp['wall_s']:.1f} s")
     print("\n".join(_condition_lines(camp["conditions"])))
+    misses = [r["id"] for r in camp["conditions"] if not r["acceptance"]["all"]]
+    print(f"  acceptance (Table 1): {'all cells within spec' if not misses else f'conditions {misses} miss a cell'}")
+    if args.strict and (misses or not cert["certified"]):
+        return 1
     return 0
 
 

@@ -438,10 +438,11 @@ def figure_runs(design: Design, controller) -> dict[str, Any]:
 
 
 def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,
-              workers: int = 2) -> PipelineResult:
+              workers: int = 2, progress=None) -> PipelineResult:
     """Run the pipeline on ``design`` and write ``results.json`` and ``report.md`` to ``out_dir``.
 
-    ``seeds`` disturbance draws for the campaign (default: the design's), on ``workers`` processes.
+    ``seeds`` disturbance draws for the campaign (default: the design's), on ``workers`` processes;
+    ``progress(message)`` is told when each long step starts.
 
     Raises
     ------
@@ -450,15 +451,22 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     """
     out = prepare_output_dir(out_dir)
     start = time.perf_counter()
+    say = progress or (lambda _message: None)
+    results: dict[str, Any] = {"design": {"name": design.name, "source": str(design.source),
+                                          "sha256": design.sha256}, "versions": package_versions()}
+    say("kinematic study of the targets")
+    results["kinematics"] = kinematic_study(design)
+    say("re-identifying the electric cylinder from a simulated step")
+    results["actuator_identification"] = actuator_identification(design)
+    say("H-infinity synthesis (LMI, Riccati cross-check) and discretisation")
     position = position_design(design)
     controller = position.discrete.controller
-    results = {"design": {"name": design.name, "source": str(design.source), "sha256": design.sha256},
-               "versions": package_versions(),
-               "kinematics": kinematic_study(design),
-               "actuator_identification": actuator_identification(design),
-               "position_controller": position.summary(),
-               "certificates": certify_design(design, controller),
-               "campaign": run_campaign(design, controller, seeds=seeds, workers=workers)}
+    results["position_controller"] = position.summary()
+    say("stability certificates (nominal, robust, passivity, along the motion, max drift)")
+    results["certificates"] = certify_design(design, controller)
+    say("nine-condition campaign")
+    results["campaign"] = run_campaign(design, controller, seeds=seeds, workers=workers)
+    say("figure runs and report")
     figs = figure_runs(design, controller)
     results["figure_runs"] = {"condition": figs["condition"],
                               "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]}
