@@ -22,7 +22,7 @@ from design.spec import load_design  # noqa: E402
 from record import machine, record  # noqa: E402
 from synthesis.hinf import HinfError, mixed_sensitivity, optimal_gamma  # noqa: E402
 from synthesis.plant import mixed_sensitivity_plant  # noqa: E402
-from synthesis.problems import test_problems  # noqa: E402
+from synthesis.problems import problem_set  # noqa: E402
 
 
 def timed(fn, repeats):
@@ -45,7 +45,7 @@ def main() -> None:
     warnings.simplefilter("ignore")
     rows = []
     worst_gap, worst_time = 0.0, 0.0
-    for name, (G, W1, W2, W3) in test_problems(load_design()).items():
+    for name, (G, W1, W2, W3) in problem_set(load_design()).items():
         t_lmi, lmi = timed(lambda: mixed_sensitivity(G, W1, W2, W3, method="lmi"), args.repeats)
         t_ric, ric = timed(lambda: mixed_sensitivity(G, W1, W2, W3, method="riccati"), args.repeats)
         P = mixed_sensitivity_plant(G, W1, W2, W3)

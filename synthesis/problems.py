@@ -14,7 +14,7 @@ import control as ct
 from models.actuator import cylinder_transfer_function
 from synthesis.weights import make_weight, weights_from_design
 
-__all__ = ["test_problems"]
+__all__ = ["problem_set"]
 
 
 def _performance_weight(peak: float, bandwidth: float, dc_gain: float) -> ct.TransferFunction:
@@ -22,7 +22,7 @@ def _performance_weight(peak: float, bandwidth: float, dc_gain: float) -> ct.Tra
     return make_weight([1.0 / peak, bandwidth], [1.0, bandwidth * dc_gain], "W1")
 
 
-def test_problems(design: Any | None = None) -> dict[str, tuple]:
+def problem_set(design: Any | None = None) -> dict[str, tuple]:
     """Named problems ``(G, W1, W2, W3)``; the paper's problems when ``design`` is given."""
     problems: dict[str, tuple] = {}
     if design is not None:

@@ -10,10 +10,10 @@ from models.actuator import cylinder_discrete, cylinder_transfer_function
 from synthesis.hinf import HinfError, hinf_norm, hinf_synthesis, mixed_sensitivity, optimal_gamma
 from synthesis.plant import check_assumptions, mixed_sensitivity_plant, partition
 from synthesis.position_loop import discretize, frequency_data, output_step_recovery, per_leg_controller
-from synthesis.problems import test_problems
+from synthesis.problems import problem_set
 from synthesis.weights import WeightError, make_weight, weights_from_design
 
-PROBLEMS = test_problems()
+PROBLEMS = problem_set()
 
 
 @pytest.fixture(scope="module")
