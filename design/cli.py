@@ -208,7 +208,7 @@ def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
         raise HinfError(f"certify: --drift must be in [0, 1), got {args.drift}")
     if args.along < 1:
         raise HinfError(f"certify: --along must be >= 1, got {args.along}")
-    out = certify_design(design, drift=args.drift, along_samples=args.along)
+    out = certify_design(design, drift=args.drift, along_samples=args.along, search_delay=True)
     lines = [f"{'CERTIFIED' if out['certified'] else 'NOT CERTIFIED'}"
              + (f": {out['reason']}" if out["reason"] else "")]
     for kind in ("nominal", "robust", "passivity"):
@@ -219,6 +219,8 @@ def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
     ok = sum(a["certified"] for a in out["along_motion"])
     lines.append(f"  along the motion: {ok}/{len(out['along_motion'])} poses certified at drift {out['drift']:g}")
     lines.append(f"  largest certified drift: {out['max_drift']:.3f}")
+    lines.append(f"  delay margin: {out['max_delay_samples']} extra samples "
+                 f"({out['max_delay_samples'] * design.simulation.control_period * 1e3:g} ms) certified, nominal gains")
     _emit(out, args.json, lines)
     return 0
 

@@ -29,7 +29,7 @@ from models.kinematics import (condition_number, forward_kinematics, inverse_kin
                                stroke_check)
 from synthesis.admittance import AdmittanceGains
 from synthesis.certificate import (Certificate, certify, certify_passivity, loop_parts_from_design,
-                                   max_certified_drift, secondary_poses_along)
+                                   max_certified_delay, max_certified_drift, secondary_poses_along)
 from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from synthesis.weights import weights_from_design
@@ -207,7 +207,8 @@ def position_design(design: Design, method: str = "lmi") -> PositionDesign:
 
 
 def certify_design(design: Design, controller=None, drift: float | None = None,
-                   along_samples: int = 5, search_max_drift: bool = True) -> dict[str, Any]:
+                   along_samples: int = 5, search_max_drift: bool = True,
+                   search_delay: bool = False) -> dict[str, Any]:
     """Certificates of the secondary's compensation loop (see :mod:`synthesis.certificate`).
 
     Parameters
@@ -218,6 +219,9 @@ def certify_design(design: Design, controller=None, drift: float | None = None,
         Drift delta for the robust certificate; default the design's ``[disturbances.drift]``.
     along_samples : int
         Poses per target trajectory (home to target) at which the robust certificate is repeated.
+    search_delay : bool
+        Also find the delay margin: the most extra samples of wrench delay for which the nominal
+        certificate holds at every delay up to it (tens of seconds).
 
     Returns
     -------
@@ -244,12 +248,14 @@ def certify_design(design: Design, controller=None, drift: float | None = None,
             if not cert.certified and not failed_at:
                 failed_at = f"along the motion to '{name}', sample {k}: {cert.reason}"
     max_drift = max_certified_drift(parts) if search_max_drift else None
+    max_delay, _ = max_certified_delay(parts, 0.0) if search_delay else (None, None)
     certs: list[Certificate] = [nominal, robust, passivity]
     reasons = [f"{c.kind}: {c.reason}" for c in certs if not c.certified] + ([failed_at] if failed_at else [])
     return {
         "certified": not reasons,
         "decay_rate": robust.decay_rate,
         "max_drift": max_drift,
+        "max_delay_samples": max_delay,
         "drift": drift,
         "reason": "; ".join(reasons),
         "nominal": asdict(nominal), "robust": asdict(robust), "passivity": asdict(passivity),
@@ -368,7 +374,9 @@ def _certificate_markdown(cert: dict[str, Any]) -> list[str]:
         lines.append(f"| {kind} | {'certified' if c['certified'] else 'not certified'} | {rate} | {c['claim']} |")
     ok = sum(a["certified"] for a in cert["along_motion"])
     lines += ["", f"Along the motion: {ok}/{len(cert['along_motion'])} poses certified at drift "
-              f"{cert['drift']:g}. Largest certified drift: {cert['max_drift']:.3f}.", ""]
+              f"{cert['drift']:g}. Largest certified drift: {cert['max_drift']:.3f}."
+              + (f" Delay margin: {cert['max_delay_samples']} extra samples of wrench delay (nominal gains)."
+                 if cert.get("max_delay_samples") is not None else ""), ""]
     return lines
 
 

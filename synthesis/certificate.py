@@ -51,7 +51,7 @@ from models.actuator import cylinder_physical_discrete
 from models.kinematics import pose_jacobian
 from synthesis.admittance import AdmittanceGains, admittance_discrete
 
-__all__ = ["LoopParts", "compensation_loop", "Certificate", "certify", "max_certified_drift",
+__all__ = ["LoopParts", "compensation_loop", "Certificate", "certify", "max_certified_drift", "max_certified_delay",
            "certify_passivity", "loop_parts_from_design", "spectral_radius"]
 
 
@@ -415,6 +415,22 @@ def max_certified_drift(parts: LoopParts, upper: float = 0.9, tol: float = 0.005
         else:
             hi = mid
     return lo
+
+
+def max_certified_delay(parts: LoopParts, drift: float = 0.0, limit: int = 50) -> tuple[int, Certificate | None]:
+    """Largest number of extra measurement-delay samples d (<= ``limit``) for which the robust
+    certificate at ``drift`` holds for every delay 0..d, and the first failing certificate.
+
+    The delay enters as a line of d wrench samples in front of the admittance (state augmentation).
+    Returns -1 when the undelayed loop is not certified.
+    """
+    import dataclasses  # noqa: PLC0415
+
+    for d in range(limit + 1):
+        cert = certify(dataclasses.replace(parts, delay=d), drift, grid=1)
+        if not cert.certified:
+            return d - 1, cert
+    return limit, None
 
 
 def certify_passivity(gains: AdmittanceGains, drift: float = 0.0) -> Certificate:

@@ -68,8 +68,9 @@ def test_admittance_limits_raise_events(design):
     assert ctrl.events and ctrl.events[0].axis == 0
 
 
-def _pc_loop(parts, gains):
-    """The same loop interconnected with python-control blocks (independent of compensation_loop)."""
+def _pc_loop(parts, gains, delay=0):
+    """The same loop interconnected with python-control blocks (independent of compensation_loop);
+    ``delay`` samples of z^-d on the wrench path."""
     adm = admittance_discrete(gains, parts.period)
     adm_q = ct.ss(adm.A, adm.B, np.asarray(adm.C)[:6], np.zeros((6, 6)), parts.period)
     leg_open = ct.ss(parts.cylinder) * ct.ss(parts.controller)  # e -> [l, l']
@@ -84,7 +85,10 @@ def _pc_loop(parts, gains):
     wrench = -(t.T @ np.diag(parts.bushing_stiffness) @ t @ np.linalg.inv(jq) @ sel_l
                + t.T @ np.diag(parts.bushing_damping) @ t @ np.linalg.inv(jq) @ sel_v)
     forward = ct.ss([], [], [], wrench, parts.period) * legs * ct.ss([], [], [], jq, parts.period) * adm_q
-    closed = ct.feedback(forward, ct.ss([], [], [], np.eye(6), parts.period), sign=+1)
+    back = ct.ss([], [], [], np.eye(6), parts.period)
+    if delay:
+        back = ct.append(*([ct.ss(ct.tf([1.0], [1.0] + [0.0] * delay, parts.period))] * 6))
+    closed = ct.feedback(forward, back, sign=+1)
     return np.asarray(closed.A)
 
 
@@ -160,3 +164,17 @@ def test_certify_design_summary(design, controller):
     out = certify_design(design, controller, along_samples=2, search_max_drift=False)
     assert out["certified"], out["reason"]
     assert len(out["along_motion"]) == 2 * len(design.targets)
+
+
+def test_delay_margin_is_certified_delay_by_delay(home_parts):
+    from synthesis.certificate import max_certified_delay
+
+    margin, failing = max_certified_delay(home_parts, 0.0, limit=30)
+    assert 1 <= margin < 30 and failing is not None and not failing.certified
+    # independent: the delayed loop at the margin, built with python-control's z^-d, has the same
+    # eigenvalues as the certified matrix, all inside the unit circle
+    delayed = home_parts.__class__(**{**home_parts.__dict__, "delay": margin})
+    mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(delayed))))
+    theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(delayed, delayed.gains, delay=margin))))
+    np.testing.assert_allclose(mine, theirs, atol=1e-7)
+    assert theirs.max() < 1
