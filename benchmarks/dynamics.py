@@ -70,7 +70,7 @@ def main() -> None:
     period = design.simulation.control_period
     start = time.perf_counter()
     for _ in range(int(round(args.duration / period))):
-        q_i, v_i, _ = implicit_step(asm, q_i, v_i, act.servo_stiffness, act.servo_damping, motor, forces, period)
+        q_i, v_i, _ = implicit_step(asm, q_i, v_i, act, motor, forces, period)
     wall_i = time.perf_counter() - start
     implicit_ok = bool(np.all(np.isfinite(q_i)))
     body = f"""## Dynamics (benchmarks/dynamics.py)

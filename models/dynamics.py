@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from models.actuator import servo_force
 from models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
 
 __all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
@@ -525,10 +526,10 @@ def static_actuator_forces(single: StewartDynamics, workpiece: Any, primary_pose
                            single.inverse_dynamics(secondary_pose)[0]])
 
 
-def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, servo_stiffness: float,
-                  servo_damping: float, motor: np.ndarray, feedforward: np.ndarray, step: float):
-    """One linearly implicit (Rosenbrock-Euler) step of the assembly with the servo forces
-    ``k (motor - leg) + c (motor' - leg') + feedforward`` and the bushing treated implicitly.
+def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, actuator: Any, motor: np.ndarray,
+                  feedforward: np.ndarray, step: float):
+    """One linearly implicit (Rosenbrock-Euler) step of the assembly with the servo forces of
+    :func:`models.actuator.servo_force` plus ``feedforward`` (12,), the bushing treated implicitly.
 
     The stiff parts are the servo springs and the bushing; their Jacobians are exact for the
     servo (diagonal on the cylinder coordinates) and ``-J^T K J``, ``-J^T D J`` for the bushing
@@ -537,15 +538,14 @@ def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, servo_stiff
     """
     nv = asm.model.nv
     idx_q, idx_v = asm.q_index_prismatic, asm.v_index_prismatic
-    leg, rate = q[idx_q], v[idx_v]
-    force = servo_stiffness * (motor[:, 0] - leg) + servo_damping * (motor[:, 1] - rate) + feedforward
+    force = servo_force(actuator, motor, q[idx_q], v[idx_v]) + feedforward
     a, _, _ = asm.forward_dynamics(q, v, force)
     da_dq, da_dv, da_dtau = pin.computeConstraintDynamicsDerivatives(
         asm.model, asm.data, asm.constraints, asm.constraint_datas)[:3]
     dtau_dq = np.zeros((nv, nv))
     dtau_dv = np.zeros((nv, nv))
-    dtau_dq[idx_v, idx_v] = -servo_stiffness
-    dtau_dv[idx_v, idx_v] = -servo_damping
+    dtau_dq[idx_v, idx_v] = -actuator.servo_stiffness
+    dtau_dv[idx_v, idx_v] = -actuator.servo_damping
     jrel = asm.relative_jacobian(q)
     dtau_dq -= jrel.T @ np.diag(asm.k_b) @ jrel
     dtau_dv -= jrel.T @ np.diag(asm.d_b) @ jrel

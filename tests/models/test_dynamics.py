@@ -146,8 +146,7 @@ def test_implicit_step_is_stable_at_the_control_period(design, geometry, workpie
     start, _ = assembly.bushing(q, v)
     act = design.actuator
     for _ in range(300):  # 0.3 s at 1 ms, a step at which explicit RK4 diverges
-        q, v, _ = implicit_step(assembly, q, v, act.servo_stiffness, act.servo_damping, np.zeros((12, 2)),
-                                forces, 1e-3)
+        q, v, _ = implicit_step(assembly, q, v, act, np.zeros((12, 2)), forces, 1e-3)
     end, _ = assembly.bushing(q, v)
     assert np.all(np.isfinite(q))
     assert np.abs(end).max() < 0.01 * np.abs(start).max()   # the screws take up the mismatch
