@@ -61,8 +61,9 @@ Targets: rigid-drive ≥ 50× real time for one run — not reached: a step cost
 Python/numpy overhead (some twenty small array operations and one FK call) nearly whatever the batch,
 which is why batching runs pays and one run does not. Campaign ≤ 10 s on two cores: met; at 18 runs
 a second process does not pay for its start-up and for sending the records back (it does at 144 runs).
-Multibody (target ≥ 1×): one linearly implicit step per period, each a forward-dynamics call, its
-derivatives and a 54×54 solve (~0.8 ms), plus the loop around it.
+Multibody (target ≥ 1×, not reached in the loop): one linearly implicit step per period, each a
+forward-dynamics call, its derivatives and a 54×54 solve (~0.7 ms), plus the loop around it (~0.7 ms);
+the plant alone runs at 1.4× (benchmarks/dynamics.py). The 0.5 s run includes building the assembly.
 """
     print(body)
     if not args.no_record:

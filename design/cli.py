@@ -245,9 +245,6 @@ def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
 
     design.condition(args.condition)
     fidelity = args.fidelity or design.simulation.fidelity
-    if fidelity == "multibody":
-        print("hexalign: warning: the multibody plant is experimental: its closed loop diverges after "
-              "about 2 s on the paper's design (see verify/loop.py)", file=sys.stderr)
     controller = position_design(design).discrete.controller
     model = LoopModel.from_design(design, controller)
     modes = (False,) if args.no_admittance else (True, False)

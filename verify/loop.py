@@ -12,11 +12,9 @@ FK; workpiece pose from the primary (welded); leg forces quasi-static (gravity t
 the record and for the clearance model. Many runs advance together: every array has a leading run
 axis and each FK call solves all platforms of all runs at once. ``multibody``: the Pinocchio
 assembly (models.dynamics.DualAssembly) with the servo as a force source, integrated linearly
-implicitly (the servo screws and the bushing are the stiff parts). The multibody plant is
-experimental: on the headline condition it follows the rigid-drive run for ~2 s (leg errors
-and internal forces of the same size) and then a growing oscillation makes it diverge at
-about 2.3 s; smaller steps make it diverge sooner, so this is the closed loop, not the
-integrator, and it is not understood yet.
+implicitly (the servo screws and the bushing are the stiff parts). With a screw much softer than
+the design's 2e9 N/m the cantilevered workpiece rocks on the primary's screws below the position
+loop's crossover and the closed loop oscillates at ~35 Hz until it diverges.
 
 The loop acts on extensions (SPEC.md): G maps commanded to actual extension.
 """

@@ -136,3 +136,14 @@ def test_multibody_plant_short_run(design, model):
     rest = simulate(model, short, "multibody")[0]
     assert np.abs(rest.internal_force[:, :3]).max() < 50.0      # N, against ~1e5 N of a 5 mm mismatch
     assert np.abs(rest.workpiece_pose[-1] - rest.workpiece_target[-1]).max() < 5e-6
+
+
+def test_multibody_headline_agrees_with_rigid_drive(design, model, headline):
+    """Condition 6 on the Pinocchio assembly: final pose within spec and mean internal forces
+    within 10 % of the rigid-drive run, with and without admittance (seed 0)."""
+    spec = design.acceptance
+    for rec in simulate(model, run_specs(design, [6], 1), "multibody"):
+        err = final_pose_error(rec)
+        assert np.all(np.abs(err[:3]) <= spec.position) and np.all(np.abs(err[3:]) <= spec.orientation)
+        ratio = mean_abs_internal(rec) / mean_abs_internal(headline[rec.label])
+        assert np.all(np.abs(ratio - 1) <= 0.10), ratio
