@@ -77,6 +77,8 @@ SCHEMA = Table((
         F("desired_force", "N", kind="vec"),
         F("desired_moment", "N_mm", kind="vec"),
         F("force_source", kind="str", choices=("bushing", "legs")),
+        F("leg_force_noise_fraction", bound="nonneg"),
+        F("leg_force_noise_seed", kind="int", bound="nonneg"),
     ))),
     ("bushing", Table((
         F("stiffness_translation", "N_per_mm", **_VEC_POS),
@@ -225,6 +227,8 @@ class AdmittanceSpec:
     stiffness: np.ndarray
     desired_wrench: np.ndarray
     force_source: str
+    leg_force_noise_fraction: float = 0.0
+    leg_force_noise_seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -395,7 +399,9 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
             damping=_arr(ad["damping_translation"] + ad["damping_rotation"]),
             stiffness=_arr(ad["stiffness_translation"] + ad["stiffness_rotation"]),
             desired_wrench=_arr(ad["desired_force"] + ad["desired_moment"]),
-            force_source=ad["force_source"]),
+            force_source=ad["force_source"],
+            leg_force_noise_fraction=ad["leg_force_noise_fraction"],
+            leg_force_noise_seed=ad["leg_force_noise_seed"]),
         bushing=BushingSpec(
             stiffness=_arr(bu["stiffness_translation"] + bu["stiffness_rotation"]),
             damping=_arr(bu["damping_translation"] + bu["damping_rotation"]),

@@ -71,6 +71,11 @@ def rk4_step(model: pin.Model, q: np.ndarray, v: np.ndarray, acceleration, step:
             v + step / 6 * (k1v + 2 * k2v + 2 * k3v + k4v))
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors (np.cross costs ~40 us a call; this is the inner loop of ID)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _leg_frame(direction: np.ndarray) -> np.ndarray:
     """Rotation whose z axis is ``direction`` (unit)."""
     z = direction / np.linalg.norm(direction)
@@ -255,8 +260,8 @@ class StewartDynamics:
                 a = self.data.a[joint]
                 # classical acceleration of a point fixed to the joint, in world axes
                 p = placement.translation
-                vp = vel.linear + np.cross(vel.angular, p)
-                ap = a.linear + np.cross(a.angular, p) + np.cross(vel.angular, vp)
+                vp = vel.linear + _cross(vel.angular, p)
+                ap = a.linear + _cross(a.angular, p) + _cross(vel.angular, vp)
                 acc.append(self.data.oMi[joint].rotation @ ap)
             out.append(acc[0] - acc[1])
         return np.concatenate(out)

@@ -54,9 +54,11 @@ def run_specs(design: Any, condition_ids: list[int], seeds: int, admittance: tup
             cond = design.condition(cid)
             traj = rest_to_rest(workpiece_home, cond.target.pose, sim.motion_time, sim.duration,
                                 sim.control_period)
+            ad = design.admittance
             for adm in admittance:
                 specs.append(RunSpec(f"c{cid}/{'adm' if adm else 'none'}/s{s}", traj.position, dq, adm,
-                                     cond.mass, sched if adm else None, step))
+                                     cond.mass, sched if adm else None, step, ad.force_source,
+                                     ad.leg_force_noise_fraction, ad.leg_force_noise_seed + s))
     return specs
 
 

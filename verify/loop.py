@@ -28,11 +28,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from models.coupling import bushing_wrench, rotation_vector
+from models.coupling import bushing_wrench, rotation_vector, transport
 from models.errors import HexalignError
 from models.dynamics import Masses, implicit_step
-from models.geometry import StewartGeometry, WorkpieceGeometry, euler_zyx, pose_to_transform
-from models.kinematics import forward_kinematics, inverse_kinematics, jacobian
+from models.geometry import (StewartGeometry, WorkpieceGeometry, euler_rate_matrix, euler_zyx, pose_to_transform,
+                             rotation_zyx)
+from models.kinematics import forward_kinematics, inverse_kinematics, jacobian, pose_jacobian
+from models.observer import LegForceObserver
 from synthesis.admittance import AdmittanceGains, admittance_discrete
 from models.actuator import cylinder_physical_discrete
 from synthesis.certificate import bushing_map
@@ -86,6 +88,9 @@ class RunSpec:
 
     ``leg_step`` (N, 12) is an output disturbance on the cylinders (primary legs 0-5,
     secondary 6-11); ``drift`` the admittance gain schedule (None: no drift).
+    ``force_source``: what drives the admittance, the bushing reading (``"bushing"``) or the
+    leg-force observer (``"legs"``, :mod:`models.observer`) fed with the 12 axial forces, each
+    with Gaussian noise of ``sensor_noise`` times its reading drawn from ``sensor_seed``.
     """
 
     label: str
@@ -95,6 +100,9 @@ class RunSpec:
     load_mass: float = 0.0
     drift: DriftSchedule | None = None
     leg_step: np.ndarray | None = None
+    force_source: str = "bushing"
+    sensor_noise: float = 0.0
+    sensor_seed: int = 0
 
 
 @dataclass
@@ -112,6 +120,8 @@ class RunRecord:
     leg_force: np.ndarray            # quasi-static axial forces (N), 12 legs
     wall_time: float = 0.0
     info: dict[str, Any] = field(default_factory=dict)
+    internal_force_estimate: np.ndarray | None = None   # the observer's F_in (legs source only)
+    resultant_estimate: np.ndarray | None = None        # the observer's resultant on the workpiece
 
 
 def _relative(att_pose: np.ndarray, plat_pose: np.ndarray) -> np.ndarray:
@@ -159,6 +169,8 @@ class RigidDrivePlant:
         self.xg = np.zeros((self.nr, 12, 2))
         self.guess = np.concatenate([p1, p2])
         masses = np.array([r.load_mass for r in runs])
+        self._dynamics = None
+        self._rate_before = np.zeros((self.nr, 12))
         self.platform_masses = np.concatenate([masses + model.platform_mass, np.full(self.nr, model.platform_mass)])
 
     def legs(self) -> tuple[np.ndarray, np.ndarray]:
@@ -195,7 +207,54 @@ class RigidDrivePlant:
 
     def advance(self, u: np.ndarray) -> None:
         ag, bg = self.model.cylinder
+        self._rate_before = self.xg[..., 1].copy()
         self.xg = np.einsum("ij,rlj->rli", ag, self.xg) + bg[:, 0] * u[..., None]
+
+    def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
+        """The 12 actuator forces (N) of run ``r`` by closed-chain inverse dynamics: each platform
+        with its legs, moved as the cylinders move it, loaded by the bushing wrench ``f_mea``
+        (6,) (secondary) and by the welded workpiece of ``load_mass`` kg with the bushing's
+        reaction (primary).
+
+        The forces are those of a sensor channel that averages over the control period (its
+        anti-aliasing): the accelerations are the period means ``(v_k - v_(k-1)) / T``. The
+        instantaneous force is not observable at 1 kHz: the ZOH-driven cylinder has an
+        intra-sample acceleration ripple of ``a2 v T / 2`` (about 30 m/s^2 at 0.05 m/s).
+        """
+        if self._dynamics is None:
+            from models.dynamics import StewartDynamics  # noqa: PLC0415
+
+            self._dynamics = StewartDynamics(self.model.geometry, self.model.masses)
+        g, wp = self.model.geometry, self.model.workpiece
+        rate = self.xg[r, :, 1]
+        leg_acc = (rate - self._rate_before[r]) / self.model.period
+        poses = self.guess[[r, self.nr + r]]
+        jp = pose_jacobian(g, poses)
+        q_rate = np.linalg.solve(jp, rate.reshape(2, 6, 1))[..., 0]
+        h = 1e-6
+        jp_dot = (pose_jacobian(g, poses + h * q_rate) - pose_jacobian(g, poses - h * q_rate)) / (2 * h)
+        q_acc = np.linalg.solve(jp, (leg_acc.reshape(2, 6) - np.einsum("pij,pj->pi", jp_dot, q_rate))[..., None])[..., 0]
+        # the bushing's wrench on the secondary at its origin, world axes (attachment = workpiece axes)
+        workpiece = wp.workpiece_pose_from_primary(poses[0])
+        rot = rotation_zyx(workpiece[3:])
+        on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
+        # the welded workpiece: what the primary must apply to it, then its reaction on the primary
+        e = euler_rate_matrix(poses[0, 3:])
+        e_dot = (euler_rate_matrix(poses[0, 3:] + h * q_rate[0, 3:])
+                 - euler_rate_matrix(poses[0, 3:] - h * q_rate[0, 3:])) / (2 * h)
+        omega, alpha = e @ q_rate[0, 3:], e @ q_acc[0, 3:] + e_dot @ q_rate[0, 3:]
+        o1, o2 = wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]
+        arm = workpiece[:3] - o1
+        acc_c = q_acc[0, :3] + np.cross(alpha, arm) + np.cross(omega, np.cross(omega, arm))
+        sx, sy, sz = wp.size
+        inertia = rot @ np.diag(load_mass / 12 * np.array([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2])) @ rot.T
+        reaction_about_c = transport(-on_secondary, o2 - workpiece[:3])
+        by_primary = np.concatenate([load_mass * (acc_c - np.array([0.0, 0.0, -GRAVITY])) - reaction_about_c[:3],
+                                     inertia @ alpha + np.cross(omega, inertia @ omega) - reaction_about_c[3:]])
+        on_primary = -transport(by_primary, workpiece[:3] - o1)
+        out = [self._dynamics.inverse_dynamics(poses[i], q_rate[i], q_acc[i], w)[0]
+               for i, w in enumerate((on_primary, on_secondary))]
+        return np.concatenate(out)
 
     def finite(self) -> np.ndarray:
         return np.all(np.isfinite(self.xg.reshape(self.nr, -1)), axis=1)
@@ -258,6 +317,11 @@ class MultibodyPlant:
                 motor = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
             self.q[r], self.v[r], self.motor[r] = q, v, motor
             self._last_force[r] = force
+
+    def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
+        """The servo forces (12,) N on the legs of run ``r`` over the last substep."""
+        del f_mea, load_mass
+        return self._last_force[r].copy()
 
     def finite(self) -> np.ndarray:
         return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
@@ -322,6 +386,19 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
     for r in range(nr):
         set_gains(r, np.ones(3))
+    unknown = sorted({r.force_source for r in runs} - {"bushing", "legs"})
+    if unknown:
+        raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
+    legs_runs = [r for r, run in enumerate(runs) if run.force_source == "legs" and run.admittance]
+    if legs_runs and fidelity != "rigid-drive":
+        raise LoopError(f"run '{labels[legs_runs[0]]}': force_source = 'legs' runs on the rigid-drive plant only. "
+                        "On the multibody plant the servo force carries the stiff screw's leg mode (about "
+                        "4 kHz with the 2e9 N/m screw), which a 1 kHz force channel aliases, and the "
+                        "observer-driven loop diverges within 0.1 s; use force_source = 'bushing' there")
+    observers = {r: LegForceObserver(g, wp, model.masses, model.period) for r in legs_runs}
+    noise = {r: np.random.default_rng(runs[r].sensor_seed) for r in legs_runs}
+    rec_est = np.full((n, nr, 6), np.nan)
+    rec_res = np.full((n, nr, 6), np.nan)
     rec_pose = np.empty((n, nr, 6))
     rec_err = np.empty((n, nr, 12))
     rec_fb = np.empty((n, nr, 6))
@@ -345,7 +422,14 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
         p2, workpiece, f_mea, force = plant.observe(ext, rate, t, labels)
         f_in = f_mea - f_sync[k]
-        gen_force = np.einsum("rji,rj->ri", bushing_map(p2), f_in)
+        drive = f_in.copy()
+        for r in legs_runs:
+            true = plant.axial_forces(r, f_mea[r], runs[r].load_mass)
+            measured = true * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
+            est = observers[r].update(ext[r], rate[r], measured)
+            drive[r] = est.bushing_wrench - f_sync[k, r]
+            rec_est[k, r], rec_res[k, r] = drive[r], est.resultant
+        gen_force = np.einsum("rji,rj->ri", bushing_map(p2), drive)
         # controllers, then the plant over one period, then the admittance with this sample's wrench
         err = cmd - ext
         u = np.einsum("ij,rlj->rli", ck, xk)[..., 0] + dk[0, 0] * err
@@ -362,5 +446,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     return [RunRecord(run.label, time, rec_pose[:, r], run.workpiece_path, rec_err[:, r], rec_fb[:, r],
                       rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
                       {"batch": nr, "fidelity": fidelity, "stroke_events": len(events[r]),
-                       "first_stroke_event": events[r][0] if events[r] else ""})
+                       "first_stroke_event": events[r][0] if events[r] else "",
+                       "force_source": run.force_source if r in observers else "bushing"},
+                      rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None)
             for r, run in enumerate(runs)]

@@ -11,7 +11,7 @@ import numpy as np
 from verify.loop import RunRecord
 
 __all__ = ["final_pose_error", "final_leg_error", "mean_abs_internal", "suppression", "Acceptance",
-           "acceptance"]
+           "acceptance", "tracking_error"]
 
 COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 
@@ -34,6 +34,22 @@ def mean_abs_internal(record: RunRecord) -> np.ndarray:
 def suppression(with_admittance: np.ndarray, without: np.ndarray) -> np.ndarray:
     """Suppression rate 1 - mean|F_in| with / without admittance, per component (fraction)."""
     return 1.0 - np.asarray(with_admittance) / np.asarray(without)
+
+
+def tracking_error(estimate: np.ndarray, truth: np.ndarray, period: float,
+                   band: float | None = None) -> np.ndarray:
+    """RMS(estimate - truth) / RMS(truth) per component (6,) of two series (N, 6).
+
+    ``band`` (Hz): both series are first low-passed, zero phase (2nd-order Butterworth, forward
+    and backward), to compare only the content below it (the admittance responds below a few Hz).
+    """
+    estimate, truth = np.asarray(estimate, dtype=float), np.asarray(truth, dtype=float)
+    if band is not None:
+        from scipy import signal  # noqa: PLC0415
+
+        b, a = signal.butter(2, band, fs=1.0 / period)
+        estimate, truth = signal.filtfilt(b, a, estimate, axis=0), signal.filtfilt(b, a, truth, axis=0)
+    return np.sqrt(np.mean((estimate - truth) ** 2, axis=0)) / np.sqrt(np.mean(truth ** 2, axis=0))
 
 
 @dataclass(frozen=True)

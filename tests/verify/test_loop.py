@@ -147,3 +147,39 @@ def test_multibody_headline_agrees_with_rigid_drive(design, model, headline):
         assert np.all(np.abs(err[:3]) <= spec.position) and np.all(np.abs(err[3:]) <= spec.orientation)
         ratio = mean_abs_internal(rec) / mean_abs_internal(headline[rec.label])
         assert np.all(np.abs(ratio - 1) <= 0.10), ratio
+
+
+def _legs_runs(design, seconds: float, noise: float):
+    """Condition 6 cut to ``seconds``: admittance from the bushing, from the legs, and none."""
+    n = int(round(seconds / design.simulation.control_period)) + 1
+    specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:n], asynchrony=s.asynchrony[:n],
+                                 drift=None) for s in run_specs(design, [6], 1)]
+    legs = dataclasses.replace(specs[0], label="legs", force_source="legs", sensor_noise=noise, sensor_seed=3)
+    return [legs, specs[0], specs[1]]
+
+
+def test_leg_observer_noise_free_equals_the_bushing_reading(design, model):
+    legs, bushing, _ = simulate(model, _legs_runs(design, 0.6, 0.0))
+    # truth forces by closed-chain inverse dynamics of each loaded platform; the observer inverts them
+    # through FK of the measured legs, so only the unmeasured U-joint clearance separates the two
+    gap = np.abs(legs.internal_force_estimate - legs.internal_force).max(axis=0)
+    assert np.all(gap <= 2e-4 * np.abs(legs.internal_force).max(axis=0)), gap
+    np.testing.assert_allclose(legs.compensation, bushing.compensation, rtol=0, atol=1e-8)
+    assert bushing.internal_force_estimate is None and legs.info["force_source"] == "legs"
+
+
+def test_leg_observer_with_noise_tracks_and_suppresses(design, model):
+    from verify.metrics import suppression, tracking_error  # noqa: PLC0415
+
+    legs, bushing, none = simulate(model, _legs_runs(design, 1.5, design.admittance.leg_force_noise_fraction))
+    band = tracking_error(legs.internal_force_estimate, legs.internal_force, model.period, band=10.0)
+    assert np.all(band <= 0.05), band
+    assert not np.allclose(legs.compensation, bushing.compensation, atol=1e-9)   # the estimate drives it
+    s_legs = suppression(mean_abs_internal(legs), mean_abs_internal(none))
+    s_bush = suppression(mean_abs_internal(bushing), mean_abs_internal(none))
+    np.testing.assert_allclose(s_legs, s_bush, atol=0.005)
+
+
+def test_leg_observer_on_multibody_is_refused(design, model):
+    with pytest.raises(LoopError, match="rigid-drive plant only"):
+        simulate(model, _legs_runs(design, 0.01, 0.0)[:1], "multibody")

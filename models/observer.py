@@ -1,0 +1,127 @@
+"""Internal force of the workpiece from the 12 legs' own axial force sensors (paper Sect. 5).
+
+Per control period, from the measured leg extensions, extension rates and axial forces:
+
+1. each platform's pose by FK, its pose rate from the leg rates (``dl/dq``), its pose
+   acceleration by a backward difference of the pose rates;
+2. the wrench the carried load exerts on each platform at its origin: the actuator forces are
+   affine in that wrench, ``tau = tau_0(q, q', q'') - J^-T w`` (virtual work; ``J`` of eq. 3),
+   with ``tau_0`` the closed-chain inverse dynamics of platform and legs alone
+   (:meth:`models.dynamics.StewartDynamics.inverse_dynamics`), so ``w = -J^T (tau - tau_0)``:
+   the legs' and the platform's own gravity and inertia are removed;
+3. both wrenches moved to the workpiece (action and reaction) at the grasp points, world axes,
+   and split by :func:`models.coupling.split_wrenches` with the plant's own load distribution
+   (the weld carries the synchronized load; see there why not Moore-Penrose): the internal part
+   at the secondary grasp, in the bushing frame, is the estimate of F_mea (eq. 18).
+
+The estimate needs no bushing sensor; the resultant (which should equal m (a - g) of the
+workpiece) is returned as a consistency check of the sensors and of the load mass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.coupling import split_wrenches
+from models.dynamics import Masses, StewartDynamics
+from models.errors import HexalignError
+from models.geometry import StewartGeometry, WorkpieceGeometry, rotation_zyx
+from models.kinematics import forward_kinematics, jacobian, pose_jacobian
+
+__all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "load_wrench_from_forces"]
+
+
+class ObserverError(HexalignError):
+    """The observer cannot produce an estimate (FK of the measured legs failed)."""
+
+
+def load_wrench_from_forces(dynamics: StewartDynamics, pose: np.ndarray, pose_rate: np.ndarray,
+                            pose_acc: np.ndarray, axial_forces: np.ndarray) -> np.ndarray:
+    """Wrench (6,) the carried load exerts on a platform at its origin, {B} axes (N, N m).
+
+    Parameters
+    ----------
+    dynamics : StewartDynamics
+        The platform-and-legs model whose own dynamics is removed.
+    pose, pose_rate, pose_acc : ndarray (6,)
+        Platform pose (m, rad), its rate and acceleration in pose coordinates.
+    axial_forces : ndarray (6,)
+        Measured actuator forces along the legs, N (positive extending).
+    """
+    tau_0, _ = dynamics.inverse_dynamics(pose, pose_rate, pose_acc)
+    return -jacobian(dynamics.geometry, pose).T @ (np.asarray(axial_forces, dtype=float) - tau_0)
+
+
+@dataclass(frozen=True)
+class ObserverEstimate:
+    """One sample of the observer (SI).
+
+    Attributes
+    ----------
+    bushing_wrench : ndarray (6,)
+        Estimate of F_mea: the wrench on the secondary platform at its origin, bushing-frame axes.
+    resultant : ndarray (6,)
+        Sum of both platforms' wrenches on the workpiece about its centre, world axes.
+    platform_poses : ndarray (2, 6)
+        FK poses of the primary and secondary {P} in their {B}.
+    """
+
+    bushing_wrench: np.ndarray
+    resultant: np.ndarray
+    platform_poses: np.ndarray
+
+
+class LegForceObserver:
+    """Stateful estimator of F_mea from leg sensors, one per simulated run.
+
+    Parameters
+    ----------
+    geometry : StewartGeometry
+        Both platforms (identical).
+    workpiece : WorkpieceGeometry
+    masses : Masses
+        Platform and leg masses of the model that is removed.
+    period : float
+        Sample period, s (for the acceleration estimate).
+    """
+
+    def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses,
+                 period: float) -> None:
+        self.geometry, self.workpiece, self.period = geometry, workpiece, period
+        self.dynamics = StewartDynamics(geometry, masses)
+        self._guess = np.tile(geometry.home_pose, (2, 1))
+        self._last_rate: np.ndarray | None = None
+
+    def update(self, extensions: np.ndarray, rates: np.ndarray, axial_forces: np.ndarray) -> ObserverEstimate:
+        """Estimate from one sample of the 12 legs (primary 0-5, secondary 6-11).
+
+        Parameters
+        ----------
+        extensions, rates : ndarray (12,)
+            Measured cylinder extensions (m) and their rates (m/s).
+        axial_forces : ndarray (12,)
+            Measured axial forces, N.
+        """
+        g, wp = self.geometry, self.workpiece
+        lengths = np.tile(g.home_lengths, 2) + np.asarray(extensions, dtype=float)
+        fk = forward_kinematics(g, lengths.reshape(2, 6), guess=self._guess)
+        if not fk.all_converged:
+            raise ObserverError(f"observer: FK of the measured leg lengths failed: {fk.reason}")
+        poses = fk.pose
+        self._guess = poses
+        pose_rate = np.linalg.solve(pose_jacobian(g, poses), np.asarray(rates, dtype=float).reshape(2, 6, 1))[..., 0]
+        pose_acc = np.zeros((2, 6)) if self._last_rate is None else (pose_rate - self._last_rate) / self.period
+        self._last_rate = pose_rate
+        forces = np.asarray(axial_forces, dtype=float).reshape(2, 6)
+        on_platform = np.array([load_wrench_from_forces(self.dynamics, poses[i], pose_rate[i], pose_acc[i],
+                                                        forces[i]) for i in range(2)])
+        workpiece_pose = wp.workpiece_pose_from_primary(poses[0])
+        origins = np.array([wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]])
+        # the platforms' wrenches on the workpiece are the reactions of the load's on them
+        resultant, internal = split_wrenches(-on_platform, workpiece_pose[:3], origins, share="plant")
+        rot_att = rotation_zyx(workpiece_pose[3:])       # attachment frames are aligned with the workpiece
+        f_mea = -internal[1]                             # back to "on the secondary platform"
+        f_mea = np.concatenate([rot_att.T @ f_mea[:3], rot_att.T @ f_mea[3:]])
+        return ObserverEstimate(f_mea, resultant, poses)

@@ -1,0 +1,82 @@
+"""The leg-force observer (models.observer) and the grasp-map split (models.coupling), against
+Pinocchio's closed-chain inverse dynamics and closed forms."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from models.coupling import grasp_map, split_wrenches, transport
+from models.dynamics import Masses, StewartDynamics, static_actuator_forces
+from models.geometry import rotation_zyx
+from models.observer import LegForceObserver, load_wrench_from_forces
+
+GRAVITY = 9.80665
+
+
+@pytest.fixture(scope="module")
+def dynamics(design, geometry):
+    return StewartDynamics(geometry, Masses.from_design(design))
+
+
+def test_load_wrench_is_recovered_from_inverse_dynamics_in_motion(dynamics, geometry):
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        pose = geometry.home_pose + np.concatenate([rng.uniform(-0.02, 0.02, 3), rng.uniform(-0.05, 0.05, 3)])
+        rate, acc = rng.normal(0, 0.05, 6), rng.normal(0, 2.0, 6)
+        wrench = rng.normal(0, 500.0, 6)
+        tau, _ = dynamics.inverse_dynamics(pose, rate, acc, wrench)   # RNEA + closure solve
+        np.testing.assert_allclose(load_wrench_from_forces(dynamics, pose, rate, acc, tau), wrench,
+                                   atol=1e-8 * np.abs(wrench).max())
+
+
+def test_split_plant_share_is_squeeze_free_and_moore_penrose_is_not(workpiece):
+    centre = workpiece.home_centre
+    points = np.array([centre + workpiece.primary_attachment, centre + workpiece.secondary_attachment])
+    mass = 693.5706
+    # the weld holds the box at rest: the primary applies m g up and the moment of the lever arm
+    hold = transport(np.array([0, 0, mass * GRAVITY, 0, 0, 0]), centre - points[0])
+    wrenches = np.array([hold, np.zeros(6)])
+    resultant, internal = split_wrenches(wrenches, centre, points, share="plant")
+    np.testing.assert_allclose(resultant, [0, 0, mass * GRAVITY, 0, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(internal, 0.0, atol=1e-9)
+    _, internal_mp = split_wrenches(wrenches, centre, points, share="moore-penrose")
+    assert np.abs(internal_mp[1, 2]) > 0.4 * mass * GRAVITY   # half the weight called "internal"
+    # any internal part lies in the null space of the grasp map; the secondary's wrench is internal
+    rng = np.random.default_rng(1)
+    random = rng.normal(0, 100, (2, 6))
+    for share in ("plant", "moore-penrose"):
+        res, inner = split_wrenches(random, centre, points, share=share)
+        np.testing.assert_allclose(grasp_map(centre, points) @ inner.reshape(12), 0.0, atol=1e-9)
+        np.testing.assert_allclose(grasp_map(centre, points) @ random.reshape(12), res, atol=1e-9)
+    np.testing.assert_allclose(split_wrenches(random, centre, points)[1][1], random[1], atol=1e-9)
+
+
+def test_observer_at_rest_and_under_a_bushing_wrench(design, geometry, workpiece, dynamics):
+    mass = design.loads["medium"]
+    target = workpiece.home_pose + np.array([0.004, -0.003, 0.02, 0.03, -0.02, 0.04])
+    p1, p2 = workpiece.platform_poses(target)
+    ext = np.concatenate([np.linalg.norm(rotation_zyx(p[3:]) @ geometry.moving_points.T + p[:3, None]
+                                         - geometry.fixed_points.T, axis=0) for p in (p1, p2)])
+    ext = ext - np.tile(geometry.home_lengths, 2)
+    obs = LegForceObserver(geometry, workpiece, Masses.from_design(design), 1e-3)
+    rest = obs.update(ext, np.zeros(12), static_actuator_forces(dynamics, workpiece, p1, p2, mass))
+    np.testing.assert_allclose(rest.resultant[:3], [0, 0, mass * GRAVITY], atol=1e-6)
+    np.testing.assert_allclose(rest.resultant[3:], 0.0, atol=1e-6)
+    np.testing.assert_allclose(rest.bushing_wrench, 0.0, atol=1e-6)
+    np.testing.assert_allclose(rest.platform_poses, [p1, p2], atol=1e-10)
+    # a bushing wrench (bushing-frame axes = workpiece axes) on the secondary, its reaction on the
+    # workpiece carried by the weld: the observer returns it from the legs alone
+    f_mea = np.array([800.0, -1500.0, 2500.0, 40.0, -60.0, 25.0])
+    rot = rotation_zyx(target[3:])
+    on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
+    o1, o2 = workpiece.primary_base + p1[:3], workpiece.secondary_base + p2[:3]
+    static = static_actuator_forces(dynamics, workpiece, p1, p2, mass)
+    # the weld applies on_secondary at o2 to the workpiece; the workpiece pushes back on the primary
+    extra = -transport(on_secondary, o2 - o1)
+    tau1 = static[:6] + dynamics.inverse_dynamics(p1, wrench=extra)[0] - dynamics.inverse_dynamics(p1)[0]
+    tau2 = dynamics.inverse_dynamics(p2, wrench=on_secondary)[0]
+    est = LegForceObserver(geometry, workpiece, Masses.from_design(design), 1e-3).update(
+        ext, np.zeros(12), np.concatenate([tau1, tau2]))
+    np.testing.assert_allclose(est.bushing_wrench, f_mea, atol=1e-6)
+    np.testing.assert_allclose(est.resultant[:3], [0, 0, mass * GRAVITY], atol=1e-6)
