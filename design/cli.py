@@ -100,6 +100,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--conditions", default=None, help="comma-separated ids (default: the baseline's, or all)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("tune", help="certified admittance gains (surrogate search, LMI certificate, validation)")
+    _add_design(p, positional=True)
+    p.add_argument("--out", default=None, help="tuned design file to write (default: <design>_tuned.toml beside "
+                   "the working directory); written only when certified and every cell meets the spec")
+    p.add_argument("--seeds", type=int, default=None, help="asynchrony draws (default: the design's)")
+    p.add_argument("--modulus-margin", type=float, default=0.5,
+                   help="least distance of each axis loop's Nyquist curve from -1 (default 0.5)")
+    p.add_argument("--max-evaluations", type=int, default=150, help="simplex evaluations per axis (default 150)")
+    p.add_argument("--processes", type=int, default=2, help="local processes of the validation (default 2)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
@@ -373,9 +384,55 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     return 0
 
 
+def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
+    from pathlib import Path  # noqa: PLC0415
+
+    from design.pipeline import position_design  # noqa: PLC0415
+    from design.tuning import tune_design  # noqa: PLC0415
+
+    if args.seeds is not None and args.seeds < 1:
+        raise HexalignError(f"tune: --seeds must be >= 1, got {args.seeds}")
+    if not 0 < args.modulus_margin < 1:
+        raise HexalignError(f"tune: --modulus-margin must be in (0, 1), got {args.modulus_margin}")
+    if args.max_evaluations < 4:
+        raise HexalignError(f"tune: --max-evaluations must be >= 4, got {args.max_evaluations}")
+    out = Path(args.out) if args.out else Path(f"{Path(str(design.source)).stem}_tuned.toml")
+    if not out.parent.is_dir():
+        raise HexalignError(f"tune: --out {out}: folder {out.parent} does not exist; create it or choose another")
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - started:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    controller = position_design(design).discrete.controller
+    res = tune_design(design, controller, out, seeds=args.seeds, modulus_margin=args.modulus_margin,
+                      max_evaluations=args.max_evaluations, workers=max(1, args.processes), progress=progress)
+    res["wall_s"] = time.perf_counter() - started
+    lines = [f"{'ACCEPTED' if res['accepted'] else 'NOT ACCEPTED'}" + (f": {res['reason']}" if res["reason"] else ""),
+             "  gains (design-file units): key: start -> tuned"]
+    for key, before in res["gains_start"].items():
+        after = res["gains_tuned"][key]
+        lines.append(f"    {key:<32} [{', '.join(f'{v:.4g}' for v in before)}] -> "
+                     f"[{', '.join(f'{v:.4g}' for v in after)}]")
+    lines.append("  surrogate worst-seed suppression %, start -> tuned: "
+                 + ", ".join(f"{a} {b:.2f} -> {c:.2f}" for a, b, c in zip(res["axes"], res["surrogate_worst_percent_start"],
+                                                                        res["surrogate_worst_percent_tuned"])))
+    cert = res["certificates"]
+    lines.append(f"  certificates: {'certified' if cert['certified'] else 'NOT certified'} at drift {cert['drift']:g}, "
+                 f"{cert['along_motion_certified']}/{cert['along_motion_total']} poses along the motions")
+    cells = np.array(res["campaign_suppression_percent"])
+    worst = np.array(res["campaign_suppression_percent_worst"])
+    lines.append(f"  validation ({res['seeds']} seeds): lowest of {cells.size} cells {cells.min():.2f} % (mean over "
+                 f"seeds), worst seed {worst.min():.2f} %; positioning within spec: {res['positioning_within_spec']}")
+    lines.append(f"  wrote {res['written']}" if res["written"] else "  no design file written")
+    lines.append(f"  {res['wall_s']:.1f} s (search {res['search_wall_s']:.1f} s, {res['evaluations']} evaluations)")
+    _emit(res, args.json, lines)
+    return 0 if res["accepted"] else 1
+
+
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
              "certify": _cmd_certify, "simulate": _cmd_simulate, "campaign": _cmd_campaign,
-             "regress": _cmd_regress,
+             "regress": _cmd_regress, "tune": _cmd_tune,
              "reproduce": _cmd_reproduce}
 
 

@@ -23,14 +23,14 @@ from verify.metrics import (COMPONENTS, acceptance, final_leg_error, final_pose_
                             suppression)
 from verify.trajectory import rest_to_rest
 
-__all__ = ["run_specs", "run_campaign", "condition_table", "CampaignError"]
+__all__ = ["run_specs", "run_campaign", "condition_table", "CampaignError", "disturbance_draw"]
 
 
 class CampaignError(HexalignError):
     """A campaign request that cannot be run (unknown condition, bad seed count, fidelity)."""
 
 
-def _disturbance_draw(design: Any, time_s: np.ndarray, seed: int):
+def disturbance_draw(design: Any, time_s: np.ndarray, seed: int):
     a, dr = design.disturbances.asynchrony, design.disturbances.drift
     dq = asynchrony(a.mean_abs, a.knot_interval, a.noise_fraction, time_s, a.seed + seed)
     sched = drift_schedule(time_s.size, dr.segments, dr.fraction, dr.seed + seed)
@@ -45,7 +45,7 @@ def run_specs(design: Any, condition_ids: list[int], seeds: int, admittance: tup
     specs = []
     for s in range(seed_offset, seed_offset + seeds):
         t = np.arange(int(round(sim.duration / sim.control_period)) + 1) * sim.control_period
-        dq, sched = _disturbance_draw(design, t, s)
+        dq, sched = disturbance_draw(design, t, s)
         step = None
         if with_step:
             st = design.disturbances.step

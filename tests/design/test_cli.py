@@ -158,3 +158,13 @@ def test_synthesize_literal_w3_is_a_clear_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "[weights.W3] has a pole on the imaginary axis (at s = 0)" in err and "SPEC.md" in err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["tune", "--seeds", "0"], "--seeds must be >= 1"),
+    (["tune", "--modulus-margin", "1.5"], "--modulus-margin must be in (0, 1)"),
+    (["tune", "--out", "/nonexistent-dir/x.toml"], "does not exist"),
+])
+def test_tune_bad_arguments(argv, needle, capsys):
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err

@@ -1,0 +1,239 @@
+"""Certified tuning of the diagonal admittance gains M, D, K (paper Sect. 5).
+
+Goal: the largest worst-case suppression of the internal force over the disturbance seeds, per
+pose axis, with the compensation loop certified robust to the ``+-delta`` gain drift.
+
+Method and why
+--------------
+- **Surrogate.** In pose coordinates the secondary's six leg loops are the same SISO loop P(z)
+  (controller and cylinder), since ``l = P l_c`` and ``l_c = J (q_c + Delta q)`` give
+  ``J^-1 l = P (q_c + Delta q)`` at any pose; the bushing is isotropic per group, so each pose
+  axis closes its own loop ``F = -(k_b P_pos + d_b P_vel)(q_c + Delta q)``, ``q_c = A_j(z) F``
+  (exact at home; off home the rotation axes couple through the Euler-rate matrix). The
+  surrogate runs this sampled SISO loop on the design's own seeded asynchrony draws and returns
+  ``1 - mean|F| / mean|F without admittance|`` per seed: the time-domain quantity of Table 7,
+  not a frequency-domain proxy, at ~10 ms a seed set. It is validated against the nonlinear
+  loop by :func:`tune` itself (the campaign on the tuned gains) and by the tests.
+- **Robustness margin inside the search.** Each candidate must keep the SISO loop stable at all
+  8 drift vertices and its sensitivity ``|1 / (1 + L)|`` below ``1 / modulus_margin`` (a
+  distance of at least ``modulus_margin`` from -1 on the Nyquist plot): without it the
+  optimum sits on the stability boundary, where the lightly damped admittance mode amplifies
+  the fast part of the asynchrony and the certificate's LMI becomes ill-conditioned.
+- **Optimizer.** The objective is the minimum over seeds of mean absolute values of a simulated
+  response: nonsmooth, cheap, three variables per axis. A gradient NLP (CasADi/IPOPT) would need
+  a smooth surrogate of a max-min and of the margin; a derivative-free simplex in log-gains
+  (scipy Nelder-Mead, bounded to a box around the starting gains) is the right tool for three
+  variables. cvxpy enters where it is exact: the final robust LMI certificate
+  (:func:`synthesis.certificate.certify`, numpy re-check), which the caller requires before the
+  gains are accepted.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import control as ct
+import numpy as np
+from scipy import optimize
+
+from models.errors import HexalignError
+from synthesis.admittance import AdmittanceGains
+
+__all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "axis_margins", "TuningResult",
+           "tune_gains"]
+
+AXES = ("x", "y", "z", "phi", "theta", "Phi")
+
+
+class TuningError(HexalignError):
+    """A tuning request that cannot be run (bad bounds, margin, or no stable start)."""
+
+
+@dataclass(frozen=True)
+class AxisLoop:
+    """The per-axis pieces (SI): per-leg controller and cylinder (discrete), bushing k and d."""
+
+    controller: tuple[np.ndarray, ...]   # (A, B, C, D)
+    cylinder: tuple[np.ndarray, ...]     # (A, B): state [extension, rate]
+    stiffness: float
+    damping: float
+    period: float
+
+
+def axis_loops(controller: ct.StateSpace, cylinder: ct.StateSpace, bushing_stiffness: np.ndarray,
+               bushing_damping: np.ndarray, period: float) -> list[AxisLoop]:
+    """The six axis loops of a design's compensation loop (translation x, y, z; rotation)."""
+    ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
+    cyl = (np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float))
+    return [AxisLoop(ctrl, cyl, float(bushing_stiffness[j]), float(bushing_damping[j]), period) for j in range(6)]
+
+
+def _admittance_1d(mass: float, damping: float, stiffness: float, period: float) -> tuple[np.ndarray, np.ndarray]:
+    sysd = ct.c2d(ct.ss([[0.0, 1.0], [-stiffness / mass, -damping / mass]], [[0.0], [1.0 / mass]],
+                        np.eye(2), np.zeros((2, 1))), period, method="zoh")
+    return np.asarray(sysd.A), np.asarray(sysd.B)
+
+
+def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | None) -> tuple[np.ndarray, ...]:
+    """(A, B, C_force, C_error) of the sampled axis loop, input Delta q; state [admittance(2), controller,
+    cylinder(2)]. ``gains`` None: no admittance (q_c = 0). C_error picks q_c (add Delta q for e)."""
+    ak, bk, ck, dk = loop.controller
+    ag, bg = loop.cylinder
+    nk = ak.shape[0]
+    na = 0 if gains is None else 2
+    n = na + nk + 2
+    ik, ig = slice(na, na + nk), slice(na + nk, n)
+    a = np.zeros((n, n))
+    b = np.zeros((n, 1))
+    c_force = np.zeros((1, n))
+    c_force[0, na + nk] = -loop.stiffness
+    c_force[0, na + nk + 1] = -loop.damping
+    pick_l = np.zeros((1, 2))
+    pick_l[0, 0] = 1.0
+    a[ik, ik] = ak
+    a[ik, ig] = -bk @ pick_l
+    a[ig, ig] = ag - bg @ dk @ pick_l
+    a[ig, ik] = bg @ ck
+    b[ik] = bk
+    b[ig] = bg @ dk
+    c_err = np.zeros((1, n))
+    if gains is not None:
+        aa, ba = _admittance_1d(*gains, loop.period)
+        a[:2, :2] = aa
+        a[:2, :] += ba @ c_force
+        a[ik, 0:1] += bk
+        a[ig, 0:1] += bg @ dk
+        c_err[0, 0] = 1.0
+    return a, b, c_force, c_err
+
+
+def _respond(a: np.ndarray, b: np.ndarray, c: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+    """Output (N, S) of x+ = A x + B u, y = C x from rest, for S input columns (N, S)."""
+    x = np.zeros((a.shape[0], inputs.shape[1]))
+    out = np.empty_like(inputs)
+    for k in range(inputs.shape[0]):
+        out[k] = c[0] @ x
+        x = a @ x + b * inputs[k]
+    return out
+
+
+def surrogate_suppression(loop: AxisLoop, gains: tuple[float, float, float], asynchrony: np.ndarray,
+                          without: np.ndarray | None = None) -> np.ndarray:
+    """Suppression (S,) of one axis on S asynchrony series (N, S) of that axis (m or rad).
+
+    ``without``: mean |F| (S,) without admittance, when already known.
+    """
+    a, b, c, _ = _closed_loop(loop, gains)
+    with_ = np.mean(np.abs(_respond(a, b, c, asynchrony)), axis=0)
+    if without is None:
+        a0, b0, c0, _ = _closed_loop(loop, None)
+        without = np.mean(np.abs(_respond(a0, b0, c0, asynchrony)), axis=0)
+    return 1.0 - with_ / without
+
+
+def axis_margins(loop: AxisLoop, gains: tuple[float, float, float], drift: float,
+                 frequencies: np.ndarray) -> tuple[float, float]:
+    """Worst spectral radius and worst sensitivity peak over the drift vertices of one axis loop.
+
+    The sensitivity is the map Delta q -> q_c + Delta q (the mismatch the bushing sees).
+    """
+    radius, peak = 0.0, 0.0
+    z = np.exp(1j * frequencies * loop.period)
+    for f in itertools.product((1 - drift, 1 + drift), repeat=3) if drift > 0 else [(1.0, 1.0, 1.0)]:
+        a, b, _, c_err = _closed_loop(loop, tuple(g * s for g, s in zip(gains, f)))
+        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(a)))))
+        if radius >= 1.0:
+            return radius, np.inf
+        resolvent = np.linalg.solve(z[:, None, None] * np.eye(a.shape[0]) - a, np.broadcast_to(b, (z.size,) + b.shape))
+        sens = np.abs((c_err @ resolvent)[:, 0, 0] + 1.0)
+        peak = max(peak, float(sens.max()))
+    return radius, peak
+
+
+@dataclass
+class TuningResult:
+    """Tuned gains and the evidence per axis (SI gains)."""
+
+    gains: AdmittanceGains
+    start: AdmittanceGains
+    predicted_worst: np.ndarray          # (6,) surrogate worst-seed suppression, tuned
+    predicted_worst_start: np.ndarray    # (6,) the same for the starting gains
+    sensitivity_peak: np.ndarray         # (6,) worst over the drift vertices
+    spectral_radius: np.ndarray          # (6,)
+    evaluations: int
+    wall_time: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.ndarray, drift: float = 0.05,
+               modulus_margin: float = 0.5, box: float = 30.0, max_evaluations: int = 150,
+               progress: Callable[[str], None] | None = None) -> TuningResult:
+    """Maximize each axis's worst-seed surrogate suppression subject to the drift-robust margins.
+
+    Parameters
+    ----------
+    loops : list of AxisLoop (6)
+    start : AdmittanceGains
+        Starting gains (the design's); the search box is ``start / box .. start * box``.
+    asynchrony : ndarray (N, S, 6)
+        The design's asynchrony draws, S seeds (m, rad).
+    drift : float
+        Relative gain drift every candidate must tolerate (all 8 vertices).
+    modulus_margin : float
+        Least distance of the loop's Nyquist curve from -1 (0 < margin < 1).
+    max_evaluations : int
+        Simplex evaluations per axis.
+
+    Raises
+    ------
+    TuningError
+        Bad margin or box, or starting gains that violate the margin on an axis.
+    """
+    if not 0 < modulus_margin < 1:
+        raise TuningError(f"modulus_margin must be in (0, 1), got {modulus_margin}")
+    if not box > 1:
+        raise TuningError(f"box must be > 1 (the search spans start/box .. start*box), got {box}")
+    start_time = time.perf_counter()
+    freqs = np.logspace(-2, np.log10(np.pi / loops[0].period) - 1e-3, 300)
+    tuned = [np.array([start.mass[j], start.damping[j], start.stiffness[j]]) for j in range(6)]
+    worst, worst0, peaks, radii = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6)
+    evaluations = 0
+    for j, loop in enumerate(loops):
+        base = tuned[j]
+        series = asynchrony[:, :, j]
+        a0, b0, c0, _ = _closed_loop(loop, None)
+        without = np.mean(np.abs(_respond(a0, b0, c0, series)), axis=0)
+        limit = 1.0 / modulus_margin
+
+        def cost(log_factor: np.ndarray) -> float:
+            gains = tuple(base * np.exp(log_factor))
+            radius, peak = axis_margins(loop, gains, drift, freqs)
+            if radius >= 1.0 or peak > limit:
+                return 1.0 + min(peak - limit, 10.0) if np.isfinite(peak) else 12.0
+            return -float(np.min(surrogate_suppression(loop, gains, series, without)))
+
+        c_start = cost(np.zeros(3))
+        if c_start > 0:
+            raise TuningError(f"axis {AXES[j]}: the starting gains violate the drift-robust margin "
+                              f"(modulus margin {modulus_margin:g} at +-{drift:g} drift); start from gains "
+                              "that satisfy it or lower --modulus-margin")
+        bound = np.log(box)
+        res = optimize.minimize(cost, np.zeros(3), method="Nelder-Mead",
+                                bounds=[(-bound, bound)] * 3,
+                                options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5,
+                                         "initial_simplex": np.vstack([np.zeros(3), -0.7 * np.eye(3)])})
+        evaluations += res.nfev
+        best = res.x if res.fun <= c_start else np.zeros(3)
+        tuned[j] = base * np.exp(best)
+        worst[j], worst0[j] = -min(res.fun, c_start), -c_start
+        radii[j], peaks[j] = axis_margins(loop, tuple(tuned[j]), drift, freqs)
+        if progress:
+            progress(f"axis {AXES[j]}: worst-seed suppression {worst0[j] * 100:.2f} % -> {worst[j] * 100:.2f} % "
+                     f"(surrogate), sensitivity peak {peaks[j]:.2f}")
+    gains = AdmittanceGains(np.array([t[0] for t in tuned]), np.array([t[1] for t in tuned]),
+                            np.array([t[2] for t in tuned]))
+    return TuningResult(gains, start, worst, worst0, peaks, radii, evaluations, time.perf_counter() - start_time,
+                        {"drift": drift, "modulus_margin": modulus_margin, "box": box})

@@ -1,0 +1,100 @@
+"""Certified admittance tuning: the surrogate against the nonlinear loop, the search against the
+LMI certificate, and the shipped tuned design against Table 7's cells."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from design.pipeline import position_design
+from design.spec import load_design
+from design.tuning import tuned_design_text, with_gains
+from models.actuator import cylinder_physical_discrete
+from models.geometry import WorkpieceGeometry
+from synthesis.admittance import AdmittanceGains
+from synthesis.certificate import certify, loop_parts_from_design
+from synthesis.tuning import TuningError, axis_loops, axis_margins, surrogate_suppression, tune_gains
+from verify.campaign import disturbance_draw, run_campaign, run_specs, simulate_runs
+from verify.loop import LoopModel
+from verify.metrics import mean_abs_internal, suppression
+
+TUNED = Path(__file__).resolve().parents[2] / "design" / "specs" / "ms17_657_tuned.toml"
+
+
+@pytest.fixture(scope="module")
+def controller(design):
+    return position_design(design).discrete.controller
+
+
+@pytest.fixture(scope="module")
+def loops(design, controller):
+    period = design.simulation.control_period
+    return axis_loops(controller, cylinder_physical_discrete(design.actuator, period), design.bushing.stiffness,
+                      design.bushing.damping, period)
+
+
+def _draws(design, seeds):
+    sim = design.simulation
+    t = np.arange(int(round(sim.duration / sim.control_period)) + 1) * sim.control_period
+    return np.stack([disturbance_draw(design, t, s)[0] for s in range(seeds)], axis=1)
+
+
+@pytest.mark.parametrize("which", ["paper", "tuned"])
+def test_surrogate_matches_the_nonlinear_loop_seed_by_seed(design, controller, loops, which):
+    chosen = design if which == "paper" else load_design(TUNED)
+    gains = AdmittanceGains.from_design(chosen)
+    seeds = 2
+    dq = _draws(design, seeds)
+    predicted = np.array([surrogate_suppression(loops[j], (gains.mass[j], gains.damping[j], gains.stiffness[j]),
+                                                dq[:, :, j]) for j in range(6)]).T          # (seeds, 6)
+    records = {r.label: r for r in simulate_runs(LoopModel.from_design(chosen, controller),
+                                                 run_specs(chosen, [1], seeds), workers=2)}
+    simulated = np.array([suppression(mean_abs_internal(records[f"c1/adm/s{s}"]),
+                                      mean_abs_internal(records[f"c1/none/s{s}"])) for s in range(seeds)])
+    # the surrogate leaves out the drift schedule and the off-home coupling: 1.5 points at most
+    np.testing.assert_allclose(predicted, simulated, atol=0.015)
+
+
+def test_search_improves_every_axis_within_the_margin_and_is_certified(design, controller, loops, workpiece):
+    start = AdmittanceGains.from_design(design)
+    res = tune_gains(loops, start, _draws(design, 2), drift=0.05, modulus_margin=0.5, max_evaluations=40)
+    assert np.all(res.predicted_worst > res.predicted_worst_start + 0.004) and res.predicted_worst.min() > 0.98
+    freqs = np.logspace(-2, np.log10(np.pi / 1e-3) - 1e-3, 300)
+    for j, loop in enumerate(loops):
+        radius, peak = axis_margins(loop, (res.gains.mass[j], res.gains.damping[j], res.gains.stiffness[j]),
+                                    0.05, freqs)
+        assert radius < 1 and peak <= 2.0 + 1e-9
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    assert certify(loop_parts_from_design(design, controller, home, gains=res.gains), 0.05).certified
+
+
+def test_search_refuses_a_start_outside_the_margin(design, loops):
+    g = AdmittanceGains.from_design(design)
+    with pytest.raises(TuningError, match="axis x: the starting gains violate"):
+        tune_gains(loops, AdmittanceGains(g.mass, g.damping / 1000, g.stiffness), _draws(design, 1))
+
+
+def test_shipped_tuned_design_meets_every_cell(design, controller):
+    tuned = load_design(TUNED)
+    camp = run_campaign(tuned, controller, workers=2)
+    cells = np.array([list(r["suppression_percent"].values()) for r in camp["conditions"]])
+    assert cells.shape == (9, 6) and cells.min() >= 95.0, cells.min()
+    assert all(r["acceptance"]["all"] for r in camp["conditions"])
+    # the paper's gains miss the spec in the same campaign reading (Table 7 has 77.1 % and 72.1 %)
+    assert tuned.admittance.damping[0] < design.admittance.damping[0]
+
+
+def test_tuned_text_round_trips_and_touches_only_the_gains(design, tmp_path):
+    g = AdmittanceGains(design.admittance.mass * 0.5, design.admittance.damping * 0.25,
+                        design.admittance.stiffness * 2)
+    text = tuned_design_text(Path(design.source).read_text(), g, "test note\nsecond line")
+    path = tmp_path / "t.toml"
+    path.write_text(text)
+    back = load_design(path)
+    for attr in ("mass", "damping", "stiffness"):
+        np.testing.assert_allclose(getattr(back.admittance, attr), getattr(g, attr), rtol=1e-5)
+    np.testing.assert_array_equal(back.bushing.stiffness, design.bushing.stiffness)   # same key names there
+    assert back.name == design.name + "_tuned" and text.startswith("# test note\n# second line\n")
+    assert with_gains(design, g).admittance.damping[0] == g.damping[0]
