@@ -108,6 +108,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--modulus-margin", type=float, default=0.5,
                    help="least distance of each axis loop's Nyquist curve from -1 (default 0.5)")
     p.add_argument("--max-evaluations", type=int, default=150, help="simplex evaluations per axis (default 150)")
+    p.add_argument("--min-delay-samples", type=int, default=5,
+                   help="wrench-measurement delay (samples) the tuned loop must tolerate, certified (default 5)")
     p.add_argument("--processes", type=int, default=2, help="local processes of the validation (default 2)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
@@ -394,6 +396,8 @@ def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
         raise HexalignError(f"tune: --seeds must be >= 1, got {args.seeds}")
     if not 0 < args.modulus_margin < 1:
         raise HexalignError(f"tune: --modulus-margin must be in (0, 1), got {args.modulus_margin}")
+    if args.min_delay_samples < 0:
+        raise HexalignError(f"tune: --min-delay-samples must be >= 0, got {args.min_delay_samples}")
     if args.max_evaluations < 4:
         raise HexalignError(f"tune: --max-evaluations must be >= 4, got {args.max_evaluations}")
     out = Path(args.out) if args.out else Path(f"{Path(str(design.source)).stem}_tuned.toml")
@@ -406,7 +410,8 @@ def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
 
     controller = position_design(design).discrete.controller
     res = tune_design(design, controller, out, seeds=args.seeds, modulus_margin=args.modulus_margin,
-                      max_evaluations=args.max_evaluations, workers=max(1, args.processes), progress=progress)
+                      max_evaluations=args.max_evaluations, workers=max(1, args.processes),
+                      min_delay=args.min_delay_samples, progress=progress)
     res["wall_s"] = time.perf_counter() - started
     lines = [f"{'ACCEPTED' if res['accepted'] else 'NOT ACCEPTED'}" + (f": {res['reason']}" if res["reason"] else ""),
              "  gains (design-file units): key: start -> tuned"]
@@ -419,7 +424,9 @@ def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
                                                                         res["surrogate_worst_percent_tuned"])))
     cert = res["certificates"]
     lines.append(f"  certificates: {'certified' if cert['certified'] else 'NOT certified'} at drift {cert['drift']:g}, "
-                 f"{cert['along_motion_certified']}/{cert['along_motion_total']} poses along the motions")
+                 f"{cert['along_motion_certified']}/{cert['along_motion_total']} poses along the motions, "
+                 f"wrench delay certified up to {cert['certified_delay_samples']} samples "
+                 f"(required {cert['min_delay_samples']})")
     cells = np.array(res["campaign_suppression_percent"])
     worst = np.array(res["campaign_suppression_percent_worst"])
     lines.append(f"  validation ({res['seeds']} seeds): lowest of {cells.size} cells {cells.min():.2f} % (mean over "

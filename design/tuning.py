@@ -20,7 +20,9 @@ import numpy as np
 from design.schema import UNITS
 from design.spec import Design, load_design
 from models.actuator import cylinder_physical_discrete
+from models.geometry import WorkpieceGeometry
 from synthesis.admittance import AdmittanceGains
+from synthesis.certificate import loop_parts_from_design, max_certified_delay
 from synthesis.tuning import AXES, axis_loops, tune_gains
 from verify.campaign import disturbance_draw, run_campaign
 from verify.files import atomic_write_text
@@ -71,9 +73,13 @@ def tuned_design_text(source_text: str, gains: AdmittanceGains, note: str) -> st
 
 
 def tune_design(design: Design, controller: Any, out_path: str | Path | None = None, seeds: int | None = None,
-                modulus_margin: float = 0.5, max_evaluations: int = 150, workers: int = 2,
+                modulus_margin: float = 0.5, max_evaluations: int = 150, workers: int = 2, min_delay: int = 5,
                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Tune, certify, validate and (when all holds and ``out_path`` is given) write the design.
+
+    ``min_delay``: samples of wrench-measurement delay the tuned loop must tolerate; the search
+    keeps its margins at every delay up to it and the LMI certificate (robust to the drift, at home)
+    is required at every one of them.
 
     Returns
     -------
@@ -95,10 +101,16 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
     say(f"surrogate search on {seeds} asynchrony draws, margin {modulus_margin:g} at +-"
         f"{design.disturbances.drift.fraction:g} drift")
     result = tune_gains(loops, start, asynchrony, design.disturbances.drift.fraction, modulus_margin,
-                        max_evaluations=max_evaluations, progress=say)
+                        max_evaluations=max_evaluations, min_delay=min_delay, progress=say)
     tuned = with_gains(design, result.gains)
     say("certificates of the tuned gains (nominal, robust, passivity, along the motions)")
     certs = certify_design(tuned, controller, search_max_drift=False)
+    if min_delay > 0:
+        say(f"delay certificates of the tuned gains (robust, 1 .. {min_delay} samples)")
+    workpiece = WorkpieceGeometry.from_design(design)
+    parts = loop_parts_from_design(tuned, controller, workpiece.platform_poses(workpiece.home_pose)[1])
+    certified_delay, delay_cert = (max_certified_delay(parts, design.disturbances.drift.fraction, limit=min_delay)
+                                   if min_delay > 0 else (0, None))
     say("validation: the nine conditions on the nonlinear loop with the tuned gains")
     campaign = run_campaign(tuned, controller, seeds=seeds, workers=workers)
     cells = np.array([[row["suppression_percent"][c] for c in row["suppression_percent"]]
@@ -111,6 +123,9 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
     reasons = []
     if not certs["certified"]:
         reasons.append(f"not certified: {certs['reason']}")
+    if certified_delay < min_delay:
+        reasons.append(f"delay certificate holds up to {certified_delay} samples, not {min_delay}: "
+                       f"{delay_cert.reason if delay_cert else ''}")
     if cells.min() < spec:
         reasons.append(f"{int((cells < spec).sum())} of {cells.size} cells below {spec:g} % (lowest {cells.min():.2f} %)")
     if not positioning:
@@ -121,7 +136,7 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
         note = (f"Admittance gains tuned by `hexalign tune` from {Path(str(design.source)).name} on {stamp}:\n"
                 f"worst-seed surrogate suppression per axis {np.round(result.predicted_worst * 100, 2).tolist()} %,\n"
                 f"certified robust to +-{design.disturbances.drift.fraction:g} drift, modulus margin "
-                f"{modulus_margin:g}; validated on {seeds} seeds x {len(campaign['conditions'])} conditions "
+                f"{modulus_margin:g} with up to {min_delay} samples of wrench delay; validated on {seeds} seeds x {len(campaign['conditions'])} conditions "
                 f"(lowest cell {cells.min():.2f} %, worst seed {worst_cells.min():.2f} %).")
         text = tuned_design_text(Path(str(design.source)).read_text(encoding="utf-8"), result.gains, note)
         written = atomic_write_text(out_path, text)
@@ -140,7 +155,8 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
         "certificates": {"certified": certs["certified"], "reason": certs["reason"],
                          "decay_rate": certs["decay_rate"], "drift": certs["drift"],
                          "along_motion_certified": sum(a["certified"] for a in certs["along_motion"]),
-                         "along_motion_total": len(certs["along_motion"])},
+                         "along_motion_total": len(certs["along_motion"]),
+                         "min_delay_samples": min_delay, "certified_delay_samples": certified_delay},
         "campaign_suppression_percent": cells.tolist(), "campaign_suppression_percent_worst": worst_cells.tolist(),
         "condition_ids": [row["id"] for row in campaign["conditions"]], "positioning_within_spec": positioning,
         "campaign_wall_s": campaign["wall_s"],

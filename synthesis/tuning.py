@@ -33,7 +33,7 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import control as ct
 import numpy as np
@@ -77,15 +77,18 @@ def _admittance_1d(mass: float, damping: float, stiffness: float, period: float)
     return np.asarray(sysd.A), np.asarray(sysd.B)
 
 
-def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | None) -> tuple[np.ndarray, ...]:
+def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | None,
+                 delay: int = 0) -> tuple[np.ndarray, ...]:
     """(A, B, C_force, C_error) of the sampled axis loop, input Delta q; state [admittance(2), controller,
-    cylinder(2)]. ``gains`` None: no admittance (q_c = 0). C_error picks q_c (add Delta q for e)."""
+    cylinder(2), wrench delay line(delay)]. ``gains`` None: no admittance (q_c = 0). C_error picks q_c
+    (add Delta q for the mismatch the bushing sees)."""
     ak, bk, ck, dk = loop.controller
     ag, bg = loop.cylinder
     nk = ak.shape[0]
     na = 0 if gains is None else 2
-    n = na + nk + 2
-    ik, ig = slice(na, na + nk), slice(na + nk, n)
+    nd = 0 if gains is None else delay
+    n = na + nk + 2 + nd
+    ik, ig = slice(na, na + nk), slice(na + nk, na + nk + 2)
     a = np.zeros((n, n))
     b = np.zeros((n, 1))
     c_force = np.zeros((1, n))
@@ -103,7 +106,14 @@ def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | None) -> tu
     if gains is not None:
         aa, ba = _admittance_1d(*gains, loop.period)
         a[:2, :2] = aa
-        a[:2, :] += ba @ c_force
+        if nd == 0:
+            a[:2, :] += ba @ c_force
+        else:
+            first = na + nk + 2
+            a[first:first + 1, :] += c_force                     # d_1 <- F (newest)
+            for j in range(1, nd):
+                a[first + j, first + j - 1] = 1.0                 # d_j <- d_(j-1)
+            a[:2, first + nd - 1:first + nd] += ba               # the admittance reads d_D
         a[ik, 0:1] += bk
         a[ig, 0:1] += bg @ dk
         c_err[0, 0] = 1.0
@@ -121,12 +131,13 @@ def _respond(a: np.ndarray, b: np.ndarray, c: np.ndarray, inputs: np.ndarray) ->
 
 
 def surrogate_suppression(loop: AxisLoop, gains: tuple[float, float, float], asynchrony: np.ndarray,
-                          without: np.ndarray | None = None) -> np.ndarray:
+                          without: np.ndarray | None = None, delay: int = 0) -> np.ndarray:
     """Suppression (S,) of one axis on S asynchrony series (N, S) of that axis (m or rad).
 
-    ``without``: mean |F| (S,) without admittance, when already known.
+    ``without``: mean |F| (S,) without admittance, when already known; ``delay``: samples of
+    wrench-measurement delay in front of the admittance.
     """
-    a, b, c, _ = _closed_loop(loop, gains)
+    a, b, c, _ = _closed_loop(loop, gains, delay)
     with_ = np.mean(np.abs(_respond(a, b, c, asynchrony)), axis=0)
     if without is None:
         a0, b0, c0, _ = _closed_loop(loop, None)
@@ -135,15 +146,17 @@ def surrogate_suppression(loop: AxisLoop, gains: tuple[float, float, float], asy
 
 
 def axis_margins(loop: AxisLoop, gains: tuple[float, float, float], drift: float,
-                 frequencies: np.ndarray) -> tuple[float, float]:
-    """Worst spectral radius and worst sensitivity peak over the drift vertices of one axis loop.
+                 frequencies: np.ndarray, delays: Sequence[int] = (0,)) -> tuple[float, float]:
+    """Worst spectral radius and worst sensitivity peak of one axis loop over the drift vertices
+    and the given wrench delays (samples).
 
     The sensitivity is the map Delta q -> q_c + Delta q (the mismatch the bushing sees).
     """
     radius, peak = 0.0, 0.0
     z = np.exp(1j * frequencies * loop.period)
-    for f in itertools.product((1 - drift, 1 + drift), repeat=3) if drift > 0 else [(1.0, 1.0, 1.0)]:
-        a, b, _, c_err = _closed_loop(loop, tuple(g * s for g, s in zip(gains, f)))
+    vertices = list(itertools.product((1 - drift, 1 + drift), repeat=3)) if drift > 0 else [(1.0, 1.0, 1.0)]
+    for f, delay in itertools.product(vertices, delays):
+        a, b, _, c_err = _closed_loop(loop, tuple(g * s for g, s in zip(gains, f)), delay)
         radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(a)))))
         if radius >= 1.0:
             return radius, np.inf
@@ -170,7 +183,7 @@ class TuningResult:
 
 def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.ndarray, drift: float = 0.05,
                modulus_margin: float = 0.5, box: float = 30.0, max_evaluations: int = 150,
-               progress: Callable[[str], None] | None = None) -> TuningResult:
+               min_delay: int = 0, progress: Callable[[str], None] | None = None) -> TuningResult:
     """Maximize each axis's worst-seed surrogate suppression subject to the drift-robust margins.
 
     Parameters
@@ -186,14 +199,19 @@ def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.nda
         Least distance of the loop's Nyquist curve from -1 (0 < margin < 1).
     max_evaluations : int
         Simplex evaluations per axis.
+    min_delay : int
+        The margins must hold with every wrench-measurement delay of 0 .. ``min_delay`` samples.
 
     Raises
     ------
     TuningError
-        Bad margin or box, or starting gains that violate the margin on an axis.
+        Bad margin, delay or box, or an axis on which the search finds no gains that meet the margin
+        (a start outside it is allowed: the penalty leads the simplex back).
     """
     if not 0 < modulus_margin < 1:
         raise TuningError(f"modulus_margin must be in (0, 1), got {modulus_margin}")
+    if min_delay < 0:
+        raise TuningError(f"min_delay must be >= 0 samples, got {min_delay}")
     if not box > 1:
         raise TuningError(f"box must be > 1 (the search spans start/box .. start*box), got {box}")
     start_time = time.perf_counter()
@@ -201,6 +219,7 @@ def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.nda
     tuned = [np.array([start.mass[j], start.damping[j], start.stiffness[j]]) for j in range(6)]
     worst, worst0, peaks, radii = np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(6)
     evaluations = 0
+    delays = tuple(range(min_delay + 1))
     for j, loop in enumerate(loops):
         base = tuned[j]
         series = asynchrony[:, :, j]
@@ -210,30 +229,31 @@ def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.nda
 
         def cost(log_factor: np.ndarray) -> float:
             gains = tuple(base * np.exp(log_factor))
-            radius, peak = axis_margins(loop, gains, drift, freqs)
+            radius, peak = axis_margins(loop, gains, drift, freqs, delays)
             if radius >= 1.0 or peak > limit:
                 return 1.0 + min(peak - limit, 10.0) if np.isfinite(peak) else 12.0
             return -float(np.min(surrogate_suppression(loop, gains, series, without)))
 
         c_start = cost(np.zeros(3))
-        if c_start > 0:
-            raise TuningError(f"axis {AXES[j]}: the starting gains violate the drift-robust margin "
-                              f"(modulus margin {modulus_margin:g} at +-{drift:g} drift); start from gains "
-                              "that satisfy it or lower --modulus-margin")
         bound = np.log(box)
         res = optimize.minimize(cost, np.zeros(3), method="Nelder-Mead",
                                 bounds=[(-bound, bound)] * 3,
                                 options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-5,
                                          "initial_simplex": np.vstack([np.zeros(3), -0.7 * np.eye(3)])})
         evaluations += res.nfev
+        if min(res.fun, c_start) > 0:
+            raise TuningError(f"axis {AXES[j]}: no gains within x/{box:g} .. x{box:g} of the start meet the "
+                              f"drift-robust margin (modulus margin {modulus_margin:g} at +-{drift:g} drift, "
+                              f"delays up to {min_delay} samples); lower the margin or the delay, or widen the box")
         best = res.x if res.fun <= c_start else np.zeros(3)
         tuned[j] = base * np.exp(best)
-        worst[j], worst0[j] = -min(res.fun, c_start), -c_start
-        radii[j], peaks[j] = axis_margins(loop, tuple(tuned[j]), drift, freqs)
+        worst[j] = -min(res.fun, c_start)
+        worst0[j] = float(np.min(surrogate_suppression(loop, tuple(base), series, without)))
+        radii[j], peaks[j] = axis_margins(loop, tuple(tuned[j]), drift, freqs, delays)
         if progress:
             progress(f"axis {AXES[j]}: worst-seed suppression {worst0[j] * 100:.2f} % -> {worst[j] * 100:.2f} % "
                      f"(surrogate), sensitivity peak {peaks[j]:.2f}")
     gains = AdmittanceGains(np.array([t[0] for t in tuned]), np.array([t[1] for t in tuned]),
                             np.array([t[2] for t in tuned]))
     return TuningResult(gains, start, worst, worst0, peaks, radii, evaluations, time.perf_counter() - start_time,
-                        {"drift": drift, "modulus_margin": modulus_margin, "box": box})
+                        {"drift": drift, "modulus_margin": modulus_margin, "box": box, "min_delay": min_delay})

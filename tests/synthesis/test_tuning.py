@@ -70,10 +70,35 @@ def test_search_improves_every_axis_within_the_margin_and_is_certified(design, c
     assert certify(loop_parts_from_design(design, controller, home, gains=res.gains), 0.05).certified
 
 
-def test_search_refuses_a_start_outside_the_margin(design, loops):
-    g = AdmittanceGains.from_design(design)
-    with pytest.raises(TuningError, match="axis x: the starting gains violate"):
-        tune_gains(loops, AdmittanceGains(g.mass, g.damping / 1000, g.stiffness), _draws(design, 1))
+def test_search_refuses_an_impossible_margin(design, loops):
+    with pytest.raises(TuningError, match="axis x: no gains within"):
+        tune_gains(loops, AdmittanceGains.from_design(design), _draws(design, 1), modulus_margin=0.999,
+                   max_evaluations=10)
+
+
+@pytest.mark.parametrize("delay", [0, 3])
+def test_axis_loops_are_the_certificate_loop_at_home(design, controller, loops, workpiece, delay):
+    """At home the 54-state compensation loop splits into the six axis loops: same eigenvalues."""
+    from synthesis.certificate import compensation_loop  # noqa: PLC0415
+    from synthesis.tuning import _closed_loop  # noqa: PLC0415
+
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    g = AdmittanceGains.from_design(load_design(TUNED))
+    parts = loop_parts_from_design(design, controller, home, gains=g, delay=delay)
+    full = np.sort_complex(np.linalg.eigvals(compensation_loop(parts)))
+    axes = np.sort_complex(np.concatenate([np.linalg.eigvals(_closed_loop(
+        loops[j], (g.mass[j], g.damping[j], g.stiffness[j]), delay)[0]) for j in range(6)]))
+    assert full.size == axes.size
+    np.testing.assert_allclose(np.sort(np.abs(full)), np.sort(np.abs(axes)), atol=1e-9)
+
+
+def test_shipped_tuned_design_tolerates_its_delay(design, controller, workpiece):
+    from synthesis.certificate import max_certified_delay  # noqa: PLC0415
+
+    tuned = load_design(TUNED)
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    found, _ = max_certified_delay(loop_parts_from_design(tuned, controller, home), 0.05, limit=5)
+    assert found == 5
 
 
 def test_shipped_tuned_design_meets_every_cell(design, controller):
