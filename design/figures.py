@@ -1,5 +1,6 @@
 """Figures of the report (matplotlib, Agg): loop shapes, leg tracking (Fig. 7), workpiece pose and
-internal force over time (Fig. 8). Each function returns PNG bytes."""
+internal force over time (Fig. 8), the leg-force observer against the bushing. Each function returns
+PNG bytes."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["loop_shapes", "leg_tracking", "workpiece_and_forces"]
+__all__ = ["loop_shapes", "leg_tracking", "workpiece_and_forces", "observer_vs_bushing"]
 
 
 def _png(fig) -> bytes:
@@ -84,4 +85,22 @@ def workpiece_and_forces(record_with: Any, record_without: Any) -> bytes:
         ax.legend(fontsize=8)
     for ax in axes[1]:
         ax.set_xlabel("time (s)")
+    return _png(fig)
+
+
+def observer_vs_bushing(record: Any) -> bytes:
+    """The internal force and moment of a legs-driven run: bushing reading and the observer's estimate."""
+    t = record.time
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+    names = ("Fx (N)", "Fy (N)", "Fz (N)", "Mx (N m)", "My (N m)", "Mz (N m)")
+    for k, ax in enumerate(axes.ravel()):
+        ax.plot(t, record.internal_force[:, k], lw=1.6, color="C0", label="bushing")
+        ax.plot(t, record.internal_force_estimate[:, k], lw=0.4, color="C1", alpha=0.8, label="observer (legs)")
+        ax.set_title(names[k], fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle("Internal force F_in: bushing reading and the leg-force observer (which drives the admittance)",
+                 fontsize=10)
     return _png(fig)

@@ -33,7 +33,7 @@ from synthesis.certificate import (Certificate, certify, certify_passivity, loop
 from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from synthesis.weights import weights_from_design
-from design.figures import leg_tracking, loop_shapes, workpiece_and_forces
+from design.figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
 from design.report import write_report
 from synthesis.position_loop import frequency_data
 from verify.campaign import run_campaign, run_specs
@@ -354,6 +354,11 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
         "![Workpiece pose and internal force and moment over time (Fig. 8a-d)](workpiece_forces.png)",
         "",
         "Not yet in this report: the multibody fidelity (experimental).", ""]
+    if "extensions" in results:
+        from design.extensions import extensions_markdown  # noqa: PLC0415
+
+        paper_cells = np.array([list(r["suppression_percent"].values()) for r in results["campaign"]["conditions"]])
+        lines += extensions_markdown(design, results["extensions"], paper_cells)
     return "\n".join(lines)
 
 
@@ -474,6 +479,9 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     results["certificates"] = certify_design(design, controller)
     say("nine-condition campaign")
     results["campaign"] = run_campaign(design, controller, seeds=seeds, workers=workers)
+    from design.extensions import run_extensions  # noqa: PLC0415 (extensions import this module)
+
+    results["extensions"], observer_record = run_extensions(design, controller, out, seeds, workers, say)
     say("figure runs and report")
     figs = figure_runs(design, controller)
     results["figure_runs"] = {"condition": figs["condition"],
@@ -489,8 +497,11 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
                                           "step": by["fig7/step"].leg_error},
                                          design.acceptance.leg_length * 1e3),
         "workpiece_forces.png": workpiece_and_forces(*figs["fig8"]),
+        "observer.png": observer_vs_bushing(observer_record),
     }
     results["wall_s"] = time.perf_counter() - start
     files = [atomic_write_text(out / "results.json", to_json(results))]
     files += write_report(out, _report_markdown(design, results), images, f"hexalign report: {design.name}")
+    if results["extensions"]["tuning"]["written"]:
+        files.append(Path(results["extensions"]["tuning"]["written"]))
     return PipelineResult(out, results, tuple(files))

@@ -365,9 +365,18 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
     n = mats[0].shape[0]
     p_lmi, w = np.zeros((n, n)), np.zeros((n, n))  # P and x_lmi = w x_axis, block by block
     rho = 0.0
+    # blocks equal to rounding (axes with equal gains) share one LMI solve; the re-check below is
+    # on the assembled P and the full matrices, so sharing cannot hide a failure
+    solved: list[tuple[list[np.ndarray], tuple]] = []
     for idx in blocks:
         sub = [a[np.ix_(idx, idx)] for a in mats_axis]
-        rho_b, found, why = _certify_block(sub, max(spectral_radius(a) for a in sub))
+        scale = max(np.abs(a).max() for a in sub)
+        match = next((res for other, res in solved if other[0].shape == sub[0].shape and all(
+            np.allclose(x, y, rtol=0, atol=1e-12 * scale) for x, y in zip(other, sub))), None)
+        if match is None:
+            match = _certify_block(sub, max(spectral_radius(a) for a in sub))
+            solved.append((sub, match))
+        rho_b, found, why = match
         if rho_b is None:
             return verdict(False, f"pose axes block of {idx.size} states: {why}", status=why)
         p_b, t_b = found

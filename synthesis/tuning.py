@@ -37,13 +37,13 @@ from typing import Any, Callable, Sequence
 
 import control as ct
 import numpy as np
-from scipy import optimize
+from scipy import linalg, optimize
 
 from models.errors import HexalignError
 from synthesis.admittance import AdmittanceGains
 
-__all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "axis_margins", "TuningResult",
-           "tune_gains"]
+__all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "position_response", "axis_margins",
+           "TuningResult", "tune_gains"]
 
 AXES = ("x", "y", "z", "phi", "theta", "Phi")
 
@@ -72,9 +72,12 @@ def axis_loops(controller: ct.StateSpace, cylinder: ct.StateSpace, bushing_stiff
 
 
 def _admittance_1d(mass: float, damping: float, stiffness: float, period: float) -> tuple[np.ndarray, np.ndarray]:
-    sysd = ct.c2d(ct.ss([[0.0, 1.0], [-stiffness / mass, -damping / mass]], [[0.0], [1.0 / mass]],
-                        np.eye(2), np.zeros((2, 1))), period, method="zoh")
-    return np.asarray(sysd.A), np.asarray(sysd.B)
+    """ZOH (A, B) of m q'' + d q' + k q = F, state [q, q'] (the expm of the augmented matrix)."""
+    aug = np.zeros((3, 3))
+    aug[0, 1] = 1.0
+    aug[1, :] = [-stiffness / mass, -damping / mass, 1.0 / mass]
+    phi = linalg.expm(aug * period)
+    return phi[:2, :2], phi[:2, 2:]
 
 
 def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | None,
@@ -145,24 +148,40 @@ def surrogate_suppression(loop: AxisLoop, gains: tuple[float, float, float], asy
     return 1.0 - with_ / without
 
 
+def position_response(loop: AxisLoop, frequencies: np.ndarray) -> np.ndarray:
+    """B(e^{jwT}) (W,): the bushing wrench per unit secondary command through the position loop
+    (F = -B (q_c + Delta q)); it does not depend on the admittance gains."""
+    a, b, c, _ = _closed_loop(loop, None)
+    z = np.exp(1j * frequencies * loop.period)
+    resolvent = np.linalg.solve(z[:, None, None] * np.eye(a.shape[0]) - a, np.broadcast_to(b, (z.size,) + b.shape))
+    return -(c @ resolvent)[:, 0, 0]
+
+
 def axis_margins(loop: AxisLoop, gains: tuple[float, float, float], drift: float,
-                 frequencies: np.ndarray, delays: Sequence[int] = (0,)) -> tuple[float, float]:
+                 frequencies: np.ndarray, delays: Sequence[int] = (0,),
+                 response: np.ndarray | None = None) -> tuple[float, float]:
     """Worst spectral radius and worst sensitivity peak of one axis loop over the drift vertices
     and the given wrench delays (samples).
 
-    The sensitivity is the map Delta q -> q_c + Delta q (the mismatch the bushing sees).
+    The sensitivity ``1 / (1 + z^-d A(z) B(z))`` is the map Delta q -> q_c + Delta q (the mismatch
+    the bushing sees); A is the ZOH admittance, B :func:`position_response` (pass it when known).
     """
     radius, peak = 0.0, 0.0
     z = np.exp(1j * frequencies * loop.period)
+    b_resp = position_response(loop, frequencies) if response is None else response
     vertices = list(itertools.product((1 - drift, 1 + drift), repeat=3)) if drift > 0 else [(1.0, 1.0, 1.0)]
-    for f, delay in itertools.product(vertices, delays):
-        a, b, _, c_err = _closed_loop(loop, tuple(g * s for g, s in zip(gains, f)), delay)
-        radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(a)))))
-        if radius >= 1.0:
-            return radius, np.inf
-        resolvent = np.linalg.solve(z[:, None, None] * np.eye(a.shape[0]) - a, np.broadcast_to(b, (z.size,) + b.shape))
-        sens = np.abs((c_err @ resolvent)[:, 0, 0] + 1.0)
-        peak = max(peak, float(sens.max()))
+    for f in vertices:
+        scaled = tuple(g * s for g, s in zip(gains, f))
+        aa, ba = _admittance_1d(*scaled, loop.period)
+        # [1, 0] (zI - Aa)^-1 Ba in closed form (2 x 2)
+        det = (z - aa[0, 0]) * (z - aa[1, 1]) - aa[0, 1] * aa[1, 0]
+        adm = ((z - aa[1, 1]) * ba[0, 0] + aa[0, 1] * ba[1, 0]) / det
+        for delay in delays:
+            a, *_ = _closed_loop(loop, scaled, delay)
+            radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(a)))))
+            if radius >= 1.0:
+                return radius, np.inf
+            peak = max(peak, float(np.max(1.0 / np.abs(1.0 + z ** (-delay) * adm * b_resp))))
     return radius, peak
 
 
@@ -226,10 +245,11 @@ def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.nda
         a0, b0, c0, _ = _closed_loop(loop, None)
         without = np.mean(np.abs(_respond(a0, b0, c0, series)), axis=0)
         limit = 1.0 / modulus_margin
+        response = position_response(loop, freqs)
 
         def cost(log_factor: np.ndarray) -> float:
             gains = tuple(base * np.exp(log_factor))
-            radius, peak = axis_margins(loop, gains, drift, freqs, delays)
+            radius, peak = axis_margins(loop, gains, drift, freqs, delays, response)
             if radius >= 1.0 or peak > limit:
                 return 1.0 + min(peak - limit, 10.0) if np.isfinite(peak) else 12.0
             return -float(np.min(surrogate_suppression(loop, gains, series, without)))
@@ -249,7 +269,7 @@ def tune_gains(loops: list[AxisLoop], start: AdmittanceGains, asynchrony: np.nda
         tuned[j] = base * np.exp(best)
         worst[j] = -min(res.fun, c_start)
         worst0[j] = float(np.min(surrogate_suppression(loop, tuple(base), series, without)))
-        radii[j], peaks[j] = axis_margins(loop, tuple(tuned[j]), drift, freqs, delays)
+        radii[j], peaks[j] = axis_margins(loop, tuple(tuned[j]), drift, freqs, delays, response)
         if progress:
             progress(f"axis {AXES[j]}: worst-seed suppression {worst0[j] * 100:.2f} % -> {worst[j] * 100:.2f} % "
                      f"(surrogate), sensitivity peak {peaks[j]:.2f}")

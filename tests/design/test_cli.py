@@ -76,7 +76,7 @@ def test_report_renders_in_headless_chromium(reproduced, tmp_path):
              f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
     url = (reproduced / "report.html").resolve().as_uri()
     dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
-    assert 'data-images-rendered="3"' in dom
+    assert 'data-images-rendered="4"' in dom
     md = (reproduced / "report.md").read_text()
     assert dom.count("<table>") == sum(line.startswith("|---") for line in md.splitlines())
     shot = tmp_path / "shot.png"
@@ -98,7 +98,14 @@ def test_reproduce_writes_report(reproduced, capsys):
     rows = results["campaign"]["conditions"]
     assert [r["id"] for r in rows] == list(range(1, 10))
     report = (out / "report.md").read_text()
-    assert "Table 7" in report and "Stability certificates" in report
+    assert "Table 7" in report and "Stability certificates" in report and "Beyond the paper" in report
+    ext = results["extensions"]
+    assert max(ext["observer"]["tracking_error_band_percent"].values()) <= 5.0
+    assert ext["tuning"]["accepted"] and min(map(min, ext["tuning"]["campaign_suppression_percent"])) >= 95.0
+    assert ext["delay"]["tuned"]["robust_samples"] >= 5 and ext["delay"]["design"]["robust_samples"] >= 0
+    from design.spec import load_design  # noqa: PLC0415 - the tuned design file written beside the report loads
+
+    assert load_design(out / "ms17_657_tuned.toml").name == "ms17_657_tuned"
     # the HTML is self-contained: every figure embedded as PNG data, every table rendered
     from html.parser import HTMLParser
 
@@ -114,7 +121,7 @@ def test_reproduce_writes_report(reproduced, capsys):
 
     page = Collect()
     page.feed((out / "report.html").read_text())
-    assert len(page.images) == 3 and all(src.startswith("data:image/png;base64,") for src in page.images)
+    assert len(page.images) == 4 and all(src.startswith("data:image/png;base64,") for src in page.images)
     assert page.tables == sum(line.startswith("|---") for line in report.splitlines()) >= 6
     import base64
     for src in page.images:

@@ -1,0 +1,97 @@
+"""Cost of the leg-force observer per control step, against the rest of the rigid-drive loop step.
+
+Times ``LegForceObserver.update`` alone (median over samples of a recorded run), and one headline
+run segment with the admittance driven by the legs vs by the bushing (the legs run also computes the
+plant's true leg forces by inverse dynamics, two calls per step).
+
+Run: ``.venv/bin/python benchmarks/observer.py [--seconds 1.0] [--repeats 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+
+from design.pipeline import position_design  # noqa: E402
+from design.spec import load_design  # noqa: E402
+from models.dynamics import Masses, StewartDynamics  # noqa: E402
+from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
+from models.observer import LegForceObserver  # noqa: E402
+from record import machine, median_time, record  # noqa: E402
+from verify.campaign import run_specs  # noqa: E402
+from verify.loop import LoopModel, simulate  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=1.0, help="simulated seconds per timed run")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--no-record", action="store_true")
+    args = parser.parse_args()
+    design = load_design()
+    controller = position_design(design).discrete.controller
+    model = LoopModel.from_design(design, controller)
+    n = int(round(args.seconds / model.period)) + 1
+    base = run_specs(design, [6], 1)[0]
+    cut = dataclasses.replace(base, workpiece_path=base.workpiece_path[:n], asynchrony=base.asynchrony[:n], drift=None)
+    legs = dataclasses.replace(cut, label="legs", force_source="legs", sensor_noise=0.01, sensor_seed=1)
+    t_bushing, _ = median_time(lambda: simulate(model, [cut]), args.repeats)
+    t_legs, recs = median_time(lambda: simulate(model, [legs]), args.repeats)
+    # the observer alone on inputs of that run: extensions from the commanded path, forces from ID
+    g, wp = StewartGeometry.from_design(design), WorkpieceGeometry.from_design(design)
+    dyn = StewartDynamics(g, Masses.from_design(design))
+    obs = LegForceObserver(g, wp, Masses.from_design(design), model.period)
+    p1, p2 = wp.platform_poses(cut.workpiece_path[::50])
+    samples = []
+    for a, b in zip(p1, p2):
+        ext = np.concatenate([np.linalg.norm((a_rot @ g.moving_points.T).T + pp[:3] - g.fixed_points, axis=1)
+                              for pp, a_rot in ((a, _rot(a)), (b, _rot(b)))]) - np.tile(g.home_lengths, 2)
+        forces = np.concatenate([dyn.inverse_dynamics(a)[0], dyn.inverse_dynamics(b)[0]])
+        samples.append((ext, np.zeros(12), forces))
+    per_call = []
+    for ext, rate, forces in samples:
+        start = time.perf_counter()
+        obs.update(ext, rate, forces)
+        per_call.append(time.perf_counter() - start)
+    t_obs = statistics.median(per_call)
+    t_id, _ = median_time(lambda: dyn.inverse_dynamics(p2[0], np.full(6, 0.01), np.full(6, 0.1)), 200)
+    steps = n
+    body = f"""## Leg-force observer (benchmarks/observer.py)
+
+`{' '.join(['.venv/bin/python', 'benchmarks/observer.py'] + sys.argv[1:])}` — {machine()}; medians of {args.repeats} runs.
+
+| quantity | value |
+|---|---|
+| observer update (FK of 12 legs, 2 closed-chain inverse dynamics, split), per step | {t_obs * 1e3:.2f} ms |
+| closed-chain inverse dynamics, one platform, per call | {t_id * 1e3:.2f} ms |
+| headline segment {args.seconds:g} s, admittance from the bushing | {t_bushing:.2f} s ({t_bushing / steps * 1e3:.2f} ms/step, {args.seconds / t_bushing:.2f}x real time) |
+| the same, admittance from the legs (observer + the plant's true leg forces) | {t_legs:.2f} s ({t_legs / steps * 1e3:.2f} ms/step, {args.seconds / t_legs:.2f}x real time) |
+| ratio legs / bushing | {t_legs / t_bushing:.2f} |
+
+Per step the legs run adds the observer (~{t_obs * 1e3:.1f} ms) and the rigid-drive plant's own inverse
+dynamics of both loaded platforms (the "true" leg forces, two calls): four closed-chain inverse dynamics in all.
+The observer alone is {1e-3 / t_obs:.2f}x the 1 ms control period, i.e. it fits a 1 kHz loop on this machine
+{'with room' if t_obs < 0.5e-3 else 'only with a faster ID (it is Python around Pinocchio)'}.
+"""
+    print(body)
+    if not args.no_record:
+        record("observer", body)
+
+
+def _rot(pose):
+    from models.geometry import rotation_zyx  # noqa: PLC0415
+
+    return rotation_zyx(pose[3:])
+
+
+if __name__ == "__main__":
+    main()
