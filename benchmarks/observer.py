@@ -79,8 +79,8 @@ def main() -> None:
 
 Per step the legs run adds the observer (~{t_obs * 1e3:.1f} ms) and the rigid-drive plant's own inverse
 dynamics of both loaded platforms (the "true" leg forces, two calls): four closed-chain inverse dynamics in all.
-The observer alone is {1e-3 / t_obs:.2f}x the 1 ms control period, i.e. it fits a 1 kHz loop on this machine
-{'with room' if t_obs < 0.5e-3 else 'only with a faster ID (it is Python around Pinocchio)'}.
+The observer alone takes {t_obs / 1e-3:.2f}x the 1 ms control period: it
+{'fits a 1 kHz loop on this machine' if t_obs < 1e-3 else 'does not fit a 1 kHz loop yet (Python around Pinocchio: leg IK, the constraint Jacobian and its drift term per call; a compiled ID is the next step)'}.
 """
     print(body)
     if not args.no_record:

@@ -39,7 +39,8 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
             out = tune_design(design, controller, Path(tmp) / "t.toml", seeds=seeds,
-                              progress=lambda m: marks.append((m.split(":")[0], time.perf_counter())))
+                              progress=lambda m: m.startswith("axis") or marks.append(
+                                  (m.split(":")[0], time.perf_counter())))
             totals.append(time.perf_counter() - start)
         for (name, t0), (_, t1) in zip(marks[1:], marks[2:] + [("end", start + totals[-1])]):
             stages.setdefault(name, []).append(t1 - t0)

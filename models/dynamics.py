@@ -190,6 +190,8 @@ class StewartDynamics:
         pin.initConstraintDynamics(self.model, self.data, self.constraints, self.constraint_datas)
         self.v_index_platform = model.joints[self.platform_joint].idx_v
         self.v_index_prismatic = [model.joints[j].idx_v for j in self.prismatic_joints]
+        self._selection = np.zeros((model.nv, 6))
+        self._selection[self.v_index_prismatic, np.arange(6)] = 1.0
         self.v_index_legs = [idx for i in range(6) for idx in
                              (model.joints[self.u_joints[i][0]].idx_v, model.joints[self.u_joints[i][1]].idx_v,
                               model.joints[self.prismatic_joints[i]].idx_v)]
@@ -236,15 +238,17 @@ class StewartDynamics:
                   for c in self.constraints]
         return float(max(errors))
 
-    def velocity(self, q: np.ndarray, pose_rate: np.ndarray, pose: np.ndarray) -> np.ndarray:
-        """Full velocity v (nv,) from the platform pose rate (6,), leg joint rates by closure."""
+    def velocity(self, q: np.ndarray, pose_rate: np.ndarray, pose: np.ndarray,
+                 jc: np.ndarray | None = None) -> np.ndarray:
+        """Full velocity v (nv,) from the platform pose rate (6,), leg joint rates by closure
+        (``jc``: the constraint Jacobian at ``q`` when already known)."""
         v = np.zeros(self.model.nv)
         rot = rotation_zyx(pose[3:])
         omega = euler_rate_matrix(pose[3:]) @ pose_rate[3:]
         i = self.v_index_platform
         v[i:i + 3] = rot.T @ pose_rate[:3]        # free-flyer velocity is the body twist
         v[i + 3:i + 6] = rot.T @ omega
-        jc = self._constraint_jacobian(q)
+        jc = self._constraint_jacobian(q) if jc is None else jc
         legs = self.v_index_legs
         v[legs] = -np.linalg.solve(jc[:, legs], jc[:, i:i + 6] @ v[i:i + 6])
         return v
@@ -267,7 +271,7 @@ class StewartDynamics:
         return np.concatenate(out)
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, pose: np.ndarray, pose_rate: np.ndarray,
-                     pose_acc: np.ndarray) -> np.ndarray:
+                     pose_acc: np.ndarray, jc: np.ndarray | None = None) -> np.ndarray:
         """Full acceleration (nv,) from the platform pose acceleration (6,), legs by closure."""
         a = np.zeros(self.model.nv)
         rot = rotation_zyx(pose[3:])
@@ -279,7 +283,7 @@ class StewartDynamics:
         v_b, w_b = v[i:i + 3], v[i + 3:i + 6]
         a[i:i + 3] = rot.T @ pose_acc[:3] - np.cross(w_b, v_b)
         a[i + 3:i + 6] = rot.T @ omega_dot_w
-        jc = self._constraint_jacobian(q)
+        jc = self._constraint_jacobian(q) if jc is None else jc
         drift = self._constraint_drift(q, v)
         legs = self.v_index_legs
         a[legs] = -np.linalg.solve(jc[:, legs], jc[:, i:i + 6] @ a[i:i + 6] + drift)
@@ -302,8 +306,9 @@ class StewartDynamics:
         pose_rate = np.zeros(6) if pose_rate is None else np.asarray(pose_rate, dtype=float)
         pose_acc = np.zeros(6) if pose_acc is None else np.asarray(pose_acc, dtype=float)
         q = self.configuration(pose)
-        v = self.velocity(q, pose_rate, pose)
-        a = self.acceleration(q, v, pose, pose_rate, pose_acc)
+        jc = self._constraint_jacobian(q)
+        v = self.velocity(q, pose_rate, pose, jc)
+        a = self.acceleration(q, v, pose, pose_rate, pose_acc, jc)
         fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
             fext.append(pin.Force.Zero())
@@ -311,12 +316,8 @@ class StewartDynamics:
             rot = rotation_zyx(pose[3:])
             fext[self.platform_joint] = pin.Force(rot.T @ wrench[:3], rot.T @ wrench[3:])
         tau_full = pin.rnea(self.model, self.data, q, v, a, fext)
-        jc = self._constraint_jacobian(q)
         # tau_full = S^T tau_act + J_c^T lambda
-        sel = np.zeros((self.model.nv, 6))
-        for k, idx in enumerate(self.v_index_prismatic):
-            sel[idx, k] = 1.0
-        solution = np.linalg.solve(np.hstack([sel, jc.T]), tau_full)
+        solution = np.linalg.solve(np.hstack([self._selection, jc.T]), tau_full)
         return solution[:6], solution[6:]
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, actuator_force: np.ndarray,

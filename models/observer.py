@@ -92,6 +92,7 @@ class LegForceObserver:
         self.geometry, self.workpiece, self.period = geometry, workpiece, period
         self.dynamics = StewartDynamics(geometry, masses)
         self._guess = np.tile(geometry.home_pose, (2, 1))
+        self._home_lengths = np.tile(geometry.home_lengths, 2)
         self._last_rate: np.ndarray | None = None
 
     def update(self, extensions: np.ndarray, rates: np.ndarray, axial_forces: np.ndarray) -> ObserverEstimate:
@@ -105,7 +106,7 @@ class LegForceObserver:
             Measured axial forces, N.
         """
         g, wp = self.geometry, self.workpiece
-        lengths = np.tile(g.home_lengths, 2) + np.asarray(extensions, dtype=float)
+        lengths = self._home_lengths + np.asarray(extensions, dtype=float)
         fk = forward_kinematics(g, lengths.reshape(2, 6), guess=self._guess)
         if not fk.all_converged:
             raise ObserverError(f"observer: FK of the measured leg lengths failed: {fk.reason}")
