@@ -277,6 +277,16 @@ def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
         lines.append(f"  {mode}: final error {_fmt(entry['final_error_mm'])} mm, "
                      f"{_fmt(entry['final_error_deg'])} deg; mean |F_in| "
                      f"{', '.join(f'{v:.4g}' for v in entry['internal_force_mean_abs_N_Nm'])}")
+        if rec.internal_force_estimate is not None:
+            from verify.metrics import tracking_error  # noqa: PLC0415
+
+            raw = tracking_error(rec.internal_force_estimate, rec.internal_force, model.period)
+            band = tracking_error(rec.internal_force_estimate, rec.internal_force, model.period, band=10.0)
+            entry["observer_tracking_error_percent"] = (raw * 100).tolist()
+            entry["observer_tracking_error_below_10Hz_percent"] = (band * 100).tolist()
+            lines.append(f"  leg-force observer drives the admittance: RMS error vs the bushing "
+                         f"{_fmt(entry['observer_tracking_error_percent'], 2)} % (below 10 Hz "
+                         f"{_fmt(entry['observer_tracking_error_below_10Hz_percent'], 2)} %)")
     if len(records) == 2:
         w, wo = (np.array(out["runs"][m]["internal_force_mean_abs_N_Nm"]) for m in
                  ("with_admittance", "without_admittance"))
