@@ -391,6 +391,17 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
     print("\n".join(_condition_lines(camp["conditions"])))
     misses = [r["id"] for r in camp["conditions"] if not r["acceptance"]["all"]]
     print(f"  acceptance (Table 1): {'all cells within spec' if not misses else f'conditions {misses} miss a cell'}")
+    ext = result.results["extensions"]
+    obs, tun, dl = ext["observer"], ext["tuning"], ext["delay"]
+    print(f"  leg-force observer (condition {obs['condition']}): tracking error below {obs['band_hz']:g} Hz "
+          f"{_fmt(list(obs['tracking_error_band_percent'].values()), 2)} %, raw "
+          f"{_fmt(list(obs['tracking_error_percent'].values()), 2)} %")
+    cells = np.array(tun["campaign_suppression_percent"])
+    print(f"  tuned gains: {'accepted' if tun['accepted'] else 'NOT accepted: ' + tun['reason']}; lowest cell "
+          f"{cells.min():.2f} % (design {min(min(r['suppression_percent'].values()) for r in camp['conditions']):.2f} %)"
+          + (f", written to {tun['written']}" if tun["written"] else ""))
+    print("  robust delay margin: " + ", ".join(f"{k} {v['robust_samples']} samples" for k, v in dl.items()
+                                               if isinstance(v, dict)))
     if args.strict and (misses or not cert["certified"]):
         return 1
     return 0

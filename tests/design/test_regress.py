@@ -45,3 +45,12 @@ def test_compare_tolerances():
     assert [m.name for m in moved] == ["gamma/lmi"] and isinstance(moved[0], Moved)
     assert [m.name for m in compare(base, {k: v for k, v in base.items() if k != "final_error_mm/c6/z"})] \
         == ["final_error_mm/c6/z"]
+
+
+def test_tuned_design_matches_its_baseline(capsys):
+    tuned = BASELINE.parent / "ms17_657_tuned.toml"
+    stored = STORED.parent / "ms17_657_tuned.json"
+    assert main(["regress", str(tuned), "--baseline", str(stored)]) == 0, capsys.readouterr().out
+    values = json.loads(stored.read_text())["values"]
+    cells = [v for k, v in values.items() if k.startswith("suppression_percent/")]
+    assert len(cells) >= 54 and min(cells) >= 95.0   # Table 1's spec, not only "unchanged"
