@@ -13,7 +13,7 @@ from typing import Any, Callable
 import numpy as np
 
 from design.spec import Design
-from design.tuning import tune_design, with_gains
+from design.tuning import tune_design
 from models.geometry import WorkpieceGeometry
 from synthesis.admittance import AdmittanceGains
 from synthesis.certificate import loop_parts_from_design, max_certified_delay
@@ -101,18 +101,9 @@ def run_extensions(design: Design, controller: Any, out_dir: Path, seeds: int | 
     say("delay margins of the paper's and the tuned gains")
     gains = {"design": AdmittanceGains.from_design(design)}
     if tuned["accepted"]:
-        tuned_design = with_gains(design, _gains_from_file_units(tuned["gains_tuned"]))
-        gains["tuned"] = AdmittanceGains.from_design(tuned_design)
+        gains["tuned"] = AdmittanceGains(**{k: np.asarray(v) for k, v in tuned["gains_tuned_si"].items()})
     delays = delay_study(design, controller, gains, workers=workers)
     return {"observer": obs, "tuning": tuned, "delay": delays}, rec
-
-
-def _gains_from_file_units(values: dict[str, list[float]]) -> AdmittanceGains:
-    from design.schema import UNITS  # noqa: PLC0415
-
-    si = {k: np.asarray(v) * UNITS[k.split("_", 2)[2]] for k, v in values.items()}
-    pick = {attr: np.concatenate([si[k] for k in si if k.startswith(attr)]) for attr in ("mass", "damping", "stiffness")}
-    return AdmittanceGains(pick["mass"], pick["damping"], pick["stiffness"])
 
 
 def extensions_markdown(design: Design, ext: dict[str, Any], paper_cells: np.ndarray) -> list[str]:

@@ -148,6 +148,8 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
         "accepted": not reasons, "reason": "; ".join(reasons), "written": str(written) if written else None,
         "axes": list(AXES), "seeds": seeds, "modulus_margin": modulus_margin,
         "gains_start": _file_units(start), "gains_tuned": _file_units(result.gains),
+        "gains_tuned_si": {attr: np.asarray(getattr(result.gains, attr)).tolist()
+                           for attr in ("mass", "damping", "stiffness")},
         "surrogate_worst_percent_start": (result.predicted_worst_start * 100).tolist(),
         "surrogate_worst_percent_tuned": (result.predicted_worst * 100).tolist(),
         "sensitivity_peak": result.sensitivity_peak.tolist(), "spectral_radius": result.spectral_radius.tolist(),
