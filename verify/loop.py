@@ -318,11 +318,6 @@ class MultibodyPlant:
             self.q[r], self.v[r], self.motor[r] = q, v, motor
             self._last_force[r] = force
 
-    def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
-        """The servo forces (12,) N on the legs of run ``r`` over the last substep."""
-        del f_mea, load_mass
-        return self._last_force[r].copy()
-
     def finite(self) -> np.ndarray:
         return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
 
