@@ -7,6 +7,7 @@ Run: ``.venv/bin/python benchmarks/certificate.py [--repeats 5] [--full-lmi]``
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 import warnings
@@ -46,6 +47,8 @@ def main() -> None:
 
     t_along, ok = median_time(along, max(1, args.repeats // 2))
     t_max, dmax = median_time(lambda: max_certified_drift(parts), 1)
+    delayed = dataclasses.replace(parts, delay=10)
+    t_delay, dcert = median_time(lambda: certify(delayed, 0.05, grid=1), max(1, args.repeats // 2))
     full = "not run (pass --full-lmi; about 60 s for 17 Clarabel iterations here)"
     if args.full_lmi:
         a = compensation_loop(parts)
@@ -64,6 +67,7 @@ because the six identical leg loops commute with the leg Jacobian.
 | robust, drift 0.05 (8 vertices + 27 grid re-checks) | {t_rob:.2f} s | {'certified' if rob.certified else 'not'}, decay rate {rob.decay_rate:.6f} |
 | along the motion (3 targets x 5 poses, robust) | {t_along:.2f} s | {sum(ok)}/{len(ok)} certified |
 | largest certified drift (bisection to 0.005) | {t_max:.1f} s | {dmax:.3f} |
+| robust, drift 0.05, with 10 samples of wrench delay ({dcert.extra.get('states')} states; identical axis blocks share one LMI) | {t_delay:.2f} s | {'certified' if dcert.certified else 'not: ' + dcert.reason} |
 | peer: one full-state LMI, nominal | {full} | |
 
 Target: robust certificate ≤ 5 s.
