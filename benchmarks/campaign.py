@@ -12,13 +12,11 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from design.pipeline import position_design  # noqa: E402
-from design.spec import load_design  # noqa: E402
-from record import machine, record  # noqa: E402
-from verify.montecarlo import run_monte_carlo  # noqa: E402
+from hexalign.pipeline import position_design
+from hexalign.design.spec import load_design
+from record import machine, record
+from hexalign.verify.montecarlo import run_monte_carlo
 
 
 def main() -> None:
@@ -29,7 +27,7 @@ def main() -> None:
     root = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "design.cli", "reproduce", "--out", tmp], check=True,
+        subprocess.run([sys.executable, "-m", "hexalign.cli", "reproduce", "--out", tmp], check=True,
                        capture_output=True, cwd=root)
         t_repro = time.perf_counter() - start
     design = load_design()

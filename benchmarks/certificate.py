@@ -13,14 +13,12 @@ import time
 import warnings
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from design.pipeline import position_design  # noqa: E402
-from design.spec import load_design  # noqa: E402
-from models.geometry import WorkpieceGeometry  # noqa: E402
-from record import machine, median_time, record  # noqa: E402
-from synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,  # noqa: E402
+from hexalign.pipeline import position_design
+from hexalign.design.spec import load_design
+from hexalign.models.geometry import WorkpieceGeometry
+from record import machine, median_time, record
+from hexalign.synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,
                                    loop_parts_from_design, max_certified_drift, secondary_poses_along,
                                    spectral_radius)
 

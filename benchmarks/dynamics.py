@@ -15,14 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from design.spec import load_design  # noqa: E402
-from models.dynamics import (DualAssembly, Masses, StewartDynamics, implicit_step,  # noqa: E402
+from hexalign.design.spec import load_design
+from hexalign.models.dynamics import (DualAssembly, Masses, StewartDynamics, implicit_step,
                              static_actuator_forces)
-from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
-from record import machine, record  # noqa: E402
+from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
+from record import machine, record
 
 
 def per_call(fn, repeats):

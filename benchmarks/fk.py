@@ -15,21 +15,19 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import sys
+from pathlib import Path
 
-import numpy as np  # noqa: E402
-from scipy.optimize import root  # noqa: E402
+import numpy as np
+from scipy.optimize import root
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from design.spec import load_design  # noqa: E402
-from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
-from models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, pose_jacobian  # noqa: E402
-from record import machine, median_time, record  # noqa: E402
-from verify.trajectory import rest_to_rest  # noqa: E402
+from hexalign.design.spec import load_design
+from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
+from hexalign.models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, pose_jacobian
+from record import machine, median_time, record
+from hexalign.verify.trajectory import rest_to_rest
 
 
 def tracking_problems(batch: int):

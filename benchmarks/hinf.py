@@ -13,16 +13,14 @@ import time
 import warnings
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import control as ct  # noqa: E402
+import control as ct
 
-from design.spec import load_design  # noqa: E402
-from record import machine, record  # noqa: E402
-from synthesis.hinf import HinfError, mixed_sensitivity, optimal_gamma  # noqa: E402
-from synthesis.plant import mixed_sensitivity_plant  # noqa: E402
-from synthesis.problems import problem_set  # noqa: E402
+from hexalign.design.spec import load_design
+from record import machine, record
+from hexalign.synthesis.hinf import HinfError, mixed_sensitivity, optimal_gamma
+from hexalign.synthesis.plant import mixed_sensitivity_plant
+from hexalign.synthesis.problems import problem_set
 
 
 def timed(fn, repeats):

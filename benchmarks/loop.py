@@ -11,14 +11,12 @@ import sys
 import warnings
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from design.pipeline import position_design  # noqa: E402
-from design.spec import load_design  # noqa: E402
-from record import machine, median_time, record  # noqa: E402
-from verify.campaign import run_campaign, run_specs  # noqa: E402
-from verify.loop import LoopModel, simulate  # noqa: E402
+from hexalign.pipeline import position_design
+from hexalign.design.spec import load_design
+from record import machine, median_time, record
+from hexalign.verify.campaign import run_campaign, run_specs
+from hexalign.verify.loop import LoopModel, simulate
 
 
 def main() -> None:

@@ -16,19 +16,17 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from design.pipeline import position_design  # noqa: E402
-from design.spec import load_design  # noqa: E402
-from models.dynamics import Masses, StewartDynamics  # noqa: E402
-from models.geometry import StewartGeometry, WorkpieceGeometry  # noqa: E402
-from models.observer import LegForceObserver  # noqa: E402
-from record import machine, median_time, record  # noqa: E402
-from verify.campaign import run_specs  # noqa: E402
-from verify.loop import LoopModel, simulate  # noqa: E402
+from hexalign.pipeline import position_design
+from hexalign.design.spec import load_design
+from hexalign.models.dynamics import Masses, StewartDynamics
+from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
+from hexalign.models.observer import LegForceObserver
+from record import machine, median_time, record
+from hexalign.verify.campaign import run_specs
+from hexalign.verify.loop import LoopModel, simulate
 
 
 def main() -> None:
@@ -88,7 +86,7 @@ The observer alone takes {t_obs / 1e-3:.2f}x the 1 ms control period: it
 
 
 def _rot(pose):
-    from models.geometry import rotation_zyx  # noqa: PLC0415
+    from hexalign.models.geometry import rotation_zyx  # noqa: PLC0415
 
     return rotation_zyx(pose[3:])
 

@@ -13,14 +13,12 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from design.pipeline import position_design  # noqa: E402
-from design.spec import load_design  # noqa: E402
-from design.tuning import tune_design  # noqa: E402
-from record import machine, median_time, record  # noqa: E402
-from verify.campaign import run_campaign  # noqa: E402
+from hexalign.pipeline import position_design
+from hexalign.design.spec import load_design
+from hexalign.tuning import tune_design
+from record import machine, median_time, record
+from hexalign.verify.campaign import run_campaign
 
 
 def main() -> None:

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from models.errors import HexalignError
+from ..models.errors import HexalignError
 
 __all__ = ["DesignError", "Field", "Table", "NamedTables", "TableArray", "read_table", "UNITS"]
 

@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from design.schema import DesignError, Field, NamedTables, Table, TableArray, _Context, read_table
-from models.errors import KinematicsError
-from models.geometry import StewartGeometry, WorkpieceGeometry
-from models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
+from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context, read_table
+from ..models.errors import KinematicsError
+from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
 __all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition"]
 

@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from models.actuator import servo_force
-from models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
+from .actuator import servo_force
+from .geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
 
 __all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
            "rk4_step", "implicit_step"]
@@ -434,7 +434,7 @@ class DualAssembly:
     def bushing(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bushing wrench (6,) on the secondary platform in the bushing frame, and the generalised
         forces (nv,) of it and of its reaction on the workpiece."""
-        from models.coupling import bushing_wrench, rotation_vector  # noqa: PLC0415 (models-internal)
+        from .coupling import bushing_wrench, rotation_vector  # noqa: PLC0415 (models-internal)
 
         pin.forwardKinematics(self.model, self.data, q, v)
         pin.computeJointJacobians(self.model, self.data, q)

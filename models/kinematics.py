@@ -17,9 +17,9 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from models.batched import BatchedFunction, default_backend
-from models.errors import KinematicsError
-from models.geometry import StewartGeometry, euler_rate_matrix, rotation_zyx
+from .batched import BatchedFunction, default_backend
+from .errors import KinematicsError
+from .geometry import StewartGeometry, euler_rate_matrix, rotation_zyx
 
 __all__ = [
     "FKResult",

@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from models.coupling import split_wrenches
-from models.dynamics import Masses, StewartDynamics
-from models.errors import HexalignError
-from models.geometry import StewartGeometry, WorkpieceGeometry, rotation_zyx
-from models.kinematics import forward_kinematics, jacobian, pose_jacobian
+from .coupling import split_wrenches
+from .dynamics import Masses, StewartDynamics
+from .errors import HexalignError
+from .geometry import StewartGeometry, WorkpieceGeometry, rotation_zyx
+from .kinematics import forward_kinematics, jacobian, pose_jacobian
 
 __all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "load_wrench_from_forces"]
 

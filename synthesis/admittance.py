@@ -16,7 +16,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from models.errors import HexalignError
+from ..models.errors import HexalignError
 
 __all__ = ["AdmittanceError", "AdmittanceGains", "admittance_ss", "admittance_discrete",
            "AdmittanceController", "LimitEvent"]

@@ -46,10 +46,10 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
-from models.geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
-from models.actuator import cylinder_physical_discrete
-from models.kinematics import pose_jacobian
-from synthesis.admittance import AdmittanceGains, admittance_discrete
+from ..models.geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
+from ..models.actuator import cylinder_physical_discrete
+from ..models.kinematics import pose_jacobian
+from .admittance import AdmittanceGains, admittance_discrete
 
 __all__ = ["LoopParts", "compensation_loop", "Certificate", "certify", "max_certified_drift", "max_certified_delay",
            "certify_passivity", "loop_parts_from_design", "spectral_radius"]

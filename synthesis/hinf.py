@@ -38,8 +38,8 @@ import numpy as np
 import scipy.linalg as sla
 import slycot
 
-from models.errors import HexalignError
-from synthesis.plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
+from ..models.errors import HexalignError
+from .plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
 
 __all__ = ["HinfError", "HinfResult", "hinf_synthesis", "mixed_sensitivity", "closed_loop",
            "hinf_norm", "remove_far_poles", "tidy_realization", "optimal_gamma"]

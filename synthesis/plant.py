@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from synthesis.weights import check_weight
+from .weights import check_weight
 
 __all__ = ["Partition", "partition", "mixed_sensitivity_plant", "check_assumptions", "Assumptions"]
 

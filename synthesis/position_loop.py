@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
-from synthesis.hinf import HinfError, HinfResult
+from .hinf import HinfError, HinfResult
 
 __all__ = ["DiscreteController", "discretize", "per_leg_controller", "frequency_data",
            "crossover_frequency", "output_step_recovery"]

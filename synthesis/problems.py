@@ -11,8 +11,8 @@ from typing import Any
 
 import control as ct
 
-from models.actuator import cylinder_transfer_function
-from synthesis.weights import make_weight, weights_from_design
+from ..models.actuator import cylinder_transfer_function
+from .weights import make_weight, weights_from_design
 
 __all__ = ["problem_set"]
 

@@ -39,8 +39,8 @@ import control as ct
 import numpy as np
 from scipy import linalg, optimize
 
-from models.errors import HexalignError
-from synthesis.admittance import AdmittanceGains
+from ..models.errors import HexalignError
+from .admittance import AdmittanceGains
 
 __all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "position_response", "axis_margins",
            "TuningResult", "tune_gains"]

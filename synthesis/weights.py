@@ -13,7 +13,7 @@ from typing import Sequence
 import control as ct
 import numpy as np
 
-from models.errors import HexalignError
+from ..models.errors import HexalignError
 
 __all__ = ["WeightError", "make_weight", "check_weight", "weights_from_design"]
 

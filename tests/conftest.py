@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from design.spec import load_design
-from models.geometry import StewartGeometry, WorkpieceGeometry
+from hexalign.design.spec import load_design
+from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
 
 
 @pytest.fixture(scope="session")

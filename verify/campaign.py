@@ -16,12 +16,12 @@ from typing import Any, Callable
 
 import numpy as np
 
-from models.errors import HexalignError
-from verify.disturbance import asynchrony, drift_schedule, leg_step
-from verify.loop import LoopModel, RunRecord, RunSpec, simulate
-from verify.metrics import (COMPONENTS, acceptance, final_leg_error, final_pose_error, mean_abs_internal,
+from ..models.errors import HexalignError
+from .disturbance import asynchrony, drift_schedule, leg_step
+from .loop import LoopModel, RunRecord, RunSpec, simulate
+from .metrics import (COMPONENTS, acceptance, final_leg_error, final_pose_error, mean_abs_internal,
                             suppression)
-from verify.trajectory import rest_to_rest
+from .trajectory import rest_to_rest
 
 __all__ = ["run_specs", "run_campaign", "condition_table", "CampaignError", "disturbance_draw"]
 

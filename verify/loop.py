@@ -28,17 +28,17 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from models.coupling import bushing_wrench, rotation_vector, transport
-from models.errors import HexalignError
-from models.dynamics import Masses, implicit_step
-from models.geometry import (StewartGeometry, WorkpieceGeometry, euler_rate_matrix, euler_zyx, pose_to_transform,
+from ..models.coupling import bushing_wrench, rotation_vector, transport
+from ..models.errors import HexalignError
+from ..models.dynamics import Masses, implicit_step
+from ..models.geometry import (StewartGeometry, WorkpieceGeometry, euler_rate_matrix, euler_zyx, pose_to_transform,
                              rotation_zyx)
-from models.kinematics import forward_kinematics, inverse_kinematics, jacobian, pose_jacobian
-from models.observer import LegForceObserver
-from synthesis.admittance import AdmittanceGains, admittance_discrete
-from models.actuator import cylinder_physical_discrete
-from synthesis.certificate import bushing_map
-from verify.disturbance import DriftSchedule, clearance_offset
+from ..models.kinematics import forward_kinematics, inverse_kinematics, jacobian, pose_jacobian
+from ..models.observer import LegForceObserver
+from ..synthesis.admittance import AdmittanceGains, admittance_discrete
+from ..models.actuator import cylinder_physical_discrete
+from ..synthesis.certificate import bushing_map
+from .disturbance import DriftSchedule, clearance_offset
 
 __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate"]
 
@@ -222,7 +222,7 @@ class RigidDrivePlant:
         intra-sample acceleration ripple of ``a2 v T / 2`` (about 30 m/s^2 at 0.05 m/s).
         """
         if self._dynamics is None:
-            from models.dynamics import StewartDynamics  # noqa: PLC0415
+            from ..models.dynamics import StewartDynamics  # noqa: PLC0415
 
             self._dynamics = StewartDynamics(self.model.geometry, self.model.masses)
         g, wp = self.model.geometry, self.model.workpiece
@@ -266,7 +266,7 @@ class MultibodyPlant:
     (:func:`models.dynamics.implicit_step`) per control period."""
 
     def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
-        from models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces  # noqa: PLC0415
+        from ..models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces  # noqa: PLC0415
 
         if model.actuator is None or model.masses is None:
             raise LoopError("the multibody plant needs the actuator servo and the masses: build the "

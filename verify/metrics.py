@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from verify.loop import RunRecord
+from .loop import RunRecord
 
 __all__ = ["final_pose_error", "final_leg_error", "mean_abs_internal", "suppression", "Acceptance",
            "acceptance", "tracking_error"]

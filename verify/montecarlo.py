@@ -19,11 +19,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from verify.files import atomic_write_text, to_json
-from models.errors import HexalignError
-from verify.campaign import run_specs
-from verify.loop import LoopModel, simulate
-from verify.metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
+from .files import atomic_write_text, to_json
+from ..models.errors import HexalignError
+from .campaign import run_specs
+from .loop import LoopModel, simulate
+from .metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
 
 __all__ = ["MonteCarloError", "seed_task", "run_monte_carlo", "read_store", "statistics"]
 

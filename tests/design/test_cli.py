@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from design.cli import main
+from hexalign.cli import main
 
 
 def _json(capsys, argv):
@@ -103,7 +103,7 @@ def test_reproduce_writes_report(reproduced, capsys):
     assert max(ext["observer"]["tracking_error_band_percent"].values()) <= 5.0
     assert ext["tuning"]["accepted"] and min(map(min, ext["tuning"]["campaign_suppression_percent"])) >= 95.0
     assert ext["delay"]["tuned"]["robust_samples"] >= 5 and ext["delay"]["design"]["robust_samples"] >= 0
-    from design.spec import load_design  # noqa: PLC0415 - the tuned design file written beside the report loads
+    from hexalign.design.spec import load_design  # noqa: PLC0415 - the tuned design file written beside the report loads
 
     assert load_design(out / "ms17_657_tuned.toml").name == "ms17_657_tuned"
     # the HTML is self-contained: every figure embedded as PNG data, every table rendered
@@ -140,7 +140,7 @@ def test_reproduce_unwritable_out(tmp_path, capsys):
 def test_console_script_exit_code(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[meta\n")
-    proc = subprocess.run([sys.executable, "-m", "design.cli", "check", str(bad)],
+    proc = subprocess.run([sys.executable, "-m", "hexalign.cli", "check", str(bad)],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "TOML syntax error" in proc.stderr and "Traceback" not in proc.stderr
@@ -154,7 +154,7 @@ def test_synthesize_json(capsys):
 
 
 def test_synthesize_literal_w3_is_a_clear_error(tmp_path, capsys):
-    from design.spec import BASELINE
+    from hexalign.design.spec import BASELINE
 
     text = BASELINE.read_text().replace(
         "numerator_coeffs = [1.1111111111111111e-3, 0.0]\ndenominator_coeffs = [4.1666666666666665e-4, 1.0]",

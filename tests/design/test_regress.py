@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from design.cli import main
-from design.regress import Moved, compare
-from design.spec import BASELINE
+from hexalign.cli import main
+from hexalign.regress import Moved, compare
+from hexalign.design.spec import BASELINE
 
 STORED = Path(__file__).resolve().parent.parent / "baselines" / "ms17_657.json"
 

@@ -8,8 +8,8 @@ import re
 
 import pytest
 
-from design.cli import main
-from design.spec import BASELINE, DesignError, load_design
+from hexalign.cli import main
+from hexalign.design.spec import BASELINE, DesignError, load_design
 
 BASE_TEXT = BASELINE.read_text()
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from models.actuator import (IdentificationError, cylinder_discrete, cylinder_transfer_function,
+from hexalign.models.actuator import (IdentificationError, cylinder_discrete, cylinder_transfer_function,
                              identify_actuator, natural_frequency_damping, step_response)
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from models.dynamics import Masses, StewartDynamics
-from models.kinematics import inverse_kinematics, jacobian, pose_jacobian
+from hexalign.models.dynamics import Masses, StewartDynamics
+from hexalign.models.kinematics import inverse_kinematics, jacobian, pose_jacobian
 
 G = 9.80665
 TABLE2_ROT_STIFFNESS = 8.73e6 * 1e-3 * 180 / np.pi  # Table 2: 8.73e6 N mm/deg, in N m/rad
@@ -83,14 +83,14 @@ def test_passive_run_conserves_energy(geometry):
 
 @pytest.fixture(scope="module")
 def assembly(design, geometry, workpiece):
-    from models.dynamics import DualAssembly
+    from hexalign.models.dynamics import DualAssembly
 
     return DualAssembly(geometry, workpiece, Masses.from_design(design), design.condition(6).mass,
                         design.bushing.stiffness, design.bushing.damping)
 
 
 def test_assembly_at_rest_weld_carries_the_workpiece(design, geometry, workpiece, assembly):
-    from models.dynamics import static_actuator_forces
+    from hexalign.models.dynamics import static_actuator_forces
 
     mass = design.condition(6).mass
     p1, p2 = workpiece.platform_poses(workpiece.home_pose)
@@ -115,7 +115,7 @@ def test_assembly_bushing_mismatch(workpiece, assembly):
 
 
 def test_assembly_short_run_keeps_closure(design, geometry, workpiece, assembly):
-    from models.dynamics import static_actuator_forces
+    from hexalign.models.dynamics import static_actuator_forces
 
     p1, p2 = workpiece.platform_poses(workpiece.home_pose)
     q = assembly.configuration(p1, p2 + np.array([0.0002, 0, 0, 0, 0, 0]))
@@ -136,7 +136,7 @@ def test_relative_jacobian_is_the_bushing_twist(workpiece, assembly):
 
 
 def test_implicit_step_is_stable_at_the_control_period(design, geometry, workpiece, assembly):
-    from models.dynamics import implicit_step, static_actuator_forces
+    from hexalign.models.dynamics import implicit_step, static_actuator_forces
 
     p1, p2 = workpiece.platform_poses(workpiece.home_pose)
     q = assembly.configuration(p1, p2 + np.array([0.0002, 0, 0, 0, 0, 0]))

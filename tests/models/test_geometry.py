@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models.geometry import euler_zyx, pose_to_transform, rotation_zyx, transform_to_pose
+from hexalign.models.geometry import euler_zyx, pose_to_transform, rotation_zyx, transform_to_pose
 
 
 def _polar_deg(points):

@@ -7,11 +7,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models.errors import KinematicsError
-from models.geometry import euler_zyx, rotation_zyx
-from models.kinematics import (_FKFunctions, forward_kinematics, inverse_kinematics, jacobian, pose_jacobian,
+from hexalign.models.errors import KinematicsError
+from hexalign.models.geometry import euler_zyx, rotation_zyx
+from hexalign.models.kinematics import (_FKFunctions, forward_kinematics, inverse_kinematics, jacobian, pose_jacobian,
                                require_well_conditioned, require_within_stroke, stroke_check)
-from verify.trajectory import rest_to_rest
+from hexalign.verify.trajectory import rest_to_rest
 
 # random poses inside the stroke window: +-20 mm, 30 to 90 mm up, +-5 deg
 _SPAN = np.array([0.02, 0.02, 0.03, 0.087, 0.087, 0.087])

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from models.coupling import grasp_map, split_wrenches, transport
-from models.dynamics import Masses, StewartDynamics, static_actuator_forces
-from models.geometry import rotation_zyx
-from models.observer import LegForceObserver, load_wrench_from_forces
+from hexalign.models.coupling import grasp_map, split_wrenches, transport
+from hexalign.models.dynamics import Masses, StewartDynamics, static_actuator_forces
+from hexalign.models.geometry import rotation_zyx
+from hexalign.models.observer import LegForceObserver, load_wrench_from_forces
 
 GRAVITY = 9.80665
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from design.pipeline import certify_design, position_design
-from synthesis.admittance import (AdmittanceController, AdmittanceError, AdmittanceGains,
+from hexalign.pipeline import certify_design, position_design
+from hexalign.synthesis.admittance import (AdmittanceController, AdmittanceError, AdmittanceGains,
                                   admittance_discrete)
-from synthesis.certificate import (certify, certify_passivity, compensation_loop, loop_parts_from_design,
+from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop, loop_parts_from_design,
                                    secondary_poses_along, spectral_radius)
 
 
@@ -165,7 +165,7 @@ def test_certify_design_summary(design, controller):
 
 
 def test_delay_margin_is_certified_delay_by_delay(home_parts):
-    from synthesis.certificate import max_certified_delay
+    from hexalign.synthesis.certificate import max_certified_delay
 
     margin, failing = max_certified_delay(home_parts, 0.0, limit=30)
     assert 1 <= margin < 30 and failing is not None and not failing.certified

@@ -6,12 +6,12 @@ import control as ct
 import numpy as np
 import pytest
 
-from models.actuator import cylinder_discrete, cylinder_transfer_function
-from synthesis.hinf import HinfError, hinf_norm, hinf_synthesis, mixed_sensitivity, optimal_gamma
-from synthesis.plant import check_assumptions, mixed_sensitivity_plant, partition
-from synthesis.position_loop import discretize, frequency_data, output_step_recovery, per_leg_controller
-from synthesis.problems import problem_set
-from synthesis.weights import WeightError, make_weight, weights_from_design
+from hexalign.models.actuator import cylinder_discrete, cylinder_transfer_function
+from hexalign.synthesis.hinf import HinfError, hinf_norm, hinf_synthesis, mixed_sensitivity, optimal_gamma
+from hexalign.synthesis.plant import check_assumptions, mixed_sensitivity_plant, partition
+from hexalign.synthesis.position_loop import discretize, frequency_data, output_step_recovery, per_leg_controller
+from hexalign.synthesis.problems import problem_set
+from hexalign.synthesis.weights import WeightError, make_weight, weights_from_design
 
 PROBLEMS = problem_set()
 

@@ -8,17 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from design.pipeline import position_design
-from design.spec import load_design
-from design.tuning import tuned_design_text, with_gains
-from models.actuator import cylinder_physical_discrete
-from models.geometry import WorkpieceGeometry
-from synthesis.admittance import AdmittanceGains
-from synthesis.certificate import certify, loop_parts_from_design
-from synthesis.tuning import TuningError, axis_loops, axis_margins, surrogate_suppression, tune_gains
-from verify.campaign import disturbance_draw, run_campaign, run_specs, simulate_runs
-from verify.loop import LoopModel
-from verify.metrics import mean_abs_internal, suppression
+from hexalign.pipeline import position_design
+from hexalign.design.spec import load_design
+from hexalign.tuning import tuned_design_text, with_gains
+from hexalign.models.actuator import cylinder_physical_discrete
+from hexalign.models.geometry import WorkpieceGeometry
+from hexalign.synthesis.admittance import AdmittanceGains
+from hexalign.synthesis.certificate import certify, loop_parts_from_design
+from hexalign.synthesis.tuning import TuningError, axis_loops, axis_margins, surrogate_suppression, tune_gains
+from hexalign.verify.campaign import disturbance_draw, run_campaign, run_specs, simulate_runs
+from hexalign.verify.loop import LoopModel
+from hexalign.verify.metrics import mean_abs_internal, suppression
 
 TUNED = Path(__file__).resolve().parents[2] / "design" / "specs" / "ms17_657_tuned.toml"
 
@@ -79,8 +79,8 @@ def test_search_refuses_an_impossible_margin(design, loops):
 @pytest.mark.parametrize("delay", [0, 3])
 def test_axis_loops_are_the_certificate_loop_at_home(design, controller, loops, workpiece, delay):
     """At home the 54-state compensation loop splits into the six axis loops: same eigenvalues."""
-    from synthesis.certificate import compensation_loop  # noqa: PLC0415
-    from synthesis.tuning import _closed_loop  # noqa: PLC0415
+    from hexalign.synthesis.certificate import compensation_loop  # noqa: PLC0415
+    from hexalign.synthesis.tuning import _closed_loop  # noqa: PLC0415
 
     _, home = workpiece.platform_poses(workpiece.home_pose)
     g = AdmittanceGains.from_design(load_design(TUNED))
@@ -93,7 +93,7 @@ def test_axis_loops_are_the_certificate_loop_at_home(design, controller, loops, 
 
 
 def test_shipped_tuned_design_tolerates_its_delay(design, controller, workpiece):
-    from synthesis.certificate import max_certified_delay  # noqa: PLC0415
+    from hexalign.synthesis.certificate import max_certified_delay  # noqa: PLC0415
 
     tuned = load_design(TUNED)
     _, home = workpiece.platform_poses(workpiece.home_pose)

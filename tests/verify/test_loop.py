@@ -8,12 +8,12 @@ import control as ct
 import numpy as np
 import pytest
 
-from design.pipeline import position_design
-from models.kinematics import forward_kinematics, inverse_kinematics
-from verify.campaign import CampaignError, run_campaign, run_specs, simulate_runs
-from verify.disturbance import asynchrony, drift_schedule
-from verify.loop import LoopError, LoopModel, simulate
-from verify.metrics import final_leg_error, final_pose_error, mean_abs_internal
+from hexalign.pipeline import position_design
+from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
+from hexalign.verify.campaign import CampaignError, run_campaign, run_specs, simulate_runs
+from hexalign.verify.disturbance import asynchrony, drift_schedule
+from hexalign.verify.loop import LoopError, LoopModel, simulate
+from hexalign.verify.metrics import final_leg_error, final_pose_error, mean_abs_internal
 
 TABLE4_WITHOUT = np.array([1.7568e4, 1.7599e5, 1.7488e5, 4.2555e3, 3.5933e3, 3.8073e3])
 
@@ -169,7 +169,7 @@ def test_leg_observer_noise_free_equals_the_bushing_reading(design, model):
 
 
 def test_leg_observer_with_noise_tracks_and_suppresses(design, model):
-    from verify.metrics import suppression, tracking_error  # noqa: PLC0415
+    from hexalign.verify.metrics import suppression, tracking_error  # noqa: PLC0415
 
     legs, bushing, none = simulate(model, _legs_runs(design, 1.5, design.admittance.leg_force_noise_fraction))
     band = tracking_error(legs.internal_force_estimate, legs.internal_force, model.period, band=10.0)

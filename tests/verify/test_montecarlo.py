@@ -10,9 +10,9 @@ import time
 
 import pytest
 
-from design.cli import main
-from design.pipeline import position_design
-from verify.montecarlo import read_store, run_monte_carlo
+from hexalign.cli import main
+from hexalign.pipeline import position_design
+from hexalign.verify.montecarlo import read_store, run_monte_carlo
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def test_statistics_cover_every_metric(reference):
 
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
     store = tmp_path / "store"
-    cmd = [sys.executable, "-m", "design.cli", "campaign", "--monte-carlo", "3", "--conditions", "6",
+    cmd = [sys.executable, "-m", "hexalign.cli", "campaign", "--monte-carlo", "3", "--conditions", "6",
            "--out", str(store), "--processes", "1", "--json"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120

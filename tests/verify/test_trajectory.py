@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from verify.trajectory import blend7, rest_to_rest
+from hexalign.verify.trajectory import blend7, rest_to_rest
 
 
 def test_blend_derivatives_by_finite_difference():

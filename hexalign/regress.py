@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from design.outputs import atomic_write_text, to_json
-from design.spec import Design
-from models.errors import HexalignError
+from .outputs import atomic_write_text, to_json
+from .design.spec import Design
+from .models.errors import HexalignError
 
 __all__ = ["TOLERANCES", "key_numbers", "compare", "Moved", "load_baseline", "write_baseline", "RegressionError"]
 
@@ -47,10 +47,10 @@ class Moved:
 def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = None,
                 workers: int = 1) -> dict[str, float]:
     """The key numbers of a reduced run of ``design`` (flat name -> value)."""
-    from design.pipeline import position_design  # noqa: PLC0415 (the pipeline imports this module's users)
-    from models.geometry import WorkpieceGeometry  # noqa: PLC0415
-    from synthesis.certificate import certify, loop_parts_from_design  # noqa: PLC0415
-    from verify.campaign import run_campaign  # noqa: PLC0415
+    from .pipeline import position_design  # noqa: PLC0415 (the pipeline imports this module's users)
+    from .models.geometry import WorkpieceGeometry  # noqa: PLC0415
+    from .synthesis.certificate import certify, loop_parts_from_design  # noqa: PLC0415
+    from .verify.campaign import run_campaign  # noqa: PLC0415
 
     position = position_design(design)
     out: dict[str, float] = {"gamma/lmi": position.result.gamma_opt}

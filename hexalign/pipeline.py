@@ -21,24 +21,24 @@ from typing import Any
 
 import numpy as np
 
-from design.outputs import atomic_write_text, pose_mm_deg, prepare_output_dir, to_json
-from design.spec import Design
-from models.actuator import cylinder_transfer_function, identify_actuator, step_response
-from models.geometry import StewartGeometry, WorkpieceGeometry
-from models.kinematics import (condition_number, forward_kinematics, inverse_kinematics,
+from .outputs import atomic_write_text, pose_mm_deg, prepare_output_dir, to_json
+from .design.spec import Design
+from .models.actuator import cylinder_transfer_function, identify_actuator, step_response
+from .models.geometry import StewartGeometry, WorkpieceGeometry
+from .models.kinematics import (condition_number, forward_kinematics, inverse_kinematics,
                                stroke_check)
-from synthesis.admittance import AdmittanceGains
-from synthesis.certificate import (Certificate, certify, certify_passivity, loop_parts_from_design,
+from .synthesis.admittance import AdmittanceGains
+from .synthesis.certificate import (Certificate, certify, certify_passivity, loop_parts_from_design,
                                    max_certified_delay, max_certified_drift, secondary_poses_along)
-from synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
-from synthesis.position_loop import DiscreteController, discretize, output_step_recovery
-from synthesis.weights import weights_from_design
-from design.figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
-from design.report import write_report
-from synthesis.position_loop import frequency_data
-from verify.campaign import run_campaign, run_specs
-from verify.loop import LoopModel, simulate
-from verify.trajectory import rest_to_rest
+from .synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
+from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
+from .synthesis.weights import weights_from_design
+from .figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
+from .report import write_report
+from .synthesis.position_loop import frequency_data
+from .verify.campaign import run_campaign, run_specs
+from .verify.loop import LoopModel, simulate
+from .verify.trajectory import rest_to_rest
 
 __all__ = ["kinematic_study", "position_design", "PositionDesign", "certify_design", "reproduce",
            "PipelineResult"]
@@ -355,7 +355,7 @@ def _report_markdown(design: Design, results: dict[str, Any]) -> str:
         "",
         "Not yet in this report: the multibody fidelity (experimental).", ""]
     if "extensions" in results:
-        from design.extensions import extensions_markdown  # noqa: PLC0415
+        from .extensions import extensions_markdown  # noqa: PLC0415
 
         paper_cells = np.array([list(r["suppression_percent"].values()) for r in results["campaign"]["conditions"]])
         lines += extensions_markdown(design, results["extensions"], paper_cells)
@@ -479,7 +479,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     results["certificates"] = certify_design(design, controller)
     say("nine-condition campaign")
     results["campaign"] = run_campaign(design, controller, seeds=seeds, workers=workers)
-    from design.extensions import run_extensions  # noqa: PLC0415 (extensions import this module)
+    from .extensions import run_extensions  # noqa: PLC0415 (extensions import this module)
 
     results["extensions"], observer_record = run_extensions(design, controller, out, seeds, workers, say)
     say("figure runs and report")

@@ -14,12 +14,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from design.outputs import pose_mm_deg, pose_si, prepare_output_dir, to_json
-from design.spec import BASELINE, Design, load_design
-from models.errors import HexalignError
-from synthesis.hinf import HinfError
-from models.geometry import StewartGeometry
-from models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
+from .outputs import pose_mm_deg, pose_si, prepare_output_dir, to_json
+from .design.spec import BASELINE, Design, load_design
+from .models.errors import HexalignError
+from .synthesis.hinf import HinfError
+from .models.geometry import StewartGeometry
+from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
 
 __all__ = ["main"]
 
@@ -134,7 +134,7 @@ def _fmt(values: Sequence[float], digits: int = 4) -> str:
 
 
 def _cmd_check(args: argparse.Namespace, design: Design) -> int:
-    from design.pipeline import kinematic_study  # noqa: PLC0415 - heavy, only for this command
+    from .pipeline import kinematic_study  # noqa: PLC0415 - heavy, only for this command
 
     geometry = StewartGeometry.from_design(design)
     study = kinematic_study(design)
@@ -193,7 +193,7 @@ def _cmd_fk(args: argparse.Namespace, design: Design) -> int:
 
 
 def _cmd_synthesize(args: argparse.Namespace, design: Design) -> int:
-    from design.pipeline import position_design  # noqa: PLC0415
+    from .pipeline import position_design  # noqa: PLC0415
 
     summary = position_design(design, args.method).summary()
     d, cross = summary["discrete"], summary["cross_check"]
@@ -215,7 +215,7 @@ def _cmd_synthesize(args: argparse.Namespace, design: Design) -> int:
 
 
 def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
-    from design.pipeline import certify_design  # noqa: PLC0415
+    from .pipeline import certify_design  # noqa: PLC0415
 
     if args.drift is not None and not 0 <= args.drift < 1:
         raise HinfError(f"certify: --drift must be in [0, 1), got {args.drift}")
@@ -251,10 +251,10 @@ def _condition_lines(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
-    from design.pipeline import position_design  # noqa: PLC0415
-    from verify.campaign import run_specs, simulate_runs  # noqa: PLC0415
-    from verify.loop import LoopModel  # noqa: PLC0415
-    from verify.metrics import final_leg_error, final_pose_error, mean_abs_internal  # noqa: PLC0415
+    from .pipeline import position_design  # noqa: PLC0415
+    from .verify.campaign import run_specs, simulate_runs  # noqa: PLC0415
+    from .verify.loop import LoopModel  # noqa: PLC0415
+    from .verify.metrics import final_leg_error, final_pose_error, mean_abs_internal  # noqa: PLC0415
 
     design.condition(args.condition)
     fidelity = args.fidelity or design.simulation.fidelity
@@ -278,7 +278,7 @@ def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
                      f"{_fmt(entry['final_error_deg'])} deg; mean |F_in| "
                      f"{', '.join(f'{v:.4g}' for v in entry['internal_force_mean_abs_N_Nm'])}")
         if rec.internal_force_estimate is not None:
-            from verify.metrics import tracking_error  # noqa: PLC0415
+            from .verify.metrics import tracking_error  # noqa: PLC0415
 
             raw = tracking_error(rec.internal_force_estimate, rec.internal_force, model.period)
             band = tracking_error(rec.internal_force_estimate, rec.internal_force, model.period, band=10.0)
@@ -297,8 +297,8 @@ def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
 
 
 def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
-    from design.pipeline import position_design  # noqa: PLC0415
-    from verify.campaign import CampaignError, run_campaign, stderr_progress  # noqa: PLC0415
+    from .pipeline import position_design  # noqa: PLC0415
+    from .verify.campaign import CampaignError, run_campaign, stderr_progress  # noqa: PLC0415
 
     ids = None
     if args.conditions:
@@ -316,7 +316,7 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
         raise CampaignError(f"--workers must be >= 1, got {args.workers}")
     controller = position_design(design).discrete.controller
     if args.monte_carlo is not None:
-        from verify.montecarlo import run_monte_carlo  # noqa: PLC0415
+        from .verify.montecarlo import run_monte_carlo  # noqa: PLC0415
 
         prepare_output_dir(args.out)
         out = run_monte_carlo(design, controller, args.monte_carlo, args.out, ids, args.processes,
@@ -338,7 +338,7 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
 
 
 def _cmd_regress(args: argparse.Namespace, design: Design) -> int:
-    from design.regress import compare, key_numbers, load_baseline, write_baseline  # noqa: PLC0415
+    from .regress import compare, key_numbers, load_baseline, write_baseline  # noqa: PLC0415
 
     baseline = None if args.update else load_baseline(args.baseline)
     seeds = args.seeds or (baseline or {}).get("seeds") or 1
@@ -363,7 +363,7 @@ def _cmd_regress(args: argparse.Namespace, design: Design) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
-    from design.pipeline import reproduce  # noqa: PLC0415
+    from .pipeline import reproduce  # noqa: PLC0415
 
     if args.seeds is not None and args.seeds < 1:
         raise HexalignError(f"reproduce: --seeds must be >= 1, got {args.seeds}")
@@ -410,8 +410,8 @@ def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
 def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
     from pathlib import Path  # noqa: PLC0415
 
-    from design.pipeline import position_design  # noqa: PLC0415
-    from design.tuning import tune_design  # noqa: PLC0415
+    from .pipeline import position_design  # noqa: PLC0415
+    from .tuning import tune_design  # noqa: PLC0415
 
     if args.seeds is not None and args.seeds < 1:
         raise HexalignError(f"tune: --seeds must be >= 1, got {args.seeds}")

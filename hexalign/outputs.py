@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from models.errors import HexalignError
-from verify.files import atomic_write_text, to_json
+from .models.errors import HexalignError
+from .verify.files import atomic_write_text, to_json
 
 __all__ = ["OutputError", "atomic_write_text", "prepare_output_dir", "pose_mm_deg", "pose_si",
            "to_json"]

@@ -1,7 +1,7 @@
 """``hexalign tune``: certified admittance gains for a design, and the tuned design file.
 
 Pipeline: the surrogate search of :func:`synthesis.tuning.tune_gains` on the design's own
-asynchrony draws; the certificates of :func:`design.pipeline.certify_design` on the tuned gains
+asynchrony draws; the certificates of :func:`hexalign.pipeline.certify_design` on the tuned gains
 (nominal, robust to the design's drift, passivity, and at poses along every target motion); the
 nine-condition campaign on the nonlinear loop as validation of the surrogate and of the specs;
 then the tuned design file, written only when everything holds.
@@ -17,15 +17,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from design.schema import UNITS
-from design.spec import Design, load_design
-from models.actuator import cylinder_physical_discrete
-from models.geometry import WorkpieceGeometry
-from synthesis.admittance import AdmittanceGains
-from synthesis.certificate import loop_parts_from_design, max_certified_delay
-from synthesis.tuning import AXES, axis_loops, tune_gains
-from verify.campaign import disturbance_draw, run_campaign
-from verify.files import atomic_write_text
+from .design.schema import UNITS
+from .design.spec import Design, load_design
+from .models.actuator import cylinder_physical_discrete
+from .models.geometry import WorkpieceGeometry
+from .synthesis.admittance import AdmittanceGains
+from .synthesis.certificate import loop_parts_from_design, max_certified_delay
+from .synthesis.tuning import AXES, axis_loops, tune_gains
+from .verify.campaign import disturbance_draw, run_campaign
+from .verify.files import atomic_write_text
 
 __all__ = ["tune_design", "tuned_design_text", "with_gains"]
 
@@ -87,7 +87,7 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
         ``accepted``, ``reason``, the gains (file units) before and after, the surrogate's and the
         campaign's suppression per cell, the certificates, timings, and ``written`` (path or None).
     """
-    from design.pipeline import certify_design  # noqa: PLC0415 (pipeline imports this module's users)
+    from .pipeline import certify_design  # noqa: PLC0415 (pipeline imports this module's users)
 
     say = progress or (lambda _m: None)
     sim = design.simulation

@@ -12,14 +12,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from design.spec import Design
-from design.tuning import tune_design
-from models.geometry import WorkpieceGeometry
-from synthesis.admittance import AdmittanceGains
-from synthesis.certificate import loop_parts_from_design, max_certified_delay
-from verify.campaign import run_specs
-from verify.loop import LoopModel, RunRecord, simulate
-from verify.metrics import COMPONENTS, mean_abs_internal, suppression, tracking_error
+from .design.spec import Design
+from .tuning import tune_design
+from .models.geometry import WorkpieceGeometry
+from .synthesis.admittance import AdmittanceGains
+from .synthesis.certificate import loop_parts_from_design, max_certified_delay
+from .verify.campaign import run_specs
+from .verify.loop import LoopModel, RunRecord, simulate
+from .verify.metrics import COMPONENTS, mean_abs_internal, suppression, tracking_error
 
 __all__ = ["observer_study", "delay_study", "extensions_markdown", "run_extensions"]
 

@@ -1,0 +1,1 @@
+"""hexalign: controller-design workbench for cooperative posture adjustment with two Stewart platforms."""
