@@ -216,7 +216,7 @@ class WeightsSpec:
 
 @dataclass(frozen=True)
 class AdmittanceSpec:
-    """Diagonal admittance of eq. (19) in SI, axes (x, y, z, phi, theta, Phi).
+    """Diagonal admittance of eq. (19) in SI, axes (x, y, z, phi, theta, psi).
 
     ``mass`` in kg and kg*m^2/rad, ``damping`` in N*s/m and N*m*s/rad,
     ``stiffness`` in N/m and N*m/rad, ``desired_wrench`` F_d in N and N*m; all (6,).

@@ -46,14 +46,14 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ik", help="leg lengths of a platform pose")
     p.add_argument("pose", nargs=6, type=float, metavar="POSE",
-                   help="x y z (mm) phi theta Phi (deg) of {P} in {B}")
+                   help="x y z (mm) phi theta psi (deg) of {P} in {B}")
     _add_design(p, positional=False)
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("fk", help="platform pose from six leg lengths")
     p.add_argument("lengths", nargs=6, type=float, metavar="LENGTH", help="leg lengths, mm")
     p.add_argument("--guess", nargs=6, type=float, metavar="G",
-                   help="starting pose x y z (mm) phi theta Phi (deg); default: home")
+                   help="starting pose x y z (mm) phi theta psi (deg); default: home")
     p.add_argument("--method", choices=("newton", "broyden"), default="newton")
     p.add_argument("--tol-mm", type=float, default=1e-9, help="leg-length tolerance, mm (default 1e-9)")
     _add_design(p, positional=False)
@@ -185,7 +185,7 @@ def _cmd_fk(args: argparse.Namespace, design: Design) -> int:
     data = {"pose_mm_deg": pose_mm_deg(fk.pose), "method": fk.method, "iterations": int(fk.iterations),
             "residual_mm": float(fk.residual * 1e3), "converged": True,
             "within_stroke": bool(stroke.within)}
-    lines = [f"pose (x, y, z mm; phi, theta, Phi deg): {_fmt(data['pose_mm_deg'], 6)}",
+    lines = [f"pose (x, y, z mm; phi, theta, psi deg): {_fmt(data['pose_mm_deg'], 6)}",
              f"{fk.method}: {data['iterations']} iterations, residual {data['residual_mm']:.2e} mm"
              + ("" if stroke.within else "  (WARNING: lengths outside the stroke window)")]
     _emit(data, args.json, lines)
@@ -239,7 +239,7 @@ def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
 
 
 def _condition_lines(rows: list[dict[str, Any]]) -> list[str]:
-    lines = ["  id load    target     final error x y z (mm) / phi theta Phi (deg)          legs(mm)  "
+    lines = ["  id load    target     final error x y z (mm) / phi theta psi (deg)          legs(mm)  "
              "suppression % Fx Fy Fz Mx My Mz (mean; worst)   spec"]
     for r in rows:
         sup = " ".join(f"{v:5.1f}" for v in r["suppression_percent"].values())

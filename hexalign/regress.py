@@ -67,7 +67,7 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
     for row in camp["conditions"]:
         for axis, value in zip("xyz", row["final_error_mm"]):
             out[f"final_error_mm/c{row['id']}/{axis}"] = value
-        for axis, value in zip(("phi", "theta", "Phi"), row["final_error_deg"]):
+        for axis, value in zip(("phi", "theta", "psi"), row["final_error_deg"]):
             out[f"final_error_deg/c{row['id']}/{axis}"] = value
         for comp, value in row["suppression_percent"].items():
             out[f"suppression_percent/c{row['id']}/{comp}"] = value

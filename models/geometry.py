@@ -1,7 +1,7 @@
 """Stewart-platform and workpiece geometry: attachment points, frames, poses.
 
-Poses are 6-vectors ``(x, y, z, phi, theta, Phi)`` in m and rad; the rotation is
-ZYX Euler as eq. (1) of the paper, ``R = Rz(Phi) @ Ry(theta) @ Rx(phi)``.
+Poses are 6-vectors ``(x, y, z, phi, theta, psi)`` in m and rad; the rotation is
+ZYX Euler as eq. (1) of the paper, ``R = Rz(psi) @ Ry(theta) @ Rx(phi)``.
 Every function here is vectorised over leading batch axes.
 """
 
@@ -36,12 +36,12 @@ def rotation_zyx(angles: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     angles : ndarray, shape (..., 3)
-        ``(phi, theta, Phi)`` about x, y, z in rad.
+        ``(phi, theta, psi)`` about x, y, z in rad.
 
     Returns
     -------
     ndarray, shape (..., 3, 3)
-        ``Rz(Phi) @ Ry(theta) @ Rx(phi)``.
+        ``Rz(psi) @ Ry(theta) @ Rx(phi)``.
     """
     angles = np.asarray(angles, dtype=float)
     cf, sf = np.cos(angles[..., 0]), np.sin(angles[..., 0])
@@ -61,7 +61,7 @@ def rotation_zyx(angles: np.ndarray) -> np.ndarray:
 
 
 def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
-    """E (..., 3, 3) with ``omega = E @ (phi', theta', Phi')`` for R of eq. (1); omega in the fixed frame."""
+    """E (..., 3, 3) with ``omega = E @ (phi', theta', psi')`` for R of eq. (1); omega in the fixed frame."""
     angles = np.asarray(angles, dtype=float)
     ct_, st = np.cos(angles[..., 1]), np.sin(angles[..., 1])
     cp, sp = np.cos(angles[..., 2]), np.sin(angles[..., 2])
@@ -73,7 +73,7 @@ def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
 
 
 def euler_zyx(rotation: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles ``(phi, theta, Phi)`` in rad of a rotation matrix (..., 3, 3).
+    """ZYX Euler angles ``(phi, theta, psi)`` in rad of a rotation matrix (..., 3, 3).
 
     The branch is the one with ``|theta| <= pi/2``, which is the one used
     throughout the workbench (the platforms never tilt by 90 degrees).

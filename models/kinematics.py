@@ -52,7 +52,7 @@ def inverse_kinematics(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarra
     ----------
     geometry : StewartGeometry
     pose : ndarray, shape (..., 6)
-        ``(x, y, z, phi, theta, Phi)`` of {P} in {B}, m and rad, ZYX as eq. (1).
+        ``(x, y, z, phi, theta, psi)`` of {P} in {B}, m and rad, ZYX as eq. (1).
 
     Returns
     -------
@@ -83,7 +83,7 @@ def jacobian(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:
 
 
 def pose_jacobian(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:
-    """dl/dq (..., 6, 6): leg rates from pose-coordinate rates ``(x', y', z', phi', theta', Phi')``.
+    """dl/dq (..., 6, 6): leg rates from pose-coordinate rates ``(x', y', z', phi', theta', psi')``.
 
     ``J @ blockdiag(I, E)`` with J of eq. (3) and E the Euler-rate matrix.
     """

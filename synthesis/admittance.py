@@ -1,7 +1,7 @@
 """The admittance controller of eqs. (13)-(15): ``M q_c'' + D q_c' + K q_c = dF``.
 
 Diagonal M, D, K in SI (kg and kg m^2/rad; N s/m and N m s/rad; N/m and N m/rad),
-axes (x, y, z, phi, theta, Phi). The continuous model is eq. (15) with an extra
+axes (x, y, z, phi, theta, psi). The continuous model is eq. (15) with an extra
 output for q_c'; its discretisation at the control period is exact for an input
 held constant over each period (zero-order hold). :class:`AdmittanceController`
 steps it in the loop, with optional limits on |q_c| that raise an event when they
@@ -32,7 +32,7 @@ def _vec6(name: str, value: Any) -> np.ndarray:
         arr = np.full(6, float(arr))
     if arr.shape != (6,):
         raise AdmittanceError(f"admittance {name} must have 6 diagonal entries (x, y, z, phi, theta, "
-                              f"Phi), got shape {arr.shape}")
+                              f"psi), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise AdmittanceError(f"admittance {name} must be finite, got {arr.tolist()}")
     return arr

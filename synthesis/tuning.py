@@ -45,7 +45,7 @@ from .admittance import AdmittanceGains
 __all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "position_response", "axis_margins",
            "TuningResult", "tune_gains"]
 
-AXES = ("x", "y", "z", "phi", "theta", "Phi")
+AXES = ("x", "y", "z", "phi", "theta", "psi")
 
 
 class TuningError(HexalignError):

@@ -157,7 +157,7 @@ def statistics(records: list[dict[str, Any]], conditions: list[int]) -> list[dic
         entry: dict[str, Any] = {"id": cid, "seeds": len(rows)}
         for key, names, worst in (("suppression_percent", COMPONENTS, np.min),
                                   ("final_error_mm", ("x", "y", "z"), None),
-                                  ("final_error_deg", ("phi", "theta", "Phi"), None),
+                                  ("final_error_deg", ("phi", "theta", "psi"), None),
                                   ("internal_force_mean_abs_without", COMPONENTS, np.max),
                                   ("internal_force_mean_abs_with", COMPONENTS, np.max)):
             values = np.array([r[key] for r in rows])
