@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 
-from hexalign.pipeline import position_design
-from hexalign.design.spec import load_design
+from hexalign import synthesize
+from hexalign import load_design
 from record import machine, record
 from hexalign.verify.montecarlo import run_monte_carlo
 
@@ -31,7 +31,7 @@ def main() -> None:
                        capture_output=True, cwd=root)
         t_repro = time.perf_counter() - start
     design = load_design()
-    controller = position_design(design).discrete.controller
+    controller = synthesize(design).discrete
     rates = {}
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:

@@ -14,8 +14,8 @@ import warnings
 from pathlib import Path
 
 
-from hexalign.pipeline import position_design
-from hexalign.design.spec import load_design
+from hexalign import synthesize
+from hexalign import load_design
 from hexalign.models.geometry import WorkpieceGeometry
 from record import machine, median_time, record
 from hexalign.synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,
@@ -31,7 +31,7 @@ def main() -> None:
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     design = load_design()
-    controller = position_design(design).discrete.controller
+    controller = synthesize(design).discrete
     workpiece = WorkpieceGeometry.from_design(design)
     _, home = workpiece.platform_poses(workpiece.home_pose)
     parts = loop_parts_from_design(design, controller, home)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 
-from hexalign.design.spec import load_design
+from hexalign import load_design
 from hexalign.models.dynamics import (DualAssembly, Masses, StewartDynamics, implicit_step,
                              static_actuator_forces)
 from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry

@@ -23,7 +23,7 @@ import numpy as np
 from scipy.optimize import root
 
 
-from hexalign.design.spec import load_design
+from hexalign import load_design
 from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
 from hexalign.models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, pose_jacobian
 from record import machine, median_time, record

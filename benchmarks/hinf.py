@@ -16,7 +16,7 @@ from pathlib import Path
 
 import control as ct
 
-from hexalign.design.spec import load_design
+from hexalign import load_design
 from record import machine, record
 from hexalign.synthesis.hinf import HinfError, mixed_sensitivity, optimal_gamma
 from hexalign.synthesis.plant import mixed_sensitivity_plant

@@ -12,8 +12,8 @@ import warnings
 from pathlib import Path
 
 
-from hexalign.pipeline import position_design
-from hexalign.design.spec import load_design
+from hexalign import synthesize
+from hexalign import load_design
 from record import machine, median_time, record
 from hexalign.verify.campaign import run_campaign, run_specs
 from hexalign.verify.loop import LoopModel, simulate
@@ -26,7 +26,7 @@ def main() -> None:
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     design = load_design()
-    controller = position_design(design).discrete.controller
+    controller = synthesize(design).discrete
     model = LoopModel.from_design(design, controller)
     duration = design.simulation.duration
     rows = []

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hexalign.pipeline import position_design
-from hexalign.design.spec import load_design
+from hexalign import synthesize
+from hexalign import load_design
 from hexalign.models.dynamics import Masses, StewartDynamics
 from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
 from hexalign.models.observer import LegForceObserver
@@ -36,7 +36,7 @@ def main() -> None:
     parser.add_argument("--no-record", action="store_true")
     args = parser.parse_args()
     design = load_design()
-    controller = position_design(design).discrete.controller
+    controller = synthesize(design).discrete
     model = LoopModel.from_design(design, controller)
     n = int(round(args.seconds / model.period)) + 1
     base = run_specs(design, [6], 1)[0]

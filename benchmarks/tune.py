@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 
 
-from hexalign.pipeline import position_design
-from hexalign.design.spec import load_design
-from hexalign.tuning import tune_design
+from hexalign import synthesize
+from hexalign import load_design
+from hexalign import tune
 from record import machine, median_time, record
 from hexalign.verify.campaign import run_campaign
 
@@ -29,14 +29,14 @@ def main() -> None:
     args = parser.parse_args()
     design = load_design()
     seeds = args.seeds or design.simulation.seeds
-    controller = position_design(design).discrete.controller
+    controller = synthesize(design).discrete
     stages: dict[str, list[float]] = {}
     totals, out = [], None
     for _ in range(max(1, args.repeats)):
         marks = [("start", time.perf_counter())]
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            out = tune_design(design, controller, Path(tmp) / "t.toml", seeds=seeds,
+            out = tune(design, controller, Path(tmp) / "t.toml", seeds=seeds,
                               progress=lambda m: m.startswith("axis") or marks.append(
                                   (m.split(":")[0], time.perf_counter())))
             totals.append(time.perf_counter() - start)
@@ -44,7 +44,7 @@ def main() -> None:
             stages.setdefault(name, []).append(t1 - t0)
     t_campaign, _ = median_time(lambda: run_campaign(design, controller, seeds=seeds, workers=2), 3)
     total = statistics.median(totals)
-    search = out["search_wall_s"]
+    search = out.search.wall_time
     rows = "\n".join(f"| {name} | {statistics.median(v):.1f} s |" for name, v in stages.items())
     body = f"""## Certified gain tuning (benchmarks/tune.py)
 
@@ -54,13 +54,13 @@ median of {len(totals)} tune run(s), campaign median of 3.
 | stage (progress line) | time |
 |---|---|
 {rows}
-| **total `tune_design`** | **{total:.1f} s** |
+| **total `hexalign.tune`** | **{total:.1f} s** |
 | one nonlinear nine-condition campaign ({seeds} seeds, 2 processes), the peer | {t_campaign:.1f} s |
 
-The surrogate search judged {out['evaluations']} candidates in {search:.1f} s
-({search / out['evaluations'] * 1e3:.0f} ms each, drift vertices and delays included); judging them by
-campaign would take {out['evaluations'] * t_campaign / 3600:.1f} h ({out['evaluations'] * t_campaign / search:.0f}x).
-Result: accepted = {out['accepted']}, lowest cell {min(map(min, out['campaign_suppression_percent'])):.2f} %.
+The surrogate search judged {out.search.evaluations} candidates in {search:.1f} s
+({search / out.search.evaluations * 1e3:.0f} ms each, drift vertices and delays included); judging them by
+campaign would take {out.search.evaluations * t_campaign / 3600:.1f} h ({out.search.evaluations * t_campaign / search:.0f}x).
+Result: accepted = {out.accepted}, lowest cell {out.campaign.suppression_cells().min() * 100:.2f} %.
 """
     print(body)
     if not args.no_record:

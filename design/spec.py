@@ -21,7 +21,7 @@ from ..models.errors import KinematicsError
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
-__all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition"]
+__all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec"]
 
 BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
 
@@ -118,6 +118,16 @@ SCHEMA = Table((
         F("leg_length", "mm", bound="positive"),
         F("suppression", "percent", bound="positive"),
     ))),
+    # published results to compare against (optional): the report shows them only when declared
+    ("reference", Table((
+        F("source", kind="str"),
+        F("step_recovery", "s", bound="positive", required=False),
+        ("final_error", Table((F("condition", kind="int", bound="positive"),
+                               F("position", "mm", kind="vec"), F("orientation", "deg", kind="vec")),
+                              required=False)),
+        ("suppression", TableArray(Table((F("condition", kind="int", bound="positive"),
+                                          F("suppression", "percent", kind="vec", size=6))), required=False)),
+    ), required=False)),
 ))
 
 
@@ -302,6 +312,20 @@ class AcceptanceSpec:
 
 
 @dataclass(frozen=True)
+class ReferenceSpec:
+    """Published results the design is compared against (SI; None / empty when not declared).
+
+    ``final_error`` is ``(condition id, pose error (6,) actual - target, m and rad)``;
+    ``suppression`` maps a condition id to its six suppression fractions (Fx..Mz).
+    """
+
+    source: str
+    step_recovery: float | None
+    final_error: tuple[int, np.ndarray] | None
+    suppression: dict[int, np.ndarray]
+
+
+@dataclass(frozen=True)
 class Design:
     """A validated design, SI throughout.
 
@@ -325,6 +349,7 @@ class Design:
     disturbances: DisturbanceSpec
     simulation: SimulationSpec
     acceptance: AcceptanceSpec
+    reference: ReferenceSpec | None = None
 
     def condition(self, condition_id: int) -> Condition:
         """The condition with Table 5 number ``condition_id``."""
@@ -415,9 +440,29 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
             drift=DriftSpec(**dist["drift"])),
         simulation=SimulationSpec(**v["simulation"]),
         acceptance=AcceptanceSpec(**v["acceptance"]),
+        reference=_reference(path, v["reference"], {c.id for c in conditions}),
     )
     _check_consistency(design)
     return design
+
+
+def _reference(path: Path, ref: dict[str, Any] | None, ids: set[int]) -> ReferenceSpec | None:
+    """The optional ``[reference]`` section, its condition ids checked against the design's."""
+    if not ref:
+        return None
+    fe = ref["final_error"]
+    rows = ref["suppression"] or []
+    for key, cid in ([("final_error.condition", fe["condition"])] if fe else []) + \
+            [(f"suppression #{i + 1} condition", r["condition"]) for i, r in enumerate(rows)]:
+        if cid not in ids:
+            raise DesignError(f"{path}: [reference] {key} = {cid} is not a condition of the design "
+                              f"(it has {sorted(ids)}); use one of those ids")
+    seen = [r["condition"] for r in rows]
+    if len(set(seen)) != len(seen):
+        raise DesignError(f"{path}: [[reference.suppression]] lists a condition twice ({seen}); give each once")
+    return ReferenceSpec(ref["source"], ref["step_recovery"],
+                         (fe["condition"], _arr(fe["position"] + fe["orientation"])) if fe else None,
+                         {r["condition"]: _arr(r["suppression"]) for r in rows})
 
 
 def _check_consistency(d: Design) -> None:

@@ -1,1 +1,49 @@
-"""hexalign: controller-design workbench for cooperative posture adjustment with two Stewart platforms."""
+"""hexalign: controller-design workbench for cooperative posture adjustment with two Stewart platforms.
+
+The public API (numbers in SI; python-control systems in and out; results are frozen dataclasses
+with ``.to_json()``)::
+
+    import hexalign
+    design = hexalign.load_design()                  # the paper's design, or a path to a TOML file
+    syn = hexalign.synthesize(design)                # .controller, .discrete (StateSpace), .gamma_opt
+    cert = hexalign.certify(design, syn.discrete)    # .certified, .decay_rate, .reason
+    run = hexalign.simulate(design, condition=6)     # .condition (ConditionSummary), .records
+    camp = hexalign.campaign(design, seeds=2)        # .conditions, .accepted
+    tuned = hexalign.tune(design, out_path="tuned.toml")
+    rep = hexalign.reproduce(design, "out")          # results.json, report.md/.html, figures
+
+Importing ``hexalign`` is cheap: each name loads its stack (CasADi, Pinocchio, cvxpy) on first use.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+__all__ = ["load_design", "synthesize", "certify", "simulate", "campaign", "tune", "reproduce",
+           "Design", "SynthesisResult", "CertificationResult", "SimulationResult", "CampaignSummary",
+           "ConditionSummary", "RunSummary", "TuneResult", "ReproduceResult", "HexalignError"]
+
+# public name -> module that defines it (relative to this package)
+_WHERE = {
+    "load_design": ".design.spec", "Design": ".design.spec",
+    "synthesize": ".position", "SynthesisResult": ".position",
+    "certify": ".certification", "CertificationResult": ".certification",
+    "simulate": ".simulation", "campaign": ".simulation", "SimulationResult": ".simulation",
+    "CampaignSummary": ".verify.campaign", "ConditionSummary": ".verify.campaign", "RunSummary": ".verify.campaign",
+    "tune": ".tuning", "TuneResult": ".tuning",
+    "reproduce": ".pipeline", "ReproduceResult": ".results",
+    "HexalignError": ".models.errors",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'hexalign' has no attribute {name!r}")
+    value = getattr(import_module(_WHERE[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

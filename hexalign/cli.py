@@ -12,14 +12,10 @@ import sys
 import time
 from typing import Any, Sequence
 
-import numpy as np
+from pathlib import Path
 
-from .outputs import pose_mm_deg, pose_si, prepare_output_dir, to_json
-from .design.spec import BASELINE, Design, load_design
-from .models.errors import HexalignError
-from .synthesis.hinf import HinfError
-from .models.geometry import StewartGeometry
-from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
+# Only what parsing needs is imported here: `hexalign --help` must not load CasADi, Pinocchio or
+# cvxpy. Each command imports its stack when it runs.
 
 __all__ = ["main"]
 
@@ -29,7 +25,7 @@ EXIT_USAGE = 2
 def _add_design(parser: argparse.ArgumentParser, positional: bool) -> None:
     if positional:
         parser.add_argument("design", nargs="?", default=None, metavar="DESIGN",
-                            help=f"design file (TOML); default: the paper's baseline {BASELINE.name}")
+                            help="design file (TOML); default: the paper's baseline ms17_657.toml")
     else:
         parser.add_argument("--design", default=None, metavar="DESIGN",
                             help="design file (TOML); default: the paper's baseline")
@@ -122,9 +118,15 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _emit(data: dict[str, Any], as_json: bool, lines: Sequence[str]) -> None:
+def _emit(data: dict[str, Any] | Any, as_json: bool, lines: Sequence[str], schema: str = "") -> None:
+    """Print ``lines``, or the JSON of ``data``: a typed result's ``to_json()``, or a dict given its schema."""
     if as_json:
-        sys.stdout.write(to_json(data))
+        if hasattr(data, "to_json"):
+            sys.stdout.write(data.to_json())
+        else:
+            from .verify.files import to_json  # noqa: PLC0415
+
+            sys.stdout.write(to_json({"schema": schema, **data} if schema else data))
     else:
         sys.stdout.write("\n".join(lines) + "\n")
 
@@ -133,8 +135,9 @@ def _fmt(values: Sequence[float], digits: int = 4) -> str:
     return ", ".join(f"{v:.{digits}f}" for v in values)
 
 
-def _cmd_check(args: argparse.Namespace, design: Design) -> int:
-    from .pipeline import kinematic_study  # noqa: PLC0415 - heavy, only for this command
+def _cmd_check(args: argparse.Namespace, design: Any) -> int:
+    from .models.geometry import StewartGeometry  # noqa: PLC0415
+    from .pipeline import kinematic_study  # noqa: PLC0415
 
     geometry = StewartGeometry.from_design(design)
     study = kinematic_study(design)
@@ -147,11 +150,15 @@ def _cmd_check(args: argparse.Namespace, design: Design) -> int:
             e = entry[label]
             lines.append(f"  target {name:<10} {label:<9} max extension {e['max_extension_mm']:8.3f} mm, "
                          f"margin {e['min_stroke_margin_mm']:7.3f} mm, cond J {e['jacobian_condition']:6.1f}")
-    _emit({"valid": True, **study}, args.json, lines)
+    _emit({"valid": True, **study}, args.json, lines, "hexalign.check/1")
     return 0
 
 
-def _cmd_ik(args: argparse.Namespace, design: Design) -> int:
+def _cmd_ik(args: argparse.Namespace, design: Any) -> int:
+    from .models.geometry import StewartGeometry  # noqa: PLC0415
+    from .models.kinematics import condition_number, inverse_kinematics, stroke_check  # noqa: PLC0415
+    from .outputs import pose_si  # noqa: PLC0415
+
     geometry = StewartGeometry.from_design(design)
     pose = pose_si(args.pose)
     lengths = inverse_kinematics(geometry, pose)
@@ -165,11 +172,18 @@ def _cmd_ik(args: argparse.Namespace, design: Design) -> int:
              f"extension (mm):   {_fmt(data['extension_mm'])}",
              f"within stroke: {'yes' if data['within_stroke'] else 'NO'} "
              f"(min margin {data['min_stroke_margin_mm']:.3f} mm), cond J {data['jacobian_condition']:.1f}"]
-    _emit(data, args.json, lines)
+    _emit(data, args.json, lines, "hexalign.ik/1")
     return 0
 
 
-def _cmd_fk(args: argparse.Namespace, design: Design) -> int:
+def _cmd_fk(args: argparse.Namespace, design: Any) -> int:
+    import numpy as np  # noqa: PLC0415
+
+    from .models.errors import HexalignError  # noqa: PLC0415
+    from .models.geometry import StewartGeometry  # noqa: PLC0415
+    from .models.kinematics import forward_kinematics, stroke_check  # noqa: PLC0415
+    from .outputs import pose_mm_deg, pose_si  # noqa: PLC0415
+
     geometry = StewartGeometry.from_design(design)
     lengths = np.asarray(args.lengths) * 1e-3
     if not np.all(lengths > 0):
@@ -188,124 +202,102 @@ def _cmd_fk(args: argparse.Namespace, design: Design) -> int:
     lines = [f"pose (x, y, z mm; phi, theta, psi deg): {_fmt(data['pose_mm_deg'], 6)}",
              f"{fk.method}: {data['iterations']} iterations, residual {data['residual_mm']:.2e} mm"
              + ("" if stroke.within else "  (WARNING: lengths outside the stroke window)")]
-    _emit(data, args.json, lines)
+    _emit(data, args.json, lines, "hexalign.fk/1")
     return 0
 
 
-def _cmd_synthesize(args: argparse.Namespace, design: Design) -> int:
-    from .pipeline import position_design  # noqa: PLC0415
+def _cmd_synthesize(args: argparse.Namespace, design: Any) -> int:
+    from .position import synthesize  # noqa: PLC0415
 
-    summary = position_design(design, args.method).summary()
-    d, cross = summary["discrete"], summary["cross_check"]
-    lines = [f"gamma_opt ({summary['method']}): {summary['gamma_opt']:.6f}  "
-             f"[{summary['solve_time_s']:.2f} s, status {summary['status']}]"]
-    if "gamma_opt" in cross:
-        lines.append(f"gamma_opt ({cross['method']}): {cross['gamma_opt']:.6f}  gap {cross['gamma_gap']:+.2e}")
+    res = synthesize(design, args.method)
+    d, cross = res.sampled, res.cross_check
+    lines = [f"gamma_opt ({res.method}): {res.gamma_opt:.6f}  "
+             f"[{res.hinf.solve_time:.2f} s, status {res.hinf.status}]"]
+    if cross is not None:
+        lines.append(f"gamma_opt ({cross.method}): {cross.gamma_opt:.6f}  gap {res.gamma_opt / cross.gamma_opt - 1:+.2e}")
     else:
-        lines.append(f"cross-check: {cross['error']}")
-    lines += [f"delivered controller: order {summary['controller_order']}, closed-loop norm "
-              f"{summary['closed_loop_norm']:.6f} (relaxation {summary['relaxation']:.1%})",
-              f"sampled at {d['period_s'] * 1e3:g} ms: gain margin {d['gain_margin']:.2f}, phase margin "
-              f"{d['phase_margin_deg']:.1f} deg, delay margin {d['delay_margin_s'] * 1e3:.2f} ms",
+        lines.append(f"cross-check: {res.cross_check_error}")
+    lines += [f"delivered controller: order {int(res.controller.nstates)}, closed-loop norm "
+              f"{res.hinf.closed_loop_norm:.6f} (relaxation {res.hinf.relaxation:.1%})",
+              f"sampled at {d.period * 1e3:g} ms: gain margin {d.gain_margin:.2f}, phase margin "
+              f"{d.phase_margin_deg:.1f} deg, delay margin {d.delay_margin * 1e3:.2f} ms",
               f"leg step {design.disturbances.step.size * 1e3:g} mm: within "
-              f"{design.acceptance.leg_length * 1e3:g} mm after {summary['step_recovery_s'] * 1e3:.0f} ms"]
-    lines += [f"note: {n}" for n in summary["notes"]]
-    _emit(summary, args.json, lines)
+              f"{design.acceptance.leg_length * 1e3:g} mm after {res.recovery_time * 1e3:.0f} ms"]
+    lines += [f"note: {n}" for n in res.hinf.notes]
+    _emit(res, args.json, lines)
     return 0
 
 
-def _cmd_certify(args: argparse.Namespace, design: Design) -> int:
-    from .pipeline import certify_design  # noqa: PLC0415
+def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
+    from .certification import certify  # noqa: PLC0415
 
-    if args.drift is not None and not 0 <= args.drift < 1:
-        raise HinfError(f"certify: --drift must be in [0, 1), got {args.drift}")
-    if args.along < 1:
-        raise HinfError(f"certify: --along must be >= 1, got {args.along}")
-    out = certify_design(design, drift=args.drift, along_samples=args.along, search_delay=True)
-    lines = [f"{'CERTIFIED' if out['certified'] else 'NOT CERTIFIED'}"
-             + (f": {out['reason']}" if out["reason"] else "")]
-    for kind in ("nominal", "robust", "passivity"):
-        c = out[kind]
-        rate = f", decay rate {c['decay_rate']:.9f}" if c["decay_rate"] else ""
-        lines.append(f"  {kind:<10} {'certified' if c['certified'] else 'NOT certified'}{rate}: {c['claim']}"
-                     + (f" -- {c['reason']}" if c["reason"] else ""))
-    ok = sum(a["certified"] for a in out["along_motion"])
-    lines.append(f"  along the motion: {ok}/{len(out['along_motion'])} poses certified at drift {out['drift']:g}")
-    lines.append(f"  largest certified drift: {out['max_drift']:.3f}")
-    lines.append(f"  delay margin: {out['max_delay_samples']} extra samples "
-                 f"({out['max_delay_samples'] * design.simulation.control_period * 1e3:g} ms) certified, nominal gains")
+    out = certify(design, drift=args.drift, along=args.along, delay=True)
+    lines = [f"{'CERTIFIED' if out.certified else 'NOT CERTIFIED'}" + (f": {out.reason}" if out.reason else ""),
+             f"  plant covered: {out.covers}"]
+    for c in (out.nominal, out.robust, out.passivity):
+        rate = f", decay rate {c.decay_rate:.9f}" if c.decay_rate else ""
+        lines.append(f"  {c.kind:<10} {'certified' if c.certified else 'NOT certified'}{rate}: {c.claim}"
+                     + (f" -- {c.reason}" if c.reason else ""))
+    ok = sum(a.certified for a in out.along_motion)
+    lines.append(f"  along the motion: {ok}/{len(out.along_motion)} poses certified at drift {out.drift:g}")
+    lines.append(f"  largest certified drift: {out.max_drift:.3f}")
+    lines.append(f"  delay margin: {out.max_delay_samples} extra samples "
+                 f"({out.max_delay_samples * design.simulation.control_period * 1e3:g} ms) certified, nominal gains")
     _emit(out, args.json, lines)
     return 0
 
 
-def _condition_lines(rows: list[dict[str, Any]]) -> list[str]:
+def _condition_lines(rows: Sequence[Any]) -> list[str]:
+    import numpy as np  # noqa: PLC0415
+
     lines = ["  id load    target     final error x y z (mm) / phi theta psi (deg)          legs(mm)  "
              "suppression % Fx Fy Fz Mx My Mz (mean; worst)   spec"]
-    for r in rows:
-        sup = " ".join(f"{v:5.1f}" for v in r["suppression_percent"].values())
-        worst = " ".join(f"{v:5.1f}" for v in r["suppression_percent_worst"].values())
-        err = " ".join(f"{v:+.4f}" for v in r["final_error_mm"] + r["final_error_deg"])
-        lines.append(f"  {r['id']:>2} {r['load']:<7} {r['target']:<10} {err}  {r['leg_error_final_max_mm']:.4f}  "
-                     f"{sup}; {worst}  {'ok' if r['acceptance']['all'] else 'MISS'}")
+    for c in rows:
+        sup = (" ".join(f"{v * 100:5.1f}" for v in c.suppression) + "; "
+               + " ".join(f"{v * 100:5.1f}" for v in c.suppression_worst)) if c.suppression is not None else "-"
+        err = " ".join(f"{v:+.4f}" for v in np.concatenate([c.final_error[:3] * 1e3, np.rad2deg(c.final_error[3:])]))
+        lines.append(f"  {c.id:>2} {c.load:<7} {c.target:<10} {err}  {c.leg_error_final_max * 1e3:.4f}  "
+                     f"{sup}  {'ok' if c.accepted else 'MISS'}")
     return lines
 
 
-def _cmd_simulate(args: argparse.Namespace, design: Design) -> int:
-    from .pipeline import position_design  # noqa: PLC0415
-    from .verify.campaign import run_specs, simulate_runs  # noqa: PLC0415
-    from .verify.loop import LoopModel  # noqa: PLC0415
-    from .verify.metrics import final_leg_error, final_pose_error, mean_abs_internal  # noqa: PLC0415
+def _cmd_simulate(args: argparse.Namespace, design: Any) -> int:
+    from .simulation import simulate  # noqa: PLC0415
 
-    design.condition(args.condition)
-    fidelity = args.fidelity or design.simulation.fidelity
-    controller = position_design(design).discrete.controller
-    model = LoopModel.from_design(design, controller)
-    modes = (False,) if args.no_admittance else (True, False)
-    specs = run_specs(design, [args.condition], 1, admittance=modes, seed_offset=args.seed)
-    records = simulate_runs(model, specs, workers=2 if fidelity == "multibody" else 1, fidelity=fidelity)
-    out: dict[str, Any] = {"id": args.condition, "fidelity": fidelity, "seed": args.seed, "runs": {}}
-    lines = [f"condition {args.condition} ({fidelity}, seed {args.seed})"]
-    for rec in records:
-        mode = "with_admittance" if "/adm/" in rec.label else "without_admittance"
-        err = final_pose_error(rec)
-        entry = {"final_error_mm": (err[:3] * 1e3).tolist(), "final_error_deg": np.rad2deg(err[3:]).tolist(),
-                 "leg_error_final_max_mm": float(np.abs(final_leg_error(rec)).max() * 1e3),
-                 "internal_force_mean_abs_N_Nm": mean_abs_internal(rec).tolist(),
-                 "duration_s": float(rec.time[-1]), "sim_wall_s": rec.wall_time,
-                 "stroke_events": rec.info["stroke_events"]}
-        out["runs"][mode] = entry
-        lines.append(f"  {mode}: final error {_fmt(entry['final_error_mm'])} mm, "
-                     f"{_fmt(entry['final_error_deg'])} deg; mean |F_in| "
-                     f"{', '.join(f'{v:.4g}' for v in entry['internal_force_mean_abs_N_Nm'])}")
-        if rec.internal_force_estimate is not None:
-            from .verify.metrics import tracking_error  # noqa: PLC0415
-
-            raw = tracking_error(rec.internal_force_estimate, rec.internal_force, model.period)
-            band = tracking_error(rec.internal_force_estimate, rec.internal_force, model.period, band=10.0)
-            entry["observer_tracking_error_percent"] = (raw * 100).tolist()
-            entry["observer_tracking_error_below_10Hz_percent"] = (band * 100).tolist()
-            lines.append(f"  leg-force observer drives the admittance: RMS error vs the bushing "
-                         f"{_fmt(entry['observer_tracking_error_percent'], 2)} % (below 10 Hz "
-                         f"{_fmt(entry['observer_tracking_error_below_10Hz_percent'], 2)} %)")
-    if len(records) == 2:
-        w, wo = (np.array(out["runs"][m]["internal_force_mean_abs_N_Nm"]) for m in
-                 ("with_admittance", "without_admittance"))
-        out["suppression_percent"] = ((1 - w / wo) * 100).tolist()
-        lines.append(f"  suppression %: {_fmt(out['suppression_percent'], 1)}")
-    _emit(out, args.json, lines)
+    res = simulate(design, args.condition, fidelity=args.fidelity, admittance=not args.no_admittance,
+                   seed=args.seed)
+    lines = [f"condition {args.condition} ({res.fidelity}, seed {args.seed})"]
+    for run in res.runs:
+        lines.append(f"  {'with' if run.admittance else 'without'} admittance: final error "
+                     f"{_fmt(run.final_error[:3] * 1e3)} mm, {_fmt(run.final_error[3:] * 57.29577951308232)} deg; "
+                     f"mean |F_in| {', '.join(f'{v:.4g}' for v in run.internal_force_mean_abs)}; "
+                     f"{run.stroke_events} stroke events")
+    if res.observer_tracking_error is not None:
+        lines.append(f"  leg-force observer drives the admittance: RMS error vs the bushing "
+                     f"{_fmt(res.observer_tracking_error * 100, 2)} % (below 10 Hz "
+                     f"{_fmt(res.observer_tracking_error_band * 100, 2)} %)")
+    if res.condition.suppression is not None:
+        lines.append(f"  suppression %: {_fmt(res.condition.suppression * 100, 1)}")
+    _emit(res, args.json, lines)
     return 0
 
 
-def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
-    from .pipeline import position_design  # noqa: PLC0415
-    from .verify.campaign import CampaignError, run_campaign, stderr_progress  # noqa: PLC0415
+def _parse_ids(text: str | None, option: str) -> list[int] | None:
+    from .models.errors import HexalignError  # noqa: PLC0415
 
-    ids = None
-    if args.conditions:
-        try:
-            ids = [int(v) for v in args.conditions.split(",") if v.strip()]
-        except ValueError:
-            raise CampaignError(f"--conditions must be comma-separated integers, got {args.conditions!r}") from None
+    if not text:
+        return None
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise HexalignError(f"{option} must be comma-separated integers, got {text!r}") from None
+
+
+def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
+    from .simulation import campaign  # noqa: PLC0415
+    from .verify.campaign import CampaignError, stderr_progress  # noqa: PLC0415
+
+    ids = _parse_ids(args.conditions, "--conditions")
     if args.processes < 1:
         raise CampaignError(f"--processes must be >= 1, got {args.processes}")
     if args.monte_carlo is None and (args.workers is not None or args.scheduler is not None):
@@ -314,12 +306,13 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
         raise CampaignError("give --workers (a local Dask cluster) or --scheduler (an existing one), not both")
     if args.workers is not None and args.workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {args.workers}")
-    controller = position_design(design).discrete.controller
     if args.monte_carlo is not None:
+        from .outputs import prepare_output_dir  # noqa: PLC0415
+        from .position import synthesize  # noqa: PLC0415
         from .verify.montecarlo import run_monte_carlo  # noqa: PLC0415
 
         prepare_output_dir(args.out)
-        out = run_monte_carlo(design, controller, args.monte_carlo, args.out, ids, args.processes,
+        out = run_monte_carlo(design, synthesize(design).discrete, args.monte_carlo, args.out, ids, args.processes,
                               args.workers, args.scheduler, None if args.json else stderr_progress)
         lines = [f"Monte-Carlo: {out['records']} records ({out['seeds']} seeds) in {out['store']}",
                  "  id  suppression % mean (worst, p5..p95) Fx Fy Fz Mx My Mz"]
@@ -329,28 +322,28 @@ def _cmd_campaign(args: argparse.Namespace, design: Design) -> int:
             lines.append(f"  {row['id']:>2}  {cells}")
         _emit(out, args.json, lines)
         return 0
-    out = run_campaign(design, controller, ids, args.seeds, args.processes, args.fidelity,
-                       progress=None if args.json else stderr_progress)
-    lines = [f"{out['runs']} runs ({out['fidelity']}, {out['seeds']} seeds) in {out['wall_s']:.1f} s"]
-    lines += _condition_lines(out["conditions"])
+    out = campaign(design, ids, args.seeds, args.fidelity, workers=args.processes,
+                   progress=None if args.json else stderr_progress)
+    lines = [f"{out.runs} runs ({out.fidelity}, {out.seeds} seeds) in {out.wall:.1f} s"]
+    lines += _condition_lines(out.conditions)
     _emit(out, args.json, lines)
     return 0
 
 
-def _cmd_regress(args: argparse.Namespace, design: Design) -> int:
+def _cmd_regress(args: argparse.Namespace, design: Any) -> int:
+    from .models.errors import HexalignError  # noqa: PLC0415
     from .regress import compare, key_numbers, load_baseline, write_baseline  # noqa: PLC0415
 
     baseline = None if args.update else load_baseline(args.baseline)
     seeds = args.seeds or (baseline or {}).get("seeds") or 1
-    conditions = ([int(v) for v in args.conditions.split(",") if v.strip()] if args.conditions
-                  else (baseline or {}).get("conditions"))
+    conditions = _parse_ids(args.conditions, "--conditions") or (baseline or {}).get("conditions")
     if seeds < 1:
         raise HexalignError(f"regress: --seeds must be >= 1, got {seeds}")
     fresh = key_numbers(design, seeds, conditions)
     if args.update:
         path = write_baseline(args.baseline, design, fresh, seeds, conditions)
         _emit({"updated": str(path), "values": fresh}, args.json,
-              [f"baseline updated: {path} ({len(fresh)} key numbers, {seeds} seed(s))"])
+              [f"baseline updated: {path} ({len(fresh)} key numbers, {seeds} seed(s))"], "hexalign.regress/1")
         return 0
     moved = compare(baseline["values"], fresh)
     lines = [f"{len(fresh)} key numbers against {args.baseline}: "
@@ -358,60 +351,59 @@ def _cmd_regress(args: argparse.Namespace, design: Design) -> int:
     if baseline.get("design_sha256") != design.sha256:
         lines.append("note: the design file differs from the one the baseline was made with")
     lines += [f"  {m}" for m in moved]
-    _emit({"moved": [m.__dict__ for m in moved], "checked": len(fresh)}, args.json, lines)
+    _emit({"moved": [m.__dict__ for m in moved], "checked": len(fresh)}, args.json, lines, "hexalign.regress/1")
     return 1 if moved else 0
 
 
-def _cmd_reproduce(args: argparse.Namespace, design: Design) -> int:
+def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
+    from .models.errors import HexalignError  # noqa: PLC0415
     from .pipeline import reproduce  # noqa: PLC0415
 
     if args.seeds is not None and args.seeds < 1:
         raise HexalignError(f"reproduce: --seeds must be >= 1, got {args.seeds}")
+    if args.processes < 1:
+        raise HexalignError(f"reproduce: --processes must be >= 1, got {args.processes}")
     started = time.perf_counter()
 
     def progress(message: str) -> None:
         print(f"[{time.perf_counter() - started:6.1f} s] {message} ...", file=sys.stderr, flush=True)
 
-    result = reproduce(design, args.out, seeds=args.seeds, workers=max(1, args.processes), progress=progress)
-    print(f"wrote {', '.join(str(f) for f in result.files)} "
-          f"({result.results['wall_s']:.1f} s)")
-    for name, entry in result.results["kinematics"]["targets"].items():
+    r = reproduce(design, args.out, seeds=args.seeds, workers=args.processes, progress=progress)
+    print(f"wrote {', '.join(str(f) for f in r.files)} ({r.wall:.1f} s)")
+    for name, entry in r.kinematics["targets"].items():
         fails = sum(entry[p]["tracking"][m]["failures"] for p in ("primary", "secondary")
                     for m in ("newton", "broyden"))
         print(f"  {name:<10} primary max extension {entry['primary']['max_extension_mm']:8.3f} mm, "
               f"secondary {entry['secondary']['max_extension_mm']:8.3f} mm, FK tracking failures {fails}")
-    pos = result.results["position_controller"]
-    print(f"  H-infinity: gamma_opt {pos['gamma_opt']:.6f} ({pos['method']}), step recovery "
-          f"{pos['step_recovery_s'] * 1e3:.0f} ms, phase margin {pos['discrete']['phase_margin_deg']:.1f} deg")
-    cert = result.results["certificates"]
-    print(f"  certificates: {'certified' if cert['certified'] else 'NOT certified'}, decay rate "
-          f"{cert['decay_rate']:.6f}, largest certified drift {cert['max_drift']:.3f}")
-    camp = result.results["campaign"]
-    print(f"  campaign: {camp['runs']} runs, {camp['seeds']} seeds, {camp['wall_s']:.1f} s")
-    print("\n".join(_condition_lines(camp["conditions"])))
-    misses = [r["id"] for r in camp["conditions"] if not r["acceptance"]["all"]]
+    pos = r.position
+    print(f"  H-infinity: gamma_opt {pos.gamma_opt:.6f} ({pos.method}), step recovery "
+          f"{pos.recovery_time * 1e3:.0f} ms, phase margin {pos.sampled.phase_margin_deg:.1f} deg")
+    cert = r.certification
+    print(f"  certificates: {'certified' if cert.certified else 'NOT certified'} ({cert.covers.split(':')[0]}), "
+          f"decay rate {cert.decay_rate:.6f}, largest certified drift {cert.max_drift:.3f}")
+    camp = r.campaign
+    print(f"  campaign: {camp.runs} runs, {camp.seeds} seeds, {camp.wall:.1f} s")
+    print("\n".join(_condition_lines(camp.conditions)))
+    misses = [c.id for c in camp.conditions if not c.accepted]
     print(f"  acceptance (Table 1): {'all cells within spec' if not misses else f'conditions {misses} miss a cell'}")
-    ext = result.results["extensions"]
-    obs, tun, dl = ext["observer"], ext["tuning"], ext["delay"]
+    obs, tun = r.observer, r.tuning
     print(f"  leg-force observer (condition {obs['condition']}): tracking error below {obs['band_hz']:g} Hz "
           f"{_fmt(list(obs['tracking_error_band_percent'].values()), 2)} %, raw "
           f"{_fmt(list(obs['tracking_error_percent'].values()), 2)} %")
-    cells = np.array(tun["campaign_suppression_percent"])
-    print(f"  tuned gains: {'accepted' if tun['accepted'] else 'NOT accepted: ' + tun['reason']}; lowest cell "
-          f"{cells.min():.2f} % (design {min(min(r['suppression_percent'].values()) for r in camp['conditions']):.2f} %)"
-          + (f", written to {tun['written']}" if tun["written"] else ""))
-    print("  robust delay margin: " + ", ".join(f"{k} {v['robust_samples']} samples" for k, v in dl.items()
+    print(f"  tuned gains: {'accepted' if tun.accepted else 'NOT accepted: ' + tun.reason}; lowest cell "
+          f"{tun.campaign.suppression_cells().min() * 100:.2f} % (design {camp.suppression_cells().min() * 100:.2f} %)"
+          + (f", written to {tun.written}" if tun.written else ""))
+    print("  robust delay margin: " + ", ".join(f"{k} {v['robust_samples']} samples" for k, v in r.delay.items()
                                                if isinstance(v, dict)))
-    if args.strict and (misses or not cert["certified"]):
+    if args.strict and (misses or not cert.certified):
         return 1
     return 0
 
 
-def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
-    from pathlib import Path  # noqa: PLC0415
-
-    from .pipeline import position_design  # noqa: PLC0415
-    from .tuning import tune_design  # noqa: PLC0415
+def _cmd_tune(args: argparse.Namespace, design: Any) -> int:
+    from .models.errors import HexalignError  # noqa: PLC0415
+    from .synthesis.tuning import AXES  # noqa: PLC0415
+    from .tuning import file_units, tune  # noqa: PLC0415
 
     if args.seeds is not None and args.seeds < 1:
         raise HexalignError(f"tune: --seeds must be >= 1, got {args.seeds}")
@@ -421,6 +413,8 @@ def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
         raise HexalignError(f"tune: --min-delay-samples must be >= 0, got {args.min_delay_samples}")
     if args.max_evaluations < 4:
         raise HexalignError(f"tune: --max-evaluations must be >= 4, got {args.max_evaluations}")
+    if args.processes < 1:
+        raise HexalignError(f"tune: --processes must be >= 1, got {args.processes}")
     out = Path(args.out) if args.out else Path(f"{Path(str(design.source)).stem}_tuned.toml")
     if not out.parent.is_dir():
         raise HexalignError(f"tune: --out {out}: folder {out.parent} does not exist; create it or choose another")
@@ -429,45 +423,44 @@ def _cmd_tune(args: argparse.Namespace, design: Design) -> int:
     def progress(message: str) -> None:
         print(f"[{time.perf_counter() - started:6.1f} s] {message}", file=sys.stderr, flush=True)
 
-    controller = position_design(design).discrete.controller
-    res = tune_design(design, controller, out, seeds=args.seeds, modulus_margin=args.modulus_margin,
-                      max_evaluations=args.max_evaluations, workers=max(1, args.processes),
-                      min_delay=args.min_delay_samples, progress=progress)
-    res["wall_s"] = time.perf_counter() - started
-    lines = [f"{'ACCEPTED' if res['accepted'] else 'NOT ACCEPTED'}" + (f": {res['reason']}" if res["reason"] else ""),
+    res = tune(design, None, out, seeds=args.seeds, modulus_margin=args.modulus_margin,
+               max_evaluations=args.max_evaluations, workers=args.processes,
+               min_delay=args.min_delay_samples, progress=progress)
+    lines = [f"{'ACCEPTED' if res.accepted else 'NOT ACCEPTED'}" + (f": {res.reason}" if res.reason else ""),
              "  gains (design-file units): key: start -> tuned"]
-    for key, before in res["gains_start"].items():
-        after = res["gains_tuned"][key]
-        lines.append(f"    {key:<32} [{', '.join(f'{v:.4g}' for v in before)}] -> "
-                     f"[{', '.join(f'{v:.4g}' for v in after)}]")
+    before, after = file_units(res.gains_start), file_units(res.gains)
+    for key, values in before.items():
+        lines.append(f"    {key:<32} [{', '.join(f'{v:.4g}' for v in values)}] -> "
+                     f"[{', '.join(f'{v:.4g}' for v in after[key])}]")
     lines.append("  surrogate worst-seed suppression %, start -> tuned: "
-                 + ", ".join(f"{a} {b:.2f} -> {c:.2f}" for a, b, c in zip(res["axes"], res["surrogate_worst_percent_start"],
-                                                                        res["surrogate_worst_percent_tuned"])))
-    cert = res["certificates"]
-    lines.append(f"  certificates: {'certified' if cert['certified'] else 'NOT certified'} at drift {cert['drift']:g}, "
-                 f"{cert['along_motion_certified']}/{cert['along_motion_total']} poses along the motions, "
-                 f"wrench delay certified up to {cert['certified_delay_samples']} samples "
-                 f"(required {cert['min_delay_samples']})")
-    cells = np.array(res["campaign_suppression_percent"])
-    worst = np.array(res["campaign_suppression_percent_worst"])
-    lines.append(f"  validation ({res['seeds']} seeds): lowest of {cells.size} cells {cells.min():.2f} % (mean over "
-                 f"seeds), worst seed {worst.min():.2f} %; positioning within spec: {res['positioning_within_spec']}")
-    lines.append(f"  wrote {res['written']}" if res["written"] else "  no design file written")
-    lines.append(f"  {res['wall_s']:.1f} s (search {res['search_wall_s']:.1f} s, {res['evaluations']} evaluations)")
+                 + ", ".join(f"{a} {b * 100:.2f} -> {c * 100:.2f}" for a, b, c in
+                             zip(AXES, res.search.predicted_worst_start, res.search.predicted_worst)))
+    cert = res.certification
+    lines.append(f"  certificates: {'certified' if cert.certified else 'NOT certified'} at drift {cert.drift:g}, "
+                 f"{sum(a.certified for a in cert.along_motion)}/{len(cert.along_motion)} poses along the motions, "
+                 f"wrench delay certified up to {res.certified_delay_samples} samples (required {res.min_delay})")
+    cells, worst = res.campaign.suppression_cells() * 100, res.campaign.suppression_cells(worst=True) * 100
+    lines.append(f"  validation ({res.seeds} seeds): lowest of {cells.size} cells {cells.min():.2f} % (mean over "
+                 f"seeds), worst seed {worst.min():.2f} %; positioning within spec: {res.positioning_within_spec}")
+    lines.append(f"  wrote {res.written}" if res.written else "  no design file written")
+    lines.append(f"  {res.wall:.1f} s (search {res.search.wall_time:.1f} s, {res.search.evaluations} evaluations)")
     _emit(res, args.json, lines)
-    return 0 if res["accepted"] else 1
+    return 0 if res.accepted else 1
 
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
              "certify": _cmd_certify, "simulate": _cmd_simulate, "campaign": _cmd_campaign,
-             "regress": _cmd_regress, "tune": _cmd_tune,
-             "reproduce": _cmd_reproduce}
+             "regress": _cmd_regress, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hexalign`` console script; returns the exit code."""
     args = _parser().parse_args(argv)
+    from .models.errors import HexalignError  # noqa: PLC0415
+
     try:
+        from .design.spec import load_design  # noqa: PLC0415
+
         design = load_design(args.design)
         return _COMMANDS[args.command](args, design)
     except HexalignError as exc:

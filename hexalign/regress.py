@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .outputs import atomic_write_text, to_json
+from .verify.files import WRENCH_AXES
 from .design.spec import Design
 from .models.errors import HexalignError
 
@@ -47,30 +48,31 @@ class Moved:
 def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = None,
                 workers: int = 1) -> dict[str, float]:
     """The key numbers of a reduced run of ``design`` (flat name -> value)."""
-    from .pipeline import position_design  # noqa: PLC0415 (the pipeline imports this module's users)
     from .models.geometry import WorkpieceGeometry  # noqa: PLC0415
+    from .position import synthesize  # noqa: PLC0415
+    from .simulation import campaign  # noqa: PLC0415
     from .synthesis.certificate import certify, loop_parts_from_design  # noqa: PLC0415
-    from .verify.campaign import run_campaign  # noqa: PLC0415
+    from .verify.files import POSE_AXES  # noqa: PLC0415
 
-    position = position_design(design)
-    out: dict[str, float] = {"gamma/lmi": position.result.gamma_opt}
+    position = synthesize(design)
+    out: dict[str, float] = {"gamma/lmi": position.gamma_opt}
     if position.cross_check is not None:
         out["gamma/riccati"] = position.cross_check.gamma_opt
-    controller = position.discrete.controller
+    controller = position.discrete
     workpiece = WorkpieceGeometry.from_design(design)
     _, home = workpiece.platform_poses(workpiece.home_pose)
     parts = loop_parts_from_design(design, controller, home)
     for kind, drift in (("nominal", 0.0), ("robust", design.disturbances.drift.fraction)):
         cert = certify(parts, drift, grid=1)
         out[f"decay_rate/{kind}"] = cert.decay_rate if cert.certified else float("nan")
-    camp = run_campaign(design, controller, conditions, seeds=seeds, workers=workers)
-    for row in camp["conditions"]:
-        for axis, value in zip("xyz", row["final_error_mm"]):
-            out[f"final_error_mm/c{row['id']}/{axis}"] = value
-        for axis, value in zip(("phi", "theta", "psi"), row["final_error_deg"]):
-            out[f"final_error_deg/c{row['id']}/{axis}"] = value
-        for comp, value in row["suppression_percent"].items():
-            out[f"suppression_percent/c{row['id']}/{comp}"] = value
+    camp = campaign(design, conditions, seeds=seeds, workers=workers, controller=controller)
+    for c in camp.conditions:
+        for axis, value in zip(POSE_AXES[:3], c.final_error[:3] * 1e3):
+            out[f"final_error_mm/c{c.id}/{axis}"] = float(value)
+        for axis, value in zip(POSE_AXES[3:], np.rad2deg(c.final_error[3:])):
+            out[f"final_error_deg/c{c.id}/{axis}"] = float(value)
+        for comp, value in zip(WRENCH_AXES, c.suppression * 100):
+            out[f"suppression_percent/c{c.id}/{comp}"] = float(value)
     return out
 
 

@@ -1,7 +1,7 @@
 """``hexalign tune``: certified admittance gains for a design, and the tuned design file.
 
-Pipeline: the surrogate search of :func:`synthesis.tuning.tune_gains` on the design's own
-asynchrony draws; the certificates of :func:`hexalign.pipeline.certify_design` on the tuned gains
+Pipeline: the surrogate search of :func:`hexalign.synthesis.tuning.tune_gains` on the design's own
+asynchrony draws; the certificates of :func:`hexalign.certify` on the tuned gains
 (nominal, robust to the design's drift, passivity, and at poses along every target motion); the
 nine-condition campaign on the nonlinear loop as validation of the surrogate and of the specs;
 then the tuned design file, written only when everything holds.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+from dataclasses import dataclass
 import re
 from pathlib import Path
 from typing import Any, Callable
@@ -23,11 +24,12 @@ from .models.actuator import cylinder_physical_discrete
 from .models.geometry import WorkpieceGeometry
 from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import loop_parts_from_design, max_certified_delay
-from .synthesis.tuning import AXES, axis_loops, tune_gains
-from .verify.campaign import disturbance_draw, run_campaign
-from .verify.files import atomic_write_text
+from .certification import CertificationResult, certify
+from .synthesis.tuning import AXES, TuningResult, axis_loops, tune_gains
+from .verify.campaign import CampaignSummary, disturbance_draw, run_campaign
+from .verify.files import JsonResult, atomic_write_text, keyed
 
-__all__ = ["tune_design", "tuned_design_text", "with_gains"]
+__all__ = ["tune", "TuneResult", "tuned_design_text", "with_gains", "file_units"]
 
 _KEYS = (("mass_translation", "N_s2_per_mm", "mass", slice(0, 3)),
          ("mass_rotation", "N_mm_s2_per_rad", "mass", slice(3, 6)),
@@ -72,23 +74,110 @@ def tuned_design_text(source_text: str, gains: AdmittanceGains, note: str) -> st
     return "\n".join(header + lines) + "\n"
 
 
-def tune_design(design: Design, controller: Any, out_path: str | Path | None = None, seeds: int | None = None,
-                modulus_margin: float = 0.5, max_evaluations: int = 150, workers: int = 2, min_delay: int = 5,
-                progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+@dataclass(frozen=True)
+class TuneResult(JsonResult):
+    """What :func:`tune` found and proved.
+
+    Attributes
+    ----------
+    accepted : bool
+        Certified (nominal, robust, passivity, along the motions, every delay up to
+        ``min_delay``) and every validation cell within Table 1.
+    reason : str
+        Why not, when not.
+    written : Path or None
+        The tuned design file (only when accepted and asked for).
+    gains_start, gains : AdmittanceGains
+        The design's gains and the tuned ones (SI).
+    search : TuningResult
+        The surrogate search (predicted worst-seed suppression per axis, margins, evaluations).
+    certification : CertificationResult
+        The certificates of the tuned gains.
+    certified_delay_samples : int
+        The largest wrench delay certified robust to the drift at home (searched up to ``min_delay``).
+    campaign : CampaignSummary
+        The validation on the nonlinear loop with the tuned gains.
+    """
+
+    SCHEMA = "hexalign.tune/1"
+    accepted: bool
+    reason: str
+    written: Path | None
+    gains_start: AdmittanceGains
+    gains: AdmittanceGains
+    search: TuningResult
+    certification: CertificationResult
+    certified_delay_samples: int
+    campaign: CampaignSummary
+    seeds: int
+    modulus_margin: float
+    min_delay: int
+    wall: float = 0.0
+
+    @property
+    def positioning_within_spec(self) -> bool:
+        return all(all(np.all(getattr(c.acceptance, k)) for k in ("position", "orientation", "leg_length"))
+                   for c in self.campaign.conditions)
+
+    def _payload(self) -> dict[str, Any]:
+        certs = self.certification
+        return {
+            "accepted": self.accepted, "reason": self.reason, "written": str(self.written) if self.written else None,
+            "axes": list(AXES), "seeds": self.seeds, "modulus_margin": self.modulus_margin,
+            "gains_start": file_units(self.gains_start), "gains_tuned": file_units(self.gains),
+            "gains_tuned_si": {attr: np.asarray(getattr(self.gains, attr)).tolist()
+                               for attr in ("mass", "damping", "stiffness")},
+            "surrogate_worst_percent_start": keyed(AXES, self.search.predicted_worst_start, 100.0),
+            "surrogate_worst_percent_tuned": keyed(AXES, self.search.predicted_worst, 100.0),
+            "sensitivity_peak": keyed(AXES, self.search.sensitivity_peak),
+            "spectral_radius": keyed(AXES, self.search.spectral_radius),
+            "evaluations": self.search.evaluations, "search_wall_s": self.search.wall_time,
+            "certificates": {"certified": certs.certified, "reason": certs.reason, "covers": certs.covers,
+                             "decay_rate": certs.decay_rate, "drift": certs.drift,
+                             "along_motion_certified": sum(a.certified for a in certs.along_motion),
+                             "along_motion_total": len(certs.along_motion),
+                             "min_delay_samples": self.min_delay,
+                             "certified_delay_samples": self.certified_delay_samples},
+            "campaign": self.campaign.to_dict(), "positioning_within_spec": self.positioning_within_spec,
+            "wall_s": self.wall,
+        }
+
+
+def tune(design: Design, controller: Any = None, out_path: str | Path | None = None, seeds: int | None = None,
+         modulus_margin: float = 0.5, max_evaluations: int = 150, workers: int = 2, min_delay: int = 5,
+         progress: Callable[[str], None] | None = None) -> TuneResult:
     """Tune, certify, validate and (when all holds and ``out_path`` is given) write the design.
 
-    ``min_delay``: samples of wrench-measurement delay the tuned loop must tolerate; the search
-    keeps its margins at every delay up to it and the LMI certificate (robust to the drift, at home)
-    is required at every one of them.
-
-    Returns
-    -------
-    dict
-        ``accepted``, ``reason``, the gains (file units) before and after, the surrogate's and the
-        campaign's suppression per cell, the certificates, timings, and ``written`` (path or None).
+    Parameters
+    ----------
+    design : Design
+    controller : control.StateSpace, optional
+        Discrete per-leg position controller; synthesized from the design when omitted.
+    out_path : str or Path, optional
+        The tuned design file to write when accepted.
+    seeds : int, optional
+        Asynchrony draws of the search and of the validation (default: the design's).
+    modulus_margin : float
+        Least distance of each axis loop's Nyquist curve from -1, in (0, 1).
+    max_evaluations : int
+        Simplex evaluations per axis.
+    workers : int
+        Local processes of the validation campaign.
+    min_delay : int
+        Samples of wrench-measurement delay the tuned loop must tolerate; the search keeps its
+        margins at every delay up to it and the LMI certificate (robust to the drift, at home) is
+        required at every one of them.
+    progress : callable, optional
+        ``progress(message)`` at each step.
     """
-    from .pipeline import certify_design  # noqa: PLC0415 (pipeline imports this module's users)
+    import time  # noqa: PLC0415
 
+
+    begun = time.perf_counter()
+    if controller is None:
+        from .position import synthesize  # noqa: PLC0415
+
+        controller = synthesize(design).discrete
     say = progress or (lambda _m: None)
     sim = design.simulation
     seeds = sim.seeds if seeds is None else seeds
@@ -104,7 +193,7 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
                         max_evaluations=max_evaluations, min_delay=min_delay, progress=say)
     tuned = with_gains(design, result.gains)
     say("certificates of the tuned gains (nominal, robust, passivity, along the motions)")
-    certs = certify_design(tuned, controller, search_max_drift=False)
+    certs = certify(tuned, controller, max_drift=False)
     if min_delay > 0:
         say(f"delay certificates of the tuned gains (robust, 1 .. {min_delay} samples)")
     workpiece = WorkpieceGeometry.from_design(design)
@@ -113,16 +202,14 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
                                    if min_delay > 0 else (0, None))
     say("validation: the nine conditions on the nonlinear loop with the tuned gains")
     campaign = run_campaign(tuned, controller, seeds=seeds, workers=workers)
-    cells = np.array([[row["suppression_percent"][c] for c in row["suppression_percent"]]
-                      for row in campaign["conditions"]])
-    worst_cells = np.array([[row["suppression_percent_worst"][c] for c in row["suppression_percent_worst"]]
-                            for row in campaign["conditions"]])
+    cells = campaign.suppression_cells() * 100
+    worst_cells = campaign.suppression_cells(worst=True) * 100
     spec = design.acceptance.suppression * 100
-    positioning = all(all(row["acceptance"][k]) for row in campaign["conditions"]
-                      for k in ("position", "orientation", "leg_length"))
+    positioning = all(all(np.all(getattr(c.acceptance, k)) for k in ("position", "orientation", "leg_length"))
+                      for c in campaign.conditions)
     reasons = []
-    if not certs["certified"]:
-        reasons.append(f"not certified: {certs['reason']}")
+    if not certs.certified:
+        reasons.append(f"not certified: {certs.reason}")
     if certified_delay < min_delay:
         reasons.append(f"delay certificate holds up to {certified_delay} samples, not {min_delay}: "
                        f"{delay_cert.reason if delay_cert else ''}")
@@ -136,7 +223,8 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
         note = (f"Admittance gains tuned by `hexalign tune` from {Path(str(design.source)).name} on {stamp}:\n"
                 f"worst-seed surrogate suppression per axis {np.round(result.predicted_worst * 100, 2).tolist()} %,\n"
                 f"certified robust to +-{design.disturbances.drift.fraction:g} drift, modulus margin "
-                f"{modulus_margin:g} with up to {min_delay} samples of wrench delay; validated on {seeds} seeds x {len(campaign['conditions'])} conditions "
+                f"{modulus_margin:g} with up to {min_delay} samples of wrench delay; validated on {seeds} seeds x "
+                f"{len(campaign.conditions)} conditions "
                 f"(lowest cell {cells.min():.2f} %, worst seed {worst_cells.min():.2f} %).")
         text = tuned_design_text(Path(str(design.source)).read_text(encoding="utf-8"), result.gains, note)
         written = atomic_write_text(out_path, text)
@@ -144,27 +232,11 @@ def tune_design(design: Design, controller: Any, out_path: str | Path | None = N
         for attr in ("mass", "damping", "stiffness"):
             if not np.allclose(getattr(reloaded.admittance, attr), getattr(result.gains, attr), rtol=1e-5):
                 raise AssertionError(f"the written design does not load back to the tuned {attr}")
-    return {
-        "accepted": not reasons, "reason": "; ".join(reasons), "written": str(written) if written else None,
-        "axes": list(AXES), "seeds": seeds, "modulus_margin": modulus_margin,
-        "gains_start": _file_units(start), "gains_tuned": _file_units(result.gains),
-        "gains_tuned_si": {attr: np.asarray(getattr(result.gains, attr)).tolist()
-                           for attr in ("mass", "damping", "stiffness")},
-        "surrogate_worst_percent_start": (result.predicted_worst_start * 100).tolist(),
-        "surrogate_worst_percent_tuned": (result.predicted_worst * 100).tolist(),
-        "sensitivity_peak": result.sensitivity_peak.tolist(), "spectral_radius": result.spectral_radius.tolist(),
-        "evaluations": result.evaluations, "search_wall_s": result.wall_time,
-        "certificates": {"certified": certs["certified"], "reason": certs["reason"],
-                         "decay_rate": certs["decay_rate"], "drift": certs["drift"],
-                         "along_motion_certified": sum(a["certified"] for a in certs["along_motion"]),
-                         "along_motion_total": len(certs["along_motion"]),
-                         "min_delay_samples": min_delay, "certified_delay_samples": certified_delay},
-        "campaign_suppression_percent": cells.tolist(), "campaign_suppression_percent_worst": worst_cells.tolist(),
-        "condition_ids": [row["id"] for row in campaign["conditions"]], "positioning_within_spec": positioning,
-        "campaign_wall_s": campaign["wall_s"],
-    }
+    return TuneResult(not reasons, "; ".join(reasons), written, start, result.gains, result, certs, certified_delay,
+                      campaign, seeds, modulus_margin, min_delay, time.perf_counter() - begun)
 
 
-def _file_units(gains: AdmittanceGains) -> dict[str, list[float]]:
+def file_units(gains: AdmittanceGains) -> dict[str, list[float]]:
+    """The gains as the six design-file keys (``mass_translation_N_s2_per_mm`` ...), file units."""
     return {f"{name}_{unit}": (np.asarray(getattr(gains, attr))[part] / UNITS[unit]).tolist()
             for name, unit, attr, part in _KEYS}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hexalign.design.spec import load_design
+from hexalign import load_design
 from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
@@ -19,11 +20,12 @@ import numpy as np
 from ..models.errors import HexalignError
 from .disturbance import asynchrony, drift_schedule, leg_step
 from .loop import LoopModel, RunRecord, RunSpec, simulate
-from .metrics import (COMPONENTS, acceptance, final_leg_error, final_pose_error, mean_abs_internal,
-                            suppression)
+from .files import POSE_AXES, WRENCH_AXES, JsonResult, keyed
+from .metrics import Acceptance, acceptance, final_leg_error, final_pose_error, mean_abs_internal, suppression
 from .trajectory import rest_to_rest
 
-__all__ = ["run_specs", "run_campaign", "condition_table", "CampaignError", "disturbance_draw"]
+__all__ = ["run_specs", "run_campaign", "condition_table", "summarize_condition", "CampaignError", "disturbance_draw",
+           "RunSummary", "ConditionSummary", "CampaignSummary", "simulate_runs"]
 
 
 class CampaignError(HexalignError):
@@ -89,58 +91,163 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
     return [records[s.label] for s in specs]
 
 
-def condition_table(design: Any, records: list[RunRecord], condition_ids: list[int], seeds: int,
-                    seed_offset: int = 0) -> list[dict[str, Any]]:
-    """Tables 6 and 7 as data: one JSON-ready entry per condition (units in the keys)."""
+@dataclass(frozen=True)
+class RunSummary(JsonResult):
+    """The end of one run (SI): final pose error, legs, mean internal force, stroke events."""
+
+    SCHEMA = "hexalign.run/1"
+    label: str
+    admittance: bool
+    final_error: np.ndarray          # (6,) workpiece pose at the end minus the target, m and rad
+    leg_error_final_max: float       # m, largest |commanded - actual| extension at the end, 12 legs
+    internal_force_mean_abs: np.ndarray  # (6,) N and N m
+    duration: float                  # s
+    sim_wall: float                  # s
+    stroke_events: int
+
+    @classmethod
+    def of(cls, record: RunRecord, admittance: bool) -> "RunSummary":
+        return cls(record.label, admittance, final_pose_error(record),
+                   float(np.abs(final_leg_error(record)).max()), mean_abs_internal(record),
+                   float(record.time[-1]), float(record.wall_time), int(record.info["stroke_events"]))
+
+    def _payload(self) -> dict[str, Any]:
+        return {"label": self.label, "admittance": self.admittance,
+                "final_position_error_mm": keyed(POSE_AXES[:3], self.final_error[:3], 1e3),
+                "final_orientation_error_deg": keyed(POSE_AXES[3:], np.rad2deg(self.final_error[3:])),
+                "leg_error_final_max_mm": self.leg_error_final_max * 1e3,
+                "internal_force_mean_abs_N_Nm": keyed(WRENCH_AXES, self.internal_force_mean_abs),
+                "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events}
+
+
+@dataclass(frozen=True)
+class ConditionSummary(JsonResult):
+    """One working condition over its seeds (Tables 6 and 7 as data, SI).
+
+    The pose and leg errors are those of the runs with admittance (without, when the condition
+    was run without admittance only); ``suppression`` and its worst seed are None unless both
+    runs of every seed exist. ``acceptance`` judges the worst seed against Table 1 (the leg spec
+    on the primary: at the end the secondary still follows a moving Delta q, so its legs are
+    reported, not judged).
+    """
+
+    SCHEMA = "hexalign.condition/1"
+    id: int
+    load: str
+    mass: float                         # kg
+    target: str
+    seeds: int
+    final_error: np.ndarray             # (6,) mean over seeds, m and rad
+    final_error_worst: np.ndarray       # (6,) the largest |error| over seeds, signed
+    leg_error_final_max: float          # m, primary legs, over seeds
+    leg_error_final_max_secondary: float
+    internal_force_with: np.ndarray | None     # (6,) mean |F_in| with admittance, N and N m
+    internal_force_without: np.ndarray | None  # (6,) without
+    suppression: np.ndarray | None      # (6,) fraction, mean over seeds
+    suppression_worst: np.ndarray | None
+    acceptance: Acceptance
+    duration: float
+    sim_wall: float
+    stroke_events: int
+
+    @property
+    def accepted(self) -> bool:
+        """Every judged cell within Table 1."""
+        return self.acceptance.all
+
+    def _payload(self) -> dict[str, Any]:
+        def wrench(values: np.ndarray | None, scale: float = 1.0) -> dict[str, float] | None:
+            return None if values is None else keyed(WRENCH_AXES, values, scale)
+
+        return {
+            "id": self.id, "load": self.load, "mass_kg": self.mass, "target": self.target, "seeds": self.seeds,
+            "final_position_error_mm": keyed(POSE_AXES[:3], self.final_error[:3], 1e3),
+            "final_orientation_error_deg": keyed(POSE_AXES[3:], np.rad2deg(self.final_error[3:])),
+            "final_position_error_worst_mm": keyed(POSE_AXES[:3], self.final_error_worst[:3], 1e3),
+            "final_orientation_error_worst_deg": keyed(POSE_AXES[3:], np.rad2deg(self.final_error_worst[3:])),
+            "leg_error_final_max_mm": self.leg_error_final_max * 1e3,
+            "leg_error_final_max_secondary_mm": self.leg_error_final_max_secondary * 1e3,
+            "suppression_percent": wrench(self.suppression, 100.0),
+            "suppression_percent_worst": wrench(self.suppression_worst, 100.0),
+            "internal_force_mean_abs_with_N_Nm": wrench(self.internal_force_with),
+            "internal_force_mean_abs_without_N_Nm": wrench(self.internal_force_without),
+            "acceptance": self.acceptance.to_dict(),
+            "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events,
+        }
+
+
+def summarize_condition(design: Any, records: list[RunRecord], condition_id: int, seeds: range) -> ConditionSummary:
+    """:class:`ConditionSummary` of one condition from its runs (labels ``c{id}/{adm|none}/s{seed}``)."""
     by_label = {r.label: r for r in records}
-    rows = []
-    for cid in condition_ids:
-        sup, with_, without, pose_err, leg_err = [], [], [], [], []
-        for s in range(seed_offset, seed_offset + seeds):
-            rec_w, rec_wo = by_label[f"c{cid}/adm/s{s}"], by_label[f"c{cid}/none/s{s}"]
-            mw, mwo = mean_abs_internal(rec_w), mean_abs_internal(rec_wo)
-            with_.append(mw)
-            without.append(mwo)
-            sup.append(suppression(mw, mwo))
-            pose_err.append(final_pose_error(rec_w))
-            leg_err.append(final_leg_error(rec_w))
-        sup_mean, sup_worst = np.mean(sup, axis=0), np.min(sup, axis=0)
-        pose = np.mean(pose_err, axis=0)
-        pose_worst = np.array(pose_err)[np.argmax(np.abs(pose_err), axis=0), np.arange(6)]
-        legs = np.array(leg_err)
-        leg_worst = legs[np.argmax(np.abs(legs), axis=0), np.arange(12)]
-        # Table 1's leg spec is the position loop's (Fig. 7: each platform on its plan); at 4 s the
-        # secondary still follows a moving Delta q, so its legs are reported but not judged
-        acc = acceptance(design.acceptance, pose_worst, leg_worst[:6], sup_worst)
-        cond = design.condition(cid)
-        rows.append({
-            "id": cid, "load": cond.load, "mass_kg": cond.mass, "target": cond.target.name,
-            "final_error_mm": (pose[:3] * 1e3).tolist(),
-            "final_error_deg": np.rad2deg(pose[3:]).tolist(),
-            "final_error_worst_mm": (pose_worst[:3] * 1e3).tolist(),
-            "final_error_worst_deg": np.rad2deg(pose_worst[3:]).tolist(),
-            "leg_error_final_max_mm": float(np.abs(legs[:, :6]).max() * 1e3),
-            "leg_error_final_max_secondary_mm": float(np.abs(legs[:, 6:]).max() * 1e3),
-            "suppression_percent": dict(zip(COMPONENTS, (sup_mean * 100).tolist())),
-            "suppression_percent_worst": dict(zip(COMPONENTS, (sup_worst * 100).tolist())),
-            "internal_force_mean_abs_with": dict(zip(COMPONENTS, np.mean(with_, axis=0).tolist())),
-            "internal_force_mean_abs_without": dict(zip(COMPONENTS, np.mean(without, axis=0).tolist())),
-            "internal_force_units": {"Fx": "N", "Fy": "N", "Fz": "N", "Mx": "N m", "My": "N m", "Mz": "N m"},
-            "acceptance": acc.to_dict(),
-            "duration_s": float(records[0].time[-1]),
-            "sim_wall_s": float(max(by_label[f"c{cid}/adm/s{seed_offset}"].wall_time,
-                                    by_label[f"c{cid}/none/s{seed_offset}"].wall_time)),
-            "seeds": seeds,
-            "stroke_events": int(sum(by_label[f"c{cid}/{m}/s{s}"].info["stroke_events"]
-                                     for m in ("adm", "none") for s in range(seed_offset, seed_offset + seeds))),
-        })
-    return rows
+    runs = {mode: [by_label.get(f"c{condition_id}/{mode}/s{s}") for s in seeds] for mode in ("adm", "none")}
+    paired = all(r is not None for r in runs["adm"] + runs["none"])
+    judged = runs["adm"] if all(r is not None for r in runs["adm"]) else runs["none"]
+    if any(r is None for r in judged):
+        raise CampaignError(f"condition {condition_id}: runs missing for seeds {list(seeds)}")
+    pose_err = np.array([final_pose_error(r) for r in judged])
+    legs = np.array([final_leg_error(r) for r in judged])
+    pose_worst = pose_err[np.argmax(np.abs(pose_err), axis=0), np.arange(6)]
+    leg_worst = legs[np.argmax(np.abs(legs), axis=0), np.arange(12)]
+    with_ = np.array([mean_abs_internal(r) for r in runs["adm"]]) if runs["adm"][0] is not None else None
+    without = np.array([mean_abs_internal(r) for r in runs["none"]]) if runs["none"][0] is not None else None
+    sup = suppression(with_, without) if paired else None
+    sup_worst = None if sup is None else np.min(sup, axis=0)
+    acc = acceptance(design.acceptance, pose_worst, leg_worst[:6],
+                     sup_worst if sup_worst is not None else np.zeros(0))
+    cond = design.condition(condition_id)
+    first = [r for r in (runs["adm"][0], runs["none"][0]) if r is not None]
+    return ConditionSummary(
+        cond.id, cond.load, cond.mass, cond.target.name, len(seeds), np.mean(pose_err, axis=0), pose_worst,
+        float(np.abs(legs[:, :6]).max()), float(np.abs(legs[:, 6:]).max()),
+        None if with_ is None else np.mean(with_, axis=0), None if without is None else np.mean(without, axis=0),
+        None if sup is None else np.mean(sup, axis=0), sup_worst, acc, float(first[0].time[-1]),
+        float(max(r.wall_time for r in first)),
+        int(sum(r.info["stroke_events"] for mode in runs.values() for r in mode if r is not None)))
+
+
+def condition_table(design: Any, records: list[RunRecord], condition_ids: list[int], seeds: int,
+                    seed_offset: int = 0) -> tuple[ConditionSummary, ...]:
+    """Tables 6 and 7 as data: one :class:`ConditionSummary` per condition."""
+    span = range(seed_offset, seed_offset + seeds)
+    return tuple(summarize_condition(design, records, cid, span) for cid in condition_ids)
+
+
+@dataclass(frozen=True)
+class CampaignSummary(JsonResult):
+    """A campaign: the conditions over the seeds, the fidelity, the run count and the wall time (s)."""
+
+    SCHEMA = "hexalign.campaign/1"
+    fidelity: str
+    seeds: int
+    runs: int
+    wall: float
+    conditions: tuple[ConditionSummary, ...]
+
+    @property
+    def accepted(self) -> bool:
+        """Every cell of every condition within Table 1 in the worst seed."""
+        return all(c.accepted for c in self.conditions)
+
+    def condition(self, condition_id: int) -> ConditionSummary:
+        """The summary of one condition id."""
+        for c in self.conditions:
+            if c.id == condition_id:
+                return c
+        raise KeyError(f"condition {condition_id} is not in this campaign ({[c.id for c in self.conditions]})")
+
+    def suppression_cells(self, worst: bool = False) -> np.ndarray:
+        """Suppression (conditions, 6) as fractions, mean over seeds or the worst seed."""
+        return np.array([c.suppression_worst if worst else c.suppression for c in self.conditions])
+
+    def _payload(self) -> dict[str, Any]:
+        return {"fidelity": self.fidelity, "seeds": self.seeds, "runs": self.runs, "wall_s": self.wall,
+                "accepted": self.accepted, "conditions": [c.to_dict() for c in self.conditions]}
 
 
 def run_campaign(design: Any, controller: Any, condition_ids: list[int] | None = None, seeds: int | None = None,
                  workers: int = 2, fidelity: str | None = None, seed_offset: int = 0,
-                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run the nine-condition study (or a subset) and return the tables as data.
+                 progress: Callable[[str], None] | None = None) -> CampaignSummary:
+    """Run the nine-condition study (or a subset) and return the tables as a :class:`CampaignSummary`.
 
     Raises
     ------
@@ -163,8 +270,7 @@ def run_campaign(design: Any, controller: Any, condition_ids: list[int] | None =
     records = simulate_runs(model, run_specs(design, ids, seeds, seed_offset=seed_offset), workers, progress,
                             fidelity)
     wall = time.perf_counter() - start
-    return {"fidelity": fidelity, "seeds": seeds, "wall_s": wall, "runs": len(records),
-            "conditions": condition_table(design, records, ids, seeds, seed_offset)}
+    return CampaignSummary(fidelity, seeds, len(records), wall, condition_table(design, records, ids, seeds, seed_offset))
 
 
 def stderr_progress(message: str) -> None:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write_text", "to_json"]
+__all__ = ["atomic_write_text", "to_json", "JsonResult", "keyed", "POSE_AXES", "WRENCH_AXES"]
 
 
 def to_json(data: Any) -> str:
@@ -43,3 +43,36 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+class JsonResult:
+    """Mixin of the typed results: ``to_dict()`` (JSON-ready, units in the keys) and ``to_json()``.
+
+    Each result class names its schema in ``SCHEMA`` (``"hexalign.<kind>/<version>"``); the JSON
+    carries it under ``"schema"``, first.
+    """
+
+    SCHEMA = "hexalign.result/1"
+
+    def _payload(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:
+        """The result as plain data, ``{"schema": ..., ...}``."""
+        return {"schema": self.SCHEMA, **self._payload()}
+
+    def to_json(self) -> str:
+        """:meth:`to_dict` as indented JSON text (numpy values become numbers and lists)."""
+        return to_json(self.to_dict())
+
+
+POSE_AXES = ("x", "y", "z", "phi", "theta", "psi")
+WRENCH_AXES = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+
+
+def keyed(names: tuple[str, ...], values: Any, scale: float = 1.0) -> dict[str, Any]:
+    """``{name: value * scale}`` of a vector, numbers as Python floats (booleans kept)."""
+    arr = np.asarray(values)
+    if arr.dtype == bool:
+        return {n: bool(v) for n, v in zip(names, arr)}
+    return {n: float(v) * scale for n, v in zip(names, arr)}

@@ -8,12 +8,13 @@ from typing import Any
 
 import numpy as np
 
+from .files import POSE_AXES, WRENCH_AXES, keyed
 from .loop import RunRecord
 
 __all__ = ["final_pose_error", "final_leg_error", "mean_abs_internal", "suppression", "Acceptance",
            "acceptance", "tracking_error"]
 
-COMPONENTS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+COMPONENTS = WRENCH_AXES
 
 
 def final_pose_error(record: RunRecord) -> np.ndarray:
@@ -67,9 +68,12 @@ class Acceptance:
                                             self.suppression)))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"position": self.position.tolist(), "orientation": self.orientation.tolist(),
-                "leg_length": self.leg_length.tolist(), "suppression": self.suppression.tolist(),
-                "all": self.all}
+        """Verdicts keyed by component (x, y, z; phi, theta, psi; legs 1-6; Fx..Mz), and ``all``.
+
+        ``suppression`` is empty when it was not judged (no runs without admittance to compare)."""
+        return {"position": keyed(POSE_AXES[:3], self.position), "orientation": keyed(POSE_AXES[3:], self.orientation),
+                "leg_length": [bool(v) for v in self.leg_length],
+                "suppression": keyed(WRENCH_AXES, self.suppression), "all": self.all}
 
 
 def acceptance(spec: Any, pose_error: np.ndarray, leg_error: np.ndarray,

@@ -143,7 +143,7 @@ def run_monte_carlo(design: Any, controller: Any, seeds: int, store: str | Path,
                     if progress:
                         progress(f"{finished}/{seeds} seeds")
     records = [r for r in read_store(store) if r["seed"] < seeds and r["condition"] in conditions]
-    return {"seeds": seeds, "records": len(records), "store": str(store),
+    return {"schema": "hexalign.montecarlo/1", "seeds": seeds, "records": len(records), "store": str(store),
             "conditions": statistics(records, conditions)}
 
 
@@ -155,15 +155,17 @@ def statistics(records: list[dict[str, Any]], conditions: list[int]) -> list[dic
         if not rows:
             continue
         entry: dict[str, Any] = {"id": cid, "seeds": len(rows)}
-        for key, names, worst in (("suppression_percent", COMPONENTS, np.min),
-                                  ("final_error_mm", ("x", "y", "z"), None),
-                                  ("final_error_deg", ("phi", "theta", "psi"), None),
-                                  ("internal_force_mean_abs_without", COMPONENTS, np.max),
-                                  ("internal_force_mean_abs_with", COMPONENTS, np.max)):
+        # stored key, reported key (the names of hexalign.condition/1), components, worst
+        for key, shown, names, worst in (
+                ("suppression_percent", "suppression_percent", COMPONENTS, np.min),
+                ("final_error_mm", "final_position_error_mm", ("x", "y", "z"), None),
+                ("final_error_deg", "final_orientation_error_deg", ("phi", "theta", "psi"), None),
+                ("internal_force_mean_abs_without", "internal_force_mean_abs_without_N_Nm", COMPONENTS, np.max),
+                ("internal_force_mean_abs_with", "internal_force_mean_abs_with_N_Nm", COMPONENTS, np.max)):
             values = np.array([r[key] for r in rows])
             worst_values = (worst(values, axis=0) if worst is not None
                             else values[np.argmax(np.abs(values), axis=0), np.arange(values.shape[1])])
-            entry[key] = {name: {"mean": float(np.mean(values[:, i])), "worst": float(worst_values[i]),
+            entry[shown] = {name: {"mean": float(np.mean(values[:, i])), "worst": float(worst_values[i]),
                                  "p5": float(np.percentile(values[:, i], 5)),
                                  "p95": float(np.percentile(values[:, i], 95))}
                           for i, name in enumerate(names)}

@@ -95,13 +95,15 @@ def test_reproduce_writes_report(reproduced, capsys):
             assert tracking["newton"]["failures"] == 0 and tracking["broyden"]["failures"] == 0
     assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
     assert results["certificates"]["certified"]
+    assert results["schema"] == "hexalign.reproduce/1" and results["campaign"]["schema"] == "hexalign.campaign/1"
     rows = results["campaign"]["conditions"]
     assert [r["id"] for r in rows] == list(range(1, 10))
     report = (out / "report.md").read_text()
     assert "Table 7" in report and "Stability certificates" in report and "Beyond the paper" in report
     ext = results["extensions"]
     assert max(ext["observer"]["tracking_error_band_percent"].values()) <= 5.0
-    assert ext["tuning"]["accepted"] and min(map(min, ext["tuning"]["campaign_suppression_percent"])) >= 95.0
+    assert ext["tuning"]["accepted"]
+    assert min(min(c["suppression_percent"].values()) for c in ext["tuning"]["campaign"]["conditions"]) >= 95.0
     assert ext["delay"]["tuned"]["robust_samples"] >= 5 and ext["delay"]["design"]["robust_samples"] >= 0
     from hexalign.design.spec import load_design  # noqa: PLC0415 - the tuned design file written beside the report loads
 

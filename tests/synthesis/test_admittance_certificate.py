@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from hexalign.pipeline import certify_design, position_design
+from hexalign import certify, synthesize
 from hexalign.synthesis.admittance import (AdmittanceController, AdmittanceError, AdmittanceGains,
                                   admittance_discrete)
 from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop, loop_parts_from_design,
@@ -19,7 +19,7 @@ from hexalign.synthesis.certificate import (certify, certify_passivity, compensa
 
 @pytest.fixture(scope="module")
 def controller(design):
-    return position_design(design).discrete.controller
+    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")
@@ -159,9 +159,11 @@ def test_along_motion_poses_reach_target(design, workpiece):
 
 
 def test_certify_design_summary(design, controller):
-    out = certify_design(design, controller, along_samples=2, search_max_drift=False)
-    assert out["certified"], out["reason"]
-    assert len(out["along_motion"]) == 2 * len(design.targets)
+    out = certify(design, controller, along=2, max_drift=False)
+    assert out.certified, out.reason
+    assert len(out.along_motion) == 2 * len(design.targets)
+    data = json.loads(out.to_json())
+    assert data["schema"] == "hexalign.certificate/1" and data["certified"] and "rigid-drive" in data["covers"]
 
 
 def test_delay_margin_is_certified_delay_by_delay(home_parts):

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexalign.pipeline import position_design
-from hexalign.design.spec import load_design
+from hexalign import synthesize
+from hexalign import load_design
 from hexalign.tuning import tuned_design_text, with_gains
 from hexalign.models.actuator import cylinder_physical_discrete
 from hexalign.models.geometry import WorkpieceGeometry
@@ -25,7 +25,7 @@ TUNED = Path(__file__).resolve().parents[2] / "design" / "specs" / "ms17_657_tun
 
 @pytest.fixture(scope="module")
 def controller(design):
-    return position_design(design).discrete.controller
+    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")
@@ -104,9 +104,10 @@ def test_shipped_tuned_design_tolerates_its_delay(design, controller, workpiece)
 def test_shipped_tuned_design_meets_every_cell(design, controller):
     tuned = load_design(TUNED)
     camp = run_campaign(tuned, controller, workers=2)
-    cells = np.array([list(r["suppression_percent"].values()) for r in camp["conditions"]])
+    cells = camp.suppression_cells() * 100
     assert cells.shape == (9, 6) and cells.min() >= 95.0, cells.min()
-    assert all(r["acceptance"]["all"] for r in camp["conditions"])
+    # Table 1 judged on the worst seed: every cell of the worst seed within spec too
+    assert camp.suppression_cells(worst=True).min() * 100 >= 90.0 and camp.accepted
     # the paper's gains miss the spec in the same campaign reading (Table 7 has 77.1 % and 72.1 %)
     assert tuned.admittance.damping[0] < design.admittance.damping[0]
 

@@ -8,7 +8,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from hexalign.pipeline import position_design
+from hexalign import synthesize
 from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
 from hexalign.verify.campaign import CampaignError, run_campaign, run_specs, simulate_runs
 from hexalign.verify.disturbance import asynchrony, drift_schedule
@@ -20,7 +20,7 @@ TABLE4_WITHOUT = np.array([1.7568e4, 1.7599e5, 1.7488e5, 4.2555e3, 3.5933e3, 3.8
 
 @pytest.fixture(scope="module")
 def controller(design):
-    return position_design(design).discrete.controller
+    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,7 @@ def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model)
     is switched off here: it moves the workpiece by a few um over the 650 mm arm."""
     G = ct.c2d(ct.ss(ct.tf([design.actuator.b0], [design.actuator.a0, design.actuator.a1, design.actuator.a2])),
                design.simulation.control_period, "zoh")
-    K = position_design(design).discrete.controller
+    K = synthesize(design).discrete
     s0 = float(np.real(np.squeeze(ct.feedback(ct.ss([], [], [], [[1.0]], K.dt), G * K)(1.0))))
     target = design.condition(6).target.pose
     primary, _ = workpiece.platform_poses(target)
@@ -118,9 +118,10 @@ def test_stroke_overrun_stops_with_time_and_leg(design, controller):
 
 def test_campaign_rows_and_errors(design, controller):
     out = run_campaign(design, controller, [3], seeds=1, workers=1)
-    row = out["conditions"][0]
+    row = out.to_dict()["conditions"][0]
     assert row["id"] == 3 and set(row["suppression_percent"]) == {"Fx", "Fy", "Fz", "Mx", "My", "Mz"}
-    assert row["internal_force_units"]["Mx"] == "N m" and row["duration_s"] == pytest.approx(4.0)
+    assert set(row["final_orientation_error_deg"]) == {"phi", "theta", "psi"}
+    assert row["duration_s"] == pytest.approx(4.0) and out.condition(3).suppression.shape == (6,)
     with pytest.raises(CampaignError, match="no condition"):
         run_campaign(design, controller, [12], seeds=1)
     with pytest.raises(CampaignError, match="fidelity must be"):

@@ -11,13 +11,13 @@ import time
 import pytest
 
 from hexalign.cli import main
-from hexalign.pipeline import position_design
+from hexalign import synthesize
 from hexalign.verify.montecarlo import read_store, run_monte_carlo
 
 
 @pytest.fixture(scope="module")
 def controller(design):
-    return position_design(design).discrete.controller
+    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +31,8 @@ def test_statistics_cover_every_metric(reference):
     _, out = reference
     row = out["conditions"][0]
     assert row["seeds"] == 3 and out["records"] == 3
-    for key in ("suppression_percent", "final_error_mm", "internal_force_mean_abs_without"):
+    assert out["schema"] == "hexalign.montecarlo/1"
+    for key in ("suppression_percent", "final_position_error_mm", "internal_force_mean_abs_without_N_Nm"):
         for stats in row[key].values():
             assert stats["p5"] <= stats["mean"] <= stats["p95"] or abs(stats["p5"] - stats["p95"]) < 1e-12
     fx = row["suppression_percent"]["Fx"]

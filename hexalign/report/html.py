@@ -9,7 +9,7 @@ import html
 import re
 from pathlib import Path
 
-from .outputs import atomic_write_text
+from ..outputs import atomic_write_text
 
 __all__ = ["markdown_to_html", "write_report"]
 

@@ -1,0 +1,135 @@
+"""The per-leg H-infinity position controller of a design: synthesis, cross-check, sampling.
+
+:func:`synthesize` is the public entry point (``hexalign.synthesize``): H-infinity mixed
+sensitivity of the cylinder G(s) with the design's weights by ``method`` (LMI or Riccati),
+the other route as cross-check, the controller discretised at the control period with the
+margins of the sampled loop, and the recovery from the design's leg step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import control as ct
+import numpy as np
+
+from .design.spec import Design
+from .models.actuator import cylinder_transfer_function
+from .synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
+from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
+from .synthesis.weights import weights_from_design
+from .verify.files import JsonResult
+
+__all__ = ["SynthesisResult", "synthesize"]
+
+METHODS = ("lmi", "riccati")
+
+
+@dataclass(frozen=True)
+class SynthesisResult(JsonResult):
+    """The per-leg position controller of a design and the evidence for it.
+
+    Attributes
+    ----------
+    hinf : HinfResult
+        The synthesis by ``method`` (continuous controller, gamma, solver status, notes).
+    cross_check : HinfResult or None
+        The other route; None when it refused the problem (``cross_check_error`` says why).
+    cross_check_error : str
+    sampled : DiscreteController
+        The controller discretised at the control period and the sampled loop's margins.
+    recovery_time : float
+        s, until the design's leg step is back within the leg-length spec.
+    recovery_final_error : float
+        m, the error left at the end of the step response.
+    """
+
+    SCHEMA = "hexalign.synthesis/1"
+    hinf: HinfResult
+    cross_check: HinfResult | None
+    cross_check_error: str
+    sampled: DiscreteController
+    recovery_time: float
+    recovery_final_error: float
+
+    @property
+    def controller(self) -> ct.StateSpace:
+        """Continuous controller ``u = K e`` (python-control)."""
+        return self.hinf.controller
+
+    @property
+    def discrete(self) -> ct.StateSpace:
+        """Discrete controller at the control period (``dt`` = period), ``u = K e``."""
+        return self.sampled.controller
+
+    @property
+    def gamma_opt(self) -> float:
+        return self.hinf.gamma_opt
+
+    @property
+    def method(self) -> str:
+        return self.hinf.method
+
+    def _payload(self) -> dict[str, Any]:
+        r, d = self.hinf, self.sampled
+        out: dict[str, Any] = {
+            "method": r.method, "gamma_opt": r.gamma_opt, "relaxation": r.relaxation,
+            "closed_loop_norm": r.closed_loop_norm, "status": r.status, "solve_time_s": r.solve_time,
+            "singular": r.singular, "notes": list(r.notes), "scaling": r.scaling,
+            "controller_order": int(r.controller.nstates),
+            "controller_poles_rad_s": [[float(p.real), float(p.imag)]
+                                       for p in np.linalg.eigvals(np.asarray(r.controller.A))],
+            "discrete": {"period_s": d.period, "prewarp_rad_s": d.prewarp_frequency,
+                         "gain_margin": d.gain_margin, "phase_margin_deg": d.phase_margin_deg,
+                         "crossover_rad_s": d.crossover_frequency, "delay_margin_s": d.delay_margin,
+                         "delay_margin_samples": d.delay_margin_samples,
+                         "spectral_radius": d.spectral_radius},
+            "step_recovery_s": self.recovery_time,
+            "step_final_error_mm": self.recovery_final_error * 1e3,
+        }
+        if self.cross_check is not None:
+            out["cross_check"] = {"method": self.cross_check.method,
+                                  "gamma_opt": self.cross_check.gamma_opt,
+                                  "closed_loop_norm": self.cross_check.closed_loop_norm,
+                                  "gamma_gap": r.gamma_opt / self.cross_check.gamma_opt - 1}
+        else:
+            out["cross_check"] = {"error": self.cross_check_error}
+        return out
+
+
+def synthesize(design: Design, method: str = "lmi") -> SynthesisResult:
+    """Synthesize, cross-check and discretise the position controller of ``design``.
+
+    Parameters
+    ----------
+    design : Design
+        From :func:`hexalign.load_design`.
+    method : {"lmi", "riccati"}
+        The route of the delivered controller; the other one is the cross-check.
+
+    Returns
+    -------
+    SynthesisResult
+        ``.controller`` (continuous) and ``.discrete`` (at the control period) python-control
+        ``StateSpace``, ``.gamma_opt``, margins and the step recovery.
+
+    Raises
+    ------
+    HinfError, WeightError
+        When the method is unknown, or the weights or the synthesis fail (the message says why).
+    """
+    if method not in METHODS:
+        raise HinfError(f"synthesize: method must be one of {METHODS}, got {method!r}")
+    G = cylinder_transfer_function(design.actuator)
+    W1, W2, W3 = weights_from_design(design)
+    result = mixed_sensitivity(G, W1, W2, W3, method=method)
+    other = "riccati" if method == "lmi" else "lmi"
+    try:
+        cross, cross_error = mixed_sensitivity(G, W1, W2, W3, method=other), ""
+    except HinfError as exc:
+        cross, cross_error = None, str(exc)
+    sampled = discretize(result, design.simulation.control_period, G)
+    recovery, final = output_step_recovery(sampled, G, design.disturbances.step.size,
+                                           design.acceptance.leg_length)
+    return SynthesisResult(result, cross, cross_error, sampled, recovery, final)

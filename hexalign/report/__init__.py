@@ -1,0 +1,1 @@
+"""The report: Markdown from the typed results, self-contained HTML, figures."""

@@ -1,0 +1,235 @@
+"""The report's Markdown, rendered from the typed results of :func:`hexalign.reproduce`.
+
+Published numbers appear only when the design declares a ``[reference]`` section; a user's own
+design gets its own results and nothing else.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..certification import CertificationResult
+from ..design.spec import Design
+from ..results import ReproduceResult
+from ..synthesis.tuning import AXES
+from ..tuning import TuneResult, file_units
+from ..verify.campaign import CampaignSummary
+from ..verify.files import POSE_AXES, WRENCH_AXES
+
+__all__ = ["report_markdown"]
+
+_PLATFORMS = ("primary", "secondary")
+_GREEK = {"phi": "φ", "theta": "θ", "psi": "ψ"}
+
+
+def _mark(ok: bool) -> str:
+    return "" if ok else " ✗"
+
+
+def _kinematics(kin: dict[str, Any]) -> list[str]:
+    lines = ["## Kinematics", "",
+             f"Home leg length: {kin['home_leg_length_mm'][0]:.3f} mm (all six legs); stroke window "
+             f"[{kin['stroke_window_mm'][0]:.1f}, {kin['stroke_window_mm'][1]:.1f}] mm about home.", "",
+             "| target | platform | max extension (mm) | min margin (mm) | cond J | FK Newton it. | "
+             "FK Broyden it. | tracking failures | tracking max error (m) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, entry in kin["targets"].items():
+        for label in _PLATFORMS:
+            e = entry[label]
+            tr = e["tracking"]
+            lines.append(
+                f"| {name} | {label} | {e['max_extension_mm']:.3f} | {e['min_stroke_margin_mm']:.3f} | "
+                f"{e['jacobian_condition']:.1f} | {e['fk_newton']['iterations']} | "
+                f"{e['fk_broyden']['iterations']} | "
+                f"{tr['newton']['failures'] + tr['broyden']['failures']} | "
+                f"{max(tr['newton']['max_pose_error'], tr['broyden']['max_pose_error']):.2e} |")
+    return lines + ["", "Tracking: FK of the planned trajectory at the control period, each solve "
+                    "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", ""]
+
+
+def _certificates(cert: CertificationResult) -> list[str]:
+    lines = ["## Stability certificates of the admittance loop", "",
+             f"Verdict: **{'certified' if cert.certified else 'NOT certified'}**"
+             + (f" ({cert.reason})" if cert.reason else ""), "",
+             f"Plant covered: {cert.covers}.", "",
+             "| certificate | verdict | decay rate | claim |", "|---|---|---|---|"]
+    for c in (cert.nominal, cert.robust, cert.passivity):
+        rate = f"{c.decay_rate:.6f}" if c.decay_rate else "-"
+        lines.append(f"| {c.kind} | {'certified' if c.certified else 'not certified'} | {rate} | {c.claim} |")
+    ok = sum(a.certified for a in cert.along_motion)
+    lines += ["", f"Along the motion: {ok}/{len(cert.along_motion)} poses certified at drift "
+              f"{cert.drift:g}. Largest certified drift: {cert.max_drift:.3f}."
+              + (f" Delay margin: {cert.max_delay_samples} extra samples of wrench delay (nominal gains)."
+                 if cert.max_delay_samples is not None else ""), ""]
+    return lines
+
+
+def _campaign(design: Design, camp: CampaignSummary) -> list[str]:
+    acc, ref = design.acceptance, design.reference
+    angles = " | ".join(f"{_GREEK[a]} (deg)" for a in POSE_AXES[3:])
+    lines = ["## Nine working conditions (Tables 5-7)", "",
+             f"{camp.runs} runs ({camp.fidelity}, {camp.seeds} disturbance seeds, mean and worst "
+             f"over the seeds) in {camp.wall:.1f} s. ✗ marks a cell outside Table 1 "
+             f"(±{acc.position * 1e3:g} mm, ±{np.rad2deg(acc.orientation):g} deg, ≥ {acc.suppression:.0%}).", "",
+             "### Table 6: final workpiece pose error (actual − target, mean over seeds)", "",
+             f"| id | load | range | x (mm) | y (mm) | z (mm) | {angles} | legs at 4 s (mm) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for c in camp.conditions:
+        a = c.acceptance
+        cells = [f"{v * 1e3:+.4f}{_mark(ok)}" for v, ok in zip(c.final_error[:3], a.position)]
+        cells += [f"{np.rad2deg(v):+.4f}{_mark(ok)}" for v, ok in zip(c.final_error[3:], a.orientation)]
+        legs = f"{c.leg_error_final_max * 1e3:.4f}{_mark(bool(np.all(a.leg_length)))}"
+        lines.append(f"| {c.id} | {c.load} | {c.target} | " + " | ".join(cells) + f" | {legs} |")
+    if ref is not None and ref.final_error is not None:
+        cid, err = ref.final_error
+        shown = [f"{a} {v * 1e3:+.4f} mm" for a, v in zip(POSE_AXES[:3], err[:3])]
+        shown += [f"{a} {np.rad2deg(v):+.4f} deg" for a, v in zip(POSE_AXES[3:], err[3:])]
+        lines += ["", f"Reference ({ref.source}), condition {cid}: " + ", ".join(shown)]
+    lines += ["", "### Table 7: internal force-moment suppression, % (mean; worst over seeds)", "",
+              "| id | load | range | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|---|---|"]
+    for c in camp.conditions:
+        ok = c.acceptance.suppression
+        cells = [f"{m * 100:.1f}; {w * 100:.1f}{_mark(o)}" for m, w, o in zip(c.suppression, c.suppression_worst, ok)]
+        lines.append(f"| {c.id} | {c.load} | {c.target} | " + " | ".join(cells) + " |")
+    if ref is not None and ref.suppression:
+        lines += ["", f"Reference ({ref.source}), %:", "", "| id | " + " | ".join(WRENCH_AXES) + " |",
+                  "|---|---|---|---|---|---|---|"]
+        for cid, row in sorted(ref.suppression.items()):
+            lines.append(f"| {cid} | " + " | ".join(f"{v * 100:.1f}{_mark(v >= acc.suppression)}" for v in row) + " |")
+    lines += ["", "Mean |F_in| without admittance (N, N m), condition by condition:", "",
+              "| id | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|"]
+    for c in camp.conditions:
+        lines.append(f"| {c.id} | " + " | ".join(f"{v:.4g}" for v in c.internal_force_without) + " |")
+    lines += ["", "In the rigid-drive plant the load does not enter the loop (irreversible drives), so "
+              "conditions that share a target give the same numbers; the secondary's legs at 4 s still "
+              "follow the moving asynchrony and are reported in results.json, not judged.", ""]
+    return lines
+
+
+def _position(design: Design, r: ReproduceResult) -> list[str]:
+    pos, d = r.position, r.position.sampled
+    ref = design.reference
+    cross = (f"| gamma_opt ({pos.cross_check.method}, cross-check) | {pos.cross_check.gamma_opt:.6f} (gap "
+             f"{pos.gamma_opt / pos.cross_check.gamma_opt - 1:+.1e}) |" if pos.cross_check is not None else
+             f"| cross-check | refused: {pos.cross_check_error} |")
+    paper = (f" (reference: about {ref.step_recovery * 1e3:g} ms)" if ref is not None and ref.step_recovery
+             else "")
+    return [
+        "## Position controller (H-infinity mixed sensitivity, eqs. 9-12, 16, 17)", "",
+        "| quantity | value |", "|---|---|",
+        f"| gamma_opt ({pos.method}) | {pos.gamma_opt:.6f} |", cross,
+        f"| closed-loop norm of the delivered controller | {pos.hinf.closed_loop_norm:.6f} "
+        f"(relaxation {pos.hinf.relaxation:.1%}) |",
+        f"| controller order | {int(pos.controller.nstates)} |",
+        f"| sampled loop at {d.period * 1e3:g} ms: gain margin | {d.gain_margin:.2f} |",
+        f"| phase margin | {d.phase_margin_deg:.1f} deg at {d.crossover_frequency:.0f} rad/s |",
+        f"| delay margin | {d.delay_margin * 1e3:.2f} ms ({d.delay_margin_samples:.1f} samples) |",
+        f"| {design.disturbances.step.size * 1e3:g} mm output step back within "
+        f"{design.acceptance.leg_length * 1e3:g} mm after | {pos.recovery_time * 1e3:.0f} ms{paper} |",
+        f"| the same step on leg {design.disturbances.step.leg} in the closed loop (condition "
+        f"{r.figure_runs['condition']}) | {r.figure_runs['step_recovery_in_loop_s'] * 1e3:.0f} ms |",
+        "",
+        "![Loop shapes: S, T, KS against gamma/|W|](loop_shapes.png)",
+        "",
+        "![Leg tracking errors of both platforms, with and without the leg step (Fig. 7a-d)](leg_tracking.png)",
+        "",
+        "![Workpiece pose and internal force and moment over time (Fig. 8a-d)](workpiece_forces.png)",
+        "",
+        "Not yet in this report: the multibody fidelity (experimental).", ""]
+
+
+def _observer(obs: dict[str, Any]) -> list[str]:
+    def row(label: str, key: str) -> str:
+        return f"| {label} | " + " | ".join(f"{obs[key][c]:.2f}" for c in WRENCH_AXES) + " |"
+
+    return ["### Internal force from the legs' own force sensors", "",
+            f"Condition {obs['condition']}, seed 0: the admittance is driven by the leg-force observer "
+            f"(12 axial forces with {obs['noise_fraction']:.0%} Gaussian noise of the reading; platform and leg "
+            "dynamics removed by closed-chain inverse dynamics; the split of the two platforms' wrenches uses the "
+            "plant's own load share, see models/coupling.py) instead of the bushing reading. Tracking error = "
+            "RMS(estimate − bushing F_in) / RMS(bushing F_in); the band-limited one compares both below "
+            f"{obs['band_hz']:g} Hz (zero-phase low-pass), where the admittance acts.", "",
+            "| | " + " | ".join(WRENCH_AXES) + " |", "|---|" + "---|" * 6,
+            row("tracking error, raw (%)", "tracking_error_percent"),
+            row(f"tracking error below {obs['band_hz']:g} Hz (%)", "tracking_error_band_percent"),
+            row("suppression, legs-driven (%)", "suppression_legs_percent"),
+            row("suppression, bushing-driven (%)", "suppression_bushing_percent"), "",
+            f"Mean resultant of the two platforms' wrenches on the workpiece (should be its weight "
+            f"{obs['expected_weight_N']:.1f} N up): Fz {obs['resultant_mean'][2]:.1f} N. "
+            "The raw moment error is the sensors' noise floor: 1 % of legs that carry kilonewtons of force is "
+            "several N m on moments of tens of N m; the admittance filters it (suppression is unchanged).", "",
+            "![Internal force: bushing reading and the leg-force observer](observer.png)", ""]
+
+
+def _tuning(tun: TuneResult, design_cells: np.ndarray) -> list[str]:
+    verdict = "accepted" if tun.accepted else f"NOT accepted ({tun.reason})"
+    cert, search = tun.certification, tun.search
+    lines = ["### Certified tuning of the admittance gains", "",
+             f"`hexalign tune`: {verdict}. Per-axis search on the design's {tun.seeds} asynchrony draws "
+             f"(modulus margin {tun.modulus_margin:g} at every drift vertex and every wrench delay up to "
+             f"{tun.min_delay} samples), {search.evaluations} surrogate evaluations in "
+             f"{search.wall_time:.1f} s; certificates of the tuned gains: "
+             f"{'certified' if cert.certified else 'NOT certified'} at drift {cert.drift:g}, "
+             f"{sum(a.certified for a in cert.along_motion)}/{len(cert.along_motion)} poses along the motions, "
+             f"delay certified up to {tun.certified_delay_samples} samples."
+             + (f" Tuned design file: `{Path(tun.written).name}`." if tun.written else ""), "",
+             "| key (design-file units) | design | tuned |", "|---|---|---|"]
+    before, after = file_units(tun.gains_start), file_units(tun.gains)
+    for key, values in before.items():
+        lines.append(f"| {key} | {', '.join(f'{v:.4g}' for v in values)} | "
+                     f"{', '.join(f'{v:.4g}' for v in after[key])} |")
+    lines += ["", "| axis | surrogate worst seed, design (%) | surrogate worst seed, tuned (%) | "
+              "sensitivity peak (tuned) |", "|---|---|---|---|"]
+    for a, b, c, p in zip(AXES, search.predicted_worst_start, search.predicted_worst, search.sensitivity_peak):
+        lines.append(f"| {a} | {b * 100:.2f} | {c * 100:.2f} | {p:.2f} |")
+    cells = tun.campaign.suppression_cells() * 100
+    worst = tun.campaign.suppression_cells(worst=True) * 100
+    lines += ["", "Table 7 with the design's gains and with the tuned ones (nonlinear loop, mean over seeds; "
+              "tuned worst seed in brackets), %:", "",
+              "| id | " + " | ".join(WRENCH_AXES) + " |", "|---|" + "---|" * 6]
+    for i, c in enumerate(tun.campaign.conditions):
+        lines.append(f"| {c.id} | " + " | ".join(f"{p:.1f} → {t:.1f} ({w:.1f})" for p, t, w in
+                                                zip(design_cells[i], cells[i], worst[i])) + " |")
+    lines += ["", f"Lowest cell: design {design_cells.min():.2f} %, tuned {cells.min():.2f} % "
+              f"(worst seed {worst.min():.2f} %); positioning within spec with the tuned gains: "
+              f"{tun.positioning_within_spec}.", ""]
+    return lines
+
+
+def _delay(design: Design, dl: dict[str, Any]) -> list[str]:
+    lines = ["### Delay margin of the admittance loop", "",
+             f"Most extra samples ({dl['period_s'] * 1e3:g} ms each) of wrench-measurement delay for which the "
+             "LMI certificate holds at every delay up to it (state augmentation, numpy re-check), at home; the "
+             f"search stops at {dl['limit']}.", "",
+             f"| gains | certified delay, robust to ±{design.disturbances.drift.fraction:g} drift | first failure |",
+             "|---|---|---|"]
+    for name in ("design", "tuned"):
+        if name in dl:
+            lines.append(f"| {name} | {dl[name]['robust_samples']} samples "
+                         f"({dl[name]['robust_samples'] * dl['period_s'] * 1e3:g} ms) | {dl[name]['first_failure']} |")
+    return lines + ["", "The tuned gains buy suppression with speed: their admittance loop is faster and tolerates "
+                    "less delay; `hexalign tune --min-delay-samples` sets the delay it must keep.", ""]
+
+
+def report_markdown(design: Design, r: ReproduceResult) -> str:
+    """The whole report of a :class:`hexalign.pipeline.ReproduceResult` as Markdown."""
+    versions = ", ".join(f"{k} {v}" for k, v in r.versions.items())
+    ident = r.identification
+    lines = [f"# hexalign report: {design.name}", "", f"Design file `{design.source}` (sha256 `{design.sha256}`).",
+             "", f"Versions: {versions}.", ""]
+    lines += _kinematics(r.kinematics)
+    lines += _certificates(r.certification)
+    lines += _campaign(design, r.campaign)
+    lines += ["## Electric cylinder (eq. 16), re-identified from a simulated step", "",
+              f"{ident['samples']} samples, {ident['noise_fraction']:.0%} noise: "
+              + ", ".join(f"{k} = {ident['identified'][k]:.6g} (design {ident['design'][k]:.6g}, "
+                          f"{ident['relative_error'][k]:+.2%})" for k in ("a1", "a2", "b0")), ""]
+    lines += _position(design, r)
+    lines += ["## Beyond the paper", ""]
+    lines += _observer(r.observer)
+    lines += _tuning(r.tuning, r.campaign.suppression_cells() * 100)
+    lines += _delay(design, r.delay)
+    return "\n".join(lines)

@@ -1,0 +1,52 @@
+"""The result of :func:`hexalign.reproduce` (its own module: the pipeline makes it, the report reads it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .certification import CertificationResult
+from .position import SynthesisResult
+from .tuning import TuneResult
+from .verify.campaign import CampaignSummary
+from .verify.files import JsonResult
+
+__all__ = ["ReproduceResult"]
+
+
+@dataclass(frozen=True)
+class ReproduceResult(JsonResult):
+    """Everything :func:`reproduce` computed, and the files it wrote.
+
+    ``kinematics``, ``identification``, ``observer``, ``delay`` and ``figure_runs`` are JSON-ready
+    dicts (units in the keys); the rest are the typed results of the public API.
+    """
+
+    SCHEMA = "hexalign.reproduce/1"
+    design: dict[str, str]
+    versions: dict[str, str]
+    kinematics: dict[str, Any]
+    identification: dict[str, Any]
+    position: SynthesisResult
+    certification: CertificationResult
+    campaign: CampaignSummary
+    observer: dict[str, Any]
+    tuning: TuneResult
+    delay: dict[str, Any]
+    figure_runs: dict[str, Any]
+    wall: float
+    out_dir: Path | None = None
+    files: tuple[Path, ...] = ()
+
+    @property
+    def accepted(self) -> bool:
+        """Certified, and every cell of the campaign within Table 1 in the worst seed."""
+        return self.certification.certified and self.campaign.accepted
+
+    def _payload(self) -> dict[str, Any]:
+        return {"design": self.design, "versions": self.versions, "kinematics": self.kinematics,
+                "actuator_identification": self.identification, "position_controller": self.position.to_dict(),
+                "certificates": self.certification.to_dict(), "campaign": self.campaign.to_dict(),
+                "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay},
+                "figure_runs": self.figure_runs, "wall_s": self.wall}

@@ -1,0 +1,129 @@
+"""Time-domain evidence of a design: one working condition (``hexalign.simulate``) or the campaign
+of the nine (``hexalign.campaign``), both described by the same
+:class:`~hexalign.verify.campaign.ConditionSummary`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import control as ct
+import numpy as np
+
+from .design.spec import Design
+from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
+                              simulate_runs, summarize_condition)
+from .verify.files import WRENCH_AXES, JsonResult, keyed
+from .verify.loop import LoopModel, RunRecord
+from .verify.metrics import tracking_error
+
+__all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
+
+FIDELITIES = ("rigid-drive", "multibody")
+
+
+@dataclass(frozen=True)
+class SimulationResult(JsonResult):
+    """One working condition at one disturbance draw.
+
+    Attributes
+    ----------
+    condition : ConditionSummary
+        The same summary a campaign gives for this condition (one seed).
+    fidelity : str
+    seed : int
+        Offset added to the design's disturbance seeds.
+    runs : tuple of RunSummary
+        The run with admittance (when simulated) and the run without.
+    records : tuple of RunRecord
+        The time series (SI), in the order of ``runs``; not in the JSON.
+    observer_tracking_error, observer_tracking_error_band : ndarray (6,) or None
+        RMS error of the leg-force observer's F_in against the bushing's, raw and below 10 Hz
+        (fraction), when the design's force source is the legs.
+    """
+
+    SCHEMA = "hexalign.simulation/1"
+    condition: ConditionSummary
+    fidelity: str
+    seed: int
+    runs: tuple[RunSummary, ...]
+    records: tuple[RunRecord, ...]
+    observer_tracking_error: np.ndarray | None = None
+    observer_tracking_error_band: np.ndarray | None = None
+
+    def _payload(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"fidelity": self.fidelity, "seed": self.seed, "condition": self.condition.to_dict(),
+                               "runs": [r.to_dict() for r in self.runs]}
+        if self.observer_tracking_error is not None:
+            out["observer_tracking_error_percent"] = keyed(WRENCH_AXES, self.observer_tracking_error, 100.0)
+            out["observer_tracking_error_below_10Hz_percent"] = keyed(WRENCH_AXES, self.observer_tracking_error_band,
+                                                                      100.0)
+        return out
+
+
+def _fidelity(design: Design, fidelity: str | None) -> str:
+    chosen = fidelity or design.simulation.fidelity
+    if chosen not in FIDELITIES:
+        raise CampaignError(f"fidelity must be one of {FIDELITIES}, got {chosen!r}")
+    return chosen
+
+
+def _controller(design: Design, controller: ct.StateSpace | None) -> ct.StateSpace:
+    if controller is not None:
+        return controller
+    from .position import synthesize  # noqa: PLC0415
+
+    return synthesize(design).discrete
+
+
+def simulate(design: Design, condition: int, fidelity: str | None = None, admittance: bool = True, seed: int = 0,
+             controller: ct.StateSpace | None = None, workers: int | None = None) -> SimulationResult:
+    """One condition of the design's Table 5 in the primary-secondary loop (4 s at the control rate).
+
+    Parameters
+    ----------
+    design : Design
+    condition : int
+        Condition id.
+    fidelity : {"rigid-drive", "multibody"}, optional
+        Default: the design's ``[simulation] fidelity``.
+    admittance : bool
+        True: the run with admittance and the run without (for the suppression); False: without only.
+    seed : int
+        Added to the design's disturbance seeds.
+    controller : control.StateSpace, optional
+        Discrete per-leg controller; synthesized from the design when omitted.
+    workers : int, optional
+        Processes (default: 2 on multibody, 1 on rigid-drive).
+    """
+    cond = design.condition(condition)
+    fidelity = _fidelity(design, fidelity)
+    model = LoopModel.from_design(design, _controller(design, controller))
+    modes = (True, False) if admittance else (False,)
+    specs = run_specs(design, [cond.id], 1, admittance=modes, seed_offset=seed)
+    workers = workers if workers is not None else (2 if fidelity == "multibody" else 1)
+    records = simulate_runs(model, specs, workers=workers, fidelity=fidelity)
+    summary = summarize_condition(design, records, cond.id, range(seed, seed + 1))
+    raw = band = None
+    legs = [r for r in records if r.internal_force_estimate is not None]
+    if legs:
+        raw = tracking_error(legs[0].internal_force_estimate, legs[0].internal_force, model.period)
+        band = tracking_error(legs[0].internal_force_estimate, legs[0].internal_force, model.period, band=10.0)
+    runs = tuple(RunSummary.of(r, mode) for r, mode in zip(records, modes))
+    return SimulationResult(summary, fidelity, seed, runs, tuple(records), raw, band)
+
+
+def campaign(design: Design, conditions: list[int] | None = None, seeds: int | None = None,
+             fidelity: str | None = None, workers: int = 2, controller: ct.StateSpace | None = None,
+             progress: Callable[[str], None] | None = None) -> CampaignSummary:
+    """The working conditions (default: all), with and without admittance, over ``seeds`` draws.
+
+    Returns
+    -------
+    CampaignSummary
+        One :class:`ConditionSummary` per condition (mean and worst over the seeds), ``accepted``.
+    """
+    if workers < 1:
+        raise CampaignError(f"workers must be >= 1, got {workers}")
+    return run_campaign(design, _controller(design, controller), conditions, seeds, workers,
+                        _fidelity(design, fidelity), progress=progress)
