@@ -74,6 +74,11 @@ def tuned_design_text(source_text: str, gains: AdmittanceGains, note: str) -> st
     return "\n".join(header + lines) + "\n"
 
 
+def _positioning(campaign: CampaignSummary) -> bool:
+    return all(all(np.all(getattr(c.acceptance, k)) for k in ("position", "orientation", "leg_length"))
+               for c in campaign.conditions)
+
+
 @dataclass(frozen=True)
 class TuneResult(JsonResult):
     """What :func:`tune` found and proved.
@@ -116,8 +121,8 @@ class TuneResult(JsonResult):
 
     @property
     def positioning_within_spec(self) -> bool:
-        return all(all(np.all(getattr(c.acceptance, k)) for k in ("position", "orientation", "leg_length"))
-                   for c in self.campaign.conditions)
+        """Pose and leg-length cells of the validation campaign within Table 1."""
+        return _positioning(self.campaign)
 
     def _payload(self) -> dict[str, Any]:
         certs = self.certification
@@ -205,8 +210,7 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
     cells = campaign.suppression_cells() * 100
     worst_cells = campaign.suppression_cells(worst=True) * 100
     spec = design.acceptance.suppression * 100
-    positioning = all(all(np.all(getattr(c.acceptance, k)) for k in ("position", "orientation", "leg_length"))
-                      for c in campaign.conditions)
+    positioning = _positioning(campaign)
     reasons = []
     if not certs.certified:
         reasons.append(f"not certified: {certs.reason}")

@@ -1,7 +1,7 @@
 """The electric cylinder of eq. (16): ``G(s) = b0 / (a0 s^2 + a1 s + a2)``.
 
 G maps the commanded cylinder extension to the actual extension (m/m, unit DC
-gain for the paper's numbers); SPEC.md: the loop acts on the extension, not on
+gain for the paper's numbers); docs/readings.md §7: the loop acts on the extension, not on
 the absolute leg length.
 """
 

@@ -158,7 +158,7 @@ class StewartGeometry:
     def from_layout(cls, moving_radius: float, fixed_radius: float, alpha: float, beta: float,
                     moving_pair_centre: float, home_height: float, stroke_min: float,
                     stroke_max: float) -> "StewartGeometry":
-        """Crossed layout (SPEC.md): every moving pair is split between two fixed pairs.
+        """Crossed layout (docs/readings.md §2): every moving pair is split between two fixed pairs.
 
         The moving pairs are centred at ``moving_pair_centre + k*120deg`` with
         separation alpha, the fixed pairs half-way between them (60 degrees

@@ -17,8 +17,8 @@ from ..models.errors import HexalignError
 
 __all__ = ["WeightError", "make_weight", "check_weight", "weights_from_design"]
 
-# SPEC.md explains the reading of eq. (17) that makes W2 and W3 proper, stable weights
-_SPEC_HINT = ("the paper's printed W3 = (900/s)/(s/2400+1) has a pole at s = 0; SPEC.md reads it as "
+# docs/readings.md §8 explains the reading of eq. (17) that makes W2 and W3 proper, stable weights
+_W3_READING = ("the paper's printed W3 = (900/s)/(s/2400+1) has a pole at s = 0; hexalign reads it (docs/readings.md §8) as "
               "W3 = (s/900)/(s/2400+1), a high-frequency robustness weight")
 
 
@@ -52,7 +52,7 @@ def check_weight(weight: ct.TransferFunction, name: str = "W", imag_tol: float =
     if on_axis:
         at_zero = any(abs(p) <= imag_tol for p in on_axis)
         where = "at s = 0" if at_zero else f"at s = {on_axis[0]:.4g}"
-        hint = f"; {_SPEC_HINT}" if at_zero else ""
+        hint = f"; {_W3_READING}" if at_zero else ""
         raise WeightError(f"{name} has a pole on the imaginary axis ({where}): the generalized plant "
                           f"is then not stabilizable/detectable and the H-infinity problem is ill-posed; "
                           f"move the pole into the left half-plane{hint}")

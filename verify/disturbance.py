@@ -2,7 +2,7 @@
 
 - asynchrony: Delta q(t) added to the secondary's command, a clamped cubic spline through
   uniform random knots (zero at t = 0), each component scaled to the design's mean absolute
-  value, plus Gaussian noise of ``noise_fraction`` of it (SPEC.md reading);
+  value, plus Gaussian noise of ``noise_fraction`` of it (docs/readings.md §13.1);
 - U-joint clearance: each joint's radial clearance taken up along the leg by its axial load,
   a leg-length offset of ``2 c tanh(f / f0)`` (two joints per leg, smooth in the sign of the load);
 - the leg step of Fig. 7b, d;

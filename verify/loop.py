@@ -16,7 +16,7 @@ implicitly (the servo screws and the bushing are the stiff parts). With a screw 
 the design's 2e9 N/m the cantilevered workpiece rocks on the primary's screws below the position
 loop's crossover and the closed loop oscillates at ~35 Hz until it diverges.
 
-The loop acts on extensions (SPEC.md): G maps commanded to actual extension.
+The loop acts on extensions (docs/readings.md §7): G maps commanded to actual extension.
 """
 
 from __future__ import annotations

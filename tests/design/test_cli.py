@@ -165,7 +165,7 @@ def test_synthesize_literal_w3_is_a_clear_error(tmp_path, capsys):
     path.write_text(text)
     assert main(["synthesize", str(path)]) == 2
     err = capsys.readouterr().err
-    assert "[weights.W3] has a pole on the imaginary axis (at s = 0)" in err and "SPEC.md" in err
+    assert "[weights.W3] has a pole on the imaginary axis (at s = 0)" in err and "docs/readings.md §8" in err
     assert "Traceback" not in err
 
 

@@ -20,7 +20,7 @@ def test_baseline_loads_in_si(design):
     assert design.platform.home_height == pytest.approx(0.3154599)
     assert design.placement.secondary_base.tolist() == pytest.approx([1.3, 0, 0])
     assert design.loads["heavy"] == pytest.approx(1387.1412)
-    # admittance (SPEC.md units N, mm, rad): 10 N s^2/mm = 1e4 kg; 1e5 N mm s^2/rad = 100 kg m^2
+    # admittance (docs/readings.md §10: units N, mm, rad): 10 N s^2/mm = 1e4 kg; 1e5 N mm s^2/rad = 100 kg m^2
     assert design.admittance.mass.tolist() == pytest.approx([1e4] * 3 + [100.0] * 3)
     assert design.admittance.damping.tolist() == pytest.approx([2.5e6] * 3 + [1e4] * 3)
     assert design.admittance.stiffness.tolist() == pytest.approx([1e5] * 3 + [1e3] * 3)

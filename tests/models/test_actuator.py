@@ -13,7 +13,7 @@ from hexalign.models.actuator import (IdentificationError, cylinder_discrete, cy
 
 def test_eq16_numbers(design):
     wn, zeta = natural_frequency_damping(design.actuator)
-    assert wn == pytest.approx(1097.7, abs=0.1) and zeta == pytest.approx(0.877, abs=1e-3)  # SPEC.md
+    assert wn == pytest.approx(1097.7, abs=0.1) and zeta == pytest.approx(0.877, abs=1e-3)  # docs/readings.md §6
     assert np.squeeze(cylinder_transfer_function(design.actuator)(0)) == pytest.approx(1.0)
 
 

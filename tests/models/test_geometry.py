@@ -1,4 +1,4 @@
-"""Geometry against SPEC.md's layout reading and closed forms."""
+"""Geometry against the layout reading of docs/readings.md §2 and closed forms."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ def _polar_deg(points):
 
 
 def test_layout_matches_spec_reading(geometry):
-    # SPEC.md: a_i at 80, 100, 200, 220, 320, 340 deg; b_i at 45, 135, 165, 255, 285, 15 deg
+    # docs/readings.md §2: a_i at 80, 100, 200, 220, 320, 340 deg; b_i at 45, 135, 165, 255, 285, 15 deg
     np.testing.assert_allclose(_polar_deg(geometry.moving_points), [80, 100, 200, 220, 320, 340])
     np.testing.assert_allclose(_polar_deg(geometry.fixed_points), [45, 135, 165, 255, 285, 15])
     np.testing.assert_allclose(np.linalg.norm(geometry.moving_points, axis=1), 0.125)

@@ -34,7 +34,7 @@ def test_vertical_translation_closed_form(geometry):
 def test_extensive_target_uses_spec_stroke(geometry, workpiece, design):
     primary, _ = workpiece.platform_poses(design.targets["extensive"].pose)
     extension = stroke_check(geometry, inverse_kinematics(geometry, primary)).extension
-    np.testing.assert_allclose(extension.max() * 1e3, 177.3, atol=0.05)  # SPEC.md
+    np.testing.assert_allclose(extension.max() * 1e3, 177.3, atol=0.05)  # docs/readings.md §3
 
 
 def test_ik_is_batched(geometry):

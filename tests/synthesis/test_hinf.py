@@ -31,7 +31,7 @@ def paper_results(paper):
 
 def test_paper_gamma_lmi_reaches_riccati(paper_results):
     lmi, ric = paper_results["lmi"], paper_results["riccati"]
-    assert ric.gamma_opt == pytest.approx(2.6714, abs=5e-4)  # SPEC.md
+    assert ric.gamma_opt == pytest.approx(2.6714, abs=5e-4)  # docs/readings.md §9
     assert abs(lmi.gamma_opt / ric.gamma_opt - 1) <= 1e-4
     assert lmi.status == "optimal"
 
@@ -49,7 +49,7 @@ def test_paper_closed_loop_checked_independently(paper, paper_results, method):
     peak = np.max(np.sqrt(sum(np.abs(np.squeeze(blk(1j * omega))) ** 2 for blk in stack)))
     assert peak <= res.closed_loop_norm * (1 + 1e-3)
     assert res.stable
-    # the DC sensitivity of SPEC.md, and no far pole left for the 1 kHz discretisation
+    # the DC sensitivity of docs/readings.md §9, and no far pole left for the 1 kHz discretisation
     assert abs(np.squeeze(S(0))) == pytest.approx(2.2e-4, rel=0.05)
     assert np.max(np.abs(np.linalg.eigvals(np.asarray(res.controller.A)))) < 1e6
 
@@ -59,7 +59,7 @@ def test_paper_without_w3(paper):
     P = mixed_sensitivity_plant(G, W1, W2)
     g_lmi = optimal_gamma(P, 1, 1, "lmi")
     g_ric = optimal_gamma(P, 1, 1, "riccati")
-    assert g_ric == pytest.approx(2.6653, abs=5e-4)  # SPEC.md
+    assert g_ric == pytest.approx(2.6653, abs=5e-4)  # docs/readings.md §9
     assert abs(g_lmi / g_ric - 1) <= 1e-4
 
 
@@ -136,7 +136,7 @@ def test_d11_nonzero_both_routes_agree():
 
 
 def test_literal_w3_is_a_clear_error(design):
-    with pytest.raises(WeightError, match="pole on the imaginary axis \\(at s = 0\\).*SPEC.md"):
+    with pytest.raises(WeightError, match="pole on the imaginary axis \\(at s = 0\\).*readings.md §8"):
         make_weight([900.0], [1 / 2400, 1.0, 0.0], "W3")
 
 

@@ -90,7 +90,7 @@ def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model)
     predicted = workpiece.workpiece_pose_from_primary(settled.pose) - target
     run = simulate(dataclasses.replace(model, clearance=0.0), run_specs(design, [6], 1, admittance=(True,)))[0]
     np.testing.assert_allclose(final_pose_error(run), predicted, atol=2e-7)
-    # SPEC.md: the final errors are -S(0) dq to within a few 1e-4 mm (z: dq = 100 mm)
+    # docs/readings.md §16: the final errors are -S(0) dq to within a few 1e-4 mm (z: dq = 100 mm)
     assert predicted[2] == pytest.approx(-s0 * (target[2] - workpiece.home_pose[2]), abs=6e-7)
 
 
