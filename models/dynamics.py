@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from .actuator import servo_force
-from .geometry import StewartGeometry, euler_rate_matrix, euler_zyx, rotation_zyx
+from .geometry import StewartGeometry, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx, rotation_zyx
 
 __all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
            "rk4_step", "implicit_step"]
@@ -87,9 +87,8 @@ def _leg_frame(direction: np.ndarray) -> np.ndarray:
 
 def _rod_inertia(mass: float, length: float, radius: float = 0.02) -> pin.Inertia:
     """Uniform rod along z, centred at its frame's z = length/2."""
-    ixx = mass * (3 * radius**2 + length**2) / 12.0
-    izz = 0.5 * mass * radius**2
-    return pin.Inertia(mass, np.array([0.0, 0.0, 0.5 * length]), np.diag([ixx, ixx, izz]))
+    about_centre = pin.Inertia.FromCylinder(mass, radius, length)
+    return pin.Inertia(mass, np.array([0.0, 0.0, 0.5 * length]), about_centre.inertia)
 
 
 @dataclass
@@ -129,9 +128,7 @@ def _add_platform_body(model: pin.Model, geometry: StewartGeometry, mass: float,
                        name: str) -> int:
     joint = model.addJoint(0, pin.JointModelFreeFlyer(), base, name)
     radius, thick = float(np.linalg.norm(geometry.moving_points[0, :2])), 0.02
-    model.appendBodyToJoint(joint, pin.Inertia(
-        mass, np.zeros(3), np.diag([mass * (3 * radius**2 + thick**2) / 12] * 2 + [mass * radius**2 / 2])),
-        pin.SE3.Identity())
+    model.appendBodyToJoint(joint, pin.Inertia.FromCylinder(mass, radius, thick), pin.SE3.Identity())
     return joint
 
 
@@ -276,8 +273,7 @@ class StewartDynamics:
         a = np.zeros(self.model.nv)
         rot = rotation_zyx(pose[3:])
         e = euler_rate_matrix(pose[3:])
-        h = 1e-7
-        e_dot = (euler_rate_matrix(pose[3:] + h * pose_rate[3:]) - euler_rate_matrix(pose[3:] - h * pose_rate[3:])) / (2 * h)
+        e_dot = euler_rate_matrix_dot(pose[3:], pose_rate[3:])
         omega_dot_w = e @ pose_acc[3:] + e_dot @ pose_rate[3:]
         i = self.v_index_platform
         v_b, w_b = v[i:i + 3], v[i + 3:i + 6]
@@ -389,10 +385,8 @@ class DualAssembly:
             self.platform_joints.append(joint)
             self.ids.append(_add_platform(model, geometry, masses, base, f"{name}_", joint))
         self.workpiece_joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "workpiece")
-        sx, sy, sz = np.asarray(workpiece.size)
-        model.appendBodyToJoint(self.workpiece_joint, pin.Inertia(load_mass, np.zeros(3), np.diag(
-            [load_mass * (sy**2 + sz**2) / 12, load_mass * (sx**2 + sz**2) / 12,
-             load_mass * (sx**2 + sy**2) / 12])), pin.SE3.Identity())
+        sx, sy, sz = (float(v) for v in workpiece.size)
+        model.appendBodyToJoint(self.workpiece_joint, pin.Inertia.FromBox(load_mass, sx, sy, sz), pin.SE3.Identity())
         self.model, self.data = model, model.createData()
         self.primary_attachment = pin.SE3(np.eye(3), np.asarray(workpiece.primary_attachment))
         self.secondary_attachment = pin.SE3(np.eye(3), np.asarray(workpiece.secondary_attachment))

@@ -18,7 +18,7 @@ __all__ = [
     "crossed_layout",
     "rotation_zyx",
     "euler_zyx",
-    "euler_rate_matrix",
+    "euler_rate_matrix", "euler_rate_matrix_dot",
     "pose_to_transform",
     "transform_to_pose",
 ]
@@ -69,6 +69,19 @@ def euler_rate_matrix(angles: np.ndarray) -> np.ndarray:
     out[..., 0, 0], out[..., 0, 1] = ct_ * cp, -sp
     out[..., 1, 0], out[..., 1, 1] = ct_ * sp, cp
     out[..., 2, 0], out[..., 2, 2] = -st, 1.0
+    return out
+
+
+def euler_rate_matrix_dot(angles: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """dE/dt (..., 3, 3) of :func:`euler_rate_matrix` at ``angles`` moving at ``rates`` (rad, rad/s), closed form."""
+    angles, rates = np.asarray(angles, dtype=float), np.asarray(rates, dtype=float)
+    ct_, st = np.cos(angles[..., 1]), np.sin(angles[..., 1])
+    cp, sp = np.cos(angles[..., 2]), np.sin(angles[..., 2])
+    dt, dp = rates[..., 1], rates[..., 2]
+    out = np.zeros(np.broadcast_shapes(angles.shape, rates.shape)[:-1] + (3, 3))
+    out[..., 0, 0], out[..., 0, 1] = -st * cp * dt - ct_ * sp * dp, -cp * dp
+    out[..., 1, 0], out[..., 1, 1] = -st * sp * dt + ct_ * cp * dp, -sp * dp
+    out[..., 2, 0] = -ct_ * dt
     return out
 
 

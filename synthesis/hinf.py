@@ -39,6 +39,7 @@ import scipy.linalg as sla
 import slycot
 
 from ..models.errors import HexalignError
+from .sdp import solve_clarabel
 from .plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
 
 __all__ = ["HinfError", "HinfResult", "hinf_synthesis", "mixed_sensitivity", "closed_loop",
@@ -235,22 +236,11 @@ def _scale(p: Partition) -> tuple[_Scaled, dict[str, Any]]:
 # --------------------------------------------------------------------------- LMIs
 
 
-def _run(problem: cp.Problem, settings: dict[str, Any]) -> str:
-    """One Clarabel solve; the status (``solver_error`` when Clarabel gives up)."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # the status says it: checked by the caller
-        try:
-            problem.solve(solver=cp.CLARABEL, **settings)
-        except cp.error.SolverError:
-            return "solver_error"
-    return problem.status
-
-
 def _solve(problem: cp.Problem) -> str:
     """Tight settings first, then Clarabel's defaults; the last status."""
     status = "not run"
     for settings in (_TIGHT, {}):
-        status = _run(problem, settings)
+        status = solve_clarabel(problem, settings)
         if status == cp.OPTIMAL:
             break
     return status
@@ -292,7 +282,7 @@ def _ga_estimate(p: Partition) -> tuple[float | None, np.ndarray | None, np.ndar
     """gamma minimising the projected LMIs, whatever the solver's confidence (an estimate only)."""
     prob, r, s, g = _ga_problem(p, None)
     for settings in (_TIGHT, {}):
-        _run(prob, settings)
+        solve_clarabel(prob, settings)
         if g.value is not None and np.isfinite(g.value):
             return float(g.value), r.value, s.value
     return None, None, None
@@ -311,7 +301,7 @@ def _ga_recheck(p: Partition, r: np.ndarray, s: np.ndarray, g: float, tol: float
 def _ga_feasible(p: Partition, gamma: float) -> bool:
     """gamma is achievable: the fixed-gamma LMIs solve to ``optimal`` and pass the numpy re-check."""
     prob, r, s, _ = _ga_problem(p, gamma)
-    return _run(prob, {}) == cp.OPTIMAL and _ga_recheck(p, r.value, s.value, gamma)
+    return solve_clarabel(prob, {}) == cp.OPTIMAL and _ga_recheck(p, r.value, s.value, gamma)
 
 
 def _rebalanced(p: Partition, r: np.ndarray, s: np.ndarray) -> Partition | None:

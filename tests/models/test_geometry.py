@@ -64,3 +64,24 @@ def test_secondary_pose_is_rigid_offset(workpiece, design):
     x_axis = rotation_zyx(target[3:])[:, 0]
     np.testing.assert_allclose(s_world - p_world, 1.3 * x_axis, atol=1e-12)
     np.testing.assert_allclose(primary[3:], secondary[3:], atol=1e-12)
+
+
+def test_euler_rate_derivative_is_the_time_derivative():
+    from hexalign.models.geometry import euler_rate_matrix, euler_rate_matrix_dot
+
+    rng = np.random.default_rng(3)
+    angles, rates = rng.uniform(-1.2, 1.2, (20, 3)), rng.normal(size=(20, 3))
+    h = 1e-6
+    numeric = (euler_rate_matrix(angles + h * rates) - euler_rate_matrix(angles - h * rates)) / (2 * h)
+    np.testing.assert_allclose(euler_rate_matrix_dot(angles, rates), numeric, atol=1e-8)
+
+
+def test_rotation_vector_matches_pinocchio_log3():
+    import pinocchio as pin
+
+    from hexalign.models.coupling import rotation_vector
+
+    rng = np.random.default_rng(4)
+    for angles in rng.uniform(-3.0, 3.0, (50, 3)):
+        rot = rotation_zyx(angles)
+        np.testing.assert_allclose(rotation_vector(rot), pin.log3(rot), atol=1e-10)
