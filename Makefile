@@ -19,7 +19,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
-	for b in fk hinf certificate loop dynamics; do $(BIN)/python benchmarks/$$b.py || exit 1; done
+	for b in cli fk hinf certificate loop dynamics; do $(BIN)/python benchmarks/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
