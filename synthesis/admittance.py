@@ -3,14 +3,13 @@
 Diagonal M, D, K in SI (kg and kg m^2/rad; N s/m and N m s/rad; N/m and N m/rad),
 axes (x, y, z, phi, theta, psi). The continuous model is eq. (15) with an extra
 output for q_c'; its discretisation at the control period is exact for an input
-held constant over each period (zero-order hold). :class:`AdmittanceController`
-steps it in the loop, with optional limits on |q_c| that raise an event when they
-bind.
+held constant over each period (zero-order hold). The loop's admittance block
+(:class:`synthesis.compensation.AdmittanceBlock`) holds that discretisation.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import control as ct
@@ -18,8 +17,8 @@ import numpy as np
 
 from ..models.errors import HexalignError
 
-__all__ = ["AdmittanceError", "AdmittanceGains", "admittance_ss", "admittance_discrete",
-           "AdmittanceController", "LimitEvent"]
+__all__ = ["AdmittanceError", "AdmittanceGains", "admittance_axes_ss", "admittance_ss", "admittance_axes_discrete",
+           "admittance_discrete"]
 
 
 class AdmittanceError(HexalignError):
@@ -70,76 +69,32 @@ class AdmittanceGains:
         return AdmittanceGains(self.mass * mass, self.damping * damping, self.stiffness * stiffness)
 
 
+def admittance_axes_ss(mass: Any, damping: Any, stiffness: Any) -> ct.StateSpace:
+    """Continuous eq. (15) for n decoupled axes with diagonal gains (n,) each (SI; scalars: one axis).
+
+    State and outputs ``[q_c (n); q_c' (n)]`` (m or rad, and their rates), input dF (n,) in N or N m.
+    """
+    mass, damping, stiffness = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (mass, damping, stiffness))
+    n = mass.shape[0]
+    a = np.block([[np.zeros((n, n)), np.eye(n)],
+                  [np.diag(-stiffness / mass), np.diag(-damping / mass)]])
+    b = np.vstack([np.zeros((n, n)), np.diag(1.0 / mass)])
+    return ct.ss(a, b, np.eye(2 * n), np.zeros((2 * n, n)))
+
+
 def admittance_ss(gains: AdmittanceGains) -> ct.StateSpace:
     """Continuous eq. (15): state ``[q_c; q_c']`` (12), input dF (6), outputs ``[q_c; q_c']`` (12)."""
-    m_inv = np.diag(1.0 / gains.mass)
-    a = np.block([[np.zeros((6, 6)), np.eye(6)],
-                  [-m_inv @ np.diag(gains.stiffness), -m_inv @ np.diag(gains.damping)]])
-    b = np.vstack([np.zeros((6, 6)), m_inv])
-    return ct.ss(a, b, np.eye(12), np.zeros((12, 6)))
+    return admittance_axes_ss(gains.mass, gains.damping, gains.stiffness)
+
+
+def admittance_axes_discrete(mass: Any, damping: Any, stiffness: Any, period: float) -> ct.StateSpace:
+    """Exact (zero-order-hold) discretisation of :func:`admittance_axes_ss` at ``period`` s: the one
+    discretisation of the admittance, for any number of axes."""
+    if not period > 0:
+        raise AdmittanceError(f"control period must be > 0 s, got {period}")
+    return ct.c2d(admittance_axes_ss(mass, damping, stiffness), period, method="zoh")
 
 
 def admittance_discrete(gains: AdmittanceGains, period: float) -> ct.StateSpace:
     """Exact (zero-order-hold) discretisation of :func:`admittance_ss` at ``period`` s."""
-    if not period > 0:
-        raise AdmittanceError(f"control period must be > 0 s, got {period}")
-    return ct.c2d(admittance_ss(gains), period, method="zoh")
-
-
-@dataclass(frozen=True)
-class LimitEvent:
-    """The compensation limit on ``axis`` (0-5) bound at step ``step``; value before clamping (SI)."""
-
-    step: int
-    axis: int
-    value: float
-
-
-@dataclass
-class AdmittanceController:
-    """The discrete admittance stepped in the loop.
-
-    Parameters
-    ----------
-    gains : AdmittanceGains
-    period : float
-        Control period, s.
-    limits : ndarray, shape (6,), optional
-        Bounds on |q_c| per axis (m, rad); exceeded values are clamped, the velocity on
-        that axis zeroed, and a :class:`LimitEvent` recorded.
-    """
-
-    gains: AdmittanceGains
-    period: float
-    limits: np.ndarray | None = None
-    events: list[LimitEvent] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        self._set_matrices(self.gains)
-        self.state = np.zeros(12)
-        self.steps = 0
-        if self.limits is not None:
-            self.limits = _vec6("limits", self.limits)
-            if np.any(self.limits <= 0):
-                raise AdmittanceError(f"admittance limits must be > 0, got {self.limits.tolist()}")
-
-    def _set_matrices(self, gains: AdmittanceGains) -> None:
-        sysd = admittance_discrete(gains, self.period)
-        self._a, self._b = np.asarray(sysd.A), np.asarray(sysd.B)
-
-    def set_gains(self, gains: AdmittanceGains) -> None:
-        """Switch the gains (parameter drift); the state carries over."""
-        self.gains = gains
-        self._set_matrices(gains)
-
-    def step(self, wrench: np.ndarray) -> np.ndarray:
-        """Advance one period with the force deviation dF (6,) held; returns the new q_c (6,)."""
-        self.state = self._a @ self.state + self._b @ np.asarray(wrench, dtype=float)
-        self.steps += 1
-        if self.limits is not None:
-            over = np.abs(self.state[:6]) > self.limits
-            for axis in np.flatnonzero(over):
-                self.events.append(LimitEvent(self.steps, int(axis), float(self.state[axis])))
-                self.state[axis] = np.sign(self.state[axis]) * self.limits[axis]
-                self.state[6 + axis] = 0.0
-        return self.state[:6].copy()
+    return admittance_axes_discrete(gains.mass, gains.damping, gains.stiffness, period)

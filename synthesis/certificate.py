@@ -8,8 +8,9 @@ The loop (paper Fig. 4, linearised about an operating pose of the secondary):
     damping, in the bushing frame) -> generalised force on the pose coordinates -> F_in
 
 with the one-sample delay of the strictly proper admittance and ``delay`` more
-samples of measurement delay. It is one discrete state-space matrix built from the
-same objects the simulation uses (admittance, controller, discretised cylinder).
+samples of measurement delay. It is one discrete state-space matrix, wired by
+:func:`synthesis.compensation.sampled_loop` from the blocks the simulation steps
+(admittance, controller bank, cylinder bank).
 
 Certificates (:class:`Certificate`):
 
@@ -46,12 +47,14 @@ import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 
-from ..models.geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
+from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.actuator import cylinder_physical_discrete
 from ..models.kinematics import pose_jacobian
-from .admittance import AdmittanceGains, admittance_discrete
+from .admittance import AdmittanceGains, admittance_ss
+from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
+                           bushing_map, sampled_loop)
 
-__all__ = ["LoopParts", "compensation_loop", "Certificate", "certify", "max_certified_drift", "max_certified_delay",
+__all__ = ["LoopParts", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify", "max_certified_drift", "max_certified_delay",
            "certify_passivity", "loop_parts_from_design", "spectral_radius"]
 
 
@@ -94,17 +97,6 @@ class LoopParts:
     delay: int = 0
 
 
-def bushing_map(pose: np.ndarray) -> np.ndarray:
-    """T (..., 6, 6): small pose-coordinate deviation of the secondary's {P} -> relative pose of
-    the bushing frame (translation and small rotation in the frame aligned with {P})."""
-    pose = np.asarray(pose, dtype=float)
-    rot_t = np.swapaxes(rotation_zyx(pose[..., 3:]), -1, -2)
-    out = np.zeros(pose.shape[:-1] + (6, 6))
-    out[..., :3, :3] = rot_t
-    out[..., 3:, 3:] = rot_t @ euler_rate_matrix(pose[..., 3:])
-    return out
-
-
 def loop_parts_from_design(design: Any, controller: ct.StateSpace, secondary_pose: np.ndarray,
                            gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
     """The loop parts of ``design`` at a secondary pose (6,) in its base frame."""
@@ -126,52 +118,24 @@ def secondary_poses_along(design: Any, target_pose: np.ndarray, samples: int) ->
     return workpiece.platform_poses(path)[1]
 
 
+def compensation_blocks(parts: LoopParts, gains: AdmittanceGains | None = None) -> dict[str, Any]:
+    """The blocks of :func:`synthesis.compensation.sampled_loop` for ``parts`` (six coupled axes),
+    with ``gains`` in place of ``parts.gains`` when given."""
+    return {"controllers": ControllerBank.of(parts.controller, 6), "cylinders": CylinderBank.of(parts.cylinder, 6),
+            "bushing": BushingBlock(np.asarray(parts.bushing_stiffness, dtype=float),
+                                    np.asarray(parts.bushing_damping, dtype=float), parts.leg_jacobian,
+                                    parts.bushing_map),
+            "admittance": AdmittanceBlock.from_gains(gains or parts.gains, parts.period),
+            "delay": WrenchDelay(parts.delay, 6)}
+
+
 def compensation_loop(parts: LoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
     """State matrix (n, n) of the autonomous sampled compensation loop.
 
-    State: admittance (12), cylinders (6 x 2), controllers (6 x nk), delay line (6 x delay).
+    State: admittance (12), cylinders (6 x 2), controllers (6 x nk), delay line (6 x delay), as
+    wired by :func:`synthesis.compensation.sampled_loop`.
     """
-    gains = gains or parts.gains
-    adm = admittance_discrete(gains, parts.period)
-    a_a, b_a = np.asarray(adm.A), np.asarray(adm.B)
-    ak, bk, ck, dk = (np.asarray(m) for m in (parts.controller.A, parts.controller.B,
-                                              parts.controller.C, parts.controller.D))
-    ag, bg = np.asarray(parts.cylinder.A), np.asarray(parts.cylinder.B)
-    nk = ak.shape[0]
-    i6 = np.eye(6)
-    Ag, Bg = np.kron(i6, ag), np.kron(i6, bg)              # (12, 12), (12, 6)
-    Ak, Bk, Ck, Dk = (np.kron(i6, m) for m in (ak, bk, ck, dk))
-    pick_l = np.kron(i6, np.array([[1.0, 0.0]]))            # l from cylinder states (6, 12)
-    pick_v = np.kron(i6, np.array([[0.0, 1.0]]))
-    jq_inv = np.linalg.inv(parts.leg_jacobian)
-    t = parts.bushing_map
-    f_pos = -t.T @ np.diag(parts.bushing_stiffness) @ t @ jq_inv @ pick_l   # F from cylinder states
-    f_vel = -t.T @ np.diag(parts.bushing_damping) @ t @ jq_inv @ pick_v
-    f_of_g = f_pos + f_vel                                                  # (6, 12)
-    cmd_of_a = parts.leg_jacobian @ np.hstack([i6, np.zeros((6, 6))])       # l_c from admittance (6, 12)
-    na, ng, nkk, nd = 12, 12, 6 * nk, 6 * parts.delay
-    n = na + ng + nkk + nd
-    A = np.zeros((n, n))
-    ia, ig, ik = slice(0, na), slice(na, na + ng), slice(na + ng, na + ng + nkk)
-    # error e = l_c - l ; controller and cylinder updates
-    A[ik, ia] = Bk @ cmd_of_a
-    A[ik, ig] = -Bk @ pick_l
-    A[ik, ik] = Ak
-    A[ig, ig] = Ag - Bg @ Dk @ pick_l
-    A[ig, ia] = Bg @ Dk @ cmd_of_a
-    A[ig, ik] = Bg @ Ck
-    # admittance driven by the measured wrench, directly or through the delay line
-    A[ia, ia] = a_a
-    if parts.delay == 0:
-        A[ia, ig] = b_a @ f_of_g
-    else:
-        # delay line d_1 .. d_D: d_1 <- F (newest), d_j <- d_(j-1); the admittance reads d_D
-        block = [slice(na + ng + nkk + 6 * j, na + ng + nkk + 6 * (j + 1)) for j in range(parts.delay)]
-        A[block[0], ig] = f_of_g
-        for j in range(1, parts.delay):
-            A[block[j], block[j - 1]] = i6
-        A[ia, block[-1]] = b_a
-    return A
+    return sampled_loop(**compensation_blocks(parts, gains)).a
 
 
 def _vertex_factors(delta: float) -> list[tuple[float, float, float]]:
@@ -451,11 +415,9 @@ def certify_passivity(gains: AdmittanceGains, drift: float = 0.0) -> Certificate
     factors = [(1.0, 1.0, 1.0)] if drift == 0 else _vertex_factors(drift)
     margins, status = [], ""
     for f in factors:
-        g = gains.scaled(*f)
-        m_inv = np.diag(1 / g.mass)
-        a = np.block([[np.zeros((6, 6)), np.eye(6)], [-m_inv @ np.diag(g.stiffness), -m_inv @ np.diag(g.damping)]])
-        b = np.vstack([np.zeros((6, 6)), m_inv])
-        c = np.hstack([np.zeros((6, 6)), np.eye(6)])
+        sys = admittance_ss(gains.scaled(*f))
+        a, b = np.asarray(sys.A), np.asarray(sys.B)
+        c = np.asarray(sys.C)[6:]   # q_c'
         p = cp.Variable((12, 12), symmetric=True)
         prob = cp.Problem(cp.Minimize(0), [p >> 1e-9 * np.eye(12), (a.T @ p + p @ a + (a.T @ p + p @ a).T) / 2 << 0,
                                            p @ b == c.T])

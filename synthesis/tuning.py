@@ -33,14 +33,16 @@ from __future__ import annotations
 import itertools
 import time
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Callable, Sequence
 
 import control as ct
 import numpy as np
-from scipy import linalg, optimize
+from scipy import optimize
 
 from ..models.errors import HexalignError
 from .admittance import AdmittanceGains
+from .compensation import AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay, sampled_loop
 
 __all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "position_response", "axis_margins",
            "TuningResult", "tune_gains"]
@@ -62,6 +64,13 @@ class AxisLoop:
     damping: float
     period: float
 
+    @cached_property
+    def blocks(self) -> dict[str, Any]:
+        """The controller, cylinder and bushing blocks of this axis (J = T = 1), for
+        :func:`synthesis.compensation.sampled_loop`."""
+        return {"controllers": ControllerBank.of(self.controller, 1), "cylinders": CylinderBank.of(self.cylinder, 1),
+                "bushing": BushingBlock.axis(self.stiffness, self.damping)}
+
 
 def axis_loops(controller: ct.StateSpace, cylinder: ct.StateSpace, bushing_stiffness: np.ndarray,
                bushing_damping: np.ndarray, period: float) -> list[AxisLoop]:
@@ -71,56 +80,20 @@ def axis_loops(controller: ct.StateSpace, cylinder: ct.StateSpace, bushing_stiff
     return [AxisLoop(ctrl, cyl, float(bushing_stiffness[j]), float(bushing_damping[j]), period) for j in range(6)]
 
 
-def _admittance_1d(mass: float, damping: float, stiffness: float, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH (A, B) of m q'' + d q' + k q = F, state [q, q'] (the expm of the augmented matrix)."""
-    aug = np.zeros((3, 3))
-    aug[0, 1] = 1.0
-    aug[1, :] = [-stiffness / mass, -damping / mass, 1.0 / mass]
-    phi = linalg.expm(aug * period)
-    return phi[:2, :2], phi[:2, 2:]
+def _admittance(loop: AxisLoop, gains: tuple[float, float, float]) -> AdmittanceBlock:
+    """The one-axis admittance block of ``gains`` (mass, damping, stiffness; SI)."""
+    return AdmittanceBlock.discretise(*gains, loop.period)
 
 
-def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | None,
+def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | AdmittanceBlock | None,
                  delay: int = 0) -> tuple[np.ndarray, ...]:
-    """(A, B, C_force, C_error) of the sampled axis loop, input Delta q; state [admittance(2), controller,
-    cylinder(2), wrench delay line(delay)]. ``gains`` None: no admittance (q_c = 0). C_error picks q_c
-    (add Delta q for the mismatch the bushing sees)."""
-    ak, bk, ck, dk = loop.controller
-    ag, bg = loop.cylinder
-    nk = ak.shape[0]
-    na = 0 if gains is None else 2
-    nd = 0 if gains is None else delay
-    n = na + nk + 2 + nd
-    ik, ig = slice(na, na + nk), slice(na + nk, na + nk + 2)
-    a = np.zeros((n, n))
-    b = np.zeros((n, 1))
-    c_force = np.zeros((1, n))
-    c_force[0, na + nk] = -loop.stiffness
-    c_force[0, na + nk + 1] = -loop.damping
-    pick_l = np.zeros((1, 2))
-    pick_l[0, 0] = 1.0
-    a[ik, ik] = ak
-    a[ik, ig] = -bk @ pick_l
-    a[ig, ig] = ag - bg @ dk @ pick_l
-    a[ig, ik] = bg @ ck
-    b[ik] = bk
-    b[ig] = bg @ dk
-    c_err = np.zeros((1, n))
-    if gains is not None:
-        aa, ba = _admittance_1d(*gains, loop.period)
-        a[:2, :2] = aa
-        if nd == 0:
-            a[:2, :] += ba @ c_force
-        else:
-            first = na + nk + 2
-            a[first:first + 1, :] += c_force                     # d_1 <- F (newest)
-            for j in range(1, nd):
-                a[first + j, first + j - 1] = 1.0                 # d_j <- d_(j-1)
-            a[:2, first + nd - 1:first + nd] += ba               # the admittance reads d_D
-        a[ik, 0:1] += bk
-        a[ig, 0:1] += bg @ dk
-        c_err[0, 0] = 1.0
-    return a, b, c_force, c_err
+    """(A, B, C_force, C_error) of the sampled axis loop (:func:`synthesis.compensation.sampled_loop`
+    with one axis), input Delta q; state [admittance(2), cylinder(2), controller, wrench delay line(delay)].
+    ``gains`` (or their admittance block) None: no admittance (q_c = 0). C_error picks q_c (add Delta q
+    for the mismatch the bushing sees)."""
+    admittance = _admittance(loop, gains) if isinstance(gains, tuple) else gains
+    sl = sampled_loop(**loop.blocks, admittance=admittance, delay=WrenchDelay(delay, 1))
+    return sl.a, sl.b, sl.c_force, sl.c_error
 
 
 def _respond(a: np.ndarray, b: np.ndarray, c: np.ndarray, inputs: np.ndarray) -> np.ndarray:
@@ -171,13 +144,10 @@ def axis_margins(loop: AxisLoop, gains: tuple[float, float, float], drift: float
     b_resp = position_response(loop, frequencies) if response is None else response
     vertices = list(itertools.product((1 - drift, 1 + drift), repeat=3)) if drift > 0 else [(1.0, 1.0, 1.0)]
     for f in vertices:
-        scaled = tuple(g * s for g, s in zip(gains, f))
-        aa, ba = _admittance_1d(*scaled, loop.period)
-        # [1, 0] (zI - Aa)^-1 Ba in closed form (2 x 2)
-        det = (z - aa[0, 0]) * (z - aa[1, 1]) - aa[0, 1] * aa[1, 0]
-        adm = ((z - aa[1, 1]) * ba[0, 0] + aa[0, 1] * ba[1, 0]) / det
+        block = _admittance(loop, tuple(g * s for g, s in zip(gains, f)))
+        adm = block.position_response(z)
         for delay in delays:
-            a, *_ = _closed_loop(loop, scaled, delay)
+            a, *_ = _closed_loop(loop, block, delay)
             radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(a)))))
             if radius >= 1.0:
                 return radius, np.inf

@@ -11,8 +11,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from hexalign.pipeline import certify_design, position_design
-from hexalign.synthesis.admittance import (AdmittanceController, AdmittanceError, AdmittanceGains,
-                                  admittance_discrete)
+from hexalign.synthesis.admittance import AdmittanceError, AdmittanceGains, admittance_discrete
 from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop, loop_parts_from_design,
                                    secondary_poses_along, spectral_radius)
 
@@ -58,14 +57,6 @@ def test_admittance_rejects_bad_gains():
         AdmittanceGains(ones, -ones, ones)
     with pytest.raises(AdmittanceError, match="6 diagonal entries"):
         AdmittanceGains(np.ones(5), ones, ones)
-
-
-def test_admittance_limits_raise_events(design):
-    ctrl = AdmittanceController(AdmittanceGains.from_design(design), 1e-3, limits=np.full(6, 1e-4))
-    for _ in range(200):
-        q = ctrl.step(np.array([1e5, 0, 0, 0, 0, 0]))
-    assert np.all(np.abs(q) <= 1e-4 + 1e-15)
-    assert ctrl.events and ctrl.events[0].axis == 0
 
 
 def _pc_loop(parts, gains, delay=0):
