@@ -183,3 +183,15 @@ def test_leg_observer_with_noise_tracks_and_suppresses(design, model):
 def test_leg_observer_on_multibody_is_refused(design, model):
     with pytest.raises(LoopError, match="rigid-drive plant only"):
         simulate(model, _legs_runs(design, 0.01, 0.0)[:1], "multibody")
+
+
+def test_both_plants_are_plants():
+    """RigidDrivePlant and MultibodyPlant have the Plant protocol's methods, with its parameters."""
+    import inspect  # noqa: PLC0415
+
+    from hexalign.verify.plants import MultibodyPlant, Plant, RigidDrivePlant  # noqa: PLC0415
+
+    for cls in (RigidDrivePlant, MultibodyPlant):
+        for name in ("legs", "observe", "advance", "finite"):
+            assert (list(inspect.signature(getattr(cls, name)).parameters)
+                    == list(inspect.signature(getattr(Plant, name)).parameters)), (cls.__name__, name)

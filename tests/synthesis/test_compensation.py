@@ -1,0 +1,148 @@
+"""The compensation loop's blocks and builder against independent builds: python-control's
+interconnection of the discrete blocks (1 axis), the six axis loops at home (6 axes), and
+python-control's own simulation of the blocks the nonlinear loop steps."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.optimize import linear_sum_assignment
+
+from hexalign.design.spec import load_design
+from hexalign.models.actuator import cylinder_physical_discrete
+from hexalign.pipeline import position_design
+from hexalign.synthesis.admittance import AdmittanceGains
+from hexalign.synthesis.certificate import compensation_blocks, compensation_loop, loop_parts_from_design
+from hexalign.synthesis.compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
+                                             WrenchDelay, sampled_loop)
+
+TUNED = "ms17_657_tuned.toml"
+
+
+@pytest.fixture(scope="module")
+def controller(design):
+    return position_design(design).discrete.controller
+
+
+@pytest.fixture(scope="module")
+def cylinder(design):
+    return cylinder_physical_discrete(design.actuator, design.simulation.control_period)
+
+
+def _axis(controller, cylinder, k, d, gains=None, delay=0, period=1e-3):
+    adm = None if gains is None else AdmittanceBlock.discretise(*gains, period)
+    return sampled_loop(ControllerBank.of(controller, 1), CylinderBank.of(cylinder, 1), BushingBlock.axis(k, d),
+                        adm, WrenchDelay(delay, 1))
+
+
+def _pc_axis(controller, cylinder, k, d, gains, delay, period):
+    """The axis loop from python-control blocks: the admittance as a state-space realization of
+    1 / (m s^2 + d s + k) sampled by c2d (as a state space: sampling the transfer function would
+    round its tiny numerator), the leg loop by ``feedback``, the wrench -[k, d] [l, l'], z^-delay on
+    the wrench path. Returns the closed loop Delta q -> F and q_c / F."""
+    m, da, ka = gains
+    adm = ct.c2d(ct.tf2ss(ct.tf([1.0], [m, da, ka])), period, "zoh")
+    leg = ct.feedback(ct.ss(cylinder) * ct.ss(controller), ct.ss([], [], [], [[1.0, 0.0]], period))
+    wrench = ct.ss([], [], [], [[-k, -d]], period) * leg                     # l_c -> F
+    back = ct.ss(ct.tf([1.0], [1.0] + [0.0] * delay, period)) * ct.ss(adm)   # F -> q_c
+    return ct.feedback(wrench, back, sign=+1), back
+
+
+def _matched(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest distance between the eigenvalue sets a and b, paired one to one."""
+    dist = np.abs(a[:, None] - b[None, :])
+    rows, cols = linear_sum_assignment(dist)
+    return float(dist[rows, cols].max())
+
+
+@pytest.mark.parametrize("delay", [0, 2])
+@pytest.mark.parametrize("axis", [0, 4])
+@pytest.mark.parametrize("which", ["paper", "tuned"])
+def test_axis_loop_is_the_python_control_interconnection(design, controller, cylinder, delay, axis, which):
+    chosen = design if which == "paper" else load_design(design.source.parent / TUNED)
+    g = AdmittanceGains.from_design(chosen)
+    gains = (g.mass[axis], g.damping[axis], g.stiffness[axis])
+    k, d = design.bushing.stiffness[axis], design.bushing.damping[axis]
+    period = design.simulation.control_period
+    loop = _axis(controller, cylinder, k, d, gains, delay, period)
+    closed, back = _pc_axis(controller, cylinder, k, d, gains, delay, period)
+    mine, theirs = np.linalg.eigvals(loop.a), np.linalg.eigvals(np.asarray(closed.A))
+    assert mine.size == theirs.size
+    assert _matched(mine, theirs) < 1e-9
+    # the input and outputs: Delta q -> F and Delta q -> q_c, on the unit circle
+    z = np.exp(1j * np.logspace(-1, np.log10(np.pi / period) - 0.01, 40) * period)
+    resolvent = np.linalg.solve(z[:, None, None] * np.eye(loop.a.shape[0]) - loop.a,
+                                np.broadcast_to(loop.b, (z.size,) + loop.b.shape))
+    force = (loop.c_force @ resolvent)[:, 0, 0]
+    qc = (loop.c_error @ resolvent)[:, 0, 0]
+    ref_force = closed(z)
+    np.testing.assert_allclose(force, ref_force, rtol=1e-7, atol=1e-9 * np.abs(ref_force).max())
+    np.testing.assert_allclose(qc, back(z) * ref_force, rtol=1e-7, atol=1e-9 * np.abs(qc).max())
+
+
+def test_axis_loop_without_admittance_is_the_leg_loop(design, controller, cylinder):
+    k, d = design.bushing.stiffness[0], design.bushing.damping[0]
+    period = design.simulation.control_period
+    loop = _axis(controller, cylinder, k, d, period=period)
+    leg = ct.feedback(ct.ss(cylinder) * ct.ss(controller), ct.ss([], [], [], [[1.0, 0.0]], period))
+    assert _matched(np.linalg.eigvals(loop.a), np.linalg.eigvals(np.asarray(leg.A))) < 1e-9
+    assert not np.any(loop.c_error)
+
+
+def test_a_wrong_bushing_damping_sign_is_seen(design, controller, cylinder):
+    """The interconnection test discriminates: the damping's sign moves the eigenvalues."""
+    g = AdmittanceGains.from_design(design)
+    gains = (g.mass[0], g.damping[0], g.stiffness[0])
+    k, d = design.bushing.stiffness[0], design.bushing.damping[0]
+    closed, _ = _pc_axis(controller, cylinder, k, d, gains, 0, 1e-3)
+    wrong = _axis(controller, cylinder, k, -d, gains)
+    assert _matched(np.linalg.eigvals(wrong.a), np.linalg.eigvals(np.asarray(closed.A))) > 1e-6
+
+
+@pytest.mark.parametrize("delay", [0, 3])
+def test_six_axis_loop_at_home_is_six_axis_loops(design, controller, cylinder, workpiece, delay):
+    """At home the six coupled axes decouple: the 6-axis loop's eigenvalues are the union of the six
+    1-axis loops' (axis j with its own admittance gains and bushing stiffness and damping)."""
+    _, home = workpiece.platform_poses(workpiece.home_pose)
+    g = AdmittanceGains.from_design(load_design(design.source.parent / TUNED))
+    parts = loop_parts_from_design(design, controller, home, gains=g, delay=delay)
+    full = np.linalg.eigvals(sampled_loop(**compensation_blocks(parts)).a)
+    axes = np.concatenate([np.linalg.eigvals(_axis(controller, cylinder, design.bushing.stiffness[j],
+                                                   design.bushing.damping[j],
+                                                   (g.mass[j], g.damping[j], g.stiffness[j]), delay).a)
+                           for j in range(6)])
+    assert full.size == axes.size
+    assert _matched(full, axes) < 1e-9
+    np.testing.assert_array_equal(compensation_loop(parts), sampled_loop(**compensation_blocks(parts)).a)
+
+
+def test_blocks_step_as_python_control_simulates_them(design, controller):
+    """The steps the nonlinear loop takes (admittance, controller bank) against ct.forced_response."""
+    period = design.simulation.control_period
+    rng = np.random.default_rng(4)
+    n = 50
+    block = AdmittanceBlock.from_gains(AdmittanceGains.from_design(design), period)
+    force = rng.normal(size=(n, 6)) * 1e3
+    x = np.zeros(12)
+    states = []
+    for f in force:
+        states.append(x)
+        x = block.step(x, f)
+    ref = ct.forced_response(block.system, U=force.T, X0=np.zeros(12)).states.T[:n]
+    np.testing.assert_allclose(np.array(states), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    bank = ControllerBank.of(controller, 12)
+    err = rng.normal(size=(n, 2, 12)) * 1e-4                # two runs, twelve legs
+    state, outs = bank.rest((2,)), []
+    for e in err:
+        u, state = bank.step(state, e)
+        outs.append(u)
+    outs = np.array(outs)
+    for r, leg in ((0, 0), (1, 11)):
+        ref_u = ct.forced_response(ct.ss(controller), U=err[:, r, leg]).outputs
+        np.testing.assert_allclose(outs[:, r, leg], ref_u, rtol=1e-10, atol=1e-12 * np.abs(ref_u).max())
+
+
+def test_blocks_must_agree_on_the_axes(controller, cylinder):
+    with pytest.raises(ValueError, match="same number of axes"):
+        sampled_loop(ControllerBank.of(controller, 6), CylinderBank.of(cylinder, 6), BushingBlock.axis(1.0, 1.0))

@@ -1,0 +1,254 @@
+"""The plants behind the primary-secondary loop (:mod:`verify.loop`): what turns the controllers'
+cylinder commands into leg motion, platform and workpiece poses and the bushing wrench.
+
+``rigid-drive`` (:class:`RigidDrivePlant`): irreversible cylinders, the cylinder bank of
+:mod:`synthesis.compensation` stepped per leg, poses by batched FK. ``multibody``
+(:class:`MultibodyPlant`): the Pinocchio assembly with the servo as a force source. Both satisfy
+:class:`Plant`. Every array has a leading run axis R.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Callable, Protocol
+
+import numpy as np
+import pinocchio as pin
+
+from ..models.actuator import cylinder_physical_discrete
+from ..models.coupling import bushing_wrench, rotation_vector, transport
+from ..models.dynamics import implicit_step
+from ..models.errors import HexalignError
+from ..models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, pose_to_transform, rotation_zyx
+from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
+from ..synthesis.compensation import CylinderBank
+from .disturbance import clearance_offset
+
+if TYPE_CHECKING:
+    from .loop import LoopModel, RunSpec
+
+__all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "PLANTS", "relative_pose"]
+
+GRAVITY = 9.80665
+
+
+class LoopError(HexalignError):
+    """A run that had to stop: NaN, FK failure or stroke overrun (time, run, platform and leg named)."""
+
+
+class Plant(Protocol):
+    """A plant fidelity for R runs advancing together (12 legs: primary 0-5, secondary 6-11)."""
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Actual leg extensions (m) and rates (m/s), (R, 12) each."""
+        ...
+
+    def observe(self, ext: np.ndarray, rate: np.ndarray, t: float,
+                labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """From the measured extensions and rates (R, 12) at time ``t`` s: secondary pose (R, 6),
+        workpiece pose (R, 6), bushing wrench F_mea in the bushing frame (R, 6; N, N m) and the 12
+        axial leg forces (R, 12; N). Raises :class:`LoopError` naming the run in ``labels``."""
+        ...
+
+    def advance(self, u: np.ndarray) -> None:
+        """Hold the cylinder commands u (R, 12), m, over one control period."""
+        ...
+
+    def finite(self) -> np.ndarray:
+        """Per run (R,) bool: is the plant's state finite."""
+        ...
+
+
+def relative_pose(att_pose: np.ndarray, plat_pose: np.ndarray) -> np.ndarray:
+    """Pose (R, 6) of the platform frame relative to the attachment frame: translation in the
+    attachment frame and rotation vector."""
+    t_att, t_pl = pose_to_transform(att_pose), pose_to_transform(plat_pose)
+    rel = np.linalg.solve(t_att, t_pl)
+    return np.concatenate([rel[..., :3, 3], rotation_vector(rel[..., :3, :3])], axis=-1)
+
+
+def _twist(geometry: StewartGeometry, pose: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """Platform twist (R, 6) = (v, omega) in {B} from leg rates (R, 6)."""
+    return np.linalg.solve(jacobian(geometry, pose), rates[..., None])[..., 0]
+
+
+def _static_leg_forces(geometry: StewartGeometry, pose: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """Axial leg forces (R, 6), N, holding ``mass`` (R,) kg at the platform origin against gravity."""
+    wrench = np.zeros(pose.shape[:-1] + (6,))
+    wrench[..., 2] = mass * GRAVITY
+    return np.linalg.solve(np.swapaxes(jacobian(geometry, pose), -1, -2), wrench[..., None])[..., 0]
+
+
+
+class RigidDrivePlant:
+    """Irreversible cylinders: leg = home + cylinder output (+ clearance); poses by batched FK."""
+
+    def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
+        self.model = model
+        self.nr = len(runs)
+        self.cylinders = CylinderBank.of(model.cylinder, 12)
+        self.xg = np.zeros((self.nr, 12, 2))
+        self.guess = np.concatenate([p1, p2])
+        masses = np.array([r.load_mass for r in runs])
+        self._dynamics = None
+        self._rate_before = np.zeros((self.nr, 12))
+        self.platform_masses = np.concatenate([masses + model.platform_mass, np.full(self.nr, model.platform_mass)])
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Actual extensions and rates (R, 12)."""
+        return self.xg[..., 0], self.xg[..., 1]
+
+    def observe(self, ext: np.ndarray, rate: np.ndarray, t: float,
+                labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Platform poses, workpiece pose, bushing wrench (bushing frame) and leg forces (R, ...)."""
+        g, wp, nr = self.model.geometry, self.model.workpiece, self.nr
+        force = _static_leg_forces(g, self.guess, self.platform_masses).reshape(2, nr, 6)
+        force = np.concatenate([force[0], force[1]], axis=1)
+        lengths = np.tile(g.home_lengths, 2) + ext + clearance_offset(force, self.model.clearance)
+        fk = forward_kinematics(g, np.concatenate([lengths[:, :6], lengths[:, 6:]]), guess=self.guess)
+        if not fk.all_converged:
+            i = int(np.flatnonzero(~fk.converged)[0])
+            raise LoopError(f"run '{labels[i % nr]}' at t = {t:.3f} s: FK of the "
+                            f"{'primary' if i < nr else 'secondary'} platform failed: {fk.reason[i]}")
+        self.guess = fk.pose
+        p1, p2 = fk.pose[:nr], fk.pose[nr:]
+        workpiece = wp.workpiece_pose_from_primary(p1)
+        att = wp.platform_poses(workpiece)[1]
+        # bushing: relative pose and twist of the secondary frame w.r.t. the workpiece's attachment
+        delta = relative_pose(att, p2)
+        tw1 = _twist(g, p1, rate[:, :6])
+        tw2 = _twist(g, p2, rate[:, 6:])
+        arm = att[:, :3] + wp.secondary_base - (p1[:, :3] + wp.primary_base)
+        v_att = tw1[:, :3] + np.cross(tw1[:, 3:], arm)
+        rot_att_t = np.swapaxes(pose_to_transform(att)[:, :3, :3], -1, -2)
+        dv = tw2[:, :3] - v_att - np.cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
+        rel_twist = np.concatenate([np.einsum("rij,rj->ri", rot_att_t, dv),
+                                    np.einsum("rij,rj->ri", rot_att_t, tw2[:, 3:] - tw1[:, 3:])], axis=1)
+        f_mea = bushing_wrench(delta, rel_twist, self.model.bushing_stiffness, self.model.bushing_damping)
+        return p2, workpiece, f_mea, force
+
+    def advance(self, u: np.ndarray) -> None:
+        """Hold the cylinder commands u (R, 12), m, over one control period."""
+        self._rate_before = self.xg[..., 1].copy()
+        self.xg = self.cylinders.step(self.xg, u)
+
+    def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
+        """The 12 actuator forces (N) of run ``r`` by closed-chain inverse dynamics: each platform
+        with its legs, moved as the cylinders move it, loaded by the bushing wrench ``f_mea``
+        (6,) (secondary) and by the welded workpiece of ``load_mass`` kg with the bushing's
+        reaction (primary).
+
+        The forces are those of a sensor channel that averages over the control period (its
+        anti-aliasing): the accelerations are the period means ``(v_k - v_(k-1)) / T``. The
+        instantaneous force is not observable at 1 kHz: the ZOH-driven cylinder has an
+        intra-sample acceleration ripple of ``a2 v T / 2`` (about 30 m/s^2 at 0.05 m/s).
+        """
+        if self._dynamics is None:
+            from ..models.dynamics import StewartDynamics  # noqa: PLC0415
+
+            self._dynamics = StewartDynamics(self.model.geometry, self.model.masses)
+        g, wp = self.model.geometry, self.model.workpiece
+        rate = self.xg[r, :, 1]
+        leg_acc = (rate - self._rate_before[r]) / self.model.period
+        poses = self.guess[[r, self.nr + r]]
+        jp = pose_jacobian(g, poses)
+        q_rate = np.linalg.solve(jp, rate.reshape(2, 6, 1))[..., 0]
+        h = 1e-6
+        jp_dot = (pose_jacobian(g, poses + h * q_rate) - pose_jacobian(g, poses - h * q_rate)) / (2 * h)
+        q_acc = np.linalg.solve(jp, (leg_acc.reshape(2, 6) - np.einsum("pij,pj->pi", jp_dot, q_rate))[..., None])[..., 0]
+        # the bushing's wrench on the secondary at its origin, world axes (attachment = workpiece axes)
+        workpiece = wp.workpiece_pose_from_primary(poses[0])
+        rot = rotation_zyx(workpiece[3:])
+        on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
+        # the welded workpiece: what the primary must apply to it, then its reaction on the primary
+        e = euler_rate_matrix(poses[0, 3:])
+        e_dot = (euler_rate_matrix(poses[0, 3:] + h * q_rate[0, 3:])
+                 - euler_rate_matrix(poses[0, 3:] - h * q_rate[0, 3:])) / (2 * h)
+        omega, alpha = e @ q_rate[0, 3:], e @ q_acc[0, 3:] + e_dot @ q_rate[0, 3:]
+        o1, o2 = wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]
+        arm = workpiece[:3] - o1
+        acc_c = q_acc[0, :3] + np.cross(alpha, arm) + np.cross(omega, np.cross(omega, arm))
+        sx, sy, sz = wp.size
+        inertia = rot @ np.diag(load_mass / 12 * np.array([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2])) @ rot.T
+        reaction_about_c = transport(-on_secondary, o2 - workpiece[:3])
+        by_primary = np.concatenate([load_mass * (acc_c - np.array([0.0, 0.0, -GRAVITY])) - reaction_about_c[:3],
+                                     inertia @ alpha + np.cross(omega, inertia @ omega) - reaction_about_c[3:]])
+        on_primary = -transport(by_primary, workpiece[:3] - o1)
+        out = [self._dynamics.inverse_dynamics(poses[i], q_rate[i], q_acc[i], w)[0]
+               for i, w in enumerate((on_primary, on_secondary))]
+        return np.concatenate(out)
+
+    def finite(self) -> np.ndarray:
+        """Per run (R,): is the plant's state finite."""
+        return np.all(np.isfinite(self.xg.reshape(self.nr, -1)), axis=1)
+
+
+class MultibodyPlant:
+    """Pinocchio assembly per run, the servo as a force source (motor side follows G(s), the screw
+    ties it to the leg, with the drive's static load feedforward), linearly implicit steps
+    (:func:`models.dynamics.implicit_step`) per control period."""
+
+    def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
+        from ..models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces  # noqa: PLC0415
+
+        if model.actuator is None or model.masses is None:
+            raise LoopError("the multibody plant needs the actuator servo and the masses: build the "
+                            "LoopModel with LoopModel.from_design")
+        self.model, self.nr = model, len(runs)
+        single = StewartDynamics(model.geometry, model.masses)
+        self.assemblies, self.q, self.v, self.motor, self.feedforward = [], [], [], [], []
+        for r, run in enumerate(runs):
+            asm = DualAssembly(model.geometry, model.workpiece, model.masses, run.load_mass,
+                               model.bushing_stiffness, model.bushing_damping)
+            self.assemblies.append(asm)
+            self.q.append(asm.configuration(p1[r], p2[r]))
+            self.v.append(np.zeros(asm.model.nv))
+            # the drive's load feedforward: the static forces of the home pose
+            self.feedforward.append(static_actuator_forces(single, model.workpiece, p1[r], p2[r], run.load_mass))
+            self.motor.append(np.zeros((12, 2)))
+        sub = model.period / model.substeps
+        cyl = cylinder_physical_discrete(model.actuator, sub)
+        self._am, self._bm = np.asarray(cyl.A), np.asarray(cyl.B)
+        self._last_force = np.zeros((self.nr, 12))
+
+    def legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Actual extensions and rates (R, 12) of the assemblies' prismatic joints."""
+        ext = np.array([q[a.q_index_prismatic] for a, q in zip(self.assemblies, self.q)])
+        rate = np.array([v[a.v_index_prismatic] for a, v in zip(self.assemblies, self.v)])
+        return ext, rate
+
+    def observe(self, ext: np.ndarray, rate: np.ndarray, t: float,
+                labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Secondary pose, workpiece pose, bushing wrench and the last servo forces (R, ...) of the
+        assemblies (the measured extensions are not needed: the assembly has its own)."""
+        del ext, rate, t, labels
+        p2, workpiece, f_mea = [], [], []
+        for asm, q, v in zip(self.assemblies, self.q, self.v):
+            wrench, _ = asm.bushing(q, v)
+            f_mea.append(wrench)
+            iq = asm.model.joints[asm.workpiece_joint].idx_q
+            rot = pin.Quaternion(q[iq + 3:iq + 7]).toRotationMatrix()
+            workpiece.append(np.concatenate([q[iq:iq + 3], euler_zyx(rot)]))
+            ip = asm.model.joints[asm.platform_joints[1]].idx_q
+            rot2 = pin.Quaternion(q[ip + 3:ip + 7]).toRotationMatrix()
+            p2.append(np.concatenate([q[ip:ip + 3], euler_zyx(rot2)]))
+        return np.array(p2), np.array(workpiece), np.array(f_mea), self._last_force.copy()
+
+    def advance(self, u: np.ndarray) -> None:
+        """Hold the servo commands u (R, 12), m, over one control period (``substeps`` implicit steps)."""
+        step = self.model.period / self.model.substeps
+        act = self.model.actuator
+        for r, asm in enumerate(self.assemblies):
+            q, v, motor = self.q[r], self.v[r], self.motor[r]
+            for _ in range(self.model.substeps):
+                q, v, force = implicit_step(asm, q, v, act, motor, self.feedforward[r], step)
+                motor = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
+            self.q[r], self.v[r], self.motor[r] = q, v, motor
+            self._last_force[r] = force
+
+    def finite(self) -> np.ndarray:
+        """Per run (R,): are the configuration and velocity finite."""
+        return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
+
+
+PLANTS: dict[str, Callable[[LoopModel, list[RunSpec], np.ndarray, np.ndarray], Plant]] = {
+    "rigid-drive": RigidDrivePlant, "multibody": MultibodyPlant}
