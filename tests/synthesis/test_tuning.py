@@ -70,6 +70,16 @@ def test_search_improves_every_axis_within_the_margin_and_is_certified(design, c
     assert certify(loop_parts_from_design(design, controller, home, gains=res.gains), 0.05).certified
 
 
+def test_search_reproduces_the_shipped_tuned_design(design, loops):
+    """What ``hexalign tune`` searches (its defaults) gives the shipped file's gains, to the digit."""
+    res = tune_gains(loops, AdmittanceGains.from_design(design), _draws(design, design.simulation.seeds),
+                     design.disturbances.drift.fraction, modulus_margin=0.5, max_evaluations=150, min_delay=5)
+    body = tuned_design_text(Path(design.source).read_text(encoding="utf-8"), res.gains, "x").split("\n", 1)[1]
+    shipped = TUNED.read_text(encoding="utf-8")
+    assert shipped.endswith(body)
+    assert f"per axis {np.round(res.predicted_worst * 100, 2).tolist()} %" in shipped
+
+
 def test_search_refuses_an_impossible_margin(design, loops):
     with pytest.raises(TuningError, match="axis x: no gains within"):
         tune_gains(loops, AdmittanceGains.from_design(design), _draws(design, 1), modulus_margin=0.999,
