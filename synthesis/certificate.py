@@ -54,8 +54,9 @@ from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
                            bushing_map, sampled_loop)
 
-__all__ = ["LoopParts", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify", "max_certified_drift", "max_certified_delay",
-           "certify_passivity", "loop_parts_from_design", "spectral_radius"]
+__all__ = ["LoopParts", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
+           "max_certified_drift", "max_certified_delay", "certify_passivity", "loop_parts_from_design",
+           "spectral_radius"]
 
 
 def spectral_radius(a: np.ndarray) -> float:

@@ -85,10 +85,10 @@ class AdmittanceBlock:
         """Input matrix (2n, n)."""
         return np.asarray(self.system.B)
 
-    def position_response(self, z: np.ndarray) -> np.ndarray:
+    def frequency_response(self, z: np.ndarray) -> np.ndarray:
         """q_c / F at the points ``z`` (W,) of the z-plane, one axis only (n = 1): (W,)."""
         if self.axes != 1:
-            raise ValueError(f"position_response is for a one-axis block, this one has {self.axes} axes")
+            raise ValueError(f"frequency_response is for a one-axis block, this one has {self.axes} axes")
         aa, ba = self.a, self.b
         # [1, 0] (zI - A)^-1 B in closed form (2 x 2)
         det = (z - aa[0, 0]) * (z - aa[1, 1]) - aa[0, 1] * aa[1, 0]
@@ -249,6 +249,7 @@ class WrenchDelay:
 
     @property
     def states(self) -> int:
+        """Number of states, samples x axes."""
         return self.samples * self.axes
 
     def shift(self) -> np.ndarray:

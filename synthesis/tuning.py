@@ -80,18 +80,18 @@ def axis_loops(controller: ct.StateSpace, cylinder: ct.StateSpace, bushing_stiff
     return [AxisLoop(ctrl, cyl, float(bushing_stiffness[j]), float(bushing_damping[j]), period) for j in range(6)]
 
 
-def _admittance(loop: AxisLoop, gains: tuple[float, float, float]) -> AdmittanceBlock:
+def _admittance(loop: AxisLoop, gains: Sequence[float]) -> AdmittanceBlock:
     """The one-axis admittance block of ``gains`` (mass, damping, stiffness; SI)."""
     return AdmittanceBlock.discretise(*gains, loop.period)
 
 
-def _closed_loop(loop: AxisLoop, gains: tuple[float, float, float] | AdmittanceBlock | None,
+def _closed_loop(loop: AxisLoop, gains: Sequence[float] | AdmittanceBlock | None,
                  delay: int = 0) -> tuple[np.ndarray, ...]:
     """(A, B, C_force, C_error) of the sampled axis loop (:func:`synthesis.compensation.sampled_loop`
     with one axis), input Delta q; state [admittance(2), cylinder(2), controller, wrench delay line(delay)].
     ``gains`` (or their admittance block) None: no admittance (q_c = 0). C_error picks q_c (add Delta q
     for the mismatch the bushing sees)."""
-    admittance = _admittance(loop, gains) if isinstance(gains, tuple) else gains
+    admittance = gains if gains is None or isinstance(gains, AdmittanceBlock) else _admittance(loop, gains)
     sl = sampled_loop(**loop.blocks, admittance=admittance, delay=WrenchDelay(delay, 1))
     return sl.a, sl.b, sl.c_force, sl.c_error
 
@@ -145,7 +145,7 @@ def axis_margins(loop: AxisLoop, gains: tuple[float, float, float], drift: float
     vertices = list(itertools.product((1 - drift, 1 + drift), repeat=3)) if drift > 0 else [(1.0, 1.0, 1.0)]
     for f in vertices:
         block = _admittance(loop, tuple(g * s for g, s in zip(gains, f)))
-        adm = block.position_response(z)
+        adm = block.frequency_response(z)
         for delay in delays:
             a, *_ = _closed_loop(loop, block, delay)
             radius = max(radius, float(np.max(np.abs(np.linalg.eigvals(a)))))
