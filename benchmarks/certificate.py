@@ -8,18 +8,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 import warnings
-from pathlib import Path
 
 
 from hexalign import synthesize
 from hexalign import load_design
-from hexalign.models.geometry import WorkpieceGeometry
 from record import machine, median_time, record
+from hexalign.design.cell import build_cell
 from hexalign.synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,
-                                   loop_parts_from_design, max_certified_drift, secondary_poses_along,
+                                   max_certified_drift, secondary_poses_along,
                                    spectral_radius)
 
 
@@ -32,16 +30,16 @@ def main() -> None:
     warnings.simplefilter("ignore")
     design = load_design()
     controller = synthesize(design).discrete
-    workpiece = WorkpieceGeometry.from_design(design)
+    workpiece = build_cell(design).workpiece
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    parts = loop_parts_from_design(design, controller, home)
+    parts = build_cell(design).loop_parts(controller, home)
     t_nom, nom = median_time(lambda: certify(parts, 0.0), args.repeats)
     t_rob, rob = median_time(lambda: certify(parts, 0.05), args.repeats)
 
     def along():
-        return [certify(loop_parts_from_design(design, controller, pose), 0.05, grid=1).certified
+        return [certify(build_cell(design).loop_parts(controller, pose), 0.05, grid=1).certified
                 for target in design.targets.values()
-                for pose in secondary_poses_along(design, target.pose, 5)]
+                for pose in secondary_poses_along(build_cell(design).workpiece, target.pose, 5)]
 
     t_along, ok = median_time(along, max(1, args.repeats // 2))
     t_max, dmax = median_time(lambda: max_certified_drift(parts), 1)

@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
 
 from hexalign import load_design
-from hexalign.models.dynamics import (DualAssembly, Masses, StewartDynamics, implicit_step,
+from hexalign.models.dynamics import (DualAssembly, StewartDynamics, implicit_step,
                              static_actuator_forces)
-from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
+from hexalign.design.cell import build_cell
 from record import machine, record
 
 
@@ -41,8 +39,8 @@ def main() -> None:
     parser.add_argument("--no-record", action="store_true")
     args = parser.parse_args()
     design = load_design()
-    g, wp = StewartGeometry.from_design(design), WorkpieceGeometry.from_design(design)
-    masses = Masses.from_design(design)
+    g, wp = build_cell(design).geometry, build_cell(design).workpiece
+    masses = build_cell(design).masses
     one = StewartDynamics(g, masses)
     pose = g.home_pose + np.array([0.01, -0.005, 0.05, 0.03, -0.02, 0.04])
     rate, acc = np.full(6, 0.01), np.full(6, 0.1)

@@ -16,24 +16,22 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import root
 
 
 from hexalign import load_design
-from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
 from hexalign.models.kinematics import _fk_functions, forward_kinematics, inverse_kinematics, pose_jacobian
 from record import machine, median_time, record
 from hexalign.verify.trajectory import rest_to_rest
+from hexalign.design.cell import build_cell
 
 
 def tracking_problems(batch: int):
     design = load_design()
-    geometry = StewartGeometry.from_design(design)
-    workpiece = WorkpieceGeometry.from_design(design)
+    geometry = build_cell(design).geometry
+    workpiece = build_cell(design).workpiece
     sim = design.simulation
     traj = rest_to_rest(workpiece.home_pose, design.targets["extensive"].pose, sim.motion_time,
                         sim.motion_time, sim.control_period)

@@ -7,16 +7,16 @@ Run: ``.venv/bin/python benchmarks/loop.py [--repeats 3]``
 from __future__ import annotations
 
 import argparse
-import sys
 import warnings
-from pathlib import Path
 
 
 from hexalign import synthesize
 from hexalign import load_design
 from record import machine, median_time, record
-from hexalign.verify.campaign import run_campaign, run_specs
-from hexalign.verify.loop import LoopModel, simulate
+from hexalign import campaign
+from hexalign.verify.campaign import run_specs
+from hexalign.verify.loop import simulate
+from hexalign.design.cell import build_cell, build_plan
 
 
 def main() -> None:
@@ -27,22 +27,22 @@ def main() -> None:
     warnings.simplefilter("ignore")
     design = load_design()
     controller = synthesize(design).discrete
-    model = LoopModel.from_design(design, controller)
+    model = build_cell(design).loop_model(controller)
     duration = design.simulation.duration
     rows = []
     for batch_seeds in (1, 4, 8):
-        specs = run_specs(design, [6], batch_seeds, admittance=(True,)) if batch_seeds == 1 else \
-            run_specs(design, [6], batch_seeds // 2)
+        specs = run_specs(build_plan(design), [6], batch_seeds, admittance=(True,)) if batch_seeds == 1 else \
+            run_specs(build_plan(design), [6], batch_seeds // 2)
         t = median_time(lambda: simulate(model, specs), args.repeats)[0]
         rows.append(f"| {len(specs)} run(s), one process | {t:.2f} s | {len(specs) * duration / t:.1f}× |")
     import dataclasses  # noqa: PLC0415
     short = [dataclasses.replace(sp, workpiece_path=sp.workpiece_path[:501], asynchrony=sp.asynchrony[:501])
-             for sp in run_specs(design, [6], 1, admittance=(True,))]
+             for sp in run_specs(build_plan(design), [6], 1, admittance=(True,))]
     t_mb = median_time(lambda: simulate(model, short, "multibody"), 1)[0]
     rows.append(f"| multibody, 1 run of 0.5 s ({design.simulation.multibody_substeps} implicit step(s)/period) | "
                 f"{t_mb:.2f} s | {0.5 / t_mb:.2f}× |")
-    t1 = median_time(lambda: run_campaign(design, controller, seeds=1, workers=1), args.repeats)[0]
-    t2 = median_time(lambda: run_campaign(design, controller, seeds=1, workers=2), args.repeats)[0]
+    t1 = median_time(lambda: campaign(design, seeds=1, workers=1, controller=controller), args.repeats)[0]
+    t2 = median_time(lambda: campaign(design, seeds=1, workers=2, controller=controller), args.repeats)[0]
     body = f"""## Closed loop (benchmarks/loop.py)
 
 Command: `.venv/bin/python benchmarks/loop.py --repeats {args.repeats}` ({machine()}; medians).

@@ -14,19 +14,18 @@ import dataclasses
 import statistics
 import sys
 import time
-from pathlib import Path
 
 
 import numpy as np
 
 from hexalign import synthesize
 from hexalign import load_design
-from hexalign.models.dynamics import Masses, StewartDynamics
-from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
+from hexalign.models.dynamics import StewartDynamics
 from hexalign.models.observer import LegForceObserver
 from record import machine, median_time, record
 from hexalign.verify.campaign import run_specs
-from hexalign.verify.loop import LoopModel, simulate
+from hexalign.verify.loop import simulate
+from hexalign.design.cell import build_cell, build_plan
 
 
 def main() -> None:
@@ -37,17 +36,17 @@ def main() -> None:
     args = parser.parse_args()
     design = load_design()
     controller = synthesize(design).discrete
-    model = LoopModel.from_design(design, controller)
+    model = build_cell(design).loop_model(controller)
     n = int(round(args.seconds / model.period)) + 1
-    base = run_specs(design, [6], 1)[0]
+    base = run_specs(build_plan(design), [6], 1)[0]
     cut = dataclasses.replace(base, workpiece_path=base.workpiece_path[:n], asynchrony=base.asynchrony[:n], drift=None)
     legs = dataclasses.replace(cut, label="legs", force_source="legs", sensor_noise=0.01, sensor_seed=1)
     t_bushing, _ = median_time(lambda: simulate(model, [cut]), args.repeats)
     t_legs, recs = median_time(lambda: simulate(model, [legs]), args.repeats)
     # the observer alone on inputs of that run: extensions from the commanded path, forces from ID
-    g, wp = StewartGeometry.from_design(design), WorkpieceGeometry.from_design(design)
-    dyn = StewartDynamics(g, Masses.from_design(design))
-    obs = LegForceObserver(g, wp, Masses.from_design(design), model.period)
+    g, wp = build_cell(design).geometry, build_cell(design).workpiece
+    dyn = StewartDynamics(g, build_cell(design).masses)
+    obs = LegForceObserver(g, wp, build_cell(design).masses, model.period)
     p1, p2 = wp.platform_poses(cut.workpiece_path[::50])
     samples = []
     for a, b in zip(p1, p2):

@@ -18,7 +18,7 @@ from hexalign import synthesize
 from hexalign import load_design
 from hexalign import tune
 from record import machine, median_time, record
-from hexalign.verify.campaign import run_campaign
+from hexalign import campaign
 
 
 def main() -> None:
@@ -42,7 +42,7 @@ def main() -> None:
             totals.append(time.perf_counter() - start)
         for (name, t0), (_, t1) in zip(marks[1:], marks[2:] + [("end", start + totals[-1])]):
             stages.setdefault(name, []).append(t1 - t0)
-    t_campaign, _ = median_time(lambda: run_campaign(design, controller, seeds=seeds, workers=2), 3)
+    t_campaign, _ = median_time(lambda: campaign(design, seeds=seeds, workers=2, controller=controller), 3)
     total = statistics.median(totals)
     search = out.search.wall_time
     rows = "\n".join(f"| {name} | {statistics.median(v):.1f} s |" for name, v in stages.items())

@@ -494,9 +494,24 @@ def _check_consistency(d: Design) -> None:
     _check_targets(d)
 
 
+def stewart_geometry(design: Design) -> StewartGeometry:
+    """One platform's geometry (both platforms are alike), SI."""
+    p = design.platform
+    return StewartGeometry.from_layout(p.moving_radius, p.fixed_radius, p.moving_pair_separation,
+                                       p.fixed_pair_separation, p.moving_pair_centre, p.home_height,
+                                       p.stroke_min_extension, p.stroke_max_extension)
+
+
+def workpiece_geometry(design: Design) -> WorkpieceGeometry:
+    """The workpiece box, its attachment frames and the placement of both bases in {W}."""
+    w, pl = design.workpiece, design.placement
+    return WorkpieceGeometry(w.size, w.home_centre, w.primary_attachment, w.secondary_attachment,
+                             pl.primary_base, pl.secondary_base)
+
+
 def _check_targets(d: Design) -> None:
-    geometry = StewartGeometry.from_design(d)
-    workpiece = WorkpieceGeometry.from_design(d)
+    geometry = stewart_geometry(d)
+    workpiece = workpiece_geometry(d)
     home_p, home_s = workpiece.platform_poses(workpiece.home_pose)
     for label, pose in (("primary", home_p), ("secondary", home_s)):
         if np.max(np.abs(pose - geometry.home_pose)) > 1e-9:

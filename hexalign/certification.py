@@ -14,11 +14,11 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .design.cell import build_cell
 from .design.spec import Design
-from .models.geometry import WorkpieceGeometry
 from .synthesis.admittance import AdmittanceGains
-from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, loop_parts_from_design,
-                                    max_certified_delay, max_certified_drift, secondary_poses_along)
+from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, max_certified_delay,
+                                    max_certified_drift, secondary_poses_along)
 from .synthesis.hinf import HinfError
 from .verify.files import POSE_AXES, JsonResult, keyed
 
@@ -131,18 +131,17 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
 
         controller = synthesize(design).discrete
     drift = design.disturbances.drift.fraction if drift is None else drift
-    gains = gains or AdmittanceGains.from_design(design)
-    workpiece = WorkpieceGeometry.from_design(design)
-    _, home = workpiece.platform_poses(workpiece.home_pose)
-    parts = loop_parts_from_design(design, controller, home, gains=gains)
+    cell = build_cell(design, gains)
+    gains = cell.gains
+    parts = cell.loop_parts(controller)
     nominal = certify_loop(parts, 0.0)
     robust = certify_loop(parts, drift)
     passivity = certify_passivity(gains, drift)
     verdicts: list[PoseVerdict] = []
     failed_at = ""
     for name, target in design.targets.items():
-        for k, pose in enumerate(secondary_poses_along(design, target.pose, along)):
-            cert = certify_loop(loop_parts_from_design(design, controller, pose, gains=gains), drift, grid=1)
+        for k, pose in enumerate(secondary_poses_along(cell.workpiece, target.pose, along)):
+            cert = certify_loop(cell.loop_parts(controller, pose), drift, grid=1)
             verdicts.append(PoseVerdict(name, k, np.asarray(pose), cert.certified, cert.decay_rate, cert.reason))
             if not cert.certified and not failed_at:
                 failed_at = f"along the motion to '{name}', sample {k}: {cert.reason}"

@@ -136,10 +136,10 @@ def _fmt(values: Sequence[float], digits: int = 4) -> str:
 
 
 def _cmd_check(args: argparse.Namespace, design: Any) -> int:
-    from .models.geometry import StewartGeometry  # noqa: PLC0415
+    from .design.cell import build_cell  # noqa: PLC0415
     from .pipeline import kinematic_study  # noqa: PLC0415
 
-    geometry = StewartGeometry.from_design(design)
+    geometry = build_cell(design).geometry
     study = kinematic_study(design)
     lines = [f"{design.source}: valid design '{design.name}' (sha256 {design.sha256[:12]})",
              f"home leg length {geometry.home_lengths[0] * 1e3:.3f} mm, stroke window "
@@ -155,11 +155,11 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
 
 
 def _cmd_ik(args: argparse.Namespace, design: Any) -> int:
-    from .models.geometry import StewartGeometry  # noqa: PLC0415
+    from .design.cell import build_cell  # noqa: PLC0415
     from .models.kinematics import condition_number, inverse_kinematics, stroke_check  # noqa: PLC0415
     from .outputs import pose_si  # noqa: PLC0415
 
-    geometry = StewartGeometry.from_design(design)
+    geometry = build_cell(design).geometry
     pose = pose_si(args.pose)
     lengths = inverse_kinematics(geometry, pose)
     stroke = stroke_check(geometry, lengths)
@@ -180,11 +180,11 @@ def _cmd_fk(args: argparse.Namespace, design: Any) -> int:
     import numpy as np  # noqa: PLC0415
 
     from .models.errors import HexalignError  # noqa: PLC0415
-    from .models.geometry import StewartGeometry  # noqa: PLC0415
+    from .design.cell import build_cell  # noqa: PLC0415
     from .models.kinematics import forward_kinematics, stroke_check  # noqa: PLC0415
     from .outputs import pose_mm_deg, pose_si  # noqa: PLC0415
 
-    geometry = StewartGeometry.from_design(design)
+    geometry = build_cell(design).geometry
     lengths = np.asarray(args.lengths) * 1e-3
     if not np.all(lengths > 0):
         raise HexalignError(f"fk: leg lengths must be > 0 mm, got {args.lengths}")
@@ -307,12 +307,14 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
     if args.workers is not None and args.workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {args.workers}")
     if args.monte_carlo is not None:
+        from .design.cell import build_cell, build_plan  # noqa: PLC0415
         from .outputs import prepare_output_dir  # noqa: PLC0415
         from .position import synthesize  # noqa: PLC0415
         from .verify.montecarlo import run_monte_carlo  # noqa: PLC0415
 
         prepare_output_dir(args.out)
-        out = run_monte_carlo(design, synthesize(design).discrete, args.monte_carlo, args.out, ids, args.processes,
+        model = build_cell(design).loop_model(synthesize(design).discrete)
+        out = run_monte_carlo(build_plan(design), model, args.monte_carlo, args.out, ids, args.processes,
                               args.workers, args.scheduler, None if args.json else stderr_progress)
         lines = [f"Monte-Carlo: {out['records']} records ({out['seeds']} seeds) in {out['store']}",
                  "  id  suppression % mean (worst, p5..p95) Fx Fy Fz Mx My Mz"]

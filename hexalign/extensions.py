@@ -14,11 +14,12 @@ import numpy as np
 
 from .design.spec import Design
 from .tuning import TuneResult, tune
-from .models.geometry import WorkpieceGeometry
+from .design.cell import admittance_gains, build_cell, build_plan
+from .models.dynamics import STANDARD_GRAVITY
 from .synthesis.admittance import AdmittanceGains
-from .synthesis.certificate import loop_parts_from_design, max_certified_delay
+from .synthesis.certificate import max_certified_delay
 from .verify.campaign import run_specs
-from .verify.loop import LoopModel, RunRecord, simulate
+from .verify.loop import RunRecord, simulate
 from .verify.metrics import COMPONENTS, mean_abs_internal, suppression, tracking_error
 
 __all__ = ["observer_study", "delay_study", "run_extensions"]
@@ -28,14 +29,14 @@ OBSERVER_BAND_HZ = 10.0
 
 def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple[dict[str, Any], RunRecord]:
     """One condition (seed 0), admittance driven by the leg-force observer, by the bushing, and none."""
-    specs = run_specs(design, [condition], 1)
+    specs = run_specs(build_plan(design), [condition], 1)
     ad = design.admittance
     noise = ad.leg_force_noise_fraction
     legs = dataclasses.replace(specs[0], label="legs", force_source="legs", sensor_noise=noise,
                                sensor_seed=ad.leg_force_noise_seed)
     bushing = dataclasses.replace(specs[0], force_source="bushing")
     start = time.perf_counter()
-    rec_legs, rec_bushing, rec_none = simulate(LoopModel.from_design(design, controller), [legs, bushing, specs[1]])
+    rec_legs, rec_bushing, rec_none = simulate(build_cell(design).loop_model(controller), [legs, bushing, specs[1]])
     wall = time.perf_counter() - start
     period = design.simulation.control_period
     raw = tracking_error(rec_legs.internal_force_estimate, rec_legs.internal_force, period)
@@ -50,18 +51,17 @@ def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple
         "suppression_bushing_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(rec_bushing), without)
                                                              * 100).tolist())),
         "resultant_mean": rec_legs.resultant_estimate.mean(axis=0).tolist(),
-        "expected_weight_N": float(design.condition(condition).mass * 9.80665),
+        "expected_weight_N": float(design.condition(condition).mass * STANDARD_GRAVITY),
         "wall_s": wall,
     }, rec_legs
 
 
 def _robust_delay(args: tuple[Any, ...]) -> dict[str, Any]:
-    design, matrices, dt, gains, home, limit = args
+    cell, matrices, dt, gains, drift, limit = args
     import control as ct  # noqa: PLC0415
 
     # python-control systems do not pickle: the worker rebuilds the controller from its matrices
-    parts = loop_parts_from_design(design, ct.ss(*matrices, dt), home, gains=gains)
-    drift = design.disturbances.drift.fraction
+    parts = cell.loop_parts(ct.ss(*matrices, dt), gains=gains)
     start = time.perf_counter()
     found, first = max_certified_delay(parts, drift, limit)
     return {"robust_samples": found, "first_failure": first.reason if first else "",
@@ -75,10 +75,9 @@ def delay_study(design: Design, controller: Any, gains: dict[str, AdmittanceGain
 
     Robust only: the drift is part of the spec, and each delay costs one certificate (seconds).
     """
-    workpiece = WorkpieceGeometry.from_design(design)
-    _, home = workpiece.platform_poses(workpiece.home_pose)
+    cell, drift = build_cell(design), design.disturbances.drift.fraction
     matrices = tuple(np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D))
-    jobs = [(design, matrices, controller.dt, g, home, limit) for g in gains.values()]
+    jobs = [(cell, matrices, controller.dt, g, drift, limit) for g in gains.values()]
     if workers > 1 and len(jobs) > 1:
         # spawn, not fork: Clarabel's worker threads in this process would deadlock a forked child
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
@@ -102,7 +101,7 @@ def run_extensions(design: Design, controller: Any, out_dir: Path, seeds: int | 
     tuned = tune(design, controller, out_dir / f"{design.name}_tuned.toml", seeds=seeds, workers=workers,
                  progress=lambda m: say(f"  tune: {m}"))
     say("delay margins of the paper's and the tuned gains")
-    gains = {"design": AdmittanceGains.from_design(design)}
+    gains = {"design": admittance_gains(design)}
     if tuned.accepted:
         gains["tuned"] = tuned.gains
     return obs, tuned, delay_study(design, controller, gains, workers=workers), rec

@@ -23,9 +23,10 @@ from .certification import certify
 from .design.spec import Design
 from .extensions import run_extensions
 from .models.actuator import cylinder_transfer_function, identify_actuator, step_response
-from .models.geometry import StewartGeometry, WorkpieceGeometry
+from .design.cell import build_cell, build_plan
+from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
-from .outputs import atomic_write_text, pose_mm_deg, prepare_output_dir, to_json
+from .outputs import atomic_write_text, pose_mm_deg, prepare_output_dir
 from .position import synthesize
 from .report.figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
 from .report.html import write_report
@@ -33,8 +34,9 @@ from .report.markdown import report_markdown
 from .synthesis.position_loop import frequency_data
 from .synthesis.weights import weights_from_design
 from .results import ReproduceResult
-from .verify.campaign import run_campaign, run_specs
-from .verify.loop import LoopModel, simulate
+from .simulation import campaign as run_campaign
+from .verify.campaign import run_specs
+from .verify.loop import simulate
 from .verify.trajectory import rest_to_rest
 
 __all__ = ["kinematic_study", "actuator_identification", "reproduce", "ReproduceResult", "package_versions"]
@@ -93,8 +95,8 @@ def kinematic_study(design: Design) -> dict[str, Any]:
     dict
         JSON-ready, lengths in mm and angles in degrees.
     """
-    geometry = StewartGeometry.from_design(design)
-    workpiece = WorkpieceGeometry.from_design(design)
+    cell = build_cell(design)
+    geometry, workpiece = cell.geometry, cell.workpiece
     sim = design.simulation
     targets = {}
     for name, target in design.targets.items():
@@ -156,15 +158,14 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
     leg step of ``[disturbances.step]``. Fig. 8: the disturbed headline run with and without
     admittance.
     """
-    import dataclasses  # noqa: PLC0415
-
     cond = 6 if any(c.id == 6 for c in design.conditions) else design.conditions[0].id
-    plain = run_specs(design, [cond], 1, admittance=(False,))[0]
-    stepped = run_specs(design, [cond], 1, admittance=(False,), with_step=True)[0]
+    plan = build_plan(design)
+    plain = run_specs(plan, [cond], 1, admittance=(False,))[0]
+    stepped = run_specs(plan, [cond], 1, admittance=(False,), with_step=True)[0]
     fig7 = [dataclasses.replace(plain, label="fig7/no step", asynchrony=plain.asynchrony * 0),
             dataclasses.replace(stepped, label="fig7/step", asynchrony=stepped.asynchrony * 0)]
-    fig8 = run_specs(design, [cond], 1)
-    records = simulate(LoopModel.from_design(design, controller), fig7 + fig8)
+    fig8 = run_specs(plan, [cond], 1)
+    records = simulate(build_cell(design).loop_model(controller), fig7 + fig8)
     by = {r.label: r for r in records}
     step = design.disturbances.step
     err = by["fig7/step"].leg_error
@@ -209,7 +210,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     say("stability certificates (nominal, robust, passivity, along the motion, max drift)")
     certification = certify(design, controller)
     say("nine-condition campaign")
-    campaign = run_campaign(design, controller, seeds=seeds, workers=workers)
+    campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say)
     say("figure runs and report")
     figs = figure_runs(design, controller)

@@ -48,10 +48,10 @@ class Moved:
 def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = None,
                 workers: int = 1) -> dict[str, float]:
     """The key numbers of a reduced run of ``design`` (flat name -> value)."""
-    from .models.geometry import WorkpieceGeometry  # noqa: PLC0415
+    from .design.cell import build_cell  # noqa: PLC0415
     from .position import synthesize  # noqa: PLC0415
     from .simulation import campaign  # noqa: PLC0415
-    from .synthesis.certificate import certify, loop_parts_from_design  # noqa: PLC0415
+    from .synthesis.certificate import certify  # noqa: PLC0415
     from .verify.files import POSE_AXES  # noqa: PLC0415
 
     position = synthesize(design)
@@ -59,9 +59,7 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
     if position.cross_check is not None:
         out["gamma/riccati"] = position.cross_check.gamma_opt
     controller = position.discrete
-    workpiece = WorkpieceGeometry.from_design(design)
-    _, home = workpiece.platform_poses(workpiece.home_pose)
-    parts = loop_parts_from_design(design, controller, home)
+    parts = build_cell(design).loop_parts(controller)
     for kind, drift in (("nominal", 0.0), ("robust", design.disturbances.drift.fraction)):
         cert = certify(parts, drift, grid=1)
         out[f"decay_rate/{kind}"] = cert.decay_rate if cert.certified else float("nan")

@@ -10,11 +10,12 @@ from typing import Any, Callable
 import control as ct
 import numpy as np
 
+from .design.cell import build_cell, build_plan
 from .design.spec import Design
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
 from .verify.files import WRENCH_AXES, JsonResult, keyed
-from .verify.loop import LoopModel, RunRecord
+from .verify.loop import RunRecord
 from .verify.metrics import tracking_error
 
 __all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
@@ -98,12 +99,13 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
-    model = LoopModel.from_design(design, _controller(design, controller))
+    model = build_cell(design).loop_model(_controller(design, controller))
+    plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
-    specs = run_specs(design, [cond.id], 1, admittance=modes, seed_offset=seed)
+    specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
     workers = workers if workers is not None else (2 if fidelity == "multibody" else 1)
     records = simulate_runs(model, specs, workers=workers, fidelity=fidelity)
-    summary = summarize_condition(design, records, cond.id, range(seed, seed + 1))
+    summary = summarize_condition(plan, records, cond.id, range(seed, seed + 1))
     raw = band = None
     legs = [r for r in records if r.internal_force_estimate is not None]
     if legs:
@@ -125,5 +127,6 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
     """
     if workers < 1:
         raise CampaignError(f"workers must be >= 1, got {workers}")
-    return run_campaign(design, _controller(design, controller), conditions, seeds, workers,
-                        _fidelity(design, fidelity), progress=progress)
+    model = build_cell(design).loop_model(_controller(design, controller))
+    return run_campaign(model, build_plan(design), conditions, seeds, workers, _fidelity(design, fidelity),
+                        progress=progress)

@@ -21,12 +21,13 @@ import numpy as np
 from .design.schema import UNITS
 from .design.spec import Design, load_design
 from .models.actuator import cylinder_physical_discrete
-from .models.geometry import WorkpieceGeometry
 from .synthesis.admittance import AdmittanceGains
-from .synthesis.certificate import loop_parts_from_design, max_certified_delay
+from .synthesis.certificate import max_certified_delay
 from .certification import CertificationResult, certify
+from .simulation import campaign as run_campaign
 from .synthesis.tuning import AXES, TuningResult, axis_loops, tune_gains
-from .verify.campaign import CampaignSummary, disturbance_draw, run_campaign
+from .design.cell import admittance_gains, build_cell, build_plan
+from .verify.campaign import CampaignSummary, disturbance_draw
 from .verify.files import JsonResult, atomic_write_text, keyed
 
 __all__ = ["tune", "TuneResult", "tuned_design_text", "with_gains", "file_units"]
@@ -188,10 +189,10 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
     seeds = sim.seeds if seeds is None else seeds
     period = sim.control_period
     time_s = np.arange(int(round(sim.duration / period)) + 1) * period
-    asynchrony = np.stack([disturbance_draw(design, time_s, s)[0] for s in range(seeds)], axis=1)
+    asynchrony = np.stack([disturbance_draw(build_plan(design), time_s, s)[0] for s in range(seeds)], axis=1)
     loops = axis_loops(controller, cylinder_physical_discrete(design.actuator, period), design.bushing.stiffness,
                        design.bushing.damping, period)
-    start = AdmittanceGains.from_design(design)
+    start = admittance_gains(design)
     say(f"surrogate search on {seeds} asynchrony draws, margin {modulus_margin:g} at +-"
         f"{design.disturbances.drift.fraction:g} drift")
     result = tune_gains(loops, start, asynchrony, design.disturbances.drift.fraction, modulus_margin,
@@ -201,12 +202,11 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
     certs = certify(tuned, controller, max_drift=False)
     if min_delay > 0:
         say(f"delay certificates of the tuned gains (robust, 1 .. {min_delay} samples)")
-    workpiece = WorkpieceGeometry.from_design(design)
-    parts = loop_parts_from_design(tuned, controller, workpiece.platform_poses(workpiece.home_pose)[1])
+    parts = build_cell(tuned).loop_parts(controller)
     certified_delay, delay_cert = (max_certified_delay(parts, design.disturbances.drift.fraction, limit=min_delay)
                                    if min_delay > 0 else (0, None))
     say("validation: the nine conditions on the nonlinear loop with the tuned gains")
-    campaign = run_campaign(tuned, controller, seeds=seeds, workers=workers)
+    campaign = run_campaign(tuned, controller=controller, seeds=seeds, workers=workers)
     cells = campaign.suppression_cells() * 100
     worst_cells = campaign.suppression_cells(worst=True) * 100
     spec = design.acceptance.suppression * 100

@@ -28,8 +28,11 @@ import pinocchio as pin
 from .actuator import servo_force
 from .geometry import StewartGeometry, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx, rotation_zyx
 
-__all__ = ["StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
+__all__ = ["STANDARD_GRAVITY", "StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
            "rk4_step", "implicit_step"]
+
+
+STANDARD_GRAVITY = 9.80665  # m/s^2, pointing -z in {W} and in every {B}
 
 
 @dataclass(frozen=True)
@@ -40,10 +43,6 @@ class Masses:
     cylinder: float
     rod: float
 
-    @classmethod
-    def from_design(cls, design: Any) -> "Masses":
-        p = design.platform
-        return cls(p.platform_mass, p.cylinder_mass, p.rod_mass)
 
 
 @dataclass(frozen=True)
@@ -160,7 +159,7 @@ class StewartDynamics:
         Gravity along -z of {B}, m/s^2.
     """
 
-    def __init__(self, geometry: StewartGeometry, masses: Masses, gravity: float = 9.80665) -> None:
+    def __init__(self, geometry: StewartGeometry, masses: Masses, gravity: float = STANDARD_GRAVITY) -> None:
         self.geometry = geometry
         self.masses = masses
         model = pin.Model()
@@ -372,7 +371,7 @@ class DualAssembly:
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: Any, masses: Masses, load_mass: float,
-                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, gravity: float = 9.80665) -> None:
+                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, gravity: float = STANDARD_GRAVITY) -> None:
         self.geometry, self.workpiece = geometry, workpiece
         self.k_b, self.d_b = np.asarray(bushing_stiffness), np.asarray(bushing_damping)
         model = pin.Model()
@@ -515,7 +514,7 @@ class DualAssembly:
 
 def static_actuator_forces(single: StewartDynamics, workpiece: Any, primary_pose: np.ndarray,
                            secondary_pose: np.ndarray, load_mass: float,
-                           gravity: float = 9.80665) -> np.ndarray:
+                           gravity: float = STANDARD_GRAVITY) -> np.ndarray:
     """Actuator forces (12,) that hold the assembly at rest with no bushing load: the primary
     carries the welded workpiece (its weight at the workpiece centre), the secondary itself."""
     wp_pose = workpiece.workpiece_pose_from_primary(primary_pose)

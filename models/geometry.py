@@ -189,14 +189,6 @@ class StewartGeometry:
         fixed = np.roll(fixed, -1, axis=0)
         return cls(moving, fixed, home_height, stroke_min, stroke_max)
 
-    @classmethod
-    def from_design(cls, design: Any) -> "StewartGeometry":
-        """Build from a loaded design (``design.platform``, SI units)."""
-        p = design.platform
-        return cls.from_layout(p.moving_radius, p.fixed_radius, p.moving_pair_separation,
-                               p.fixed_pair_separation, p.moving_pair_centre, p.home_height,
-                               p.stroke_min_extension, p.stroke_max_extension)
-
     @property
     def home_pose(self) -> np.ndarray:
         """Home pose (6,) of {P} in {B}: straight above the base at ``home_height``."""
@@ -242,13 +234,6 @@ class WorkpieceGeometry:
         for name in ("size", "home_centre", "primary_attachment", "secondary_attachment",
                      "primary_base", "secondary_base"):
             object.__setattr__(self, name, _frozen(getattr(self, name)))
-
-    @classmethod
-    def from_design(cls, design: Any) -> "WorkpieceGeometry":
-        """Build from a loaded design (``design.workpiece``, ``design.placement``)."""
-        w, pl = design.workpiece, design.placement
-        return cls(w.size, w.home_centre, w.primary_attachment, w.secondary_attachment,
-                   pl.primary_base, pl.secondary_base)
 
     @property
     def home_pose(self) -> np.ndarray:

@@ -59,11 +59,6 @@ class AdmittanceGains:
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
 
-    @classmethod
-    def from_design(cls, design: Any) -> "AdmittanceGains":
-        a = design.admittance
-        return cls(a.mass, a.damping, a.stiffness)
-
     def scaled(self, mass: float = 1.0, damping: float = 1.0, stiffness: float = 1.0) -> "AdmittanceGains":
         """The gains with M, D, K multiplied by the given factors (parameter drift)."""
         return AdmittanceGains(self.mass * mass, self.damping * damping, self.stiffness * stiffness)

@@ -55,7 +55,7 @@ from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, Cylind
                            bushing_map, sampled_loop)
 
 __all__ = ["LoopParts", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
-           "max_certified_drift", "max_certified_delay", "certify_passivity", "loop_parts_from_design",
+           "max_certified_drift", "max_certified_delay", "certify_passivity", "loop_parts",
            "spectral_radius"]
 
 
@@ -98,22 +98,23 @@ class LoopParts:
     delay: int = 0
 
 
-def loop_parts_from_design(design: Any, controller: ct.StateSpace, secondary_pose: np.ndarray,
-                           gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
-    """The loop parts of ``design`` at a secondary pose (6,) in its base frame."""
-    geometry = StewartGeometry.from_design(design)
-    period = design.simulation.control_period
+def loop_parts(geometry: StewartGeometry, actuator: Any, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray,
+               gains: AdmittanceGains, controller: ct.StateSpace, period: float, secondary_pose: np.ndarray,
+               delay: int = 0) -> LoopParts:
+    """The loop parts at a secondary pose (6,) in its base frame.
+
+    ``actuator``: the cylinder of eq. (16) (``a0 .. b0``), sampled here by ZOH at ``period`` s;
+    ``controller``: the discrete per-leg controller; ``delay``: extra samples of wrench delay.
+    """
     return LoopParts(
-        gains=gains or AdmittanceGains.from_design(design), period=period,
-        controller=ct.ss(controller), cylinder=cylinder_physical_discrete(design.actuator, period),
+        gains=gains, period=period, controller=ct.ss(controller),
+        cylinder=cylinder_physical_discrete(actuator, period),
         leg_jacobian=pose_jacobian(geometry, secondary_pose), bushing_map=bushing_map(secondary_pose),
-        bushing_stiffness=np.asarray(design.bushing.stiffness),
-        bushing_damping=np.asarray(design.bushing.damping), delay=delay)
+        bushing_stiffness=np.asarray(bushing_stiffness), bushing_damping=np.asarray(bushing_damping), delay=delay)
 
 
-def secondary_poses_along(design: Any, target_pose: np.ndarray, samples: int) -> np.ndarray:
+def secondary_poses_along(workpiece: WorkpieceGeometry, target_pose: np.ndarray, samples: int) -> np.ndarray:
     """Secondary platform poses (samples, 6) along the straight blend from home to a target."""
-    workpiece = WorkpieceGeometry.from_design(design)
     s = np.linspace(0.0, 1.0, samples)[:, None]
     path = workpiece.home_pose + s * (target_pose - workpiece.home_pose)
     return workpiece.platform_poses(path)[1]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from hexalign import load_design
-from hexalign.models.geometry import StewartGeometry, WorkpieceGeometry
+from hexalign.design.cell import build_cell
 
 
 @pytest.fixture(scope="session")
@@ -15,9 +15,21 @@ def design():
 
 @pytest.fixture(scope="session")
 def geometry(design):
-    return StewartGeometry.from_design(design)
+    return build_cell(design).geometry
 
 
 @pytest.fixture(scope="session")
 def workpiece(design):
-    return WorkpieceGeometry.from_design(design)
+    return build_cell(design).workpiece
+
+
+@pytest.fixture(scope="session")
+def cell(design):
+    return build_cell(design)
+
+
+@pytest.fixture(scope="session")
+def plan(design):
+    from hexalign.design.cell import build_plan  # noqa: PLC0415
+
+    return build_plan(design)

@@ -25,42 +25,108 @@ from .metrics import Acceptance, acceptance, final_leg_error, final_pose_error, 
 from .trajectory import rest_to_rest
 
 __all__ = ["run_specs", "run_campaign", "condition_table", "summarize_condition", "CampaignError", "disturbance_draw",
-           "RunSummary", "ConditionSummary", "CampaignSummary", "simulate_runs"]
+           "RunSummary", "ConditionSummary", "CampaignSummary", "simulate_runs", "CampaignPlan", "ConditionSpec"]
 
 
 class CampaignError(HexalignError):
     """A campaign request that cannot be run (unknown condition, bad seed count, fidelity)."""
 
 
-def disturbance_draw(design: Any, time_s: np.ndarray, seed: int):
-    a, dr = design.disturbances.asynchrony, design.disturbances.drift
+@dataclass(frozen=True)
+class ConditionSpec:
+    """One working condition of Table 5: its load (kg) and its target workpiece pose (6,) in {W}."""
+
+    id: int
+    load: str
+    mass: float
+    target: str
+    target_pose: np.ndarray
+
+
+@dataclass(frozen=True)
+class CampaignPlan:
+    """What a campaign runs and judges, SI (built from a design by ``hexalign.design.cell.build_plan``).
+
+    Attributes
+    ----------
+    conditions : tuple of ConditionSpec
+    workpiece_home : ndarray (6,)
+        Workpiece pose in {W} at rest before the motion.
+    period, duration, motion_time : float
+        Control period, run length and rest-to-rest motion time, s.
+    asynchrony, drift, step, acceptance : spec objects
+        ``asynchrony``: ``mean_abs`` (6,), ``knot_interval``, ``noise_fraction``, ``seed``;
+        ``drift``: ``segments``, ``fraction``, ``seed``; ``step``: ``leg`` (1-6), ``size`` (m),
+        ``time`` (s); ``acceptance``: Table 1 (``position``, ``orientation``, ``leg_length``,
+        ``suppression``).
+    force_source : str
+        What drives the admittance: ``"bushing"`` or ``"legs"``.
+    sensor_noise : float
+        Leg-force noise, fraction of the reading; ``sensor_seed`` its seed.
+    seeds : int
+        Default number of disturbance draws.
+    fidelity : str
+        Default plant fidelity.
+    """
+
+    conditions: tuple[ConditionSpec, ...]
+    workpiece_home: np.ndarray
+    period: float
+    duration: float
+    motion_time: float
+    asynchrony: Any
+    drift: Any
+    step: Any
+    acceptance: Any
+    force_source: str
+    sensor_noise: float
+    sensor_seed: int
+    seeds: int
+    fidelity: str
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times (N,) of a run, s."""
+        return np.arange(int(round(self.duration / self.period)) + 1) * self.period
+
+    @property
+    def condition_ids(self) -> list[int]:
+        return [c.id for c in self.conditions]
+
+    def condition(self, condition_id: int) -> ConditionSpec:
+        """The condition numbered ``condition_id``."""
+        for c in self.conditions:
+            if c.id == condition_id:
+                return c
+        raise CampaignError(f"no condition {condition_id} in the design (it has {self.condition_ids})")
+
+
+def disturbance_draw(plan: CampaignPlan, time_s: np.ndarray, seed: int):
+    """Asynchrony (N, 6) and drift schedule of draw ``seed`` (added to the plan's seeds)."""
+    a, dr = plan.asynchrony, plan.drift
     dq = asynchrony(a.mean_abs, a.knot_interval, a.noise_fraction, time_s, a.seed + seed)
     sched = drift_schedule(time_s.size, dr.segments, dr.fraction, dr.seed + seed)
     return dq, sched
 
 
-def run_specs(design: Any, condition_ids: list[int], seeds: int, admittance: tuple[bool, ...] = (True, False),
+def run_specs(plan: CampaignPlan, condition_ids: list[int], seeds: int, admittance: tuple[bool, ...] = (True, False),
               with_step: bool = False, seed_offset: int = 0) -> list[RunSpec]:
     """The runs of a campaign, labelled ``c{id}/{adm|none}/s{seed}``."""
-    sim = design.simulation
-    workpiece_home = np.concatenate([design.workpiece.home_centre, np.zeros(3)])
+    t = plan.time
     specs = []
     for s in range(seed_offset, seed_offset + seeds):
-        t = np.arange(int(round(sim.duration / sim.control_period)) + 1) * sim.control_period
-        dq, sched = disturbance_draw(design, t, s)
+        dq, sched = disturbance_draw(plan, t, s)
         step = None
         if with_step:
-            st = design.disturbances.step
+            st = plan.step
             step = np.concatenate([leg_step(t, st.leg, st.size, st.time)] * 2, axis=1)
         for cid in condition_ids:
-            cond = design.condition(cid)
-            traj = rest_to_rest(workpiece_home, cond.target.pose, sim.motion_time, sim.duration,
-                                sim.control_period)
-            ad = design.admittance
+            cond = plan.condition(cid)
+            traj = rest_to_rest(plan.workpiece_home, cond.target_pose, plan.motion_time, plan.duration, plan.period)
             for adm in admittance:
                 specs.append(RunSpec(f"c{cid}/{'adm' if adm else 'none'}/s{s}", traj.position, dq, adm,
-                                     cond.mass, sched if adm else None, step, ad.force_source,
-                                     ad.leg_force_noise_fraction, ad.leg_force_noise_seed + s))
+                                     cond.mass, sched if adm else None, step, plan.force_source,
+                                     plan.sensor_noise, plan.sensor_seed + s))
     return specs
 
 
@@ -176,7 +242,7 @@ class ConditionSummary(JsonResult):
         }
 
 
-def summarize_condition(design: Any, records: list[RunRecord], condition_id: int, seeds: range) -> ConditionSummary:
+def summarize_condition(plan: CampaignPlan, records: list[RunRecord], condition_id: int, seeds: range) -> ConditionSummary:
     """:class:`ConditionSummary` of one condition from its runs (labels ``c{id}/{adm|none}/s{seed}``)."""
     by_label = {r.label: r for r in records}
     runs = {mode: [by_label.get(f"c{condition_id}/{mode}/s{s}") for s in seeds] for mode in ("adm", "none")}
@@ -192,12 +258,12 @@ def summarize_condition(design: Any, records: list[RunRecord], condition_id: int
     without = np.array([mean_abs_internal(r) for r in runs["none"]]) if runs["none"][0] is not None else None
     sup = suppression(with_, without) if paired else None
     sup_worst = None if sup is None else np.min(sup, axis=0)
-    acc = acceptance(design.acceptance, pose_worst, leg_worst[:6],
+    acc = acceptance(plan.acceptance, pose_worst, leg_worst[:6],
                      sup_worst if sup_worst is not None else np.zeros(0))
-    cond = design.condition(condition_id)
+    cond = plan.condition(condition_id)
     first = [r for r in (runs["adm"][0], runs["none"][0]) if r is not None]
     return ConditionSummary(
-        cond.id, cond.load, cond.mass, cond.target.name, len(seeds), np.mean(pose_err, axis=0), pose_worst,
+        cond.id, cond.load, cond.mass, cond.target, len(seeds), np.mean(pose_err, axis=0), pose_worst,
         float(np.abs(legs[:, :6]).max()), float(np.abs(legs[:, 6:]).max()),
         None if with_ is None else np.mean(with_, axis=0), None if without is None else np.mean(without, axis=0),
         None if sup is None else np.mean(sup, axis=0), sup_worst, acc, float(first[0].time[-1]),
@@ -205,11 +271,11 @@ def summarize_condition(design: Any, records: list[RunRecord], condition_id: int
         int(sum(r.info["stroke_events"] for mode in runs.values() for r in mode if r is not None)))
 
 
-def condition_table(design: Any, records: list[RunRecord], condition_ids: list[int], seeds: int,
+def condition_table(plan: CampaignPlan, records: list[RunRecord], condition_ids: list[int], seeds: int,
                     seed_offset: int = 0) -> tuple[ConditionSummary, ...]:
     """Tables 6 and 7 as data: one :class:`ConditionSummary` per condition."""
     span = range(seed_offset, seed_offset + seeds)
-    return tuple(summarize_condition(design, records, cid, span) for cid in condition_ids)
+    return tuple(summarize_condition(plan, records, cid, span) for cid in condition_ids)
 
 
 @dataclass(frozen=True)
@@ -244,33 +310,30 @@ class CampaignSummary(JsonResult):
                 "accepted": self.accepted, "conditions": [c.to_dict() for c in self.conditions]}
 
 
-def run_campaign(design: Any, controller: Any, condition_ids: list[int] | None = None, seeds: int | None = None,
-                 workers: int = 2, fidelity: str | None = None, seed_offset: int = 0,
+def run_campaign(model: LoopModel, plan: CampaignPlan, condition_ids: list[int] | None = None,
+                 seeds: int | None = None, workers: int = 2, fidelity: str | None = None, seed_offset: int = 0,
                  progress: Callable[[str], None] | None = None) -> CampaignSummary:
-    """Run the nine-condition study (or a subset) and return the tables as a :class:`CampaignSummary`.
+    """Run the nine-condition study (or a subset) of ``plan`` on ``model`` and return the tables.
 
     Raises
     ------
     CampaignError
         Unknown condition ids, a seed count < 1, or a fidelity this build cannot simulate.
     """
-    ids = [c.id for c in design.conditions] if condition_ids is None else list(condition_ids)
-    known = {c.id for c in design.conditions}
-    unknown = [i for i in ids if i not in known]
+    ids = plan.condition_ids if condition_ids is None else list(condition_ids)
+    unknown = [i for i in ids if i not in plan.condition_ids]
     if unknown:
-        raise CampaignError(f"--conditions: no condition {unknown} in the design (it has {sorted(known)})")
-    seeds = design.simulation.seeds if seeds is None else seeds
+        raise CampaignError(f"--conditions: no condition {unknown} in the design (it has {plan.condition_ids})")
+    seeds = plan.seeds if seeds is None else seeds
     if seeds < 1:
         raise CampaignError(f"--seeds must be >= 1, got {seeds}")
-    fidelity = fidelity or design.simulation.fidelity
+    fidelity = fidelity or plan.fidelity
     if fidelity not in ("rigid-drive", "multibody"):
         raise CampaignError(f"fidelity must be 'rigid-drive' or 'multibody', got {fidelity!r}")
-    model = LoopModel.from_design(design, controller)
     start = time.perf_counter()
-    records = simulate_runs(model, run_specs(design, ids, seeds, seed_offset=seed_offset), workers, progress,
-                            fidelity)
+    records = simulate_runs(model, run_specs(plan, ids, seeds, seed_offset=seed_offset), workers, progress, fidelity)
     wall = time.perf_counter() - start
-    return CampaignSummary(fidelity, seeds, len(records), wall, condition_table(design, records, ids, seeds, seed_offset))
+    return CampaignSummary(fidelity, seeds, len(records), wall, condition_table(plan, records, ids, seeds, seed_offset))
 
 
 def stderr_progress(message: str) -> None:

@@ -65,17 +65,19 @@ class LoopModel:
     substeps: int = 4         # plant RK4 steps per control period (multibody only)
 
     @classmethod
-    def from_design(cls, design: Any, controller: Any) -> "LoopModel":
-        """``controller``: the discrete per-leg controller (python-control, dt = control period)."""
-        period = design.simulation.control_period
-        cyl = cylinder_physical_discrete(design.actuator, period)
+    def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
+              gains: AdmittanceGains, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float,
+              masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4) -> "LoopModel":
+        """The model from the cell's objects.
+
+        ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
+        ``actuator``: the cylinder of eq. (16) with the servo screw (``a0 .. b0``, ``servo_*``).
+        """
+        cyl = cylinder_physical_discrete(actuator, period)
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
-        return cls(StewartGeometry.from_design(design), WorkpieceGeometry.from_design(design), ctrl,
-                   (np.asarray(cyl.A), np.asarray(cyl.B)), AdmittanceGains.from_design(design),
-                   np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping), period,
-                   design.platform.platform_mass, design.disturbances.clearance.radial_clearance,
-                   design.simulation.stroke_overrun, design.actuator, Masses.from_design(design),
-                   design.simulation.multibody_substeps)
+        return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
+                   np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
+                   stroke_overrun, actuator, masses, substeps)
 
 
 @dataclass(frozen=True)

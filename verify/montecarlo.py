@@ -21,7 +21,7 @@ import numpy as np
 
 from .files import atomic_write_text, to_json
 from ..models.errors import HexalignError
-from .campaign import run_specs
+from .campaign import CampaignPlan, run_specs
 from .loop import LoopModel, simulate
 from .metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
 
@@ -32,9 +32,9 @@ class MonteCarloError(HexalignError):
     """A Monte-Carlo request that cannot run (bad counts, a scheduler that does not answer)."""
 
 
-def seed_task(design: Any, model: LoopModel, conditions: list[int], seed: int) -> list[dict[str, Any]]:
+def seed_task(plan: CampaignPlan, model: LoopModel, conditions: list[int], seed: int) -> list[dict[str, Any]]:
     """Records (one per condition) of one disturbance seed; pure function of its arguments."""
-    specs = run_specs(design, conditions, 1, seed_offset=seed)
+    specs = run_specs(plan, conditions, 1, seed_offset=seed)
     by = {r.label: r for r in simulate(model, specs)}
     out = []
     for cid in conditions:
@@ -65,17 +65,21 @@ def _write(store: Path, records: list[dict[str, Any]]) -> None:
 
 
 def _local_task(args):
-    design, model, conditions, seed = args
-    return seed_task(design, model, conditions, seed)
+    plan, model, conditions, seed = args
+    return seed_task(plan, model, conditions, seed)
 
 
-def run_monte_carlo(design: Any, controller: Any, seeds: int, store: str | Path,
+def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str | Path,
                     conditions: list[int] | None = None, processes: int = 1, workers: int | None = None,
                     scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run (or resume) a Monte-Carlo campaign into ``store`` and return its statistics.
 
     Parameters
     ----------
+    plan : CampaignPlan
+        The conditions, timing and disturbances (``hexalign.design.cell.build_plan``).
+    model : LoopModel
+        The loop with its controller (``Cell.loop_model``).
     seeds : int
         Disturbance draws 0 .. seeds-1 (each added to the design's seeds).
     processes : int
@@ -92,12 +96,11 @@ def run_monte_carlo(design: Any, controller: Any, seeds: int, store: str | Path,
     """
     if seeds < 1:
         raise MonteCarloError(f"--monte-carlo must be >= 1, got {seeds}")
-    conditions = [c.id for c in design.conditions] if conditions is None else list(conditions)
+    conditions = plan.condition_ids if conditions is None else list(conditions)
     store = Path(store)
     store.mkdir(parents=True, exist_ok=True)
     done = {(r["seed"], r["condition"]) for r in read_store(store)}
     todo = [s for s in range(seeds) if not all((s, c) in done for c in conditions)]
-    model = LoopModel.from_design(design, controller)
     if progress:
         progress(f"{seeds - len(todo)}/{seeds} seeds already in {store}")
     finished = seeds - len(todo)
@@ -119,7 +122,7 @@ def run_monte_carlo(design: Any, controller: Any, seeds: int, store: str | Path,
                                        dashboard_address=None)
                 client = Client(cluster)
             with client:
-                futures = [client.submit(seed_task, design, model, conditions, s, pure=False) for s in todo]
+                futures = [client.submit(seed_task, plan, model, conditions, s, pure=False) for s in todo]
                 for future in as_completed(futures):
                     _write(store, future.result())
                     finished += 1
@@ -131,13 +134,13 @@ def run_monte_carlo(design: Any, controller: Any, seeds: int, store: str | Path,
     elif todo:
         if processes <= 1:
             for s in todo:
-                _write(store, seed_task(design, model, conditions, s))
+                _write(store, seed_task(plan, model, conditions, s))
                 finished += 1
                 if progress:
                     progress(f"{finished}/{seeds} seeds")
         else:
             with ProcessPoolExecutor(max_workers=processes) as pool:
-                for records in pool.map(_local_task, [(design, model, conditions, s) for s in todo]):
+                for records in pool.map(_local_task, [(plan, model, conditions, s) for s in todo]):
                     _write(store, records)
                     finished += 1
                     if progress:

@@ -16,9 +16,9 @@ import pinocchio as pin
 
 from ..models.actuator import cylinder_physical_discrete
 from ..models.coupling import bushing_wrench, rotation_vector, transport
-from ..models.dynamics import implicit_step
+from ..models.dynamics import STANDARD_GRAVITY, implicit_step
 from ..models.errors import HexalignError
-from ..models.geometry import StewartGeometry, euler_rate_matrix, euler_zyx, pose_to_transform, rotation_zyx
+from ..models.geometry import StewartGeometry, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx, pose_to_transform, rotation_zyx
 from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
 from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "PLANTS", "relative_pose"]
 
-GRAVITY = 9.80665
+
 
 
 class LoopError(HexalignError):
@@ -74,7 +74,7 @@ def _twist(geometry: StewartGeometry, pose: np.ndarray, rates: np.ndarray) -> np
 def _static_leg_forces(geometry: StewartGeometry, pose: np.ndarray, mass: np.ndarray) -> np.ndarray:
     """Axial leg forces (R, 6), N, holding ``mass`` (R,) kg at the platform origin against gravity."""
     wrench = np.zeros(pose.shape[:-1] + (6,))
-    wrench[..., 2] = mass * GRAVITY
+    wrench[..., 2] = mass * STANDARD_GRAVITY
     return np.linalg.solve(np.swapaxes(jacobian(geometry, pose), -1, -2), wrench[..., None])[..., 0]
 
 
@@ -161,8 +161,7 @@ class RigidDrivePlant:
         on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
         # the welded workpiece: what the primary must apply to it, then its reaction on the primary
         e = euler_rate_matrix(poses[0, 3:])
-        e_dot = (euler_rate_matrix(poses[0, 3:] + h * q_rate[0, 3:])
-                 - euler_rate_matrix(poses[0, 3:] - h * q_rate[0, 3:])) / (2 * h)
+        e_dot = euler_rate_matrix_dot(poses[0, 3:], q_rate[0, 3:])
         omega, alpha = e @ q_rate[0, 3:], e @ q_acc[0, 3:] + e_dot @ q_rate[0, 3:]
         o1, o2 = wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]
         arm = workpiece[:3] - o1
@@ -170,7 +169,7 @@ class RigidDrivePlant:
         sx, sy, sz = wp.size
         inertia = rot @ np.diag(load_mass / 12 * np.array([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2])) @ rot.T
         reaction_about_c = transport(-on_secondary, o2 - workpiece[:3])
-        by_primary = np.concatenate([load_mass * (acc_c - np.array([0.0, 0.0, -GRAVITY])) - reaction_about_c[:3],
+        by_primary = np.concatenate([load_mass * (acc_c - np.array([0.0, 0.0, -STANDARD_GRAVITY])) - reaction_about_c[:3],
                                      inertia @ alpha + np.cross(omega, inertia @ omega) - reaction_about_c[3:]])
         on_primary = -transport(by_primary, workpiece[:3] - o1)
         out = [self._dynamics.inverse_dynamics(poses[i], q_rate[i], q_acc[i], w)[0]
@@ -192,7 +191,7 @@ class MultibodyPlant:
 
         if model.actuator is None or model.masses is None:
             raise LoopError("the multibody plant needs the actuator servo and the masses: build the "
-                            "LoopModel with LoopModel.from_design")
+                            "LoopModel with LoopModel.build (hexalign.design.cell.Cell.loop_model)")
         self.model, self.nr = model, len(runs)
         single = StewartDynamics(model.geometry, model.masses)
         self.assemblies, self.q, self.v, self.motor, self.feedforward = [], [], [], [], []

@@ -23,7 +23,7 @@ FOLDERS = {"hexalign": "hexalign", "design": "hexalign.design", "models": "hexal
 ALLOWED = {"hexalign.models": set(),
            "hexalign.synthesis": {"hexalign.models"},
            "hexalign.verify": {"hexalign.models", "hexalign.synthesis"},
-           "hexalign.design": {"hexalign.models", "hexalign.synthesis"}}
+           "hexalign.design": {"hexalign.models", "hexalign.synthesis", "hexalign.verify"}}
 
 
 def _modules() -> dict[str, Path]:

@@ -8,6 +8,7 @@ import pytest
 
 from hexalign.models.dynamics import Masses, StewartDynamics
 from hexalign.models.kinematics import inverse_kinematics, jacobian, pose_jacobian
+from hexalign.design.cell import build_cell
 
 G = 9.80665
 TABLE2_ROT_STIFFNESS = 8.73e6 * 1e-3 * 180 / np.pi  # Table 2: 8.73e6 N mm/deg, in N m/rad
@@ -85,7 +86,7 @@ def test_passive_run_conserves_energy(geometry):
 def assembly(design, geometry, workpiece):
     from hexalign.models.dynamics import DualAssembly
 
-    return DualAssembly(geometry, workpiece, Masses.from_design(design), design.condition(6).mass,
+    return DualAssembly(geometry, workpiece, build_cell(design).masses, design.condition(6).mass,
                         design.bushing.stiffness, design.bushing.damping)
 
 
@@ -96,7 +97,7 @@ def test_assembly_at_rest_weld_carries_the_workpiece(design, geometry, workpiece
     p1, p2 = workpiece.platform_poses(workpiece.home_pose)
     q = assembly.configuration(p1, p2)
     v = np.zeros(assembly.model.nv)
-    forces = static_actuator_forces(StewartDynamics(geometry, Masses.from_design(design)), workpiece, p1, p2, mass)
+    forces = static_actuator_forces(StewartDynamics(geometry, build_cell(design).masses), workpiece, p1, p2, mass)
     acc, weld, bushing = assembly.forward_dynamics(q, v, forces)
     assert np.abs(acc).max() < 1e-8                    # the single-platform statics hold it still
     np.testing.assert_allclose(bushing, 0.0, atol=1e-9)  # no mismatch, no bushing force
@@ -119,7 +120,7 @@ def test_assembly_short_run_keeps_closure(design, geometry, workpiece, assembly)
 
     p1, p2 = workpiece.platform_poses(workpiece.home_pose)
     q = assembly.configuration(p1, p2 + np.array([0.0002, 0, 0, 0, 0, 0]))
-    forces = static_actuator_forces(StewartDynamics(geometry, Masses.from_design(design)), workpiece, p1, p2,
+    forces = static_actuator_forces(StewartDynamics(geometry, build_cell(design).masses), workpiece, p1, p2,
                                     design.condition(6).mass)
     run = assembly.simulate(q, np.zeros(assembly.model.nv), forces, duration=0.02, step=2e-4)
     assert run.closure_error.max() < 1e-9 and np.all(np.isfinite(run.q))
@@ -141,7 +142,7 @@ def test_implicit_step_is_stable_at_the_control_period(design, geometry, workpie
     p1, p2 = workpiece.platform_poses(workpiece.home_pose)
     q = assembly.configuration(p1, p2 + np.array([0.0002, 0, 0, 0, 0, 0]))
     v = np.zeros(assembly.model.nv)
-    forces = static_actuator_forces(StewartDynamics(geometry, Masses.from_design(design)), workpiece, p1, p2,
+    forces = static_actuator_forces(StewartDynamics(geometry, build_cell(design).masses), workpiece, p1, p2,
                                     design.condition(6).mass)
     start, _ = assembly.bushing(q, v)
     act = design.actuator

@@ -7,16 +7,17 @@ import numpy as np
 import pytest
 
 from hexalign.models.coupling import grasp_map, split_wrenches, transport
-from hexalign.models.dynamics import Masses, StewartDynamics, static_actuator_forces
+from hexalign.models.dynamics import StewartDynamics, static_actuator_forces
 from hexalign.models.geometry import rotation_zyx
 from hexalign.models.observer import LegForceObserver, load_wrench_from_forces
+from hexalign.design.cell import build_cell
 
 GRAVITY = 9.80665
 
 
 @pytest.fixture(scope="module")
 def dynamics(design, geometry):
-    return StewartDynamics(geometry, Masses.from_design(design))
+    return StewartDynamics(geometry, build_cell(design).masses)
 
 
 def test_load_wrench_is_recovered_from_inverse_dynamics_in_motion(dynamics, geometry):
@@ -59,7 +60,7 @@ def test_observer_at_rest_and_under_a_bushing_wrench(design, geometry, workpiece
     ext = np.concatenate([np.linalg.norm(rotation_zyx(p[3:]) @ geometry.moving_points.T + p[:3, None]
                                          - geometry.fixed_points.T, axis=0) for p in (p1, p2)])
     ext = ext - np.tile(geometry.home_lengths, 2)
-    obs = LegForceObserver(geometry, workpiece, Masses.from_design(design), 1e-3)
+    obs = LegForceObserver(geometry, workpiece, build_cell(design).masses, 1e-3)
     rest = obs.update(ext, np.zeros(12), static_actuator_forces(dynamics, workpiece, p1, p2, mass))
     np.testing.assert_allclose(rest.resultant[:3], [0, 0, mass * GRAVITY], atol=1e-6)
     np.testing.assert_allclose(rest.resultant[3:], 0.0, atol=1e-6)
@@ -76,7 +77,7 @@ def test_observer_at_rest_and_under_a_bushing_wrench(design, geometry, workpiece
     extra = -transport(on_secondary, o2 - o1)
     tau1 = static[:6] + dynamics.inverse_dynamics(p1, wrench=extra)[0] - dynamics.inverse_dynamics(p1)[0]
     tau2 = dynamics.inverse_dynamics(p2, wrench=on_secondary)[0]
-    est = LegForceObserver(geometry, workpiece, Masses.from_design(design), 1e-3).update(
+    est = LegForceObserver(geometry, workpiece, build_cell(design).masses, 1e-3).update(
         ext, np.zeros(12), np.concatenate([tau1, tau2]))
     np.testing.assert_allclose(est.bushing_wrench, f_mea, atol=1e-6)
     np.testing.assert_allclose(est.resultant[:3], [0, 0, mass * GRAVITY], atol=1e-6)

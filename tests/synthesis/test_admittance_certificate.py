@@ -13,7 +13,8 @@ from scipy.integrate import solve_ivp
 import hexalign
 from hexalign import synthesize
 from hexalign.synthesis.admittance import AdmittanceError, AdmittanceGains, admittance_discrete
-from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop, loop_parts_from_design,
+from hexalign.design.cell import build_cell
+from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop,
                                    secondary_poses_along, spectral_radius)
 
 
@@ -25,11 +26,11 @@ def controller(design):
 @pytest.fixture(scope="module")
 def home_parts(design, workpiece, controller):
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    return loop_parts_from_design(design, controller, home)
+    return build_cell(design).loop_parts(controller, home)
 
 
 def test_discrete_admittance_matches_continuous_step(design):
-    gains = AdmittanceGains.from_design(design)
+    gains = build_cell(design).gains
     period = design.simulation.control_period
     sysd = admittance_discrete(gains, period)
     steps = 400
@@ -85,7 +86,7 @@ def _pc_loop(parts, gains, delay=0):
 @pytest.mark.parametrize("factors", [(1, 1, 1), (1, 1e-3, 1), (2.0, 0.5, 3.0)])
 def test_loop_matrix_matches_python_control_interconnection(home_parts, design, workpiece, controller, factors):
     _, pose = workpiece.platform_poses(design.targets["extensive"].pose)
-    for parts in (home_parts, loop_parts_from_design(design, controller, pose)):
+    for parts in (home_parts, build_cell(design).loop_parts(controller, pose)):
         gains = parts.gains.scaled(*factors)
         mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(parts, gains))))
         theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(parts, gains))))
@@ -141,12 +142,12 @@ def test_measurement_delay_line(home_parts):
 
 
 def test_passivity(design):
-    cert = certify_passivity(AdmittanceGains.from_design(design), 0.05)
+    cert = certify_passivity(build_cell(design).gains, 0.05)
     assert cert.certified and max(cert.lmi_margins) <= 1e-9
 
 
 def test_along_motion_poses_reach_target(design, workpiece):
-    poses = secondary_poses_along(design, design.targets["medium"].pose, 4)
+    poses = secondary_poses_along(build_cell(design).workpiece, design.targets["medium"].pose, 4)
     np.testing.assert_allclose(poses[-1], workpiece.platform_poses(design.targets["medium"].pose)[1])
 
 

@@ -12,8 +12,8 @@ from scipy.optimize import linear_sum_assignment
 from hexalign.design.spec import load_design
 from hexalign.models.actuator import cylinder_physical_discrete
 from hexalign.pipeline import position_design
-from hexalign.synthesis.admittance import AdmittanceGains
-from hexalign.synthesis.certificate import compensation_blocks, compensation_loop, loop_parts_from_design
+from hexalign.synthesis.certificate import compensation_blocks, compensation_loop
+from hexalign.design.cell import build_cell
 from hexalign.synthesis.compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
                                              WrenchDelay, sampled_loop)
 
@@ -61,7 +61,7 @@ def _matched(a: np.ndarray, b: np.ndarray) -> float:
 @pytest.mark.parametrize("which", ["paper", "tuned"])
 def test_axis_loop_is_the_python_control_interconnection(design, controller, cylinder, delay, axis, which):
     chosen = design if which == "paper" else load_design(design.source.parent / TUNED)
-    g = AdmittanceGains.from_design(chosen)
+    g = build_cell(chosen).gains
     gains = (g.mass[axis], g.damping[axis], g.stiffness[axis])
     k, d = design.bushing.stiffness[axis], design.bushing.damping[axis]
     period = design.simulation.control_period
@@ -92,7 +92,7 @@ def test_axis_loop_without_admittance_is_the_leg_loop(design, controller, cylind
 
 def test_a_wrong_bushing_damping_sign_is_seen(design, controller, cylinder):
     """The interconnection test discriminates: the damping's sign moves the eigenvalues."""
-    g = AdmittanceGains.from_design(design)
+    g = build_cell(design).gains
     gains = (g.mass[0], g.damping[0], g.stiffness[0])
     k, d = design.bushing.stiffness[0], design.bushing.damping[0]
     closed, _ = _pc_axis(controller, cylinder, k, d, gains, 0, 1e-3)
@@ -105,8 +105,8 @@ def test_six_axis_loop_at_home_is_six_axis_loops(design, controller, cylinder, w
     """At home the six coupled axes decouple: the 6-axis loop's eigenvalues are the union of the six
     1-axis loops' (axis j with its own admittance gains and bushing stiffness and damping)."""
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    g = AdmittanceGains.from_design(load_design(design.source.parent / TUNED))
-    parts = loop_parts_from_design(design, controller, home, gains=g, delay=delay)
+    g = build_cell(load_design(design.source.parent / TUNED)).gains
+    parts = build_cell(design).loop_parts(controller, home, gains=g, delay=delay)
     full = np.linalg.eigvals(sampled_loop(**compensation_blocks(parts)).a)
     axes = np.concatenate([np.linalg.eigvals(_axis(controller, cylinder, design.bushing.stiffness[j],
                                                    design.bushing.damping[j],
@@ -122,7 +122,7 @@ def test_blocks_step_as_python_control_simulates_them(design, controller):
     period = design.simulation.control_period
     rng = np.random.default_rng(4)
     n = 50
-    block = AdmittanceBlock.from_gains(AdmittanceGains.from_design(design), period)
+    block = AdmittanceBlock.from_gains(build_cell(design).gains, period)
     force = rng.normal(size=(n, 6)) * 1e3
     x = np.zeros(12)
     states = []

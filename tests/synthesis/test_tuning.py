@@ -12,13 +12,13 @@ from hexalign import synthesize
 from hexalign import load_design
 from hexalign.tuning import tuned_design_text, with_gains
 from hexalign.models.actuator import cylinder_physical_discrete
-from hexalign.models.geometry import WorkpieceGeometry
 from hexalign.synthesis.admittance import AdmittanceGains
-from hexalign.synthesis.certificate import certify, loop_parts_from_design
+from hexalign.synthesis.certificate import certify
 from hexalign.synthesis.tuning import TuningError, axis_loops, axis_margins, surrogate_suppression, tune_gains
-from hexalign.verify.campaign import disturbance_draw, run_campaign, run_specs, simulate_runs
-from hexalign.verify.loop import LoopModel
+from hexalign import campaign
+from hexalign.verify.campaign import disturbance_draw, run_specs, simulate_runs
 from hexalign.verify.metrics import mean_abs_internal, suppression
+from hexalign.design.cell import build_cell, build_plan
 
 TUNED = Path(__file__).resolve().parents[2] / "design" / "specs" / "ms17_657_tuned.toml"
 
@@ -38,19 +38,19 @@ def loops(design, controller):
 def _draws(design, seeds):
     sim = design.simulation
     t = np.arange(int(round(sim.duration / sim.control_period)) + 1) * sim.control_period
-    return np.stack([disturbance_draw(design, t, s)[0] for s in range(seeds)], axis=1)
+    return np.stack([disturbance_draw(build_plan(design), t, s)[0] for s in range(seeds)], axis=1)
 
 
 @pytest.mark.parametrize("which", ["paper", "tuned"])
 def test_surrogate_matches_the_nonlinear_loop_seed_by_seed(design, controller, loops, which):
     chosen = design if which == "paper" else load_design(TUNED)
-    gains = AdmittanceGains.from_design(chosen)
+    gains = build_cell(chosen).gains
     seeds = 2
     dq = _draws(design, seeds)
     predicted = np.array([surrogate_suppression(loops[j], (gains.mass[j], gains.damping[j], gains.stiffness[j]),
                                                 dq[:, :, j]) for j in range(6)]).T          # (seeds, 6)
-    records = {r.label: r for r in simulate_runs(LoopModel.from_design(chosen, controller),
-                                                 run_specs(chosen, [1], seeds), workers=2)}
+    records = {r.label: r for r in simulate_runs(build_cell(chosen).loop_model(controller),
+                                                 run_specs(build_plan(chosen), [1], seeds), workers=2)}
     simulated = np.array([suppression(mean_abs_internal(records[f"c1/adm/s{s}"]),
                                       mean_abs_internal(records[f"c1/none/s{s}"])) for s in range(seeds)])
     # the surrogate leaves out the drift schedule and the off-home coupling: 1.5 points at most
@@ -58,7 +58,7 @@ def test_surrogate_matches_the_nonlinear_loop_seed_by_seed(design, controller, l
 
 
 def test_search_improves_every_axis_within_the_margin_and_is_certified(design, controller, loops, workpiece):
-    start = AdmittanceGains.from_design(design)
+    start = build_cell(design).gains
     res = tune_gains(loops, start, _draws(design, 2), drift=0.05, modulus_margin=0.5, max_evaluations=40)
     assert np.all(res.predicted_worst > res.predicted_worst_start + 0.004) and res.predicted_worst.min() > 0.98
     freqs = np.logspace(-2, np.log10(np.pi / 1e-3) - 1e-3, 300)
@@ -67,12 +67,12 @@ def test_search_improves_every_axis_within_the_margin_and_is_certified(design, c
                                     0.05, freqs)
         assert radius < 1 and peak <= 2.0 + 1e-9
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    assert certify(loop_parts_from_design(design, controller, home, gains=res.gains), 0.05).certified
+    assert certify(build_cell(design).loop_parts(controller, home, gains=res.gains), 0.05).certified
 
 
 def test_search_reproduces_the_shipped_tuned_design(design, loops):
     """What ``hexalign tune`` searches (its defaults) gives the shipped file's gains, to the digit."""
-    res = tune_gains(loops, AdmittanceGains.from_design(design), _draws(design, design.simulation.seeds),
+    res = tune_gains(loops, build_cell(design).gains, _draws(design, design.simulation.seeds),
                      design.disturbances.drift.fraction, modulus_margin=0.5, max_evaluations=150, min_delay=5)
     body = tuned_design_text(Path(design.source).read_text(encoding="utf-8"), res.gains, "x").split("\n", 1)[1]
     shipped = TUNED.read_text(encoding="utf-8")
@@ -82,7 +82,7 @@ def test_search_reproduces_the_shipped_tuned_design(design, loops):
 
 def test_search_refuses_an_impossible_margin(design, loops):
     with pytest.raises(TuningError, match="axis x: no gains within"):
-        tune_gains(loops, AdmittanceGains.from_design(design), _draws(design, 1), modulus_margin=0.999,
+        tune_gains(loops, build_cell(design).gains, _draws(design, 1), modulus_margin=0.999,
                    max_evaluations=10)
 
 
@@ -93,8 +93,8 @@ def test_axis_loops_are_the_certificate_loop_at_home(design, controller, loops, 
     from hexalign.synthesis.tuning import _closed_loop  # noqa: PLC0415
 
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    g = AdmittanceGains.from_design(load_design(TUNED))
-    parts = loop_parts_from_design(design, controller, home, gains=g, delay=delay)
+    g = build_cell(load_design(TUNED)).gains
+    parts = build_cell(design).loop_parts(controller, home, gains=g, delay=delay)
     full = np.sort_complex(np.linalg.eigvals(compensation_loop(parts)))
     axes = np.sort_complex(np.concatenate([np.linalg.eigvals(_closed_loop(
         loops[j], (g.mass[j], g.damping[j], g.stiffness[j]), delay)[0]) for j in range(6)]))
@@ -107,13 +107,13 @@ def test_shipped_tuned_design_tolerates_its_delay(design, controller, workpiece)
 
     tuned = load_design(TUNED)
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    found, _ = max_certified_delay(loop_parts_from_design(tuned, controller, home), 0.05, limit=5)
+    found, _ = max_certified_delay(build_cell(tuned).loop_parts(controller, home), 0.05, limit=5)
     assert found == 5
 
 
 def test_shipped_tuned_design_meets_every_cell(design, controller):
     tuned = load_design(TUNED)
-    camp = run_campaign(tuned, controller, workers=2)
+    camp = campaign(tuned, workers=2, controller=controller)
     cells = camp.suppression_cells() * 100
     assert cells.shape == (9, 6) and cells.min() >= 95.0, cells.min()
     # Table 1 judged on the worst seed: every cell of the worst seed within spec too

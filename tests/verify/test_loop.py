@@ -10,10 +10,12 @@ import pytest
 
 from hexalign import synthesize
 from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
-from hexalign.verify.campaign import CampaignError, run_campaign, run_specs, simulate_runs
+from hexalign import campaign
+from hexalign.verify.campaign import CampaignError, run_specs, simulate_runs
 from hexalign.verify.disturbance import asynchrony, drift_schedule
-from hexalign.verify.loop import LoopError, LoopModel, simulate
+from hexalign.verify.loop import LoopError, simulate
 from hexalign.verify.metrics import final_leg_error, final_pose_error, mean_abs_internal
+from hexalign.design.cell import build_cell, build_plan
 
 TABLE4_WITHOUT = np.array([1.7568e4, 1.7599e5, 1.7488e5, 4.2555e3, 3.5933e3, 3.8073e3])
 
@@ -25,13 +27,13 @@ def controller(design):
 
 @pytest.fixture(scope="module")
 def model(design, controller):
-    return LoopModel.from_design(design, controller)
+    return build_cell(design).loop_model(controller)
 
 
 @pytest.fixture(scope="module")
 def headline(design, model):
     """Condition 6, with and without admittance, over the design's 8 seeds."""
-    specs = run_specs(design, [6], design.simulation.seeds)
+    specs = run_specs(build_plan(design), [6], design.simulation.seeds)
     return {r.label: r for r in simulate_runs(model, specs, workers=2)}
 
 
@@ -88,14 +90,14 @@ def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model)
     ext = inverse_kinematics(geometry, primary) - geometry.home_lengths
     settled = forward_kinematics(geometry, geometry.home_lengths + (1 - s0) * ext, guess=primary)
     predicted = workpiece.workpiece_pose_from_primary(settled.pose) - target
-    run = simulate(dataclasses.replace(model, clearance=0.0), run_specs(design, [6], 1, admittance=(True,)))[0]
+    run = simulate(dataclasses.replace(model, clearance=0.0), run_specs(build_plan(design), [6], 1, admittance=(True,)))[0]
     np.testing.assert_allclose(final_pose_error(run), predicted, atol=2e-7)
     # docs/readings.md §16: the final errors are -S(0) dq to within a few 1e-4 mm (z: dq = 100 mm)
     assert predicted[2] == pytest.approx(-s0 * (target[2] - workpiece.home_pose[2]), abs=6e-7)
 
 
 def test_same_seed_same_numbers_other_seed_other_draw(design, model, headline):
-    again = {r.label: r for r in simulate(model, run_specs(design, [6], 1))}
+    again = {r.label: r for r in simulate(model, run_specs(build_plan(design), [6], 1))}
     np.testing.assert_array_equal(again["c6/adm/s0"].internal_force, headline["c6/adm/s0"].internal_force)
     assert not np.allclose(headline["c6/adm/s1"].internal_force, headline["c6/adm/s0"].internal_force)
 
@@ -108,30 +110,30 @@ def test_admittance_compensates_and_primary_is_untouched(headline):
 
 
 def test_stroke_overrun_stops_with_time_and_leg(design, controller):
-    model = LoopModel.from_design(design, controller)
+    model = build_cell(design).loop_model(controller)
     model = dataclasses.replace(model, stroke_overrun="stop")
-    specs = run_specs(design, [1], 1, admittance=(False,))
+    specs = run_specs(build_plan(design), [1], 1, admittance=(False,))
     big = dataclasses.replace(specs[0], asynchrony=specs[0].asynchrony * 20)
     with pytest.raises(LoopError, match=r"run 'c1/none/s0' at t = \d+\.\d{3} s: .* leg \d .*stroke window"):
         simulate(model, [big])
 
 
 def test_campaign_rows_and_errors(design, controller):
-    out = run_campaign(design, controller, [3], seeds=1, workers=1)
+    out = campaign(design, [3], seeds=1, workers=1, controller=controller)
     row = out.to_dict()["conditions"][0]
     assert row["id"] == 3 and set(row["suppression_percent"]) == {"Fx", "Fy", "Fz", "Mx", "My", "Mz"}
     assert set(row["final_orientation_error_deg"]) == {"phi", "theta", "psi"}
     assert row["duration_s"] == pytest.approx(4.0) and out.condition(3).suppression.shape == (6,)
     with pytest.raises(CampaignError, match="no condition"):
-        run_campaign(design, controller, [12], seeds=1)
+        campaign(design, [12], seeds=1, controller=controller)
     with pytest.raises(CampaignError, match="fidelity must be"):
-        run_campaign(design, controller, [3], seeds=1, fidelity="adams")
+        campaign(design, [3], seeds=1, fidelity="adams", controller=controller)
 
 
 def test_multibody_plant_short_run(design, model):
     """The same loop on the Pinocchio assembly, the plan held at home without disturbance: the
     load feedforward holds the assembly still and the bushing stays unloaded."""
-    specs = run_specs(design, [6], 1, admittance=(False,))
+    specs = run_specs(build_plan(design), [6], 1, admittance=(False,))
     short = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:150], asynchrony=s.asynchrony[:150] * 0)
              for s in specs]
     rest = simulate(model, short, "multibody")[0]
@@ -143,7 +145,7 @@ def test_multibody_headline_agrees_with_rigid_drive(design, model, headline):
     """Condition 6 on the Pinocchio assembly: final pose within spec and mean internal forces
     within 10 % of the rigid-drive run, with and without admittance (seed 0)."""
     spec = design.acceptance
-    for rec in simulate(model, run_specs(design, [6], 1), "multibody"):
+    for rec in simulate(model, run_specs(build_plan(design), [6], 1), "multibody"):
         err = final_pose_error(rec)
         assert np.all(np.abs(err[:3]) <= spec.position) and np.all(np.abs(err[3:]) <= spec.orientation)
         ratio = mean_abs_internal(rec) / mean_abs_internal(headline[rec.label])
@@ -154,7 +156,7 @@ def _legs_runs(design, seconds: float, noise: float):
     """Condition 6 cut to ``seconds``: admittance from the bushing, from the legs, and none."""
     n = int(round(seconds / design.simulation.control_period)) + 1
     specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:n], asynchrony=s.asynchrony[:n],
-                                 drift=None) for s in run_specs(design, [6], 1)]
+                                 drift=None) for s in run_specs(build_plan(design), [6], 1)]
     legs = dataclasses.replace(specs[0], label="legs", force_source="legs", sensor_noise=noise, sensor_seed=3)
     return [legs, specs[0], specs[1]]
 

@@ -13,6 +13,7 @@ import pytest
 from hexalign.cli import main
 from hexalign import synthesize
 from hexalign.verify.montecarlo import read_store, run_monte_carlo
+from hexalign.design.cell import build_cell, build_plan
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +24,7 @@ def controller(design):
 @pytest.fixture(scope="module")
 def reference(design, controller, tmp_path_factory):
     store = tmp_path_factory.mktemp("mc_ref")
-    out = run_monte_carlo(design, controller, 3, store, conditions=[6], processes=1)
+    out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], processes=1)
     return store, out
 
 
@@ -59,7 +60,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
 def test_dask_local_cluster_matches_local(tmp_path, design, controller, reference):
     pytest.importorskip("dask.distributed")
     store = tmp_path / "dask"
-    run_monte_carlo(design, controller, 3, store, conditions=[6], workers=2)
+    run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], workers=2)
     assert read_store(store) == read_store(reference[0])
 
 

@@ -1,0 +1,117 @@
+"""A design's model objects, built once: the only code below the application that reads a ``Design``.
+
+:func:`build_cell` turns the validated design into what the lower layers take: the platforms'
+geometry, the workpiece and base placement, the masses, the admittance gains, the cylinder, the
+bushing, the control period and the home poses (:class:`Cell`); :func:`build_plan` turns its
+conditions, timing, disturbances and specs into the campaign plan of :mod:`hexalign.verify`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from ..models.dynamics import Masses
+from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..synthesis.admittance import AdmittanceGains
+from ..synthesis.certificate import LoopParts, loop_parts
+from ..verify.campaign import CampaignPlan, ConditionSpec
+from ..verify.loop import LoopModel
+from .spec import ActuatorSpec, Design, stewart_geometry, workpiece_geometry
+
+__all__ = ["Cell", "build_cell", "build_plan", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains"]
+
+
+def masses(design: Design) -> Masses:
+    """Moving platform, cylinder body and rod body masses, kg."""
+    p = design.platform
+    return Masses(p.platform_mass, p.cylinder_mass, p.rod_mass)
+
+
+def admittance_gains(design: Design) -> AdmittanceGains:
+    """The diagonal M, D, K of eq. (19), SI."""
+    a = design.admittance
+    return AdmittanceGains(a.mass, a.damping, a.stiffness)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """The two-platform cell as model objects (SI).
+
+    Attributes
+    ----------
+    geometry : StewartGeometry
+        Each platform's geometry (both alike).
+    workpiece : WorkpieceGeometry
+    masses : Masses
+    gains : AdmittanceGains
+        The design's admittance gains.
+    actuator : ActuatorSpec
+        The electric cylinder of eq. (16) and the multibody servo screw.
+    bushing_stiffness, bushing_damping : ndarray (6,)
+        Table 2 in the bushing frame (N/m, N m/rad; N s/m, N m s/rad).
+    period : float
+        Control period, s.
+    clearance : float
+        Radial U-joint clearance, m.
+    stroke_overrun : str
+        ``"stop"`` or ``"record"`` when a leg leaves its stroke window.
+    multibody_substeps : int
+        Plant steps per control period on the multibody fidelity.
+    """
+
+    geometry: StewartGeometry
+    workpiece: WorkpieceGeometry
+    masses: Masses
+    gains: AdmittanceGains
+    actuator: ActuatorSpec
+    bushing_stiffness: np.ndarray
+    bushing_damping: np.ndarray
+    period: float
+    clearance: float
+    stroke_overrun: str
+    multibody_substeps: int
+
+    @property
+    def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """The primary's and the secondary's {P} in their own {B} at the workpiece's home (6,) each."""
+        return self.workpiece.platform_poses(self.workpiece.home_pose)
+
+    @property
+    def secondary_home(self) -> np.ndarray:
+        return self.home_poses[1]
+
+    def loop_parts(self, controller: ct.StateSpace, secondary_pose: np.ndarray | None = None,
+                   gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
+        """The compensation loop's parts at a secondary pose (default: home) for the certificates."""
+        pose = self.secondary_home if secondary_pose is None else secondary_pose
+        return loop_parts(self.geometry, self.actuator, self.bushing_stiffness, self.bushing_damping,
+                          gains if gains is not None else self.gains, controller, self.period, pose, delay)
+
+    def loop_model(self, controller: ct.StateSpace) -> LoopModel:
+        """The time-domain loop of Fig. 4 with ``controller`` (discrete, ``dt`` = the control period)."""
+        return LoopModel.build(self.geometry, self.workpiece, controller, self.actuator, self.gains,
+                               self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
+                               self.clearance, self.stroke_overrun, self.multibody_substeps)
+
+
+def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
+    """The cell of ``design`` (``gains``: other admittance gains than the design's)."""
+    return Cell(stewart_geometry(design), workpiece_geometry(design), masses(design),
+                gains if gains is not None else admittance_gains(design), design.actuator,
+                np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
+                design.simulation.control_period, design.disturbances.clearance.radial_clearance,
+                design.simulation.stroke_overrun, design.simulation.multibody_substeps)
+
+
+def build_plan(design: Design) -> CampaignPlan:
+    """The campaign plan of ``design``: its conditions, timing, disturbances, force source and specs."""
+    sim, dist, ad = design.simulation, design.disturbances, design.admittance
+    conditions = tuple(ConditionSpec(c.id, c.load, c.mass, c.target.name, np.asarray(c.target.pose))
+                       for c in design.conditions)
+    return CampaignPlan(conditions, np.concatenate([design.workpiece.home_centre, np.zeros(3)]),
+                        sim.control_period, sim.duration, sim.motion_time, dist.asynchrony, dist.drift, dist.step,
+                        design.acceptance, ad.force_source, ad.leg_force_noise_fraction, ad.leg_force_noise_seed,
+                        sim.seeds, sim.fidelity)
