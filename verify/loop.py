@@ -31,76 +31,15 @@ from typing import Any
 
 import numpy as np
 
-from ..models.actuator import cylinder_physical_discrete
-from ..models.dynamics import Masses
-from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.geometry import StewartGeometry
 from ..models.kinematics import forward_kinematics, inverse_kinematics
 from ..models.observer import LegForceObserver
-from ..synthesis.admittance import AdmittanceGains
 from ..synthesis.compensation import AdmittanceBlock, ControllerBank, bushing_map
-from .disturbance import DriftSchedule
+from .model import LoopModel, RunSpec
 from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
 __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "Plant", "RigidDrivePlant",
            "MultibodyPlant"]
-
-
-@dataclass(frozen=True)
-class LoopModel:
-    """Everything fixed for a design: geometry, controller, cylinder, admittance, bushing (SI)."""
-
-    geometry: StewartGeometry
-    workpiece: WorkpieceGeometry
-    controller: tuple[np.ndarray, ...]   # discrete per-leg controller (A, B, C, D), u = K e
-    cylinder: tuple[np.ndarray, ...]     # discrete ZOH cylinder (A, B), state [l, l']
-    gains: AdmittanceGains
-    bushing_stiffness: np.ndarray
-    bushing_damping: np.ndarray
-    period: float
-    platform_mass: float
-    clearance: float
-    stroke_overrun: str = "stop"
-    actuator: Any = None      # ActuatorSpec with the servo (multibody only)
-    masses: Any = None        # models.dynamics.Masses (multibody only)
-    substeps: int = 4         # plant RK4 steps per control period (multibody only)
-
-    @classmethod
-    def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
-              gains: AdmittanceGains, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float,
-              masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4) -> "LoopModel":
-        """The model from the cell's objects.
-
-        ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
-        ``actuator``: the cylinder of eq. (16) with the servo screw (``a0 .. b0``, ``servo_*``).
-        """
-        cyl = cylinder_physical_discrete(actuator, period)
-        ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
-        return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
-                   np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
-                   stroke_overrun, actuator, masses, substeps)
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run: workpiece trajectory (N, 6) in {W}, asynchrony (N, 6), and what is switched on.
-
-    ``leg_step`` (N, 12) is an output disturbance on the cylinders (primary legs 0-5,
-    secondary 6-11); ``drift`` the admittance gain schedule (None: no drift).
-    ``force_source``: what drives the admittance, the bushing reading (``"bushing"``) or the
-    leg-force observer (``"legs"``, :mod:`models.observer`) fed with the 12 axial forces, each
-    with Gaussian noise of ``sensor_noise`` times its reading drawn from ``sensor_seed``.
-    """
-
-    label: str
-    workpiece_path: np.ndarray
-    asynchrony: np.ndarray
-    admittance: bool = True
-    load_mass: float = 0.0
-    drift: DriftSchedule | None = None
-    leg_step: np.ndarray | None = None
-    force_source: str = "bushing"
-    sensor_noise: float = 0.0
-    sensor_seed: int = 0
 
 
 @dataclass

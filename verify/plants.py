@@ -9,7 +9,7 @@ cylinder commands into leg motion, platform and workpiece poses and the bushing 
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable, Protocol
+from typing import Callable, Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -22,9 +22,7 @@ from ..models.geometry import StewartGeometry, euler_rate_matrix, euler_rate_mat
 from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
 from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
-
-if TYPE_CHECKING:
-    from .loop import LoopModel, RunSpec
+from .model import LoopModel, RunSpec
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "PLANTS", "relative_pose"]
 

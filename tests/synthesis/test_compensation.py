@@ -11,7 +11,7 @@ from scipy.optimize import linear_sum_assignment
 
 from hexalign.design.spec import load_design
 from hexalign.models.actuator import cylinder_physical_discrete
-from hexalign.pipeline import position_design
+from hexalign import synthesize
 from hexalign.synthesis.certificate import compensation_blocks, compensation_loop
 from hexalign.design.cell import build_cell
 from hexalign.synthesis.compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
@@ -22,7 +22,7 @@ TUNED = "ms17_657_tuned.toml"
 
 @pytest.fixture(scope="module")
 def controller(design):
-    return position_design(design).discrete.controller
+    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")
