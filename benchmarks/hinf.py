@@ -18,6 +18,7 @@ from hexalign import load_design
 from record import machine, record
 from hexalign.synthesis.hinf import HinfError, mixed_sensitivity, optimal_gamma
 from hexalign.synthesis.plant import mixed_sensitivity_plant
+from hexalign.design.cell import position_problem
 from hexalign.synthesis.problems import problem_set
 
 
@@ -41,7 +42,7 @@ def main() -> None:
     warnings.simplefilter("ignore")
     rows = []
     worst_gap, worst_time = 0.0, 0.0
-    for name, (G, W1, W2, W3) in problem_set(load_design()).items():
+    for name, (G, W1, W2, W3) in problem_set(position_problem(load_design())).items():
         t_lmi, lmi = timed(lambda: mixed_sensitivity(G, W1, W2, W3, method="lmi"), args.repeats)
         t_ric, ric = timed(lambda: mixed_sensitivity(G, W1, W2, W3, method="riccati"), args.repeats)
         P = mixed_sensitivity_plant(G, W1, W2, W3)

@@ -13,15 +13,17 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from ..models.actuator import cylinder_transfer_function
 from ..models.dynamics import Masses
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..synthesis.admittance import AdmittanceGains
 from ..synthesis.certificate import LoopParts, loop_parts
+from ..synthesis.weights import make_weight
 from ..verify.campaign import CampaignPlan, ConditionSpec
 from ..verify.loop import LoopModel
 from .spec import ActuatorSpec, Design, stewart_geometry, workpiece_geometry
 
-__all__ = ["Cell", "build_cell", "build_plan", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains"]
+__all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains"]
 
 
 def masses(design: Design) -> Masses:
@@ -95,6 +97,27 @@ class Cell:
         return LoopModel.build(self.geometry, self.workpiece, controller, self.actuator, self.gains,
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
                                self.clearance, self.stroke_overrun, self.multibody_substeps)
+
+
+def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
+    """W1, W2, W3 of eq. (17) (s in rad/s); W2, W3 None when the design omits them.
+
+    Raises
+    ------
+    WeightError
+        Naming the file and table, when a weight is improper, unstable or has a pole on the axis.
+    """
+    out = []
+    for key in ("W1", "W2", "W3"):
+        spec = getattr(design.weights, key)
+        out.append(None if spec is None else
+                   make_weight(spec.numerator, spec.denominator, f"{design.source}: [weights.{key}]"))
+    return out[0], out[1], out[2]
+
+
+def position_problem(design: Design) -> tuple[ct.TransferFunction, ...]:
+    """The mixed-sensitivity problem ``(G, W1, W2, W3)`` of the per-leg position loop."""
+    return (cylinder_transfer_function(design.actuator), *weights(design))
 
 
 def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:

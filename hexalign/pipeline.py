@@ -22,8 +22,8 @@ import numpy as np
 from .certification import certify
 from .design.spec import Design
 from .extensions import run_extensions
-from .models.actuator import cylinder_transfer_function, identify_actuator, step_response
-from .design.cell import build_cell, build_plan
+from .models.actuator import identify_actuator, step_response
+from .design.cell import build_cell, build_plan, position_problem
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
 from .outputs import atomic_write_text, pose_mm_deg, prepare_output_dir
@@ -32,7 +32,6 @@ from .report.figures import leg_tracking, loop_shapes, observer_vs_bushing, work
 from .report.html import write_report
 from .report.markdown import report_markdown
 from .synthesis.position_loop import frequency_data
-from .synthesis.weights import weights_from_design
 from .results import ReproduceResult
 from .simulation import campaign as run_campaign
 from .verify.campaign import run_specs
@@ -214,8 +213,8 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say)
     say("figure runs and report")
     figs = figure_runs(design, controller)
-    W1, W2, W3 = weights_from_design(design)
-    freq = frequency_data(cylinder_transfer_function(design.actuator), position.controller,
+    G, W1, W2, W3 = position_problem(design)
+    freq = frequency_data(G, position.controller,
                           position.gamma_opt, W1, W2, W3)
     by = figs["records"]
     images = {

@@ -14,11 +14,10 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .design.cell import position_problem
 from .design.spec import Design
-from .models.actuator import cylinder_transfer_function
 from .synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
-from .synthesis.weights import weights_from_design
 from .verify.files import JsonResult
 
 __all__ = ["SynthesisResult", "synthesize"]
@@ -121,8 +120,7 @@ def synthesize(design: Design, method: str = "lmi") -> SynthesisResult:
     """
     if method not in METHODS:
         raise HinfError(f"synthesize: method must be one of {METHODS}, got {method!r}")
-    G = cylinder_transfer_function(design.actuator)
-    W1, W2, W3 = weights_from_design(design)
+    G, W1, W2, W3 = position_problem(design)
     result = mixed_sensitivity(G, W1, W2, W3, method=method)
     other = "riccati" if method == "lmi" else "lmi"
     try:

@@ -38,7 +38,6 @@ from __future__ import annotations
 import itertools
 import json
 import time
-import warnings
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -46,10 +45,13 @@ import control as ct
 import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.actuator import cylinder_physical_discrete
 from ..models.kinematics import pose_jacobian
+from .sdp import solve_clarabel
 from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
                            bushing_map, sampled_loop)
@@ -205,13 +207,8 @@ def _lyapunov_lmi(mats: list[np.ndarray], rho: float) -> tuple[str, np.ndarray |
         m = a.T @ p @ a - rho**2 * p
         cons.append((m + m.T) / 2 << -np.eye(n))
     prob = cp.Problem(cp.Minimize(kappa), cons)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        try:
-            prob.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError:
-            return "solver_error", None
-    return prob.status, p.value
+    status = solve_clarabel(prob)
+    return status, (p.value if status != "solver_error" else None)
 
 
 def _recheck(mats: list[np.ndarray], p: np.ndarray, rho: float) -> tuple[float, list[float]]:
@@ -248,23 +245,14 @@ def axis_transform(parts: LoopParts) -> tuple[np.ndarray, list[np.ndarray]]:
 
 def _components(mats: list[np.ndarray], axes: list[np.ndarray], tol: float = 1e-9) -> list[np.ndarray]:
     """Groups of pose axes the loop couples (entries above tol * ||A|| between their states)."""
-    parent = list(range(6))
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            i = parent[i]
-        return i
-
+    coupled = np.zeros((6, 6), dtype=bool)
     for a in mats:
         scale = np.abs(a).max()
         for i in range(6):
             for j in range(6):
-                if i != j and np.abs(a[np.ix_(axes[i], axes[j])]).max() > tol * scale:
-                    parent[find(i)] = find(j)
-    groups: dict[int, list[int]] = {}
-    for i in range(6):
-        groups.setdefault(find(i), []).append(i)
-    return [np.concatenate([axes[i] for i in g]) for g in groups.values()]
+                coupled[i, j] |= i != j and np.abs(a[np.ix_(axes[i], axes[j])]).max() > tol * scale
+    count, label = connected_components(csr_matrix(coupled), directed=False)
+    return [np.concatenate([axes[i] for i in np.flatnonzero(label == g)]) for g in range(count)]
 
 
 def _certify_block(mats: list[np.ndarray], worst: float) -> tuple[float | None, np.ndarray | None, str]:
@@ -423,13 +411,7 @@ def certify_passivity(gains: AdmittanceGains, drift: float = 0.0) -> Certificate
         p = cp.Variable((12, 12), symmetric=True)
         prob = cp.Problem(cp.Minimize(0), [p >> 1e-9 * np.eye(12), (a.T @ p + p @ a + (a.T @ p + p @ a).T) / 2 << 0,
                                            p @ b == c.T])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            try:
-                prob.solve(solver=cp.CLARABEL)
-                status = prob.status
-            except cp.error.SolverError:
-                status = "solver_error"
+        status = solve_clarabel(prob)
         if status != cp.OPTIMAL:
             return Certificate("passivity", False, "dF -> q_c' passive (KYP)", f"solver status {status!r} at {f}",
                                drift, None, [], margins, None, 0, None, status, time.perf_counter() - start)

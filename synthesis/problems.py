@@ -2,17 +2,14 @@
 
 Each entry: a plant G and weights W1, W2, W3 (W3 may be None), chosen to stress the
 numerics: an unstable plant, a lightly damped mode, time constants over six
-decades, a 2x2 MIMO plant, and the paper's own problem (from the design file).
+decades, a 2x2 MIMO plant, and the paper's own problem (given by the caller).
 """
 
 from __future__ import annotations
 
-from typing import Any
-
 import control as ct
 
-from ..models.actuator import cylinder_transfer_function
-from .weights import make_weight, weights_from_design
+from .weights import make_weight
 
 __all__ = ["problem_set"]
 
@@ -22,12 +19,12 @@ def _performance_weight(peak: float, bandwidth: float, dc_gain: float) -> ct.Tra
     return make_weight([1.0 / peak, bandwidth], [1.0, bandwidth * dc_gain], "W1")
 
 
-def problem_set(design: Any | None = None) -> dict[str, tuple]:
-    """Named problems ``(G, W1, W2, W3)``; the paper's problems when ``design`` is given."""
+def problem_set(paper: tuple | None = None) -> dict[str, tuple]:
+    """Named problems ``(G, W1, W2, W3)``; with ``paper`` (a design's ``(G, W1, W2, W3)``, e.g.
+    ``hexalign.design.cell.position_problem(design)``) also that problem with and without W3."""
     problems: dict[str, tuple] = {}
-    if design is not None:
-        G = cylinder_transfer_function(design.actuator)
-        W1, W2, W3 = weights_from_design(design)
+    if paper is not None:
+        G, W1, W2, W3 = paper
         problems["paper"] = (G, W1, W2, W3)
         problems["paper_no_W3"] = (G, W1, W2, None)
     problems["first_order"] = (ct.tf([2.0], [1.0, 1.0]), _performance_weight(2.0, 1.0, 1e-3),

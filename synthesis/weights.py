@@ -15,7 +15,7 @@ import numpy as np
 
 from ..models.errors import HexalignError
 
-__all__ = ["WeightError", "make_weight", "check_weight", "weights_from_design"]
+__all__ = ["WeightError", "make_weight", "check_weight"]
 
 # docs/readings.md §8 explains the reading of eq. (17) that makes W2 and W3 proper, stable weights
 _W3_READING = ("the paper's printed W3 = (900/s)/(s/2400+1) has a pole at s = 0; hexalign reads it (docs/readings.md §8) as "
@@ -70,13 +70,3 @@ def make_weight(numerator: Sequence[float], denominator: Sequence[float], name: 
     check_weight(weight, name)
     return weight
 
-
-def weights_from_design(design) -> tuple[ct.TransferFunction, ct.TransferFunction | None,
-                                         ct.TransferFunction | None]:
-    """W1, W2, W3 of a design (``design.weights``); W2, W3 are None when the design omits them."""
-    out = []
-    for key in ("W1", "W2", "W3"):
-        spec = getattr(design.weights, key)
-        out.append(None if spec is None else
-                   make_weight(spec.numerator, spec.denominator, f"{design.source}: [weights.{key}]"))
-    return out[0], out[1], out[2]

@@ -11,7 +11,8 @@ from hexalign.synthesis.hinf import HinfError, hinf_norm, hinf_synthesis, mixed_
 from hexalign.synthesis.plant import check_assumptions, mixed_sensitivity_plant, partition
 from hexalign.synthesis.position_loop import discretize, frequency_data, output_step_recovery, per_leg_controller
 from hexalign.synthesis.problems import problem_set
-from hexalign.synthesis.weights import WeightError, make_weight, weights_from_design
+from hexalign.synthesis.weights import WeightError, make_weight
+from hexalign.design.cell import weights as weights_from_design
 
 PROBLEMS = problem_set()
 
