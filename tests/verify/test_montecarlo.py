@@ -73,3 +73,34 @@ def test_bad_requests(tmp_path, capsys):
     assert "cannot write there" in capsys.readouterr().err
     assert main(["campaign", "--workers", "2"]) == 2
     assert "go with --monte-carlo" in capsys.readouterr().err
+
+
+def test_resume_skips_finished_seeds_and_never_rewrites_them(tmp_path, design, controller, reference):
+    store = tmp_path / "resume"
+    plan, model = build_plan(design), build_cell(design).loop_model(controller)
+    # two seeds finished by an earlier run (copied from the reference store, byte for byte)
+    store.mkdir()
+    for name in ("seed000000_c06.json", "seed000001_c06.json"):
+        (store / name).write_bytes((reference[0] / name).read_bytes())
+    before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
+    told = []
+    run_monte_carlo(plan, model, 3, store, conditions=[6], processes=1, progress=told.append)
+    assert told[0] == f"2/3 seeds already in {store}"
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
+    assert {k: after[k] for k in before} == before          # the finished seeds' files untouched
+    assert sorted(after) == sorted(before) + ["seed000002_c06.json"]
+    assert read_store(store) == read_store(reference[0])
+
+
+def test_a_failed_write_leaves_no_partial_record(tmp_path, monkeypatch):
+    from hexalign.verify import files
+
+    target = tmp_path / "seed000000_c06.json"
+
+    def broken(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(files.os, "replace", broken)
+    with pytest.raises(OSError, match="disk full"):
+        files.atomic_write_text(target, '{"seed": 0}\n' * 1000)
+    assert list(tmp_path.iterdir()) == []                   # neither the record nor its temporary file
