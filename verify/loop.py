@@ -59,6 +59,7 @@ class RunRecord:
     info: dict[str, Any] = field(default_factory=dict)
     internal_force_estimate: np.ndarray | None = None   # the observer's F_in (legs source only)
     resultant_estimate: np.ndarray | None = None        # the observer's resultant on the workpiece
+    secondary_pose: np.ndarray | None = None            # the secondary's {P} in its {B} (m, rad)
 
 
 def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t: float,
@@ -167,6 +168,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     rec_fb = np.empty((n, nr, 6))
     rec_fin = np.empty((n, nr, 6))
     rec_qc = np.empty((n, nr, 6))
+    rec_p2 = np.empty((n, nr, 6))
     rec_force = np.empty((n, nr, 12))
     events: list[list[str]] = [[] for _ in runs]
     for k in range(n):
@@ -198,13 +200,14 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         if np.any(bad):
             raise LoopError(f"run '{labels[int(np.flatnonzero(bad)[0])]}' at t = {t:.3f} s: the state is not "
                             "finite (NaN/inf)")
-        rec_pose[k], rec_err[k], rec_fb[k], rec_fin[k], rec_qc[k], rec_force[k] = (
-            workpiece, err, f_mea, f_in, q_c, force)
+        rec_pose[k], rec_err[k], rec_fb[k], rec_fin[k], rec_qc[k], rec_force[k], rec_p2[k] = (
+            workpiece, err, f_mea, f_in, q_c, force, p2)
     wall = _time.perf_counter() - start
     return [RunRecord(run.label, time, rec_pose[:, r], run.workpiece_path, rec_err[:, r], rec_fb[:, r],
                       rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
                       {"batch": nr, "fidelity": fidelity, "stroke_events": len(events[r]),
                        "first_stroke_event": events[r][0] if events[r] else "",
                        "force_source": run.force_source if r in observers else "bushing"},
-                      rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None)
+                      rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None,
+                      rec_p2[:, r])
             for r, run in enumerate(runs)]

@@ -198,3 +198,45 @@ def test_both_plants_are_plants():
         for name in ("legs", "observe", "advance", "finite"):
             assert (list(inspect.signature(getattr(cls, name)).parameters)
                     == list(inspect.signature(getattr(Plant, name)).parameters)), (cls.__name__, name)
+
+
+def _hand_stepped_compensation(record, gains, period, schedule):
+    """q_c (N, 6) of M q'' + D q' + K q = T(p2)^T F_in stepped by hand: each axis's ZOH by scipy's expm
+    of the augmented matrix, the gains switched at the schedule's jumps (None: never)."""
+    from scipy.linalg import expm
+
+    from hexalign.models.geometry import euler_rate_matrix, rotation_zyx
+
+    n = record.time.size
+    x = np.zeros((6, 2))
+    out = np.empty((n, 6))
+    cache = {}
+    for k in range(n):
+        out[k] = x[:, 0]
+        f = tuple(np.ones(3) if schedule is None else schedule.factors_at(k))
+        if f not in cache:
+            m, d, kk = gains.mass * f[0], gains.damping * f[1], gains.stiffness * f[2]
+            mats = []
+            for j in range(6):
+                aug = np.array([[0.0, 1.0, 0.0], [-kk[j] / m[j], -d[j] / m[j], 1.0 / m[j]], [0.0, 0.0, 0.0]])
+                phi = expm(aug * period)
+                mats.append((phi[:2, :2], phi[:2, 2]))
+            cache[f] = mats
+        pose = record.secondary_pose[k]
+        rot_t = rotation_zyx(pose[3:]).T
+        wrench = record.internal_force[k]
+        gen = np.concatenate([rot_t.T @ wrench[:3], (rot_t @ euler_rate_matrix(pose[3:])).T @ wrench[3:]])
+        x = np.array([a @ x[j] + b * gen[j] for j, (a, b) in enumerate(cache[f])])
+    return out
+
+
+def test_the_drift_schedule_switches_the_loops_admittance(design, model):
+    spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
+    assert spec.drift is not None and 0 < spec.drift.steps.min() < spec.workpiece_path.shape[0]
+    rec = simulate(model, [spec])[0]
+    with_drift = _hand_stepped_compensation(rec, model.gains, model.period, spec.drift)
+    without = _hand_stepped_compensation(rec, model.gains, model.period, None)
+    scale = np.abs(rec.compensation).max(axis=0)
+    np.testing.assert_allclose(rec.compensation, with_drift, atol=1e-9 * scale.max(), rtol=1e-7)
+    # and the schedule matters at this tolerance: ignoring it would be caught
+    assert np.max(np.abs(without - rec.compensation) / scale) > 1e-4
