@@ -81,3 +81,35 @@ def test_observer_at_rest_and_under_a_bushing_wrench(design, geometry, workpiece
         ext, np.zeros(12), np.concatenate([tau1, tau2]))
     np.testing.assert_allclose(est.bushing_wrench, f_mea, atol=1e-6)
     np.testing.assert_allclose(est.resultant[:3], [0, 0, mass * GRAVITY], atol=1e-6)
+
+
+def test_observer_in_motion_removes_the_platforms_inertia(design, geometry, workpiece, dynamics):
+    """Two samples of a moving secondary (rates change between them): the bushing wrench comes back
+    exactly only if the observer subtracts the platform's and legs' inertia at the sampled acceleration."""
+    from hexalign.models.kinematics import pose_jacobian
+
+    period, mass = 1e-3, design.loads["medium"]
+    target = workpiece.home_pose + np.array([0.002, 0.001, 0.01, -0.02, 0.01, 0.03])
+    p1, p2 = workpiece.platform_poses(target)
+    ext = np.concatenate([np.linalg.norm(rotation_zyx(p[3:]) @ geometry.moving_points.T + p[:3, None]
+                                         - geometry.fixed_points.T, axis=0) for p in (p1, p2)])
+    ext = ext - np.tile(geometry.home_lengths, 2)
+    rate_before = np.array([0.03, -0.02, 0.05, 0.1, -0.05, 0.08])
+    rate_now = rate_before + period * np.array([1.5, -2.0, 3.0, 6.0, -4.0, 5.0])   # accelerations 1.5 .. 6
+    acc = (rate_now - rate_before) / period
+    f_mea = np.array([300.0, -900.0, 1200.0, 20.0, -35.0, 15.0])
+    rot = rotation_zyx(target[3:])
+    on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
+    o1, o2 = workpiece.primary_base + p1[:3], workpiece.secondary_base + p2[:3]
+    static = static_actuator_forces(dynamics, workpiece, p1, p2, mass)
+    extra = -transport(on_secondary, o2 - o1)
+    tau1 = static[:6] + dynamics.inverse_dynamics(p1, wrench=extra)[0] - dynamics.inverse_dynamics(p1)[0]
+    tau2 = dynamics.inverse_dynamics(p2, rate_now, acc, on_secondary)[0]
+    jp = pose_jacobian(geometry, p2)
+    obs = LegForceObserver(geometry, workpiece, build_cell(design).masses, period)
+    obs.update(ext, np.concatenate([np.zeros(6), jp @ rate_before]), np.concatenate([tau1, tau2]))
+    est = obs.update(ext, np.concatenate([np.zeros(6), jp @ rate_now]), np.concatenate([tau1, tau2]))
+    np.testing.assert_allclose(est.bushing_wrench, f_mea, atol=1e-6)
+    # the inertial part is far above that tolerance: the test would see it dropped
+    moving = dynamics.inverse_dynamics(p2, rate_now, acc)[0] - dynamics.inverse_dynamics(p2)[0]
+    assert np.abs(moving).max() > 10.0
