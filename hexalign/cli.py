@@ -115,6 +115,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=None, help="campaign seeds (default: the design's)")
     p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
     p.add_argument("--strict", action="store_true", help="exit 1 when a cell misses Table 1 or a certificate fails")
+    p.add_argument("--delay-limit", type=int, default=30,
+                   help="samples where the robust delay-margin search stops (default 30)")
     return parser
 
 
@@ -365,12 +367,15 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
         raise HexalignError(f"reproduce: --seeds must be >= 1, got {args.seeds}")
     if args.processes < 1:
         raise HexalignError(f"reproduce: --processes must be >= 1, got {args.processes}")
+    if args.delay_limit < 0:
+        raise HexalignError(f"reproduce: --delay-limit must be >= 0, got {args.delay_limit}")
     started = time.perf_counter()
 
     def progress(message: str) -> None:
         print(f"[{time.perf_counter() - started:6.1f} s] {message} ...", file=sys.stderr, flush=True)
 
-    r = reproduce(design, args.out, seeds=args.seeds, workers=args.processes, progress=progress)
+    r = reproduce(design, args.out, seeds=args.seeds, workers=args.processes, progress=progress,
+                  delay_limit=args.delay_limit)
     print(f"wrote {', '.join(str(f) for f in r.files)} ({r.wall:.1f} s)")
     for name, entry in r.kinematics["targets"].items():
         fails = sum(entry[p]["tracking"][m]["failures"] for p in ("primary", "secondary")

@@ -90,7 +90,8 @@ def delay_study(design: Design, controller: Any, gains: dict[str, AdmittanceGain
 
 
 def run_extensions(design: Design, controller: Any, out_dir: Path, seeds: int | None, workers: int,
-                   say: Callable[[str], None]) -> tuple[dict[str, Any], TuneResult, dict[str, Any], RunRecord]:
+                   say: Callable[[str], None], delay_limit: int = 30
+                   ) -> tuple[dict[str, Any], TuneResult, dict[str, Any], RunRecord]:
     """The three studies: observer (dict), tuning, delay margins (dict), and the observer run's record.
 
     The tuned design file is written into ``out_dir`` when the tuning is accepted.
@@ -104,4 +105,4 @@ def run_extensions(design: Design, controller: Any, out_dir: Path, seeds: int | 
     gains = {"design": admittance_gains(design)}
     if tuned.accepted:
         gains["tuned"] = tuned.gains
-    return obs, tuned, delay_study(design, controller, gains, workers=workers), rec
+    return obs, tuned, delay_study(design, controller, gains, limit=delay_limit, workers=workers), rec

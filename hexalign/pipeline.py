@@ -176,7 +176,8 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
 
 
 def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,
-              workers: int = 2, progress: Callable[[str], None] | None = None) -> ReproduceResult:
+              workers: int = 2, progress: Callable[[str], None] | None = None,
+              delay_limit: int = 30) -> ReproduceResult:
     """Run the pipeline on ``design`` and write ``results.json``, ``report.md``, ``report.html``, the
     figures and (when the tuning is accepted) the tuned design file to ``out_dir``.
 
@@ -190,6 +191,9 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         Local processes.
     progress : callable, optional
         ``progress(message)`` when each long step starts.
+    delay_limit : int
+        Where the robust delay-margin search of both gain sets stops (samples); each delay costs
+        one certificate, growing with the delay.
 
     Raises
     ------
@@ -210,7 +214,8 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     certification = certify(design, controller)
     say("nine-condition campaign")
     campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
-    observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say)
+    observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
+                                                              delay_limit)
     say("figure runs and report")
     figs = figure_runs(design, controller)
     G, W1, W2, W3 = position_problem(design)

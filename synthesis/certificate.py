@@ -30,7 +30,8 @@ vertex closed loop. Any solver status but ``optimal`` or a failed re-check gives
 Numerics: the position controller keeps a slow pole (W1's corner at 0.05 rad/s) and the
 sampled loop's spectral radius is about 1 - 1e-5. The LMIs are posed in coordinates
 where the nominal loop is in real Schur form with a diagonal balancing, P is
-normalised (I <= P), and the margin is measured relative to ||P||.
+normalised (I <= P), and the margin is measured relative to ||P|| ||A||^2 against a tolerance
+scaled to the rounding of the re-check itself (:func:`recheck_tolerance`).
 """
 
 from __future__ import annotations
@@ -153,7 +154,7 @@ class Certificate:
     ``claim`` says exactly what is certified; ``reason`` why not, when not.
     ``vertex_spectral_radii`` and ``lmi_margins`` (largest eigenvalue of each vertex
     inequality A^T P A - rho^2 P, relative to ||P|| ||A||^2, in the LMI's coordinates;
-    must be below -1e-9) are the numpy re-checks.
+    must be below ``-recheck_tolerance(n)``) are the numpy re-checks.
     """
 
     kind: str
@@ -209,6 +210,19 @@ def _lyapunov_lmi(mats: list[np.ndarray], rho: float) -> tuple[str, np.ndarray |
     prob = cp.Problem(cp.Minimize(kappa), cons)
     status = solve_clarabel(prob)
     return status, (p.value if status != "solver_error" else None)
+
+
+def recheck_tolerance(n: int) -> float:
+    """Least margin (relative to ||P|| ||A||^2) the numpy re-check of an n-state LMI must see.
+
+    Forming M = A^T P A - rho^2 P in floating point and computing its largest eigenvalue with a
+    backward-stable symmetric solver errs by at most a small multiple of n eps ||A||^2 ||P||
+    (Higham, Accuracy and Stability of Numerical Algorithms, 3.5 and 4.2): a margin 100 times
+    that bound cannot be rounding. A fixed 1e-9 (the earlier rule) was 10^4 times stricter than
+    rounding at 100 states and refused valid certificates whose P is merely large (near the
+    delay margin the slow loop needs ||P|| ~ 1e9 with the normalisation I <= P).
+    """
+    return 100.0 * n * np.finfo(float).eps
 
 
 def _recheck(mats: list[np.ndarray], p: np.ndarray, rho: float) -> tuple[float, list[float]]:
@@ -345,7 +359,7 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
     pmin, margins = _recheck(mats_lmi, p_lmi, rho)
     margins = [m / max(1.0, np.linalg.norm(a, 2) ** 2) for m, a in zip(margins, mats_lmi)]
     cond = float(np.linalg.cond(to_lmi))
-    tol = 1e-9
+    tol = recheck_tolerance(p_lmi.shape[0])
     if pmin <= 0 or max(margins) >= -tol:
         return verdict(False, f"numpy re-check of the assembled P failed (min eig P {pmin:.3g}, worst "
                               f"vertex margin {max(margins):.3g}, needed < {-tol:g})", status="recheck_failed")

@@ -58,7 +58,9 @@ def test_check_json_reports_targets(capsys):
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "out"
-    assert main(["reproduce", "--out", str(out), "--seeds", "1"]) == 0
+    # the delay study capped at 6 samples (each further delay costs a larger certificate; the margin
+    # itself is tested in tests/synthesis against the stability boundary)
+    assert main(["reproduce", "--out", str(out), "--seeds", "1", "--delay-limit", "6"]) == 0
     return out
 
 

@@ -159,15 +159,26 @@ def test_certify_design_summary(design, controller):
     assert data["schema"] == "hexalign.certificate/1" and data["certified"] and "rigid-drive" in data["covers"]
 
 
-def test_delay_margin_is_certified_delay_by_delay(home_parts):
+def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):
+    """The certified delay margin (nominal gains) against the true one: the largest delay at which
+    the loop built with python-control's z^-d is still stable (its eigenvalues, not the LMI)."""
+    import dataclasses
+
     from hexalign.synthesis.certificate import max_certified_delay
 
-    margin, failing = max_certified_delay(home_parts, 0.0, limit=30)
-    assert 1 <= margin < 30 and failing is not None and not failing.certified
-    # independent: the delayed loop at the margin, built with python-control's z^-d, has the same
-    # eigenvalues as the certified matrix, all inside the unit circle
-    delayed = home_parts.__class__(**{**home_parts.__dict__, "delay": margin})
+    def radius(d):
+        return np.abs(np.linalg.eigvals(_pc_loop(home_parts, home_parts.gains, delay=d))).max()
+
+    boundary = next(d for d in range(40) if radius(d + 1) >= 1)
+    assert boundary == 20 and radius(20) < 1 <= radius(21)       # stable up to 20 samples, not at 21
+    margin, failing = max_certified_delay(home_parts, 0.0, limit=boundary + 2)
+    assert failing is not None and not failing.certified
+    # never beyond the boundary (that would certify an unstable loop), and within 2 samples of it
+    # (the earlier absolute 1e-9 re-check tolerance stopped at 14)
+    assert boundary - 2 <= margin <= boundary, (margin, boundary)
+    assert margin == 19
+    # the certified matrix at the margin is the python-control loop: same eigenvalues
+    delayed = dataclasses.replace(home_parts, delay=margin)
     mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(delayed))))
     theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(delayed, delayed.gains, delay=margin))))
     np.testing.assert_allclose(mine, theirs, atol=1e-7)
-    assert theirs.max() < 1
