@@ -355,7 +355,8 @@ def _cmd_regress(args: argparse.Namespace, design: Any) -> int:
     if baseline.get("design_sha256") != design.sha256:
         lines.append("note: the design file differs from the one the baseline was made with")
     lines += [f"  {m}" for m in moved]
-    _emit({"moved": [m.__dict__ for m in moved], "checked": len(fresh)}, args.json, lines, "hexalign.regress/1")
+    _emit({"moved": [m.__dict__ for m in moved], "checked": len(fresh), "values": fresh}, args.json, lines,
+          "hexalign.regress/1")
     return 1 if moved else 0
 
 

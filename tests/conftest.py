@@ -3,8 +3,14 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
 
 from hexalign import load_design
+
+# property tests draw the same examples on every run and keep no database between runs:
+# a failure in CI is a failure here
+settings.register_profile("hexalign", derandomize=True, database=None, deadline=None)
+settings.load_profile("hexalign")
 from hexalign.design.cell import build_cell
 
 
@@ -21,6 +27,14 @@ def geometry(design):
 @pytest.fixture(scope="session")
 def workpiece(design):
     return build_cell(design).workpiece
+
+
+@pytest.fixture(scope="session")
+def controller(design):
+    """The design's discrete per-leg controller, synthesized once for the whole session."""
+    from hexalign import synthesize  # noqa: PLC0415
+
+    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="session")

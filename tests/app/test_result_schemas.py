@@ -13,11 +13,6 @@ from hexalign.cli import main
 
 
 @pytest.fixture(scope="module")
-def controller(design):
-    return hexalign.synthesize(design).discrete
-
-
-@pytest.fixture(scope="module")
 def runs(design, controller):
     """Condition 3 at seeds 0 and 1, each simulated on its own."""
     return [hexalign.simulate(design, 3, seed=s, controller=controller) for s in (0, 1)]

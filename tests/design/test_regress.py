@@ -50,7 +50,8 @@ def test_compare_tolerances():
 def test_tuned_design_matches_its_baseline(capsys):
     tuned = BASELINE.parent / "ms17_657_tuned.toml"
     stored = STORED.parent / "ms17_657_tuned.json"
-    assert main(["regress", str(tuned), "--baseline", str(stored)]) == 0, capsys.readouterr().out
-    values = json.loads(stored.read_text())["values"]
-    cells = [v for k, v in values.items() if k.startswith("suppression_percent/")]
-    assert len(cells) >= 54 and min(cells) >= 95.0   # Table 1's spec, not only "unchanged"
+    assert main(["regress", str(tuned), "--baseline", str(stored), "--json"]) == 0
+    fresh = json.loads(capsys.readouterr().out)
+    assert fresh["schema"] == "hexalign.regress/1" and fresh["moved"] == []
+    cells = [v for k, v in fresh["values"].items() if k.startswith("suppression_percent/")]
+    assert len(cells) >= 54 and min(cells) >= 95.0   # the fresh run meets the shipped design's promise

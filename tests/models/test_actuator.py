@@ -41,7 +41,8 @@ def _relative_errors(design, fit):
 
 
 def test_identification_noise_free(design):
-    assert np.all(np.abs(_relative_errors(design, identify_actuator(*_record(design)))) <= 1e-3)
+    # the fit reaches ~5e-13 on exact data (the solver's tolerance); 1e-10 leaves a margin of 200
+    assert np.all(np.abs(_relative_errors(design, identify_actuator(*_record(design)))) <= 1e-10)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -11,16 +11,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import hexalign
-from hexalign import synthesize
 from hexalign.synthesis.admittance import AdmittanceError, AdmittanceGains, admittance_discrete
 from hexalign.design.cell import build_cell
 from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop,
                                    secondary_poses_along, spectral_radius)
-
-
-@pytest.fixture(scope="module")
-def controller(design):
-    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")

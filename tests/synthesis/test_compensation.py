@@ -11,18 +11,12 @@ from scipy.optimize import linear_sum_assignment
 
 from hexalign.design.spec import load_design
 from hexalign.models.actuator import cylinder_physical_discrete
-from hexalign import synthesize
 from hexalign.synthesis.certificate import compensation_blocks, compensation_loop
 from hexalign.design.cell import build_cell
 from hexalign.synthesis.compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
                                              WrenchDelay, sampled_loop)
 
 TUNED = "ms17_657_tuned.toml"
-
-
-@pytest.fixture(scope="module")
-def controller(design):
-    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hexalign import synthesize
 from hexalign import load_design
 from hexalign.tuning import tuned_design_text, with_gains
 from hexalign.models.actuator import cylinder_physical_discrete
@@ -21,11 +20,6 @@ from hexalign.verify.metrics import mean_abs_internal, suppression
 from hexalign.design.cell import build_cell, build_plan
 
 TUNED = Path(__file__).resolve().parents[2] / "design" / "specs" / "ms17_657_tuned.toml"
-
-
-@pytest.fixture(scope="module")
-def controller(design):
-    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")

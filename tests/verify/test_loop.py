@@ -8,7 +8,6 @@ import control as ct
 import numpy as np
 import pytest
 
-from hexalign import synthesize
 from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
 from hexalign import campaign
 from hexalign.verify.campaign import CampaignError, run_specs, simulate_runs
@@ -18,11 +17,6 @@ from hexalign.verify.metrics import final_leg_error, final_pose_error, mean_abs_
 from hexalign.design.cell import build_cell, build_plan
 
 TABLE4_WITHOUT = np.array([1.7568e4, 1.7599e5, 1.7488e5, 4.2555e3, 3.5933e3, 3.8073e3])
-
-
-@pytest.fixture(scope="module")
-def controller(design):
-    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")
@@ -77,13 +71,13 @@ def test_headline_meets_specs(design, headline):
     assert -final_pose_error(headline["c6/adm/s0"])[2] * 1e3 == pytest.approx(0.0218, abs=1e-3)
 
 
-def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model):
+def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model, controller):
     """After the motion each leg settles at (1 - S(0)) of its commanded extension; FK of those
     legs predicts the final workpiece pose (an independent, static computation). The clearance
     is switched off here: it moves the workpiece by a few um over the 650 mm arm."""
     G = ct.c2d(ct.ss(ct.tf([design.actuator.b0], [design.actuator.a0, design.actuator.a1, design.actuator.a2])),
                design.simulation.control_period, "zoh")
-    K = synthesize(design).discrete
+    K = controller
     s0 = float(np.real(np.squeeze(ct.feedback(ct.ss([], [], [], [[1.0]], K.dt), G * K)(1.0))))
     target = design.condition(6).target.pose
     primary, _ = workpiece.platform_poses(target)

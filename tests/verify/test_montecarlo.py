@@ -11,14 +11,8 @@ import time
 import pytest
 
 from hexalign.cli import main
-from hexalign import synthesize
 from hexalign.verify.montecarlo import read_store, run_monte_carlo
 from hexalign.design.cell import build_cell, build_plan
-
-
-@pytest.fixture(scope="module")
-def controller(design):
-    return synthesize(design).discrete
 
 
 @pytest.fixture(scope="module")

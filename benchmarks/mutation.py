@@ -1,0 +1,126 @@
+"""Mutation check: plant known bugs one at a time in the key modules and run the tests that must catch each.
+
+Run on demand: ``.venv/bin/python benchmarks/mutation.py [--only NAME]``. Each mutant replaces one
+exact piece of source text (the run refuses to start when a target file has uncommitted changes, and
+puts every file back, byte for byte, whatever happens), runs its tests with pytest, and counts as
+killed when they fail. The kill rate goes to BENCHMARKS.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from record import machine, record
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    path: str
+    old: str
+    new: str
+    tests: tuple[str, ...]
+    why: str
+
+
+MUTANTS = (
+    Mutant("resume-recomputes", "verify/montecarlo.py",
+           "todo = [s for s in range(seeds) if not all((s, c) in done for c in conditions)]",
+           "todo = list(range(seeds))",
+           ("tests/verify/test_montecarlo.py", "-k", "resume_skips"),
+           "Monte-Carlo resume recomputes (and rewrites) every finished seed"),
+    Mutant("worst-is-best", "verify/campaign.py",
+           "sup_worst = None if sup is None else np.min(sup, axis=0)",
+           "sup_worst = None if sup is None else np.max(sup, axis=0)",
+           ("tests/app/test_result_schemas.py", "-k", "mean_and_worst"),
+           "the campaign's worst seed is the best one"),
+    Mutant("drift-ignored", "verify/loop.py", "        admittance.follow_drift(k)\n", "",
+           ("tests/verify/test_loop.py", "-k", "drift_schedule_switches"),
+           "the drift schedule never reaches the loop's admittance"),
+    Mutant("observer-no-inertia", "models/observer.py",
+           "pose_acc = np.zeros((2, 6)) if self._last_rate is None else (pose_rate - self._last_rate) / self.period",
+           "pose_acc = np.zeros((2, 6))",
+           ("tests/models/test_observer.py",),
+           "the observer drops the platforms' inertial term"),
+    Mutant("bushing-damping-sign", "synthesis/compensation.py",
+           "f_vel = -t.T @ np.diag(self.damping)", "f_vel = t.T @ np.diag(self.damping)",
+           ("tests/synthesis/test_compensation.py", "tests/synthesis/test_admittance_certificate.py", "-k",
+            "python_control or feedback or interconnection"),
+           "the certificate's loop has the bushing damping with the wrong sign"),
+    Mutant("acceptance-inverted", "verify/metrics.py",
+           "np.asarray(suppression_rate) >= spec.suppression", "np.asarray(suppression_rate) <= spec.suppression",
+           ("tests/app/test_result_schemas.py", "-k", "mean_and_worst"),
+           "a suppression cell is judged within spec when it is below it"),
+    Mutant("partial-file-left", "verify/files.py", "        Path(tmp).unlink(missing_ok=True)\n", "",
+           ("tests/verify/test_montecarlo.py", "-k", "failed_write"),
+           "a failed atomic write leaves its temporary file behind"),
+    Mutant("rotation-sign", "models/geometry.py",
+           "out[..., 0, 1] = -cf * sp + sf * st * cp", "out[..., 0, 1] = cf * sp + sf * st * cp",
+           ("tests/models/test_geometry.py",),
+           "one entry of the ZYX rotation of eq. (1) has the wrong sign"),
+)
+
+
+def _clean(path: Path) -> bool:
+    return subprocess.run(["git", "diff", "--quiet", "--", str(path)], cwd=ROOT).returncode == 0
+
+
+def run(mutant: Mutant) -> tuple[bool, float, str]:
+    """Plant the mutant, run its tests, restore the file; (killed, seconds, pytest's last line)."""
+    path = ROOT / mutant.path
+    original = path.read_bytes()
+    text = original.decode()
+    if text.count(mutant.old) != 1:
+        raise SystemExit(f"{mutant.name}: the text to replace occurs {text.count(mutant.old)} times in "
+                         f"{mutant.path}; update the mutant to the current source")
+    start = time.perf_counter()
+    try:
+        path.write_text(text.replace(mutant.old, mutant.new))
+        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *mutant.tests],
+                              cwd=ROOT, capture_output=True, text=True)
+    finally:
+        path.write_bytes(original)
+    last = (proc.stdout.strip().splitlines() or [""])[-1]
+    return proc.returncode != 0, time.perf_counter() - start, last
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", default=None, help="run one mutant by name")
+    parser.add_argument("--no-record", action="store_true")
+    args = parser.parse_args()
+    chosen = [m for m in MUTANTS if args.only in (None, m.name)]
+    dirty = [m.path for m in chosen if not _clean(ROOT / m.path)]
+    if dirty:
+        raise SystemExit(f"uncommitted changes in {sorted(set(dirty))}: commit or stash them first")
+    rows, killed = [], 0
+    for m in chosen:
+        dead, seconds, last = run(m)
+        killed += dead
+        rows.append(f"| {m.name} | `{m.path}` | {m.why} | {'killed' if dead else '**survived**'} | {seconds:.0f} s |")
+        print(rows[-1], "--", last, flush=True)
+    body = f"""## Mutation check (benchmarks/mutation.py)
+
+`.venv/bin/python benchmarks/mutation.py` — {machine()}. Each mutant is planted alone and its tests run
+(`-x`); the file is restored afterwards.
+
+| mutant | file | the bug | verdict | time |
+|---|---|---|---|---|
+""" + "\n".join(rows) + f"""
+
+Kill rate: {killed}/{len(chosen)}.
+"""
+    print(body)
+    if not args.no_record and args.only is None:
+        record("mutation", body)
+
+
+if __name__ == "__main__":
+    main()
