@@ -88,7 +88,8 @@ def run(mutant: Mutant) -> tuple[bool, float, str]:
     finally:
         path.write_bytes(original)
     last = (proc.stdout.strip().splitlines() or [""])[-1]
-    return proc.returncode != 0, time.perf_counter() - start, last
+    # killed = a test failed (pytest exit code 1); a collection or usage error (2, 4) is not a kill
+    return proc.returncode == 1, time.perf_counter() - start, last
 
 
 def main() -> None:
