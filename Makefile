@@ -15,8 +15,9 @@ $(STAMP): pyproject.toml constraints.txt
 reproduce: $(STAMP)
 	$(BIN)/hexalign reproduce $(DESIGN) --out $(or $(OUT),out)
 
+# two workers, each test file on one of them (module fixtures such as the reproduce run are built once)
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 bench: $(STAMP)
 	for b in cli fk hinf certificate loop dynamics; do $(BIN)/python benchmarks/$$b.py || exit 1; done

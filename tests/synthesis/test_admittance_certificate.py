@@ -154,8 +154,8 @@ def test_certify_design_summary(design, controller):
 
 
 def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):
-    """The certified delay margin (nominal gains) against the true one: the largest delay at which
-    the loop built with python-control's z^-d is still stable (its eigenvalues, not the LMI)."""
+    """The certified delay (nominal gains) against the true margin: the largest delay at which the
+    loop built with python-control's z^-d is still stable (its eigenvalues, not the LMI)."""
     import dataclasses
 
     from hexalign.synthesis.certificate import max_certified_delay
@@ -165,14 +165,17 @@ def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):
 
     boundary = next(d for d in range(40) if radius(d + 1) >= 1)
     assert boundary == 20 and radius(20) < 1 <= radius(21)       # stable up to 20 samples, not at 21
-    margin, failing = max_certified_delay(home_parts, 0.0, limit=boundary + 2)
-    assert failing is not None and not failing.certified
-    # never beyond the boundary (that would certify an unstable loop), and within 2 samples of it
-    # (the earlier absolute 1e-9 re-check tolerance stopped at 14)
-    assert boundary - 2 <= margin <= boundary, (margin, boundary)
-    assert margin == 19
-    # the certified matrix at the margin is the python-control loop: same eigenvalues
-    delayed = dataclasses.replace(home_parts, delay=margin)
+
+    def at(d):
+        return certify(dataclasses.replace(home_parts, delay=d), 0.0, grid=1)
+
+    # certified at 19, one sample inside the boundary (the earlier absolute 1e-9 re-check tolerance
+    # stopped at 14), not at 20, and never beyond the boundary: that would certify an unstable loop
+    assert at(19).certified and not at(20).certified and not at(21).certified
+    # the certified matrix at 19 is the python-control loop: same eigenvalues
+    delayed = dataclasses.replace(home_parts, delay=19)
     mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(delayed))))
-    theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(delayed, delayed.gains, delay=margin))))
+    theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(delayed, delayed.gains, delay=19))))
     np.testing.assert_allclose(mine, theirs, atol=1e-7)
+    # the search's contract (every delay up to the answer) on a short range
+    assert max_certified_delay(home_parts, 0.0, limit=3) == (3, None)
