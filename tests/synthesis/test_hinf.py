@@ -41,14 +41,17 @@ def test_paper_gamma_lmi_reaches_riccati(paper_results):
 def test_paper_closed_loop_checked_independently(paper, paper_results, method):
     G, W1, W2, W3 = paper
     res = paper_results[method]
-    assert res.closed_loop_norm <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-6)
     assert res.relaxation <= 0.01
-    # recompute the weighted closed loop from scratch, with python-control's own pieces
+    # recompute the weighted closed loop from scratch, with python-control's own pieces, on a dense
+    # frequency grid: its peak is what the controller achieves, independently of the synthesis' own
+    # norm computation, and it must meet the level the controller was designed for
     S = ct.feedback(ct.tf([1], [1]), G * res.controller)
     stack = [W1 * S, W2 * res.controller * S, W3 * G * res.controller * S]
     omega = np.logspace(-3, 6, 3000)
     peak = np.max(np.sqrt(sum(np.abs(np.squeeze(blk(1j * omega))) ** 2 for blk in stack)))
-    assert peak <= res.closed_loop_norm * (1 + 1e-3)
+    assert peak <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-6)
+    # and the reported norm is that peak (a grid can only miss a peak: 1e-3 below at most here)
+    assert res.closed_loop_norm * (1 - 1e-3) <= peak <= res.closed_loop_norm * (1 + 1e-9)
     assert res.stable
     # the DC sensitivity of docs/readings.md §9, and no far pole left for the 1 kHz discretisation
     assert abs(np.squeeze(S(0))) == pytest.approx(2.2e-4, rel=0.05)
