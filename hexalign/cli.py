@@ -159,13 +159,13 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
 def _cmd_ik(args: argparse.Namespace, design: Any) -> int:
     from .design.cell import build_cell  # noqa: PLC0415
     from .models.kinematics import condition_number, inverse_kinematics, stroke_check  # noqa: PLC0415
-    from .outputs import pose_si  # noqa: PLC0415
+    from .outputs import pose_keyed, pose_si  # noqa: PLC0415
 
     geometry = build_cell(design).geometry
     pose = pose_si(args.pose)
     lengths = inverse_kinematics(geometry, pose)
     stroke = stroke_check(geometry, lengths)
-    data = {"pose_mm_deg": list(args.pose), "leg_lengths_mm": (lengths * 1e3).tolist(),
+    data = {**pose_keyed(pose), "leg_lengths_mm": (lengths * 1e3).tolist(),
             "extension_mm": (stroke.extension * 1e3).tolist(),
             "within_stroke": bool(stroke.within),
             "min_stroke_margin_mm": float(stroke.min_margin * 1e3),
@@ -184,7 +184,7 @@ def _cmd_fk(args: argparse.Namespace, design: Any) -> int:
     from .models.errors import HexalignError  # noqa: PLC0415
     from .design.cell import build_cell  # noqa: PLC0415
     from .models.kinematics import forward_kinematics, stroke_check  # noqa: PLC0415
-    from .outputs import pose_mm_deg, pose_si  # noqa: PLC0415
+    from .outputs import pose_keyed, pose_mm_deg, pose_si  # noqa: PLC0415
 
     geometry = build_cell(design).geometry
     lengths = np.asarray(args.lengths) * 1e-3
@@ -198,10 +198,10 @@ def _cmd_fk(args: argparse.Namespace, design: Any) -> int:
         raise HexalignError(f"fk: no pose found for leg lengths {args.lengths} mm "
                             f"({args.method}): {fk.reason[0]}")
     stroke = stroke_check(geometry, lengths)
-    data = {"pose_mm_deg": pose_mm_deg(fk.pose), "method": fk.method, "iterations": int(fk.iterations),
+    data = {**pose_keyed(fk.pose), "method": fk.method, "iterations": int(fk.iterations),
             "residual_mm": float(fk.residual * 1e3), "converged": True,
             "within_stroke": bool(stroke.within)}
-    lines = [f"pose (x, y, z mm; phi, theta, psi deg): {_fmt(data['pose_mm_deg'], 6)}",
+    lines = [f"pose (x, y, z mm; phi, theta, psi deg): {_fmt(pose_mm_deg(fk.pose), 6)}",
              f"{fk.method}: {data['iterations']} iterations, residual {data['residual_mm']:.2e} mm"
              + ("" if stroke.within else "  (WARNING: lengths outside the stroke window)")]
     _emit(data, args.json, lines, "hexalign.fk/1")

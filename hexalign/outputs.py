@@ -11,7 +11,7 @@ import numpy as np
 from .models.errors import HexalignError
 from .verify.files import atomic_write_text, to_json
 
-__all__ = ["OutputError", "atomic_write_text", "prepare_output_dir", "pose_mm_deg", "pose_si",
+__all__ = ["OutputError", "atomic_write_text", "prepare_output_dir", "pose_mm_deg", "pose_keyed", "pose_si",
            "to_json"]
 
 
@@ -23,6 +23,14 @@ def pose_mm_deg(pose: np.ndarray) -> list[float]:
     """Pose (6,) in m and rad as a list in mm and degrees."""
     pose = np.asarray(pose, dtype=float)
     return [float(v) for v in np.concatenate([pose[:3] * 1e3, np.rad2deg(pose[3:])])]
+
+
+def pose_keyed(pose: np.ndarray, prefix: str = "") -> dict[str, dict[str, float]]:
+    """Pose (6,) in m and rad as ``{prefix}position_mm: {x, y, z}`` and
+    ``{prefix}orientation_deg: {phi, theta, psi}`` (the keys of every hexalign JSON)."""
+    mm_deg = pose_mm_deg(pose)
+    return {f"{prefix}position_mm": dict(zip(("x", "y", "z"), mm_deg[:3])),
+            f"{prefix}orientation_deg": dict(zip(("phi", "theta", "psi"), mm_deg[3:]))}
 
 
 def pose_si(pose_mm_deg_values: Any) -> np.ndarray:

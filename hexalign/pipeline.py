@@ -26,7 +26,7 @@ from .models.actuator import identify_actuator, step_response
 from .design.cell import build_cell, build_plan, position_problem
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
-from .outputs import atomic_write_text, pose_mm_deg, prepare_output_dir
+from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
 from .position import synthesize
 from .report.figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
 from .report.html import write_report
@@ -47,7 +47,7 @@ def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray) -> dict[str
     lengths = inverse_kinematics(geometry, pose)
     stroke = stroke_check(geometry, lengths)
     out: dict[str, Any] = {
-        "pose_mm_deg": pose_mm_deg(pose),
+        **pose_keyed(pose),
         "leg_lengths_mm": (lengths * 1e3).tolist(),
         "extension_mm": (stroke.extension * 1e3).tolist(),
         "max_extension_mm": float(stroke.extension.max() * 1e3),
@@ -61,7 +61,7 @@ def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray) -> dict[str
             "converged": bool(fk.converged),
             "iterations": int(fk.iterations),
             "residual_mm": float(fk.residual * 1e3),
-            "pose_error_mm_deg": (np.asarray(pose_mm_deg(fk.pose)) - pose_mm_deg(pose)).tolist(),
+            **pose_keyed(fk.pose - pose, "pose_error_"),
         }
     return out
 
@@ -100,7 +100,7 @@ def kinematic_study(design: Design) -> dict[str, Any]:
     targets = {}
     for name, target in design.targets.items():
         poses = workpiece.platform_poses(target.pose)
-        entry: dict[str, Any] = {"workpiece_pose_mm_deg": pose_mm_deg(target.pose)}
+        entry: dict[str, Any] = pose_keyed(target.pose, "workpiece_")
         trajectory = rest_to_rest(workpiece.home_pose, target.pose, sim.motion_time, sim.duration,
                                   sim.control_period)
         path = workpiece.platform_poses(trajectory.position)

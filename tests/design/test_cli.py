@@ -24,7 +24,9 @@ def test_ik_then_fk_round_trip(capsys):
     assert len(ik["leg_lengths_mm"]) == 6 and ik["within_stroke"]
     for method in ("newton", "broyden"):
         fk = _json(capsys, ["fk", *map(str, ik["leg_lengths_mm"]), "--method", method, "--json"])
-        np.testing.assert_allclose(fk["pose_mm_deg"], pose, atol=1e-7)
+        got = [*fk["position_mm"].values(), *fk["orientation_deg"].values()]
+        assert list(fk["orientation_deg"]) == ["phi", "theta", "psi"]
+        np.testing.assert_allclose(got, pose, atol=1e-7)
         assert fk["converged"] and fk["residual_mm"] < 1e-9
 
 
