@@ -53,6 +53,20 @@ def test_split_plant_share_is_squeeze_free_and_moore_penrose_is_not(workpiece):
     np.testing.assert_allclose(split_wrenches(random, centre, points)[1][1], random[1], atol=1e-9)
 
 
+def _bushing_load(dynamics, workpiece, target, mass, f_mea):
+    """A bushing wrench ``f_mea`` (bushing-frame axes = workpiece axes) on the secondary, its reaction on
+    the workpiece carried by the weld: the wrench on the secondary (world axes) and the primary's static
+    axial forces (6,) holding the workpiece of ``mass`` kg at ``target`` under it."""
+    p1, p2 = workpiece.platform_poses(target)
+    rot = rotation_zyx(target[3:])
+    on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
+    o1, o2 = workpiece.primary_base + p1[:3], workpiece.secondary_base + p2[:3]
+    static = static_actuator_forces(dynamics, workpiece, p1, p2, mass)
+    # the weld applies on_secondary at o2 to the workpiece; the workpiece pushes back on the primary
+    extra = -transport(on_secondary, o2 - o1)
+    return on_secondary, static[:6] + dynamics.inverse_dynamics(p1, wrench=extra)[0] - dynamics.inverse_dynamics(p1)[0]
+
+
 def test_observer_at_rest_and_under_a_bushing_wrench(design, geometry, workpiece, dynamics):
     mass = design.loads["medium"]
     target = workpiece.home_pose + np.array([0.004, -0.003, 0.02, 0.03, -0.02, 0.04])
@@ -66,16 +80,10 @@ def test_observer_at_rest_and_under_a_bushing_wrench(design, geometry, workpiece
     np.testing.assert_allclose(rest.resultant[3:], 0.0, atol=1e-6)
     np.testing.assert_allclose(rest.bushing_wrench, 0.0, atol=1e-6)
     np.testing.assert_allclose(rest.platform_poses, [p1, p2], atol=1e-10)
-    # a bushing wrench (bushing-frame axes = workpiece axes) on the secondary, its reaction on the
-    # workpiece carried by the weld: the observer returns it from the legs alone
+    # a bushing wrench on the secondary, its reaction on the workpiece carried by the weld:
+    # the observer returns it from the legs alone
     f_mea = np.array([800.0, -1500.0, 2500.0, 40.0, -60.0, 25.0])
-    rot = rotation_zyx(target[3:])
-    on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
-    o1, o2 = workpiece.primary_base + p1[:3], workpiece.secondary_base + p2[:3]
-    static = static_actuator_forces(dynamics, workpiece, p1, p2, mass)
-    # the weld applies on_secondary at o2 to the workpiece; the workpiece pushes back on the primary
-    extra = -transport(on_secondary, o2 - o1)
-    tau1 = static[:6] + dynamics.inverse_dynamics(p1, wrench=extra)[0] - dynamics.inverse_dynamics(p1)[0]
+    on_secondary, tau1 = _bushing_load(dynamics, workpiece, target, mass, f_mea)
     tau2 = dynamics.inverse_dynamics(p2, wrench=on_secondary)[0]
     est = LegForceObserver(geometry, workpiece, build_cell(design).masses, 1e-3).update(
         ext, np.zeros(12), np.concatenate([tau1, tau2]))
@@ -98,12 +106,7 @@ def test_observer_in_motion_removes_the_platforms_inertia(design, geometry, work
     rate_now = rate_before + period * np.array([1.5, -2.0, 3.0, 6.0, -4.0, 5.0])   # accelerations 1.5 .. 6
     acc = (rate_now - rate_before) / period
     f_mea = np.array([300.0, -900.0, 1200.0, 20.0, -35.0, 15.0])
-    rot = rotation_zyx(target[3:])
-    on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
-    o1, o2 = workpiece.primary_base + p1[:3], workpiece.secondary_base + p2[:3]
-    static = static_actuator_forces(dynamics, workpiece, p1, p2, mass)
-    extra = -transport(on_secondary, o2 - o1)
-    tau1 = static[:6] + dynamics.inverse_dynamics(p1, wrench=extra)[0] - dynamics.inverse_dynamics(p1)[0]
+    on_secondary, tau1 = _bushing_load(dynamics, workpiece, target, mass, f_mea)
     tau2 = dynamics.inverse_dynamics(p2, rate_now, acc, on_secondary)[0]
     jp = pose_jacobian(geometry, p2)
     obs = LegForceObserver(geometry, workpiece, build_cell(design).masses, period)
