@@ -41,7 +41,7 @@ MUTANTS = (
            "sup_worst = None if sup is None else np.max(sup, axis=0)",
            ("tests/app/test_result_schemas.py", "-k", "mean_and_worst"),
            "the campaign's worst seed is the best one"),
-    Mutant("drift-ignored", "verify/loop.py", "        admittance.follow_drift(k)\n", "",
+    Mutant("drift-ignored", "verify/loop.py", "        _follow_drift(model, runs, k, admittance, factors_now)\n", "",
            ("tests/verify/test_loop.py", "-k", "drift_schedule_switches"),
            "the drift schedule never reaches the loop's admittance"),
     Mutant("observer-no-inertia", "models/observer.py",

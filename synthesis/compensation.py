@@ -11,8 +11,8 @@ axes (6 coupled axes for the certificate, 1 axis for the tuning surrogate):
 The blocks (:class:`AdmittanceBlock`, :class:`ControllerBank`, :class:`CylinderBank`,
 :class:`BushingBlock`, :class:`WrenchDelay`) hold the discrete matrices; the certificate and
 the tuning surrogate wire them with :func:`sampled_loop`, and the nonlinear simulation
-(:mod:`verify.loop`) steps the same admittance and controller blocks with their ``step``
-methods (the cylinder bank is stepped by its rigid-drive plant).
+(:mod:`verify.loop`) steps the same blocks: the runs' admittance blocks in an
+:class:`AdmittanceBank`, the controller bank, and (in its rigid-drive plant) the cylinder bank.
 
 State layout of :func:`sampled_loop` (see :class:`SampledLoop`): admittance ``[q_c (n); q_c' (n)]``,
 cylinders ``[l_1, l_1', l_2, l_2', ...]``, controllers (``nk`` states per leg, leg by leg), wrench
@@ -31,7 +31,7 @@ import numpy as np
 from ..models.geometry import euler_rate_matrix, rotation_zyx
 from .admittance import AdmittanceGains, admittance_axes_discrete
 
-__all__ = ["AdmittanceBlock", "ControllerBank", "CylinderBank", "BushingBlock", "WrenchDelay", "SampledLoop",
+__all__ = ["AdmittanceBlock", "AdmittanceBank", "ControllerBank", "CylinderBank", "BushingBlock", "WrenchDelay", "SampledLoop",
            "sampled_loop", "bushing_map"]
 
 
@@ -94,9 +94,23 @@ class AdmittanceBlock:
         det = (z - aa[0, 0]) * (z - aa[1, 1]) - aa[0, 1] * aa[1, 0]
         return ((z - aa[1, 1]) * ba[0, 0] + aa[0, 1] * ba[1, 0]) / det
 
+
+
+class AdmittanceBank:
+    """One :class:`AdmittanceBlock` per run, stepped together: the blocks' matrices stacked
+    (R, 2n, 2n) and (R, 2n, n), one run's replaced when its gains change (drift)."""
+
+    def __init__(self, block: AdmittanceBlock, runs: int) -> None:
+        self.a = np.stack([block.a] * runs)
+        self.b = np.stack([block.b] * runs)
+
+    def set(self, run: int, block: AdmittanceBlock) -> None:
+        """Run ``run`` steps ``block`` from now on (its state carries over)."""
+        self.a[run], self.b[run] = block.a, block.b
+
     def step(self, state: np.ndarray, force: np.ndarray) -> np.ndarray:
-        """Next state (..., 2n) from the state (..., 2n) and the force (..., n) held over the period."""
-        return np.einsum("ij,...j->...i", self.a, state) + np.einsum("ij,...j->...i", self.b, force)
+        """Next states (R, 2n) from the states (R, 2n) and the forces (R, n) held over the period."""
+        return np.einsum("rij,rj->ri", self.a, state) + np.einsum("rij,rj->ri", self.b, force)
 
 
 @dataclass(frozen=True)

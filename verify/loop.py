@@ -34,7 +34,7 @@ import numpy as np
 from ..models.geometry import StewartGeometry
 from ..models.kinematics import forward_kinematics, inverse_kinematics
 from ..models.observer import LegForceObserver
-from ..synthesis.compensation import AdmittanceBlock, ControllerBank, bushing_map
+from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map
 from .model import LoopModel, RunSpec
 from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
@@ -78,30 +78,16 @@ def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t
         events[r].append(message)
 
 
-class _AdmittanceBatch:
-    """One admittance block per run, stepped together: the blocks' matrices stacked (R, 12, 12) and
-    (R, 12, 6), restacked for a run only when its drift schedule switches its gains."""
-
-    def __init__(self, model: LoopModel, runs: list[RunSpec]) -> None:
-        self.model, self.runs = model, runs
-        block = AdmittanceBlock.from_gains(model.gains, model.period)
-        self.blocks = [block] * len(runs)
-        self.a = np.stack([block.a] * len(runs))
-        self.b = np.stack([block.b] * len(runs))
-        self.factors = np.ones((len(runs), 3))
-
-    def follow_drift(self, step: int) -> None:
-        """Switch each run's block to its drift schedule's gains at ``step``."""
-        for r, run in enumerate(self.runs):
-            if run.drift is not None:
-                f = run.drift.factors_at(step)
-                if not np.array_equal(f, self.factors[r]):
-                    self.blocks[r] = AdmittanceBlock.from_gains(self.model.gains.scaled(*f), self.model.period)
-                    self.a[r], self.b[r], self.factors[r] = self.blocks[r].a, self.blocks[r].b, f
-
-    def step(self, state: np.ndarray, force: np.ndarray) -> np.ndarray:
-        """Next states (R, 12) from the states (R, 12) and the forces (R, 6) held over the period."""
-        return np.einsum("rij,rj->ri", self.a, state) + np.einsum("rij,rj->ri", self.b, force)
+def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: AdmittanceBank,
+                  factors: np.ndarray) -> None:
+    """Switch each run's admittance block (and its M, D, K factors (R, 3), in place) to its drift
+    schedule's gains at ``step``."""
+    for r, run in enumerate(runs):
+        if run.drift is not None:
+            f = run.drift.factors_at(step)
+            if not np.array_equal(f, factors[r]):
+                admittance.set(r, AdmittanceBlock.from_gains(model.gains.scaled(*f), model.period))
+                factors[r] = f
 
 
 def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive") -> list[RunRecord]:
@@ -149,7 +135,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     controllers = ControllerBank.of(model.controller, 12)      # primary legs 0-5, secondary 6-11
     xk = controllers.rest((nr,))
     xa = np.zeros((nr, 12))
-    admittance = _AdmittanceBatch(model, runs)
+    admittance = AdmittanceBank(AdmittanceBlock.from_gains(model.gains, model.period), nr)
+    factors_now = np.ones((nr, 3))
     unknown = sorted({r.force_source for r in runs} - {"bushing", "legs"})
     if unknown:
         raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
@@ -173,7 +160,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     events: list[list[str]] = [[] for _ in runs]
     for k in range(n):
         t = time[k]
-        admittance.follow_drift(k)
+        _follow_drift(model, runs, k, admittance, factors_now)
         q_c = np.where(use_adm[:, None], xa[:, :6], 0.0)
         l2_cmd = inverse_kinematics(g, p2_cmd_plan[k] + q_c) - home
         cmd = np.concatenate([l1_cmd[k], l2_cmd], axis=1)                      # (R, 12)

@@ -13,7 +13,7 @@ from hexalign.design.spec import load_design
 from hexalign.models.actuator import cylinder_physical_discrete
 from hexalign.synthesis.certificate import compensation_blocks, compensation_loop
 from hexalign.design.cell import build_cell
-from hexalign.synthesis.compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
+from hexalign.synthesis.compensation import (AdmittanceBank, AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
                                              WrenchDelay, sampled_loop)
 
 TUNED = "ms17_657_tuned.toml"
@@ -112,19 +112,30 @@ def test_six_axis_loop_at_home_is_six_axis_loops(design, controller, cylinder, w
 
 
 def test_blocks_step_as_python_control_simulates_them(design, controller):
-    """The steps the nonlinear loop takes (admittance, controller bank) against ct.forced_response."""
+    """The steps the nonlinear loop takes (the runs' admittance bank, the controller bank) against
+    ct.forced_response, two runs with different gains, one of them switched midway."""
     period = design.simulation.control_period
     rng = np.random.default_rng(4)
     n = 50
-    block = AdmittanceBlock.from_gains(build_cell(design).gains, period)
-    force = rng.normal(size=(n, 6)) * 1e3
-    x = np.zeros(12)
+    gains = build_cell(design).gains
+    nominal, drifted = (AdmittanceBlock.from_gains(g, period) for g in (gains, gains.scaled(0.9, 1.1, 0.95)))
+    bank_a = AdmittanceBank(nominal, 2)
+    force = rng.normal(size=(n, 2, 6)) * 1e3
+    x = np.zeros((2, 12))
     states = []
-    for f in force:
+    for k, f in enumerate(force):
+        if k == n // 2:
+            bank_a.set(1, drifted)
         states.append(x)
-        x = block.step(x, f)
-    ref = ct.forced_response(block.system, U=force.T, X0=np.zeros(12)).states.T[:n]
-    np.testing.assert_allclose(np.array(states), ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+        x = bank_a.step(x, f)
+    states = np.array(states)
+    ref0 = ct.forced_response(nominal.system, U=force[:, 0].T, X0=np.zeros(12)).states.T[:n]
+    np.testing.assert_allclose(states[:, 0], ref0, rtol=1e-12, atol=1e-12 * np.abs(ref0).max())
+    half = ct.forced_response(nominal.system, U=force[:n // 2, 1].T, X0=np.zeros(12), return_x=True)
+    x_mid = nominal.a @ half.states[:, -1] + nominal.b @ force[n // 2 - 1, 1]
+    ref1 = np.vstack([half.states.T,
+                      ct.forced_response(drifted.system, U=force[n // 2:, 1].T, X0=x_mid).states.T[:n - n // 2]])
+    np.testing.assert_allclose(states[:, 1], ref1, rtol=1e-12, atol=1e-12 * np.abs(ref1).max())
     bank = ControllerBank.of(controller, 12)
     err = rng.normal(size=(n, 2, 12)) * 1e-4                # two runs, twelve legs
     state, outs = bank.rest((2,)), []
