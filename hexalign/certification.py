@@ -16,18 +16,23 @@ import numpy as np
 
 from .design.cell import build_cell
 from .design.spec import Design
+from .position import discrete_controller
 from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, max_certified_delay,
                                     max_certified_drift, secondary_poses_along)
-from .synthesis.hinf import HinfError
+from .models.errors import HexalignError
 from .verify.files import POSE_AXES, JsonResult, keyed
 
-__all__ = ["CertificationResult", "PoseVerdict", "certify", "COVERS"]
+__all__ = ["CertificationResult", "PoseVerdict", "certify", "CertificationError", "COVERS"]
 
 # what the certificates model, said in every verdict
 COVERS = ("rigid-drive: the secondary's compensation loop linearised at each pose, legs rigid and drives "
           "irreversible (the H-infinity controller and ZOH cylinder per leg, the bushing, the admittance); "
           "the multibody plant's leg and servo-screw modes are not in it")
+
+
+class CertificationError(HexalignError):
+    """A certification request with an argument out of range."""
 
 
 @dataclass(frozen=True)
@@ -119,17 +124,14 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
 
     Raises
     ------
-    HinfError
+    CertificationError
         On an argument out of range.
     """
     if drift is not None and not 0 <= drift < 1:
-        raise HinfError(f"certify: drift must be in [0, 1), got {drift}")
+        raise CertificationError(f"certify: drift must be in [0, 1), got {drift}")
     if along < 1:
-        raise HinfError(f"certify: along must be >= 1, got {along}")
-    if controller is None:
-        from .position import synthesize  # noqa: PLC0415 (only when the caller has no controller)
-
-        controller = synthesize(design).discrete
+        raise CertificationError(f"certify: along must be >= 1, got {along}")
+    controller = discrete_controller(design, controller)
     drift = design.disturbances.drift.fraction if drift is None else drift
     cell = build_cell(design, gains)
     gains = cell.gains

@@ -264,6 +264,8 @@ def _condition_lines(rows: Sequence[Any]) -> list[str]:
 
 
 def _cmd_simulate(args: argparse.Namespace, design: Any) -> int:
+    import numpy as np  # noqa: PLC0415
+
     from .simulation import simulate  # noqa: PLC0415
 
     res = simulate(design, args.condition, fidelity=args.fidelity, admittance=not args.no_admittance,
@@ -271,7 +273,7 @@ def _cmd_simulate(args: argparse.Namespace, design: Any) -> int:
     lines = [f"condition {args.condition} ({res.fidelity}, seed {args.seed})"]
     for run in res.runs:
         lines.append(f"  {'with' if run.admittance else 'without'} admittance: final error "
-                     f"{_fmt(run.final_error[:3] * 1e3)} mm, {_fmt(run.final_error[3:] * 57.29577951308232)} deg; "
+                     f"{_fmt(run.final_error[:3] * 1e3)} mm, {_fmt(np.rad2deg(run.final_error[3:]))} deg; "
                      f"mean |F_in| {', '.join(f'{v:.4g}' for v in run.internal_force_mean_abs)}; "
                      f"{run.stroke_events} stroke events")
     if res.observer_tracking_error is not None:

@@ -20,7 +20,7 @@ from .synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
 from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from .verify.files import JsonResult
 
-__all__ = ["SynthesisResult", "synthesize"]
+__all__ = ["SynthesisResult", "synthesize", "discrete_controller"]
 
 METHODS = ("lmi", "riccati")
 
@@ -95,6 +95,12 @@ class SynthesisResult(JsonResult):
         else:
             out["cross_check"] = {"error": self.cross_check_error}
         return out
+
+
+def discrete_controller(design: Design, controller: ct.StateSpace | None = None) -> ct.StateSpace:
+    """``controller`` when given, else the design's synthesized discrete controller (the steps that take
+    an optional controller share this)."""
+    return controller if controller is not None else synthesize(design).discrete
 
 
 def synthesize(design: Design, method: str = "lmi") -> SynthesisResult:

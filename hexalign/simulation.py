@@ -12,6 +12,7 @@ import numpy as np
 
 from .design.cell import build_cell, build_plan
 from .design.spec import Design
+from .position import discrete_controller
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
 from .verify.files import WRENCH_AXES, JsonResult, keyed
@@ -69,14 +70,6 @@ def _fidelity(design: Design, fidelity: str | None) -> str:
     return chosen
 
 
-def _controller(design: Design, controller: ct.StateSpace | None) -> ct.StateSpace:
-    if controller is not None:
-        return controller
-    from .position import synthesize  # noqa: PLC0415
-
-    return synthesize(design).discrete
-
-
 def simulate(design: Design, condition: int, fidelity: str | None = None, admittance: bool = True, seed: int = 0,
              controller: ct.StateSpace | None = None, workers: int | None = None) -> SimulationResult:
     """One condition of the design's Table 5 in the primary-secondary loop (4 s at the control rate).
@@ -99,7 +92,7 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
-    model = build_cell(design).loop_model(_controller(design, controller))
+    model = build_cell(design).loop_model(discrete_controller(design, controller))
     plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
     specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
@@ -127,6 +120,5 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
     """
     if workers < 1:
         raise CampaignError(f"workers must be >= 1, got {workers}")
-    model = build_cell(design).loop_model(_controller(design, controller))
-    return run_campaign(model, build_plan(design), conditions, seeds, workers, _fidelity(design, fidelity),
-                        progress=progress)
+    model = build_cell(design).loop_model(discrete_controller(design, controller))
+    return run_campaign(model, build_plan(design), conditions, seeds, workers, fidelity, progress=progress)

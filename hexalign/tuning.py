@@ -24,6 +24,7 @@ from .models.actuator import cylinder_physical_discrete
 from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import max_certified_delay
 from .certification import CertificationResult, certify
+from .position import discrete_controller
 from .simulation import campaign as run_campaign
 from .synthesis.tuning import AXES, TuningResult, axis_loops, tune_gains
 from .design.cell import admittance_gains, build_cell, build_plan
@@ -180,10 +181,7 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
 
 
     begun = time.perf_counter()
-    if controller is None:
-        from .position import synthesize  # noqa: PLC0415
-
-        controller = synthesize(design).discrete
+    controller = discrete_controller(design, controller)
     say = progress or (lambda _m: None)
     sim = design.simulation
     seeds = sim.seeds if seeds is None else seeds

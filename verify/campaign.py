@@ -246,22 +246,22 @@ def summarize_condition(plan: CampaignPlan, records: list[RunRecord], condition_
     """:class:`ConditionSummary` of one condition from its runs (labels ``c{id}/{adm|none}/s{seed}``)."""
     by_label = {r.label: r for r in records}
     runs = {mode: [by_label.get(f"c{condition_id}/{mode}/s{s}") for s in seeds] for mode in ("adm", "none")}
-    paired = all(r is not None for r in runs["adm"] + runs["none"])
-    judged = runs["adm"] if all(r is not None for r in runs["adm"]) else runs["none"]
-    if any(r is None for r in judged):
+    complete = {mode: all(r is not None for r in found) for mode, found in runs.items()}
+    if not (complete["adm"] or complete["none"]):
         raise CampaignError(f"condition {condition_id}: runs missing for seeds {list(seeds)}")
+    judged = runs["adm"] if complete["adm"] else runs["none"]
     pose_err = np.array([final_pose_error(r) for r in judged])
     legs = np.array([final_leg_error(r) for r in judged])
     pose_worst = pose_err[np.argmax(np.abs(pose_err), axis=0), np.arange(6)]
     leg_worst = legs[np.argmax(np.abs(legs), axis=0), np.arange(12)]
-    with_ = np.array([mean_abs_internal(r) for r in runs["adm"]]) if runs["adm"][0] is not None else None
-    without = np.array([mean_abs_internal(r) for r in runs["none"]]) if runs["none"][0] is not None else None
-    sup = suppression(with_, without) if paired else None
+    with_, without = (np.array([mean_abs_internal(r) for r in runs[mode]]) if complete[mode] else None
+                      for mode in ("adm", "none"))
+    sup = suppression(with_, without) if complete["adm"] and complete["none"] else None
     sup_worst = None if sup is None else np.min(sup, axis=0)
     acc = acceptance(plan.acceptance, pose_worst, leg_worst[:6],
                      sup_worst if sup_worst is not None else np.zeros(0))
     cond = plan.condition(condition_id)
-    first = [r for r in (runs["adm"][0], runs["none"][0]) if r is not None]
+    first = [runs[mode][0] for mode in ("adm", "none") if complete[mode]]
     return ConditionSummary(
         cond.id, cond.load, cond.mass, cond.target, len(seeds), np.mean(pose_err, axis=0), pose_worst,
         float(np.abs(legs[:, :6]).max()), float(np.abs(legs[:, 6:]).max()),
