@@ -4,6 +4,11 @@ The LMIs and their numpy re-checks live in :mod:`hexalign.synthesis.certificate`
 applies them to a design: at the secondary's home pose (nominal, robust to the design's drift,
 passivity), along every target motion, the largest certified drift and, on request, the delay
 margin. The verdict states which plant it covers.
+
+Two plants (``fidelity``): ``multibody`` (default) certifies the whole cell linearised at rest on the
+Pinocchio assembly (:mod:`models.linear_assembly`, :mod:`synthesis.multibody_certificate`) at every
+load of the design; ``rigid-drive`` the secondary's compensation loop with rigid legs (the paper's
+irreversible drives), as the simulation's ``rigid-drive`` plant does.
 """
 
 from __future__ import annotations
@@ -20,15 +25,29 @@ from .position import discrete_controller
 from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, max_certified_delay,
                                     max_certified_drift, secondary_poses_along)
+from .models.dynamics import DualAssembly, StewartDynamics
 from .models.errors import HexalignError
+from .models.kinematics import pose_jacobian
+from .models.linear_assembly import LinearisationError, body_energy_shares, linearise_assembly
+from .synthesis.compensation import bushing_map
+from .synthesis.multibody_certificate import MultibodyLoopParts, certify_multibody, max_multibody_delay
 from .verify.files import POSE_AXES, JsonResult, keyed
 
-__all__ = ["CertificationResult", "PoseVerdict", "certify", "CertificationError", "COVERS"]
+__all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "CertificationError", "COVERS",
+           "FIDELITIES"]
 
 # what the certificates model, said in every verdict
-COVERS = ("rigid-drive: the secondary's compensation loop linearised at each pose, legs rigid and drives "
-          "irreversible (the H-infinity controller and ZOH cylinder per leg, the bushing, the admittance); "
-          "the multibody plant's leg and servo-screw modes are not in it")
+COVERS = {
+    "rigid-drive": ("rigid-drive: the secondary's compensation loop linearised at each pose, legs rigid and drives "
+                    "irreversible (the H-infinity controller and ZOH cylinder per leg, the bushing, the admittance); "
+                    "the multibody plant's leg and servo-screw modes are not in it"),
+    "multibody": ("multibody: the whole cell linearised at rest at each pose and load (both platforms with their "
+                  "legs, servo screws and motor-side servos, the welded workpiece, the bushing; closures "
+                  "eliminated, 48 states), sampled exactly (ZOH) at the control period and closed with the twelve "
+                  "per-leg controllers and the admittance; not in it: stroke end stops, U-joint clearance, "
+                  "sensor dynamics, and motions large enough to leave the linearisation"),
+}
+FIDELITIES = tuple(COVERS)
 
 
 class CertificationError(HexalignError):
@@ -45,12 +64,31 @@ class PoseVerdict:
     certified: bool
     decay_rate: float | None
     reason: str
+    load: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"target": self.target, "sample": self.sample,
+        return {"target": self.target, "sample": self.sample, "load": self.load,
                 "secondary_position_mm": keyed(POSE_AXES[:3], self.secondary_pose[:3], 1e3),
                 "secondary_orientation_deg": keyed(POSE_AXES[3:], np.rad2deg(self.secondary_pose[3:])),
                 "certified": self.certified, "decay_rate": self.decay_rate, "reason": self.reason}
+
+
+@dataclass(frozen=True)
+class LoadVerdict:
+    """The multibody certificates at home for one load of the design."""
+
+    load: str
+    mass: float
+    nominal: Certificate
+    robust: Certificate
+
+    @property
+    def certified(self) -> bool:
+        return self.nominal.certified and self.robust.certified
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"load": self.load, "mass_kg": self.mass, "certified": self.certified,
+                "nominal": asdict(self.nominal), "robust": asdict(self.robust)}
 
 
 @dataclass(frozen=True)
@@ -75,9 +113,16 @@ class CertificationResult(JsonResult):
     along_motion : tuple of PoseVerdict
     covers : str
         The plant the certificates model.
+    fidelity : str
+        ``multibody`` or ``rigid-drive``.
+    loads : tuple of LoadVerdict
+        Multibody: the certificates at home per load (``nominal`` and ``robust`` are the worst of them).
+    stable_delay_samples : int or None
+        Multibody, with the delay search: the most extra samples for which the loop is stable (spectral
+        radius), the boundary the certified margin is measured against.
     """
 
-    SCHEMA = "hexalign.certificate/1"
+    SCHEMA = "hexalign.certificate/2"
     certified: bool
     decay_rate: float | None
     reason: str
@@ -88,20 +133,24 @@ class CertificationResult(JsonResult):
     robust: Certificate
     passivity: Certificate
     along_motion: tuple[PoseVerdict, ...]
-    covers: str = COVERS
+    covers: str = COVERS["rigid-drive"]
+    fidelity: str = "rigid-drive"
+    loads: tuple[LoadVerdict, ...] = ()
+    stable_delay_samples: int | None = None
 
     def _payload(self) -> dict[str, Any]:
-        return {"certified": self.certified, "decay_rate": self.decay_rate, "reason": self.reason,
-                "covers": self.covers, "drift": self.drift, "max_drift": self.max_drift,
-                "max_delay_samples": self.max_delay_samples,
+        return {"certified": self.certified, "fidelity": self.fidelity, "decay_rate": self.decay_rate,
+                "reason": self.reason, "covers": self.covers, "drift": self.drift, "max_drift": self.max_drift,
+                "max_delay_samples": self.max_delay_samples, "stable_delay_samples": self.stable_delay_samples,
+                "loads": [v.to_dict() for v in self.loads],
                 "nominal": asdict(self.nominal), "robust": asdict(self.robust), "passivity": asdict(self.passivity),
                 "along_motion": [a.to_dict() for a in self.along_motion]}
 
 
 def certify(design: Design, controller: ct.StateSpace | None = None, drift: float | None = None,
             along: int = 5, max_drift: bool = True, delay: bool = False,
-            gains: AdmittanceGains | None = None) -> CertificationResult:
-    """Certificates of the secondary's compensation loop of ``design``.
+            gains: AdmittanceGains | None = None, fidelity: str = "multibody") -> CertificationResult:
+    """Certificates of the compensation loop of ``design`` on a plant fidelity.
 
     Parameters
     ----------
@@ -121,18 +170,26 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         certificate holds at every delay up to it (tens of seconds).
     gains : AdmittanceGains, optional
         Admittance gains to certify instead of the design's (SI).
+    fidelity : str
+        ``multibody`` (default: the whole cell on the linearised Pinocchio assembly, every load of the
+        design; along the motions the nominal certificate) or ``rigid-drive`` (the secondary's loop with
+        rigid legs; along the motions the robust certificate).
 
     Raises
     ------
     CertificationError
-        On an argument out of range.
+        On an argument out of range, or a pose where the multibody cell cannot be linearised.
     """
+    if fidelity not in COVERS:
+        raise CertificationError(f"certify: fidelity must be one of {list(COVERS)}, got {fidelity!r}")
     if drift is not None and not 0 <= drift < 1:
         raise CertificationError(f"certify: drift must be in [0, 1), got {drift}")
     if along < 1:
         raise CertificationError(f"certify: along must be >= 1, got {along}")
     controller = discrete_controller(design, controller)
     drift = design.disturbances.drift.fraction if drift is None else drift
+    if fidelity == "multibody":
+        return _certify_multibody(design, controller, drift, along, max_drift, delay, gains)
     cell = build_cell(design, gains)
     gains = cell.gains
     parts = cell.loop_parts(controller)
@@ -153,3 +210,107 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, robust.decay_rate, "; ".join(reasons), drift, found_drift, found_delay,
                                nominal, robust, passivity, tuple(verdicts))
+
+
+def _loads_used(design: Design) -> dict[str, float]:
+    """The loads (name -> kg) the design's conditions carry, in the order of first use."""
+    used: dict[str, float] = {}
+    for c in design.conditions:
+        used.setdefault(c.load, c.mass)
+    return used
+
+
+def _describe(asm: DualAssembly, lin: Any) -> Any:
+    """``describe(plant eigenvector) -> str``: the bodies sharing the mode's kinetic energy."""
+    def describe(vec: np.ndarray) -> str:
+        shares = body_energy_shares(asm, lin.q0, lin.basis @ vec[12:24])
+        legs = np.abs(vec[:12])
+        top = sorted(shares.items(), key=lambda kv: -kv[1])[:3]
+        moving = ", ".join(f"{k} {100 * v:.0f} %" for k, v in top if v >= 0.01)
+        leg = int(np.argmax(legs))
+        return (f"kinetic energy in: {moving}; largest leg motion: {'primary' if leg < 6 else 'secondary'} "
+                f"leg {leg % 6 + 1}")
+    return describe
+
+
+class _MultibodyCell:
+    """Linearisations of a design's cell per load, sampled and ready to close (cached per pose)."""
+
+    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None) -> None:
+        self.cell = build_cell(design, gains)
+        self.single = StewartDynamics(self.cell.geometry, self.cell.masses)
+        self.controller = controller
+        self.assemblies: dict[str, DualAssembly] = {}
+        self.masses = _loads_used(design)
+
+    def parts(self, load: str, workpiece_pose: np.ndarray, where: str) -> tuple[MultibodyLoopParts, Any]:
+        cell = self.cell
+        mass = self.masses[load]
+        if load not in self.assemblies:
+            self.assemblies[load] = DualAssembly(cell.geometry, cell.workpiece, cell.masses, mass,
+                                                 cell.bushing_stiffness, cell.bushing_damping)
+        asm = self.assemblies[load]
+        p1, p2 = cell.workpiece.platform_poses(np.asarray(workpiece_pose, dtype=float))
+        try:
+            lin = linearise_assembly(asm, self.single, cell.actuator, p1, p2, mass)
+        except LinearisationError as exc:
+            pose = ", ".join(f"{a} {v:.1f}" for a, v in zip(("x_mm", "y_mm", "z_mm"), 1e3 * p2[:3]))
+            raise CertificationError(f"certify: the multibody cell cannot be linearised {where} (load '{load}', "
+                                     f"secondary at {pose}): {exc}") from exc
+        parts = MultibodyLoopParts.sample(lin, self.controller, cell.gains, cell.period,
+                                          pose_jacobian(cell.geometry, p2), bushing_map(p2))
+        return parts, _describe(asm, lin)
+
+
+def _max_multibody_drift(home: list[MultibodyLoopParts], upper: float = 0.9, tol: float = 0.005) -> float:
+    """Largest drift (to ``tol``) certified at home for every load, by bisection."""
+    def ok(delta: float) -> bool:
+        return all(certify_multibody(p, delta, grid=1, steps=0).certified for p in home)
+    lo, hi = 0.0, upper
+    if not ok(0.0):
+        return 0.0
+    if ok(hi):
+        return hi
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
+                       delay: bool, gains: AdmittanceGains | None) -> CertificationResult:
+    mb = _MultibodyCell(design, controller, gains)
+    wp = mb.cell.workpiece
+    loads, home_parts = [], []
+    for load in mb.masses:
+        parts, describe = mb.parts(load, wp.home_pose, "at home")
+        home_parts.append(parts)
+        loads.append(LoadVerdict(load, mb.masses[load], certify_multibody(parts, 0.0, describe=describe),
+                                 certify_multibody(parts, drift, describe=describe)))
+    verdicts: list[PoseVerdict] = []
+    failed_at = ""
+    for name, target in design.targets.items():
+        path = wp.home_pose + np.linspace(0.0, 1.0, along)[:, None] * (target.pose - wp.home_pose)
+        for load in mb.masses:
+            for k, pose in enumerate(path):
+                parts, describe = mb.parts(load, pose, f"along the motion to '{name}', sample {k}")
+                cert = certify_multibody(parts, 0.0, describe=describe, steps=6)
+                p2 = wp.platform_poses(pose)[1]
+                verdicts.append(PoseVerdict(name, k, p2, cert.certified, cert.decay_rate, cert.reason, load))
+                if not cert.certified and not failed_at:
+                    failed_at = f"along the motion to '{name}', sample {k}, load '{load}': {cert.reason}"
+    refused = [v for v in loads if not v.certified]
+    worst = refused[0] if refused else max(loads, key=lambda v: v.robust.decay_rate or 0.0)
+    found_drift = _max_multibody_drift(home_parts) if max_drift else None
+    found_delay = stable_delay = None
+    if delay:
+        margins = [max_multibody_delay(p, 0.0, limit=40)[:2] for p in home_parts]
+        found_delay, stable_delay = min(m[0] for m in margins), min(m[1] for m in margins)
+    reasons = [f"load '{v.load}' ({v.mass:g} kg) {c.kind}: {c.reason}" for v in loads
+               for c in (v.nominal, v.robust) if not c.certified]
+    passivity = certify_passivity(mb.cell.gains, drift)
+    reasons += [f"passivity: {passivity.reason}"] if not passivity.certified else []
+    reasons += [failed_at] if failed_at else []
+    return CertificationResult(not reasons, worst.robust.decay_rate, "; ".join(reasons), drift, found_drift,
+                               found_delay, worst.nominal, worst.robust, passivity, tuple(verdicts),
+                               COVERS["multibody"], "multibody", tuple(loads), stable_delay)

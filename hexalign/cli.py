@@ -60,11 +60,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("lmi", "riccati"), default="lmi")
     p.add_argument("--json", action="store_true", help="print JSON")
 
-    p = sub.add_parser("certify", help="stability certificates of the admittance loop (LMI, re-checked)")
+    p = sub.add_parser("certify", help="stability certificates of the cell's loop (Lyapunov/LMI, re-checked)")
     _add_design(p, positional=True)
     p.add_argument("--drift", type=float, default=None,
                    help="drift delta of M, D, K (default: the design's [disturbances.drift] fraction)")
     p.add_argument("--along", type=int, default=5, help="poses per target trajectory (default 5)")
+    p.add_argument("--fidelity", choices=("multibody", "rigid-drive"), default="multibody",
+                   help="plant the certificates cover: the linearised multibody cell at every load (default) "
+                        "or the secondary's loop with rigid legs")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("simulate", help="one condition of Table 5 in the primary-secondary loop")
@@ -233,18 +236,25 @@ def _cmd_synthesize(args: argparse.Namespace, design: Any) -> int:
 def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
     from .certification import certify  # noqa: PLC0415
 
-    out = certify(design, drift=args.drift, along=args.along, delay=True)
+    out = certify(design, drift=args.drift, along=args.along, delay=True, fidelity=args.fidelity)
     lines = [f"{'CERTIFIED' if out.certified else 'NOT CERTIFIED'}" + (f": {out.reason}" if out.reason else ""),
              f"  plant covered: {out.covers}"]
-    for c in (out.nominal, out.robust, out.passivity):
+
+    def verdict_line(c: Any, prefix: str = "") -> str:
         rate = f", decay rate {c.decay_rate:.9f}" if c.decay_rate else ""
-        lines.append(f"  {c.kind:<10} {'certified' if c.certified else 'NOT certified'}{rate}: {c.claim}"
-                     + (f" -- {c.reason}" if c.reason else ""))
+        return (f"  {prefix}{c.kind:<10} {'certified' if c.certified else 'NOT certified'}{rate}: {c.claim}"
+                + (f" -- {c.reason}" if c.reason else ""))
+
+    for load in out.loads:
+        lines += [verdict_line(c, f"load {load.load} ({load.mass:g} kg) ") for c in (load.nominal, load.robust)]
+    lines += [verdict_line(c) for c in ((out.passivity,) if out.loads else (out.nominal, out.robust, out.passivity))]
     ok = sum(a.certified for a in out.along_motion)
     lines.append(f"  along the motion: {ok}/{len(out.along_motion)} poses certified at drift {out.drift:g}")
     lines.append(f"  largest certified drift: {out.max_drift:.3f}")
     lines.append(f"  delay margin: {out.max_delay_samples} extra samples "
-                 f"({out.max_delay_samples * design.simulation.control_period * 1e3:g} ms) certified, nominal gains")
+                 f"({out.max_delay_samples * design.simulation.control_period * 1e3:g} ms) certified, nominal gains"
+                 + (f"; the loop is stable up to {out.stable_delay_samples}" if out.stable_delay_samples is not None
+                    else ""))
     _emit(out, args.json, lines)
     return 0
 

@@ -526,14 +526,29 @@ def static_actuator_forces(single: StewartDynamics, workpiece: Any, primary_pose
 
 
 def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, actuator: Any, motor: np.ndarray,
-                  feedforward: np.ndarray, step: float):
-    """One linearly implicit (Rosenbrock-Euler) step of the assembly with the servo forces of
-    :func:`models.actuator.servo_force` plus ``feedforward`` (12,), the bushing treated implicitly.
+                  feedforward: np.ndarray, step: float, motor_next: np.ndarray | None = None,
+                  theta: float = 0.5):
+    """One linearly implicit theta-step of the assembly under the servo forces of
+    :func:`models.actuator.servo_force` plus ``feedforward`` (12,), the stiff parts treated implicitly.
 
-    The stiff parts are the servo springs and the bushing; their Jacobians are exact for the
-    servo (diagonal on the cylinder coordinates) and ``-J^T K J``, ``-J^T D J`` for the bushing
-    (J the relative Jacobian of the bushing frames), the rest from Pinocchio's constraint dynamics
-    derivatives. Stable at the control period for screws far stiffer than explicit RK4 allows.
+    ``v+ = v + h ((1 - theta) a(t) + theta a(t + h))`` with ``a(t + h)`` linearised about the start
+    (one linear solve, no iteration), ``q+ = q (+) h (v + theta (v+ - v))``. The stiff parts are the
+    servo springs and the bushing; their Jacobians are exact for the servo (diagonal on the cylinder
+    coordinates) and ``-J^T K J``, ``-J^T D J`` for the bushing (J the relative Jacobian of the
+    bushing frames), the rest from Pinocchio's constraint dynamics derivatives. The motor side at the
+    end of the step (``motor_next``, (12, 2); default: held) enters the servo force of ``a(t + h)``.
+
+    ``theta = 1/2`` (default) is the trapezoidal rule: A-stable and, on the linear part, free of
+    numerical damping, so a lightly damped or growing mode keeps its true rate (docs/readings.md
+    §19). ``theta = 1`` is linearly implicit Euler, which damps a mode of frequency w by about
+    ``w^2 h / 2`` per second: at the 1 ms control period that hides a 155 Hz mode growing at 1.4/s.
+
+    Returns
+    -------
+    q, v : ndarray
+        At the end of the step.
+    force : ndarray (12,)
+        Servo forces at the start of the step, N.
     """
     nv = asm.model.nv
     idx_q, idx_v = asm.q_index_prismatic, asm.v_index_prismatic
@@ -550,7 +565,11 @@ def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, actuator: A
     dtau_dv -= jrel.T @ np.diag(asm.d_b) @ jrel
     jq = da_dq + da_dtau @ dtau_dq
     jv = da_dv + da_dtau @ dtau_dv
-    lhs = np.eye(nv) - step * jv - step**2 * jq
-    dv = np.linalg.solve(lhs, step * (a + step * jq @ v))
-    v_next = v + dv
-    return pin.integrate(asm.model, q, step * v_next), v_next, force
+    lhs = np.eye(nv) - step * theta * jv - (step * theta) ** 2 * jq
+    rhs = step * (a + step * theta * jq @ v)
+    if motor_next is not None:
+        dmotor = motor_next - motor
+        rhs += step * theta * da_dtau[:, idx_v] @ (actuator.servo_stiffness * dmotor[:, 0]
+                                                   + actuator.servo_damping * dmotor[:, 1])
+    dv = np.linalg.solve(lhs, rhs)
+    return pin.integrate(asm.model, q, step * (v + theta * dv)), v + dv, force

@@ -57,7 +57,7 @@ from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
                            bushing_map, sampled_loop)
 
-__all__ = ["LoopParts", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
+__all__ = ["LoopParts", "vertex_loops", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
            "max_certified_drift", "max_certified_delay", "certify_passivity", "loop_parts",
            "spectral_radius"]
 
@@ -145,6 +145,15 @@ def compensation_loop(parts: LoopParts, gains: AdmittanceGains | None = None) ->
 
 def _vertex_factors(delta: float) -> list[tuple[float, float, float]]:
     return [tuple(1 + delta * s for s in signs) for signs in itertools.product((-1, 1), repeat=3)]
+
+
+def vertex_loops(loop: Any, gains: AdmittanceGains,
+                 drift: float) -> tuple[list[tuple[float, float, float]], list[np.ndarray], list[float]]:
+    """The (M, D, K) factors of the drift box's vertices (the nominal alone at zero drift), the loop
+    matrices ``loop(gains)`` at them and their spectral radii."""
+    factors = [(1.0, 1.0, 1.0)] if drift == 0 else _vertex_factors(drift)
+    mats = [loop(gains.scaled(*f)) for f in factors]
+    return factors, mats, [spectral_radius(a) for a in mats]
 
 
 @dataclass(frozen=True)
@@ -304,9 +313,7 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
         Points per parameter of the interior grid on which the common P is re-checked.
     """
     start = time.perf_counter()
-    factors = [(1.0, 1.0, 1.0)] if drift == 0 else _vertex_factors(drift)
-    mats = [compensation_loop(parts, parts.gains.scaled(*f)) for f in factors]
-    radii = [spectral_radius(a) for a in mats]
+    factors, mats, radii = vertex_loops(lambda g: compensation_loop(parts, g), parts.gains, drift)
     kind = kind or ("nominal" if drift == 0 else "robust")
     claim = ("the nominal sampled loop is exponentially stable with the reported decay rate"
              if drift == 0 else

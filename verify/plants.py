@@ -237,8 +237,9 @@ class MultibodyPlant:
         for r, asm in enumerate(self.assemblies):
             q, v, motor = self.q[r], self.v[r], self.motor[r]
             for _ in range(self.model.substeps):
-                q, v, force = implicit_step(asm, q, v, act, motor, self.feedforward[r], step)
-                motor = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
+                motor_next = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
+                q, v, force = implicit_step(asm, q, v, act, motor, self.feedforward[r], step, motor_next)
+                motor = motor_next
             self.q[r], self.v[r], self.motor[r] = q, v, motor
             self._last_force[r] = force
 

@@ -36,7 +36,7 @@ def test_certificate_report_for_changed_gains(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr[-2000:]
     text = (tmp_path / "cert.md").read_text()
     assert text.startswith("# Certificates of ms17_657 with M x1, D x0.5, K x1") and "**Certified**" in text
-    assert "Plant covered: rigid-drive" in text and not list(tmp_path.glob("*.tmp"))
+    assert "Plant covered: multibody" in text and not list(tmp_path.glob("*.tmp"))
 
 
 def test_design_regression_test_passes_in_a_users_repository(tmp_path):

@@ -146,11 +146,12 @@ def test_along_motion_poses_reach_target(design, workpiece):
 
 
 def test_certify_design_summary(design, controller):
-    out = hexalign.certify(design, controller, along=2, max_drift=False)
+    out = hexalign.certify(design, controller, along=2, max_drift=False, fidelity="rigid-drive")
     assert out.certified, out.reason
     assert len(out.along_motion) == 2 * len(design.targets)
     data = json.loads(out.to_json())
-    assert data["schema"] == "hexalign.certificate/1" and data["certified"] and "rigid-drive" in data["covers"]
+    assert data["schema"] == "hexalign.certificate/2" and data["certified"] and "rigid-drive" in data["covers"]
+    assert data["fidelity"] == "rigid-drive" and data["loads"] == []
 
 
 def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):

@@ -1,0 +1,345 @@
+"""Stability certificates of the whole cell's loop on the linearised multibody plant.
+
+The loop (paper Fig. 4) closed around :class:`models.linear_assembly.AssemblyLinearisation` (both
+platforms with their legs, servo screws and motor-side servos, the welded workpiece and the bushing;
+a minimal state) sampled exactly at the control period (ZOH of the held servo commands):
+
+    x_p+ = A_d x_p + B_d u,   l = C_l x_p,   F_mea = C_F x_p          (the plant, sampled)
+    e = [0 (primary: fixed plan); J q_c (secondary)] - l               (leg errors, 12)
+    u = C_k x_k + D_k e,  x_k+ = A_k x_k + B_k e                       (twelve per-leg controllers)
+    x_a+ = A_a x_a + B_a T^T F_mea   (or through d samples of wrench delay)   (admittance, eq. 15)
+
+as the simulation steps it (:mod:`verify.loop`). The state is far larger than the rigid-drive
+loop's (48 plant + 12 nk controller + 12 admittance + 6 d delay states), so the certificates avoid a
+large SDP: the nominal one is a discrete Lyapunov equation (``scipy.linalg.solve_discrete_lyapunov``)
+for ``A / rho``, the robust one takes that P as the common candidate for every drift vertex and
+proves ``A_v^T P A_v < rho_v^2 P`` with ``rho_v = ||P^(1/2) A_v P^(-1/2)||_2 < 1``. Both are
+proofs once re-checked with numpy (eigenvalues of P and of every vertex inequality, against
+:func:`synthesis.certificate.recheck_tolerance`); a P that does not serve every vertex gives
+"not certified" (a conservative answer, never a false one). The decay rate reported is bisected:
+the smallest rho whose re-check passes, not a rung of a ladder.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, replace
+from typing import Any, Callable
+
+import numpy as np
+import scipy.linalg as sla
+
+from ..models.linear_assembly import AssemblyLinearisation
+from .admittance import AdmittanceGains
+from .certificate import Certificate, recheck_tolerance, spectral_radius, vertex_loops
+from .compensation import AdmittanceBlock, ControllerBank, WrenchDelay
+
+__all__ = ["MultibodyLoopParts", "multibody_loop", "certify_multibody", "max_multibody_delay",
+           "zoh", "slowest_mode", "mode_text"]
+
+
+def zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold sampling of x' = A x + B u at ``period`` s (one matrix exponential)."""
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a * period, b * period
+    e = sla.expm(block)
+    return e[:n, :n], e[:n, n:]
+
+
+@dataclass(frozen=True)
+class MultibodyLoopParts:
+    """The loop's pieces at one operating point (SI).
+
+    Attributes
+    ----------
+    plant : AssemblyLinearisation
+    plant_discrete : tuple of ndarray
+        (A_d, B_d) of the plant sampled at ``period``.
+    controller : control.StateSpace
+        Discrete per-leg controller (dt = period), error in m, command in m.
+    gains : AdmittanceGains
+    period : float
+        s.
+    leg_jacobian : ndarray (6, 6)
+        dl/dq of the secondary at its pose.
+    bushing_map : ndarray (6, 6)
+        T: the secondary's pose deviation -> bushing-frame relative pose (F = T^T F_mea).
+    delay : int
+        Extra samples of wrench delay.
+    """
+
+    plant: AssemblyLinearisation
+    plant_discrete: tuple[np.ndarray, np.ndarray]
+    controller: Any
+    gains: AdmittanceGains
+    period: float
+    leg_jacobian: np.ndarray
+    bushing_map: np.ndarray
+    delay: int = 0
+
+    @classmethod
+    def sample(cls, plant: AssemblyLinearisation, controller: Any, gains: AdmittanceGains, period: float,
+               leg_jacobian: np.ndarray, bushing_map: np.ndarray, delay: int = 0) -> "MultibodyLoopParts":
+        """Parts with the plant sampled (ZOH) at ``period``."""
+        return cls(plant, zoh(plant.a, plant.b, period), controller, gains, period, np.asarray(leg_jacobian),
+                   np.asarray(bushing_map), delay)
+
+
+def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
+    """State matrix of the autonomous sampled loop.
+
+    State: plant (48), controllers (12 x nk, leg by leg), admittance ``[q_c; q_c']`` (12), delay
+    line (6 x delay, newest first).
+    """
+    ad, bd = parts.plant_discrete
+    bank = ControllerBank.of(parts.controller, 12)
+    ak, bk, ck, dk = bank.matrices
+    adm = AdmittanceBlock.from_gains(gains or parts.gains, parts.period)
+    line = WrenchDelay(parts.delay, 6)
+    npl, nkk = ad.shape[0], ak.shape[0]
+    ip, ik = slice(0, npl), slice(npl, npl + nkk)
+    ia = slice(ik.stop, ik.stop + 12)
+    idl = slice(ia.stop, ia.stop + line.states)
+    a = np.zeros((idl.stop, idl.stop))
+    c_l = parts.plant.c_extension
+    # leg errors e = E_a x_a - C_l x_p, the secondary's commands J q_c
+    e_a = np.zeros((12, 12))
+    e_a[6:, :6] = parts.leg_jacobian
+    a[ip, ip] = ad - bd @ dk @ c_l
+    a[ip, ik] = bd @ ck
+    a[ip, ia] = bd @ dk @ e_a
+    a[ik, ip] = -bk @ c_l
+    a[ik, ik] = ak
+    a[ik, ia] = bk @ e_a
+    force = parts.bushing_map.T @ parts.plant.c_wrench            # generalised force on the pose axes
+    a[ia, ia] = adm.a
+    if parts.delay == 0:
+        a[ia, ip] = adm.b @ force
+    else:
+        a[idl, idl] = line.shift()
+        a[idl.start:idl.start + 6, ip] = force
+        a[ia, idl.stop - 6:idl.stop] = adm.b
+    return a
+
+
+def _balancing(a: np.ndarray) -> np.ndarray:
+    """Diagonal scales (n,), powers of two, that balance the nominal loop (LAPACK gebal).
+
+    Scaling by powers of two is exact in floating point, so ``diag(1/s) A diag(s)`` is similar to A
+    without rounding and a certificate of it is one of A. (A Schur basis before the balancing, as the
+    rigid-drive certificate uses, gave transforms of condition ~1e12 here: the delay line and the
+    plant's fast modes make the triangular factor nearly nilpotent.)
+    """
+    _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
+    return scale
+
+
+def _stein(a: np.ndarray, q: np.ndarray, doublings: int = 64) -> np.ndarray | None:
+    """P = sum_k (A^T)^k Q A^k (the Stein equation A^T P A - P = -Q) by squared Smith doubling.
+
+    Each doubling squares A and adds the transported partial sum; for a Schur-stable A it
+    converges in about log2(log(eps) / log(rho)) steps (about 20 at rho = 0.9999). None when A^k
+    does not vanish (not Schur-stable, or not within ``doublings``).
+    """
+    p, ak = q.copy(), a.copy()
+    for _ in range(doublings):
+        p = p + ak.T @ p @ ak
+        ak = ak @ ak
+        if not np.all(np.isfinite(ak)):
+            return None
+        if np.linalg.norm(ak, "fro") < 1e-18:
+            return (p + p.T) / 2
+    return None
+
+
+def _lyapunov(a: np.ndarray, rho: float) -> np.ndarray | None:
+    """P with (A/rho)^T P (A/rho) - P = -I, normalised to ||P|| = 1, or None when it does not exist."""
+    p = _stein(a / rho, np.eye(a.shape[0]))
+    if p is None:
+        return None
+    eig = np.linalg.eigvalsh(p)
+    return p / eig.max() if eig.min() > 0 else None
+
+
+def _recheck(mats: list[np.ndarray], norms: list[float], p: np.ndarray, rho: float) -> tuple[float, list[float]]:
+    """numpy: min eigenvalue of P and, per matrix, the largest eigenvalue of A^T P A - rho^2 P
+    relative to ||P|| max(1, ||A||^2) (``norms``: the matrices' 2-norms)."""
+    eig_p = np.linalg.eigvalsh(p)
+    scale = float(eig_p.max())
+    margins = []
+    for a, norm in zip(mats, norms):
+        m = a.T @ p @ a - rho**2 * p
+        margins.append(float(np.linalg.eigvalsh((m + m.T) / 2).max() / scale / max(1.0, norm**2)))
+    return float(eig_p.min()), margins
+
+
+def slowest_mode(a: np.ndarray) -> tuple[complex, np.ndarray]:
+    """The eigenvalue of largest magnitude of a sampled loop and its eigenvector."""
+    w, v = np.linalg.eig(a)
+    i = int(np.argmax(np.abs(w)))
+    return complex(w[i]), v[:, i]
+
+
+def mode_text(z: complex, period: float) -> str:
+    """An eigenvalue of a loop sampled at ``period`` s as frequency (Hz, rad/s) and damping ratio."""
+    s = np.log(z) / period if z != 0 else complex(-np.inf)
+    wn = abs(s)
+    zeta = -s.real / wn if wn > 0 else 1.0
+    return (f"eigenvalue {z.real:.6f}{z.imag:+.6f}j (|z| = {abs(z):.6f}): a mode at {wn / (2 * np.pi):.1f} Hz "
+            f"({wn:.1f} rad/s), damping ratio {zeta:.4f}")
+
+
+def _tightest_rate(a: np.ndarray, norm: float, radius: float,
+                   steps: int = 14) -> tuple[float, np.ndarray, list[float], float] | None:
+    """Bisect the smallest rho in (radius, 1) whose Lyapunov P of ``A / rho`` passes the re-check.
+
+    Returns (rho, P, margins, min eig P), or None when no rho below 1 passes.
+    """
+    tol = recheck_tolerance(a.shape[0])
+
+    def attempt(rho: float):
+        p = _lyapunov(a, rho)
+        if p is None:
+            return None
+        pmin, margins = _recheck([a], [norm], p, rho)
+        return (rho, p, margins, pmin) if pmin > 0 and max(margins) < -tol else None
+
+    best = None
+    lo, hi = radius, 1.0
+    for rho in (1 - 0.5 * (1 - radius), 1 - 0.05 * (1 - radius), 1 - 0.005 * (1 - radius)):
+        best = attempt(rho)
+        if best is not None:
+            hi = rho
+            break
+    if best is None:
+        return None
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        found = attempt(mid)
+        if found is not None:
+            best, hi = found, mid
+        else:
+            lo = mid
+    return best
+
+
+def _common_rate(mats: list[np.ndarray], norms: list[float], p: np.ndarray) -> tuple[float, list[float]] | None:
+    """The rate one P proves for every matrix (max_v ||L^T A_v L^-T||, P = L L^T), re-checked; None
+    when it is not below 1."""
+    try:
+        low = np.linalg.cholesky(p)
+    except np.linalg.LinAlgError:
+        return None
+    rate = max(float(np.linalg.norm(sla.solve_triangular(low, a.T @ low, lower=True).T, 2)) for a in mats)
+    if rate >= 1:
+        return None
+    rho = min(1.0, rate * (1 + 1e-9))
+    pmin, margins = _recheck(mats, norms, p, rho)
+    ok = pmin > 0 and max(margins) < -recheck_tolerance(p.shape[0])
+    return (rho, margins) if ok else None
+
+
+def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str | None = None,
+                      describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
+                      steps: int = 14) -> Certificate:
+    """Certify the sampled multibody loop at the nominal gains (``drift=0``) or at every M, D, K
+    drift vertex.
+
+    Each gain set gets its own Lyapunov function (Stein equation of ``A / rho``, rho bisected to
+    the tightest rate the numpy re-check passes). With drift, the nominal loop's P is also tried
+    as a common one for every vertex (stability under arbitrary switching, claimed only when found),
+    and the spectral radius is checked on a ``grid``^3 set of gains inside the box (evidence).
+
+    Parameters
+    ----------
+    parts : MultibodyLoopParts
+    drift : float
+        delta: M, D, K each scaled by a factor in [1 - delta, 1 + delta].
+    describe : callable, optional
+        ``describe(plant part (48,) of an eigenvector) -> str``: which bodies move in a refused mode.
+    grid : int
+        Points per parameter of the interior spectral-radius check (robust only; 1 skips it).
+    steps : int
+        Bisection steps of the decay rate (0: the first rate that passes, for a yes/no answer).
+    """
+    start = time.perf_counter()
+    factors, mats, radii = vertex_loops(lambda g: multibody_loop(parts, g), parts.gains, drift)
+    kind = kind or ("nominal" if drift == 0 else "robust")
+    claim = ("the nominal sampled loop on the linearised multibody plant is exponentially stable with the "
+             "reported decay rate (Lyapunov function re-checked by numpy)" if drift == 0 else
+             f"each of the 8 gain sets with M, D, K scaled by 1 +- {drift:g} is exponentially stable on the "
+             "linearised multibody plant (its own Lyapunov function, re-checked by numpy)")
+
+    def verdict(ok: bool, reason: str, rho=None, margins=(), pmin=None, status="", checked=0, extra=None,
+                text=claim) -> Certificate:
+        return Certificate(kind, ok, text, reason, drift, rho, radii, list(margins), pmin, checked, None, status,
+                           time.perf_counter() - start, extra or {})
+
+    worst = int(np.argmax(radii))
+    if radii[worst] >= 1:
+        z, vec = slowest_mode(mats[worst])
+        where = f"; {describe(vec[:parts.plant.states])}" if describe is not None else ""
+        return verdict(False, f"gain set (M, D, K factors) {factors[worst]} is unstable: "
+                              f"{mode_text(z, parts.period)}{where}", status="unstable")
+    rates, margins, pmins = [], [], []
+    # one set of coordinates (the nominal loop's balancing, exact) for every gain set
+    scale = _balancing(mats[0])
+    in_t = [a * scale[None, :] / scale[:, None] for a in mats]
+    norms = [float(np.linalg.norm(a, 2)) for a in in_t]
+    for f, a_t, norm, r in zip(factors, in_t, norms, radii):
+        found = _tightest_rate(a_t, norm, r, steps)
+        if found is None:
+            z, _ = slowest_mode(mats[factors.index(f)])
+            return verdict(False, f"gain set {f}: no Lyapunov function passes the numpy re-check below rate 1 "
+                                  f"although the spectral radius is {r:.9f} (a numerical limit: {mode_text(z, parts.period)})",
+                           status="recheck_failed")
+        rho, p, m, pmin = found
+        rates.append(rho)
+        margins += m
+        pmins.append(pmin)
+    extra: dict[str, Any] = {"states": int(mats[0].shape[0]), "spectral_radius": float(max(radii)),
+                             "vertex_rates": rates, "balancing_range": float(scale.max() / scale.min())}
+    text, checked = claim, 0
+    if drift > 0:
+        loose = _lyapunov(in_t[0], 1 - 0.05 * (1 - radii[0]))
+        common = None if loose is None else _common_rate(in_t, norms, loose)
+        extra["switching"] = common is not None
+        if common is not None:
+            text += f"; one of them serves all 8 (rate {common[0]:.6f}): stable under arbitrary switching"
+        else:
+            text += ("; no common Lyapunov function was found from the nominal loop's, so switching between "
+                     "the gain sets is not covered here")
+        if grid > 1:
+            levels = np.linspace(1 - drift, 1 + drift, grid)
+            inner = [spectral_radius(multibody_loop(parts, parts.gains.scaled(*g)))
+                     for g in itertools.product(levels, repeat=3)]
+            checked = len(inner)
+            extra["grid_spectral_radius"] = float(max(inner))
+            text += f"; spectral radius below 1 at {checked} gain sets inside the box (checked, not proven)"
+            if max(inner) >= 1:
+                return verdict(False, f"a gain set inside the drift box is unstable (spectral radius "
+                                      f"{max(inner):.9f})", status="unstable", checked=checked, extra=extra, text=text)
+    return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text)
+
+
+def max_multibody_delay(parts: MultibodyLoopParts, drift: float = 0.0,
+                        limit: int = 50) -> tuple[int, int, Certificate | None]:
+    """Largest extra wrench delay d (<= ``limit``) certified at every delay 0..d, the largest delay
+    for which the loop is stable (spectral radius < 1, every delay up to it), and the first failing
+    certificate."""
+    certified, stable, failing = -1, -1, None
+    for d in range(limit + 1):
+        delayed = replace(parts, delay=d)
+        if failing is None:
+            cert = certify_multibody(delayed, drift, grid=1, steps=0)
+            if cert.certified:
+                certified = d
+            else:
+                failing = cert
+        if spectral_radius(multibody_loop(delayed)) < 1:
+            stable = d
+        else:
+            break
+    return certified, stable, failing
