@@ -6,7 +6,8 @@ with ``.to_json()``)::
     import hexalign
     design = hexalign.load_design()                  # the paper's design, or a path to a TOML file
     syn = hexalign.synthesize(design)                # .controller, .discrete (StateSpace), .gamma_opt
-    cert = hexalign.certify(design, syn.discrete)    # .certified, .decay_rate, .reason
+    cert = hexalign.certify(design, syn.discrete)    # .certified, .decay_rate, .reason, .loads (multibody)
+    smap = hexalign.stability_map(design)            # the multibody certificate over screw stiffness x load
     run = hexalign.simulate(design, condition=6)     # .condition (ConditionSummary), .records
     camp = hexalign.campaign(design, seeds=2)        # .conditions, .accepted
     tuned = hexalign.tune(design, out_path="tuned.toml")
@@ -20,14 +21,15 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
-__all__ = ["load_design", "synthesize", "certify", "simulate", "campaign", "tune", "reproduce",
-           "Design", "SynthesisResult", "CertificationResult", "SimulationResult", "CampaignSummary",
+__all__ = ["load_design", "synthesize", "certify", "stability_map", "simulate", "campaign", "tune", "reproduce",
+           "Design", "SynthesisResult", "CertificationResult", "StabilityMap", "SimulationResult", "CampaignSummary",
            "ConditionSummary", "RunSummary", "TuneResult", "ReproduceResult", "HexalignError"]
 
 # public name -> module that defines it (relative to this package)
 _WHERE = {
     "load_design": ".design.spec", "Design": ".design.spec",
     "synthesize": ".position", "SynthesisResult": ".position",
+    "stability_map": ".stability", "StabilityMap": ".stability",
     "certify": ".certification", "CertificationResult": ".certification",
     "simulate": ".simulation", "campaign": ".simulation", "SimulationResult": ".simulation",
     "CampaignSummary": ".verify.campaign", "ConditionSummary": ".verify.campaign", "RunSummary": ".verify.campaign",

@@ -149,7 +149,8 @@ class CertificationResult(JsonResult):
 
 def certify(design: Design, controller: ct.StateSpace | None = None, drift: float | None = None,
             along: int = 5, max_drift: bool = True, delay: bool = False,
-            gains: AdmittanceGains | None = None, fidelity: str = "multibody") -> CertificationResult:
+            gains: AdmittanceGains | None = None, fidelity: str = "multibody",
+            delay_limit: int = 40) -> CertificationResult:
     """Certificates of the compensation loop of ``design`` on a plant fidelity.
 
     Parameters
@@ -168,6 +169,8 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
     delay : bool
         Also find the delay margin: the most extra samples of wrench delay for which the nominal
         certificate holds at every delay up to it (tens of seconds).
+    delay_limit : int
+        The most samples the delay search tries (>= 0).
     gains : AdmittanceGains, optional
         Admittance gains to certify instead of the design's (SI).
     fidelity : str
@@ -186,15 +189,17 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         raise CertificationError(f"certify: drift must be in [0, 1), got {drift}")
     if along < 1:
         raise CertificationError(f"certify: along must be >= 1, got {along}")
+    if delay_limit < 0:
+        raise CertificationError(f"certify: delay_limit must be >= 0, got {delay_limit}")
     controller = discrete_controller(design, controller)
     drift = design.disturbances.drift.fraction if drift is None else drift
     if fidelity == "multibody":
-        return _certify_multibody(design, controller, drift, along, max_drift, delay, gains)
+        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None, gains)
     cell = build_cell(design, gains)
     gains = cell.gains
     parts = cell.loop_parts(controller)
-    nominal = certify_loop(parts, 0.0)
-    robust = certify_loop(parts, drift)
+    nominal = certify_loop(parts, 0.0, steps=10)
+    robust = certify_loop(parts, drift, steps=10)
     passivity = certify_passivity(gains, drift)
     verdicts: list[PoseVerdict] = []
     failed_at = ""
@@ -205,14 +210,14 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
             if not cert.certified and not failed_at:
                 failed_at = f"along the motion to '{name}', sample {k}: {cert.reason}"
     found_drift = max_certified_drift(parts) if max_drift else None
-    found_delay = max_certified_delay(parts, 0.0)[0] if delay else None
+    found_delay = max_certified_delay(parts, 0.0, limit=delay_limit)[0] if delay else None
     reasons = [f"{c.kind}: {c.reason}" for c in (nominal, robust, passivity) if not c.certified]
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, robust.decay_rate, "; ".join(reasons), drift, found_drift, found_delay,
                                nominal, robust, passivity, tuple(verdicts))
 
 
-def _loads_used(design: Design) -> dict[str, float]:
+def loads_used(design: Design) -> dict[str, float]:
     """The loads (name -> kg) the design's conditions carry, in the order of first use."""
     used: dict[str, float] = {}
     for c in design.conditions:
@@ -233,7 +238,7 @@ def _describe(asm: DualAssembly, lin: Any) -> Any:
     return describe
 
 
-class _MultibodyCell:
+class MultibodyCell:
     """Linearisations of a design's cell per load, sampled and ready to close (cached per pose)."""
 
     def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None) -> None:
@@ -241,7 +246,7 @@ class _MultibodyCell:
         self.single = StewartDynamics(self.cell.geometry, self.cell.masses)
         self.controller = controller
         self.assemblies: dict[str, DualAssembly] = {}
-        self.masses = _loads_used(design)
+        self.masses = loads_used(design)
 
     def parts(self, load: str, workpiece_pose: np.ndarray, where: str) -> tuple[MultibodyLoopParts, Any]:
         cell = self.cell
@@ -278,8 +283,8 @@ def _max_multibody_drift(home: list[MultibodyLoopParts], upper: float = 0.9, tol
 
 
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
-                       delay: bool, gains: AdmittanceGains | None) -> CertificationResult:
-    mb = _MultibodyCell(design, controller, gains)
+                       delay_limit: int | None, gains: AdmittanceGains | None) -> CertificationResult:
+    mb = MultibodyCell(design, controller, gains)
     wp = mb.cell.workpiece
     loads, home_parts = [], []
     for load in mb.masses:
@@ -303,8 +308,8 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
     worst = refused[0] if refused else max(loads, key=lambda v: v.robust.decay_rate or 0.0)
     found_drift = _max_multibody_drift(home_parts) if max_drift else None
     found_delay = stable_delay = None
-    if delay:
-        margins = [max_multibody_delay(p, 0.0, limit=40)[:2] for p in home_parts]
+    if delay_limit is not None:
+        margins = [max_multibody_delay(p, 0.0, limit=delay_limit)[:2] for p in home_parts]
         found_delay, stable_delay = min(m[0] for m in margins), min(m[1] for m in margins)
     reasons = [f"load '{v.load}' ({v.mass:g} kg) {c.kind}: {c.reason}" for v in loads
                for c in (v.nominal, v.robust) if not c.certified]

@@ -68,6 +68,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fidelity", choices=("multibody", "rigid-drive"), default="multibody",
                    help="plant the certificates cover: the linearised multibody cell at every load (default) "
                         "or the secondary's loop with rigid legs")
+    p.add_argument("--delay-limit", type=int, default=40,
+                   help="most samples of wrench delay the delay-margin search tries (default 40; 0 skips it)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("simulate", help="one condition of Table 5 in the primary-secondary loop")
@@ -236,7 +238,8 @@ def _cmd_synthesize(args: argparse.Namespace, design: Any) -> int:
 def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
     from .certification import certify  # noqa: PLC0415
 
-    out = certify(design, drift=args.drift, along=args.along, delay=True, fidelity=args.fidelity)
+    out = certify(design, drift=args.drift, along=args.along, delay=args.delay_limit > 0, fidelity=args.fidelity,
+                  delay_limit=max(args.delay_limit, 0))
     lines = [f"{'CERTIFIED' if out.certified else 'NOT CERTIFIED'}" + (f": {out.reason}" if out.reason else ""),
              f"  plant covered: {out.covers}"]
 
@@ -249,12 +252,15 @@ def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
         lines += [verdict_line(c, f"load {load.load} ({load.mass:g} kg) ") for c in (load.nominal, load.robust)]
     lines += [verdict_line(c) for c in ((out.passivity,) if out.loads else (out.nominal, out.robust, out.passivity))]
     ok = sum(a.certified for a in out.along_motion)
-    lines.append(f"  along the motion: {ok}/{len(out.along_motion)} poses certified at drift {out.drift:g}")
+    where = "nominal gains" if out.loads else f"drift {out.drift:g}"
+    lines.append(f"  along the motion: {ok}/{len(out.along_motion)} poses certified ({where})")
     lines.append(f"  largest certified drift: {out.max_drift:.3f}")
-    lines.append(f"  delay margin: {out.max_delay_samples} extra samples "
-                 f"({out.max_delay_samples * design.simulation.control_period * 1e3:g} ms) certified, nominal gains"
-                 + (f"; the loop is stable up to {out.stable_delay_samples}" if out.stable_delay_samples is not None
-                    else ""))
+    if out.max_delay_samples is not None:
+        stable = (f"; the loop is stable up to {out.stable_delay_samples}" if out.stable_delay_samples is not None
+                  else "")
+        lines.append(f"  delay margin: {out.max_delay_samples} extra samples "
+                     f"({out.max_delay_samples * design.simulation.control_period * 1e3:g} ms) certified, "
+                     f"nominal gains{stable}")
     _emit(out, args.json, lines)
     return 0
 

@@ -20,6 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .certification import certify
+from .stability import stability_map
 from .design.spec import Design
 from .extensions import run_extensions
 from .models.actuator import identify_actuator, step_response
@@ -210,8 +211,12 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     say("H-infinity synthesis (LMI, Riccati cross-check) and discretisation")
     position = synthesize(design)
     controller = position.discrete
-    say("stability certificates (nominal, robust, passivity, along the motion, max drift)")
+    say("stability certificates on the multibody cell (every load; nominal, robust, passivity, along the motion, "
+        "max drift) and on rigid drives")
     certification = certify(design, controller)
+    rigid_certification = certify(design, controller, fidelity="rigid-drive")
+    say("stability map over the servo-screw stiffness")
+    smap = stability_map(design, controller=controller)
     say("nine-condition campaign")
     campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
@@ -235,7 +240,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         {"name": design.name, "source": str(design.source), "sha256": design.sha256}, package_versions(),
         kinematics, identification, position, certification, campaign, observer, tuning, delay,
         {"condition": figs["condition"], "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]},
-        time.perf_counter() - start, out)
+        time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap)
     files = [atomic_write_text(out / "results.json", result.to_json())]
     files += write_report(out, report_markdown(design, result), images, f"hexalign report: {design.name}")
     if tuning.written:

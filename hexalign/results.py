@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from .certification import CertificationResult
+from .stability import StabilityMap
 from .position import SynthesisResult
 from .tuning import TuneResult
 from .verify.campaign import CampaignSummary
@@ -38,6 +39,8 @@ class ReproduceResult(JsonResult):
     wall: float
     out_dir: Path | None = None
     files: tuple[Path, ...] = ()
+    rigid_certification: CertificationResult | None = None
+    stability_map: StabilityMap | None = None
 
     @property
     def accepted(self) -> bool:
@@ -47,6 +50,9 @@ class ReproduceResult(JsonResult):
     def _payload(self) -> dict[str, Any]:
         return {"design": self.design, "versions": self.versions, "kinematics": self.kinematics,
                 "actuator_identification": self.identification, "position_controller": self.position.to_dict(),
-                "certificates": self.certification.to_dict(), "campaign": self.campaign.to_dict(),
+                "certificates": self.certification.to_dict(),
+                "certificates_rigid_drive": self.rigid_certification.to_dict() if self.rigid_certification else None,
+                "stability_map": self.stability_map.to_dict() if self.stability_map else None,
+                "campaign": self.campaign.to_dict(),
                 "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay},
                 "figure_runs": self.figure_runs, "wall_s": self.wall}

@@ -27,8 +27,10 @@ the largest eigenvalue of every vertex inequality, and the spectral radius of ev
 vertex closed loop. Any solver status but ``optimal`` or a failed re-check gives
 "not certified" with the reason.
 
-Numerics: the position controller keeps a slow pole (W1's corner at 0.05 rad/s) and the
-sampled loop's spectral radius is about 1 - 1e-5. The LMIs are posed in coordinates
+Numerics: the position controller keeps a slow pole (W1's corner at 0.05 rad/s, z = 1 - 5e-5)
+but the closed loop's spectral radius is 0.985 (the admittance's slowest mode, ~68 ms); the
+reported decay rate is bisected toward it (``steps``), not the first rung of the ladder that
+passes (which was (1 + rho) / 2). The LMIs are posed in coordinates
 where the nominal loop is in real Schur form with a diagonal balancing, P is
 normalised (I <= P), and the margin is measured relative to ||P|| ||A||^2 against a tolerance
 scaled to the rounding of the re-check itself (:func:`recheck_tolerance`).
@@ -278,27 +280,48 @@ def _components(mats: list[np.ndarray], axes: list[np.ndarray], tol: float = 1e-
     return [np.concatenate([axes[i] for i in np.flatnonzero(label == g)]) for g in range(count)]
 
 
-def _certify_block(mats: list[np.ndarray], worst: float) -> tuple[float | None, np.ndarray | None, str]:
-    """Common P for one block of all vertex matrices, on a ladder of decay rates."""
+def _certify_block(mats: list[np.ndarray], worst: float,
+                   steps: int = 0) -> tuple[float | None, np.ndarray | None, str]:
+    """Common P for one block of all vertex matrices: the first decay rate of a ladder that the LMI
+    and its re-check pass, then ``steps`` bisections toward the worst spectral radius (the tightest
+    rate the LMI proves, to (1 - worst) / 2^steps)."""
     t = _balancing(mats[0])
     ti = np.linalg.inv(t)
     mats_t = [ti @ a @ t for a in mats]
     reason = ""
-    for rho in (1 - 0.5 * (1 - worst), 1 - 0.1 * (1 - worst), 1.0):
+
+    def attempt(rho: float) -> np.ndarray | None:
+        nonlocal reason
         status, p = _lyapunov_lmi(mats_t, rho)
         if status != cp.OPTIMAL or p is None:
             reason = f"LMI at rho = {rho:.9f}: solver status {status!r}"
-            continue
+            return None
         pmin, margins = _recheck(mats_t, p, rho)
         if pmin <= 0 or max(margins) >= 0:
             reason = (f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
                       f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
+            return None
+        return p
+
+    lo = worst
+    for rho in (1 - 0.5 * (1 - worst), 1 - 0.1 * (1 - worst), 1.0):
+        p = attempt(rho)
+        if p is None:
+            lo = rho
             continue
+        for _ in range(steps):
+            mid = 0.5 * (lo + rho)
+            tighter = attempt(mid)
+            if tighter is None:
+                lo = mid
+            else:
+                rho, p = mid, tighter
         return rho, (p, t), cp.OPTIMAL  # P in the balanced coordinates of the block, and t
     return None, None, reason
 
 
-def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | None = None) -> Certificate:
+def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | None = None,
+            steps: int = 0) -> Certificate:
     """Certify the compensation loop, nominally (``drift=0``) or robustly to M, D, K drift.
 
     The LMIs are solved per group of coupled pose axes (:func:`axis_transform`), with a
@@ -311,6 +334,9 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
         delta: each of M, D, K scaled by a factor in [1 - delta, 1 + delta].
     grid : int
         Points per parameter of the interior grid on which the common P is re-checked.
+    steps : int
+        Bisections of the decay rate after the first rate that passes (0: that rate; 10 brings it
+        within (1 - spectral radius) / 1024 of the tightest rate the LMI proves).
     """
     start = time.perf_counter()
     factors, mats, radii = vertex_loops(lambda g: compensation_loop(parts, g), parts.gains, drift)
@@ -349,7 +375,7 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
         match = next((res for other, res in solved if other[0].shape == sub[0].shape and all(
             np.allclose(x, y, rtol=0, atol=1e-12 * scale) for x, y in zip(other, sub))), None)
         if match is None:
-            match = _certify_block(sub, max(spectral_radius(a) for a in sub))
+            match = _certify_block(sub, max(spectral_radius(a) for a in sub), steps)
             solved.append((sub, match))
         rho_b, found, why = match
         if rho_b is None:

@@ -10,14 +10,17 @@ a minimal state) sampled exactly at the control period (ZOH of the held servo co
     x_a+ = A_a x_a + B_a T^T F_mea   (or through d samples of wrench delay)   (admittance, eq. 15)
 
 as the simulation steps it (:mod:`verify.loop`). The state is far larger than the rigid-drive
-loop's (48 plant + 12 nk controller + 12 admittance + 6 d delay states), so the certificates avoid a
-large SDP: the nominal one is a discrete Lyapunov equation (``scipy.linalg.solve_discrete_lyapunov``)
-for ``A / rho``, the robust one takes that P as the common candidate for every drift vertex and
-proves ``A_v^T P A_v < rho_v^2 P`` with ``rho_v = ||P^(1/2) A_v P^(-1/2)||_2 < 1``. Both are
-proofs once re-checked with numpy (eigenvalues of P and of every vertex inequality, against
-:func:`synthesis.certificate.recheck_tolerance`); a P that does not serve every vertex gives
-"not certified" (a conservative answer, never a false one). The decay rate reported is bisected:
-the smallest rho whose re-check passes, not a rung of a ladder.
+loop's (48 plant + 12 nk controller + 12 admittance + 6 d delay states) and a common-P LMI of that
+size does not fit here (cvxpy's canonicalisation alone passed 4.8 GB), so the certificates are
+Lyapunov equations: for each gain set, P solves the Stein equation of ``A / rho`` (squared Smith
+doubling), with rho bisected down to the tightest rate whose numpy re-check passes (eigenvalues of
+P and of ``A^T P A - rho^2 P`` against :func:`synthesis.certificate.recheck_tolerance`). Robust to
+drift: every vertex of the M, D, K box certified with its own P (frozen gains); the nominal P is
+tried as a common one for all vertices (then stable under arbitrary switching) and the claim says
+whether it passed; the interior of the box is checked by spectral radius on a grid (evidence).
+Coordinates: the nominal loop's diagonal balancing in powers of two, which is exact, so a
+certificate in them is one of the loop itself. A refusal is never a false statement of stability;
+a refusal of a stable loop (a numerical limit) says so.
 """
 
 from __future__ import annotations

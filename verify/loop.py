@@ -11,10 +11,10 @@ length = home length + cylinder extension (+ U-joint clearance); platform poses 
 FK; workpiece pose from the primary (welded); leg forces quasi-static (gravity through J^-T), for
 the record and for the clearance model. Many runs advance together: every array has a leading run
 axis and each FK call solves all platforms of all runs at once. ``multibody``: the Pinocchio
-assembly (models.dynamics.DualAssembly) with the servo as a force source, integrated linearly
-implicitly (the servo screws and the bushing are the stiff parts). With a screw much softer than
-the design's 2e9 N/m the cantilevered workpiece rocks on the primary's screws below the position
-loop's crossover and the closed loop oscillates at ~35 Hz until it diverges.
+assembly (models.dynamics.DualAssembly) with the servo as a force source, integrated by linearly
+implicit trapezoidal steps (the servo screws and the bushing are the stiff parts; docs/readings.md
+§19). With screws softer than the design's, the cantilevered workpiece rocks on the primary's
+screws and the closed loop diverges; ``hexalign certify`` (the multibody certificate) tells where.
 
 The loop acts on extensions (docs/readings.md §7): G maps commanded to actual extension. The linear
 blocks are those of :mod:`synthesis.compensation`, the ones the certificate wires: the loop
@@ -144,7 +144,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     if legs_runs and fidelity != "rigid-drive":
         raise LoopError(f"run '{labels[legs_runs[0]]}': force_source = 'legs' runs on the rigid-drive plant only. "
                         "On the multibody plant the servo force carries the stiff screw's leg mode (about "
-                        "4 kHz with the 2e9 N/m screw), which a 1 kHz force channel aliases, and the "
+                        "4 kHz and above with the design's stiff screws), which a 1 kHz force channel aliases, and the "
                         "observer-driven loop diverges within 0.1 s; use force_source = 'bushing' there")
     observers = {r: LegForceObserver(g, wp, model.masses, model.period) for r in legs_runs}
     noise = {r: np.random.default_rng(runs[r].sensor_seed) for r in legs_runs}

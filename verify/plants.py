@@ -181,8 +181,8 @@ class RigidDrivePlant:
 
 class MultibodyPlant:
     """Pinocchio assembly per run, the servo as a force source (motor side follows G(s), the screw
-    ties it to the leg, with the drive's static load feedforward), linearly implicit steps
-    (:func:`models.dynamics.implicit_step`) per control period."""
+    ties it to the leg, with the drive's static load feedforward), linearly implicit trapezoidal steps
+    (:func:`models.dynamics.implicit_step`, the motor side stepped exactly beside them) per control period."""
 
     def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
         from ..models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces  # noqa: PLC0415
@@ -231,7 +231,7 @@ class MultibodyPlant:
         return np.array(p2), np.array(workpiece), np.array(f_mea), self._last_force.copy()
 
     def advance(self, u: np.ndarray) -> None:
-        """Hold the servo commands u (R, 12), m, over one control period (``substeps`` implicit steps)."""
+        """Hold the servo commands u (R, 12), m, over one control period (``substeps`` trapezoidal steps)."""
         step = self.model.period / self.model.substeps
         act = self.model.actuator
         for r, asm in enumerate(self.assemblies):

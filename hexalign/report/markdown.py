@@ -14,6 +14,7 @@ import numpy as np
 from ..certification import CertificationResult
 from ..design.spec import Design
 from ..results import ReproduceResult
+from ..stability import StabilityMap
 from ..synthesis.tuning import AXES
 from ..tuning import TuneResult, file_units
 from ..verify.campaign import CampaignSummary
@@ -50,20 +51,53 @@ def _kinematics(kin: dict[str, Any]) -> list[str]:
                     "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", ""]
 
 
-def _certificates(cert: CertificationResult) -> list[str]:
-    lines = ["## Stability certificates of the admittance loop", "",
-             f"Verdict: **{'certified' if cert.certified else 'NOT certified'}**"
-             + (f" ({cert.reason})" if cert.reason else ""), "",
-             f"Plant covered: {cert.covers}.", "",
-             "| certificate | verdict | decay rate | claim |", "|---|---|---|---|"]
-    for c in (cert.nominal, cert.robust, cert.passivity):
+def _certificate_table(cert: CertificationResult) -> list[str]:
+    lines = ["| load | certificate | verdict | decay rate | claim |", "|---|---|---|---|---|"]
+    rows = [(v.load, c) for v in cert.loads for c in (v.nominal, v.robust)] if cert.loads else \
+        [("-", c) for c in (cert.nominal, cert.robust)]
+    for load, c in rows + [("-", cert.passivity)]:
         rate = f"{c.decay_rate:.6f}" if c.decay_rate else "-"
-        lines.append(f"| {c.kind} | {'certified' if c.certified else 'not certified'} | {rate} | {c.claim} |")
+        verdict = "certified" if c.certified else f"not certified: {c.reason}"
+        lines.append(f"| {load} | {c.kind} | {verdict} | {rate} | {c.claim} |")
     ok = sum(a.certified for a in cert.along_motion)
-    lines += ["", f"Along the motion: {ok}/{len(cert.along_motion)} poses certified at drift "
-              f"{cert.drift:g}. Largest certified drift: {cert.max_drift:.3f}."
-              + (f" Delay margin: {cert.max_delay_samples} extra samples of wrench delay (nominal gains)."
-                 if cert.max_delay_samples is not None else ""), ""]
+    delay = ""
+    if cert.max_delay_samples is not None:
+        delay = f" Delay margin: {cert.max_delay_samples} extra samples of wrench delay (nominal gains)" + (
+            f", the loop being stable up to {cert.stable_delay_samples}." if cert.stable_delay_samples is not None
+            else ".")
+    return lines + ["", f"Along the motion: {ok}/{len(cert.along_motion)} poses certified "
+                    f"({'nominal gains' if cert.loads else f'drift {cert.drift:g}'}). Largest drift certified at "
+                    f"home: {cert.max_drift:.3f}.{delay}", ""]
+
+
+def _certificates(cert: CertificationResult, rigid: CertificationResult | None,
+                  smap: StabilityMap | None) -> list[str]:
+    lines = ["## Stability certificates", "",
+             f"Verdict on the {cert.fidelity} plant: **{'certified' if cert.certified else 'NOT certified'}**"
+             + (f" ({cert.reason})" if cert.reason else ""), "",
+             f"Plant covered: {cert.covers}.", ""]
+    lines += _certificate_table(cert)
+    if rigid is not None:
+        lines += ["### On rigid drives (the paper's irreversible cylinders)", "",
+                  f"Verdict: **{'certified' if rigid.certified else 'NOT certified'}**"
+                  + (f" ({rigid.reason})" if rigid.reason else "") + f". Plant covered: {rigid.covers}.", ""]
+        lines += _certificate_table(rigid)
+    if smap is not None:
+        loads = list(dict.fromkeys(p.load for p in smap.points))
+        lines += ["### Stability map over the servo-screw stiffness", "",
+                  f"Nominal multibody certificate at home and the target poses ({smap.poses_per_point} poses) "
+                  "per load; the cell: largest spectral radius met, ✓ certified, ✗ refused.", "",
+                  "| screw (N/mm) | " + " | ".join(loads) + " |", "|---" * (len(loads) + 1) + "|"]
+        for k in dict.fromkeys(p.stiffness for p in smap.points):
+            cells = {p.load: p for p in smap.points if p.stiffness == k}
+            lines.append(f"| {k * 1e-3:.0e} | " + " | ".join(
+                f"{'✓' if cells[n].certified else '✗'} {cells[n].spectral_radius:.4f}" for n in loads) + " |")
+        refused = [p for p in smap.points if not p.certified]
+        if refused:
+            lines += ["", "Refused, first mode named: " + "; ".join(
+                f"{p.stiffness * 1e-3:.0e} N/mm {p.load}: {p.reason.split('is unstable: ')[-1]}" for p in refused[:3])
+                + ("; ..." if len(refused) > 3 else "") + "."]
+        lines.append("")
     return lines
 
 
@@ -221,7 +255,7 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
     lines = [f"# hexalign report: {design.name}", "", f"Design file `{design.source}` (sha256 `{design.sha256}`).",
              "", f"Versions: {versions}.", ""]
     lines += _kinematics(r.kinematics)
-    lines += _certificates(r.certification)
+    lines += _certificates(r.certification, r.rigid_certification, r.stability_map)
     lines += _campaign(design, r.campaign)
     lines += ["## Electric cylinder (eq. 16), re-identified from a simulated step", "",
               f"{ident['samples']} samples, {ident['noise_fraction']:.0%} noise: "

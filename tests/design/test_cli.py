@@ -98,12 +98,19 @@ def test_reproduce_writes_report(reproduced, capsys):
             tracking = entry[platform]["tracking"]
             assert tracking["newton"]["failures"] == 0 and tracking["broyden"]["failures"] == 0
     assert not [p for p in os.listdir(out) if p.endswith(".tmp")]
-    assert results["certificates"]["certified"]
+    assert results["certificates"]["certified"] and results["certificates"]["fidelity"] == "multibody"
+    assert results["certificates_rigid_drive"]["fidelity"] == "rigid-drive"
+    # the map: 6 stiffnesses x 3 loads; the shipped screw (1e7 N/mm) certifies every load, 2e5 N/mm none
+    points = results["stability_map"]["points"]
+    assert len(points) == 18
+    assert all(p["certified"] for p in points if p["servo_stiffness_N_per_mm"] == 1e7)
+    assert not any(p["certified"] for p in points if p["servo_stiffness_N_per_mm"] == 2e5)
     assert results["schema"] == "hexalign.reproduce/1" and results["campaign"]["schema"] == "hexalign.campaign/1"
     rows = results["campaign"]["conditions"]
     assert [r["id"] for r in rows] == list(range(1, 10))
     report = (out / "report.md").read_text()
     assert "Table 7" in report and "Stability certificates" in report and "Beyond the paper" in report
+    assert "Stability map over the servo-screw stiffness" in report and "On rigid drives" in report
     ext = results["extensions"]
     assert max(ext["observer"]["tracking_error_band_percent"].values()) <= 5.0
     assert ext["tuning"]["accepted"]

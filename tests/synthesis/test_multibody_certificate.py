@@ -1,0 +1,135 @@
+"""The multibody certificate against the nonlinear multibody loop, eigenvalues and its refusals."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hexalign.certification import CertificationError, MultibodyCell
+from hexalign.synthesis.certificate import spectral_radius
+from hexalign.synthesis.compensation import ControllerBank
+from hexalign.synthesis.multibody_certificate import certify_multibody, max_multibody_delay, multibody_loop
+from hexalign.verify.loop import simulate
+from hexalign.verify.model import RunSpec
+
+
+def _with_screw(design, stiffness):
+    return dataclasses.replace(design, actuator=dataclasses.replace(design.actuator, servo_stiffness=stiffness))
+
+
+def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at_rest=True):
+    """Nonlinear multibody run at rest with a measurement step on secondary leg 3 (minus the run
+    without it, when ``at_rest``), and the linearised loop's prediction of the same step."""
+    mb = MultibodyCell(_with_screw(design, stiffness), controller, None)
+    home = mb.cell.workpiece.home_pose
+    parts, describe = mb.parts(load, home, "home")
+    model = dataclasses.replace(mb.cell, multibody_substeps=substeps).loop_model(controller)
+    n = int(round(seconds / mb.cell.period))
+    path = np.tile(home, (n, 1))
+    legs = np.zeros((n, 12))
+    legs[5:, 8] = step
+    runs = [RunSpec("step", path, np.zeros((n, 6)), True, mb.masses[load], leg_step=legs)]
+    runs += [RunSpec("rest", path, np.zeros((n, 6)), True, mb.masses[load])] if at_rest else []
+    records = simulate(model, runs, "multibody")
+    nonlinear = records[0].bushing_wrench - (records[1].bushing_wrench if at_rest else 0.0)
+    # the step enters the measured extensions, i.e. the leg errors, like -C_l x
+    a = multibody_loop(parts)
+    ad, bd = parts.plant_discrete
+    _, bk, _, dk = ControllerBank.of(controller, 12).matrices
+    b_step = np.zeros((a.shape[0], 12))
+    b_step[:48], b_step[48:48 + bk.shape[0]] = -bd @ dk, -bk
+    x, linear = np.zeros(a.shape[0]), []
+    for k in range(n):
+        linear.append(parts.plant.c_wrench @ x[:48])
+        x = a @ x + b_step @ (legs[k])
+    return nonlinear, np.array(linear), parts, describe
+
+
+def test_linearised_loop_predicts_the_nonlinear_multibody_loop(design, controller):
+    """A 1 um measurement step: the bushing wrench of the trapezoidal multibody run (8 steps per
+    period) against the linearised loop sampled exactly, over 0.1 s."""
+    nonlinear, linear, _, _ = _probe(design, controller, "light", design.actuator.servo_stiffness, 0.1, 8)
+    peak = np.abs(linear).max()
+    assert peak > 1.0                                          # newtons: the step moved the cell
+    assert np.abs(nonlinear - linear).max() <= 0.02 * peak
+
+
+def test_soft_screws_are_refused_and_the_refused_mode_grows_in_the_time_domain(design, controller):
+    """2e5 N/mm, medium load: the certificate names a growing mode; the nonlinear run grows at its rate."""
+    nonlinear, linear, parts, describe = _probe(design, controller, "medium", 2e8, 0.5, 4, step=1e-4, at_rest=False)
+    cert = certify_multibody(parts, 0.0, describe=describe)
+    assert not cert.certified and "unstable" in cert.reason and "Hz" in cert.reason
+    assert "workpiece" in cert.reason and "leg" in cert.reason
+    rho = spectral_radius(multibody_loop(parts))
+    assert rho > 1
+
+    def growth(w):                      # per-sample growth of the envelope, 0.3-0.4 s against 0.4-0.5 s
+        early, late = np.abs(w[300:400]).max(), np.abs(w[400:500]).max()
+        return np.log(late / early) / 100
+    # the nonlinear run grows as the linearised loop does (the start's offset adds to the step there),
+    # and both at the rate of the refused eigenvalue
+    assert growth(nonlinear) > 0 and abs(growth(nonlinear) / growth(linear) - 1) <= 0.15
+    assert abs(growth(linear) / np.log(rho) - 1) <= 0.25
+
+
+def test_the_decay_rate_is_the_tightest_the_lyapunov_function_proves(design, controller):
+    mb = MultibodyCell(design, controller, None)
+    parts, _ = mb.parts("heavy", mb.cell.workpiece.home_pose, "home")
+    rho = spectral_radius(multibody_loop(parts))          # eigenvalues: the bound no certificate can beat
+    cert = certify_multibody(parts, 0.0)
+    assert cert.certified and rho < cert.decay_rate <= rho + 1e-3 * (1 - rho)
+    robust = certify_multibody(parts, 0.05)
+    vertex = max(spectral_radius(multibody_loop(parts, parts.gains.scaled(*f)))
+                 for f in [(0.95, 0.95, 0.95), (1.05, 1.05, 1.05), (1.05, 0.95, 0.95), (0.95, 1.05, 1.05),
+                           (0.95, 0.95, 1.05), (1.05, 1.05, 0.95), (0.95, 1.05, 0.95), (1.05, 0.95, 1.05)])
+    assert robust.certified and vertex < robust.decay_rate <= vertex + 1e-3 * (1 - vertex)
+
+
+def test_no_certified_point_of_the_map_has_an_unstable_pose(design, controller):
+    """Certificates against eigenvalues at 2e5, 6e5 and 2e6 N/mm (the issue's three), every load, home
+    and the target poses: certified implies every pose's spectral radius below 1."""
+    from hexalign.stability import stability_map
+
+    smap = stability_map(design, (2e8, 6e8, 2e9), controller)
+    assert len(smap.points) == 9
+    for p in smap.points:
+        mb = MultibodyCell(_with_screw(design, p.stiffness), controller, None)
+        wp = mb.cell.workpiece
+        poses = [wp.home_pose] + [t.pose for t in design.targets.values()]
+        worst = max(spectral_radius(multibody_loop(mb.parts(p.load, pose, "")[0])) for pose in poses)
+        assert p.certified == (worst < 1), (p, worst)
+    # 2e6 N/mm: the light load certified, the heavy one refused on its rocking mode
+    verdicts = {(p.stiffness, p.load): p.certified for p in smap.points}
+    assert verdicts[(2e9, "light")] and not verdicts[(2e9, "heavy")]
+
+
+def test_delay_margin_is_below_the_stability_boundary(design, controller):
+    mb = MultibodyCell(design, controller, None)
+    parts, _ = mb.parts("medium", mb.cell.workpiece.home_pose, "home")
+    certified, stable, failing = max_multibody_delay(parts, 0.0, limit=25)
+    boundary = next(d for d in range(30) if spectral_radius(multibody_loop(dataclasses.replace(parts, delay=d))) >= 1)
+    assert stable == boundary - 1
+    assert 1 <= certified <= stable and failing is not None
+
+
+def test_a_pose_that_cannot_be_linearised_is_a_clear_error(design, controller):
+    mb = MultibodyCell(design, controller, None)
+    flat = mb.cell.workpiece.home_pose.copy()
+    flat[2] -= mb.cell.workpiece.platform_poses(flat)[1][2]    # the secondary's platform in its base plane
+    with pytest.raises(CertificationError, match=r"cannot be linearised at the test pose \(load 'light'"):
+        mb.parts("light", flat, "at the test pose")
+
+
+def test_cli_certifies_the_multibody_cell_by_default(capsys):
+    import json
+
+    from hexalign.cli import main
+
+    assert main(["certify", "--along", "1", "--delay-limit", "3", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["schema"] == "hexalign.certificate/2" and data["fidelity"] == "multibody"
+    assert data["covers"].startswith("multibody") and "end stops" in data["covers"]
+    assert [v["load"] for v in data["loads"]] == ["light", "medium", "heavy"] and data["certified"]
+    assert 0 <= data["max_delay_samples"] <= data["stable_delay_samples"]
