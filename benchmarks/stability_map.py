@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import multiprocessing as mp
 import time
 import warnings
+from pathlib import Path
 
 from record import machine, record
 
@@ -46,6 +48,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--processes", type=int, default=2)
     parser.add_argument("--no-record", action="store_true")
+    parser.add_argument("--cache", default=str(Path(__file__).resolve().parent.parent / "out" / "stability_map_runs.json"),
+                        help="finished runs are kept here and not run again (delete it to start over)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     import hexalign  # noqa: PLC0415
@@ -58,11 +62,18 @@ def main() -> None:
     extensive = {c.load: c.id for c in design.conditions if c.target.name == "extensive"}
     jobs = [(k, extensive[p.load]) for k in DEFAULT_STIFFNESSES for p in smap.points if p.stiffness == k]
     jobs = list(dict.fromkeys(jobs))
-    runs = {}
+    cache = Path(args.cache)
+    kept = json.loads(cache.read_text()) if cache.exists() else []
+    runs = {(float(k), int(c)): (o, float(w)) for k, c, o, w in kept}
+    todo = [j for j in jobs if j not in runs]
     with mp.get_context("spawn").Pool(args.processes) as pool:
-        for k, c, o, w in pool.imap_unordered(_run, jobs):
+        for k, c, o, w in pool.imap_unordered(_run, todo):
             runs[(k, c)] = (o, w)
             print(f"  {k * 1e-3:.0e} N/mm, condition {c}: {o} ({w:.0f} s)", flush=True)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache.with_suffix(".tmp")
+            tmp.write_text(json.dumps([[k, c, o, w] for (k, c), (o, w) in runs.items()]))
+            tmp.replace(cache)
     rows = ["| screw N/mm | load | certificate | largest spectral radius | multibody run (condition) | run wall s |",
             "|---|---|---|---|---|---|"]
     false_cert = conservative = 0
@@ -84,9 +95,9 @@ def main() -> None:
         *rows,
         "",
         f"False certificates (certified but diverging): **{false_cert}**. Refused but bounded over 4 s: "
-        f"{conservative} of {sum(not p.certified for p in smap.points)} refused points (a mode growing at "
-        "|z| = 1.0014 per sample needs about 5 s to grow from rounding to a visible amplitude, and the run "
-        "ends at the target pose, the certificate also checks the intermediate ones).",
+        f"{conservative} of {sum(not p.certified for p in smap.points)} refused points. A refused point "
+        "whose unstable pose is only the target one is reached at 3 s of the 4 s run: one second of growth "
+        "from rounding stays invisible, so 'bounded over 4 s' is not 'stable' there.",
     ])
     print(body)
     if not args.no_record:

@@ -18,7 +18,15 @@ Importing ``hexalign`` is cheap: each name loads its stack (CasADi, Pinocchio, c
 
 from __future__ import annotations
 
-from importlib import import_module
+import os
+
+# hexalign's matrices are small (12 to a few hundred rows) and its batches run in one process per
+# core: OpenBLAS's threads only contend there (a multibody step measured 6x slower with two busy
+# processes). Set before numpy loads; an explicit setting of the user's is kept.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from importlib import import_module  # noqa: E402
 from typing import Any
 
 __all__ = ["load_design", "synthesize", "certify", "stability_map", "simulate", "campaign", "tune", "reproduce",
