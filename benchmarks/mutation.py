@@ -77,7 +77,7 @@ MUTANTS = (
     Mutant("multibody-recheck-blind", "synthesis/multibody_certificate.py",
            "return (rho, p, margins, pmin) if pmin > 0 and max(margins) < -tol else None",
            "return (rho, p, margins, pmin)",
-           ("tests/synthesis/test_multibody_certificate.py", "-k", "no_certified_point or tightest"),
+           ("tests/synthesis/test_multibody_certificate.py", "-k", "no_certified_point or tightest or delay_margin"),
            "the multibody certificate accepts a Lyapunov function without re-checking it"),
     Mutant("trapezoid-is-euler", "models/dynamics.py",
            "motor_next: np.ndarray | None = None,\n                  theta: float = 0.5):",

@@ -6,9 +6,10 @@ import dataclasses
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
 from hexalign.certification import CertificationError, MultibodyCell
-from hexalign.synthesis.certificate import spectral_radius
+from hexalign.synthesis.certificate import recheck_tolerance, spectral_radius
 from hexalign.synthesis.compensation import ControllerBank
 from hexalign.synthesis.multibody_certificate import certify_multibody, max_multibody_delay, multibody_loop
 from hexalign.verify.loop import simulate
@@ -74,12 +75,26 @@ def test_soft_screws_are_refused_and_the_refused_mode_grows_in_the_time_domain(d
     assert abs(growth(linear) / np.log(rho) - 1) <= 0.25
 
 
+def _second_proof(a, rho):
+    """A second method proves decay at rho: scipy's Lyapunov solver (Bartels-Stewart on the bilinear
+    transform, not Smith doubling), checked with numpy in an exact power-of-two balancing, with a
+    margin above the rounding of the check."""
+    _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
+    a = a * scale[None, :] / scale[:, None]
+    p = sla.solve_discrete_lyapunov((a / rho).T, np.eye(a.shape[0]))
+    p = (p + p.T) / 2
+    m = a.T @ p @ a - rho**2 * p
+    worst = np.linalg.eigvalsh((m + m.T) / 2).max() / np.linalg.eigvalsh(p).max() / max(1, np.linalg.norm(a, 2) ** 2)
+    return np.linalg.eigvalsh(p).min() > 0 and worst < -recheck_tolerance(a.shape[0])
+
+
 def test_the_decay_rate_is_the_tightest_the_lyapunov_function_proves(design, controller):
     mb = MultibodyCell(design, controller, None)
     parts, _ = mb.parts("heavy", mb.cell.workpiece.home_pose, "home")
     rho = spectral_radius(multibody_loop(parts))          # eigenvalues: the bound no certificate can beat
     cert = certify_multibody(parts, 0.0)
     assert cert.certified and rho < cert.decay_rate <= rho + 1e-3 * (1 - rho)
+    assert _second_proof(multibody_loop(parts), cert.decay_rate)
     robust = certify_multibody(parts, 0.05)
     vertex = max(spectral_radius(multibody_loop(parts, parts.gains.scaled(*f)))
                  for f in [(0.95, 0.95, 0.95), (1.05, 1.05, 1.05), (1.05, 0.95, 0.95), (0.95, 1.05, 1.05),
@@ -112,6 +127,10 @@ def test_delay_margin_is_below_the_stability_boundary(design, controller):
     boundary = next(d for d in range(30) if spectral_radius(multibody_loop(dataclasses.replace(parts, delay=d))) >= 1)
     assert stable == boundary - 1
     assert 1 <= certified <= stable and failing is not None
+    # every certified delay is proven by the second method too (at the rate halfway to the unit circle)
+    for d in range(certified + 1):
+        a = multibody_loop(dataclasses.replace(parts, delay=d))
+        assert _second_proof(a, 0.5 * (1 + spectral_radius(a))), d
 
 
 def test_a_pose_that_cannot_be_linearised_is_a_clear_error(design, controller):
