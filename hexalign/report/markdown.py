@@ -172,7 +172,9 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         "",
         "![Workpiece pose and internal force and moment over time (Fig. 8a-d)](workpiece_forces.png)",
         "",
-        "Not yet in this report: the multibody fidelity (experimental).", ""]
+        "The runs above are on the rigid-drive plant. The multibody plant enters this report through its "
+        "certificate and the stability map; its nine-condition campaign (`hexalign campaign --fidelity multibody`, "
+        "about 15 s per 4 s run here) is not yet part of it.", ""]
 
 
 def _observer(obs: dict[str, Any]) -> list[str]:
