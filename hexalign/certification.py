@@ -24,7 +24,8 @@ from .design.spec import Design
 from .position import discrete_controller
 from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, max_certified_delay,
-                                    max_certified_drift, secondary_poses_along)
+                                    max_certified_drift, secondary_poses_along, bisect_drift,
+                                    blend_from_home)
 from .models.dynamics import DualAssembly, StewartDynamics
 from .models.errors import HexalignError
 from .models.kinematics import pose_jacobian
@@ -267,21 +268,6 @@ class MultibodyCell:
         return parts, _describe(asm, lin)
 
 
-def _max_multibody_drift(home: list[MultibodyLoopParts], upper: float = 0.9, tol: float = 0.005) -> float:
-    """Largest drift (to ``tol``) certified at home for every load, by bisection."""
-    def ok(delta: float) -> bool:
-        return all(certify_multibody(p, delta, grid=1, steps=0).certified for p in home)
-    lo, hi = 0.0, upper
-    if not ok(0.0):
-        return 0.0
-    if ok(hi):
-        return hi
-    while hi - lo > tol:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return lo
-
-
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
                        delay_limit: int | None, gains: AdmittanceGains | None) -> CertificationResult:
     mb = MultibodyCell(design, controller, gains)
@@ -295,9 +281,8 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
     verdicts: list[PoseVerdict] = []
     failed_at = ""
     for name, target in design.targets.items():
-        path = wp.home_pose + np.linspace(0.0, 1.0, along)[:, None] * (target.pose - wp.home_pose)
         for load in mb.masses:
-            for k, pose in enumerate(path):
+            for k, pose in enumerate(blend_from_home(wp, target.pose, along)):
                 parts, describe = mb.parts(load, pose, f"along the motion to '{name}', sample {k}")
                 cert = certify_multibody(parts, 0.0, describe=describe, steps=6)
                 p2 = wp.platform_poses(pose)[1]
@@ -306,7 +291,8 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
                     failed_at = f"along the motion to '{name}', sample {k}, load '{load}': {cert.reason}"
     refused = [v for v in loads if not v.certified]
     worst = refused[0] if refused else max(loads, key=lambda v: v.robust.decay_rate or 0.0)
-    found_drift = _max_multibody_drift(home_parts) if max_drift else None
+    found_drift = bisect_drift(lambda delta: all(certify_multibody(p, delta, grid=1, steps=0).certified
+                                                 for p in home_parts)) if max_drift else None
     found_delay = stable_delay = None
     if delay_limit is not None:
         margins = [max_multibody_delay(p, 0.0, limit=delay_limit)[:2] for p in home_parts]

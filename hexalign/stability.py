@@ -13,11 +13,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import control as ct
-import numpy as np
 
 from .certification import loads_used, MultibodyCell
 from .design.spec import Design
 from .position import discrete_controller
+from .synthesis.certificate import blend_from_home
 from .synthesis.multibody_certificate import certify_multibody
 from .verify.files import JsonResult
 
@@ -70,8 +70,8 @@ def stability_map(design: Design, stiffnesses: tuple[float, ...] = DEFAULT_STIFF
                                                                           servo_stiffness=float(stiffness)))
         mb = MultibodyCell(varied, controller, None)
         wp = mb.cell.workpiece
-        path = [wp.home_pose] + [wp.home_pose + s * (t.pose - wp.home_pose)
-                                 for t in design.targets.values() for s in np.linspace(0, 1, along)[1:]]
+        path = [wp.home_pose] + [pose for t in design.targets.values()
+                                 for pose in blend_from_home(wp, t.pose, along)[1:]]
         poses = len(path)
         for load, mass in loads_used(varied).items():
             radius, reason = 0.0, ""

@@ -60,7 +60,7 @@ from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, Cylind
                            bushing_map, sampled_loop)
 
 __all__ = ["LoopParts", "vertex_loops", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
-           "max_certified_drift", "max_certified_delay", "certify_passivity", "loop_parts",
+           "max_certified_drift", "bisect_drift", "max_certified_delay", "blend_from_home", "lyapunov_margins", "certify_passivity", "loop_parts",
            "spectral_radius"]
 
 
@@ -118,11 +118,15 @@ def loop_parts(geometry: StewartGeometry, actuator: Any, bushing_stiffness: np.n
         bushing_stiffness=np.asarray(bushing_stiffness), bushing_damping=np.asarray(bushing_damping), delay=delay)
 
 
+def blend_from_home(workpiece: WorkpieceGeometry, target_pose: np.ndarray, samples: int) -> np.ndarray:
+    """Workpiece poses (samples, 6) along the straight blend from home to a target, both ends included."""
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    return workpiece.home_pose + s * (np.asarray(target_pose) - workpiece.home_pose)
+
+
 def secondary_poses_along(workpiece: WorkpieceGeometry, target_pose: np.ndarray, samples: int) -> np.ndarray:
     """Secondary platform poses (samples, 6) along the straight blend from home to a target."""
-    s = np.linspace(0.0, 1.0, samples)[:, None]
-    path = workpiece.home_pose + s * (target_pose - workpiece.home_pose)
-    return workpiece.platform_poses(path)[1]
+    return workpiece.platform_poses(blend_from_home(workpiece, target_pose, samples))[1]
 
 
 def compensation_blocks(parts: LoopParts, gains: AdmittanceGains | None = None) -> dict[str, Any]:
@@ -236,15 +240,20 @@ def recheck_tolerance(n: int) -> float:
     return 100.0 * n * np.finfo(float).eps
 
 
-def _recheck(mats: list[np.ndarray], p: np.ndarray, rho: float) -> tuple[float, list[float]]:
-    """numpy: min eigenvalue of P and, per matrix, max eigenvalue of A^T P A - rho^2 P over ||P||."""
+def lyapunov_margins(mats: list[np.ndarray], p: np.ndarray, rho: float,
+                     norms: list[float] | None = None) -> tuple[float, list[float]]:
+    """numpy re-check of a Lyapunov function: min eigenvalue of P and, per matrix, the largest
+    eigenvalue of A^T P A - rho^2 P relative to ||P|| (and to max(1, ||A||^2) when the matrices'
+    2-norms ``norms`` are given, the scale :func:`recheck_tolerance` is stated in)."""
     p = (p + p.T) / 2
-    scale = np.linalg.norm(p, 2)
+    eig_p = np.linalg.eigvalsh(p)
+    scale = float(np.abs(eig_p).max())
     margins = []
-    for a in mats:
+    for i, a in enumerate(mats):
         m = a.T @ p @ a - rho**2 * p
-        margins.append(float(np.linalg.eigvalsh((m + m.T) / 2).max() / scale))
-    return float(np.linalg.eigvalsh(p).min()), margins
+        relative = float(np.linalg.eigvalsh((m + m.T) / 2).max() / scale)
+        margins.append(relative if norms is None else relative / max(1.0, norms[i] ** 2))
+    return float(eig_p.min()), margins
 
 
 def axis_transform(parts: LoopParts) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -296,7 +305,7 @@ def _certify_block(mats: list[np.ndarray], worst: float,
         if status != cp.OPTIMAL or p is None:
             reason = f"LMI at rho = {rho:.9f}: solver status {status!r}"
             return None
-        pmin, margins = _recheck(mats_t, p, rho)
+        pmin, margins = lyapunov_margins(mats_t, p, rho)
         if pmin <= 0 or max(margins) >= 0:
             reason = (f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
                       f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
@@ -389,8 +398,7 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
     to_lmi = w @ s
     from_lmi = np.linalg.inv(to_lmi)
     mats_lmi = [to_lmi @ a @ from_lmi for a in mats]
-    pmin, margins = _recheck(mats_lmi, p_lmi, rho)
-    margins = [m / max(1.0, np.linalg.norm(a, 2) ** 2) for m, a in zip(margins, mats_lmi)]
+    pmin, margins = lyapunov_margins(mats_lmi, p_lmi, rho, [float(np.linalg.norm(a, 2)) for a in mats_lmi])
     cond = float(np.linalg.cond(to_lmi))
     tol = recheck_tolerance(p_lmi.shape[0])
     if pmin <= 0 or max(margins) >= -tol:
@@ -403,8 +411,7 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
         levels = np.linspace(1 - drift, 1 + drift, grid)
         inner = [to_lmi @ compensation_loop(parts, parts.gains.scaled(*f)) @ from_lmi
                  for f in itertools.product(levels, repeat=3)]
-        grid_margin = max(m / max(1.0, np.linalg.norm(a, 2) ** 2)
-                          for m, a in zip(_recheck(inner, p, rho)[1], inner))
+        grid_margin = max(lyapunov_margins(inner, p, rho, [float(np.linalg.norm(a, 2)) for a in inner])[1])
         checked = len(inner)
     return verdict(True, "", rho, margins, pmin, cp.OPTIMAL, checked, grid_margin,
                    {"blocks": [int(b.size) for b in blocks], "states": int(p.shape[0]),
@@ -413,17 +420,20 @@ def certify(parts: LoopParts, drift: float = 0.0, grid: int = 3, kind: str | Non
 
 def max_certified_drift(parts: LoopParts, upper: float = 0.9, tol: float = 0.005) -> float:
     """Largest drift delta (to ``tol``) for which :func:`certify` certifies, by bisection."""
+    return bisect_drift(lambda delta: certify(parts, delta, grid=1).certified, upper, tol)
+
+
+def bisect_drift(certified: Any, upper: float = 0.9, tol: float = 0.005) -> float:
+    """Largest drift delta in [0, ``upper``] (to ``tol``) with ``certified(delta)`` true, by bisection
+    (0 when not even the nominal loop is certified)."""
     lo, hi = 0.0, upper
-    if not certify(parts, 0.0).certified:
+    if not certified(0.0):
         return 0.0
-    if certify(parts, hi, grid=1).certified:
+    if certified(hi):
         return hi
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        if certify(parts, mid, grid=1).certified:
-            lo = mid
-        else:
-            hi = mid
+        lo, hi = (mid, hi) if certified(mid) else (lo, mid)
     return lo
 
 

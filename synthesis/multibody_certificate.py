@@ -35,7 +35,7 @@ import scipy.linalg as sla
 
 from ..models.linear_assembly import AssemblyLinearisation
 from .admittance import AdmittanceGains
-from .certificate import Certificate, recheck_tolerance, spectral_radius, vertex_loops
+from .certificate import Certificate, lyapunov_margins, recheck_tolerance, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, WrenchDelay
 
 __all__ = ["MultibodyLoopParts", "multibody_loop", "certify_multibody", "max_multibody_delay",
@@ -166,18 +166,6 @@ def _lyapunov(a: np.ndarray, rho: float) -> np.ndarray | None:
     return p / eig.max() if eig.min() > 0 else None
 
 
-def _recheck(mats: list[np.ndarray], norms: list[float], p: np.ndarray, rho: float) -> tuple[float, list[float]]:
-    """numpy: min eigenvalue of P and, per matrix, the largest eigenvalue of A^T P A - rho^2 P
-    relative to ||P|| max(1, ||A||^2) (``norms``: the matrices' 2-norms)."""
-    eig_p = np.linalg.eigvalsh(p)
-    scale = float(eig_p.max())
-    margins = []
-    for a, norm in zip(mats, norms):
-        m = a.T @ p @ a - rho**2 * p
-        margins.append(float(np.linalg.eigvalsh((m + m.T) / 2).max() / scale / max(1.0, norm**2)))
-    return float(eig_p.min()), margins
-
-
 def slowest_mode(a: np.ndarray) -> tuple[complex, np.ndarray]:
     """The eigenvalue of largest magnitude of a sampled loop and its eigenvector."""
     w, v = np.linalg.eig(a)
@@ -206,7 +194,7 @@ def _tightest_rate(a: np.ndarray, norm: float, radius: float,
         p = _lyapunov(a, rho)
         if p is None:
             return None
-        pmin, margins = _recheck([a], [norm], p, rho)
+        pmin, margins = lyapunov_margins([a], p, rho, [norm])
         return (rho, p, margins, pmin) if pmin > 0 and max(margins) < -tol else None
 
     best = None
@@ -216,6 +204,7 @@ def _tightest_rate(a: np.ndarray, norm: float, radius: float,
         if best is not None:
             hi = rho
             break
+        lo = rho      # a rung that fails: the tightest rate is above it
     if best is None:
         return None
     for _ in range(steps):
@@ -239,7 +228,7 @@ def _common_rate(mats: list[np.ndarray], norms: list[float], p: np.ndarray) -> t
     if rate >= 1:
         return None
     rho = min(1.0, rate * (1 + 1e-9))
-    pmin, margins = _recheck(mats, norms, p, rho)
+    pmin, margins = lyapunov_margins(mats, p, rho, norms)
     ok = pmin > 0 and max(margins) < -recheck_tolerance(p.shape[0])
     return (rho, margins) if ok else None
 
@@ -291,10 +280,10 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
     scale = _balancing(mats[0])
     in_t = [a * scale[None, :] / scale[:, None] for a in mats]
     norms = [float(np.linalg.norm(a, 2)) for a in in_t]
-    for f, a_t, norm, r in zip(factors, in_t, norms, radii):
+    for f, a, a_t, norm, r in zip(factors, mats, in_t, norms, radii):
         found = _tightest_rate(a_t, norm, r, steps)
         if found is None:
-            z, _ = slowest_mode(mats[factors.index(f)])
+            z, _ = slowest_mode(a)
             return verdict(False, f"gain set {f}: no Lyapunov function passes the numpy re-check below rate 1 "
                                   f"although the spectral radius is {r:.9f} (a numerical limit: {mode_text(z, parts.period)})",
                            status="recheck_failed")
