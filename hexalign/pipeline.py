@@ -67,24 +67,27 @@ def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray) -> dict[str
     return out
 
 
-def _track(geometry: StewartGeometry, poses: np.ndarray, method: str) -> dict[str, Any]:
-    """FK along sampled poses (N, 6), each solve warm-started from the previous solution."""
-    lengths = inverse_kinematics(geometry, poses)
-    guess = poses[0]
-    worst_error = 0.0
-    iterations = []
-    failures = 0
+def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[dict[str, Any]]:
+    """FK along S sampled pose paths (S, N, 6), each solve warm-started from the previous solution
+    of its own path. The S paths advance in lockstep, one batched FK call per sample (the answers
+    are those of S separate sequential trackings; ``wall_s`` is the batch's, shared by all S)."""
+    n_paths, n = paths.shape[:2]
+    lengths = inverse_kinematics(geometry, paths)
+    guess = paths[:, 0].copy()
+    worst_error = np.zeros(n_paths)
+    iterations = np.empty((n, n_paths), dtype=int)
+    failures = np.zeros(n_paths, dtype=int)
     start = time.perf_counter()
-    for k in range(poses.shape[0]):
-        fk = forward_kinematics(geometry, lengths[k], guess=guess, method=method)
-        failures += int(not fk.converged)
-        iterations.append(int(fk.iterations))
-        worst_error = max(worst_error, float(np.max(np.abs(fk.pose - poses[k]))))
+    for k in range(n):
+        fk = forward_kinematics(geometry, lengths[:, k], guess=guess, method=method)
+        failures += ~fk.converged
+        iterations[k] = fk.iterations
+        worst_error = np.maximum(worst_error, np.max(np.abs(fk.pose - paths[:, k]), axis=1))
         guess = fk.pose
     wall = time.perf_counter() - start
-    return {"samples": int(poses.shape[0]), "failures": failures,
-            "mean_iterations": float(np.mean(iterations)), "max_iterations": int(np.max(iterations)),
-            "max_pose_error": worst_error, "wall_s": wall}
+    return [{"samples": int(n), "failures": int(failures[s]), "mean_iterations": float(iterations[:, s].mean()),
+             "max_iterations": int(iterations[:, s].max()), "max_pose_error": float(worst_error[s]),
+             "wall_s": wall, "paths_in_batch": int(n_paths)} for s in range(n_paths)]
 
 
 def kinematic_study(design: Design) -> dict[str, Any]:
@@ -98,7 +101,7 @@ def kinematic_study(design: Design) -> dict[str, Any]:
     cell = build_cell(design)
     geometry, workpiece = cell.geometry, cell.workpiece
     sim = design.simulation
-    targets = {}
+    targets, paths = {}, []
     for name, target in design.targets.items():
         poses = workpiece.platform_poses(target.pose)
         entry: dict[str, Any] = pose_keyed(target.pose, "workpiece_")
@@ -110,8 +113,12 @@ def kinematic_study(design: Design) -> dict[str, Any]:
             path_stroke = stroke_check(geometry, inverse_kinematics(geometry, along))
             entry[label]["trajectory_within_stroke"] = bool(np.all(path_stroke.within))
             entry[label]["trajectory_min_stroke_margin_mm"] = float(path_stroke.min_margin.min() * 1e3)
-            entry[label]["tracking"] = {m: _track(geometry, along, m) for m in ("newton", "broyden")}
+            entry[label]["tracking"] = {}
+            paths.append((entry[label]["tracking"], along))
         targets[name] = entry
+    for method in ("newton", "broyden"):
+        for (tracking, _), found in zip(paths, _track(geometry, np.stack([p for _, p in paths]), method)):
+            tracking[method] = found
     return {
         "design": design.name,
         "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),
