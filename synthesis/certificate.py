@@ -54,7 +54,7 @@ from scipy.sparse.csgraph import connected_components
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.actuator import cylinder_physical_discrete
 from ..models.kinematics import pose_jacobian
-from .sdp import solve_clarabel
+from .sdp import lyapunov_lmi, solve_clarabel
 from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
                            bushing_map, sampled_loop)
@@ -210,21 +210,13 @@ def _balancing(a: np.ndarray) -> np.ndarray:
 
 
 def _lyapunov_lmi(mats: list[np.ndarray], rho: float) -> tuple[str, np.ndarray | None]:
-    """Common P with I <= P <= kappa I and A^T P A - rho^2 P <= -I for every A, kappa minimised.
+    """Common P with I <= P <= kappa I and A^T P A - rho^2 P <= -I for every A, kappa minimised
+    (:func:`synthesis.sdp.lyapunov_lmi`).
 
     Minimising the condition bound kappa keeps the problem bounded and P well
     conditioned, which is what the numpy re-check needs.
     """
-    n = mats[0].shape[0]
-    p = cp.Variable((n, n), symmetric=True)
-    kappa = cp.Variable()
-    cons = [p >> np.eye(n), p << kappa * np.eye(n)]
-    for a in mats:
-        m = a.T @ p @ a - rho**2 * p
-        cons.append((m + m.T) / 2 << -np.eye(n))
-    prob = cp.Problem(cp.Minimize(kappa), cons)
-    status = solve_clarabel(prob)
-    return status, (p.value if status != "solver_error" else None)
+    return lyapunov_lmi(mats, rho)
 
 
 def recheck_tolerance(n: int) -> float:
