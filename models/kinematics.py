@@ -371,7 +371,9 @@ def forward_kinematics(geometry: StewartGeometry, lengths: np.ndarray,
     fns = _fk_functions(geometry, backend)
     q = np.array(guess2, dtype=float, order="C")
     solver = _newton if method == "newton" else _broyden
-    pose, iterations, det_guess, det_pose = solver(fns, q, np.ascontiguousarray(lengths2), tol,
+    # iterate to half the tolerance: the CasADi residual and the numpy one checked below round
+    # differently, and an iterate that lands within an ulp of tol would pass one and fail the other
+    pose, iterations, det_guess, det_pose = solver(fns, q, np.ascontiguousarray(lengths2), 0.5 * tol,
                                                    max_iter)
 
     # an angle and the same angle plus 2 pi give the same legs: report the one in (-pi, pi]

@@ -180,3 +180,16 @@ def test_singularity_is_a_clear_error(geometry):
     with pytest.raises(KinematicsError, match="singularity"):
         require_well_conditioned(geometry, np.array([0, 0, 1e-9, 0, 0, 0]))
     require_well_conditioned(geometry, geometry.home_pose)
+
+
+def test_an_iterate_landing_at_the_tolerance_is_still_accepted(geometry):
+    """Leg lengths met in a multibody run whose Newton iterate landed at 1.00003e-12 m: within tol by
+    CasADi's residual, above it by the numpy re-check (they round differently). FK iterates to tol/2."""
+    lengths = np.array([0.3379085191093787, 0.337909253253068, 0.33790865668862746,
+                        0.3379092944641225, 0.33790821702198015, 0.337909206683043])
+    guess = np.array([3.7462050810700259e-07, -2.4559953701196290e-07, 3.1545999923828066e-01,
+                      -1.1857419845995310e-07, -3.3341776841666615e-06, -9.0576784255169684e-06])
+    for method in ("newton", "broyden"):
+        fk = forward_kinematics(geometry, lengths, guess=guess, method=method)
+        assert fk.converged and fk.residual <= 0.5e-12, (method, fk.residual)
+        np.testing.assert_allclose(inverse_kinematics(geometry, fk.pose), lengths, atol=1e-12)
