@@ -16,12 +16,13 @@ import numpy as np
 from ..models.actuator import cylinder_transfer_function
 from ..models.dynamics import Masses
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.sensors import SensorError
 from ..synthesis.admittance import AdmittanceGains
 from ..synthesis.certificate import LoopParts, loop_parts
 from ..synthesis.weights import make_weight
 from ..verify.campaign import CampaignPlan, ConditionSpec
 from ..verify.loop import LoopModel
-from .spec import ActuatorSpec, Design, stewart_geometry, workpiece_geometry
+from .spec import ActuatorSpec, Design, SensorsSpec, stewart_geometry, workpiece_geometry
 
 __all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains"]
 
@@ -62,6 +63,8 @@ class Cell:
         ``"stop"`` or ``"record"`` when a leg leaves its stroke window.
     multibody_substeps : int
         Plant steps per control period on the multibody fidelity.
+    sensors : SensorsSpec
+        The bushing's and the legs' force channels (filter and delay).
     """
 
     geometry: StewartGeometry
@@ -75,6 +78,7 @@ class Cell:
     clearance: float
     stroke_overrun: str
     multibody_substeps: int
+    sensors: SensorsSpec = SensorsSpec()
 
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
@@ -87,16 +91,32 @@ class Cell:
 
     def loop_parts(self, controller: ct.StateSpace, secondary_pose: np.ndarray | None = None,
                    gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
-        """The compensation loop's parts at a secondary pose (default: home) for the certificates."""
+        """The compensation loop's parts at a secondary pose (default: home) for the rigid-drive
+        certificates and the tuning surrogate; ``delay`` samples of wrench delay beyond the bushing
+        sensor's own.
+
+        Raises
+        ------
+        SensorError
+            When the bushing sensor has a filter: the rigid-drive loop does not model it (the
+            multibody certificate does).
+        """
+        sensor = self.sensors.bushing
+        if sensor.filter_order:
+            raise SensorError(f"the bushing sensor's filter ({sensor.describe()}) is not in the rigid-drive "
+                              "loop model: certify on the multibody linearisation (hexalign certify, its default "
+                              "fidelity), or set [sensors.bushing] filter_order = 0")
         pose = self.secondary_home if secondary_pose is None else secondary_pose
         return loop_parts(self.geometry, self.actuator, self.bushing_stiffness, self.bushing_damping,
-                          gains if gains is not None else self.gains, controller, self.period, pose, delay)
+                          gains if gains is not None else self.gains, controller, self.period, pose,
+                          delay + sensor.delay_samples)
 
     def loop_model(self, controller: ct.StateSpace) -> LoopModel:
         """The time-domain loop of Fig. 4 with ``controller`` (discrete, ``dt`` = the control period)."""
         return LoopModel.build(self.geometry, self.workpiece, controller, self.actuator, self.gains,
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
-                               self.clearance, self.stroke_overrun, self.multibody_substeps)
+                               self.clearance, self.stroke_overrun, self.multibody_substeps,
+                               self.sensors.bushing, self.sensors.legs)
 
 
 def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
@@ -126,7 +146,7 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 gains if gains is not None else admittance_gains(design), design.actuator,
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
                 design.simulation.control_period, design.disturbances.clearance.radial_clearance,
-                design.simulation.stroke_overrun, design.simulation.multibody_substeps)
+                design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors)
 
 
 def build_plan(design: Design) -> CampaignPlan:

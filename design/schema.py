@@ -38,6 +38,7 @@ UNITS: dict[str, float] = {
     "N_mm_per_deg": 1e-3 * 180.0 / math.pi,
     "N_mm_s_per_deg": 1e-3 * 180.0 / math.pi,
     "percent": 1e-2,
+    "Hz": 1.0,
     "coeffs": 1.0,  # transfer-function coefficients, descending powers of s in rad/s
 }
 

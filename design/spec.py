@@ -19,9 +19,11 @@ import numpy as np
 from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context, read_table
 from ..models.errors import KinematicsError
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.sensors import SensorError, SensorSpec
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
-__all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec"]
+__all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
+           "SensorsSpec"]
 
 BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
 
@@ -88,6 +90,12 @@ SCHEMA = Table((
         F("preload_force", "N", kind="vec"),
         F("preload_torque", "N_mm", kind="vec"),
     ))),
+    # force channels with their dynamics (optional; a missing channel is ideal: no filter, no delay)
+    ("sensors", Table(tuple(
+        (channel, Table((F("filter_order", kind="int", bound="nonneg"),
+                         F("filter_corner", "Hz", bound="positive", required=False),
+                         F("delay_samples", kind="int", bound="nonneg")), required=False))
+        for channel in ("bushing", "legs")), required=False)),
     ("disturbances", Table((
         ("asynchrony", Table((
             F("seed", kind="int", bound="nonneg"),
@@ -302,6 +310,15 @@ class SimulationSpec:
 
 
 @dataclass(frozen=True)
+class SensorsSpec:
+    """The force channels (:class:`models.sensors.SensorSpec`): the bushing's force/torque sensor
+    and the legs' axial force sensors (the leg-force observer's input)."""
+
+    bushing: SensorSpec = SensorSpec()
+    legs: SensorSpec = SensorSpec()
+
+
+@dataclass(frozen=True)
 class AcceptanceSpec:
     """Table 1 specs: position m, orientation rad, leg length m, suppression fraction (0.9)."""
 
@@ -350,6 +367,7 @@ class Design:
     simulation: SimulationSpec
     acceptance: AcceptanceSpec
     reference: ReferenceSpec | None = None
+    sensors: SensorsSpec = SensorsSpec()
 
     def condition(self, condition_id: int) -> Condition:
         """The condition with Table 5 number ``condition_id``."""
@@ -441,9 +459,26 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
         simulation=SimulationSpec(**v["simulation"]),
         acceptance=AcceptanceSpec(**v["acceptance"]),
         reference=_reference(path, v["reference"], {c.id for c in conditions}),
+        sensors=_sensors(path, v["sensors"]),
     )
     _check_consistency(design)
     return design
+
+
+def _sensors(path: Path, raw: dict[str, Any] | None) -> SensorsSpec:
+    """The optional ``[sensors.bushing]`` and ``[sensors.legs]`` tables."""
+    channels = {}
+    for name, table in (raw or {}).items():
+        if not table:
+            continue
+        try:
+            corner = table["filter_corner"]
+            channels[name] = SensorSpec(table["filter_order"], float("inf") if corner is None else corner,
+                                        table["delay_samples"])
+        except SensorError as exc:
+            raise DesignError(f"{path}: [sensors.{name}] {exc} (filter_corner_Hz, filter_order, "
+                              "delay_samples); fix the key") from None
+    return SensorsSpec(**channels)
 
 
 def _reference(path: Path, ref: dict[str, Any] | None, ids: set[int]) -> ReferenceSpec | None:

@@ -26,10 +26,11 @@ from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, max_certified_delay,
                                     max_certified_drift, secondary_poses_along, bisect_drift,
                                     blend_from_home)
-from .models.dynamics import DualAssembly, StewartDynamics
+from .models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces
 from .models.errors import HexalignError
-from .models.kinematics import pose_jacobian
+from .models.kinematics import inverse_kinematics, pose_jacobian
 from .models.linear_assembly import LinearisationError, body_energy_shares, linearise_assembly
+from .models.observer import linearise_observer
 from .synthesis.compensation import bushing_map
 from .synthesis.multibody_certificate import MultibodyLoopParts, certify_multibody, max_multibody_delay
 from .verify.files import POSE_AXES, JsonResult, keyed
@@ -45,8 +46,10 @@ COVERS = {
     "multibody": ("multibody: the whole cell linearised at rest at each pose and load (both platforms with their "
                   "legs, servo screws and motor-side servos, the welded workpiece, the bushing; closures "
                   "eliminated, 48 states), sampled exactly (ZOH) at the control period and closed with the twelve "
-                  "per-leg controllers and the admittance; not in it: stroke end stops, U-joint clearance, "
-                  "sensor dynamics, and motions large enough to leave the linearisation"),
+                  "per-leg controllers and the admittance, through the force sensor's anti-aliasing filter and "
+                  "delay (and the leg-force observer, linearised, when it drives the admittance); not in it: "
+                  "stroke end stops, U-joint clearance, sensor noise, and motions large enough to leave the "
+                  "linearisation"),
 }
 FIDELITIES = tuple(COVERS)
 
@@ -215,7 +218,20 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
     reasons = [f"{c.kind}: {c.reason}" for c in (nominal, robust, passivity) if not c.certified]
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, robust.decay_rate, "; ".join(reasons), drift, found_drift, found_delay,
-                               nominal, robust, passivity, tuple(verdicts))
+                               nominal, robust, passivity, tuple(verdicts), _covers(design, "rigid-drive"))
+
+
+def _covers(design: Design, fidelity: str) -> str:
+    """What a certificate of ``design`` on ``fidelity`` models, with the sensor that drives the admittance."""
+    legs = design.admittance.force_source == "legs"
+    sensor = design.sensors.legs if legs else design.sensors.bushing
+    if fidelity == "rigid-drive":
+        note = (f"; the bushing sensor's delay ({design.sensors.bushing.delay_samples} samples) is in it"
+                + ("; the leg-force observer is not: the loop is certified as if the bushing sensor drove "
+                   "the admittance (the multibody certificate covers the observer)" if legs else ""))
+        return COVERS[fidelity] + note
+    source = "the leg-force observer on the legs' axial force sensors" if legs else "the bushing's force/torque sensor"
+    return f"{COVERS[fidelity]}; here the admittance is driven by {source}: {sensor.describe()}"
 
 
 def loads_used(design: Design) -> dict[str, float]:
@@ -248,6 +264,8 @@ class MultibodyCell:
         self.controller = controller
         self.assemblies: dict[str, DualAssembly] = {}
         self.masses = loads_used(design)
+        self.legs_source = design.admittance.force_source == "legs"
+        self.sensor = design.sensors.legs if self.legs_source else design.sensors.bushing
 
     def parts(self, load: str, workpiece_pose: np.ndarray, where: str) -> tuple[MultibodyLoopParts, Any]:
         cell = self.cell
@@ -263,8 +281,15 @@ class MultibodyCell:
             pose = ", ".join(f"{a} {v:.1f}" for a, v in zip(("x_mm", "y_mm", "z_mm"), 1e3 * p2[:3]))
             raise CertificationError(f"certify: the multibody cell cannot be linearised {where} (load '{load}', "
                                      f"secondary at {pose}): {exc}") from exc
+        observer = None
+        if self.legs_source:
+            g = cell.geometry
+            extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths for p in (p1, p2)])
+            observer = linearise_observer(g, cell.workpiece, cell.masses, cell.period, extensions,
+                                          static_actuator_forces(self.single, cell.workpiece, p1, p2, mass))
         parts = MultibodyLoopParts.sample(lin, self.controller, cell.gains, cell.period,
-                                          pose_jacobian(cell.geometry, p2), bushing_map(p2))
+                                          pose_jacobian(cell.geometry, p2), bushing_map(p2),
+                                          sensor=self.sensor, observer=observer)
         return parts, _describe(asm, lin)
 
 
@@ -304,4 +329,4 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, worst.robust.decay_rate, "; ".join(reasons), drift, found_drift,
                                found_delay, worst.nominal, worst.robust, passivity, tuple(verdicts),
-                               COVERS["multibody"], "multibody", tuple(loads), stable_delay)
+                               _covers(design, "multibody"), "multibody", tuple(loads), stable_delay)

@@ -14,7 +14,8 @@ assembly with the bushing unloaded:
 
     x = [dz (12); dz' (12); motor_1, motor_1', ..., motor_12, motor_12' (24)],   x' = A x + B u,
 
-with outputs the leg extensions and rates and the bushing wrench (bushing frame). The mechanical
+with outputs the leg extensions and rates, the servo (axial leg) forces and the bushing wrench
+(bushing frame). The mechanical
 part comes from Pinocchio's constraint-dynamics derivatives (tangent space, closures included),
 the bushing's generalised force from ``-J^T K J`` and ``-J^T D J`` with J the relative Jacobian of
 the bushing frames (exact at an unloaded bushing).
@@ -53,6 +54,8 @@ class AssemblyLinearisation:
         Leg extensions dz, m.
     c_wrench : ndarray (6, 48)
         Bushing wrench on the secondary in the bushing frame (N, N m).
+    c_force : ndarray (12, 48)
+        Deviation of the servo forces (the legs' axial forces) from the feedforward, N.
     basis : ndarray (nv, 12)
         N: assembly velocities of unit leg rates.
     q0 : ndarray (nq,)
@@ -66,6 +69,7 @@ class AssemblyLinearisation:
     b: np.ndarray
     c_extension: np.ndarray
     c_wrench: np.ndarray
+    c_force: np.ndarray
     basis: np.ndarray
     q0: np.ndarray
     rest_residual: float
@@ -73,6 +77,13 @@ class AssemblyLinearisation:
     @property
     def states(self) -> int:
         return self.a.shape[0]
+
+    @property
+    def c_rate(self) -> np.ndarray:
+        """Leg extension rates dz' (12, 48), m/s."""
+        out = np.zeros((12, self.states))
+        out[:, 12:24] = np.eye(12)
+        return out
 
 
 def closure_basis(asm: DualAssembly, q: np.ndarray) -> np.ndarray:
@@ -176,7 +187,13 @@ def linearise_assembly(asm: DualAssembly, single: StewartDynamics, actuator: Any
     c_wrench = np.zeros((6, 48))
     c_wrench[:, :12] = -np.diag(asm.k_b) @ jrel @ basis
     c_wrench[:, 12:24] = -np.diag(asm.d_b) @ jrel @ basis
-    return AssemblyLinearisation(a, b, c_ext, c_wrench, basis, q0, rest)
+    # the servo forces: f = k_s (motor - z) + d_s (motor' - z')
+    c_force = np.zeros((12, 48))
+    c_force[:, :12] = -ks * np.eye(12)
+    c_force[:, 12:24] = -ds * np.eye(12)
+    c_force[np.arange(12), pos] = ks
+    c_force[np.arange(12), rate] = ds
+    return AssemblyLinearisation(a, b, c_ext, c_wrench, c_force, basis, q0, rest)
 
 
 def body_energy_shares(asm: DualAssembly, q0: np.ndarray, velocity: np.ndarray) -> dict[str, float]:

@@ -30,7 +30,8 @@ from .errors import HexalignError
 from .geometry import StewartGeometry, WorkpieceGeometry, rotation_zyx
 from .kinematics import forward_kinematics, jacobian, pose_jacobian
 
-__all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "load_wrench_from_forces"]
+__all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "LinearObserver", "load_wrench_from_forces",
+           "linearise_observer"]
 
 
 class ObserverError(HexalignError):
@@ -126,3 +127,52 @@ class LegForceObserver:
         f_mea = -internal[1]                             # back to "on the secondary platform"
         f_mea = np.concatenate([rot_att.T @ f_mea[:3], rot_att.T @ f_mea[3:]])
         return ObserverEstimate(f_mea, resultant, poses)
+
+
+@dataclass(frozen=True)
+class LinearObserver:
+    """The observer linearised at rest, for the certificates: the deviation of its bushing-wrench
+    estimate (6,), N and N m, is
+
+        extension @ dl_k + rate @ dl'_k + previous_rate @ dl'_(k-1) + force @ df_k
+
+    with dl the 12 measured extensions (m), dl' their rates (m/s; the previous sample's through the
+    backward-difference acceleration) and df the measured axial forces (N). Each matrix (6, 12).
+    """
+
+    extension: np.ndarray
+    rate: np.ndarray
+    previous_rate: np.ndarray
+    force: np.ndarray
+
+
+def linearise_observer(geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, period: float,
+                       extensions: np.ndarray, axial_forces: np.ndarray) -> LinearObserver:
+    """:class:`LegForceObserver` linearised about rest at ``extensions`` (12,), m, with the axial
+    forces ``axial_forces`` (12,), N, there, by central differences.
+
+    The estimate is affine in the forces and in the acceleration; it is quadratic in the rates
+    (Coriolis), whose central differences at zero rate are exact; only the extensions (through FK
+    and the configuration-dependent maps) carry a truncation error, of order (1e-7 m)^2.
+    """
+    extensions = np.asarray(extensions, dtype=float)
+    axial_forces = np.asarray(axial_forces, dtype=float)
+    zero = np.zeros(12)
+
+    def estimate(ext: np.ndarray, rate: np.ndarray, previous: np.ndarray, force: np.ndarray) -> np.ndarray:
+        obs = LegForceObserver(geometry, workpiece, masses, period)
+        obs.update(ext, previous, force)             # sets the previous pose rate
+        return obs.update(ext, rate, force).bushing_wrench
+
+    steps = (1e-7, 1e-5, 1e-5, 1.0)                  # m, m/s, m/s, N
+    base = (extensions, zero, zero, axial_forces)
+    out = []
+    for which, h in enumerate(steps):
+        cols = []
+        for j in range(12):
+            plus, minus = [b.copy() for b in base], [b.copy() for b in base]
+            plus[which][j] += h
+            minus[which][j] -= h
+            cols.append((estimate(*plus) - estimate(*minus)) / (2 * h))
+        out.append(np.array(cols).T)
+    return LinearObserver(*out)

@@ -248,6 +248,50 @@ def lyapunov_margins(mats: list[np.ndarray], p: np.ndarray, rho: float,
     return float(eig_p.min()), margins
 
 
+def scaled_lyapunov_check(mats: list[np.ndarray], p: np.ndarray, rho: float) -> tuple[float, float]:
+    """Floating-point-aware re-check of a Lyapunov function whose P spans many decades.
+
+    The sign of ``M = A^T P A - rho^2 P`` is checked after the congruence ``S = D^-1 M D^-1``,
+    ``D = diag(sqrt(P_ii))`` (a congruence keeps the inertia: S < 0 iff M < 0), against an
+    elementwise bound of the rounding made in forming M, ``|E| <= gamma (|A|^T |P| |A| + rho^2 |P|)``
+    with ``gamma = (2n + 4) eps / (1 - (2n + 4) eps)`` (Higham, 3.5), moved through the same
+    congruence, plus the backward error of the symmetric eigensolver (``10 n eps ||S||``) and of
+    the scaling. P > 0 is checked the same way. A relative tolerance against ``||P||`` (as
+    :func:`lyapunov_margins` with :func:`recheck_tolerance`) refuses a valid P whose eigenvalues
+    span ten decades: its decrease sits below ``n eps ||P||`` in absolute terms although it is far
+    above the rounding of the entries it comes from.
+
+    Returns
+    -------
+    (pmin, worst) : (float, float)
+        ``lambda_min(D^-1 P D^-1)`` minus its error bound, and over the matrices the largest
+        ``lambda_max(S)`` plus its error bound: the certificate holds when ``pmin > 0`` and
+        ``worst < 0``.
+    """
+    p = (p + p.T) / 2
+    n = p.shape[0]
+    eps = np.finfo(float).eps
+    gamma = (2 * n + 4) * eps / (1 - (2 * n + 4) * eps)
+    diag = np.diag(p)
+    if not np.all(diag > 0):
+        return -np.inf, np.inf
+    inv_d = 1.0 / np.sqrt(diag)
+    scale = inv_d[:, None] * inv_d[None, :]
+    p_s = p * scale
+    eig_p = np.linalg.eigvalsh(p_s)
+    pmin = float(eig_p.min() - (gamma + 3 * eps) * np.linalg.norm(p_s, "fro") - 10 * n * eps * np.abs(eig_p).max())
+    worst = -np.inf
+    abs_p = np.abs(p)
+    for a in mats:
+        m = a.T @ p @ a - rho**2 * p
+        s = (m + m.T) / 2 * scale
+        bound = gamma * (np.abs(a).T @ abs_p @ np.abs(a) + rho**2 * abs_p) * scale
+        eig = np.linalg.eigvalsh(s)
+        err = np.linalg.norm(bound, "fro") + 3 * eps * np.linalg.norm(s, "fro") + 10 * n * eps * np.abs(eig).max()
+        worst = max(worst, float(eig.max() + err))
+    return pmin, worst
+
+
 def axis_transform(parts: LoopParts) -> tuple[np.ndarray, list[np.ndarray]]:
     """S with x_axis = S x, and the state indices of each pose axis in x_axis.
 
@@ -430,16 +474,17 @@ def bisect_drift(certified: Any, upper: float = 0.9, tol: float = 0.005) -> floa
 
 
 def max_certified_delay(parts: LoopParts, drift: float = 0.0, limit: int = 50) -> tuple[int, Certificate | None]:
-    """Largest number of extra measurement-delay samples d (<= ``limit``) for which the robust
-    certificate at ``drift`` holds for every delay 0..d, and the first failing certificate.
+    """Largest number of extra measurement-delay samples d (<= ``limit``, beyond ``parts.delay``) for
+    which the robust certificate at ``drift`` holds for every extra delay 0..d, and the first failing
+    certificate.
 
     The delay enters as a line of d wrench samples in front of the admittance (state augmentation).
     Returns -1 when the undelayed loop is not certified.
     """
     import dataclasses  # noqa: PLC0415
 
-    for d in range(limit + 1):
-        cert = certify(dataclasses.replace(parts, delay=d), drift, grid=1)
+    for d in range(limit + 1):   # beyond the parts' own delay (the sensor's)
+        cert = certify(dataclasses.replace(parts, delay=parts.delay + d), drift, grid=1)
         if not cert.certified:
             return d - 1, cert
     return limit, None

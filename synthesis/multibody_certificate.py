@@ -14,7 +14,8 @@ loop's (48 plant + 12 nk controller + 12 admittance + 6 d delay states) and a co
 size does not fit here (cvxpy's canonicalisation alone passed 4.8 GB), so the certificates are
 Lyapunov equations: for each gain set, P solves the Stein equation of ``A / rho`` (squared Smith
 doubling), with rho bisected down to the tightest rate whose numpy re-check passes (eigenvalues of
-P and of ``A^T P A - rho^2 P`` against :func:`synthesis.certificate.recheck_tolerance`). Robust to
+P and of ``A^T P A - rho^2 P`` after a diagonal congruence, against bounds of their rounding:
+:func:`synthesis.certificate.scaled_lyapunov_check`). Robust to
 drift: every vertex of the M, D, K box certified with its own P (frozen gains); the nominal P is
 tried as a common one for all vertices (then stable under arbitrary switching) and the claim says
 whether it passed; the interior of the box is checked by spectral radius on a grid (evidence).
@@ -34,8 +35,10 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..models.linear_assembly import AssemblyLinearisation
+from ..models.observer import LinearObserver
+from ..models.sensors import SensorSpec, filter_bank
 from .admittance import AdmittanceGains
-from .certificate import Certificate, lyapunov_margins, recheck_tolerance, spectral_radius, vertex_loops
+from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, WrenchDelay
 
 __all__ = ["MultibodyLoopParts", "multibody_loop", "certify_multibody", "max_multibody_delay",
@@ -59,7 +62,8 @@ class MultibodyLoopParts:
     ----------
     plant : AssemblyLinearisation
     plant_discrete : tuple of ndarray
-        (A_d, B_d) of the plant sampled at ``period``.
+        (A_d, B_d) of the plant with the force sensor's filter states appended (after the plant's
+        48), sampled at ``period``.
     controller : control.StateSpace
         Discrete per-leg controller (dt = period), error in m, command in m.
     gains : AdmittanceGains
@@ -70,7 +74,11 @@ class MultibodyLoopParts:
     bushing_map : ndarray (6, 6)
         T: the secondary's pose deviation -> bushing-frame relative pose (F = T^T F_mea).
     delay : int
-        Extra samples of wrench delay.
+        Extra samples of wrench delay (beyond the sensor's own).
+    sensor : SensorSpec
+        The channel that drives the admittance: the bushing's (``observer`` None) or the legs'.
+    observer : LinearObserver or None
+        The leg-force observer linearised at the pose; None when the bushing sensor drives.
     """
 
     plant: AssemblyLinearisation
@@ -81,32 +89,65 @@ class MultibodyLoopParts:
     leg_jacobian: np.ndarray
     bushing_map: np.ndarray
     delay: int = 0
+    sensor: SensorSpec = SensorSpec()
+    observer: LinearObserver | None = None
 
     @classmethod
     def sample(cls, plant: AssemblyLinearisation, controller: Any, gains: AdmittanceGains, period: float,
-               leg_jacobian: np.ndarray, bushing_map: np.ndarray, delay: int = 0) -> "MultibodyLoopParts":
-        """Parts with the plant sampled (ZOH) at ``period``."""
-        return cls(plant, zoh(plant.a, plant.b, period), controller, gains, period, np.asarray(leg_jacobian),
-                   np.asarray(bushing_map), delay)
+               leg_jacobian: np.ndarray, bushing_map: np.ndarray, delay: int = 0,
+               sensor: SensorSpec = SensorSpec(), observer: LinearObserver | None = None) -> "MultibodyLoopParts":
+        """Parts with the plant and the sensor's analog filter sampled together (ZOH) at ``period``."""
+        source = _source(plant, observer is not None)
+        af, bf, _ = filter_bank(sensor, source.shape[0])
+        n, nf = plant.states, af.shape[0]
+        a = np.zeros((n + nf, n + nf))
+        a[:n, :n], a[n:, :n], a[n:, n:] = plant.a, bf @ source, af
+        b = np.vstack([plant.b, np.zeros((nf, plant.b.shape[1]))])
+        return cls(plant, zoh(a, b, period), controller, gains, period, np.asarray(leg_jacobian),
+                   np.asarray(bushing_map), delay, sensor, observer)
+
+    @property
+    def reading(self) -> np.ndarray:
+        """The sensor's output at a sample from the sampled plant's state: (6 or 36, 48 + filter states)."""
+        source = _source(self.plant, self.observer is not None)
+        _, _, cf = filter_bank(self.sensor, source.shape[0])
+        return np.hstack([source, np.zeros((source.shape[0], cf.shape[1]))]) if not cf.size else \
+            np.hstack([np.zeros((source.shape[0], self.plant.states)), cf])
+
+
+def _source(plant: AssemblyLinearisation, legs: bool) -> np.ndarray:
+    """The signals the sensor channels see (rows over the plant's 48 states): the bushing wrench (6),
+    or for the leg-force observer the axial forces, extensions and rates of the 12 legs (36; the
+    kinematics through the same filter and delay as the forces, as :mod:`verify.loop` feeds them)."""
+    return np.vstack([plant.c_force, plant.c_extension, plant.c_rate]) if legs else plant.c_wrench
+
+
+def _pad(rows: np.ndarray, width: int) -> np.ndarray:
+    """Rows over the plant's 48 states widened with zeros to ``width`` columns."""
+    return np.hstack([rows, np.zeros((rows.shape[0], width - rows.shape[1]))])
 
 
 def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
     """State matrix of the autonomous sampled loop.
 
-    State: plant (48), controllers (12 x nk, leg by leg), admittance ``[q_c; q_c']`` (12), delay
-    line (6 x delay, newest first).
+    State: plant with the sensor filter (48 + filter states), controllers (12 x nk, leg by leg),
+    admittance ``[q_c; q_c']`` (12), the sensor's delay line (channels x its delay, newest first),
+    the observer's previous leg-rate reading (12, legs source only), the extra wrench delay line
+    (6 x delay, newest first).
     """
     ad, bd = parts.plant_discrete
     bank = ControllerBank.of(parts.controller, 12)
     ak, bk, ck, dk = bank.matrices
     adm = AdmittanceBlock.from_gains(gains or parts.gains, parts.period)
-    line = WrenchDelay(parts.delay, 6)
+    reading = parts.reading
+    channels = reading.shape[0]
+    sensor_line, line = WrenchDelay(parts.sensor.delay_samples, channels), WrenchDelay(parts.delay, 6)
     npl, nkk = ad.shape[0], ak.shape[0]
-    ip, ik = slice(0, npl), slice(npl, npl + nkk)
-    ia = slice(ik.stop, ik.stop + 12)
-    idl = slice(ia.stop, ia.stop + line.states)
-    a = np.zeros((idl.stop, idl.stop))
-    c_l = parts.plant.c_extension
+    sizes = np.cumsum([0, npl, nkk, 12, sensor_line.states, 12 if parts.observer is not None else 0, line.states])
+    ip, ik, ia, isl, ipr, idl = (slice(int(lo), int(hi)) for lo, hi in zip(sizes[:-1], sizes[1:]))
+    size = int(sizes[-1])
+    a = np.zeros((size, size))
+    c_l = _pad(parts.plant.c_extension, npl)
     # leg errors e = E_a x_a - C_l x_p, the secondary's commands J q_c
     e_a = np.zeros((12, 12))
     e_a[6:, :6] = parts.leg_jacobian
@@ -116,13 +157,28 @@ def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = No
     a[ik, ip] = -bk @ c_l
     a[ik, ik] = ak
     a[ik, ia] = bk @ e_a
-    force = parts.bushing_map.T @ parts.plant.c_wrench            # generalised force on the pose axes
+    # the reading the admittance's wrench comes from: now, or through the sensor's delay line
+    read = np.zeros((channels, size))
+    if sensor_line.samples == 0:
+        read[:, ip] = reading
+    else:
+        a[isl, isl] = sensor_line.shift()
+        a[isl.start:isl.start + channels, ip] = reading
+        read[:, isl.stop - channels:isl.stop] = np.eye(channels)
+    if parts.observer is None:
+        wrench = read
+    else:
+        obs = parts.observer
+        a[ipr] = read[24:36]                                       # the previous sample's leg rates
+        wrench = obs.force @ read[:12] + obs.extension @ read[12:24] + obs.rate @ read[24:36]
+        wrench[:, ipr] += obs.previous_rate
+    force = parts.bushing_map.T @ wrench                           # generalised force on the pose axes
     a[ia, ia] = adm.a
     if parts.delay == 0:
-        a[ia, ip] = adm.b @ force
+        a[ia] += adm.b @ force
     else:
         a[idl, idl] = line.shift()
-        a[idl.start:idl.start + 6, ip] = force
+        a[idl.start:idl.start + 6] += force
         a[ia, idl.stop - 6:idl.stop] = adm.b
     return a
 
@@ -137,6 +193,24 @@ def _balancing(a: np.ndarray) -> np.ndarray:
     """
     _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
     return scale
+
+
+def _coordinates(a: np.ndarray, radius: float) -> np.ndarray:
+    """Diagonal scales (n,), powers of two, of the coordinates the Lyapunov functions are sought in.
+
+    First the balancing of A (:func:`_balancing`); then, since the Stein solution with Q = I in
+    those coordinates still spans ten decades when fast and slow states mix (sensor filters,
+    forces in N beside extensions in um), each state is rescaled by the square root of that P's
+    diagonal (rounded to a power of two, so still exact): the next Stein solution is then
+    conditioned to ~1e4 instead of ~1e11.
+    """
+    scale = _balancing(a)
+    a_t = a * scale[None, :] / scale[:, None]
+    p = _stein(a_t / (1 - 0.5 * (1 - radius)), np.eye(a.shape[0])) if radius < 1 else None
+    if p is None or not np.all(np.diag(p) > 0):
+        return scale
+    d = 2.0 ** np.round(0.5 * np.log2(np.diag(p)))
+    return scale / d
 
 
 def _stein(a: np.ndarray, q: np.ndarray, doublings: int = 64) -> np.ndarray | None:
@@ -186,16 +260,17 @@ def _tightest_rate(a: np.ndarray, norm: float, radius: float,
                    steps: int = 14) -> tuple[float, np.ndarray, list[float], float] | None:
     """Bisect the smallest rho in (radius, 1) whose Lyapunov P of ``A / rho`` passes the re-check.
 
-    Returns (rho, P, margins, min eig P), or None when no rho below 1 passes.
+    Returns (rho, P, margins, min eig P) of :func:`synthesis.certificate.scaled_lyapunov_check`
+    (its bounds included), or None when no rho below 1 passes.
     """
-    tol = recheck_tolerance(a.shape[0])
+    del norm
 
     def attempt(rho: float):
         p = _lyapunov(a, rho)
         if p is None:
             return None
-        pmin, margins = lyapunov_margins([a], p, rho, [norm])
-        return (rho, p, margins, pmin) if pmin > 0 and max(margins) < -tol else None
+        pmin, worst = scaled_lyapunov_check([a], p, rho)
+        return (rho, p, [worst], pmin) if pmin > 0 and worst < 0 else None
 
     best = None
     lo, hi = radius, 1.0
@@ -228,9 +303,9 @@ def _common_rate(mats: list[np.ndarray], norms: list[float], p: np.ndarray) -> t
     if rate >= 1:
         return None
     rho = min(1.0, rate * (1 + 1e-9))
-    pmin, margins = lyapunov_margins(mats, p, rho, norms)
-    ok = pmin > 0 and max(margins) < -recheck_tolerance(p.shape[0])
-    return (rho, margins) if ok else None
+    del norms
+    pmin, worst = scaled_lyapunov_check(mats, p, rho)
+    return (rho, [worst]) if pmin > 0 and worst < 0 else None
 
 
 def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str | None = None,
@@ -277,7 +352,7 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
                               f"{mode_text(z, parts.period)}{where}", status="unstable")
     rates, margins, pmins = [], [], []
     # one set of coordinates (the nominal loop's balancing, exact) for every gain set
-    scale = _balancing(mats[0])
+    scale = _coordinates(mats[0], float(radii[0]))
     in_t = [a * scale[None, :] / scale[:, None] for a in mats]
     norms = [float(np.linalg.norm(a, 2)) for a in in_t]
     for f, a, a_t, norm, r in zip(factors, mats, in_t, norms, radii):

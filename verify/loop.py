@@ -33,7 +33,8 @@ import numpy as np
 
 from ..models.geometry import StewartGeometry
 from ..models.kinematics import forward_kinematics, inverse_kinematics
-from ..models.observer import LegForceObserver
+from ..models.observer import LegForceObserver, ObserverError
+from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map
 from .model import LoopModel, RunSpec
 from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
@@ -141,11 +142,6 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     if unknown:
         raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
     legs_runs = [r for r, run in enumerate(runs) if run.force_source == "legs" and run.admittance]
-    if legs_runs and fidelity != "rigid-drive":
-        raise LoopError(f"run '{labels[legs_runs[0]]}': force_source = 'legs' runs on the rigid-drive plant only. "
-                        "On the multibody plant the servo force carries the stiff screw's leg mode (about "
-                        "4 kHz and above with the design's stiff screws), which a 1 kHz force channel aliases, and the "
-                        "observer-driven loop diverges within 0.1 s; use force_source = 'bushing' there")
     observers = {r: LegForceObserver(g, wp, model.masses, model.period) for r in legs_runs}
     noise = {r: np.random.default_rng(runs[r].sensor_seed) for r in legs_runs}
     rec_est = np.full((n, nr, 6), np.nan)
@@ -169,12 +165,32 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
         _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
         p2, workpiece, f_mea, force = plant.observe(ext, rate, t, labels)
-        f_in = f_mea - f_sync[k]
-        drive = f_in.copy()
-        for r in legs_runs:
-            true = plant.axial_forces(r, f_mea[r], runs[r].load_mass)
-            measured = true * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
-            est = observers[r].update(ext[r], rate[r], measured)
+        true_axial = np.array([plant.axial_forces(r, f_mea[r], runs[r].load_mass) for r in legs_runs])
+        if k == 0:
+            substep = model.period / plant.sensor_substeps
+            bushing_channel = SensorChannels(model.bushing_sensor, f_mea, substep)
+            # the observer's kinematics through a copy of the force channel (matched: see models/observer.py)
+            leg_channel = (SensorChannels(model.leg_sensor, np.hstack([true_axial, actual[legs_runs], rate[legs_runs]]),
+                                          substep) if legs_runs else None)
+        else:
+            for wrench_j, force_j, ext_j, rate_j in plant.interior():
+                bushing_channel.feed(wrench_j)
+                if leg_channel is not None:
+                    leg_channel.feed(np.hstack([force_j[legs_runs], ext_j[legs_runs], rate_j[legs_runs]]))
+        bushing_channel.feed(f_mea)
+        f_in = f_mea - f_sync[k]                                               # the true internal force
+        drive = bushing_channel.sample() - f_sync[k]                           # what the admittance reads
+        if leg_channel is not None:
+            leg_channel.feed(np.hstack([true_axial, actual[legs_runs], rate[legs_runs]]))
+            reading = leg_channel.sample()
+        for i, r in enumerate(legs_runs):
+            measured = reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
+            seen_ext = reading[i, 12:24] + leg_step[k, r]
+            seen_rate = reading[i, 24:]
+            try:
+                est = observers[r].update(seen_ext, seen_rate, measured)
+            except ObserverError as exc:
+                raise LoopError(f"run '{labels[r]}' at t = {t:.3f} s: {exc}") from exc
             drive[r] = est.bushing_wrench - f_sync[k, r]
             rec_est[k, r], rec_res[k, r] = drive[r], est.resultant
         gen_force = np.einsum("rji,rj->ri", bushing_map(p2), drive)

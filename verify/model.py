@@ -11,6 +11,7 @@ import numpy as np
 from ..models.actuator import cylinder_physical_discrete
 from ..models.dynamics import Masses
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.sensors import SensorSpec
 from ..synthesis.admittance import AdmittanceGains
 from .disturbance import DriftSchedule
 
@@ -34,12 +35,15 @@ class LoopModel:
     stroke_overrun: str = "stop"
     actuator: Any = None      # ActuatorSpec with the servo (multibody only)
     masses: Any = None        # models.dynamics.Masses (multibody only)
-    substeps: int = 4         # plant RK4 steps per control period (multibody only)
+    substeps: int = 4         # plant steps per control period (multibody only)
+    bushing_sensor: SensorSpec = SensorSpec()   # the bushing's force/torque channel
+    leg_sensor: SensorSpec = SensorSpec()       # the legs' axial force channels (observer input)
 
     @classmethod
     def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
               gains: AdmittanceGains, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float,
-              masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4) -> "LoopModel":
+              masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4,
+              bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec()) -> "LoopModel":
         """The model from the cell's objects.
 
         ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
@@ -49,7 +53,7 @@ class LoopModel:
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
         return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
-                   stroke_overrun, actuator, masses, substeps)
+                   stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor)
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from typing import Callable, Protocol
 import numpy as np
 import pinocchio as pin
 
-from ..models.actuator import cylinder_physical_discrete
+from ..models.actuator import cylinder_physical_discrete, servo_force
 from ..models.coupling import bushing_wrench, rotation_vector, transport
 from ..models.dynamics import STANDARD_GRAVITY, implicit_step
 from ..models.errors import HexalignError
@@ -36,6 +36,9 @@ class LoopError(HexalignError):
 class Plant(Protocol):
     """A plant fidelity for R runs advancing together (12 legs: primary 0-5, secondary 6-11)."""
 
+    sensor_substeps: int
+    """Signal values per period the sensors' filters are fed (:meth:`interior` and the sample)."""
+
     def legs(self) -> tuple[np.ndarray, np.ndarray]:
         """Actual leg extensions (m) and rates (m/s), (R, 12) each."""
         ...
@@ -53,6 +56,12 @@ class Plant(Protocol):
 
     def finite(self) -> np.ndarray:
         """Per run (R,) bool: is the plant's state finite."""
+        ...
+
+    def interior(self) -> list[tuple[np.ndarray, ...]]:
+        """The bushing wrench (R, 6), the axial leg forces, extensions and rates (R, 12 each) at the
+        substep boundaries inside the last period (empty for a plant without substeps), for the
+        sensors' filters."""
         ...
 
 
@@ -79,6 +88,8 @@ def _static_leg_forces(geometry: StewartGeometry, pose: np.ndarray, mass: np.nda
 
 class RigidDrivePlant:
     """Irreversible cylinders: leg = home + cylinder output (+ clearance); poses by batched FK."""
+
+    sensor_substeps = 1
 
     def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
         self.model = model
@@ -178,6 +189,10 @@ class RigidDrivePlant:
         """Per run (R,): is the plant's state finite."""
         return np.all(np.isfinite(self.xg.reshape(self.nr, -1)), axis=1)
 
+    def interior(self) -> list[tuple[np.ndarray, ...]]:
+        """None: the rigid-drive plant exists at the samples only (its sensors are fed once a period)."""
+        return []
+
 
 class MultibodyPlant:
     """Pinocchio assembly per run, the servo as a force source (motor side follows G(s), the screw
@@ -205,7 +220,10 @@ class MultibodyPlant:
         sub = model.period / model.substeps
         cyl = cylinder_physical_discrete(model.actuator, sub)
         self._am, self._bm = np.asarray(cyl.A), np.asarray(cyl.B)
-        self._last_force = np.zeros((self.nr, 12))
+        # the sensors' filters need the signals between the samples too
+        self.record_interior = bool(model.bushing_sensor.filter_order or model.leg_sensor.filter_order)
+        self.sensor_substeps = model.substeps if self.record_interior else 1
+        self._interior: list[tuple[np.ndarray, ...]] = []
 
     def legs(self) -> tuple[np.ndarray, np.ndarray]:
         """Actual extensions and rates (R, 12) of the assemblies' prismatic joints."""
@@ -215,11 +233,11 @@ class MultibodyPlant:
 
     def observe(self, ext: np.ndarray, rate: np.ndarray, t: float,
                 labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Secondary pose, workpiece pose, bushing wrench and the last servo forces (R, ...) of the
-        assemblies (the measured extensions are not needed: the assembly has its own)."""
+        """Secondary pose, workpiece pose, bushing wrench and the servo forces (R, ...) of the
+        assemblies now (the measured extensions are not needed: the assembly has its own)."""
         del ext, rate, t, labels
         p2, workpiece, f_mea = [], [], []
-        for asm, q, v in zip(self.assemblies, self.q, self.v):
+        for r, (asm, q, v) in enumerate(zip(self.assemblies, self.q, self.v)):
             wrench, _ = asm.bushing(q, v)
             f_mea.append(wrench)
             iq = asm.model.joints[asm.workpiece_joint].idx_q
@@ -228,20 +246,43 @@ class MultibodyPlant:
             ip = asm.model.joints[asm.platform_joints[1]].idx_q
             rot2 = pin.Quaternion(q[ip + 3:ip + 7]).toRotationMatrix()
             p2.append(np.concatenate([q[ip:ip + 3], euler_zyx(rot2)]))
-        return np.array(p2), np.array(workpiece), np.array(f_mea), self._last_force.copy()
+        return np.array(p2), np.array(workpiece), np.array(f_mea), self._servo_forces()
+
+    def _servo_forces(self) -> np.ndarray:
+        """The servo forces (R, 12) at the assemblies' present state, N (load feedforward included)."""
+        return np.array([servo_force(self.model.actuator, motor, q[a.q_index_prismatic], v[a.v_index_prismatic]) + ff
+                         for a, q, v, motor, ff in zip(self.assemblies, self.q, self.v, self.motor, self.feedforward)])
+
+    def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
+        """The 12 servo forces (N) of run ``r`` now: what each leg's axial force sensor sees (the
+        assembly has its own wrench and load, so ``f_mea`` and ``load_mass`` are not needed)."""
+        del f_mea, load_mass
+        return self._servo_forces()[r]
+
+    def interior(self) -> list[tuple[np.ndarray, ...]]:
+        """Bushing wrench (R, 6), servo forces, leg extensions and rates (R, 12 each) at the substeps
+        inside the last period."""
+        return self._interior
 
     def advance(self, u: np.ndarray) -> None:
         """Hold the servo commands u (R, 12), m, over one control period (``substeps`` trapezoidal steps)."""
         step = self.model.period / self.model.substeps
         act = self.model.actuator
+        inner = self.model.substeps - 1 if self.record_interior else 0
+        wrench, force = np.empty((inner, self.nr, 6)), np.empty((inner, self.nr, 12))
+        ext, rate = np.empty((inner, self.nr, 12)), np.empty((inner, self.nr, 12))
         for r, asm in enumerate(self.assemblies):
             q, v, motor = self.q[r], self.v[r], self.motor[r]
-            for _ in range(self.model.substeps):
+            for j in range(self.model.substeps):
                 motor_next = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
-                q, v, force = implicit_step(asm, q, v, act, motor, self.feedforward[r], step, motor_next)
+                q, v, _ = implicit_step(asm, q, v, act, motor, self.feedforward[r], step, motor_next)
                 motor = motor_next
+                if j < inner:
+                    wrench[j, r] = asm.bushing(q, v)[0]
+                    ext[j, r], rate[j, r] = q[asm.q_index_prismatic], v[asm.v_index_prismatic]
+                    force[j, r] = servo_force(act, motor, ext[j, r], rate[j, r]) + self.feedforward[r]
             self.q[r], self.v[r], self.motor[r] = q, v, motor
-            self._last_force[r] = force
+        self._interior = list(zip(wrench, force, ext, rate))
 
     def finite(self) -> np.ndarray:
         """Per run (R,): are the configuration and velocity finite."""

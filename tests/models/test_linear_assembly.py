@@ -103,3 +103,26 @@ def test_a_singular_pose_is_refused(cell, setup):
     flat = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])       # the secondary's platform in its base plane
     with pytest.raises(LinearisationError, match="singular"):
         linearise_assembly(asm, single, cell.actuator, p1, flat, LIGHT)
+
+
+def test_linear_observer_reads_the_bushing_wrench_at_a_static_offset(cell, setup):
+    """Held servo commands: the linearised assembly settles (x = -A^-1 B u) with the legs loaded; the
+    linearised leg-force observer, fed the settled extensions and axial forces (rates zero), gives the
+    assembly's own bushing wrench (Pinocchio's closed chain on one side, the observer's inverse
+    dynamics and grasp split on the other)."""
+    from hexalign.models.kinematics import inverse_kinematics
+    from hexalign.models.observer import linearise_observer
+
+    asm, single, p1, p2 = setup
+    lin = linearise_assembly(asm, single, cell.actuator, p1, p2, LIGHT)
+    g = cell.geometry
+    rest = np.concatenate([inverse_kinematics(g, p) - g.home_lengths for p in (p1, p2)])
+    obs = linearise_observer(g, cell.workpiece, cell.masses, cell.period, rest,
+                             static_actuator_forces(single, cell.workpiece, p1, p2, LIGHT))
+    u = np.zeros(12)
+    u[6:] = 1e-6 * np.array([1.0, -0.5, 0.8, 0.3, -1.0, 0.6])       # the secondary squeezes the bushing
+    x = -np.linalg.solve(lin.a, lin.b @ u)
+    wrench = lin.c_wrench @ x
+    estimate = obs.extension @ (lin.c_extension @ x) + obs.force @ (lin.c_force @ x)
+    assert np.abs(wrench).max() > 1.0                                # newtons
+    np.testing.assert_allclose(estimate, wrench, atol=1e-6 * np.abs(wrench).max())

@@ -9,8 +9,8 @@ import pytest
 import scipy.linalg as sla
 
 from hexalign.certification import CertificationError, MultibodyCell
-from hexalign.synthesis.certificate import recheck_tolerance, spectral_radius
-from hexalign.synthesis.compensation import ControllerBank
+from hexalign.synthesis.certificate import spectral_radius
+from hexalign.synthesis.compensation import AdmittanceBlock, ControllerBank
 from hexalign.synthesis.multibody_certificate import certify_multibody, max_multibody_delay, multibody_loop
 from hexalign.verify.loop import simulate
 from hexalign.verify.model import RunSpec
@@ -20,9 +20,19 @@ def _with_screw(design, stiffness):
     return dataclasses.replace(design, actuator=dataclasses.replace(design.actuator, servo_stiffness=stiffness))
 
 
+def _observed(design, order=2, corner=250.0, delay=1):
+    """The design with the leg-force observer driving the admittance through a filtered, delayed channel."""
+    from hexalign.design.spec import SensorsSpec
+    from hexalign.models.sensors import SensorSpec
+
+    return dataclasses.replace(design, admittance=dataclasses.replace(design.admittance, force_source="legs"),
+                               sensors=SensorsSpec(legs=SensorSpec(order, corner, delay)))
+
+
 def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at_rest=True):
     """Nonlinear multibody run at rest with a measurement step on secondary leg 3 (minus the run
     without it, when ``at_rest``), and the linearised loop's prediction of the same step."""
+    legs_source = design.admittance.force_source == "legs"
     mb = MultibodyCell(_with_screw(design, stiffness), controller, None)
     home = mb.cell.workpiece.home_pose
     parts, describe = mb.parts(load, home, "home")
@@ -31,19 +41,27 @@ def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at
     path = np.tile(home, (n, 1))
     legs = np.zeros((n, 12))
     legs[5:, 8] = step
-    runs = [RunSpec("step", path, np.zeros((n, 6)), True, mb.masses[load], leg_step=legs)]
-    runs += [RunSpec("rest", path, np.zeros((n, 6)), True, mb.masses[load])] if at_rest else []
+    source = "legs" if legs_source else "bushing"
+    runs = [RunSpec("step", path, np.zeros((n, 6)), True, mb.masses[load], leg_step=legs, force_source=source)]
+    runs += [RunSpec("rest", path, np.zeros((n, 6)), True, mb.masses[load], force_source=source)] if at_rest else []
     records = simulate(model, runs, "multibody")
-    nonlinear = records[0].bushing_wrench - (records[1].bushing_wrench if at_rest else 0.0)
+    signal = "compensation" if legs_source else "bushing_wrench"
+    nonlinear = getattr(records[0], signal) - (getattr(records[1], signal) if at_rest else 0.0)
     # the step enters the measured extensions, i.e. the leg errors, like -C_l x
     a = multibody_loop(parts)
     ad, bd = parts.plant_discrete
     _, bk, _, dk = ControllerBank.of(controller, 12).matrices
     b_step = np.zeros((a.shape[0], 12))
-    b_step[:48], b_step[48:48 + bk.shape[0]] = -bd @ dk, -bk
+    npl, nkk = ad.shape[0], bk.shape[0]
+    b_step[:npl], b_step[npl:npl + nkk] = -bd @ dk, -bk
+    if legs_source:       # the observer sees the step in the extensions it reads
+        adm = AdmittanceBlock.from_gains(parts.gains, parts.period)
+        b_step[npl + nkk:npl + nkk + 12] = adm.b @ parts.bushing_map.T @ parts.observer.extension
     x, linear = np.zeros(a.shape[0]), []
     for k in range(n):
-        linear.append(parts.plant.c_wrench @ x[:48])
+        # the observed loop: q_c, driven by the observer's estimate alone (the bushing's part of the
+        # wrench is the position loop's)
+        linear.append(x[npl + nkk:npl + nkk + 6] if legs_source else parts.plant.c_wrench @ x[:48])
         x = a @ x + b_step @ (legs[k])
     return nonlinear, np.array(linear), parts, describe
 
@@ -55,6 +73,21 @@ def test_linearised_loop_predicts_the_nonlinear_multibody_loop(design, controlle
     peak = np.abs(linear).max()
     assert peak > 1.0                                          # newtons: the step moved the cell
     assert np.abs(nonlinear - linear).max() <= 0.02 * peak
+
+
+def test_linearised_observer_loop_predicts_the_nonlinear_multibody_loop(design, controller):
+    """The same step with the leg-force observer driving the admittance through its filtered (2nd-order,
+    250 Hz) and delayed (1 sample) channel: the compensation q_c (driven by the observer's estimate
+    alone) of the nonlinear run (filter stepped at 8 substeps, observer nonlinear) against the loop
+    with the continuous filter sampled exactly and the observer linearised."""
+    observed = _observed(design)
+    nonlinear, linear, parts, _ = _probe(observed, controller, "light", design.actuator.servo_stiffness, 0.1, 8)
+    assert parts.observer is not None and parts.plant_discrete[0].shape[0] == 48 + 36 * 2
+    peak = np.abs(linear).max(axis=0)
+    assert peak.max() > 1e-9                                    # metres: the estimate moved q_c
+    # within 1e-3 of the peak (8e-5 measured: the filter's first-order hold at the substeps and the
+    # observer's central differences; dropping the observer's previous-rate term errs by 2e-2)
+    assert np.all(np.abs(nonlinear - linear).max(axis=0) <= 1e-3 * peak.max())
 
 
 def test_soft_screws_are_refused_and_the_refused_mode_grows_in_the_time_domain(design, controller):
@@ -77,15 +110,29 @@ def test_soft_screws_are_refused_and_the_refused_mode_grows_in_the_time_domain(d
 
 def _second_proof(a, rho):
     """A second method proves decay at rho: scipy's Lyapunov solver (Bartels-Stewart on the bilinear
-    transform, not Smith doubling), checked with numpy in an exact power-of-two balancing, with a
-    margin above the rounding of the check."""
+    transform, not Smith doubling) in coordinates of its own (LAPACK balancing, then each state scaled
+    by the square root of a first solution's diagonal; both powers of two, so exact), and the decrease
+    checked by Cholesky factorisations (not eigenvalues) of the diagonally scaled matrices, shifted by
+    a bound of the rounding in forming them."""
     _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
     a = a * scale[None, :] / scale[:, None]
+    first = sla.solve_discrete_lyapunov((a / rho).T, np.eye(a.shape[0]))
+    if not np.all(np.diag(first) > 0):
+        return False
+    d = 2.0 ** np.round(0.5 * np.log2(np.diag(first)))
+    a = a * (1 / d)[None, :] * d[:, None]
     p = sla.solve_discrete_lyapunov((a / rho).T, np.eye(a.shape[0]))
     p = (p + p.T) / 2
-    m = a.T @ p @ a - rho**2 * p
-    worst = np.linalg.eigvalsh((m + m.T) / 2).max() / np.linalg.eigvalsh(p).max() / max(1, np.linalg.norm(a, 2) ** 2)
-    return np.linalg.eigvalsh(p).min() > 0 and worst < -recheck_tolerance(a.shape[0])
+    n, eps = a.shape[0], np.finfo(float).eps
+    w = 1 / np.sqrt(np.diag(p))
+    m = (a.T @ p @ a - rho**2 * p) * w[:, None] * w[None, :]
+    rounding = 4 * n * eps * np.linalg.norm((np.abs(a).T @ np.abs(p) @ np.abs(a) + np.abs(p)) * w[:, None] * w[None, :])
+    try:
+        np.linalg.cholesky(p * w[:, None] * w[None, :] - rounding * np.eye(n))
+        np.linalg.cholesky(-(m + m.T) / 2 - rounding * np.eye(n))
+    except np.linalg.LinAlgError:
+        return False
+    return True
 
 
 def test_the_decay_rate_is_the_tightest_the_lyapunov_function_proves(design, controller):
@@ -120,13 +167,15 @@ def test_no_certified_point_of_the_map_has_an_unstable_pose(design, controller):
     assert verdicts[(2e9, "light")] and not verdicts[(2e9, "heavy")]
 
 
-def test_delay_margin_is_below_the_stability_boundary(design, controller):
+def test_delay_margin_is_certified_up_to_the_stability_boundary(design, controller):
     mb = MultibodyCell(design, controller, None)
     parts, _ = mb.parts("medium", mb.cell.workpiece.home_pose, "home")
     certified, stable, failing = max_multibody_delay(parts, 0.0, limit=25)
     boundary = next(d for d in range(30) if spectral_radius(multibody_loop(dataclasses.replace(parts, delay=d))) >= 1)
     assert stable == boundary - 1
-    assert 1 <= certified <= stable and failing is not None
+    # the certificate reaches the boundary the eigenvalues give (the Stein solutions in rescaled
+    # coordinates and the scale-aware re-check; the earlier relative tolerance stopped at 9 of 20)
+    assert certified == stable and failing is not None
     # every certified delay is proven by the second method too (at the rate halfway to the unit circle)
     for d in range(certified + 1):
         a = multibody_loop(dataclasses.replace(parts, delay=d))
@@ -152,3 +201,19 @@ def test_cli_certifies_the_multibody_cell_by_default(capsys):
     assert data["covers"].startswith("multibody") and "end stops" in data["covers"]
     assert [v["load"] for v in data["loads"]] == ["light", "medium", "heavy"] and data["certified"]
     assert 0 <= data["max_delay_samples"] <= data["stable_delay_samples"]
+
+
+def test_scaled_recheck_accepts_wide_lyapunov_functions_and_refuses_rounding():
+    from hexalign.synthesis.certificate import scaled_lyapunov_check
+
+    a = np.array([[0.5, 1e-3], [0.0, 0.5]])
+    # a P spanning twelve decades whose decrease is 30 % of every entry: valid, though relative to
+    # ||P|| the decrease of the first state is 1e-13 (below the old relative tolerance)
+    p = sla.solve_discrete_lyapunov((a / 0.6).T, np.diag([1.0, 1e12]))
+    pmin, worst = scaled_lyapunov_check([a], p, 0.6)
+    assert pmin > 0 and worst < 0
+    # below the spectral radius no P can prove the rate
+    assert scaled_lyapunov_check([a], p, 0.45)[1] > 0
+    # a decrease of 1e-17 is below what forming A^T P A - rho^2 P can resolve: refused
+    pmin, worst = scaled_lyapunov_check([np.array([[0.5]])], np.array([[1.0]]), 0.5 + 1e-17)
+    assert worst > 0

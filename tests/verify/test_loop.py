@@ -177,9 +177,18 @@ def test_leg_observer_with_noise_tracks_and_suppresses(design, model):
     np.testing.assert_allclose(s_legs, s_bush, atol=0.005)
 
 
-def test_leg_observer_on_multibody_is_refused(design, model):
-    with pytest.raises(LoopError, match="rigid-drive plant only"):
-        simulate(model, _legs_runs(design, 0.01, 0.0)[:1], "multibody")
+def test_the_bushing_sensors_delay_is_in_the_loop(design, model):
+    """A bushing channel 3 samples late: the loop's q_c is the admittance stepped by hand on the
+    internal force of 3 samples before (the plan is consistent, so F_sync = 0)."""
+    from hexalign.models.sensors import SensorSpec
+
+    spec = dataclasses.replace(run_specs(build_plan(design), [6], 1, admittance=(True,))[0], drift=None)
+    rec = simulate(dataclasses.replace(model, bushing_sensor=SensorSpec(0, float("inf"), 3)), [spec])[0]
+    late = _hand_stepped_compensation(rec, model.gains, model.period, None, delay=3)
+    now = _hand_stepped_compensation(rec, model.gains, model.period, None)
+    scale = np.abs(rec.compensation).max()
+    np.testing.assert_allclose(rec.compensation, late, atol=1e-9 * scale, rtol=1e-7)
+    assert np.abs(now - rec.compensation).max() > 1e-4 * scale
 
 
 def test_both_plants_are_plants():
@@ -194,9 +203,10 @@ def test_both_plants_are_plants():
                     == list(inspect.signature(getattr(Plant, name)).parameters)), (cls.__name__, name)
 
 
-def _hand_stepped_compensation(record, gains, period, schedule):
+def _hand_stepped_compensation(record, gains, period, schedule, delay=0):
     """q_c (N, 6) of M q'' + D q' + K q = T(p2)^T F_in stepped by hand: each axis's ZOH by scipy's expm
-    of the augmented matrix, the gains switched at the schedule's jumps (None: never)."""
+    of the augmented matrix, the gains switched at the schedule's jumps (None: never), F_in read
+    ``delay`` samples late (the first sample's before the start)."""
     from scipy.linalg import expm
 
     from hexalign.models.geometry import euler_rate_matrix, rotation_zyx
@@ -218,7 +228,7 @@ def _hand_stepped_compensation(record, gains, period, schedule):
             cache[f] = mats
         pose = record.secondary_pose[k]
         rot_t = rotation_zyx(pose[3:]).T
-        wrench = record.internal_force[k]
+        wrench = record.internal_force[max(k - delay, 0)]
         gen = np.concatenate([rot_t.T @ wrench[:3], (rot_t @ euler_rate_matrix(pose[3:])).T @ wrench[3:]])
         x = np.array([a @ x[j] + b * gen[j] for j, (a, b) in enumerate(cache[f])])
     return out
