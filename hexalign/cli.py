@@ -415,7 +415,9 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
     obs, tun = r.observer, r.tuning
     print(f"  leg-force observer (condition {obs['condition']}): tracking error below {obs['band_hz']:g} Hz "
           f"{_fmt(list(obs['tracking_error_band_percent'].values()), 2)} %, raw "
-          f"{_fmt(list(obs['tracking_error_percent'].values()), 2)} %")
+          f"{_fmt(list(obs['tracking_error_percent'].values()), 2)} %; on multibody below "
+          f"{obs['band_hz']:g} Hz {_fmt(list(obs['multibody']['tracking_error_band_percent'].values()), 2)} %, "
+          f"certified: {obs['certificate_multibody']['certified']}")
     print(f"  tuned gains: {'accepted' if tun.accepted else 'NOT accepted: ' + tun.reason}; lowest cell "
           f"{tun.campaign.suppression_cells().min() * 100:.2f} % (design {camp.suppression_cells().min() * 100:.2f} %)"
           + (f", written to {tun.written}" if tun.written else ""))

@@ -27,32 +27,53 @@ __all__ = ["observer_study", "delay_study", "run_extensions"]
 OBSERVER_BAND_HZ = 10.0
 
 
+def _observer_entries(legs: RunRecord, none: RunRecord, period: float) -> dict[str, Any]:
+    """Tracking error (raw and below the band) of a legs-driven run against its true internal force,
+    and its suppression against the run without admittance, keyed by component, %."""
+    raw = tracking_error(legs.internal_force_estimate, legs.internal_force, period)
+    band = tracking_error(legs.internal_force_estimate, legs.internal_force, period, OBSERVER_BAND_HZ)
+    return {"tracking_error_percent": dict(zip(COMPONENTS, (raw * 100).tolist())),
+            "tracking_error_band_percent": dict(zip(COMPONENTS, (band * 100).tolist())),
+            "suppression_legs_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(legs),
+                                                                          mean_abs_internal(none)) * 100).tolist()))}
+
+
 def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple[dict[str, Any], RunRecord]:
-    """One condition (seed 0), admittance driven by the leg-force observer, by the bushing, and none."""
+    """One condition (seed 0), admittance driven by the leg-force observer, by the bushing, and none, on
+    the rigid-drive plant; the observer-driven run and the one without admittance again on the multibody
+    plant (the legs' force channels filtered and delayed as ``[sensors.legs]`` says), and the multibody
+    certificate of the observer-driven loop."""
+    from .certification import certify  # noqa: PLC0415
+
     specs = run_specs(build_plan(design), [condition], 1)
     ad = design.admittance
     noise = ad.leg_force_noise_fraction
     legs = dataclasses.replace(specs[0], label="legs", force_source="legs", sensor_noise=noise,
                                sensor_seed=ad.leg_force_noise_seed)
     bushing = dataclasses.replace(specs[0], force_source="bushing")
+    model = build_cell(design).loop_model(controller)
     start = time.perf_counter()
-    rec_legs, rec_bushing, rec_none = simulate(build_cell(design).loop_model(controller), [legs, bushing, specs[1]])
+    rec_legs, rec_bushing, rec_none = simulate(model, [legs, bushing, specs[1]])
     wall = time.perf_counter() - start
     period = design.simulation.control_period
-    raw = tracking_error(rec_legs.internal_force_estimate, rec_legs.internal_force, period)
-    band = tracking_error(rec_legs.internal_force_estimate, rec_legs.internal_force, period, OBSERVER_BAND_HZ)
-    without = mean_abs_internal(rec_none)
+    start = time.perf_counter()
+    mb_legs, mb_none = simulate(model, [legs, specs[1]], "multibody")
+    mb_wall = time.perf_counter() - start
+    observed = dataclasses.replace(design, admittance=dataclasses.replace(ad, force_source="legs"))
+    cert = certify(observed, controller, along=1, max_drift=False)
     return {
         "condition": condition, "noise_fraction": noise, "band_hz": OBSERVER_BAND_HZ,
-        "tracking_error_percent": dict(zip(COMPONENTS, (raw * 100).tolist())),
-        "tracking_error_band_percent": dict(zip(COMPONENTS, (band * 100).tolist())),
-        "suppression_legs_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(rec_legs), without)
-                                                          * 100).tolist())),
-        "suppression_bushing_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(rec_bushing), without)
+        "leg_sensor": design.sensors.legs.describe(),
+        **_observer_entries(rec_legs, rec_none, period),
+        "suppression_bushing_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(rec_bushing),
+                                                                          mean_abs_internal(rec_none))
                                                              * 100).tolist())),
         "resultant_mean": rec_legs.resultant_estimate.mean(axis=0).tolist(),
         "expected_weight_N": float(design.condition(condition).mass * STANDARD_GRAVITY),
         "wall_s": wall,
+        "multibody": {**_observer_entries(mb_legs, mb_none, period), "wall_s": mb_wall},
+        "certificate_multibody": {"certified": cert.certified, "decay_rate": cert.decay_rate,
+                                  "reason": cert.reason, "covers": cert.covers},
     }, rec_legs
 
 

@@ -3,8 +3,11 @@
 Primary: q_d -> IK -> leg extensions -> per-leg discrete H-infinity controller -> cylinder.
 Secondary: its planned leg extensions from q_d + Delta q -> FK -> + q_c -> IK -> per-leg
 controller -> cylinder. Admittance driven by F_in = F_mea - F_sync (eq. 18): F_mea the bushing
-wrench of Table 2 from the relative pose and twist of the two attachment frames, F_sync the
-same wrench at the planned (synchronized) poses of the model.
+wrench of Table 2 from the relative pose and twist of the two attachment frames, read through the
+bushing sensor's channel (:mod:`models.sensors`: anti-aliasing filter and delay), F_sync the
+same wrench at the planned (synchronized) poses of the model; or the leg-force observer's estimate
+of F_mea (``force_source = "legs"``) from the legs' axial forces, extensions and rates, all read
+through the leg sensors' channel (the kinematics matched to the forces).
 
 Two plants behind one loop: ``rigid-drive`` (paper Sect. 4.2: irreversible cylinders): leg
 length = home length + cylinder extension (+ U-joint clearance); platform poses by warm-started

@@ -178,8 +178,12 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
 
 
 def _observer(obs: dict[str, Any]) -> list[str]:
-    def row(label: str, key: str) -> str:
-        return f"| {label} | " + " | ".join(f"{obs[key][c]:.2f}" for c in WRENCH_AXES) + " |"
+    def row(label: str, key: str, where: dict[str, Any] = obs) -> str:
+        return f"| {label} | " + " | ".join(f"{where[key][c]:.2f}" for c in WRENCH_AXES) + " |"
+
+    mb, cert = obs["multibody"], obs["certificate_multibody"]
+    verdict = (f"certified (decay rate {cert['decay_rate']:.6f} per sample, every load, nominal and robust)"
+               if cert["certified"] else f"NOT certified: {cert['reason']}")
 
     return ["### Internal force from the legs' own force sensors", "",
             f"Condition {obs['condition']}, seed 0: the admittance is driven by the leg-force observer "
@@ -192,7 +196,17 @@ def _observer(obs: dict[str, Any]) -> list[str]:
             row("tracking error, raw (%)", "tracking_error_percent"),
             row(f"tracking error below {obs['band_hz']:g} Hz (%)", "tracking_error_band_percent"),
             row("suppression, legs-driven (%)", "suppression_legs_percent"),
-            row("suppression, bushing-driven (%)", "suppression_bushing_percent"), "",
+            row("suppression, bushing-driven (%)", "suppression_bushing_percent"),
+            row("multibody: tracking error, raw (%)", "tracking_error_percent", mb),
+            row(f"multibody: tracking error below {obs['band_hz']:g} Hz (%)", "tracking_error_band_percent", mb),
+            row("multibody: suppression, legs-driven (%)", "suppression_legs_percent", mb), "",
+            f"The leg force channels: {obs['leg_sensor']} (`[sensors.legs]`); the observer's own kinematics "
+            "(leg extensions and rates) pass through a copy of the same channel, so the inverse dynamics it "
+            "removes is that of the instant its forces were sampled. On the rigid-drive plant the channel is fed "
+            "once per period; on the multibody plant at every substep, so the filter sees the servo screws' fast "
+            "leg modes before the sampler. The raw multibody error is mostly the channel's lag (filter and delay) "
+            f"against the instantaneous bushing force. The observer-driven loop on the multibody linearisation "
+            f"(the filter, the delays and the observer linearised in it): {verdict}.", "",
             f"Mean resultant of the two platforms' wrenches on the workpiece (should be its weight "
             f"{obs['expected_weight_N']:.1f} N up): Fz {obs['resultant_mean'][2]:.1f} N. "
             "The raw moment error is the sensors' noise floor: 1 % of legs that carry kilonewtons of force is "

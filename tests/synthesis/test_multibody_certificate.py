@@ -217,3 +217,17 @@ def test_scaled_recheck_accepts_wide_lyapunov_functions_and_refuses_rounding():
     # a decrease of 1e-17 is below what forming A^T P A - rho^2 P can resolve: refused
     pmin, worst = scaled_lyapunov_check([np.array([[0.5]])], np.array([[1.0]]), 0.5 + 1e-17)
     assert worst > 0
+
+
+def test_the_rate_search_keeps_only_what_the_recheck_proves():
+    """A defective (Jordan) loop: a Stein solution exists for every rate above 0.9, but near 0.9 its
+    decrease is below what floating point resolves. The search stops where the re-check still passes,
+    and that rate is proven by the second method; a search that believed the solver would go on to
+    0.90000x, which neither re-check can prove."""
+    from hexalign.synthesis.multibody_certificate import _coordinates, _tightest_rate
+
+    a = np.array([[0.9, 1e4, 0.0], [0.0, 0.9, 1e4], [0.0, 0.0, 0.9]])
+    scale = _coordinates(a, 0.9)
+    found = _tightest_rate(a * scale[None, :] / scale[:, None], 1.0, 0.9)
+    assert found is not None and 0.9 + 1e-5 < found[0] < 0.95
+    assert _second_proof(a, found[0])

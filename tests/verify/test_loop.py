@@ -156,7 +156,10 @@ def _legs_runs(design, seconds: float, noise: float):
 
 
 def test_leg_observer_noise_free_equals_the_bushing_reading(design, model):
-    legs, bushing, _ = simulate(model, _legs_runs(design, 0.6, 0.0))
+    from hexalign.models.sensors import SensorSpec
+
+    # ideal leg channels (the shipped filter and delay make the estimate lag the bushing reading)
+    legs, bushing, _ = simulate(dataclasses.replace(model, leg_sensor=SensorSpec()), _legs_runs(design, 0.6, 0.0))
     # truth forces by closed-chain inverse dynamics of each loaded platform; the observer inverts them
     # through FK of the measured legs, so only the unmeasured U-joint clearance separates the two
     gap = np.abs(legs.internal_force_estimate - legs.internal_force).max(axis=0)
