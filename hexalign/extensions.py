@@ -20,28 +20,33 @@ from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import max_certified_delay
 from .verify.campaign import run_specs
 from .verify.loop import RunRecord, simulate
-from .verify.metrics import COMPONENTS, mean_abs_internal, suppression, tracking_error
+from .outputs import pose_keyed
+from .verify.metrics import COMPONENTS, final_pose_error, mean_abs_internal, suppression, tracking_error
 
 __all__ = ["observer_study", "delay_study", "run_extensions"]
 
 OBSERVER_BAND_HZ = 10.0
 
 
-def _observer_entries(legs: RunRecord, none: RunRecord, period: float) -> dict[str, Any]:
-    """Tracking error (raw and below the band) of a legs-driven run against its true internal force,
-    and its suppression against the run without admittance, keyed by component, %."""
+def _observer_entries(legs: RunRecord, bushing: RunRecord, none: RunRecord, period: float) -> dict[str, Any]:
+    """Tracking error (raw and below the band, %) of a legs-driven run against its true internal force,
+    the suppression (%) of the legs- and the bushing-driven runs against the run without admittance,
+    each run's mean |F_in| (N, N m) and final pose error (mm, deg), keyed by component."""
     raw = tracking_error(legs.internal_force_estimate, legs.internal_force, period)
     band = tracking_error(legs.internal_force_estimate, legs.internal_force, period, OBSERVER_BAND_HZ)
+    runs = {"legs": legs, "bushing": bushing, "none": none}
     return {"tracking_error_percent": dict(zip(COMPONENTS, (raw * 100).tolist())),
             "tracking_error_band_percent": dict(zip(COMPONENTS, (band * 100).tolist())),
-            "suppression_legs_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(legs),
-                                                                          mean_abs_internal(none)) * 100).tolist()))}
+            **{f"suppression_{k}_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(runs[k]),
+                                                                              mean_abs_internal(none)) * 100).tolist()))
+               for k in ("legs", "bushing")},
+            "mean_internal": {k: dict(zip(COMPONENTS, mean_abs_internal(r).tolist())) for k, r in runs.items()},
+            "final_pose_error": {k: pose_keyed(final_pose_error(r)) for k, r in runs.items()}}
 
 
 def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple[dict[str, Any], RunRecord]:
     """One condition (seed 0), admittance driven by the leg-force observer, by the bushing, and none, on
-    the rigid-drive plant; the observer-driven run and the one without admittance again on the multibody
-    plant (the legs' force channels filtered and delayed as ``[sensors.legs]`` says), and the multibody
+    the rigid-drive plant and again on the multibody plant (the legs' force channels filtered and delayed as ``[sensors.legs]`` says), and the multibody
     certificate of the observer-driven loop."""
     from .certification import certify  # noqa: PLC0415
 
@@ -57,21 +62,18 @@ def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple
     wall = time.perf_counter() - start
     period = design.simulation.control_period
     start = time.perf_counter()
-    mb_legs, mb_none = simulate(model, [legs, specs[1]], "multibody")
+    mb_legs, mb_bushing, mb_none = simulate(model, [legs, bushing, specs[1]], "multibody")
     mb_wall = time.perf_counter() - start
     observed = dataclasses.replace(design, admittance=dataclasses.replace(ad, force_source="legs"))
     cert = certify(observed, controller, along=1, max_drift=False)
     return {
         "condition": condition, "noise_fraction": noise, "band_hz": OBSERVER_BAND_HZ,
         "leg_sensor": design.sensors.legs.describe(),
-        **_observer_entries(rec_legs, rec_none, period),
-        "suppression_bushing_percent": dict(zip(COMPONENTS, (suppression(mean_abs_internal(rec_bushing),
-                                                                          mean_abs_internal(rec_none))
-                                                             * 100).tolist())),
+        **_observer_entries(rec_legs, rec_bushing, rec_none, period),
         "resultant_mean": rec_legs.resultant_estimate.mean(axis=0).tolist(),
         "expected_weight_N": float(design.condition(condition).mass * STANDARD_GRAVITY),
         "wall_s": wall,
-        "multibody": {**_observer_entries(mb_legs, mb_none, period), "wall_s": mb_wall},
+        "multibody": {**_observer_entries(mb_legs, mb_bushing, mb_none, period), "wall_s": mb_wall},
         "certificate_multibody": {"certified": cert.certified, "decay_rate": cert.decay_rate,
                                   "reason": cert.reason, "covers": cert.covers},
     }, rec_legs

@@ -220,8 +220,9 @@ class MultibodyPlant:
         sub = model.period / model.substeps
         cyl = cylinder_physical_discrete(model.actuator, sub)
         self._am, self._bm = np.asarray(cyl.A), np.asarray(cyl.B)
-        # the sensors' filters need the signals between the samples too
-        self.record_interior = bool(model.bushing_sensor.filter_order or model.leg_sensor.filter_order)
+        # the sensors' filters need the signals between the samples too (an unfiltered channel's are zeros)
+        self._interior_bushing = bool(model.bushing_sensor.filter_order)
+        self.record_interior = bool(self._interior_bushing or model.leg_sensor.filter_order)
         self.sensor_substeps = model.substeps if self.record_interior else 1
         self._interior: list[tuple[np.ndarray, ...]] = []
 
@@ -269,7 +270,7 @@ class MultibodyPlant:
         step = self.model.period / self.model.substeps
         act = self.model.actuator
         inner = self.model.substeps - 1 if self.record_interior else 0
-        wrench, force = np.empty((inner, self.nr, 6)), np.empty((inner, self.nr, 12))
+        wrench, force = np.zeros((inner, self.nr, 6)), np.empty((inner, self.nr, 12))
         ext, rate = np.empty((inner, self.nr, 12)), np.empty((inner, self.nr, 12))
         for r, asm in enumerate(self.assemblies):
             q, v, motor = self.q[r], self.v[r], self.motor[r]
@@ -278,7 +279,8 @@ class MultibodyPlant:
                 q, v, _ = implicit_step(asm, q, v, act, motor, self.feedforward[r], step, motor_next)
                 motor = motor_next
                 if j < inner:
-                    wrench[j, r] = asm.bushing(q, v)[0]
+                    if self._interior_bushing:
+                        wrench[j, r] = asm.bushing(q, v)[0]
                     ext[j, r], rate[j, r] = q[asm.q_index_prismatic], v[asm.v_index_prismatic]
                     force[j, r] = servo_force(act, motor, ext[j, r], rate[j, r]) + self.feedforward[r]
             self.q[r], self.v[r], self.motor[r] = q, v, motor

@@ -199,7 +199,8 @@ def _observer(obs: dict[str, Any]) -> list[str]:
             row("suppression, bushing-driven (%)", "suppression_bushing_percent"),
             row("multibody: tracking error, raw (%)", "tracking_error_percent", mb),
             row(f"multibody: tracking error below {obs['band_hz']:g} Hz (%)", "tracking_error_band_percent", mb),
-            row("multibody: suppression, legs-driven (%)", "suppression_legs_percent", mb), "",
+            row("multibody: suppression, legs-driven (%)", "suppression_legs_percent", mb),
+            row("multibody: suppression, bushing-driven (%)", "suppression_bushing_percent", mb), "",
             f"The leg force channels: {obs['leg_sensor']} (`[sensors.legs]`); the observer's own kinematics "
             "(leg extensions and rates) pass through a copy of the same channel, so the inverse dynamics it "
             "removes is that of the instant its forces were sampled. On the rigid-drive plant the channel is fed "

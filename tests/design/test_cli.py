@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from hexalign import load_design
 from hexalign.cli import main
 
 
@@ -113,11 +114,24 @@ def test_reproduce_writes_report(reproduced, capsys):
     assert "Stability map over the servo-screw stiffness" in report and "On rigid drives" in report
     ext = results["extensions"]
     assert max(ext["observer"]["tracking_error_band_percent"].values()) <= 5.0
+    # condition 6 on the multibody plant (the observer's study runs it with the legs, the bushing and no
+    # admittance): final pose within spec, mean internal forces within 10 % of the rigid-drive runs
+    obs, spec = ext["observer"], load_design().acceptance
+    mb = obs["multibody"]
+    for run in ("legs", "bushing", "none"):
+        err = mb["final_pose_error"][run]
+        assert max(map(abs, err["position_mm"].values())) <= spec.position * 1e3, (run, err)
+        assert max(map(abs, err["orientation_deg"].values())) <= np.rad2deg(spec.orientation), (run, err)
+        ratio = np.array(list(mb["mean_internal"][run].values())) / np.array(list(obs["mean_internal"][run].values()))
+        assert np.all(np.abs(ratio - 1) <= 0.10), (run, ratio)
+    # the observer-driven loop on the multibody plant: certified, and within a point of the bushing-driven one
+    assert obs["certificate_multibody"]["certified"] and "leg-force observer" in obs["certificate_multibody"]["covers"]
+    legs, bush = (np.array(list(mb[f"suppression_{k}_percent"].values())) for k in ("legs", "bushing"))
+    assert np.all(np.abs(legs - bush) <= 1.0), (legs, bush)
     assert ext["tuning"]["accepted"]
     assert min(min(c["suppression_percent"].values()) for c in ext["tuning"]["campaign"]["conditions"]) >= 95.0
     assert ext["delay"]["tuned"]["robust_samples"] >= 5 and ext["delay"]["design"]["robust_samples"] >= 0
-    from hexalign.design.spec import load_design  # noqa: PLC0415 - the tuned design file written beside the report loads
-
+    # the tuned design file written beside the report loads
     assert load_design(out / "ms17_657_tuned.toml").name == "ms17_657_tuned"
     # the HTML is self-contained: every figure embedded as PNG data, every table rendered
     from html.parser import HTMLParser

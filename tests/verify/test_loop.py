@@ -135,17 +135,6 @@ def test_multibody_plant_short_run(design, model):
     assert np.abs(rest.workpiece_pose[-1] - rest.workpiece_target[-1]).max() < 5e-6
 
 
-def test_multibody_headline_agrees_with_rigid_drive(design, model, headline):
-    """Condition 6 on the Pinocchio assembly: final pose within spec and mean internal forces
-    within 10 % of the rigid-drive run, with and without admittance (seed 0)."""
-    spec = design.acceptance
-    for rec in simulate(model, run_specs(build_plan(design), [6], 1), "multibody"):
-        err = final_pose_error(rec)
-        assert np.all(np.abs(err[:3]) <= spec.position) and np.all(np.abs(err[3:]) <= spec.orientation)
-        ratio = mean_abs_internal(rec) / mean_abs_internal(headline[rec.label])
-        assert np.all(np.abs(ratio - 1) <= 0.10), ratio
-
-
 def _legs_runs(design, seconds: float, noise: float):
     """Condition 6 cut to ``seconds``: admittance from the bushing, from the legs, and none."""
     n = int(round(seconds / design.simulation.control_period)) + 1
