@@ -65,6 +65,8 @@ class Cell:
         Plant steps per control period on the multibody fidelity.
     sensors : SensorsSpec
         The bushing's and the legs' force channels (filter and delay).
+    source : str
+        The design file the cell was built from (for messages).
     """
 
     geometry: StewartGeometry
@@ -79,6 +81,7 @@ class Cell:
     stroke_overrun: str
     multibody_substeps: int
     sensors: SensorsSpec = SensorsSpec()
+    source: str = ""
 
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +106,7 @@ class Cell:
         """
         sensor = self.sensors.bushing
         if sensor.filter_order:
-            raise SensorError(f"the bushing sensor's filter ({sensor.describe()}) is not in the rigid-drive "
+            raise SensorError(f"{self.source}: the bushing sensor's filter ({sensor.describe()}) is not in the rigid-drive "
                               "loop model: certify on the multibody linearisation (hexalign certify, its default "
                               "fidelity), or set [sensors.bushing] filter_order = 0")
         pose = self.secondary_home if secondary_pose is None else secondary_pose
@@ -146,7 +149,8 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 gains if gains is not None else admittance_gains(design), design.actuator,
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
                 design.simulation.control_period, design.disturbances.clearance.radial_clearance,
-                design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors)
+                design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors,
+                str(design.source))
 
 
 def build_plan(design: Design) -> CampaignPlan:

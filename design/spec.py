@@ -476,8 +476,7 @@ def _sensors(path: Path, raw: dict[str, Any] | None) -> SensorsSpec:
             channels[name] = SensorSpec(table["filter_order"], float("inf") if corner is None else corner,
                                         table["delay_samples"])
         except SensorError as exc:
-            raise DesignError(f"{path}: [sensors.{name}] {exc} (filter_corner_Hz, filter_order, "
-                              "delay_samples); fix the key") from None
+            raise DesignError(f"{path}: [sensors.{name}] {exc}; fix the key") from None
     return SensorsSpec(**channels)
 
 

@@ -159,13 +159,17 @@ def linearise_observer(geometry: StewartGeometry, workpiece: WorkpieceGeometry, 
     axial_forces = np.asarray(axial_forces, dtype=float)
     zero = np.zeros(12)
 
+    obs = LegForceObserver(geometry, workpiece, masses, period)
+    start = obs._guess.copy()
+
     def estimate(ext: np.ndarray, rate: np.ndarray, previous: np.ndarray, force: np.ndarray) -> np.ndarray:
-        obs = LegForceObserver(geometry, workpiece, masses, period)
+        obs._guess, obs._last_rate = start.copy(), None
         obs.update(ext, previous, force)             # sets the previous pose rate
         return obs.update(ext, rate, force).bushing_wrench
 
     steps = (1e-7, 1e-5, 1e-5, 1.0)                  # m, m/s, m/s, N
     base = (extensions, zero, zero, axial_forces)
+    at_base = estimate(*base)
     out = []
     for which, h in enumerate(steps):
         cols = []
@@ -173,6 +177,9 @@ def linearise_observer(geometry: StewartGeometry, workpiece: WorkpieceGeometry, 
             plus, minus = [b.copy() for b in base], [b.copy() for b in base]
             plus[which][j] += h
             minus[which][j] -= h
-            cols.append((estimate(*plus) - estimate(*minus)) / (2 * h))
+            if which == 3:                           # affine in the forces: one side is exact
+                cols.append((estimate(*plus) - at_base) / h)
+            else:
+                cols.append((estimate(*plus) - estimate(*minus)) / (2 * h))
         out.append(np.array(cols).T)
     return LinearObserver(*out)

@@ -54,7 +54,8 @@ class SensorSpec:
         if not 0 <= self.filter_order <= MAX_ORDER:
             raise SensorError(f"filter_order must be 0 .. {MAX_ORDER}, got {self.filter_order}")
         if self.filter_order > 0 and not (np.isfinite(self.corner) and self.corner > 0):
-            raise SensorError(f"a filter of order {self.filter_order} needs a corner > 0 Hz, got {self.corner}")
+            raise SensorError(f"a filter of order {self.filter_order} needs its corner frequency > 0 Hz "
+                              f"(filter_corner_Hz), got {self.corner}")
         if self.delay_samples < 0:
             raise SensorError(f"delay_samples must be >= 0, got {self.delay_samples}")
 

@@ -26,6 +26,7 @@ a refusal of a stable loop (a numerical limit) says so.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import time
 from dataclasses import dataclass, replace
@@ -256,22 +257,23 @@ def mode_text(z: complex, period: float) -> str:
             f"({wn:.1f} rad/s), damping ratio {zeta:.4f}")
 
 
-def _tightest_rate(a: np.ndarray, norm: float, radius: float,
+def _attempt(a: np.ndarray, rho: float) -> tuple[float, np.ndarray, list[float], float] | None:
+    """The Lyapunov P of ``A / rho`` when it passes :func:`synthesis.certificate.scaled_lyapunov_check`:
+    (rho, P, [worst margin], min eig P with its bound), else None."""
+    p = _lyapunov(a, rho)
+    if p is None:
+        return None
+    pmin, worst = scaled_lyapunov_check([a], p, rho)
+    return (rho, p, [worst], pmin) if pmin > 0 and worst < 0 else None
+
+
+def _tightest_rate(a: np.ndarray, radius: float,
                    steps: int = 14) -> tuple[float, np.ndarray, list[float], float] | None:
     """Bisect the smallest rho in (radius, 1) whose Lyapunov P of ``A / rho`` passes the re-check.
 
-    Returns (rho, P, margins, min eig P) of :func:`synthesis.certificate.scaled_lyapunov_check`
-    (its bounds included), or None when no rho below 1 passes.
+    Returns (rho, P, margins, min eig P) of :func:`_attempt`, or None when no rho below 1 passes.
     """
-    del norm
-
-    def attempt(rho: float):
-        p = _lyapunov(a, rho)
-        if p is None:
-            return None
-        pmin, worst = scaled_lyapunov_check([a], p, rho)
-        return (rho, p, [worst], pmin) if pmin > 0 and worst < 0 else None
-
+    attempt = functools.partial(_attempt, a)
     best = None
     lo, hi = radius, 1.0
     for rho in (1 - 0.5 * (1 - radius), 1 - 0.05 * (1 - radius), 1 - 0.005 * (1 - radius)):
@@ -292,7 +294,7 @@ def _tightest_rate(a: np.ndarray, norm: float, radius: float,
     return best
 
 
-def _common_rate(mats: list[np.ndarray], norms: list[float], p: np.ndarray) -> tuple[float, list[float]] | None:
+def _common_rate(mats: list[np.ndarray], p: np.ndarray) -> tuple[float, list[float]] | None:
     """The rate one P proves for every matrix (max_v ||L^T A_v L^-T||, P = L L^T), re-checked; None
     when it is not below 1."""
     try:
@@ -303,7 +305,6 @@ def _common_rate(mats: list[np.ndarray], norms: list[float], p: np.ndarray) -> t
     if rate >= 1:
         return None
     rho = min(1.0, rate * (1 + 1e-9))
-    del norms
     pmin, worst = scaled_lyapunov_check(mats, p, rho)
     return (rho, [worst]) if pmin > 0 and worst < 0 else None
 
@@ -350,13 +351,16 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
         where = f"; {describe(vec[:parts.plant.states])}" if describe is not None else ""
         return verdict(False, f"gain set (M, D, K factors) {factors[worst]} is unstable: "
                               f"{mode_text(z, parts.period)}{where}", status="unstable")
-    rates, margins, pmins = [], [], []
+    rates, order, margins, pmins = [], [], [], []
     # one set of coordinates (the nominal loop's balancing, exact) for every gain set
     scale = _coordinates(mats[0], float(radii[0]))
     in_t = [a * scale[None, :] / scale[:, None] for a in mats]
-    norms = [float(np.linalg.norm(a, 2)) for a in in_t]
-    for f, a, a_t, norm, r in zip(factors, mats, in_t, norms, radii):
-        found = _tightest_rate(a_t, norm, r, steps)
+    # the slowest gain set first, bisected; another one proven at that rate already does not change the
+    # certificate's rate (the largest of them), so it is bisected only when it fails there
+    for i in np.argsort(radii)[::-1]:
+        f, a, a_t, r = factors[i], mats[i], in_t[i], radii[i]
+        found = _attempt(a_t, max(rates)) if rates else None
+        found = found or _tightest_rate(a_t, r, steps)
         if found is None:
             z, _ = slowest_mode(a)
             return verdict(False, f"gain set {f}: no Lyapunov function passes the numpy re-check below rate 1 "
@@ -364,14 +368,17 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
                            status="recheck_failed")
         rho, p, m, pmin = found
         rates.append(rho)
+        order.append(int(i))
         margins += m
         pmins.append(pmin)
+    # per gain set (in the order of ``factors``): the rate it is proven at
+    vertex_rates = [rates[order.index(i)] for i in range(len(factors))]
     extra: dict[str, Any] = {"states": int(mats[0].shape[0]), "spectral_radius": float(max(radii)),
-                             "vertex_rates": rates, "balancing_range": float(scale.max() / scale.min())}
+                             "vertex_rates": vertex_rates, "balancing_range": float(scale.max() / scale.min())}
     text, checked = claim, 0
     if drift > 0:
         loose = _lyapunov(in_t[0], 1 - 0.05 * (1 - radii[0]))
-        common = None if loose is None else _common_rate(in_t, norms, loose)
+        common = None if loose is None else _common_rate(in_t, loose)
         extra["switching"] = common is not None
         if common is not None:
             text += f"; one of them serves all 8 (rate {common[0]:.6f}): stable under arbitrary switching"

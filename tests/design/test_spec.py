@@ -86,6 +86,12 @@ CASES = {
     "bad choice": ('fidelity = "rigid-drive"', 'fidelity = "adams"',
                    r"\[simulation\] fidelity must be one of 'rigid-drive', 'multibody'"),
     "toml syntax": ("[platform]", "[platform", r"TOML syntax error"),
+    "filter without corner": ("filter_corner_Hz = 250.0\ndelay_samples = 1", "delay_samples = 1",
+                              r"\[sensors.legs\] a filter of order 2 needs its corner frequency > 0 Hz \(filter_corner_Hz\)"),
+    "negative sensor delay": ("delay_samples = 1 ", "delay_samples = -1 ",
+                              r"\[sensors.legs\] delay_samples must be >= 0, got -1"),
+    "filter order too high": ("filter_order = 2 ", "filter_order = 9 ",
+                              r"\[sensors.legs\] filter_order must be 0 .. 8, got 9"),
     "window wider than stroke": ("stroke_max_extension_mm = 179.0", "stroke_max_extension_mm = 189.0",
                                  r"stroke window is 190 mm wide, more than stroke_mm = 180"),
 }
@@ -119,6 +125,14 @@ def test_unreadable_files(tmp_path, capsys):
 def test_design_text_is_never_executed(tmp_path):
     path = _variant(tmp_path, 'name = "ms17_657"', 'name = "__import__(\'os\').system(\'false\')"')
     assert load_design(path).name == "__import__('os').system('false')"
+
+
+def test_a_filtered_bushing_channel_is_refused_by_the_rigid_drive_certificate(tmp_path, capsys):
+    path = _variant(tmp_path, "filter_order = 0 ", "filter_corner_Hz = 250.0\nfilter_order = 2 ")
+    assert load_design(path).sensors.bushing.filter_order == 2
+    assert main(["certify", str(path), "--fidelity", "rigid-drive"]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "not in the rigid-drive loop model" in err and "Traceback" not in err
 
 
 def test_optional_weights_may_be_left_out(tmp_path):

@@ -228,6 +228,6 @@ def test_the_rate_search_keeps_only_what_the_recheck_proves():
 
     a = np.array([[0.9, 1e4, 0.0], [0.0, 0.9, 1e4], [0.0, 0.0, 0.9]])
     scale = _coordinates(a, 0.9)
-    found = _tightest_rate(a * scale[None, :] / scale[:, None], 1.0, 0.9)
+    found = _tightest_rate(a * scale[None, :] / scale[:, None], 0.9)
     assert found is not None and 0.9 + 1e-5 < found[0] < 0.95
     assert _second_proof(a, found[0])
