@@ -25,6 +25,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--delay-limit", type=int, default=30)
     parser.add_argument("--no-record", action="store_true")
+    parser.add_argument("--only", choices=("bushing", "legs"), help="one force source's rows only (not recorded)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     import hexalign  # noqa: PLC0415
@@ -44,6 +45,8 @@ def main() -> None:
             "certify wall s | multibody run: tracking below 10 Hz (%, Fy Fz) | suppression legs (%, Fy Fz Mx) |",
             "|---|---|---|---|---|---|---|---|"]
     for source, sensor in variants:
+        if args.only and source != args.only:
+            continue
         sensors = SensorsSpec(bushing=sensor) if source == "bushing" else SensorsSpec(legs=sensor)
         variant = dataclasses.replace(design, sensors=sensors,
                                       admittance=dataclasses.replace(design.admittance, force_source=source))
@@ -56,10 +59,13 @@ def main() -> None:
             ad = variant.admittance
             legs = dataclasses.replace(specs[0], label="legs", force_source="legs",
                                        sensor_noise=ad.leg_force_noise_fraction, sensor_seed=ad.leg_force_noise_seed)
-            rec_legs, rec_none = simulate(build_cell(variant).loop_model(controller), [legs, specs[1]], "multibody")
-            entry = _observer_entries(rec_legs, rec_none, variant.simulation.control_period)
+            bushing = dataclasses.replace(specs[0], force_source="bushing")
+            recs = simulate(build_cell(variant).loop_model(controller), [legs, bushing, specs[1]], "multibody")
+            entry = _observer_entries(*recs, variant.simulation.control_period)
             band, sup = entry["tracking_error_band_percent"], entry["suppression_legs_percent"]
-            run = (f"{band['Fy']:.2f}, {band['Fz']:.2f} | {sup['Fy']:.2f}, {sup['Fz']:.2f}, {sup['Mx']:.2f}")
+            ref = entry["suppression_bushing_percent"]
+            run = (f"{band['Fy']:.2f}, {band['Fz']:.2f} | {sup['Fy']:.2f}, {sup['Fz']:.2f}, {sup['Mx']:.2f} "
+                   f"(bushing-driven {ref['Fy']:.2f}, {ref['Fz']:.2f}, {ref['Mx']:.2f})")
         else:
             run = "| "
         rows.append(f"| {source} | {sensor.describe()} | {cert.certified} | {cert.decay_rate:.6f} | "
@@ -73,13 +79,13 @@ def main() -> None:
         "Default `hexalign.certify` on the multibody linearisation (three loads, nominal and robust, along the "
         "motions) with its delay margin; the legs rows also run the headline condition 6 on the multibody plant "
         "(4 s, seed 0, 1 % force noise): the observer's tracking error against the true internal force and "
-        "its suppression against the run without admittance. The delay margin counts samples beyond the "
-        "channel's own.",
+        "its suppression against the run without admittance, beside the bushing-driven run's (ideal bushing "
+        "channel). The delay margin counts samples beyond the channel's own.",
         "",
         *rows,
     ])
     print(body)
-    if not args.no_record:
+    if not (args.no_record or args.only):
         record("sensors", body)
 
 
