@@ -9,8 +9,12 @@ a minimal state) sampled exactly at the control period (ZOH of the held servo co
     u = C_k x_k + D_k e,  x_k+ = A_k x_k + B_k e                       (twelve per-leg controllers)
     x_a+ = A_a x_a + B_a T^T F_mea   (or through d samples of wrench delay)   (admittance, eq. 15)
 
-as the simulation steps it (:mod:`verify.loop`). The state is far larger than the rigid-drive
-loop's (48 plant + 12 nk controller + 12 admittance + 6 d delay states) and a common-P LMI of that
+as the simulation steps it (:mod:`verify.loop`). F_mea is what the force sensor hands over
+(:mod:`models.sensors`): its analog filter's states are appended to the plant before the exact
+sampling, its delay is a line of samples; with ``force_source = "legs"`` the reading is the
+leg-force observer's estimate, linearised (:func:`models.observer.linearise_observer`), from the
+legs' forces, extensions and rates through the same channel. The state is far larger than the
+rigid-drive loop's (48 plant + filter + 12 nk controller + 12 admittance + delay-line states) and a common-P LMI of that
 size does not fit here (cvxpy's canonicalisation alone passed 4.8 GB), so the certificates are
 Lyapunov equations: for each gain set, P solves the Stein equation of ``A / rho`` (squared Smith
 doubling), with rho bisected down to the tightest rate whose numpy re-check passes (eigenvalues of
