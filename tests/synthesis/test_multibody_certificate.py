@@ -219,7 +219,8 @@ def test_scaled_recheck_accepts_wide_lyapunov_functions_and_refuses_rounding():
     assert worst > 0
 
 
-def test_the_rate_search_keeps_only_what_the_recheck_proves():
+@pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")   # the second proof's solve is ill-conditioned
+def test_the_rate_search_keeps_only_what_the_recheck_proves():                  # by design; its answer is checked
     """A defective (Jordan) loop: a Stein solution exists for every rate above 0.9, but near 0.9 its
     decrease is below what floating point resolves. The search stops where the re-check still passes,
     and that rate is proven by the second method; a search that believed the solver would go on to
