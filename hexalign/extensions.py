@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Callable
 
@@ -20,6 +18,7 @@ from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import max_certified_delay
 from .verify.campaign import run_specs
 from .verify.loop import RunRecord, simulate
+from .verify.pools import process_pool
 from .outputs import pose_keyed
 from .verify.metrics import COMPONENTS, final_pose_error, mean_abs_internal, suppression, tracking_error
 
@@ -102,8 +101,7 @@ def delay_study(design: Design, controller: Any, gains: dict[str, AdmittanceGain
     matrices = tuple(np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D))
     jobs = [(cell, matrices, controller.dt, g, drift, limit) for g in gains.values()]
     if workers > 1 and len(jobs) > 1:
-        # spawn, not fork: Clarabel's worker threads in this process would deadlock a forked child
-        with ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn")) as pool:
+        with process_pool(min(workers, len(jobs))) as pool:
             found = list(pool.map(_robust_delay, jobs))
     else:
         found = [_robust_delay(job) for job in jobs]

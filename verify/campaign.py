@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -19,6 +18,7 @@ import numpy as np
 
 from ..models.errors import HexalignError
 from .disturbance import asynchrony, drift_schedule, leg_step
+from .pools import process_pool
 from .loop import LoopModel, RunRecord, RunSpec, simulate
 from .files import POSE_AXES, WRENCH_AXES, JsonResult, keyed
 from .metrics import Acceptance, acceptance, final_leg_error, final_pose_error, mean_abs_internal, suppression
@@ -146,7 +146,7 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
         return out
     chunks = [specs[i::workers] for i in range(workers)]
     records: dict[str, RunRecord] = {}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with process_pool(workers) as pool:
         done = 0
         for chunk_records in pool.map(_simulate_chunk, [(model, c, fidelity) for c in chunks if c]):
             for rec in chunk_records:

@@ -13,7 +13,6 @@ The same task function runs on local processes (default), on a Dask ``LocalClust
 from __future__ import annotations
 
 import json
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -22,6 +21,7 @@ import numpy as np
 from .files import atomic_write_text, to_json
 from ..models.errors import HexalignError
 from .campaign import CampaignPlan, run_specs
+from .pools import process_pool
 from .loop import LoopModel, simulate
 from .metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
 
@@ -139,7 +139,7 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
                 if progress:
                     progress(f"{finished}/{seeds} seeds")
         else:
-            with ProcessPoolExecutor(max_workers=processes) as pool:
+            with process_pool(processes) as pool:
                 for records in pool.map(_local_task, [(plan, model, conditions, s) for s in todo]):
                     _write(store, records)
                     finished += 1

@@ -236,3 +236,19 @@ def test_the_drift_schedule_switches_the_loops_admittance(design, model):
     np.testing.assert_allclose(rec.compensation, with_drift, atol=1e-9 * scale.max(), rtol=1e-7)
     # and the schedule matters at this tolerance: ignoring it would be caught
     assert np.max(np.abs(without - rec.compensation) / scale) > 1e-4
+
+
+def test_pools_spawn_and_run_after_a_clarabel_solve(design, model):
+    """Worker pools start by spawn: a child forked after Clarabel's threads ran can deadlock. A campaign
+    chunked on two workers right after a Clarabel solve in this process equals the serial one."""
+    from hexalign.synthesis.sdp import lyapunov_lmi
+    from hexalign.verify.pools import process_pool
+
+    assert lyapunov_lmi([np.diag([0.5, 0.2])], 0.9)[0] == "optimal"        # Clarabel ran here
+    with process_pool(1) as pool:
+        assert pool._mp_context.get_start_method() == "spawn"
+    specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:200], asynchrony=s.asynchrony[:200])
+             for s in run_specs(build_plan(design), [3], 1)]
+    pooled, serial = simulate_runs(model, specs, workers=2), simulate(model, specs)
+    for a, b in zip(pooled, serial):
+        np.testing.assert_array_equal(a.internal_force, b.internal_force)
