@@ -540,6 +540,9 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
 
     Raises
     ------
+    ValueError
+        A bad argument: an unknown method, a relaxation out of range, a discrete-time plant (this
+        synthesis is continuous), measurement and control counts that leave no performance channel.
     HinfError
         The problem is infeasible, not stabilisable, refused by the Riccati route, or the
         delivered controller fails the independent check.
@@ -548,7 +551,7 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
         raise ValueError(f"method must be 'lmi' or 'riccati', got {method!r}")
     if not 0 < relaxation <= 0.5:
         raise ValueError(f"relaxation must be in (0, 0.5], got {relaxation}")
-    P = ct.ss(P)
+    P = _continuous_plant(P, nmeas, ncon)
     start = time.perf_counter()
     route = _lmi_route if method == "lmi" else _riccati_route
     gamma_opt, status, K, scaling, singular, notes = route(P, nmeas, ncon, relaxation, gamma_tol)
@@ -582,10 +585,26 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
                       singular, tuple(notes))
 
 
+def _continuous_plant(P: ct.LTI, nmeas: int, ncon: int) -> ct.StateSpace:
+    """``P`` as a StateSpace, refused (ValueError) when discrete or when nmeas and ncon leave no
+    performance channel."""
+    P = ct.ss(P)
+    if P.isdtime(strict=True):
+        # the LMIs and the Riccati equations here are the continuous-time ones: a sampled plant would
+        # be synthesised as if continuous and refused with a false diagnosis (e.g. "not detectable")
+        raise ValueError(f"the H-infinity synthesis is in continuous time; the plant given is discrete "
+                         f"(dt = {P.dt:g} s). Give the continuous generalized plant and discretise the "
+                         "controller, as hexalign.synthesize does")
+    if not (0 < nmeas < P.noutputs and 0 < ncon < P.ninputs):
+        raise ValueError(f"nmeas and ncon must leave performance channels: the plant has {P.noutputs} outputs "
+                         f"and {P.ninputs} inputs, got nmeas = {nmeas}, ncon = {ncon}")
+    return P
+
+
 def optimal_gamma(P: ct.StateSpace, nmeas: int, ncon: int,
                   method: Literal["lmi", "riccati"] = "lmi", gamma_tol: float = 1e-4) -> float:
     """The optimal gamma alone (no controller), verified as in :func:`hinf_synthesis`."""
-    P = ct.ss(P)
+    P = _continuous_plant(P, nmeas, ncon)
     p = partition(P, nmeas, ncon)
     if method == "lmi":
         return _gamma_lmi(_scale(p)[0].p, p)[0]
