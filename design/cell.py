@@ -21,6 +21,7 @@ from ..synthesis.admittance import AdmittanceGains
 from ..synthesis.certificate import LoopParts, loop_parts
 from ..synthesis.weights import make_weight
 from ..verify.campaign import CampaignPlan, ConditionSpec
+from ..verify.faults import SensorFault
 from ..verify.loop import LoopModel
 from .spec import ActuatorSpec, Design, SensorsSpec, stewart_geometry, workpiece_geometry
 
@@ -67,6 +68,8 @@ class Cell:
         The bushing's and the legs' force channels (filter and delay).
     source : str
         The design file the cell was built from (for messages).
+    faults : tuple of SensorFault
+        Faults injected into every simulated run (``[[faults]]``).
     """
 
     geometry: StewartGeometry
@@ -82,6 +85,7 @@ class Cell:
     multibody_substeps: int
     sensors: SensorsSpec = SensorsSpec()
     source: str = ""
+    faults: tuple[SensorFault, ...] = ()
 
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +123,7 @@ class Cell:
         return LoopModel.build(self.geometry, self.workpiece, controller, self.actuator, self.gains,
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
                                self.clearance, self.stroke_overrun, self.multibody_substeps,
-                               self.sensors.bushing, self.sensors.legs)
+                               self.sensors.bushing, self.sensors.legs, self.faults)
 
 
 def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
@@ -150,7 +154,7 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
                 design.simulation.control_period, design.disturbances.clearance.radial_clearance,
                 design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors,
-                str(design.source))
+                str(design.source), design.faults)
 
 
 def build_plan(design: Design) -> CampaignPlan:

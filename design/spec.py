@@ -20,6 +20,7 @@ from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context
 from ..models.errors import KinematicsError
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorError, SensorSpec
+from ..verify.faults import FAULT_KINDS, SensorFault
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
 __all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
@@ -96,6 +97,9 @@ SCHEMA = Table((
                          F("filter_corner", "Hz", bound="positive", required=False),
                          F("delay_samples", kind="int", bound="nonneg")), required=False))
         for channel in ("bushing", "legs")), required=False)),
+    # faults injected into every run (optional): the bushing channel drops out or sticks
+    ("faults", TableArray(Table((F("kind", kind="str", choices=FAULT_KINDS), F("start", "s", bound="nonneg"),
+                                 F("duration", "s", bound="positive"))), required=False)),
     ("disturbances", Table((
         ("asynchrony", Table((
             F("seed", kind="int", bound="nonneg"),
@@ -368,6 +372,7 @@ class Design:
     acceptance: AcceptanceSpec
     reference: ReferenceSpec | None = None
     sensors: SensorsSpec = SensorsSpec()
+    faults: tuple[SensorFault, ...] = ()
 
     def condition(self, condition_id: int) -> Condition:
         """The condition with Table 5 number ``condition_id``."""
@@ -460,6 +465,7 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
         acceptance=AcceptanceSpec(**v["acceptance"]),
         reference=_reference(path, v["reference"], {c.id for c in conditions}),
         sensors=_sensors(path, v["sensors"]),
+        faults=tuple(SensorFault(f["kind"], f["start"], f["duration"]) for f in v["faults"] or ()),
     )
     _check_consistency(design)
     return design

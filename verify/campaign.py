@@ -159,7 +159,8 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
 
 @dataclass(frozen=True)
 class RunSummary(JsonResult):
-    """The end of one run (SI): final pose error, legs, mean internal force, stroke events."""
+    """The end of one run (SI): final pose error, legs, mean internal force, stroke events, and the
+    faulty force readings the loop detected (when, what, how it reacted)."""
 
     SCHEMA = "hexalign.run/1"
     label: str
@@ -170,12 +171,14 @@ class RunSummary(JsonResult):
     duration: float                  # s
     sim_wall: float                  # s
     stroke_events: int
+    faults_detected: tuple[dict[str, Any], ...] = ()   # the loop's detections of faulty readings
 
     @classmethod
     def of(cls, record: RunRecord, admittance: bool) -> "RunSummary":
         return cls(record.label, admittance, final_pose_error(record),
                    float(np.abs(final_leg_error(record)).max()), mean_abs_internal(record),
-                   float(record.time[-1]), float(record.wall_time), int(record.info["stroke_events"]))
+                   float(record.time[-1]), float(record.wall_time), int(record.info["stroke_events"]),
+                   tuple(record.info.get("faults_detected", ())))
 
     def _payload(self) -> dict[str, Any]:
         return {"label": self.label, "admittance": self.admittance,
@@ -183,7 +186,8 @@ class RunSummary(JsonResult):
                 "final_orientation_error_deg": keyed(POSE_AXES[3:], np.rad2deg(self.final_error[3:])),
                 "leg_error_final_max_mm": self.leg_error_final_max * 1e3,
                 "internal_force_mean_abs_N_Nm": keyed(WRENCH_AXES, self.internal_force_mean_abs),
-                "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events}
+                "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events,
+                "faults_detected": list(self.faults_detected)}
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ the plants of :mod:`verify.plants`, the bushing from the poses) are here and the
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any
@@ -39,6 +40,7 @@ from ..models.kinematics import forward_kinematics, inverse_kinematics
 from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map
+from .faults import ChannelMonitor, inject
 from .model import LoopModel, RunSpec
 from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
@@ -157,6 +159,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     rec_p2 = np.empty((n, nr, 6))
     rec_force = np.empty((n, nr, 12))
     events: list[list[str]] = [[] for _ in runs]
+    monitor, stuck_values = ChannelMonitor(nr, model.period), {}
     for k in range(n):
         t = time[k]
         _follow_drift(model, runs, k, admittance, factors_now)
@@ -182,14 +185,17 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
                     leg_channel.feed(np.hstack([force_j[legs_runs], ext_j[legs_runs], rate_j[legs_runs]]))
         bushing_channel.feed(f_mea)
         f_in = f_mea - f_sync[k]                                               # the true internal force
-        drive = bushing_channel.sample() - f_sync[k]                           # what the admittance reads
+        reading = inject(model.faults, t, bushing_channel.sample(), stuck_values)
+        valid = monitor.update(k, reading)                                     # faults caught, not known
+        drive = np.where(valid[:, None], reading, 0.0) - f_sync[k]            # what the admittance reads
         if leg_channel is not None:
             leg_channel.feed(np.hstack([true_axial, actual[legs_runs], rate[legs_runs]]))
-            reading = leg_channel.sample()
+            leg_reading = leg_channel.sample()
         for i, r in enumerate(legs_runs):
-            measured = reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
-            seen_ext = reading[i, 12:24] + leg_step[k, r]
-            seen_rate = reading[i, 24:]
+            valid[r] = True                                                    # the bushing is not read
+            measured = leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
+            seen_ext = leg_reading[i, 12:24] + leg_step[k, r]
+            seen_rate = leg_reading[i, 24:]
             try:
                 est = observers[r].update(seen_ext, seen_rate, measured)
             except ObserverError as exc:
@@ -201,7 +207,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         err = cmd - ext
         u, xk = controllers.step(xk, err)
         plant.advance(u)
-        xa = admittance.step(xa, gen_force)
+        # a run whose reading is invalid holds its compensation: position kept, velocity zeroed
+        xa = np.where(valid[:, None], admittance.step(xa, gen_force), np.concatenate([xa[:, :6], 0 * xa[:, 6:]], 1))
         bad = ~(plant.finite() & np.all(np.isfinite(xa), axis=1))
         if np.any(bad):
             raise LoopError(f"run '{labels[int(np.flatnonzero(bad)[0])]}' at t = {t:.3f} s: the state is not "
@@ -213,7 +220,9 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
                       rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
                       {"batch": nr, "fidelity": fidelity, "stroke_events": len(events[r]),
                        "first_stroke_event": events[r][0] if events[r] else "",
-                       "force_source": run.force_source if r in observers else "bushing"},
+                       "force_source": run.force_source if r in observers else "bushing",
+                       "faults_injected": [dataclasses.asdict(f) for f in model.faults],
+                       "faults_detected": monitor.events[r]},
                       rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None,
                       rec_p2[:, r])
             for r, run in enumerate(runs)]

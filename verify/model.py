@@ -14,6 +14,7 @@ from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorSpec
 from ..synthesis.admittance import AdmittanceGains
 from .disturbance import DriftSchedule
+from .faults import SensorFault
 
 __all__ = ["LoopModel", "RunSpec"]
 
@@ -38,12 +39,14 @@ class LoopModel:
     substeps: int = 4         # plant steps per control period (multibody only)
     bushing_sensor: SensorSpec = SensorSpec()   # the bushing's force/torque channel
     leg_sensor: SensorSpec = SensorSpec()       # the legs' axial force channels (observer input)
+    faults: tuple[SensorFault, ...] = ()        # injected faults of the bushing channel
 
     @classmethod
     def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
               gains: AdmittanceGains, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float,
               masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4,
-              bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec()) -> "LoopModel":
+              bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec(),
+              faults: tuple[SensorFault, ...] = ()) -> "LoopModel":
         """The model from the cell's objects.
 
         ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
@@ -53,7 +56,7 @@ class LoopModel:
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
         return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
-                   stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor)
+                   stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults))
 
 
 @dataclass(frozen=True)

@@ -142,3 +142,14 @@ def test_optional_weights_may_be_left_out(tmp_path):
     path = tmp_path / "no_w3.toml"
     path.write_text(text[:start] + text[end:])
     assert load_design(path).weights.W3 is None
+
+
+def test_faults_are_read_and_a_bad_kind_is_refused(tmp_path, capsys):
+    path = tmp_path / "faulty.toml"
+    path.write_text(BASE_TEXT + '\n[[faults]]\nkind = "force_sensor_dropout"\nstart_s = 1.5\nduration_s = 0.1\n')
+    (fault,) = load_design(path).faults
+    assert (fault.kind, fault.start, fault.duration) == ("force_sensor_dropout", 1.5, 0.1)
+    path.write_text(BASE_TEXT + '\n[[faults]]\nkind = "sensor_on_fire"\nstart_s = 1.5\nduration_s = 0.1\n')
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and "kind must be one of" in err and "force_sensor_stuck" in err

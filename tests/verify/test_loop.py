@@ -52,6 +52,8 @@ def test_drift_schedule_one_jump_per_segment():
 
 def test_headline_meets_specs(design, headline):
     spec = design.acceptance
+    # no fault injected, none detected (the bushing monitor raises no false alarm in 16 runs)
+    assert not any(r.info["faults_detected"] for r in headline.values())
     sup, without = [], []
     for s in range(design.simulation.seeds):
         w, wo = headline[f"c6/adm/s{s}"], headline[f"c6/none/s{s}"]

@@ -1,0 +1,99 @@
+"""Faults of the bushing's force/torque channel, injected into a run and caught by the loop.
+
+Two kinds, declared in a design's ``[[faults]]`` tables (``kind``, ``start_s``, ``duration_s``):
+
+- ``force_sensor_dropout``: the reading is NaN over ``[start, start + duration)``;
+- ``force_sensor_stuck``: the reading holds the value it had at ``start`` over the same window.
+
+The loop does not know what was injected: a :class:`ChannelMonitor` judges each sample. A reading
+that is not finite is invalid; so is one that repeats bit for bit for :data:`FROZEN_SAMPLES` samples
+after it has varied (a live channel never does: its signal moves, and a real one has noise; a channel
+that has never varied, e.g. a cell at rest before its motion, is not judged frozen). While the
+reading is invalid the admittance's compensation is held (its position kept, its velocity zeroed)
+and the run goes on; each detection is reported with when it started and cleared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["FAULT_KINDS", "FROZEN_SAMPLES", "SensorFault", "inject", "ChannelMonitor"]
+
+FAULT_KINDS = ("force_sensor_dropout", "force_sensor_stuck")
+FROZEN_SAMPLES = 5
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """One injected fault of the bushing channel: ``kind`` of :data:`FAULT_KINDS`, ``start`` and
+    ``duration`` in s."""
+
+    kind: str
+    start: float
+    duration: float
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ValueError(f"fault kind must be one of {FAULT_KINDS}, got {self.kind!r}")
+        if not (self.start >= 0 and self.duration > 0):
+            raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
+
+    def active(self, t: float) -> bool:
+        return self.start <= t < self.start + self.duration
+
+
+def inject(faults: tuple[SensorFault, ...], t: float, reading: np.ndarray, held: dict[int, np.ndarray]) -> np.ndarray:
+    """The reading (R, 6) with the faults active at ``t`` s applied (a copy); ``held`` keeps each
+    stuck fault's value (keyed by its index) from its first active sample on."""
+    out = reading
+    for i, fault in enumerate(faults):
+        if not fault.active(t):
+            continue
+        out = out.copy()
+        if fault.kind == "force_sensor_dropout":
+            out[:] = np.nan
+        else:
+            out[:] = held.setdefault(i, reading.copy())
+    return out
+
+
+class ChannelMonitor:
+    """Per-run validity of a sampled channel (see the module docstring) and the record of detections.
+
+    Parameters
+    ----------
+    runs : int
+    period : float
+        s (for the reported times).
+    """
+
+    def __init__(self, runs: int, period: float) -> None:
+        self.period = period
+        self._last: np.ndarray | None = None
+        self._repeats = np.zeros(runs, dtype=int)
+        self._varied = np.zeros(runs, dtype=bool)
+        self._invalid = np.zeros(runs, dtype=bool)
+        self.events: list[list[dict[str, object]]] = [[] for _ in range(runs)]
+
+    def update(self, k: int, reading: np.ndarray) -> np.ndarray:
+        """Judge sample ``k`` (R, 6); returns the runs (R,) whose reading is valid now."""
+        finite = np.all(np.isfinite(reading), axis=1)
+        if self._last is None:
+            same = np.zeros(reading.shape[0], dtype=bool)
+        else:
+            same = np.all(reading == self._last, axis=1) & finite
+            self._varied |= finite & ~same & np.all(np.isfinite(self._last), axis=1)
+        self._repeats = np.where(same, self._repeats + 1, 0)
+        self._last = reading.copy()
+        invalid = ~finite | (self._varied & (self._repeats >= FROZEN_SAMPLES - 1))
+        t = k * self.period
+        for r in np.flatnonzero(invalid & ~self._invalid):
+            what = "non-finite reading (dropout)" if not finite[r] else f"frozen reading ({FROZEN_SAMPLES} equal samples)"
+            self.events[r].append({"detected": what, "detected_at_s": t, "cleared_at_s": None,
+                                   "reaction": "admittance compensation held"})
+        for r in np.flatnonzero(~invalid & self._invalid):
+            self.events[r][-1]["cleared_at_s"] = t
+        self._invalid = invalid
+        return ~invalid
