@@ -96,6 +96,34 @@ def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: 
                 factors[r] = f
 
 
+class _Channels:
+    """The runs' sensor channels (:class:`models.sensors.SensorChannels`): the bushing's (R, 6) and,
+    for the runs whose admittance the leg-force observer drives, the legs' forces, extensions and rates
+    (36 per run: the observer's kinematics through a copy of the force channel, matched to it)."""
+
+    def __init__(self, model: LoopModel, plant: Plant, legs_runs: list[int], wrench: np.ndarray,
+                 legs: np.ndarray) -> None:
+        substep = model.period / plant.sensor_substeps
+        self.plant, self.legs_runs = plant, legs_runs
+        self.bushing = SensorChannels(model.bushing_sensor, wrench, substep)
+        self.legs = SensorChannels(model.leg_sensor, legs, substep) if legs_runs else None
+
+    def read(self, k: int, wrench: np.ndarray, legs: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Feed the substeps of the period that ended (none at k = 0) and this sample's signals
+        (wrench (R, 6), legs (L, 36)); the readings handed over now."""
+        if k > 0:
+            lr = self.legs_runs
+            for wrench_j, force_j, ext_j, rate_j in self.plant.interior():
+                self.bushing.feed(wrench_j)
+                if self.legs is not None:
+                    self.legs.feed(np.hstack([force_j[lr], ext_j[lr], rate_j[lr]]))
+        self.bushing.feed(wrench)
+        if self.legs is None:
+            return self.bushing.sample(), None
+        self.legs.feed(legs)
+        return self.bushing.sample(), self.legs.sample()
+
+
 def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive") -> list[RunRecord]:
     """Simulate the runs together (same length N) on a plant fidelity and return their records.
 
@@ -171,26 +199,15 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
         _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
         p2, workpiece, f_mea, force = plant.observe(ext, rate, t, labels)
-        true_axial = np.array([plant.axial_forces(r, f_mea[r], runs[r].load_mass) for r in legs_runs])
+        true_axial = np.array([plant.axial_forces(r, f_mea[r], runs[r].load_mass) for r in legs_runs]).reshape(-1, 12)
+        leg_signals = np.hstack([true_axial, actual[legs_runs], rate[legs_runs]])     # (L, 36)
         if k == 0:
-            substep = model.period / plant.sensor_substeps
-            bushing_channel = SensorChannels(model.bushing_sensor, f_mea, substep)
-            # the observer's kinematics through a copy of the force channel (matched: see models/observer.py)
-            leg_channel = (SensorChannels(model.leg_sensor, np.hstack([true_axial, actual[legs_runs], rate[legs_runs]]),
-                                          substep) if legs_runs else None)
-        else:
-            for wrench_j, force_j, ext_j, rate_j in plant.interior():
-                bushing_channel.feed(wrench_j)
-                if leg_channel is not None:
-                    leg_channel.feed(np.hstack([force_j[legs_runs], ext_j[legs_runs], rate_j[legs_runs]]))
-        bushing_channel.feed(f_mea)
+            channels = _Channels(model, plant, legs_runs, f_mea, leg_signals)
+        bushing_reading, leg_reading = channels.read(k, f_mea, leg_signals)
         f_in = f_mea - f_sync[k]                                               # the true internal force
-        reading = inject(model.faults, t, bushing_channel.sample(), stuck_values)
+        reading = inject(model.faults, t, bushing_reading, stuck_values)
         valid = monitor.update(k, reading)                                     # faults caught, not known
         drive = np.where(valid[:, None], reading, 0.0) - f_sync[k]            # what the admittance reads
-        if leg_channel is not None:
-            leg_channel.feed(np.hstack([true_axial, actual[legs_runs], rate[legs_runs]]))
-            leg_reading = leg_channel.sample()
         for i, r in enumerate(legs_runs):
             valid[r] = True                                                    # the bushing is not read
             measured = leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
