@@ -77,8 +77,10 @@ class ChannelMonitor:
         self._invalid = np.zeros(runs, dtype=bool)
         self.events: list[list[dict[str, object]]] = [[] for _ in range(runs)]
 
-    def update(self, k: int, reading: np.ndarray) -> np.ndarray:
-        """Judge sample ``k`` (R, 6); returns the runs (R,) whose reading is valid now."""
+    def update(self, k: int, reading: np.ndarray, watched: np.ndarray | None = None) -> np.ndarray:
+        """Judge sample ``k`` (R, 6); returns the runs (R,) whose reading is valid now. Only the
+        ``watched`` runs (R,) bool (default all: those whose admittance reads this channel) are judged;
+        the others are valid and get no events."""
         finite = np.all(np.isfinite(reading), axis=1)
         if self._last is None:
             same = np.zeros(reading.shape[0], dtype=bool)
@@ -88,6 +90,8 @@ class ChannelMonitor:
         self._repeats = np.where(same, self._repeats + 1, 0)
         self._last = reading.copy()
         invalid = ~finite | (self._varied & (self._repeats >= FROZEN_SAMPLES - 1))
+        if watched is not None:
+            invalid &= watched
         t = k * self.period
         for r in np.flatnonzero(invalid & ~self._invalid):
             what = "non-finite reading (dropout)" if not finite[r] else f"frozen reading ({FROZEN_SAMPLES} equal samples)"

@@ -188,6 +188,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     rec_force = np.empty((n, nr, 12))
     events: list[list[str]] = [[] for _ in runs]
     monitor, stuck_values = ChannelMonitor(nr, model.period), {}
+    reads_bushing = ~np.isin(np.arange(nr), legs_runs)       # the observer-driven runs do not read it
     for k in range(n):
         t = time[k]
         _follow_drift(model, runs, k, admittance, factors_now)
@@ -206,10 +207,9 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         bushing_reading, leg_reading = channels.read(k, f_mea, leg_signals)
         f_in = f_mea - f_sync[k]                                               # the true internal force
         reading = inject(model.faults, t, bushing_reading, stuck_values)
-        valid = monitor.update(k, reading)                                     # faults caught, not known
+        valid = monitor.update(k, reading, reads_bushing)                      # faults caught, not known
         drive = np.where(valid[:, None], reading, 0.0) - f_sync[k]            # what the admittance reads
         for i, r in enumerate(legs_runs):
-            valid[r] = True                                                    # the bushing is not read
             measured = leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
             seen_ext = leg_reading[i, 12:24] + leg_step[k, r]
             seen_rate = leg_reading[i, 24:]

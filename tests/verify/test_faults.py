@@ -48,3 +48,15 @@ def test_the_monitor_does_not_call_a_cell_at_rest_frozen():
     # the repeated value first appears at index 2; its FROZEN_SAMPLES-th copy (index 6) is refused
     assert valid == [True] * (1 + FROZEN_SAMPLES) + [False] * 4 + [True]
     assert monitor.events[0][0]["detected"].startswith("frozen") and monitor.events[0][0]["cleared_at_s"] is not None
+
+
+def test_a_run_driven_by_the_leg_observer_does_not_read_the_faulty_bushing(design, controller):
+    model = dataclasses.replace(build_cell(design).loop_model(controller),
+                                faults=(SensorFault("force_sensor_dropout", 0.1, 0.05),))
+    n = 300
+    spec = dataclasses.replace(run_specs(build_plan(design), [6], 1)[0], drift=None)
+    spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:n], asynchrony=spec.asynchrony[:n])
+    legs = dataclasses.replace(spec, label="legs", force_source="legs")
+    by_legs, by_bushing = simulate(model, [legs, spec])
+    assert by_legs.info["faults_detected"] == [] and np.all(np.isfinite(by_legs.compensation))
+    assert [e["detected_at_s"] for e in by_bushing.info["faults_detected"]] == [pytest.approx(0.1)]
