@@ -31,6 +31,7 @@ from .models.errors import HexalignError
 from .models.kinematics import inverse_kinematics, pose_jacobian
 from .models.linear_assembly import LinearisationError, body_energy_shares, linearise_assembly
 from .models.observer import linearise_observer
+from .models.sensors import SensorSpec
 from .synthesis.compensation import bushing_map
 from .synthesis.multibody_certificate import MultibodyLoopParts, certify_multibody, max_multibody_delay
 from .verify.files import POSE_AXES, JsonResult, keyed
@@ -221,10 +222,15 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
                                nominal, robust, passivity, tuple(verdicts), _covers(design, "rigid-drive"))
 
 
+def _driving_sensor(design: Design) -> tuple[bool, SensorSpec]:
+    """Whether the leg-force observer drives the admittance, and the channel the admittance reads."""
+    legs = design.admittance.force_source == "legs"
+    return legs, design.sensors.legs if legs else design.sensors.bushing
+
+
 def _covers(design: Design, fidelity: str) -> str:
     """What a certificate of ``design`` on ``fidelity`` models, with the sensor that drives the admittance."""
-    legs = design.admittance.force_source == "legs"
-    sensor = design.sensors.legs if legs else design.sensors.bushing
+    legs, sensor = _driving_sensor(design)
     if fidelity == "rigid-drive":
         note = (f"; the bushing sensor's delay ({design.sensors.bushing.delay_samples} samples) is in it"
                 + ("; the leg-force observer is not: the loop is certified as if the bushing sensor drove "
@@ -264,8 +270,7 @@ class MultibodyCell:
         self.controller = controller
         self.assemblies: dict[str, DualAssembly] = {}
         self.masses = loads_used(design)
-        self.legs_source = design.admittance.force_source == "legs"
-        self.sensor = design.sensors.legs if self.legs_source else design.sensors.bushing
+        self.legs_source, self.sensor = _driving_sensor(design)
 
     def parts(self, load: str, workpiece_pose: np.ndarray, where: str) -> tuple[MultibodyLoopParts, Any]:
         cell = self.cell

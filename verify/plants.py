@@ -64,6 +64,11 @@ class Plant(Protocol):
         sensors' filters."""
         ...
 
+    def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
+        """What the 12 legs' axial force sensors of run ``r`` see now (12,), N, given its bushing
+        wrench ``f_mea`` (6,) and load ``load_mass`` kg (a plant that has its own may ignore them)."""
+        ...
+
 
 def relative_pose(att_pose: np.ndarray, plat_pose: np.ndarray) -> np.ndarray:
     """Pose (R, 6) of the platform frame relative to the attachment frame: translation in the
@@ -238,7 +243,7 @@ class MultibodyPlant:
         assemblies now (the measured extensions are not needed: the assembly has its own)."""
         del ext, rate, t, labels
         p2, workpiece, f_mea = [], [], []
-        for r, (asm, q, v) in enumerate(zip(self.assemblies, self.q, self.v)):
+        for asm, q, v in zip(self.assemblies, self.q, self.v):
             wrench, _ = asm.bushing(q, v)
             f_mea.append(wrench)
             iq = asm.model.joints[asm.workpiece_joint].idx_q
@@ -249,16 +254,21 @@ class MultibodyPlant:
             p2.append(np.concatenate([q[ip:ip + 3], euler_zyx(rot2)]))
         return np.array(p2), np.array(workpiece), np.array(f_mea), self._servo_forces()
 
+    def _servo_force(self, r: int, q: np.ndarray, v: np.ndarray, motor: np.ndarray) -> np.ndarray:
+        """The servo forces (12,) of run ``r`` at the state (q, v, motor), N (load feedforward included)."""
+        asm = self.assemblies[r]
+        return (servo_force(self.model.actuator, motor, q[asm.q_index_prismatic], v[asm.v_index_prismatic])
+                + self.feedforward[r])
+
     def _servo_forces(self) -> np.ndarray:
-        """The servo forces (R, 12) at the assemblies' present state, N (load feedforward included)."""
-        return np.array([servo_force(self.model.actuator, motor, q[a.q_index_prismatic], v[a.v_index_prismatic]) + ff
-                         for a, q, v, motor, ff in zip(self.assemblies, self.q, self.v, self.motor, self.feedforward)])
+        """The servo forces (R, 12) at the assemblies' present state, N."""
+        return np.array([self._servo_force(r, *state) for r, state in enumerate(zip(self.q, self.v, self.motor))])
 
     def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
         """The 12 servo forces (N) of run ``r`` now: what each leg's axial force sensor sees (the
         assembly has its own wrench and load, so ``f_mea`` and ``load_mass`` are not needed)."""
         del f_mea, load_mass
-        return self._servo_forces()[r]
+        return self._servo_force(r, self.q[r], self.v[r], self.motor[r])
 
     def interior(self) -> list[tuple[np.ndarray, ...]]:
         """Bushing wrench (R, 6), servo forces, leg extensions and rates (R, 12 each) at the substeps
@@ -282,7 +292,7 @@ class MultibodyPlant:
                     if self._interior_bushing:
                         wrench[j, r] = asm.bushing(q, v)[0]
                     ext[j, r], rate[j, r] = q[asm.q_index_prismatic], v[asm.v_index_prismatic]
-                    force[j, r] = servo_force(act, motor, ext[j, r], rate[j, r]) + self.feedforward[r]
+                    force[j, r] = self._servo_force(r, q, v, motor)
             self.q[r], self.v[r], self.motor[r] = q, v, motor
         self._interior = list(zip(wrench, force, ext, rate))
 

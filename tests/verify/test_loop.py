@@ -186,15 +186,17 @@ def test_the_bushing_sensors_delay_is_in_the_loop(design, model):
 
 
 def test_both_plants_are_plants():
-    """RigidDrivePlant and MultibodyPlant have the Plant protocol's methods, with its parameters."""
+    """RigidDrivePlant and MultibodyPlant have the Plant protocol's methods, with its parameters, and
+    its attribute."""
     import inspect  # noqa: PLC0415
 
     from hexalign.verify.plants import MultibodyPlant, Plant, RigidDrivePlant  # noqa: PLC0415
 
     for cls in (RigidDrivePlant, MultibodyPlant):
-        for name in ("legs", "observe", "advance", "finite"):
+        for name in ("legs", "observe", "advance", "finite", "interior", "axial_forces"):
             assert (list(inspect.signature(getattr(cls, name)).parameters)
                     == list(inspect.signature(getattr(Plant, name)).parameters)), (cls.__name__, name)
+    assert RigidDrivePlant.sensor_substeps == 1 and "sensor_substeps" in Plant.__annotations__
 
 
 def _hand_stepped_compensation(record, gains, period, schedule, delay=0):
