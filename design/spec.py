@@ -120,7 +120,7 @@ SCHEMA = Table((
         F("duration", "s", bound="positive"),
         F("motion_time", "s", bound="positive"),
         F("fidelity", kind="str", choices=("rigid-drive", "multibody")),
-        F("stroke_overrun", kind="str", choices=("stop", "record")),
+        F("stroke_overrun", kind="str", choices=("end-stop", "stop", "record")),
         F("seeds", kind="int", bound="positive"),
         F("multibody_substeps", kind="int", bound="positive"),
     ))),

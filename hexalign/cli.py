@@ -291,7 +291,10 @@ def _cmd_simulate(args: argparse.Namespace, design: Any) -> int:
         lines.append(f"  {'with' if run.admittance else 'without'} admittance: final error "
                      f"{_fmt(run.final_error[:3] * 1e3)} mm, {_fmt(np.rad2deg(run.final_error[3:]))} deg; "
                      f"mean |F_in| {', '.join(f'{v:.4g}' for v in run.internal_force_mean_abs)}; "
-                     f"{run.stroke_events} stroke events")
+                     + (f"{run.stroke_events} stroke events" if not run.end_stops else
+                        "end stops: " + "; ".join(f"{e['platform']} leg {e['leg']} {e['side']} "
+                                                  f"{e['first_s']:.3f}-{e['last_s']:.3f} s, command "
+                                                  f"{e['command_beyond_mm']:.3f} mm beyond" for e in run.end_stops)))
     if res.observer_tracking_error is not None:
         lines.append(f"  leg-force observer drives the admittance: RMS error vs the bushing "
                      f"{_fmt(res.observer_tracking_error * 100, 2)} % (below 10 Hz "

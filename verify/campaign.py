@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -172,13 +172,14 @@ class RunSummary(JsonResult):
     sim_wall: float                  # s
     stroke_events: int
     faults_detected: tuple[dict[str, Any], ...] = ()   # the loop's detections of faulty readings
+    end_stops: tuple[dict[str, Any], ...] = ()         # every touch of an end stop (verify.endstops)
 
     @classmethod
     def of(cls, record: RunRecord, admittance: bool) -> "RunSummary":
         return cls(record.label, admittance, final_pose_error(record),
                    float(np.abs(final_leg_error(record)).max()), mean_abs_internal(record),
                    float(record.time[-1]), float(record.wall_time), int(record.info["stroke_events"]),
-                   tuple(record.info.get("faults_detected", ())))
+                   tuple(record.info.get("faults_detected", ())), tuple(record.info.get("end_stops", ())))
 
     def _payload(self) -> dict[str, Any]:
         return {"label": self.label, "admittance": self.admittance,
@@ -187,7 +188,7 @@ class RunSummary(JsonResult):
                 "leg_error_final_max_mm": self.leg_error_final_max * 1e3,
                 "internal_force_mean_abs_N_Nm": keyed(WRENCH_AXES, self.internal_force_mean_abs),
                 "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events,
-                "faults_detected": list(self.faults_detected)}
+                "faults_detected": list(self.faults_detected), "end_stops": list(self.end_stops)}
 
 
 @dataclass(frozen=True)
@@ -219,6 +220,7 @@ class ConditionSummary(JsonResult):
     duration: float
     sim_wall: float
     stroke_events: int
+    end_stops: dict[str, dict[str, Any]] = field(default_factory=dict)   # per mode, :func:`end_stop_summary`
 
     @property
     def accepted(self) -> bool:
@@ -243,7 +245,21 @@ class ConditionSummary(JsonResult):
             "internal_force_mean_abs_without_N_Nm": wrench(self.internal_force_without),
             "acceptance": self.acceptance.to_dict(),
             "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events,
+            "end_stops": self.end_stops,
         }
+
+
+def end_stop_summary(records: list[RunRecord]) -> dict[str, Any]:
+    """The end-stop touches of some runs (``info["end_stops"]``, :mod:`verify.endstops`): how many runs
+    touched a stop, the leg-periods spent on one, the first touch (s), the legs and sides, and the
+    largest command beyond the window (mm)."""
+    touches = [e for r in records for e in r.info.get("end_stops", ())]
+    return {"runs_touching": sum(1 for r in records if r.info.get("end_stops")),
+            "runs": len(records),
+            "leg_periods": sum(e["periods"] for e in touches),
+            "first_s": min((e["first_s"] for e in touches), default=None),
+            "legs": sorted({f"{e['platform']} {e['leg']} {e['side']}" for e in touches}),
+            "command_beyond_max_mm": max((e["command_beyond_mm"] for e in touches), default=0.0)}
 
 
 def summarize_condition(plan: CampaignPlan, records: list[RunRecord], condition_id: int, seeds: range) -> ConditionSummary:
@@ -272,7 +288,8 @@ def summarize_condition(plan: CampaignPlan, records: list[RunRecord], condition_
         None if with_ is None else np.mean(with_, axis=0), None if without is None else np.mean(without, axis=0),
         None if sup is None else np.mean(sup, axis=0), sup_worst, acc, float(first[0].time[-1]),
         float(max(r.wall_time for r in first)),
-        int(sum(r.info["stroke_events"] for mode in runs.values() for r in mode if r is not None)))
+        int(sum(r.info["stroke_events"] for mode in runs.values() for r in mode if r is not None)),
+        {mode: end_stop_summary(found) for mode, found in runs.items() if complete[mode]})
 
 
 def condition_table(plan: CampaignPlan, records: list[RunRecord], condition_ids: list[int], seeds: int,

@@ -40,6 +40,7 @@ from ..models.kinematics import forward_kinematics, inverse_kinematics
 from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map
+from .endstops import END_STOP, EndStopLog
 from .faults import ChannelMonitor, inject
 from .model import LoopModel, RunSpec
 from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
@@ -187,6 +188,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     rec_p2 = np.empty((n, nr, 6))
     rec_force = np.empty((n, nr, 12))
     events: list[list[str]] = [[] for _ in runs]
+    end_stops = EndStopLog(nr, g.stroke_min, g.stroke_max) if model.stroke_overrun == END_STOP else None
     monitor, stuck_values = ChannelMonitor(nr, model.period), {}
     reads_bushing = ~np.isin(np.arange(nr), legs_runs)       # the observer-driven runs do not read it
     for k in range(n):
@@ -197,8 +199,11 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         cmd = np.concatenate([l1_cmd[k], l2_cmd], axis=1)                      # (R, 12)
         actual, rate = plant.legs()
         ext = actual + leg_step[k]                                             # measured extensions
-        _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
-        _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
+        if end_stops is not None:       # the drives' software limit; the plant has the hard stops
+            cmd = end_stops.limit(t, cmd)
+        else:
+            _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
+            _check_stroke(g, ext, "the extension", t, labels, model.stroke_overrun, events)
         p2, workpiece, f_mea, force = plant.observe(ext, rate, t, labels)
         true_axial = np.array([plant.axial_forces(r, f_mea[r], runs[r].load_mass) for r in legs_runs]).reshape(-1, 12)
         leg_signals = np.hstack([true_axial, actual[legs_runs], rate[legs_runs]])     # (L, 36)
@@ -224,6 +229,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         err = cmd - ext
         u, xk = controllers.step(xk, err)
         plant.advance(u)
+        if end_stops is not None:
+            end_stops.held(t, plant.held_at_stops(), cmd)
         # a run whose reading is invalid holds its compensation: position kept, velocity zeroed
         xa = np.where(valid[:, None], admittance.step(xa, gen_force), np.concatenate([xa[:, :6], 0 * xa[:, 6:]], 1))
         bad = ~(plant.finite() & np.all(np.isfinite(xa), axis=1))
@@ -235,8 +242,10 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     wall = _time.perf_counter() - start
     return [RunRecord(run.label, time, rec_pose[:, r], run.workpiece_path, rec_err[:, r], rec_fb[:, r],
                       rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
-                      {"batch": nr, "fidelity": fidelity, "stroke_events": len(events[r]),
+                      {"batch": nr, "fidelity": fidelity,
+                       "stroke_events": end_stops.periods(r) if end_stops is not None else len(events[r]),
                        "first_stroke_event": events[r][0] if events[r] else "",
+                       "end_stops": end_stops.entries(r) if end_stops is not None else [],
                        "force_source": run.force_source if r in observers else "bushing",
                        "faults_injected": [dataclasses.asdict(f) for f in model.faults],
                        "faults_detected": monitor.events[r]},

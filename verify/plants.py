@@ -22,6 +22,7 @@ from ..models.geometry import StewartGeometry, euler_rate_matrix, euler_rate_mat
 from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
 from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
+from .endstops import END_STOP, hold_at_stops
 from .model import LoopModel, RunSpec
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "PLANTS", "relative_pose"]
@@ -56,6 +57,11 @@ class Plant(Protocol):
 
     def finite(self) -> np.ndarray:
         """Per run (R,) bool: is the plant's state finite."""
+        ...
+
+    def held_at_stops(self) -> np.ndarray:
+        """Per run and drive (R, 12) bool: was the drive held on an end stop in the last period
+        (always False unless the model's ``stroke_overrun`` is ``"end-stop"``)."""
         ...
 
     def interior(self) -> list[tuple[np.ndarray, ...]]:
@@ -106,6 +112,7 @@ class RigidDrivePlant:
         self._dynamics = None
         self._rate_before = np.zeros((self.nr, 12))
         self.platform_masses = np.concatenate([masses + model.platform_mass, np.full(self.nr, model.platform_mass)])
+        self._held = np.zeros((self.nr, 12), dtype=bool)
 
     def legs(self) -> tuple[np.ndarray, np.ndarray]:
         """Actual extensions and rates (R, 12)."""
@@ -144,6 +151,13 @@ class RigidDrivePlant:
         """Hold the cylinder commands u (R, 12), m, over one control period."""
         self._rate_before = self.xg[..., 1].copy()
         self.xg = self.cylinders.step(self.xg, u)
+        if self.model.stroke_overrun == END_STOP:
+            g = self.model.geometry
+            self.xg, self._held = hold_at_stops(self.xg, g.stroke_min, g.stroke_max)
+
+    def held_at_stops(self) -> np.ndarray:
+        """Which cylinders (R, 12) ended the last period on an end stop."""
+        return self._held
 
     def axial_forces(self, r: int, f_mea: np.ndarray, load_mass: float) -> np.ndarray:
         """The 12 actuator forces (N) of run ``r`` by closed-chain inverse dynamics: each platform
@@ -230,6 +244,7 @@ class MultibodyPlant:
         self.record_interior = bool(self._interior_bushing or model.leg_sensor.filter_order)
         self.sensor_substeps = model.substeps if self.record_interior else 1
         self._interior: list[tuple[np.ndarray, ...]] = []
+        self._held = np.zeros((self.nr, 12), dtype=bool)
 
     def legs(self) -> tuple[np.ndarray, np.ndarray]:
         """Actual extensions and rates (R, 12) of the assemblies' prismatic joints."""
@@ -282,10 +297,16 @@ class MultibodyPlant:
         inner = self.model.substeps - 1 if self.record_interior else 0
         wrench, force = np.zeros((inner, self.nr, 6)), np.empty((inner, self.nr, 12))
         ext, rate = np.empty((inner, self.nr, 12)), np.empty((inner, self.nr, 12))
+        stops = self.model.stroke_overrun == END_STOP
+        g = self.model.geometry
+        self._held[:] = False
         for r, asm in enumerate(self.assemblies):
             q, v, motor = self.q[r], self.v[r], self.motor[r]
             for j in range(self.model.substeps):
                 motor_next = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
+                if stops:       # the drive side stops; the screw ties the leg to it
+                    motor_next, held = hold_at_stops(motor_next, g.stroke_min, g.stroke_max)
+                    self._held[r] |= held
                 q, v, _ = implicit_step(asm, q, v, act, motor, self.feedforward[r], step, motor_next)
                 motor = motor_next
                 if j < inner:
@@ -295,6 +316,10 @@ class MultibodyPlant:
                     force[j, r] = self._servo_force(r, q, v, motor)
             self.q[r], self.v[r], self.motor[r] = q, v, motor
         self._interior = list(zip(wrench, force, ext, rate))
+
+    def held_at_stops(self) -> np.ndarray:
+        """Which drives (R, 12) were held on an end stop at some substep of the last period."""
+        return self._held
 
     def finite(self) -> np.ndarray:
         """Per run (R,): are the configuration and velocity finite."""

@@ -137,9 +137,34 @@ def _campaign(design: Design, camp: CampaignSummary) -> list[str]:
               "| id | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|"]
     for c in camp.conditions:
         lines.append(f"| {c.id} | " + " | ".join(f"{v:.4g}" for v in c.internal_force_without) + " |")
+    lines += _end_stops(camp)
     lines += ["", "In the rigid-drive plant the load does not enter the loop (irreversible drives), so "
               "conditions that share a target give the same numbers; the secondary's legs at 4 s still "
               "follow the moving asynchrony and are reported in results.json, not judged.", ""]
+    return lines
+
+
+def _end_stops(camp: CampaignSummary) -> list[str]:
+    """The end-stop touches per condition and mode (``stroke_overrun = "end-stop"``), or the count of
+    samples outside the window when the design lets legs pass through."""
+    if not any(c.end_stops for c in camp.conditions):
+        total = sum(c.stroke_events for c in camp.conditions)
+        return ["", f"End stops are not modelled in this design (`stroke_overrun`): {total} leg samples "
+                "outside the stroke window were recorded and passed through."]
+    lines = ["", "### End stops", "",
+             "Every command is limited to the stroke window and a drive that reaches an end is held on its "
+             "stop (docs/readings.md §3). Runs that touched a stop, per condition:", "",
+             "| id | mode | runs touching | leg-periods on a stop | first touch (s) | legs | command beyond (mm) |",
+             "|---|---|---|---|---|---|---|"]
+    for c in camp.conditions:
+        for mode, label in (("adm", "with admittance"), ("none", "without")):
+            e = c.end_stops.get(mode)
+            if e is None:
+                continue
+            first = "—" if e["first_s"] is None else f"{e['first_s']:.3f}"
+            legs = ", ".join(e["legs"]) or "—"
+            lines.append(f"| {c.id} | {label} | {e['runs_touching']}/{e['runs']} | {e['leg_periods']} | {first} | "
+                         f"{legs} | {e['command_beyond_max_mm']:.3f} |")
     return lines
 
 
