@@ -21,7 +21,7 @@ from ..synthesis.admittance import AdmittanceGains
 from ..synthesis.certificate import LoopParts, loop_parts
 from ..synthesis.weights import make_weight
 from ..verify.campaign import CampaignPlan, ConditionSpec
-from ..verify.faults import SensorFault
+from ..verify.faults import LegJam, SensorFault
 from ..verify.loop import LoopModel
 from .spec import ActuatorSpec, Design, SensorsSpec, stewart_geometry, workpiece_geometry
 
@@ -68,8 +68,12 @@ class Cell:
         The bushing's and the legs' force channels (filter and delay).
     source : str
         The design file the cell was built from (for messages).
-    faults : tuple of SensorFault
+    faults : tuple of SensorFault and LegJam
         Faults injected into every simulated run (``[[faults]]``).
+    internal_force_limit : float or None
+        N: an internal force magnitude above it trips the protective stop (None: no protective stop).
+    protective_stop_time : float
+        s from a protective stop's trip to rest on the path.
     """
 
     geometry: StewartGeometry
@@ -85,7 +89,9 @@ class Cell:
     multibody_substeps: int
     sensors: SensorsSpec = SensorsSpec()
     source: str = ""
-    faults: tuple[SensorFault, ...] = ()
+    faults: tuple[SensorFault | LegJam, ...] = ()
+    internal_force_limit: float | None = None
+    protective_stop_time: float = 0.02
 
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +129,8 @@ class Cell:
         return LoopModel.build(self.geometry, self.workpiece, controller, self.actuator, self.gains,
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
                                self.clearance, self.stroke_overrun, self.multibody_substeps,
-                               self.sensors.bushing, self.sensors.legs, self.faults)
+                               self.sensors.bushing, self.sensors.legs, self.faults, self.internal_force_limit,
+                               self.protective_stop_time)
 
 
 def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
@@ -154,7 +161,8 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
                 design.simulation.control_period, design.disturbances.clearance.radial_clearance,
                 design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors,
-                str(design.source), design.faults)
+                str(design.source), design.faults, design.acceptance.internal_force_limit,
+                design.simulation.stop_time)
 
 
 def build_plan(design: Design) -> CampaignPlan:

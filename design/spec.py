@@ -20,7 +20,7 @@ from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context
 from ..models.errors import KinematicsError
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorError, SensorSpec
-from ..verify.faults import FAULT_KINDS, SensorFault
+from ..verify.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
 __all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
@@ -97,9 +97,11 @@ SCHEMA = Table((
                          F("filter_corner", "Hz", bound="positive", required=False),
                          F("delay_samples", kind="int", bound="nonneg")), required=False))
         for channel in ("bushing", "legs")), required=False)),
-    # faults injected into every run (optional): the bushing channel drops out or sticks
+    # faults injected into every run (optional): the bushing channel drops out or sticks, a cylinder jams
     ("faults", TableArray(Table((F("kind", kind="str", choices=FAULT_KINDS), F("start", "s", bound="nonneg"),
-                                 F("duration", "s", bound="positive"))), required=False)),
+                                 F("duration", "s", bound="positive", required=False),
+                                 F("platform", kind="str", choices=("primary", "secondary"), required=False),
+                                 F("leg", kind="int", bound="positive", required=False))), required=False)),
     ("disturbances", Table((
         ("asynchrony", Table((
             F("seed", kind="int", bound="nonneg"),
@@ -123,12 +125,14 @@ SCHEMA = Table((
         F("stroke_overrun", kind="str", choices=("end-stop", "stop", "record")),
         F("seeds", kind="int", bound="positive"),
         F("multibody_substeps", kind="int", bound="positive"),
+        F("protective_stop_time", "s", bound="positive", required=False),
     ))),
     ("acceptance", Table((
         F("position", "mm", bound="positive"),
         F("orientation", "deg", bound="positive"),
         F("leg_length", "mm", bound="positive"),
         F("suppression", "percent", bound="positive"),
+        F("internal_force_limit", "N", bound="positive", required=False),
     ))),
     # published results to compare against (optional): the report shows them only when declared
     ("reference", Table((
@@ -311,6 +315,12 @@ class SimulationSpec:
     stroke_overrun: str
     seeds: int
     multibody_substeps: int
+    protective_stop_time: float | None = None   # s from a protective stop's trip to rest (None: 0.02 s)
+
+    @property
+    def stop_time(self) -> float:
+        """s from a protective stop's trip to rest on the path."""
+        return 0.02 if self.protective_stop_time is None else self.protective_stop_time
 
 
 @dataclass(frozen=True)
@@ -330,6 +340,7 @@ class AcceptanceSpec:
     orientation: float
     leg_length: float
     suppression: float
+    internal_force_limit: float | None = None   # N: |F_in| above it trips the protective stop (None: off)
 
 
 @dataclass(frozen=True)
@@ -372,7 +383,7 @@ class Design:
     acceptance: AcceptanceSpec
     reference: ReferenceSpec | None = None
     sensors: SensorsSpec = SensorsSpec()
-    faults: tuple[SensorFault, ...] = ()
+    faults: tuple[SensorFault | LegJam, ...] = ()
 
     def condition(self, condition_id: int) -> Condition:
         """The condition with Table 5 number ``condition_id``."""
@@ -465,10 +476,30 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
         acceptance=AcceptanceSpec(**v["acceptance"]),
         reference=_reference(path, v["reference"], {c.id for c in conditions}),
         sensors=_sensors(path, v["sensors"]),
-        faults=tuple(SensorFault(f["kind"], f["start"], f["duration"]) for f in v["faults"] or ()),
+        faults=tuple(_fault(path, i, f) for i, f in enumerate(v["faults"] or ())),
     )
     _check_consistency(design)
     return design
+
+
+def _fault(path: Path, i: int, f: dict[str, Any]) -> SensorFault | LegJam:
+    """One ``[[faults]]`` table: the keys its kind needs, and none it does not."""
+    where = f"{path}: [faults#{i + 1}]"
+    if f["kind"] in SENSOR_FAULT_KINDS:
+        if f["duration"] is None:
+            raise DesignError(f"{where} duration_s is missing: a {f['kind']} fault lasts duration_s seconds")
+        extra = [k for k in ("platform", "leg") if f[k] is not None]
+        if extra:
+            raise DesignError(f"{where} {extra[0]} does not apply to a {f['kind']} fault (the bushing channel); "
+                              "remove it")
+        return SensorFault(f["kind"], f["start"], f["duration"])
+    missing = [k for k in ("platform", "leg") if f[k] is None]
+    if missing:
+        raise DesignError(f"{where} {missing[0]} is missing: a leg_jam fault names the platform "
+                          "(\"primary\" or \"secondary\") and the leg (1-6)")
+    if not 1 <= f["leg"] <= 6:
+        raise DesignError(f"{where} leg must be 1-6, got {f['leg']}")
+    return LegJam(f["start"], f["platform"], f["leg"], f["duration"] if f["duration"] is not None else float("inf"))
 
 
 def _sensors(path: Path, raw: dict[str, Any] | None) -> SensorsSpec:

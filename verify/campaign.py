@@ -172,14 +172,21 @@ class RunSummary(JsonResult):
     sim_wall: float                  # s
     stroke_events: int
     faults_detected: tuple[dict[str, Any], ...] = ()   # the loop's detections of faulty readings
+    faults_injected: tuple[dict[str, Any], ...] = ()   # what the design injected (verify.faults)
     end_stops: tuple[dict[str, Any], ...] = ()         # every touch of an end stop (verify.endstops)
+    protective_stop: dict[str, Any] | None = None      # when and why the run stopped (verify.protective)
+    internal_force_peak: float = 0.0                   # N, the largest |F_in| force magnitude of the run
+    internal_force_limit: float | None = None          # N, the protective stop's trip level
 
     @classmethod
     def of(cls, record: RunRecord, admittance: bool) -> "RunSummary":
         return cls(record.label, admittance, final_pose_error(record),
                    float(np.abs(final_leg_error(record)).max()), mean_abs_internal(record),
                    float(record.time[-1]), float(record.wall_time), int(record.info["stroke_events"]),
-                   tuple(record.info.get("faults_detected", ())), tuple(record.info.get("end_stops", ())))
+                   tuple(record.info.get("faults_detected", ())), tuple(record.info.get("faults_injected", ())),
+                   tuple(record.info.get("end_stops", ())),
+                   record.info.get("protective_stop"), float(record.info.get("internal_force_peak_N", 0.0)),
+                   record.info.get("internal_force_limit_N"))
 
     def _payload(self) -> dict[str, Any]:
         return {"label": self.label, "admittance": self.admittance,
@@ -188,7 +195,10 @@ class RunSummary(JsonResult):
                 "leg_error_final_max_mm": self.leg_error_final_max * 1e3,
                 "internal_force_mean_abs_N_Nm": keyed(WRENCH_AXES, self.internal_force_mean_abs),
                 "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events,
-                "faults_detected": list(self.faults_detected), "end_stops": list(self.end_stops)}
+                "faults_injected": list(self.faults_injected), "faults_detected": list(self.faults_detected),
+                "end_stops": list(self.end_stops),
+                "protective_stop": self.protective_stop, "internal_force_peak_N": self.internal_force_peak,
+                "internal_force_limit_N": self.internal_force_limit}
 
 
 @dataclass(frozen=True)

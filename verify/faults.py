@@ -1,9 +1,13 @@
-"""Faults of the bushing's force/torque channel, injected into a run and caught by the loop.
+"""Faults injected into a run: of the bushing's force/torque channel, caught by the loop, and of a
+cylinder, which the protective stop (:mod:`verify.protective`) answers.
 
-Two kinds, declared in a design's ``[[faults]]`` tables (``kind``, ``start_s``, ``duration_s``):
+Declared in a design's ``[[faults]]`` tables (``kind``, ``start_s`` and per kind):
 
-- ``force_sensor_dropout``: the reading is NaN over ``[start, start + duration)``;
-- ``force_sensor_stuck``: the reading holds the value it had at ``start`` over the same window.
+- ``force_sensor_dropout`` (``duration_s``): the reading is NaN over ``[start, start + duration)``;
+- ``force_sensor_stuck`` (``duration_s``): the reading holds the value it had at ``start`` over
+  the same window;
+- ``leg_jam`` (``platform``, ``leg``; ``duration_s`` optional, default for ever): that cylinder's
+  drive stops moving at ``start``, whatever it is commanded (:class:`LegJam`).
 
 The loop does not know what was injected: a :class:`ChannelMonitor` judges each sample. A reading
 that is not finite is invalid; so is one that repeats bit for bit for :data:`FROZEN_SAMPLES` samples
@@ -19,9 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FAULT_KINDS", "FROZEN_SAMPLES", "SensorFault", "inject", "ChannelMonitor"]
+__all__ = ["FAULT_KINDS", "SENSOR_FAULT_KINDS", "FROZEN_SAMPLES", "SensorFault", "LegJam", "jammed_drives", "inject",
+           "ChannelMonitor"]
 
-FAULT_KINDS = ("force_sensor_dropout", "force_sensor_stuck")
+SENSOR_FAULT_KINDS = ("force_sensor_dropout", "force_sensor_stuck")
+FAULT_KINDS = SENSOR_FAULT_KINDS + ("leg_jam",)
 FROZEN_SAMPLES = 5
 
 
@@ -35,8 +41,8 @@ class SensorFault:
     duration: float
 
     def __post_init__(self) -> None:
-        if self.kind not in FAULT_KINDS:
-            raise ValueError(f"fault kind must be one of {FAULT_KINDS}, got {self.kind!r}")
+        if self.kind not in SENSOR_FAULT_KINDS:
+            raise ValueError(f"sensor fault kind must be one of {SENSOR_FAULT_KINDS}, got {self.kind!r}")
         if not (self.start >= 0 and self.duration > 0):
             raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
 
@@ -44,12 +50,49 @@ class SensorFault:
         return self.start <= t < self.start + self.duration
 
 
-def inject(faults: tuple[SensorFault, ...], t: float, reading: np.ndarray, held: dict[int, np.ndarray]) -> np.ndarray:
-    """The reading (R, 6) with the faults active at ``t`` s applied (a copy); ``held`` keeps each
+@dataclass(frozen=True)
+class LegJam:
+    """A cylinder whose drive stops moving at ``start`` s (for ``duration`` s; inf: for ever):
+    ``platform`` ``"primary"`` or ``"secondary"``, ``leg`` 1-6."""
+
+    start: float
+    platform: str
+    leg: int
+    duration: float = float("inf")
+    kind: str = "leg_jam"
+
+    def __post_init__(self) -> None:
+        if self.platform not in ("primary", "secondary") or not 1 <= self.leg <= 6:
+            raise ValueError(f"a leg jam needs platform 'primary' or 'secondary' and leg 1-6, got "
+                             f"{self.platform!r}, {self.leg}")
+        if not (self.start >= 0 and self.duration > 0):
+            raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
+
+    @property
+    def drive(self) -> int:
+        """Index among the 12 drives (primary 0-5, secondary 6-11)."""
+        return self.leg - 1 + (6 if self.platform == "secondary" else 0)
+
+    def active(self, t: float) -> bool:
+        return self.start <= t < self.start + self.duration
+
+
+def jammed_drives(faults: tuple[object, ...], t: float) -> np.ndarray | None:
+    """The drives (12,) bool jammed at ``t`` s (None when none is)."""
+    jams = [f.drive for f in faults if isinstance(f, LegJam) and f.active(t)]
+    if not jams:
+        return None
+    out = np.zeros(12, dtype=bool)
+    out[jams] = True
+    return out
+
+
+def inject(faults: tuple[object, ...], t: float, reading: np.ndarray, held: dict[int, np.ndarray]) -> np.ndarray:
+    """The reading (R, 6) with the sensor faults active at ``t`` s applied (a copy); ``held`` keeps each
     stuck fault's value (keyed by its index) from its first active sample on."""
     out = reading
     for i, fault in enumerate(faults):
-        if not fault.active(t):
+        if not isinstance(fault, SensorFault) or not fault.active(t):
             continue
         out = out.copy()
         if fault.kind == "force_sensor_dropout":

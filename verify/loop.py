@@ -41,8 +41,9 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map
 from .endstops import END_STOP, EndStopLog
-from .faults import ChannelMonitor, inject
+from .faults import ChannelMonitor, inject, jammed_drives
 from .model import LoopModel, RunSpec
+from .protective import PathClock, at_path_time
 from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
 __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "Plant", "RigidDrivePlant",
@@ -83,6 +84,15 @@ def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t
         if policy == "stop":
             raise LoopError(message)
         events[r].append(message)
+
+
+def _fault_entry(fault: object) -> dict[str, Any]:
+    """An injected fault as JSON-safe data (times in s; a permanent fault's duration None)."""
+    entry = {k: v for k, v in dataclasses.asdict(fault).items()}
+    entry = {("start_s" if k == "start" else "duration_s" if k == "duration" else k): v for k, v in entry.items()}
+    if entry.get("duration_s") == float("inf"):
+        entry["duration_s"] = None
+    return entry
 
 
 def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: AdmittanceBank,
@@ -191,12 +201,20 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     end_stops = EndStopLog(nr, g.stroke_min, g.stroke_max) if model.stroke_overrun == END_STOP else None
     monitor, stuck_values = ChannelMonitor(nr, model.period), {}
     reads_bushing = ~np.isin(np.arange(nr), legs_runs)       # the observer-driven runs do not read it
+    # the protective stop guards the cell as operated, with admittance (the runs without are the
+    # paper's reference of what the asynchrony alone would do)
+    clock = PathClock(nr, model.period, model.internal_force_limit, model.protective_stop_time, use_adm)
+    peak = np.zeros(nr)
     for k in range(n):
         t = time[k]
         _follow_drift(model, runs, k, admittance, factors_now)
         q_c = np.where(use_adm[:, None], xa[:, :6], 0.0)
-        l2_cmd = inverse_kinematics(g, p2_cmd_plan[k] + q_c) - home
-        cmd = np.concatenate([l1_cmd[k], l2_cmd], axis=1)                      # (R, 12)
+        if np.any(clock.stopping):    # the plans at each run's path time (k itself while none stops)
+            l1_now, p2_now, sync_now = (at_path_time(a, clock.tau) for a in (l1_cmd, p2_cmd_plan, f_sync))
+        else:
+            l1_now, p2_now, sync_now = l1_cmd[k], p2_cmd_plan[k], f_sync[k]
+        l2_cmd = inverse_kinematics(g, p2_now + q_c) - home
+        cmd = np.concatenate([l1_now, l2_cmd], axis=1)                         # (R, 12)
         actual, rate = plant.legs()
         ext = actual + leg_step[k]                                             # measured extensions
         if end_stops is not None:       # the drives' software limit; the plant has the hard stops
@@ -210,10 +228,11 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         if k == 0:
             channels = _Channels(model, plant, legs_runs, f_mea, leg_signals)
         bushing_reading, leg_reading = channels.read(k, f_mea, leg_signals)
-        f_in = f_mea - f_sync[k]                                               # the true internal force
+        f_in = f_mea - sync_now                                                # the true internal force
+        peak = np.maximum(peak, np.linalg.norm(f_in[:, :3], axis=1))
         reading = inject(model.faults, t, bushing_reading, stuck_values)
         valid = monitor.update(k, reading, reads_bushing)                      # faults caught, not known
-        drive = np.where(valid[:, None], reading, 0.0) - f_sync[k]            # what the admittance reads
+        drive = np.where(valid[:, None], reading, 0.0) - sync_now             # what the admittance reads
         for i, r in enumerate(legs_runs):
             measured = leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
             seen_ext = leg_reading[i, 12:24] + leg_step[k, r]
@@ -222,17 +241,21 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
                 est = observers[r].update(seen_ext, seen_rate, measured)
             except ObserverError as exc:
                 raise LoopError(f"run '{labels[r]}' at t = {t:.3f} s: {exc}") from exc
-            drive[r] = est.bushing_wrench - f_sync[k, r]
+            drive[r] = est.bushing_wrench - sync_now[r]
             rec_est[k, r], rec_res[k, r] = drive[r], est.resultant
+        clock.judge(k, drive, valid)                                           # trips the protective stop
         gen_force = np.einsum("rji,rj->ri", bushing_map(p2), drive)
         # controllers, then the plant over one period, then the admittance with this sample's wrench
         err = cmd - ext
         u, xk = controllers.step(xk, err)
-        plant.advance(u)
+        plant.advance(u, jammed_drives(model.faults, t))
+        clock.advance(k)
         if end_stops is not None:
             end_stops.held(t, plant.held_at_stops(), cmd)
-        # a run whose reading is invalid holds its compensation: position kept, velocity zeroed
-        xa = np.where(valid[:, None], admittance.step(xa, gen_force), np.concatenate([xa[:, :6], 0 * xa[:, 6:]], 1))
+        # a run whose reading is invalid, or that is stopping, holds its compensation: position kept,
+        # velocity zeroed (with a jammed leg the compensation would push the other five legs on)
+        adapting = valid & ~clock.stopping
+        xa = np.where(adapting[:, None], admittance.step(xa, gen_force), np.concatenate([xa[:, :6], 0 * xa[:, 6:]], 1))
         bad = ~(plant.finite() & np.all(np.isfinite(xa), axis=1))
         if np.any(bad):
             raise LoopError(f"run '{labels[int(np.flatnonzero(bad)[0])]}' at t = {t:.3f} s: the state is not "
@@ -247,8 +270,10 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
                        "first_stroke_event": events[r][0] if events[r] else "",
                        "end_stops": end_stops.entries(r) if end_stops is not None else [],
                        "force_source": run.force_source if r in observers else "bushing",
-                       "faults_injected": [dataclasses.asdict(f) for f in model.faults],
-                       "faults_detected": monitor.events[r]},
+                       "faults_injected": [_fault_entry(f) for f in model.faults],
+                       "faults_detected": monitor.events[r],
+                       "protective_stop": clock.stops[r], "internal_force_peak_N": float(peak[r]),
+                       "internal_force_limit_N": model.internal_force_limit},
                       rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None,
                       rec_p2[:, r])
             for r, run in enumerate(runs)]

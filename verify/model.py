@@ -14,7 +14,7 @@ from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorSpec
 from ..synthesis.admittance import AdmittanceGains
 from .disturbance import DriftSchedule
-from .faults import SensorFault
+from .faults import LegJam, SensorFault
 
 __all__ = ["LoopModel", "RunSpec"]
 
@@ -39,14 +39,17 @@ class LoopModel:
     substeps: int = 4         # plant steps per control period (multibody only)
     bushing_sensor: SensorSpec = SensorSpec()   # the bushing's force/torque channel
     leg_sensor: SensorSpec = SensorSpec()       # the legs' axial force channels (observer input)
-    faults: tuple[SensorFault, ...] = ()        # injected faults of the bushing channel
+    faults: tuple[SensorFault | LegJam, ...] = ()   # injected faults: the bushing channel, jammed cylinders
+    internal_force_limit: float | None = None   # N: the protective stop's trip level (None: no protective stop)
+    protective_stop_time: float = 0.02          # s from the trip to rest on the path
 
     @classmethod
     def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
               gains: AdmittanceGains, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float,
               masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4,
               bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec(),
-              faults: tuple[SensorFault, ...] = ()) -> "LoopModel":
+              faults: tuple[SensorFault | LegJam, ...] = (), internal_force_limit: float | None = None,
+              protective_stop_time: float = 0.02) -> "LoopModel":
         """The model from the cell's objects.
 
         ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
@@ -56,7 +59,8 @@ class LoopModel:
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
         return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
-                   stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults))
+                   stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults),
+                   internal_force_limit, protective_stop_time)
 
 
 @dataclass(frozen=True)

@@ -51,8 +51,9 @@ class Plant(Protocol):
         axial leg forces (R, 12; N). Raises :class:`LoopError` naming the run in ``labels``."""
         ...
 
-    def advance(self, u: np.ndarray) -> None:
-        """Hold the cylinder commands u (R, 12), m, over one control period."""
+    def advance(self, u: np.ndarray, jammed: np.ndarray | None = None) -> None:
+        """Hold the cylinder commands u (R, 12), m, over one control period; the ``jammed`` drives
+        (12,) bool do not move whatever their command."""
         ...
 
     def finite(self) -> np.ndarray:
@@ -147,10 +148,14 @@ class RigidDrivePlant:
         f_mea = bushing_wrench(delta, rel_twist, self.model.bushing_stiffness, self.model.bushing_damping)
         return p2, workpiece, f_mea, force
 
-    def advance(self, u: np.ndarray) -> None:
-        """Hold the cylinder commands u (R, 12), m, over one control period."""
+    def advance(self, u: np.ndarray, jammed: np.ndarray | None = None) -> None:
+        """Hold the cylinder commands u (R, 12), m, over one control period (``jammed`` drives (12,)
+        stay where they are)."""
         self._rate_before = self.xg[..., 1].copy()
+        before = self.xg
         self.xg = self.cylinders.step(self.xg, u)
+        if jammed is not None:
+            self.xg[:, jammed, 0], self.xg[:, jammed, 1] = before[:, jammed, 0], 0.0
         if self.model.stroke_overrun == END_STOP:
             g = self.model.geometry
             self.xg, self._held = hold_at_stops(self.xg, g.stroke_min, g.stroke_max)
@@ -290,8 +295,9 @@ class MultibodyPlant:
         inside the last period."""
         return self._interior
 
-    def advance(self, u: np.ndarray) -> None:
-        """Hold the servo commands u (R, 12), m, over one control period (``substeps`` trapezoidal steps)."""
+    def advance(self, u: np.ndarray, jammed: np.ndarray | None = None) -> None:
+        """Hold the servo commands u (R, 12), m, over one control period (``substeps`` trapezoidal steps);
+        the ``jammed`` drives' (12,) motor sides stay where they are (the screw still carries the load)."""
         step = self.model.period / self.model.substeps
         act = self.model.actuator
         inner = self.model.substeps - 1 if self.record_interior else 0
@@ -304,6 +310,8 @@ class MultibodyPlant:
             q, v, motor = self.q[r], self.v[r], self.motor[r]
             for j in range(self.model.substeps):
                 motor_next = motor @ self._am.T + u[r][:, None] * self._bm[:, 0]
+                if jammed is not None:
+                    motor_next[jammed, 0], motor_next[jammed, 1] = motor[jammed, 0], 0.0
                 if stops:       # the drive side stops; the screw ties the leg to it
                     motor_next, held = hold_at_stops(motor_next, g.stroke_min, g.stroke_max)
                     self._held[r] |= held

@@ -153,3 +153,26 @@ def test_faults_are_read_and_a_bad_kind_is_refused(tmp_path, capsys):
     assert main(["check", str(path)]) == 2
     err = capsys.readouterr().err
     assert str(path) in err and "kind must be one of" in err and "force_sensor_stuck" in err
+
+
+@pytest.mark.parametrize("body, message", [
+    ('kind = "leg_jam"\nstart_s = 1.5\nplatform = "secondary"\n', "leg is missing"),
+    ('kind = "leg_jam"\nstart_s = 1.5\nplatform = "secondary"\nleg = 7\n', "leg must be 1-6"),
+    ('kind = "leg_jam"\nstart_s = 1.5\nplatform = "left"\nleg = 2\n', "platform must be one of"),
+    ('kind = "force_sensor_stuck"\nstart_s = 1.5\n', "duration_s is missing"),
+    ('kind = "force_sensor_stuck"\nstart_s = 1.5\nduration_s = 0.1\nleg = 2\n', "leg does not apply"),
+])
+def test_a_fault_table_needs_the_keys_of_its_kind(tmp_path, capsys, body, message):
+    path = tmp_path / "faulty.toml"
+    path.write_text(BASE_TEXT + "\n[[faults]]\n" + body)
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and message in err and "Traceback" not in err, err
+
+
+def test_a_leg_jam_is_read(tmp_path):
+    path = tmp_path / "jam.toml"
+    path.write_text(BASE_TEXT + '\n[[faults]]\nkind = "leg_jam"\nstart_s = 1.5\nplatform = "secondary"\nleg = 3\n')
+    (jam,) = load_design(path).faults
+    assert (jam.kind, jam.start, jam.platform, jam.leg, jam.drive, jam.duration) == (
+        "leg_jam", 1.5, "secondary", 3, 8, float("inf"))

@@ -1,0 +1,78 @@
+"""The protective stop: both platforms brought to rest on their paths when the internal force passes
+the design's limit (``[acceptance] internal_force_limit_N``, docs/readings.md §22).
+
+The loop reads its plans (the primary's leg commands, the secondary's planned poses with their
+asynchrony, F_sync) at a path time :class:`PathClock` keeps per run, in samples. Normally it is the
+sample index. When a run's internal-force reading (what the admittance reads, minus F_sync: the
+controller's own knowledge, not the simulation's truth) has a force magnitude above the limit, its
+clock's rate ramps linearly from 1 to 0 over ``stop_time`` s: the commands decelerate along the
+planned path, both platforms together, and hold where it ends (a category-2 stop: drives stay
+powered, the admittance keeps relieving the part). The run goes on to its end at rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["PathClock", "at_path_time"]
+
+
+def at_path_time(plan: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The plan (N, R, d) at path times ``tau`` (R,) in samples, linear between samples."""
+    n, runs = plan.shape[0], plan.shape[1]
+    low = np.clip(np.floor(tau).astype(int), 0, n - 1)
+    high = np.minimum(low + 1, n - 1)
+    frac = (np.clip(tau, 0, n - 1) - low)[:, None]
+    idx = np.arange(runs)
+    return plan[low, idx] + frac * (plan[high, idx] - plan[low, idx])
+
+
+class PathClock:
+    """Per-run path time (samples) and the protective stops it made.
+
+    Parameters
+    ----------
+    runs : int
+    period : float
+        Control period, s.
+    limit : float or None
+        Force magnitude, N, above which a run stops (None: no protective stop).
+    stop_time : float
+        s from the trip to rest on the path.
+    watched : ndarray (R,) bool
+        The runs the function protects (the others' clocks are never stopped).
+    """
+
+    def __init__(self, runs: int, period: float, limit: float | None, stop_time: float, watched: np.ndarray) -> None:
+        self.period, self.limit, self.watched = period, limit, np.asarray(watched, dtype=bool)
+        self.tau = np.zeros(runs)
+        self.rate = np.ones(runs)
+        self._ramp = period / stop_time if stop_time > 0 else np.inf
+        self.stops: list[dict[str, object] | None] = [None] * runs
+
+    @property
+    def stopping(self) -> np.ndarray:
+        """Runs (R,) whose protective stop has tripped."""
+        return np.array([s is not None for s in self.stops], dtype=bool)
+
+    def judge(self, k: int, internal_force: np.ndarray, valid: np.ndarray) -> None:
+        """Trip the runs whose valid reading ``internal_force`` (R, 6; N, N m) at sample ``k`` has a
+        force magnitude above the limit."""
+        if self.limit is None:
+            return
+        magnitude = np.linalg.norm(internal_force[:, :3], axis=1)
+        trip = self.watched & valid & ~self.stopping & (magnitude > self.limit)
+        for r in np.flatnonzero(trip):
+            self.stops[r] = {"tripped_at_s": k * self.period, "reason":
+                             f"internal force |F_in| {magnitude[r]:.4g} N above the limit {self.limit:.4g} N",
+                             "path_time_s": float(self.tau[r] * self.period), "at_rest_at_s": None,
+                             "reaction": "both platforms stopped on their paths"}
+
+    def advance(self, k: int) -> None:
+        """Move every clock on by one period (sample ``k`` ended)."""
+        stopping = self.stopping
+        self.tau += self.rate
+        was_moving = self.rate > 0
+        self.rate = np.where(stopping, np.maximum(self.rate - self._ramp, 0.0), self.rate)
+        for r in np.flatnonzero(stopping & was_moving & (self.rate == 0)):
+            self.stops[r]["at_rest_at_s"] = (k + 1) * self.period
