@@ -562,7 +562,74 @@ def _check_consistency(d: Design) -> None:
         if wt is not None and not any(c != 0 for c in wt.denominator):
             raise DesignError(f"{src}: [weights.{name}] denominator_coeffs is all zeros; "
                               "give a non-zero denominator")
+    _check_ranges(d)
     _check_targets(d)
+
+
+MAX_SAMPLES = 100_000        # a run's samples: the campaign holds (samples, runs, 6) arrays
+MAX_DELAY_SAMPLES = 100      # a sensor's delay line; the certificates carry one state per sample
+MAX_CLEARANCE = 1e-3         # m: a U-joint's radial clearance is micrometres to tenths of a millimetre
+
+
+def _check_ranges(d: Design) -> None:
+    """Values every later step needs inside a range (each refusal names the key and the fix)."""
+    src, s, dist = d.source, d.simulation, d.disturbances
+    samples = int(round(s.duration / s.control_period)) + 1
+    problems = []
+    if samples > MAX_SAMPLES:
+        problems.append(f"[simulation] duration_s / control_period_s gives {samples} samples a run, more than "
+                        f"{MAX_SAMPLES}: shorten the run or lengthen the period")
+    if dist.asynchrony.knot_interval < s.control_period:
+        problems.append(f"[disturbances.asynchrony] knot_interval_s ({dist.asynchrony.knot_interval:g}) is "
+                        f"shorter than the control period ({s.control_period:g} s): the spline would have more "
+                        "knots than samples; use a knot interval of a fraction of a second or more")
+    if dist.drift.fraction >= 1:
+        problems.append(f"[disturbances.drift] fraction ({dist.drift.fraction:g}) must be below 1: a drift of "
+                        "100 % or more makes the admittance's mass, damping or stiffness zero or negative")
+    if dist.drift.segments > samples:
+        problems.append(f"[disturbances.drift] segments ({dist.drift.segments}) must not exceed the run's "
+                        f"{samples} samples")
+    if dist.clearance.radial_clearance > MAX_CLEARANCE:
+        problems.append(f"[disturbances.clearance] radial_clearance_mm ({dist.clearance.radial_clearance * 1e3:g}) "
+                        f"must be at most {MAX_CLEARANCE * 1e3:g} mm")
+    if dist.step.size == 0:
+        problems.append("[disturbances.step] size_mm must not be 0: the step drives the cylinder's "
+                        "re-identification and the recovery test")
+    if not dist.step.time < s.duration:
+        problems.append(f"[disturbances.step] time_s ({dist.step.time:g}) must be inside the run "
+                        f"(duration_s = {s.duration:g})")
+    a = d.actuator
+    if not 0.5 <= a.b0 / a.a2 <= 2.0:
+        problems.append(f"[actuator] the cylinder's static gain b0/a2 is {a.b0 / a.a2:.4g}: the extension "
+                        "follows a held command at rest, so b0_per_s2 must be close to a2_per_s2 (within a "
+                        "factor of 2)")
+    if a.identification_noise_fraction > 0.1:
+        problems.append(f"[actuator] identification_noise_fraction ({a.identification_noise_fraction:g}) must be "
+                        "at most 0.1: a step record noisier than 10 % of the step cannot be identified")
+    for channel in ("bushing", "legs"):
+        sensor = getattr(d.sensors, channel)
+        if sensor.delay_samples > MAX_DELAY_SAMPLES:
+            problems.append(f"[sensors.{channel}] delay_samples ({sensor.delay_samples}) must be at most "
+                            f"{MAX_DELAY_SAMPLES}")
+        if sensor.filter_order == 0 and np.isfinite(sensor.corner):
+            problems.append(f"[sensors.{channel}] filter_corner_Hz is given but filter_order = 0 (no filter): "
+                            "set filter_order or remove the corner")
+    if d.acceptance.suppression > 1:
+        problems.append(f"[acceptance] suppression_percent ({d.acceptance.suppression * 100:g}) must be at most 100")
+    if d.reference is not None and any(np.any(np.asarray(row) > 1) for row in d.reference.suppression.values()):
+        problems.append("[reference] a suppression_percent row has a value above 100")
+    if np.any(d.admittance.desired_wrench != 0):
+        problems.append("[admittance] desired_force_N / desired_moment_N_mm must be 0: the loop regulates the "
+                        "internal force to zero (eq. 18) and does not model a desired wrench")
+    if np.any(d.bushing.preload != 0):
+        problems.append("[bushing] preload_force_N / preload_torque_N_mm must be 0: the bushing model has no "
+                        "preload")
+    for i, f in enumerate(d.faults):
+        if not f.start < s.duration:
+            problems.append(f"[faults#{i + 1}] start_s ({f.start:g}) must be inside the run "
+                            f"(duration_s = {s.duration:g})")
+    if problems:
+        raise DesignError(f"{src}: {problems[0]}")
 
 
 def stewart_geometry(design: Design) -> StewartGeometry:

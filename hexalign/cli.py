@@ -146,8 +146,11 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     from .design.cell import build_cell  # noqa: PLC0415
     from .pipeline import kinematic_study  # noqa: PLC0415
 
+    from .validation import validate_design  # noqa: PLC0415
+
     geometry = build_cell(design).geometry
     study = kinematic_study(design)
+    found = validate_design(design)
     lines = [f"{design.source}: valid design '{design.name}' (sha256 {design.sha256[:12]})",
              f"home leg length {geometry.home_lengths[0] * 1e3:.3f} mm, stroke window "
              f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm, "
@@ -157,7 +160,10 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
             e = entry[label]
             lines.append(f"  target {name:<10} {label:<9} max extension {e['max_extension_mm']:8.3f} mm, "
                          f"margin {e['min_stroke_margin_mm']:7.3f} mm, cond J {e['jacobian_condition']:6.1f}")
-    _emit({"valid": True, **study}, args.json, lines, "hexalign.check/1")
+    cross = "" if found["cross_check_gamma"] is None else f" (Riccati {found['cross_check_gamma']:.6g})"
+    lines.append(f"position controller: gamma {found['gamma']:.6g}{cross}, sampled loop stable; "
+                 "cylinder re-identified from its step")
+    _emit({"valid": True, **study, "validation": found}, args.json, lines, "hexalign.check/1")
     return 0
 
 

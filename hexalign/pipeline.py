@@ -133,7 +133,9 @@ def kinematic_study(design: Design) -> dict[str, Any]:
 def actuator_identification(design: Design) -> dict[str, Any]:
     """Re-identify eq. (16) from a simulated step of the design's cylinder (seeded noise)."""
     a = design.actuator
-    t = np.linspace(0.0, 0.02, 401)
+    # the record spans 15 time constants of the slowest pole (at least 20 ms, the paper's cylinder's)
+    slowest = float(np.min(np.abs(np.roots([a.a0, a.a1, a.a2]).real)))
+    t = np.linspace(0.0, max(0.02, 15.0 / slowest), 401)
     size = design.disturbances.step.size
     rng = np.random.default_rng(a.identification_seed)
     y = step_response(a, t, size) + rng.normal(size=t.size) * a.identification_noise_fraction * size

@@ -12,6 +12,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from .errors import HexalignError
+
 __all__ = ["cylinder_transfer_function", "cylinder_discrete", "natural_frequency_damping",
            "cylinder_physical_discrete", "servo_force",
            "step_response", "identify_actuator", "IdentificationError"]
@@ -52,7 +54,7 @@ def natural_frequency_damping(actuator: Any) -> tuple[float, float]:
     return wn, float(actuator.a1 / (2.0 * actuator.a0 * wn))
 
 
-class IdentificationError(ValueError):
+class IdentificationError(HexalignError, ValueError):
     """Step-response data that cannot identify the cylinder model (the message says why)."""
 
 

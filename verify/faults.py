@@ -11,8 +11,9 @@ Declared in a design's ``[[faults]]`` tables (``kind``, ``start_s`` and per kind
 
 The loop does not know what was injected: a :class:`ChannelMonitor` judges each sample. A reading
 that is not finite is invalid; so is one that repeats bit for bit for :data:`FROZEN_SAMPLES` samples
-after it has varied (a live channel never does: its signal moves, and a real one has noise; a channel
-that has never varied, e.g. a cell at rest before its motion, is not judged frozen). While the
+while the cell moves (its plan or its compensation changes): a live channel of a moving cell never
+does. A cell at rest is not judged frozen: its force can be constant to the last bit in simulation,
+and a stale reading of a resting cell is the value it would read. While the
 reading is invalid the admittance's compensation is held (its position kept, its velocity zeroed)
 and the run goes on; each detection is reported with when it started and cleared.
 """
@@ -116,23 +117,24 @@ class ChannelMonitor:
         self.period = period
         self._last: np.ndarray | None = None
         self._repeats = np.zeros(runs, dtype=int)
-        self._varied = np.zeros(runs, dtype=bool)
         self._invalid = np.zeros(runs, dtype=bool)
         self.events: list[list[dict[str, object]]] = [[] for _ in range(runs)]
 
-    def update(self, k: int, reading: np.ndarray, watched: np.ndarray | None = None) -> np.ndarray:
+    def update(self, k: int, reading: np.ndarray, watched: np.ndarray | None = None,
+               moving: np.ndarray | None = None) -> np.ndarray:
         """Judge sample ``k`` (R, 6); returns the runs (R,) whose reading is valid now. Only the
         ``watched`` runs (R,) bool (default all: those whose admittance reads this channel) are judged;
-        the others are valid and get no events."""
+        the others are valid and get no events. ``moving`` (R,) bool, default all: the runs whose
+        cell moved since the last sample (only those can be judged frozen)."""
         finite = np.all(np.isfinite(reading), axis=1)
         if self._last is None:
             same = np.zeros(reading.shape[0], dtype=bool)
         else:
             same = np.all(reading == self._last, axis=1) & finite
-            self._varied |= finite & ~same & np.all(np.isfinite(self._last), axis=1)
-        self._repeats = np.where(same, self._repeats + 1, 0)
+        moving = np.ones(reading.shape[0], dtype=bool) if moving is None else moving
+        self._repeats = np.where(same & moving, self._repeats + 1, 0)     # counted while the cell moves
         self._last = reading.copy()
-        invalid = ~finite | (self._varied & (self._repeats >= FROZEN_SAMPLES - 1))
+        invalid = ~finite | (moving & (self._repeats >= FROZEN_SAMPLES - 1))
         if watched is not None:
             invalid &= watched
         t = k * self.period

@@ -14,7 +14,8 @@ __all__ = ["atomic_write_text", "to_json", "JsonResult", "keyed", "POSE_AXES", "
 
 
 def to_json(data: Any) -> str:
-    """JSON text of results (numpy scalars and arrays become plain numbers and lists)."""
+    """JSON text of results (numpy scalars and arrays become plain numbers and lists; NaN and
+    infinities become null)."""
 
     def default(obj: Any) -> Any:
         if isinstance(obj, np.ndarray):
@@ -25,7 +26,19 @@ def to_json(data: Any) -> str:
             return str(obj)
         raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
-    return json.dumps(data, indent=2, default=default) + "\n"
+    def finite(obj: Any) -> Any:
+        # JSON has no NaN or infinity (json.dumps would write the invalid tokens NaN / Infinity): a
+        # number that is not finite (an undefined ratio, a step never recovered) is written as null
+        if isinstance(obj, float):
+            return obj if np.isfinite(obj) else None
+        if isinstance(obj, dict):
+            return {k: finite(v) for k, v in obj.items()}
+        if isinstance(obj, (list, tuple)):
+            return [finite(v) for v in obj]
+        return obj
+
+    plain = json.loads(json.dumps(data, default=default))
+    return json.dumps(finite(plain), indent=2, allow_nan=False) + "\n"
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

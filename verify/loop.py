@@ -231,7 +231,11 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         f_in = f_mea - sync_now                                                # the true internal force
         peak = np.maximum(peak, np.linalg.norm(f_in[:, :3], axis=1))
         reading = inject(model.faults, t, bushing_reading, stuck_values)
-        valid = monitor.update(k, reading, reads_bushing)                      # faults caught, not known
+        # the cell moves when its commands change or its compensation is moving (judged frozen only then)
+        moving = (np.any(cmd != cmd_before, axis=1) | (use_adm & np.any(xa[:, 6:] != 0, axis=1))
+                  if k else np.zeros(nr, bool))
+        cmd_before = cmd
+        valid = monitor.update(k, reading, reads_bushing, moving)              # faults caught, not known
         drive = np.where(valid[:, None], reading, 0.0) - sync_now             # what the admittance reads
         for i, r in enumerate(legs_runs):
             measured = leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))

@@ -39,15 +39,39 @@ def test_a_100_ms_fault_at_1_5_s_is_caught_and_the_cell_stays_in_spec(design, co
 
 
 def test_the_monitor_does_not_call_a_cell_at_rest_frozen():
-    """Equal readings before the channel has ever varied (a cell at rest) are valid; after it has, 5 are not."""
+    """Equal readings of a cell at rest are valid; while it moves, 5 equal readings are not."""
     monitor = ChannelMonitor(1, 1e-3)
-    rest = np.zeros((1, 6))
-    assert all(monitor.update(k, rest)[0] for k in range(20))
+    rest, still, moving = np.zeros((1, 6)), np.array([False]), np.array([True])
+    assert all(monitor.update(k, rest, moving=still)[0] for k in range(20))
     live = [rest + k for k in range(3)] + [rest + 2] * (FROZEN_SAMPLES + 2) + [rest + 9]
-    valid = [monitor.update(20 + k, r)[0] for k, r in enumerate(live)]
+    valid = [monitor.update(20 + k, r, moving=moving)[0] for k, r in enumerate(live)]
     # the repeated value first appears at index 2; its FROZEN_SAMPLES-th copy (index 6) is refused
     assert valid == [True] * (1 + FROZEN_SAMPLES) + [False] * 4 + [True]
     assert monitor.events[0][0]["detected"].startswith("frozen") and monitor.events[0][0]["cleared_at_s"] is not None
+
+
+def test_a_reading_stuck_from_the_start_is_caught_once_the_cell_moves(design, controller):
+    model = dataclasses.replace(build_cell(design).loop_model(controller),
+                                faults=(SensorFault("force_sensor_stuck", 0.0, 0.2),))
+    spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
+    spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:400], asynchrony=spec.asynchrony[:400])
+    (run,) = simulate(model, [spec])
+    (event,) = run.info["faults_detected"]
+    # the plan moves from the first sample on; the stuck value is seen FROZEN_SAMPLES times by sample 4
+    assert event["detected_at_s"] == pytest.approx((FROZEN_SAMPLES - 1) * model.period)
+    assert event["cleared_at_s"] == pytest.approx(0.2)
+
+
+def test_a_settled_cell_with_a_constant_reading_raises_no_alarm(design, controller):
+    """No asynchrony: after the motion the rigid-drive cell settles to the last bit and its bushing
+    reading repeats exactly; that is rest, not a fault."""
+    model = build_cell(design).loop_model(controller)
+    spec = run_specs(build_plan(design), [1], 1, admittance=(False,))[0]
+    spec = dataclasses.replace(spec, asynchrony=0 * spec.asynchrony)
+    (run,) = simulate(model, [spec])
+    tail = run.bushing_wrench[-300:]
+    assert np.all(tail == tail[-1])          # the case: bit-identical readings at rest
+    assert run.info["faults_detected"] == []
 
 
 def test_a_run_driven_by_the_leg_observer_does_not_read_the_faulty_bushing(design, controller):
