@@ -1,5 +1,5 @@
-"""What the cell survives: faults injected into the headline run, end stops over the 144-run study, and a
-Monte-Carlo campaign killed with SIGKILL then resumed.
+"""What the cell survives: faults injected into the headline run, end stops over the 144-run study, broken
+design files, and a Monte-Carlo campaign killed with SIGKILL then resumed.
 
 Run: ``.venv/bin/python benchmarks/faults.py``
 """
@@ -102,6 +102,29 @@ def _kill_resume_row() -> str:
                 f"run: {'yes' if same else 'NO'}; files {len(list(killed.glob('seed*_c*.json')))} |")
 
 
+def _bad_input_row() -> str:
+    """Every broken design of tests/design/test_check_refuses.py through ``hexalign check`` as a user runs it."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "design"))
+    from test_check_refuses import BASE_TEXT, CASES, _drop, _set  # noqa: PLC0415
+
+    codes, tracebacks, named = [], 0, 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for case, (changes, fragment) in sorted(CASES.items()):
+            text = BASE_TEXT
+            for change in changes:
+                text = _drop(text, change[1:]) if isinstance(change, str) else _set(text, *change)
+            path = Path(tmp) / "broken.toml"
+            path.write_text(text)
+            run = subprocess.run([sys.executable, "-m", "hexalign.cli", "check", str(path)], capture_output=True,
+                                 text=True)
+            codes.append(run.returncode)
+            tracebacks += "Traceback" in run.stderr
+            named += str(path) in run.stderr and fragment in run.stderr
+    return (f"| {len(codes)} broken design files (weights, synthesis, cylinder, disturbance ranges, sensors, faults, "
+            f"specs, unmodelled keys) | `hexalign check`: exit 2 in {codes.count(2)}/{len(codes)}, file and key "
+            f"named in {named}, tracebacks {tracebacks} |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-record", action="store_true")
@@ -129,8 +152,8 @@ def main() -> None:
         "The 144-run study (9 conditions x with/without admittance x 8 seeds, rigid-drive) with "
         "`stroke_overrun = \"end-stop\"`:", "",
         *_end_stop_rows(design, model), "",
-        "### Kill and resume", "",
-        "| what | result |", "|---|---|", _kill_resume_row(),
+        "### Bad input, kill and resume", "",
+        "| what | result |", "|---|---|", _bad_input_row(), _kill_resume_row(),
     ])
     print(body)
     if not args.no_record:

@@ -236,6 +236,11 @@ def _cmd_synthesize(args: argparse.Namespace, design: Any) -> int:
               f"{d.phase_margin_deg:.1f} deg, delay margin {d.delay_margin * 1e3:.2f} ms",
               f"leg step {design.disturbances.step.size * 1e3:g} mm: within "
               f"{design.acceptance.leg_length * 1e3:g} mm after {res.recovery_time * 1e3:.0f} ms"]
+    rate = res.at_control_rate
+    if rate:
+        lines.append(f"on the plant sampled at {rate['period_s'] * 1e3:g} ms (ZOH): this controller's norm "
+                     f"{rate['tustin_norm']:.6f}; designed at that period: "
+                     + (f"gamma_opt {rate['discrete_gamma_opt']:.6f}" if "error" not in rate else rate["error"]))
     lines += [f"note: {n}" for n in res.hinf.notes]
     _emit(res, args.json, lines)
     return 0

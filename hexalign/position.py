@@ -8,7 +8,7 @@ margins of the sampled loop, and the recovery from the design's leg step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import control as ct
@@ -16,7 +16,8 @@ import numpy as np
 
 from .design.cell import position_problem
 from .design.spec import Design
-from .synthesis.hinf import HinfError, HinfResult, mixed_sensitivity
+from .synthesis.hinf import HinfError, HinfResult, closed_loop, hinf_norm, mixed_sensitivity
+from .synthesis.plant import mixed_sensitivity_plant
 from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from .verify.files import JsonResult
 
@@ -42,6 +43,11 @@ class SynthesisResult(JsonResult):
         s, until the design's leg step is back within the leg-length spec.
     recovery_final_error : float
         m, the error left at the end of the step response.
+    at_control_rate : dict
+        Both routes on the problem as the cell has it (the generalized plant ZOH-sampled at the
+        control period): ``tustin_norm``, the closed-loop norm of the delivered (continuous, then
+        Tustin) controller there; ``discrete_gamma_opt`` and ``discrete_norm`` of the controller
+        synthesised at the control period (or ``error``).
     """
 
     SCHEMA = "hexalign.synthesis/1"
@@ -51,6 +57,7 @@ class SynthesisResult(JsonResult):
     sampled: DiscreteController
     recovery_time: float
     recovery_final_error: float
+    at_control_rate: dict[str, Any] = field(default_factory=dict)
 
     @property
     def controller(self) -> ct.StateSpace:
@@ -86,6 +93,7 @@ class SynthesisResult(JsonResult):
                          "spectral_radius": d.spectral_radius},
             "step_recovery_s": self.recovery_time,
             "step_final_error_mm": self.recovery_final_error * 1e3,
+            "at_control_rate": self.at_control_rate,
         }
         if self.cross_check is not None:
             out["cross_check"] = {"method": self.cross_check.method,
@@ -133,7 +141,25 @@ def synthesize(design: Design, method: str = "lmi") -> SynthesisResult:
         cross, cross_error = mixed_sensitivity(G, W1, W2, W3, method=other), ""
     except HinfError as exc:
         cross, cross_error = None, str(exc)
-    sampled = discretize(result, design.simulation.control_period, G)
+    period = design.simulation.control_period
+    sampled = discretize(result, period, G)
     recovery, final = output_step_recovery(sampled, G, design.disturbances.step.size,
                                            design.acceptance.leg_length)
-    return SynthesisResult(result, cross, cross_error, sampled, recovery, final)
+    return SynthesisResult(result, cross, cross_error, sampled, recovery, final,
+                           _at_control_rate(G, W1, W2, W3, period, sampled.controller))
+
+
+def _at_control_rate(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None, period: float,
+                     delivered: ct.StateSpace) -> dict[str, Any]:
+    """The delivered controller and one synthesised at the control period, on the ZOH-sampled problem."""
+    sampled_plant = ct.c2d(mixed_sensitivity_plant(G, W1, W2, W3), period, method="zoh")
+    out: dict[str, Any] = {"period_s": period,
+                           "tustin_norm": hinf_norm(closed_loop(sampled_plant, delivered))}
+    try:
+        discrete = mixed_sensitivity(G, W1, W2, W3, dt=period)
+    except HinfError as exc:
+        out["error"] = str(exc)
+        return out
+    out.update(discrete_gamma_opt=discrete.gamma_opt, discrete_norm=discrete.closed_loop_norm,
+               discrete_order=int(discrete.controller.nstates))
+    return out

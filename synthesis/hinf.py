@@ -43,7 +43,8 @@ from .sdp import solve_clarabel
 from .plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
 
 __all__ = ["HinfError", "HinfResult", "hinf_synthesis", "mixed_sensitivity", "closed_loop",
-           "hinf_norm", "remove_far_poles", "tidy_realization", "optimal_gamma"]
+           "hinf_norm", "remove_far_poles", "tidy_realization", "optimal_gamma", "bilinear_to_continuous",
+           "bilinear_to_discrete"]
 
 # Clarabel settings: tight first, the defaults as a second try
 _TIGHT = dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10, tol_ktratio=1e-8, max_iter=500)
@@ -97,7 +98,8 @@ class HinfResult:
 
     @property
     def stable(self) -> bool:
-        return bool(np.all(self.closed_loop_poles.real < 0))
+        """The closed loop is stable (continuous: left half-plane; discrete: inside the unit circle)."""
+        return _stable(self.closed_loop_poles, self.controller.dt or 0.0)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -108,11 +110,58 @@ def closed_loop(P: ct.StateSpace, K: ct.StateSpace) -> ct.StateSpace:
     return ct.ss(P).lft(ct.ss(K))
 
 
+def _stable(poles: np.ndarray, dt: float) -> bool:
+    """Continuous (``dt`` = 0): every pole in the open left half-plane; discrete: inside the unit circle."""
+    return bool(np.all(np.abs(poles) < 1)) if dt else bool(np.all(poles.real < 0))
+
+
 def hinf_norm(sys: ct.StateSpace) -> float:
-    """H-infinity norm of a stable system (python-control ``linfnorm``, SLICOT ab13dd)."""
-    if sys.nstates and np.max(np.linalg.eigvals(np.asarray(sys.A)).real) >= 0:
+    """H-infinity norm of a stable system, continuous or discrete (python-control ``linfnorm``,
+    SLICOT ab13dd); inf for an unstable one."""
+    if sys.nstates and not _stable(np.linalg.eigvals(np.asarray(sys.A)), sys.dt or 0.0):
         return float("inf")
     return float(ct.linfnorm(sys)[0])
+
+
+def bilinear_to_continuous(P: ct.StateSpace) -> ct.StateSpace:
+    """The continuous system whose bilinear (Tustin) transform at ``P.dt`` is the discrete ``P``.
+
+    ``s = (2 / T) (z - 1) / (z + 1)`` maps the unit circle onto the imaginary axis and its inside onto
+    the left half-plane, so stability and the H-infinity norm are the same on both sides, and so is
+    the lower LFT with a controller mapped alike. Balanced form (Al-Saggaf & Franklin):
+    ``A_c = a (A + I)^-1 (A - I)``, ``B_c = sqrt(2 a) (A + I)^-1 B``, ``C_c = sqrt(2 a) C (A + I)^-1``,
+    ``D_c = D - C (A + I)^-1 B`` with ``a = 2 / T``.
+
+    Raises
+    ------
+    HinfError
+        When ``P`` has a pole at z = -1 (it maps to s = infinity).
+    """
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (P.A, P.B, P.C, P.D))
+    alpha = 2.0 / P.dt
+    n = a.shape[0]
+    if n == 0:
+        return ct.ss(a, b, c, d)
+    shifted = a + np.eye(n)
+    if np.linalg.cond(shifted) > 1e12:
+        raise HinfError("the discrete plant has a pole at z = -1 (the Nyquist frequency), which has no "
+                        "bilinear continuous equivalent")
+    m = np.linalg.inv(shifted)
+    root = np.sqrt(2.0 * alpha)
+    return ct.ss(alpha * m @ (a - np.eye(n)), root * m @ b, root * c @ m, d - c @ m @ b)
+
+
+def bilinear_to_discrete(K: ct.StateSpace, dt: float) -> ct.StateSpace:
+    """The bilinear (Tustin) transform of the continuous ``K`` at ``dt`` s, the exact inverse of
+    :func:`bilinear_to_continuous` (same transfer function as python-control's ``c2d(K, dt, "bilinear")``)."""
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
+    alpha = 2.0 / dt
+    n = a.shape[0]
+    if n == 0:
+        return ct.ss(a, b, c, d, dt)
+    m = np.linalg.inv(alpha * np.eye(n) - a)
+    root = np.sqrt(2.0 * alpha)
+    return ct.ss(m @ (alpha * np.eye(n) + a), root * m @ b, root * c @ m, d + c @ m @ b, dt)
 
 
 def _nullspace(m: np.ndarray) -> np.ndarray:
@@ -162,7 +211,7 @@ def tidy_realization(K: ct.StateSpace) -> ct.StateSpace:
     if K.nstates == 0:
         return K
     a, b, c, d = (np.asarray(m, dtype=float) for m in (K.A, K.B, K.C, K.D))
-    if np.max(np.linalg.eigvals(a).real) < 0:
+    if not K.isdtime(strict=True) and np.max(np.linalg.eigvals(a).real) < 0:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -172,7 +221,7 @@ def tidy_realization(K: ct.StateSpace) -> ct.StateSpace:
     t = np.sqrt(np.maximum(np.linalg.norm(c, axis=0), 1e-300) / np.maximum(np.linalg.norm(b, axis=1), 1e-300))
     a, b, c = a * t[None, :] / t[:, None], b / t[:, None], c * t[None, :]
     _, (sc, _) = sla.matrix_balance(a, permute=False, separate=True)
-    return ct.ss(a * sc[None, :] / sc[:, None], b / sc[:, None], c * sc[None, :], d)
+    return ct.ss(a * sc[None, :] / sc[:, None], b / sc[:, None], c * sc[None, :], d, K.dt)
 
 
 def _band_limit(P: ct.StateSpace) -> float:
@@ -427,7 +476,7 @@ def _loop_shift(K0: ct.StateSpace, d22: np.ndarray) -> ct.StateSpace:
     """Controller for a plant with feedthrough D22 from one designed for D22 = 0."""
     if not np.any(d22):
         return K0
-    return ct.feedback(K0, ct.ss(d22), sign=-1)
+    return ct.feedback(K0, ct.ss(np.zeros((0, 0)), np.zeros((0, d22.shape[1])), np.zeros((d22.shape[0], 0)), d22), sign=-1)
 
 
 def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
@@ -469,11 +518,23 @@ def _sb10fd(P: ct.StateSpace, nmeas: int, ncon: int, gamma: float):
             return None, None, None, None
 
 
+def _sb10dd(P: ct.StateSpace, nmeas: int, ncon: int, gamma: float):
+    """SLICOT's discrete-time controller at gamma, or Nones when gamma is not achievable."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            return slycot.sb10dd(P.nstates, P.ninputs, P.noutputs, ncon, nmeas, gamma,
+                                 np.asarray(P.A), np.asarray(P.B), np.asarray(P.C), np.asarray(P.D))[1:5]
+        except (slycot.exceptions.SlycotError, ValueError):
+            return None, None, None, None
+
+
 def _riccati_achieves(P: ct.StateSpace, nmeas: int, ncon: int, gamma: float) -> bool:
-    ak, bk, ck, dk = _sb10fd(P, nmeas, ncon, gamma)
+    discrete = bool(P.dt)
+    ak, bk, ck, dk = (_sb10dd if discrete else _sb10fd)(P, nmeas, ncon, gamma)
     if ak is None:
         return False
-    cl = closed_loop(P, ct.ss(ak, bk, ck, dk))
+    cl = closed_loop(P, ct.ss(ak, bk, ck, dk, P.dt) if discrete else ct.ss(ak, bk, ck, dk))
     return hinf_norm(cl) <= gamma * (1 + 1e-9)
 
 
@@ -518,7 +579,8 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
     Parameters
     ----------
     P : control.StateSpace
-        Inputs ``[w; u]``, outputs ``[z; y]``.
+        Inputs ``[w; u]``, outputs ``[z; y]``; continuous, or discrete (``dt`` > 0 s): then the
+        synthesis is at that period and the controller discrete with the same ``dt``.
     nmeas, ncon : int
         Number of measurements y (last outputs) and controls u (last inputs).
     method : {"lmi", "riccati"}
@@ -541,8 +603,8 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
     Raises
     ------
     ValueError
-        A bad argument: an unknown method, a relaxation out of range, a discrete-time plant (this
-        synthesis is continuous), measurement and control counts that leave no performance channel.
+        A bad argument: an unknown method, a relaxation out of range, a discrete plant without its
+        sampling period, measurement and control counts that leave no performance channel.
     HinfError
         The problem is infeasible, not stabilisable, refused by the Riccati route, or the
         delivered controller fails the independent check.
@@ -551,7 +613,9 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
         raise ValueError(f"method must be 'lmi' or 'riccati', got {method!r}")
     if not 0 < relaxation <= 0.5:
         raise ValueError(f"relaxation must be in (0, 0.5], got {relaxation}")
-    P = _continuous_plant(P, nmeas, ncon)
+    P = _plant(P, nmeas, ncon)
+    if P.isdtime(strict=True):
+        return _discrete_synthesis(P, nmeas, ncon, method, gamma_tol, relaxation, far_factor, gamma_max)
     start = time.perf_counter()
     route = _lmi_route if method == "lmi" else _riccati_route
     gamma_opt, status, K, scaling, singular, notes = route(P, nmeas, ncon, relaxation, gamma_tol)
@@ -585,16 +649,53 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
                       singular, tuple(notes))
 
 
-def _continuous_plant(P: ct.LTI, nmeas: int, ncon: int) -> ct.StateSpace:
-    """``P`` as a StateSpace, refused (ValueError) when discrete or when nmeas and ncon leave no
-    performance channel."""
+def _discrete_synthesis(P: ct.StateSpace, nmeas: int, ncon: int, method: str, gamma_tol: float,
+                        relaxation: float, far_factor: float, gamma_max: float | None) -> HinfResult:
+    """Synthesis at the plant's sampling period ``P.dt``.
+
+    The route (LMI or Riccati) runs on the bilinear-equivalent continuous plant
+    (:func:`bilinear_to_continuous`: the H-infinity norm and closed-loop stability are invariant under
+    the map, so its gamma is the sampled problem's), and the controller is mapped back exactly. The
+    Riccati route also asks SLICOT's discrete routine sb10dd for the least gamma its own controller
+    reaches (on the paper's sampled plant it stops 0.3 % above the optimum, its Riccati solutions
+    ill-conditioned there). The delivered discrete controller is checked on the discrete plant itself:
+    poles inside the unit circle and the discrete H-infinity norm (SLICOT ab13dd) within the bound.
+    """
+    start = time.perf_counter()
+    Pc = bilinear_to_continuous(P)
+    inner = hinf_synthesis(Pc, nmeas, ncon, method, gamma_tol, relaxation, far_factor, gamma_max)
+    gamma_opt, status, scaling, singular = inner.gamma_opt, inner.status, dict(inner.scaling), inner.singular
+    K = bilinear_to_discrete(inner.controller, P.dt)
+    notes = list(inner.notes) + ["synthesised on the bilinear-equivalent continuous plant, the controller "
+                                 "mapped back by the exact inverse (Tustin)"]
+    if method == "riccati":
+        # SLICOT's own discrete routine, as a third opinion: the least gamma its controller reaches
+        try:
+            reached = _riccati_verified_gamma(P, nmeas, ncon, gamma_opt, gamma_tol)
+            notes.append(f"SLICOT's discrete routine sb10dd reaches gamma {reached:.6g} on the sampled plant")
+        except HinfError as exc:
+            notes.append(f"SLICOT's discrete routine sb10dd: {exc}")
+    bound = gamma_opt * (1 + relaxation) * (1 + gamma_tol)
+    cl = closed_loop(P, K)
+    poles = np.linalg.eigvals(np.asarray(cl.A)) if cl.nstates else np.array([])
+    norm = hinf_norm(cl)
+    if not _stable(poles, P.dt):
+        raise HinfError(f"{method}: the delivered discrete controller does not stabilise the sampled plant "
+                        f"(closed-loop pole of modulus {np.abs(poles).max():.6g}); synthesis failed")
+    if norm > bound:
+        raise HinfError(f"{method}: the delivered discrete controller's closed-loop norm {norm:.6g} exceeds "
+                        f"gamma_opt (1 + relaxation) = {gamma_opt * (1 + relaxation):.6g}")
+    scaling["sampling_period_s"] = float(P.dt)
+    return HinfResult(K, gamma_opt, relaxation, norm, poles, method, status, time.perf_counter() - start,
+                      scaling, singular, tuple(notes))
+
+
+def _plant(P: ct.LTI, nmeas: int, ncon: int) -> ct.StateSpace:
+    """``P`` as a StateSpace (continuous, or discrete with ``dt`` > 0), refused (ValueError) when its
+    time base is unspecified or when nmeas and ncon leave no performance channel."""
     P = ct.ss(P)
-    if P.isdtime(strict=True):
-        # the LMIs and the Riccati equations here are the continuous-time ones: a sampled plant would
-        # be synthesised as if continuous and refused with a false diagnosis (e.g. "not detectable")
-        raise ValueError(f"the H-infinity synthesis is in continuous time; the plant given is discrete "
-                         f"(dt = {P.dt:g} s). Give the continuous generalized plant and discretise the "
-                         "controller, as hexalign.synthesize does")
+    if P.dt is True:
+        raise ValueError("the plant is discrete with an unspecified sampling period (dt = True): give dt in s")
     if not (0 < nmeas < P.noutputs and 0 < ncon < P.ninputs):
         raise ValueError(f"nmeas and ncon must leave performance channels: the plant has {P.noutputs} outputs "
                          f"and {P.ninputs} inputs, got nmeas = {nmeas}, ncon = {ncon}")
@@ -603,8 +704,13 @@ def _continuous_plant(P: ct.LTI, nmeas: int, ncon: int) -> ct.StateSpace:
 
 def optimal_gamma(P: ct.StateSpace, nmeas: int, ncon: int,
                   method: Literal["lmi", "riccati"] = "lmi", gamma_tol: float = 1e-4) -> float:
-    """The optimal gamma alone (no controller), verified as in :func:`hinf_synthesis`."""
-    P = _continuous_plant(P, nmeas, ncon)
+    """The optimal gamma alone (no controller), verified as in :func:`hinf_synthesis`; a discrete
+    plant's on its bilinear-equivalent continuous plant (the same gamma)."""
+    P = _plant(P, nmeas, ncon)
+    if P.isdtime(strict=True):
+        if method == "riccati":
+            return _discrete_synthesis(P, nmeas, ncon, method, gamma_tol, 0.005, 100.0, None).gamma_opt
+        P = bilinear_to_continuous(P)
     p = partition(P, nmeas, ncon)
     if method == "lmi":
         return _gamma_lmi(_scale(p)[0].p, p)[0]
@@ -617,8 +723,27 @@ def mixed_sensitivity(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None = None, W3: ct.LT
                       method: Literal["lmi", "riccati"] = "lmi", **kwargs: Any) -> HinfResult:
     """Mixed-sensitivity synthesis ``|| [W1 S; W2 K S; W3 T] ||_inf -> min`` (eq. 12).
 
-    ``kwargs`` go to :func:`hinf_synthesis`. The controller acts on ``e = r - y``.
+    ``G`` and the weights are continuous. With ``dt`` (s, a keyword) the problem is the sampled one:
+    the continuous generalized plant (G with its weights) sampled by ZOH at ``dt``, which is how the
+    cell exists (a controller at the control period, the cylinder and the weighted outputs between the
+    samples held), and a discrete controller synthesised for it. ``kwargs`` go to
+    :func:`hinf_synthesis`. The controller acts on ``e = r - y``.
+
+    Raises
+    ------
+    ValueError
+        When ``G`` or a weight is discrete (give them continuous, and ``dt`` for the sampled problem),
+        or ``dt`` is not positive.
     """
+    dt = kwargs.pop("dt", None)
+    for name, sys in (("G", G), ("W1", W1), ("W2", W2), ("W3", W3)):
+        if sys is not None and ct.ss(sys).isdtime(strict=True):
+            raise ValueError(f"mixed_sensitivity: {name} is discrete (dt = {ct.ss(sys).dt:g} s); give G and "
+                             "the weights in continuous time and the sampling period as dt=")
+    if dt is not None and not dt > 0:
+        raise ValueError(f"mixed_sensitivity: dt must be > 0 s, got {dt}")
     P = mixed_sensitivity_plant(G, W1, W2, W3)
+    if dt is not None:
+        P = ct.c2d(P, dt, method="zoh")
     G = ct.ss(G)
     return hinf_synthesis(P, G.noutputs, G.ninputs, method=method, **kwargs)

@@ -168,6 +168,19 @@ def _end_stops(camp: CampaignSummary) -> list[str]:
     return lines
 
 
+def _control_rate_rows(rate: dict[str, Any]) -> list[str]:
+    """The delivered controller and one designed at the control period, on the ZOH-sampled problem."""
+    if not rate:
+        return []
+    ms = rate["period_s"] * 1e3
+    rows = [f"| closed-loop norm on the plant sampled at {ms:g} ms (ZOH), this controller after Tustin | "
+            f"{rate['tustin_norm']:.6f} |"]
+    if "error" in rate:
+        return rows + [f"| designed at {ms:g} ms | refused: {rate['error']} |"]
+    return rows + [f"| gamma_opt designed at {ms:g} ms (discrete, same weights) | {rate['discrete_gamma_opt']:.6f} "
+                   f"(delivered {rate['discrete_norm']:.6f}, order {rate['discrete_order']}) |"]
+
+
 def _position(design: Design, r: ReproduceResult) -> list[str]:
     pos, d = r.position, r.position.sampled
     ref = design.reference
@@ -183,6 +196,7 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         f"| closed-loop norm of the delivered controller | {pos.hinf.closed_loop_norm:.6f} "
         f"(relaxation {pos.hinf.relaxation:.1%}) |",
         f"| controller order | {int(pos.controller.nstates)} |",
+        *_control_rate_rows(pos.at_control_rate),
         f"| sampled loop at {d.period * 1e3:g} ms: gain margin | {d.gain_margin:.2f} |",
         f"| phase margin | {d.phase_margin_deg:.1f} deg at {d.crossover_frequency:.0f} rad/s |",
         f"| delay margin | {d.delay_margin * 1e3:.2f} ms ({d.delay_margin_samples:.1f} samples) |",

@@ -183,15 +183,8 @@ def test_per_leg_and_frequency_data(paper, paper_results):
     assert np.all(fd["T"] <= fd["bound_T"] * (1 + res.relaxation) * (1 + 1e-6))
 
 
-def test_a_sampled_plant_is_refused_for_what_it_is(paper):
-    """The ZOH-sampled generalized plant is not treated as continuous (which ended in a false 'not
-    detectable'): the error says the plant is discrete and what to give instead."""
+def test_channel_counts_that_leave_no_performance_channel_are_refused(paper):
     G, W1, W2, W3 = paper
     P = mixed_sensitivity_plant(G, W1, W2, W3)
-    sampled = ct.c2d(P, 1e-3, "zoh")
-    with pytest.raises(ValueError, match=r"discrete \(dt = 0.001 s\)"):
-        hinf_synthesis(sampled, 1, 1)
-    with pytest.raises(ValueError, match=r"discrete \(dt = 0.001 s\)"):
-        optimal_gamma(sampled, 1, 1)
     with pytest.raises(ValueError, match="nmeas and ncon"):
         hinf_synthesis(P, P.noutputs, 1)
