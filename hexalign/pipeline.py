@@ -28,6 +28,7 @@ from .design.cell import build_cell, build_plan, position_problem
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
 from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
+from .structured_study import pid_study
 from .position import synthesize
 from .report.figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
 from .report.html import write_report
@@ -228,6 +229,8 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     smap = stability_map(design, controller=controller)
     say("nine-condition campaign")
     campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
+    say("fixed-structure H-infinity: a per-leg PID against the full-order controller")
+    structured = pid_study(design, position)
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
                                                               delay_limit)
     say("figure runs and report")
@@ -249,7 +252,8 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         {"name": design.name, "source": str(design.source), "sha256": design.sha256}, package_versions(),
         kinematics, identification, position, certification, campaign, observer, tuning, delay,
         {"condition": figs["condition"], "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]},
-        time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap)
+        time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap,
+        structured=structured)
     files = [atomic_write_text(out / "results.json", result.to_json())]
     files += write_report(out, report_markdown(design, result), images, f"hexalign report: {design.name}")
     if tuning.written:

@@ -41,6 +41,7 @@ class ReproduceResult(JsonResult):
     files: tuple[Path, ...] = ()
     rigid_certification: CertificationResult | None = None
     stability_map: StabilityMap | None = None
+    structured: dict[str, Any] | None = None
 
     @property
     def accepted(self) -> bool:
@@ -54,5 +55,6 @@ class ReproduceResult(JsonResult):
                 "certificates_rigid_drive": self.rigid_certification.to_dict() if self.rigid_certification else None,
                 "stability_map": self.stability_map.to_dict() if self.stability_map else None,
                 "campaign": self.campaign.to_dict(),
-                "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay},
+                "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay,
+                               "structured_pid": self.structured},
                 "figure_runs": self.figure_runs, "wall_s": self.wall}

@@ -304,6 +304,28 @@ def _delay(design: Design, dl: dict[str, Any]) -> list[str]:
                     "less delay; `hexalign tune --min-delay-samples` sets the delay it must keep.", ""]
 
 
+def _structured(st: dict[str, Any] | None) -> list[str]:
+    """The per-leg PID of fixed-structure H-infinity beside the full-order controller."""
+    if not st:
+        return []
+    p = st["parameters"]
+    lines = ["### A per-leg PID by fixed-structure H-infinity", "",
+             f"`hexalign.synthesis.structured.hinfstruct` tunes K(s) = kp + ki/s + kd s/(tau s + 1) on the same "
+             f"mixed-sensitivity problem: kp = {p['kp']:.4g}, ki = {p['ki']:.4g} 1/s, kd = {p['kd']:.3g} s, "
+             f"tau = {p['tau']:.3g} s. Its norm is certified by a bounded-real LMI at {st['certified_gamma']:.6f} "
+             f"({'holds' if st['certificate_holds'] else 'FAILS'}); no controller of any order does better than "
+             f"{st['lower_bound']:.6f}. Condition {st['condition']}, seed 0, in the loop:", "",
+             "| controller | order | gamma | gain margin | phase margin (deg) | delay margin (ms) | 10 mm step in "
+             "spec after (ms) | lowest suppression (%) | final position error max (mm) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, key in (("PID", "pid"), ("full order", "full_order")):
+        e = st[key]
+        lines.append(f"| {label} | {e['order']} | {e['gamma']:.6f} | {e['gain_margin']:.2f} | "
+                     f"{e['phase_margin_deg']:.1f} | {e['delay_margin_ms']:.2f} | {e['step_recovery_ms']:.0f} | "
+                     f"{min(e['suppression_percent'].values()):.2f} | {e['final_position_error_max_mm']:.4f} |")
+    return lines + [""]
+
+
 def report_markdown(design: Design, r: ReproduceResult) -> str:
     """The whole report of a :class:`hexalign.pipeline.ReproduceResult` as Markdown."""
     versions = ", ".join(f"{k} {v}" for k, v in r.versions.items())
@@ -322,4 +344,5 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
     lines += _observer(r.observer)
     lines += _tuning(r.tuning, r.campaign.suppression_cells() * 100)
     lines += _delay(design, r.delay)
+    lines += _structured(r.structured)
     return "\n".join(lines)

@@ -131,6 +131,15 @@ def test_reproduce_writes_report(reproduced, capsys):
     assert ext["tuning"]["accepted"]
     assert min(min(c["suppression_percent"].values()) for c in ext["tuning"]["campaign"]["conditions"]) >= 95.0
     assert ext["delay"]["tuned"]["robust_samples"] >= 5 and ext["delay"]["design"]["robust_samples"] >= 0
+    # the fixed-structure PID beside the full-order controller, and both routes on the sampled plant
+    st = ext["structured_pid"]
+    assert st["certificate_holds"] and st["lower_bound"] <= st["pid"]["gamma"] < 2.70024
+    rate = results["position_controller"]["at_control_rate"]
+    assert rate["discrete_gamma_opt"] == pytest.approx(3.341, abs=1e-3)
+    assert rate["discrete_gamma_opt"] < rate["tustin_norm"]
+    # end stops: no run with admittance touches one; every touch is listed per condition
+    assert all(r["end_stops"]["adm"]["runs_touching"] == 0 for r in rows)
+    assert "### End stops" in report and "A per-leg PID by fixed-structure H-infinity" in report
     # the tuned design file written beside the report loads
     assert load_design(out / "ms17_657_tuned.toml").name == "ms17_657_tuned"
     # the HTML is self-contained: every figure embedded as PNG data, every table rendered

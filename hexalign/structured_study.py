@@ -1,0 +1,45 @@
+"""The report's fixed-structure study: a per-leg PID tuned by :func:`synthesis.structured.hinfstruct`
+on the paper's mixed-sensitivity problem, side by side with the full-order controller (gamma, the
+sampled loop's margins, the leg step, and the headline condition's suppression in the loop)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .design.cell import position_problem
+from .design.spec import Design
+from .position import SynthesisResult
+from .synthesis.plant import mixed_sensitivity_plant
+from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
+from .synthesis.structured import hinfstruct
+from .verify.files import WRENCH_AXES, keyed
+
+__all__ = ["pid_study"]
+
+
+def _loop_entry(design: Design, sampled: DiscreteController, gamma: float, condition: int) -> dict[str, Any]:
+    from .simulation import campaign  # noqa: PLC0415
+
+    G = position_problem(design)[0]
+    recovery, final = output_step_recovery(sampled, G, design.disturbances.step.size, design.acceptance.leg_length)
+    cond = campaign(design, [condition], seeds=1, workers=1, controller=sampled.controller).condition(condition)
+    return {"gamma": gamma, "order": int(sampled.controller.nstates), "gain_margin": sampled.gain_margin,
+            "phase_margin_deg": sampled.phase_margin_deg, "delay_margin_ms": sampled.delay_margin * 1e3,
+            "step_recovery_ms": recovery * 1e3, "step_final_error_mm": final * 1e3,
+            "suppression_percent": keyed(WRENCH_AXES, cond.suppression, 100.0),
+            "final_position_error_max_mm": float(np.abs(cond.final_error[:3]).max() * 1e3)}
+
+
+def pid_study(design: Design, position: SynthesisResult, condition: int = 6) -> dict[str, Any]:
+    """The PID and the full-order controller on the same problem and in the same loop (condition
+    ``condition``, seed 0)."""
+    G, W1, W2, W3 = position_problem(design)
+    P = mixed_sensitivity_plant(G, W1, W2, W3)
+    pid = hinfstruct(P, 1, 1, "pid")
+    period = design.simulation.control_period
+    return {"condition": condition, "parameters": pid.parameters, "lower_bound": pid.lower_bound,
+            "certified_gamma": pid.certificate.gamma, "certificate_holds": pid.certificate.holds,
+            "pid": _loop_entry(design, discretize(pid.controller, period, G), pid.gamma, condition),
+            "full_order": _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition)}

@@ -1,0 +1,330 @@
+"""Fixed-structure H-infinity synthesis (what MATLAB's ``hinfstruct`` does): a PID with derivative
+roll-off, or a controller of a given order, tuned to minimise the closed-loop H-infinity norm of a
+generalized plant, with the achieved norm verified twice and certified by a bounded-real LMI.
+
+The closed-loop norm is a nonsmooth function of the controller's parameters (the max over frequency
+of the largest singular value). It is minimised from several starts: Nelder-Mead to find the basin,
+then BFGS on its subgradient at the peak frequency (``d sigma_max = Re(u^H dT v)`` with the singular
+vectors u, v of the closed loop T at the peak), which converges where the peak is isolated and stops
+where several peaks tie; the better end is kept (Lewis & Overton's observation that BFGS copes with
+nonsmooth max functions). An unstable closed loop is scored by how far its rightmost pole is from
+stability, so a start in the unstable region is walked out of it.
+
+The result is checked after the solver: the closed loop's poles, its norm by SLICOT (ab13dd) and by a
+dense frequency sweep, and a bounded-real LMI (continuous or discrete) solved by Clarabel and
+re-verified with numpy eigenvalues at ``gamma (1 + margin)``. The full-order optimum of
+:func:`synthesis.hinf.optimal_gamma` is the lower bound no structured controller can beat.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import control as ct
+import cvxpy as cp
+import numpy as np
+import scipy.optimize as so
+
+from ..models.errors import HexalignError
+from .hinf import bilinear_to_continuous, bilinear_to_discrete, closed_loop, optimal_gamma
+from .sdp import solve_clarabel
+
+__all__ = ["StructuredResult", "BoundedRealCertificate", "hinfstruct", "pid_controller", "bounded_real_certificate"]
+
+
+class StructuredError(HexalignError):
+    """A fixed-structure problem that could not be solved or certified; the message says why."""
+
+
+def pid_controller(kp: float, ki: float, kd: float, tau: float, dt: float | None = None) -> ct.StateSpace:
+    """``K(s) = kp + ki / s + kd s / (tau s + 1)`` (states: the integral and the derivative filter);
+    with ``dt`` its bilinear (Tustin) transform, a discrete PID at that period."""
+    a = np.diag([0.0, -1.0 / tau])
+    b = np.array([[1.0], [1.0 / tau]])
+    c = np.array([[ki, -kd / tau]])
+    d = np.array([[kp + kd / tau]])
+    k = ct.ss(a, b, c, d)
+    return bilinear_to_discrete(k, dt) if dt else k
+
+
+def _order_controller(theta: np.ndarray, order: int, ny: int, nu: int, dt: float | None) -> ct.StateSpace:
+    n = order
+    a = theta[:n * n].reshape(n, n)
+    b = theta[n * n:n * n + n * ny].reshape(n, ny)
+    c = theta[n * n + n * ny:n * n + n * ny + nu * n].reshape(nu, n)
+    d = theta[n * n + n * ny + nu * n:].reshape(nu, ny)
+    k = ct.ss(a, b, c, d)
+    return bilinear_to_discrete(k, dt) if dt else k
+
+
+@dataclass(frozen=True)
+class BoundedRealCertificate:
+    """``X > 0`` with the bounded-real LMI of the closed loop at ``gamma`` (continuous or discrete),
+    re-verified: ``worst_eigenvalue`` < 0 is the LMI's largest eigenvalue (relative to its scale),
+    ``x_min_eigenvalue`` > 0 X's smallest."""
+
+    gamma: float
+    x: np.ndarray
+    worst_eigenvalue: float
+    x_min_eigenvalue: float
+
+    @property
+    def holds(self) -> bool:
+        return bool(self.worst_eigenvalue < 0 and self.x_min_eigenvalue > 0)
+
+
+def _brl(a, b, c, d, x, gamma, discrete):
+    nw, nz = b.shape[1], c.shape[0]
+    stack = cp.bmat if isinstance(x, cp.Expression) else np.block
+    if discrete:
+        return stack([[a.T @ x @ a - x, a.T @ x @ b, c.T],
+                      [b.T @ x @ a, b.T @ x @ b - gamma * np.eye(nw), d.T],
+                      [c, d, -gamma * np.eye(nz)]])
+    return stack([[a.T @ x + x @ a, x @ b, c.T],
+                  [b.T @ x, -gamma * np.eye(nw), d.T],
+                  [c, d, -gamma * np.eye(nz)]])
+
+
+def bounded_real_certificate(system: ct.StateSpace, gamma: float) -> BoundedRealCertificate:
+    """Certify ``||system||_inf < gamma`` by the bounded-real LMI (Clarabel, then numpy).
+
+    The system is balanced first (the LMI of a loop with poles from 1 to 1e4 rad/s is otherwise
+    badly scaled); the certificate's X is for the balanced coordinates.
+
+    Raises
+    ------
+    StructuredError
+        When the LMI does not solve to ``optimal`` or its solution fails the numpy re-check.
+    """
+    if system.nstates and system.dt:
+        # balanced through the bilinear-equivalent continuous system, mapped back exactly
+        sys_b = bilinear_to_discrete(ct.balred(bilinear_to_continuous(system), system.nstates, method="truncate"),
+                                     system.dt)
+    elif system.nstates:
+        sys_b = ct.balred(system, system.nstates, method="truncate")
+    else:
+        sys_b = system
+    a, b, c, d = (np.asarray(m, dtype=float) for m in (sys_b.A, sys_b.B, sys_b.C, sys_b.D))
+    discrete = bool(system.dt)
+    n = a.shape[0]
+    x = cp.Variable((n, n), symmetric=True)
+    m = _brl(a, b, c, d, x, gamma, discrete)
+    eps = 1e-9
+    problem = cp.Problem(cp.Minimize(0), [x >> eps * np.eye(n), (m + m.T) / 2 << -eps * np.eye(m.shape[0])])
+    status = solve_clarabel(problem)
+    if status != cp.OPTIMAL or x.value is None:
+        raise StructuredError(f"the bounded-real LMI at gamma = {gamma:.6g} did not solve (Clarabel status "
+                              f"{status!r})")
+    xv = (x.value + x.value.T) / 2
+    mv = _brl(a, b, c, d, xv, gamma, discrete)
+    worst = float(np.linalg.eigvalsh((mv + mv.T) / 2).max() / max(1.0, np.abs(mv).max()))
+    cert = BoundedRealCertificate(gamma, xv, worst, float(np.linalg.eigvalsh(xv).min()))
+    if not cert.holds:
+        raise StructuredError(f"the bounded-real LMI's solution at gamma = {gamma:.6g} fails the numpy "
+                              f"re-check (largest eigenvalue {worst:.3g}, X's smallest {cert.x_min_eigenvalue:.3g})")
+    return cert
+
+
+@dataclass(frozen=True)
+class StructuredResult:
+    """A fixed-structure controller and the evidence for its closed-loop norm.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        ``u = K y`` (discrete with the plant's ``dt``).
+    parameters : dict
+        The tuned parameters (PID: ``kp``, ``ki``, ``kd``, ``tau``; order k: the realization).
+    gamma : float
+        The achieved closed-loop H-infinity norm (SLICOT ab13dd; a dense frequency sweep agrees).
+    lower_bound : float
+        The full-order optimum (no structured controller does better).
+    certificate : BoundedRealCertificate
+        The bounded-real LMI at ``gamma (1 + 1e-4)``, re-verified.
+    sweep_peak : float
+        The largest singular value over the dense frequency sweep.
+    starts : int
+    """
+
+    controller: ct.StateSpace
+    parameters: dict[str, float]
+    gamma: float
+    lower_bound: float
+    certificate: BoundedRealCertificate
+    sweep_peak: float
+    starts: int
+
+
+def _score(P: ct.StateSpace, K: ct.StateSpace) -> tuple[float, ct.StateSpace | None]:
+    """Closed-loop norm, or (for an unstable loop) 1e6 plus the distance of the rightmost pole from
+    stability; and the closed loop when stable."""
+    try:
+        cl = closed_loop(P, K)
+    except (ValueError, np.linalg.LinAlgError):
+        return 1e12, None
+    poles = np.linalg.eigvals(np.asarray(cl.A))
+    if not np.all(np.isfinite(poles)):
+        return 1e12, None
+    unstable = (np.abs(poles).max() - 1 + 1e-9) if cl.dt else (poles.real.max() + 1e-9)
+    if unstable >= 0:
+        return 1e6 * (1 + unstable), None
+    return float(ct.linfnorm(cl)[0]), cl
+
+
+def _peak_gradient(P: ct.StateSpace, build, theta: np.ndarray, h: float = 1e-7) -> tuple[float, np.ndarray]:
+    """The norm and its (sub)gradient in theta at the peak frequency: d sigma = Re(u^H dT v)."""
+    value, cl = _score(P, build(theta))
+    if cl is None:
+        return value, np.zeros_like(theta)
+    gpeak, wpeak = ct.linfnorm(cl)
+    if not np.isfinite(wpeak):
+        return value, np.zeros_like(theta)            # the peak at infinite frequency: no gradient there
+    point = np.exp(1j * wpeak * cl.dt) if cl.dt else 1j * wpeak
+    t0 = np.atleast_2d(cl(point))
+    if not np.all(np.isfinite(t0)):
+        return value, np.zeros_like(theta)
+    u, _, vh = np.linalg.svd(t0)
+    grad = np.zeros_like(theta)
+    for i in range(theta.size):
+        step = h * max(1.0, abs(theta[i]))
+        shifted = theta.copy()
+        shifted[i] += step
+        try:
+            ti = np.atleast_2d(closed_loop(P, build(shifted))(point))
+        except (ValueError, np.linalg.LinAlgError):
+            return value, np.zeros_like(theta)
+        grad[i] = np.real(u[:, 0].conj() @ (ti - t0) @ vh[0].conj()) / step
+    return float(gpeak), grad
+
+
+def _reduced_full_order(P: ct.StateSpace, nmeas: int, ncon: int, order: int) -> ct.StateSpace | None:
+    """The full-order H-infinity controller (continuous; of the bilinear equivalent for a discrete P)
+    reduced to ``order`` states by balanced truncation, or None when that fails."""
+    from .hinf import HinfError, hinf_synthesis  # noqa: PLC0415
+
+    Pc = bilinear_to_continuous(P) if P.isdtime(strict=True) else P
+    try:
+        K = hinf_synthesis(Pc, nmeas, ncon).controller
+        if order >= K.nstates:
+            return K
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return ct.balred(K, order, method="truncate")
+    except (HinfError, ValueError, np.linalg.LinAlgError, ArithmeticError):
+        return None
+
+
+def hinfstruct(P: ct.StateSpace, nmeas: int, ncon: int, structure: str = "pid", order: int | None = None,
+               starts: int = 0, seed: int = 0) -> StructuredResult:
+    """Tune a fixed-structure controller to minimise ``||F_l(P, K)||_inf``.
+
+    Parameters
+    ----------
+    P : control.StateSpace
+        Generalized plant, inputs ``[w; u]`` and outputs ``[z; y]``, continuous or discrete.
+    nmeas, ncon : int
+        Measurements (last outputs) and controls (last inputs); ``structure="pid"`` needs one of each.
+    structure : {"pid", "order"}
+        A PID with derivative roll-off (Tustin at the plant's period when discrete), or (with
+        ``order``) a k-th order controller with free realization.
+    order : int, optional
+        The controller order for ``structure="order"``.
+    starts : int
+        Random starts (seeded by ``seed``) besides the deterministic ones.
+
+    Raises
+    ------
+    ValueError
+        A bad argument.
+    StructuredError
+        When no start reaches a stabilising controller, or the certificate fails.
+    """
+    P = ct.ss(P)
+    dt = P.dt if P.isdtime(strict=True) else None
+    if structure not in ("pid", "order"):
+        raise ValueError(f"structure must be 'pid' or 'order', got {structure!r}")
+    if structure == "pid" and (nmeas, ncon) != (1, 1):
+        raise ValueError(f"a PID has one measurement and one control, got nmeas = {nmeas}, ncon = {ncon}")
+    if structure == "order" and (order is None or order < 0):
+        raise ValueError(f"structure='order' needs order >= 0, got {order}")
+    lower = optimal_gamma(P, nmeas, ncon)
+    rng = np.random.default_rng(seed)
+    eig = np.abs(np.linalg.eigvals(np.asarray((P if dt is None else bilinear_to_continuous(P)).A)))
+    w0 = float(np.exp(np.mean(np.log(eig[eig > 1e-9])))) if np.any(eig > 1e-9) else 1.0
+    if structure == "pid":
+        # log-parameters (kp, ki / w0, kd w0, tau w0): positive gains, a roll-off faster than the band
+        def build(theta):
+            kp, ki, kd, tau = np.exp(theta)
+            return pid_controller(kp, ki * w0, kd / w0, tau / w0, dt)
+        guesses = [np.log([1.0, 1.0, 0.1, 0.1]), np.log([0.1, 0.1, 0.01, 0.05]), np.log([10.0, 1.0, 1.0, 0.2])]
+        guesses += [rng.normal(np.log([1.0, 1.0, 0.1, 0.1]), 1.5) for _ in range(starts)]
+    else:
+        size = order * order + order * nmeas + ncon * order + ncon * nmeas
+
+        def build(theta):
+            t = theta.copy()
+            t[:order * order] *= w0
+            t[order * order:order * order + order * nmeas] *= w0
+            return _order_controller(t, order, nmeas, ncon, dt)
+        # a start from the full-order controller reduced to the order by balanced truncation, then random ones
+        guesses = [np.concatenate([-np.eye(order).ravel(), rng.normal(0, 1, size - order * order)])
+                   for _ in range(starts)]
+        reduced = _reduced_full_order(P, nmeas, ncon, order)
+        if reduced is not None:
+            a, b, c, d = (np.asarray(m, dtype=float) for m in (reduced.A, reduced.B, reduced.C, reduced.D))
+            guesses.insert(0, np.concatenate([(a / w0).ravel(), (b / w0).ravel(), c.ravel(), d.ravel()]))
+        if order >= 2 and (nmeas, ncon) == (1, 1):
+            # a PID is an order-2 controller: its tuned realization (padded with decoupled stable
+            # states) is a start, so the free order-k result is never worse than the PID
+            pid = hinfstruct(P, 1, 1, "pid", seed=seed).controller
+            pid_c = bilinear_to_continuous(pid) if dt else pid
+            a = np.zeros((order, order))
+            a[:2, :2] = np.asarray(pid_c.A)
+            a[2:, 2:] = -np.eye(order - 2) * w0
+            b = np.zeros((order, 1))
+            b[:2] = np.asarray(pid_c.B)
+            c = np.zeros((1, order))
+            c[:, :2] = np.asarray(pid_c.C)
+            guesses.insert(0, np.concatenate([(a / w0).ravel(), (b / w0).ravel(), c.ravel(),
+                                              np.asarray(pid_c.D).ravel()]))
+        if not guesses:
+            guesses = [np.concatenate([-np.eye(order).ravel(), rng.normal(0, 1, size - order * order)])]
+
+    def objective(theta):
+        return _score(P, build(theta))[0]
+
+    # the basin: a short Nelder-Mead from every start; then the best one refined by BFGS on the
+    # peak's subgradient and polished by Nelder-Mead
+    best_theta, best = None, np.inf
+    for guess in guesses:
+        nm = so.minimize(objective, guess, method="Nelder-Mead",
+                         options={"xatol": 1e-6, "fatol": 1e-9, "maxfev": 300, "adaptive": True})
+        if nm.fun < best:
+            best_theta, best = nm.x, float(nm.fun)
+    if best < 1e6:
+        for _ in range(2):
+            bf = so.minimize(lambda th: _peak_gradient(P, build, th), best_theta, jac=True, method="BFGS",
+                             options={"maxiter": 60, "gtol": 1e-12})
+            if objective(bf.x) < best:
+                best_theta, best = bf.x, objective(bf.x)
+            nm = so.minimize(objective, best_theta, method="Nelder-Mead",
+                             options={"xatol": 1e-10, "fatol": 1e-12, "maxfev": 300, "adaptive": True})
+            if nm.fun < best:
+                best_theta, best = nm.x, float(nm.fun)
+    if best >= 1e6:
+        raise StructuredError("no start reached a stabilising controller of this structure")
+    K = build(best_theta)
+    gamma, cl = _score(P, K)
+    w = np.logspace(-4, np.log10(np.pi / dt) if dt else 6, 4000)
+    points = np.exp(1j * w * dt) if dt else 1j * w
+    sweep = max(float(np.linalg.svd(np.atleast_2d(cl(p)), compute_uv=False).max()) for p in points)
+    if sweep > gamma * (1 + 1e-6):
+        raise StructuredError(f"the frequency sweep peaks at {sweep:.6g}, above SLICOT's norm {gamma:.6g}")
+    certificate = bounded_real_certificate(cl, gamma * (1 + 1e-4))
+    if structure == "pid":
+        kp, ki, kd, tau = np.exp(best_theta)
+        params = {"kp": float(kp), "ki": float(ki * w0), "kd": float(kd / w0), "tau": float(tau / w0)}
+    else:
+        params = {f"theta_{i}": float(v) for i, v in enumerate(best_theta)}
+    return StructuredResult(K, params, gamma, lower, certificate, sweep, len(guesses))
