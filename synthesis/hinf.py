@@ -392,13 +392,23 @@ def _gamma_lmi(scaled: Partition, raw: Partition) -> tuple[float, dict[str, Any]
         raise HinfError("the H-infinity LMIs could not be solved (no estimate of gamma in any "
                         "coordinates): the plant may not be stabilisable through these channels")
     estimate = min(estimates)
+    below = None                            # the last ladder step verified infeasible in every coordinates
     for step in _LADDER:
         gamma = estimate * (1 + step)
         for name, q in coords.items():
             if _ga_feasible(q, gamma):
                 first = {name: q} | {k: v for k, v in coords.items() if k != name}
-                return gamma, {"gamma_estimate": estimate, "verified_step": step,
+                # tighten between the last step that failed and this one (a few more fixed-gamma solves)
+                lo = estimate * (1 + below) if below is not None else None
+                for _ in range(4 if lo is not None and gamma - lo > 1e-6 * gamma else 0):
+                    mid = 0.5 * (lo + gamma)
+                    if _ga_feasible(q, mid):
+                        gamma = mid
+                    else:
+                        lo = mid
+                return gamma, {"gamma_estimate": estimate, "verified_step": gamma / estimate - 1,
                                "verified_in": name}, first
+        below = step
     raise HinfError(f"the LMI route could not verify any gamma up to {estimate * (1 + _LADDER[-1]):.6g} "
                     f"(estimate {estimate:.6g}); the problem is numerically too hard for it")
 
@@ -500,10 +510,20 @@ def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma
         info["controller_in"] = name
         break
     else:
-        raise HinfError("no controller found at the relaxed gamma in any coordinates: "
-                        + "; ".join(failures))
+        # Scherer's LMI can fail on problems whose time constants span many decades although its gamma
+        # is verified; a regular problem then takes SLICOT's central controller at the same relaxed
+        # gamma (checked below like any other)
+        ak = None if violations else _sb10fd(P, nmeas, ncon, gamma_opt * (1 + relaxation))[0]
+        if ak is None:
+            raise HinfError("no controller found at the relaxed gamma in any coordinates: "
+                            + "; ".join(failures))
+        K = ct.ss(*_sb10fd(P, nmeas, ncon, gamma_opt * (1 + relaxation)))
+        info["controller_in"] = "SLICOT sb10fd (the controller LMI did not solve)"
     status = cp.OPTIMAL
     notes = [f"singular problem: {v}" for v in violations]
+    if info["controller_in"].startswith("SLICOT"):
+        notes.append("gamma by the LMIs; the controller LMI did not solve in any coordinates, so the "
+                     "controller is SLICOT's central one (sb10fd) at the LMIs' relaxed gamma")
     return gamma_opt, status, K, info, bool(violations), notes
 
 

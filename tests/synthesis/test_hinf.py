@@ -95,7 +95,7 @@ def test_problem_set_gamma_agrees(name):
     assert abs(g_lmi / g_ric - 1) <= 1e-4
 
 
-@pytest.mark.parametrize("name", sorted(set(PROBLEMS) - {"six_decades"}))
+@pytest.mark.parametrize("name", sorted(PROBLEMS))
 def test_problem_set_controllers(name):
     G, W1, W2, W3 = PROBLEMS[name]
     for method in ("lmi", "riccati"):
@@ -104,11 +104,14 @@ def test_problem_set_controllers(name):
         assert res.closed_loop_norm <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: Scherer's controller LMI does not solve on "
-                   "the six-decade problem (its gamma is reached; see the closing note)")
-def test_six_decades_controller():
+def test_six_decades_gets_a_controller_at_the_lmi_gamma():
+    """Scherer's controller LMI does not solve on the six-decade problem in any coordinates; its verified
+    gamma then takes SLICOT's central controller, checked like any other (it used to be an error)."""
     G, W1, W2, W3 = PROBLEMS["six_decades"]
-    mixed_sensitivity(G, W1, W2, W3, method="lmi")
+    res = mixed_sensitivity(G, W1, W2, W3, method="lmi")
+    riccati = mixed_sensitivity(G, W1, W2, W3, method="riccati")
+    assert res.stable and res.gamma_opt == pytest.approx(riccati.gamma_opt, rel=1e-4)
+    assert res.scaling["controller_in"].startswith("SLICOT") and any("sb10fd" in n for n in res.notes)
 
 
 def _singular_plant():
