@@ -230,8 +230,13 @@ def _cmd_synthesize(args: argparse.Namespace, design: Any) -> int:
         lines.append(f"gamma_opt ({cross.method}): {cross.gamma_opt:.6f}  gap {res.gamma_opt / cross.gamma_opt - 1:+.2e}")
     else:
         lines.append(f"cross-check: {res.cross_check_error}")
+    sc = res.hinf.scaling
     lines += [f"delivered controller: order {int(res.controller.nstates)}, closed-loop norm "
-              f"{res.hinf.closed_loop_norm:.6f} (relaxation {res.hinf.relaxation:.1%})",
+              f"{res.hinf.closed_loop_norm:.6f} (relaxation {res.hinf.relaxation:.1%})"
+              + (f", fastest pole {sc['fastest_controller_pole_rad_s']:.4g} rad/s"
+                 if "fastest_controller_pole_rad_s" in sc else "")
+              + (f", reconstruction cond(I - XY) {sc['reconstruction_condition']:.3g}"
+                 if "reconstruction_condition" in sc else ""),
               f"sampled at {d.period * 1e3:g} ms: gain margin {d.gain_margin:.2f}, phase margin "
               f"{d.phase_margin_deg:.1f} deg, delay margin {d.delay_margin * 1e3:.2f} ms",
               f"leg step {design.disturbances.step.size * 1e3:g} mm: within "

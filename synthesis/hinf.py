@@ -460,7 +460,7 @@ def _controller_lmi(p: Partition, gamma: float) -> tuple[np.ndarray, ...]:
     bk = bhv - yv @ p.B2 @ dk
     ak = ahv - bk @ p.C2 @ xv - yv @ p.B2 @ ck @ mm.T - yv @ (p.A + p.B2 @ dk @ p.C2) @ xv
     ak = np.linalg.solve(mm, ak.T).T
-    return ak, bk, ck, dk
+    return ak, bk, ck, dk, float(np.linalg.cond(mm))
 
 
 # --------------------------------------------------------------------------- routes
@@ -502,7 +502,8 @@ def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma
     failures = []
     for name, q in coords.items():
         try:
-            ak, bk, ck, dk = _controller_lmi(q, gamma_opt * (1 + relaxation))
+            ak, bk, ck, dk, conditioning = _controller_lmi(q, gamma_opt * (1 + relaxation))
+            info["reconstruction_condition"] = conditioning      # cond(I - X Y): how hard the inversion was
         except HinfError as exc:
             failures.append(f"{name}: {exc}")
             continue
@@ -659,6 +660,8 @@ def hinf_synthesis(P: ct.StateSpace, nmeas: int, ncon: int,
     poles = np.linalg.eigvals(np.asarray(cl.A)) if cl.nstates else np.array([])
     norm = hinf_norm(cl)
     elapsed = time.perf_counter() - start
+    if K.nstates:
+        scaling["fastest_controller_pole_rad_s"] = float(np.abs(np.linalg.eigvals(np.asarray(K.A))).max())
     if not np.all(poles.real < 0):
         raise HinfError(f"{method}: the delivered controller does not stabilise the plant "
                         f"(closed-loop pole at {poles[np.argmax(poles.real)]:.4g}); synthesis failed")

@@ -196,6 +196,10 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         f"| closed-loop norm of the delivered controller | {pos.hinf.closed_loop_norm:.6f} "
         f"(relaxation {pos.hinf.relaxation:.1%}) |",
         f"| controller order | {int(pos.controller.nstates)} |",
+        *[f"| {label} | {pos.hinf.scaling[key]:.4g} |" for key, label in (
+            ("fastest_controller_pole_rad_s", "fastest controller pole (rad/s)"),
+            ("reconstruction_condition", "conditioning of the controller reconstruction, cond(I - XY)"))
+          if key in pos.hinf.scaling],
         *_control_rate_rows(pos.at_control_rate),
         f"| sampled loop at {d.period * 1e3:g} ms: gain margin | {d.gain_margin:.2f} |",
         f"| phase margin | {d.phase_margin_deg:.1f} deg at {d.crossover_frequency:.0f} rad/s |",
