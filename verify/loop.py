@@ -19,6 +19,13 @@ implicit trapezoidal steps (the servo screws and the bushing are the stiff parts
 §19). With screws softer than the design's, the cantilevered workpiece rocks on the primary's
 screws and the closed loop diverges; ``hexalign certify`` (the multibody certificate) tells where.
 
+Safety and faults (docs/readings.md §3, §21, §22): with ``stroke_overrun = "end-stop"`` every command
+is limited to the stroke window and the plants hold a drive that reaches an end on its stop
+(:mod:`verify.endstops`); injected faults of the bushing channel are caught by a monitor that is not
+told (:mod:`verify.faults`); a jammed cylinder is answered by the protective stop, which brings both
+platforms to rest on their paths when the internal force read passes the design's limit
+(:mod:`verify.protective`).
+
 The loop acts on extensions (docs/readings.md §7): G maps commanded to actual extension. The linear
 blocks are those of :mod:`synthesis.compensation`, the ones the certificate wires: the loop
 steps the admittance blocks (one per run, switched with the drift schedule) and the
@@ -88,8 +95,8 @@ def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t
 
 def _fault_entry(fault: object) -> dict[str, Any]:
     """An injected fault as JSON-safe data (times in s; a permanent fault's duration None)."""
-    entry = {k: v for k, v in dataclasses.asdict(fault).items()}
-    entry = {("start_s" if k == "start" else "duration_s" if k == "duration" else k): v for k, v in entry.items()}
+    units = {"start": "start_s", "duration": "duration_s"}
+    entry = {units.get(k, k): v for k, v in dataclasses.asdict(fault).items()}
     if entry.get("duration_s") == float("inf"):
         entry["duration_s"] = None
     return entry
