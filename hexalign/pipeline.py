@@ -30,7 +30,8 @@ from .models.kinematics import condition_number, forward_kinematics, inverse_kin
 from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
 from .structured_study import pid_study
 from .position import synthesize
-from .report.figures import leg_tracking, loop_shapes, observer_vs_bushing, workpiece_and_forces
+from .report.figures import (leg_tracking, loop_shapes, observer_vs_bushing, stability_map_figure, step_response_figure,
+                             suppression_per_cell, workpiece_and_forces)
 from .report.html import write_report
 from .report.markdown import report_markdown
 from .synthesis.position_loop import frequency_data
@@ -186,6 +187,21 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
             "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"])}
 
 
+def _step_responses(design: Design, controllers: dict[str, Any],
+                    horizon: float = 0.05) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Leg error (m) of the sampled position loop after the design's output step, per discrete controller."""
+    import control as ct  # noqa: PLC0415
+
+    period = design.simulation.control_period
+    Gd = ct.c2d(ct.ss(position_problem(design)[0]), period, method="zoh")
+    t = np.arange(0.0, horizon, period)
+    out = {}
+    for label, K in controllers.items():
+        S = ct.feedback(ct.ss([], [], [], [[1.0]], period), Gd * K)
+        out[label] = np.squeeze(ct.forced_response(S, t, np.full(t.size, design.disturbances.step.size)).outputs)
+    return t, out
+
+
 def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,
               workers: int = 2, progress: Callable[[str], None] | None = None,
               delay_limit: int = 30) -> ReproduceResult:
@@ -230,7 +246,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     say("nine-condition campaign")
     campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
     say("fixed-structure H-infinity: a per-leg PID against the full-order controller")
-    structured = pid_study(design, position)
+    structured, pid_controller = pid_study(design, position)
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
                                                               delay_limit)
     say("figure runs and report")
@@ -247,6 +263,11 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
                                          design.acceptance.leg_length * 1e3),
         "workpiece_forces.png": workpiece_and_forces(*figs["fig8"]),
         "observer.png": observer_vs_bushing(observer_record),
+        "stability_map.png": stability_map_figure(smap.to_dict()["points"]),
+        "suppression.png": suppression_per_cell(campaign.to_dict()["conditions"], design.acceptance.suppression * 100),
+        "step_response.png": step_response_figure(*_step_responses(design, {"H-infinity, full order": controller,
+                                                                     "PID (hinfstruct)": pid_controller}),
+                                           design.disturbances.step.size * 1e3, design.acceptance.leg_length * 1e3),
     }
     result = ReproduceResult(
         {"name": design.name, "source": str(design.source), "sha256": design.sha256}, package_versions(),

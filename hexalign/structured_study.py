@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import control as ct
 import numpy as np
 
 from .design.cell import position_problem
@@ -32,14 +33,16 @@ def _loop_entry(design: Design, sampled: DiscreteController, gamma: float, condi
             "final_position_error_max_mm": float(np.abs(cond.final_error[:3]).max() * 1e3)}
 
 
-def pid_study(design: Design, position: SynthesisResult, condition: int = 6) -> dict[str, Any]:
+def pid_study(design: Design, position: SynthesisResult, condition: int = 6) -> tuple[dict[str, Any], ct.StateSpace]:
     """The PID and the full-order controller on the same problem and in the same loop (condition
-    ``condition``, seed 0)."""
+    ``condition``, seed 0); and the PID discretised at the control period."""
     G, W1, W2, W3 = position_problem(design)
     P = mixed_sensitivity_plant(G, W1, W2, W3)
     pid = hinfstruct(P, 1, 1, "pid")
     period = design.simulation.control_period
+    sampled = discretize(pid.controller, period, G)
     return {"condition": condition, "parameters": pid.parameters, "lower_bound": pid.lower_bound,
             "certified_gamma": pid.certificate.gamma, "certificate_holds": pid.certificate.holds,
-            "pid": _loop_entry(design, discretize(pid.controller, period, G), pid.gamma, condition),
-            "full_order": _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition)}
+            "pid": _loop_entry(design, sampled, pid.gamma, condition),
+            "full_order": _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition)}, \
+        sampled.controller

@@ -1,6 +1,6 @@
 """Figures of the report (matplotlib, Agg): loop shapes, leg tracking (Fig. 7), workpiece pose and
-internal force over time (Fig. 8), the leg-force observer against the bushing. Each function returns
-PNG bytes."""
+internal force over time (Fig. 8), the leg-force observer against the bushing, the stability map, the
+suppression per cell, and the 10 mm step response. Each function returns PNG bytes."""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["loop_shapes", "leg_tracking", "workpiece_and_forces", "observer_vs_bushing"]
+__all__ = ["loop_shapes", "leg_tracking", "workpiece_and_forces", "observer_vs_bushing", "stability_map_figure",
+           "suppression_per_cell", "step_response_figure"]
 
 
 def _png(fig) -> bytes:
@@ -103,4 +104,71 @@ def observer_vs_bushing(record: Any) -> bytes:
         ax.set_xlabel("time (s)")
     fig.suptitle("Internal force F_in: bushing reading and the leg-force observer (which drives the admittance)",
                  fontsize=10)
+    return _png(fig)
+
+
+def stability_map_figure(points: list[dict[str, Any]]) -> bytes:
+    """The multibody certificate over servo-screw stiffness and load: the largest spectral radius of the
+    sampled loop met along the motions, certified points filled."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    loads = sorted({p["load"] for p in points}, key=lambda name: min(q["mass_kg"] for q in points if q["load"] == name))
+    for k, load in enumerate(loads):
+        mine = sorted((p for p in points if p["load"] == load), key=lambda p: p["servo_stiffness_N_per_mm"])
+        x = [p["servo_stiffness_N_per_mm"] for p in mine]
+        y = [p["spectral_radius"] for p in mine]
+        ax.semilogx(x, y, color=f"C{k}", lw=1.0, label=f"{load} ({mine[0]['mass_kg']:g} kg)")
+        for p in mine:
+            ax.plot(p["servo_stiffness_N_per_mm"], p["spectral_radius"], "o", color=f"C{k}",
+                    mfc=f"C{k}" if p["certified"] else "white")
+    ax.axhline(1.0, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("servo-screw stiffness (N/mm)")
+    ax.set_ylabel("largest spectral radius along the motions")
+    ax.set_title("Stability map of the multibody certificate (filled: certified; dotted: |z| = 1)", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _png(fig)
+
+
+def suppression_per_cell(conditions: list[dict[str, Any]], spec_percent: float) -> bytes:
+    """Table 7 as a picture: per condition and component the mean suppression over the seeds (bar) and
+    the worst seed (marker), against the spec."""
+    fig, ax = plt.subplots(figsize=(10, 4.0))
+    axes_names = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+    width = 0.8 / len(axes_names)
+    for j, name in enumerate(axes_names):
+        x = np.arange(len(conditions)) + (j - 2.5) * width
+        mean = [c["suppression_percent"][name] for c in conditions]
+        worst = [c["suppression_percent_worst"][name] for c in conditions]
+        ax.bar(x, mean, width, color=f"C{j}", label=name)
+        ax.plot(x, worst, "v", color="k", ms=3)
+    ax.axhline(spec_percent, color="k", ls=":", lw=0.8)
+    ax.set_xticks(np.arange(len(conditions)), [str(c["id"]) for c in conditions])
+    low = min(min(c["suppression_percent_worst"].values()) for c in conditions)
+    ax.set_ylim(min(low, spec_percent) - 3, 100)
+    ax.set_xlabel("condition")
+    ax.set_ylabel("suppression (%)")
+    ax.set_title("Internal force-moment suppression per cell: mean over seeds (bars), worst seed (▼), spec dotted",
+                 fontsize=9)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.grid(axis="y", alpha=0.3)
+    return _png(fig)
+
+
+def step_response_figure(time: np.ndarray, responses: dict[str, np.ndarray], size_mm: float, spec_mm: float) -> bytes:
+    """The sampled position loop's response (mm) to an output step of ``size_mm`` on one leg, per
+    controller, with the leg-length spec band."""
+    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for label, y in responses.items():
+        ax.plot(time * 1e3, y * 1e3, label=label)
+        zoom.plot(time * 1e3, y * 1e3, label=label)
+    for a in (ax, zoom):
+        a.axhline(spec_mm, color="k", ls=":", lw=0.8)
+        a.axhline(-spec_mm, color="k", ls=":", lw=0.8)
+        a.set_xlabel("time after the step (ms)")
+        a.grid(alpha=0.3)
+    ax.set_ylabel("leg error (mm)")
+    ax.set_title(f"{size_mm:g} mm output step on one leg (sampled loop)", fontsize=9)
+    zoom.set_ylim(-5 * spec_mm, 5 * spec_mm)
+    zoom.set_title(f"zoom on the ±{spec_mm:g} mm spec", fontsize=9)
+    ax.legend(fontsize=8)
     return _png(fig)

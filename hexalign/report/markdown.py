@@ -97,7 +97,8 @@ def _certificates(cert: CertificationResult, rigid: CertificationResult | None,
             lines += ["", "Refused, first mode named: " + "; ".join(
                 f"{p.stiffness * 1e-3:.0e} N/mm {p.load}: {p.reason.split('is unstable: ')[-1]}" for p in refused[:3])
                 + ("; ..." if len(refused) > 3 else "") + "."]
-        lines.append("")
+        lines += ["", "![Stability map: largest spectral radius over the servo-screw stiffness, per load "
+                  "(filled: certified)](stability_map.png)", ""]
     return lines
 
 
@@ -137,6 +138,7 @@ def _campaign(design: Design, camp: CampaignSummary) -> list[str]:
               "| id | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|"]
     for c in camp.conditions:
         lines.append(f"| {c.id} | " + " | ".join(f"{v:.4g}" for v in c.internal_force_without) + " |")
+    lines += ["", "![Suppression per condition and component: mean over seeds and worst seed](suppression.png)"]
     lines += _end_stops(camp)
     lines += ["", "In the rigid-drive plant the load does not enter the loop (irreversible drives), so "
               "conditions that share a target give the same numbers; the secondary's legs at 4 s still "
@@ -210,6 +212,9 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         f"{r.figure_runs['condition']}) | {r.figure_runs['step_recovery_in_loop_s'] * 1e3:.0f} ms |",
         "",
         "![Loop shapes: S, T, KS against gamma/|W|](loop_shapes.png)",
+        "",
+        "![The 10 mm output step of the sampled loop: the full-order controller and the fixed-structure PID]"
+        "(step_response.png)",
         "",
         "![Leg tracking errors of both platforms, with and without the leg step (Fig. 7a-d)](leg_tracking.png)",
         "",
