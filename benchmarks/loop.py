@@ -1,67 +1,89 @@
-"""Real-time factor of the rigid-drive loop (one run; batches of runs) and the wall time of the
-18-run campaign on 1 and 2 local processes.
+"""The closed loop as users run it: ``hexalign simulate --condition 6`` (the two 4 s runs, rigid-drive and
+multibody), ``hexalign campaign --seeds 8`` (the 144-run study) and ``campaign --fidelity multibody --seeds 1``,
+each as a CLI command in its own process: wall, the loop's own wall per run (``sim_wall_s`` of the JSON),
+real-time factor and peak resident memory.
 
-Run: ``.venv/bin/python benchmarks/loop.py [--repeats 3]``
+Run: ``.venv/bin/python benchmarks/loop.py [--repeats 3] [--multibody-campaign]``
 """
 
 from __future__ import annotations
 
 import argparse
-import warnings
+import json
+import statistics
+import subprocess
+import sys
+import time
+
+from record import machine, record
 
 
-from hexalign import synthesize
-from hexalign import load_design
-from record import machine, median_time, record
-from hexalign import campaign
-from hexalign.verify.campaign import run_specs
-from hexalign.verify.loop import simulate
-from hexalign.design.cell import build_cell, build_plan
+def _run(args: list[str]) -> tuple[float, dict, float]:
+    """Wall s, the JSON printed and the peak RSS (MiB) of one CLI command (and the processes it waited for)."""
+    # a wrapper process of its own, so that its children's peak is this command's alone
+    wrapper = ("import resource, subprocess, sys; r = subprocess.run(sys.argv[1:]); "
+               "sys.stderr.write(f'MAXRSS {resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss}\\n'); "
+               "sys.exit(r.returncode)")
+    start = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", wrapper, sys.executable, "-m", "hexalign.cli", *args, "--json"],
+                         capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - start
+    peak = int(out.stderr.rsplit("MAXRSS ", 1)[1].split()[0]) / 1024
+    return wall, json.loads(out.stdout), peak
+
+
+def _simulate_row(fidelity: str, repeats: int) -> str:
+    walls, loops, peak = [], [], 0.0
+    for _ in range(repeats):
+        wall, data, rss = _run(["simulate", "--condition", "6", "--fidelity", fidelity])
+        walls.append(wall)
+        loops += [(r["sim_wall_s"], r["duration_s"]) for r in data["runs"]]
+        peak = max(peak, rss)
+    loop = statistics.median(w for w, _ in loops)
+    duration = loops[0][1]
+    return (f"| `hexalign simulate --condition 6 --fidelity {fidelity} --json` ({len(data['runs'])} runs of "
+            f"{duration:g} s) | {statistics.median(walls):.1f} s | {loop:.2f} s | {duration / loop:.2f}× | {peak:.0f} |")
+
+
+def _campaign_row(args: list[str], repeats: int) -> str:
+    walls, peak, runs = [], 0.0, 0
+    for _ in range(repeats):
+        wall, data, rss = _run(["campaign", *args])
+        walls.append(wall)
+        peak = max(peak, rss)
+        runs = data["runs"]
+    wall = statistics.median(walls)
+    return (f"| `hexalign campaign {' '.join(args)} --json` ({runs} runs of 4 s, 2 processes) | {wall:.1f} s | "
+            f"{data['wall_s']:.1f} s (campaign) | {runs * 4.0 / data['wall_s']:.1f}× | {peak:.0f} |")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--multibody-campaign", action="store_true", help="also the 18-run multibody campaign (minutes)")
     parser.add_argument("--no-record", action="store_true")
     args = parser.parse_args()
-    warnings.simplefilter("ignore")
-    design = load_design()
-    controller = synthesize(design).discrete
-    model = build_cell(design).loop_model(controller)
-    duration = design.simulation.duration
-    rows = []
-    for batch_seeds in (1, 4, 8):
-        specs = run_specs(build_plan(design), [6], batch_seeds, admittance=(True,)) if batch_seeds == 1 else \
-            run_specs(build_plan(design), [6], batch_seeds // 2)
-        t = median_time(lambda: simulate(model, specs), args.repeats)[0]
-        rows.append(f"| {len(specs)} run(s), one process | {t:.2f} s | {len(specs) * duration / t:.1f}× |")
-    import dataclasses  # noqa: PLC0415
-    short = [dataclasses.replace(sp, workpiece_path=sp.workpiece_path[:501], asynchrony=sp.asynchrony[:501])
-             for sp in run_specs(build_plan(design), [6], 1, admittance=(True,))]
-    t_mb = median_time(lambda: simulate(model, short, "multibody"), 1)[0]
-    rows.append(f"| multibody, 1 run of 0.5 s ({design.simulation.multibody_substeps} implicit step(s)/period) | "
-                f"{t_mb:.2f} s | {0.5 / t_mb:.2f}× |")
-    t1 = median_time(lambda: campaign(design, seeds=1, workers=1, controller=controller), args.repeats)[0]
-    t2 = median_time(lambda: campaign(design, seeds=1, workers=2, controller=controller), args.repeats)[0]
-    body = f"""## Closed loop (benchmarks/loop.py)
+    rows = [_simulate_row("rigid-drive", args.repeats), _simulate_row("multibody", 1),
+            _campaign_row(["--seeds", "8"], args.repeats)]
+    if args.multibody_campaign:
+        rows.append(_campaign_row(["--fidelity", "multibody", "--seeds", "1"], 1))
+    body = f"""## Closed loop as users run it (benchmarks/loop.py)
 
-Command: `.venv/bin/python benchmarks/loop.py --repeats {args.repeats}` ({machine()}; medians).
-Rigid-drive plant, condition 6, {duration:g} s at {design.simulation.control_period * 1e3:g} ms. Runs advance together
-(one batched FK call for all platforms of all runs per step), so throughput grows with the batch.
+Command: `.venv/bin/python benchmarks/loop.py --repeats {args.repeats}{' --multibody-campaign' if args.multibody_campaign else ''}`
+({machine()}; medians; multibody once). Each row is the CLI command in its own process: "wall" includes
+start-up and synthesis, "loop" is the JSON's own `sim_wall_s` per run (the campaign: its `wall_s`), the
+real-time factor is simulated time over loop wall, and the memory is the largest peak resident set among
+the command's process and the worker processes it waited for. There is no compiled loop yet, so the peer of issue 14 (the numpy
+loop) is what is measured.
 
-| what | wall | real-time factor (simulated s / wall s) |
-|---|---|---|
+| command | wall | loop | real-time factor | peak RSS (MiB) |
+|---|---|---|---|---|
 {chr(10).join(rows)}
-| 18-run campaign (9 conditions × with/without), 1 process | {t1:.2f} s | {18 * duration / t1:.1f}× |
-| 18-run campaign, 2 processes | {t2:.2f} s | {18 * duration / t2:.1f}× (speed-up {t1 / t2:.2f}×) |
 
-Targets: rigid-drive ≥ 50× real time for one run — not reached: a step costs about 0.7 ms of
-Python/numpy overhead (some twenty small array operations and one FK call) nearly whatever the batch,
-which is why batching runs pays and one run does not. Campaign ≤ 10 s on two cores: met; at 18 runs
-a second process does not pay for its start-up and for sending the records back (it does at 144 runs).
-Multibody (target ≥ 1×, not reached in the loop): one linearly implicit step per period, each a
-forward-dynamics call, its derivatives and a 54×54 solve (~0.7 ms), plus the loop around it (~0.7 ms);
-the plant alone runs at 1.4× (benchmarks/dynamics.py). The 0.5 s run includes building the assembly.
+Targets of issue 14: multibody >= 2x, rigid-drive >= 50x per run, the 144-run study <= 5 s on two cores,
+under 2 GiB. Where the time goes: a rigid-drive step is about 0.7 ms of Python and numpy around one batched
+FK call, whatever the batch; a multibody substep about 1 ms (constraint dynamics, its derivatives, the
+bushing), four per period.
 """
     print(body)
     if not args.no_record:
