@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 __all__ = [
+    "cross",
     "StewartGeometry",
     "WorkpieceGeometry",
     "crossed_layout",
@@ -28,6 +29,14 @@ def _frozen(array: Any) -> np.ndarray:
     out = np.array(array, dtype=float)
     out.setflags(write=False)
     return out
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (3) of broadcastable arrays: ``np.cross``'s arithmetic, without its
+    axis handling (which costs ~50 us a call, five calls per step of the rigid-drive loop)."""
+    a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2]
+    b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1], axis=-1)
 
 
 def rotation_zyx(angles: np.ndarray) -> np.ndarray:

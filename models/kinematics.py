@@ -19,7 +19,7 @@ import numpy as np
 
 from .batched import BatchedFunction, default_backend
 from .errors import KinematicsError
-from .geometry import StewartGeometry, euler_rate_matrix, rotation_zyx
+from .geometry import StewartGeometry, cross, euler_rate_matrix, rotation_zyx
 
 __all__ = [
     "FKResult",
@@ -79,7 +79,7 @@ def jacobian(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:
     """
     legs, arms = _leg_vectors(geometry, pose)
     unit = legs / np.linalg.norm(legs, axis=-1, keepdims=True)
-    return np.concatenate([unit, np.cross(arms, unit)], axis=-1)
+    return np.concatenate([unit, cross(arms, unit)], axis=-1)
 
 
 def pose_jacobian(geometry: StewartGeometry, pose: np.ndarray) -> np.ndarray:

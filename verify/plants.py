@@ -18,7 +18,8 @@ from ..models.actuator import cylinder_physical_discrete, servo_force
 from ..models.coupling import bushing_wrench, rotation_vector, transport
 from ..models.dynamics import STANDARD_GRAVITY, implicit_step
 from ..models.errors import HexalignError
-from ..models.geometry import StewartGeometry, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx, pose_to_transform, rotation_zyx
+from ..models.geometry import (StewartGeometry, cross, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx,
+                               pose_to_transform, rotation_zyx)
 from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
 from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
@@ -140,9 +141,9 @@ class RigidDrivePlant:
         tw1 = _twist(g, p1, rate[:, :6])
         tw2 = _twist(g, p2, rate[:, 6:])
         arm = att[:, :3] + wp.secondary_base - (p1[:, :3] + wp.primary_base)
-        v_att = tw1[:, :3] + np.cross(tw1[:, 3:], arm)
+        v_att = tw1[:, :3] + cross(tw1[:, 3:], arm)
         rot_att_t = np.swapaxes(pose_to_transform(att)[:, :3, :3], -1, -2)
-        dv = tw2[:, :3] - v_att - np.cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
+        dv = tw2[:, :3] - v_att - cross(tw1[:, 3:], p2[:, :3] - att[:, :3])
         rel_twist = np.concatenate([np.einsum("rij,rj->ri", rot_att_t, dv),
                                     np.einsum("rij,rj->ri", rot_att_t, tw2[:, 3:] - tw1[:, 3:])], axis=1)
         f_mea = bushing_wrench(delta, rel_twist, self.model.bushing_stiffness, self.model.bushing_damping)

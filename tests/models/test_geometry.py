@@ -85,3 +85,14 @@ def test_rotation_vector_matches_pinocchio_log3():
     for angles in rng.uniform(-3.0, 3.0, (50, 3)):
         rot = rotation_zyx(angles)
         np.testing.assert_allclose(rotation_vector(rot), pin.log3(rot), atol=1e-10)
+
+
+def test_cross_is_numpys_to_the_bit():
+    """The loop's cross product (without np.cross's axis handling) gives np.cross's numbers exactly."""
+    from hexalign.models.geometry import cross
+
+    rng = np.random.default_rng(3)
+    for shape_a, shape_b in (((5, 6, 3), (5, 6, 3)), ((4, 1, 3), (4, 6, 3)), ((3,), (3,))):
+        a = rng.normal(size=shape_a) * 10.0 ** rng.uniform(-6, 6, size=shape_a)
+        b = rng.normal(size=shape_b)
+        np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
