@@ -30,8 +30,8 @@ from .models.kinematics import condition_number, forward_kinematics, inverse_kin
 from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
 from .structured_study import pid_study
 from .position import synthesize
-from .report.figures import (leg_tracking, loop_shapes, observer_vs_bushing, stability_map_figure, step_response_figure,
-                             suppression_per_cell, workpiece_and_forces)
+from .report.figures import (cell_3d, leg_tracking, loop_shapes, observer_vs_bushing, stability_map_figure,
+                             step_response_figure, suppression_per_cell, workpiece_and_forces)
 from .report.html import write_report
 from .report.markdown import report_markdown
 from .synthesis.position_loop import frequency_data
@@ -187,6 +187,13 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
             "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"])}
 
 
+def _cell_figure(design: Design) -> bytes:
+    """The cell in 3-D at home and at each target."""
+    cell = build_cell(design)
+    poses = {"home": cell.workpiece.home_pose} | {name: t.pose for name, t in design.targets.items()}
+    return cell_3d(cell.geometry, cell.workpiece, poses)
+
+
 def _step_responses(design: Design, controllers: dict[str, Any],
                     horizon: float = 0.05) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Leg error (m) of the sampled position loop after the design's output step, per discrete controller."""
@@ -264,6 +271,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         "workpiece_forces.png": workpiece_and_forces(*figs["fig8"]),
         "observer.png": observer_vs_bushing(observer_record),
         "stability_map.png": stability_map_figure(smap.to_dict()["points"]),
+        "cell.png": _cell_figure(design),
         "suppression.png": suppression_per_cell(campaign.to_dict()["conditions"], design.acceptance.suppression * 100),
         "step_response.png": step_response_figure(*_step_responses(design, {"H-infinity, full order": controller,
                                                                      "PID (hinfstruct)": pid_controller}),

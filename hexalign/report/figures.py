@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = ["loop_shapes", "leg_tracking", "workpiece_and_forces", "observer_vs_bushing", "stability_map_figure",
-           "suppression_per_cell", "step_response_figure"]
+           "suppression_per_cell", "step_response_figure", "cell_3d"]
 
 
 def _png(fig) -> bytes:
@@ -171,4 +171,41 @@ def step_response_figure(time: np.ndarray, responses: dict[str, np.ndarray], siz
     zoom.set_ylim(-5 * spec_mm, 5 * spec_mm)
     zoom.set_title(f"zoom on the ±{spec_mm:g} mm spec", fontsize=9)
     ax.legend(fontsize=8)
+    return _png(fig)
+
+
+def cell_3d(geometry: Any, workpiece: Any, poses: dict[str, np.ndarray]) -> bytes:
+    """The cell in 3-D in {W} (mm): both platforms (fixed and moving hexagons, the six legs) and the
+    workpiece box, at each workpiece pose of ``poses`` (label -> pose (6,), m and rad; the first solid,
+    the others faint)."""
+    from ..models.geometry import pose_to_transform  # noqa: PLC0415
+
+    fig = plt.figure(figsize=(9, 6))
+    ax = fig.add_subplot(projection="3d")
+    corners = np.array([[i, j, k] for i in (-0.5, 0.5) for j in (-0.5, 0.5) for k in (-0.5, 0.5)]) * workpiece.size
+    edges = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
+    for n, (label, pose) in enumerate(poses.items()):
+        alpha, colour = (1.0, "C3") if n == 0 else (0.35, f"C{n % 9 + 4}")
+        t_wp = pose_to_transform(pose)
+        box = corners @ t_wp[:3, :3].T + t_wp[:3, 3]
+        for a, b in edges:
+            ax.plot(*(box[[a, b]] * 1e3).T, color=colour, alpha=alpha, lw=1.2, label=label if (a, b) == edges[0] else None)
+        for base, platform_pose in zip((workpiece.primary_base, workpiece.secondary_base), workpiece.platform_poses(pose)):
+            t_p = pose_to_transform(platform_pose)
+            fixed = geometry.fixed_points + base
+            moving = geometry.moving_points @ t_p[:3, :3].T + t_p[:3, 3] + base
+            for ring, shade in ((fixed, "0.4"), (moving, colour)):
+                closed = np.vstack([ring, ring[:1]]) * 1e3
+                ax.plot(*closed.T, color=shade, alpha=alpha, lw=1.0)
+            for leg in range(6):
+                ax.plot(*(np.vstack([fixed[leg], moving[leg]]) * 1e3).T, color="C0", alpha=alpha, lw=0.8)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+    ax.set_title("The cell in {W}: both platforms and the workpiece at home (solid) and at each target", fontsize=9)
+    ax.legend(fontsize=8, loc="upper left")
+    try:
+        ax.set_box_aspect(np.ptp(np.array(ax.get_w_lims()).reshape(3, 2), axis=1))
+    except (AttributeError, ValueError):
+        pass
     return _png(fig)

@@ -48,7 +48,8 @@ def _kinematics(kin: dict[str, Any]) -> list[str]:
                 f"{tr['newton']['failures'] + tr['broyden']['failures']} | "
                 f"{max(tr['newton']['max_pose_error'], tr['broyden']['max_pose_error']):.2e} |")
     return lines + ["", "Tracking: FK of the planned trajectory at the control period, each solve "
-                    "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", ""]
+                    "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", "",
+                    "![The cell in 3-D: both platforms and the workpiece at home and at each target](cell.png)", ""]
 
 
 def _certificate_table(cert: CertificationResult) -> list[str]:

@@ -81,7 +81,7 @@ def test_report_renders_in_headless_chromium(reproduced, tmp_path):
              f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
     url = (reproduced / "report.html").resolve().as_uri()
     dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
-    assert 'data-images-rendered="7"' in dom
+    assert 'data-images-rendered="8"' in dom
     md = (reproduced / "report.md").read_text()
     assert dom.count("<table>") == sum(line.startswith("|---") for line in md.splitlines())
     shot = tmp_path / "shot.png"
@@ -157,7 +157,7 @@ def test_reproduce_writes_report(reproduced, capsys):
 
     page = Collect()
     page.feed((out / "report.html").read_text())
-    assert len(page.images) == 7 and all(src.startswith("data:image/png;base64,") for src in page.images)
+    assert len(page.images) == 8 and all(src.startswith("data:image/png;base64,") for src in page.images)
     assert page.tables == sum(line.startswith("|---") for line in report.splitlines()) >= 6
     import base64
     for src in page.images:
