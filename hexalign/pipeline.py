@@ -34,7 +34,7 @@ from .report.figures import (cell_3d, leg_tracking, loop_shapes, observer_vs_bus
                              step_response_figure, suppression_per_cell, workpiece_and_forces)
 from .report.html import write_report
 from .report.markdown import report_markdown
-from .synthesis.position_loop import frequency_data
+from .synthesis.position_loop import frequency_data, output_step_response
 from .results import ReproduceResult
 from .simulation import campaign as run_campaign
 from .verify.campaign import run_specs
@@ -197,16 +197,9 @@ def _cell_figure(design: Design) -> bytes:
 def _step_responses(design: Design, controllers: dict[str, Any],
                     horizon: float = 0.05) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Leg error (m) of the sampled position loop after the design's output step, per discrete controller."""
-    import control as ct  # noqa: PLC0415
-
-    period = design.simulation.control_period
-    Gd = ct.c2d(ct.ss(position_problem(design)[0]), period, method="zoh")
-    t = np.arange(0.0, horizon, period)
-    out = {}
-    for label, K in controllers.items():
-        S = ct.feedback(ct.ss([], [], [], [[1.0]], period), Gd * K)
-        out[label] = np.squeeze(ct.forced_response(S, t, np.full(t.size, design.disturbances.step.size)).outputs)
-    return t, out
+    G, size = position_problem(design)[0], design.disturbances.step.size
+    out = {label: output_step_response(K, G, size, horizon) for label, K in controllers.items()}
+    return next(iter(out.values()))[0], {label: y for label, (_, y) in out.items()}
 
 
 def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,

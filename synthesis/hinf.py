@@ -514,11 +514,11 @@ def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma
         # Scherer's LMI can fail on problems whose time constants span many decades although its gamma
         # is verified; a regular problem then takes SLICOT's central controller at the same relaxed
         # gamma (checked below like any other)
-        ak = None if violations else _sb10fd(P, nmeas, ncon, gamma_opt * (1 + relaxation))[0]
-        if ak is None:
+        central = (None,) if violations else _sb10fd(P, nmeas, ncon, gamma_opt * (1 + relaxation))
+        if central[0] is None:
             raise HinfError("no controller found at the relaxed gamma in any coordinates: "
                             + "; ".join(failures))
-        K = ct.ss(*_sb10fd(P, nmeas, ncon, gamma_opt * (1 + relaxation)))
+        K = ct.ss(*central)
         info["controller_in"] = "SLICOT sb10fd (the controller LMI did not solve)"
     status = cp.OPTIMAL
     notes = [f"singular problem: {v}" for v in violations]

@@ -17,7 +17,7 @@ import numpy as np
 from .hinf import HinfError, HinfResult
 
 __all__ = ["DiscreteController", "discretize", "per_leg_controller", "frequency_data",
-           "crossover_frequency", "output_step_recovery"]
+           "crossover_frequency", "output_step_response", "output_step_recovery"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +135,17 @@ def frequency_data(plant: ct.LTI, controller: ct.LTI, gamma: float, W1: ct.LTI,
     return out
 
 
+def output_step_response(controller: ct.StateSpace, plant: ct.LTI, size: float,
+                         horizon: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Time (N,) s and plant output (N,) m of the sampled loop (the ZOH plant with the discrete
+    ``controller``, period its ``dt``) after an output step ``size`` (m) at the plant output."""
+    period = controller.dt
+    Gd = ct.c2d(ct.ss(plant), period, method="zoh")
+    S = ct.feedback(ct.ss([], [], [], [[1.0]], period), ct.ss(Gd) * controller)
+    t = np.arange(0.0, horizon, period)
+    return t, np.squeeze(ct.forced_response(S, t, np.full(t.size, size)).outputs)
+
+
 def output_step_recovery(controller: DiscreteController, plant: ct.LTI, size: float, band: float,
                          horizon: float = 0.5) -> tuple[float, float]:
     """Recovery of the sampled loop from an output step ``size`` (m) at the plant output.
@@ -145,11 +156,7 @@ def output_step_recovery(controller: DiscreteController, plant: ct.LTI, size: fl
         Time (s) after which ``|y| <= band`` for the rest of ``horizon``, and ``|y|`` at
         the horizon (m). ``recovery_time`` is inf when the band is never reached.
     """
-    period = controller.period
-    Gd = ct.c2d(ct.ss(plant), period, method="zoh")
-    S = ct.feedback(ct.ss([], [], [], [[1.0]], period), ct.ss(Gd) * controller.controller)
-    t = np.arange(0.0, horizon, period)
-    y = np.squeeze(ct.forced_response(S, t, np.full(t.size, size)).outputs)
+    t, y = output_step_response(controller.controller, plant, size, horizon)
     outside = np.flatnonzero(np.abs(y) > band)
     if outside.size == 0:
         return 0.0, float(abs(y[-1]))

@@ -156,30 +156,28 @@ class StructuredResult:
     starts: int
 
 
-def _score(P: ct.StateSpace, K: ct.StateSpace) -> tuple[float, ct.StateSpace | None]:
+def _score(P: ct.StateSpace, K: ct.StateSpace) -> tuple[float, ct.StateSpace | None, float]:
     """Closed-loop norm, or (for an unstable loop) 1e6 plus the distance of the rightmost pole from
-    stability; and the closed loop when stable."""
+    stability; the closed loop when stable (else None) and the peak's frequency (rad/s; nan if unstable)."""
     try:
         cl = closed_loop(P, K)
     except (ValueError, np.linalg.LinAlgError):
-        return 1e12, None
+        return 1e12, None, np.nan
     poles = np.linalg.eigvals(np.asarray(cl.A))
     if not np.all(np.isfinite(poles)):
-        return 1e12, None
+        return 1e12, None, np.nan
     unstable = (np.abs(poles).max() - 1 + 1e-9) if cl.dt else (poles.real.max() + 1e-9)
     if unstable >= 0:
-        return 1e6 * (1 + unstable), None
-    return float(ct.linfnorm(cl)[0]), cl
+        return 1e6 * (1 + unstable), None, np.nan
+    peak, frequency = ct.linfnorm(cl)
+    return float(peak), cl, float(frequency)
 
 
 def _peak_gradient(P: ct.StateSpace, build, theta: np.ndarray, h: float = 1e-7) -> tuple[float, np.ndarray]:
     """The norm and its (sub)gradient in theta at the peak frequency: d sigma = Re(u^H dT v)."""
-    value, cl = _score(P, build(theta))
-    if cl is None:
-        return value, np.zeros_like(theta)
-    gpeak, wpeak = ct.linfnorm(cl)
-    if not np.isfinite(wpeak):
-        return value, np.zeros_like(theta)            # the peak at infinite frequency: no gradient there
+    value, cl, wpeak = _score(P, build(theta))
+    if cl is None or not np.isfinite(wpeak):
+        return value, np.zeros_like(theta)            # unstable, or the peak at infinite frequency
     point = np.exp(1j * wpeak * cl.dt) if cl.dt else 1j * wpeak
     t0 = np.atleast_2d(cl(point))
     if not np.all(np.isfinite(t0)):
@@ -195,7 +193,7 @@ def _peak_gradient(P: ct.StateSpace, build, theta: np.ndarray, h: float = 1e-7) 
         except (ValueError, np.linalg.LinAlgError):
             return value, np.zeros_like(theta)
         grad[i] = np.real(u[:, 0].conj() @ (ti - t0) @ vh[0].conj()) / step
-    return float(gpeak), grad
+    return value, grad
 
 
 def _reduced_full_order(P: ct.StateSpace, nmeas: int, ncon: int, order: int) -> ct.StateSpace | None:
@@ -306,8 +304,9 @@ def hinfstruct(P: ct.StateSpace, nmeas: int, ncon: int, structure: str = "pid", 
         for _ in range(2):
             bf = so.minimize(lambda th: _peak_gradient(P, build, th), best_theta, jac=True, method="BFGS",
                              options={"maxiter": 60, "gtol": 1e-12})
-            if objective(bf.x) < best:
-                best_theta, best = bf.x, objective(bf.x)
+            refined = objective(bf.x)
+            if refined < best:
+                best_theta, best = bf.x, refined
             nm = so.minimize(objective, best_theta, method="Nelder-Mead",
                              options={"xatol": 1e-10, "fatol": 1e-12, "maxfev": 300, "adaptive": True})
             if nm.fun < best:
@@ -315,7 +314,7 @@ def hinfstruct(P: ct.StateSpace, nmeas: int, ncon: int, structure: str = "pid", 
     if best >= 1e6:
         raise StructuredError("no start reached a stabilising controller of this structure")
     K = build(best_theta)
-    gamma, cl = _score(P, K)
+    gamma, cl, _ = _score(P, K)
     w = np.logspace(-4, np.log10(np.pi / dt) if dt else 6, 4000)
     points = np.exp(1j * w * dt) if dt else 1j * w
     sweep = max(float(np.linalg.svd(np.atleast_2d(cl(p)), compute_uv=False).max()) for p in points)

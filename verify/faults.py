@@ -32,9 +32,23 @@ FAULT_KINDS = SENSOR_FAULT_KINDS + ("leg_jam",)
 FROZEN_SAMPLES = 5
 
 
+class _Timed:
+    """What every fault shares: it acts from ``start`` s for ``duration`` s (inf: for ever)."""
+
+    start: float
+    duration: float
+
+    def _check_window(self) -> None:
+        if not (self.start >= 0 and self.duration > 0):
+            raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
+
+    def active(self, t: float) -> bool:
+        return self.start <= t < self.start + self.duration
+
+
 @dataclass(frozen=True)
-class SensorFault:
-    """One injected fault of the bushing channel: ``kind`` of :data:`FAULT_KINDS`, ``start`` and
+class SensorFault(_Timed):
+    """One injected fault of the bushing channel: ``kind`` of :data:`SENSOR_FAULT_KINDS`, ``start`` and
     ``duration`` in s."""
 
     kind: str
@@ -44,15 +58,11 @@ class SensorFault:
     def __post_init__(self) -> None:
         if self.kind not in SENSOR_FAULT_KINDS:
             raise ValueError(f"sensor fault kind must be one of {SENSOR_FAULT_KINDS}, got {self.kind!r}")
-        if not (self.start >= 0 and self.duration > 0):
-            raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
-
-    def active(self, t: float) -> bool:
-        return self.start <= t < self.start + self.duration
+        self._check_window()
 
 
 @dataclass(frozen=True)
-class LegJam:
+class LegJam(_Timed):
     """A cylinder whose drive stops moving at ``start`` s (for ``duration`` s; inf: for ever):
     ``platform`` ``"primary"`` or ``"secondary"``, ``leg`` 1-6."""
 
@@ -66,16 +76,12 @@ class LegJam:
         if self.platform not in ("primary", "secondary") or not 1 <= self.leg <= 6:
             raise ValueError(f"a leg jam needs platform 'primary' or 'secondary' and leg 1-6, got "
                              f"{self.platform!r}, {self.leg}")
-        if not (self.start >= 0 and self.duration > 0):
-            raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
+        self._check_window()
 
     @property
     def drive(self) -> int:
         """Index among the 12 drives (primary 0-5, secondary 6-11)."""
         return self.leg - 1 + (6 if self.platform == "secondary" else 0)
-
-    def active(self, t: float) -> bool:
-        return self.start <= t < self.start + self.duration
 
 
 def jammed_drives(faults: tuple[object, ...], t: float) -> np.ndarray | None:

@@ -49,11 +49,7 @@ class PathClock:
         self.rate = np.ones(runs)
         self._ramp = period / stop_time if stop_time > 0 else np.inf
         self.stops: list[dict[str, object] | None] = [None] * runs
-
-    @property
-    def stopping(self) -> np.ndarray:
-        """Runs (R,) whose protective stop has tripped."""
-        return np.array([s is not None for s in self.stops], dtype=bool)
+        self.stopping = np.zeros(runs, dtype=bool)      # runs (R,) whose protective stop has tripped
 
     def judge(self, k: int, internal_force: np.ndarray, valid: np.ndarray) -> None:
         """Trip the runs whose valid reading ``internal_force`` (R, 6; N, N m) at sample ``k`` has a
@@ -67,12 +63,12 @@ class PathClock:
                              f"internal force |F_in| {magnitude[r]:.4g} N above the limit {self.limit:.4g} N",
                              "path_time_s": float(self.tau[r] * self.period), "at_rest_at_s": None,
                              "reaction": "both platforms stopped on their paths"}
+        self.stopping |= trip
 
     def advance(self, k: int) -> None:
         """Move every clock on by one period (sample ``k`` ended)."""
-        stopping = self.stopping
         self.tau += self.rate
         was_moving = self.rate > 0
-        self.rate = np.where(stopping, np.maximum(self.rate - self._ramp, 0.0), self.rate)
-        for r in np.flatnonzero(stopping & was_moving & (self.rate == 0)):
+        self.rate = np.where(self.stopping, np.maximum(self.rate - self._ramp, 0.0), self.rate)
+        for r in np.flatnonzero(self.stopping & was_moving & (self.rate == 0)):
             self.stops[r]["at_rest_at_s"] = (k + 1) * self.period
