@@ -110,6 +110,9 @@ class BatchedFunction:
     def __init__(self, fn: ca.Function, library: ctypes.CDLL | None) -> None:
         self.fn = fn
         self.backend = "compiled" if library is not None else "vm"
+        # sizes asked once: CasADi's accessors cost ~1 us a call, and the loop calls per period
+        self._nnz_in = [fn.nnz_in(i) for i in range(fn.n_in())]
+        self._nnz_out = [fn.nnz_out(j) for j in range(fn.n_out())]
         self._maps: dict[int, ca.Function] = {}
         self._c = None
         if library is not None:
@@ -142,13 +145,12 @@ class BatchedFunction:
                 self._maps[n] = fn.map(n, "serial")
             outs = self._maps[n](*(np.asarray(x).T for x in inputs))
             outs = outs if isinstance(outs, (list, tuple)) else [outs]
-            return tuple(np.asarray(o).reshape(fn.nnz_out(j), n).T.copy()
-                         for j, o in enumerate(outs))
+            return tuple(np.asarray(o).reshape(size, n).T.copy() for size, o in zip(self._nnz_out, outs))
         args = [np.ascontiguousarray(x, dtype=float) for x in inputs]
-        for i, x in enumerate(args):
-            if x.shape != (n, fn.nnz_in(i)):
-                raise ValueError(f"{fn.name()}: input {i} must be ({n}, {fn.nnz_in(i)}), got {x.shape}")
-        outs = tuple(np.empty((n, fn.nnz_out(j))) for j in range(fn.n_out()))
+        for i, (x, size) in enumerate(zip(args, self._nnz_in)):
+            if x.shape != (n, size):
+                raise ValueError(f"{fn.name()}: input {i} must be ({n}, {size}), got {x.shape}")
+        outs = tuple(np.empty((n, size)) for size in self._nnz_out)
         status = self._c(*(a.ctypes.data for a in args), *(o.ctypes.data for o in outs), n)
         if status:
             raise RuntimeError(f"{fn.name()}: compiled evaluation failed")

@@ -335,5 +335,13 @@ class MultibodyPlant:
         return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
 
 
+def _reduced_multibody(model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> Plant:
+    from .reduced_plant import ReducedMultibodyPlant  # noqa: PLC0415 (it builds on this module)
+
+    return ReducedMultibodyPlant(model, runs, p1, p2)
+
+
 PLANTS: dict[str, Callable[[LoopModel, list[RunSpec], np.ndarray, np.ndarray], Plant]] = {
-    "rigid-drive": RigidDrivePlant, "multibody": MultibodyPlant}
+    "rigid-drive": RigidDrivePlant, "multibody": _reduced_multibody, "multibody-pinocchio": MultibodyPlant}
+"""The fidelities: ``multibody`` in pose coordinates (:mod:`verify.reduced_plant`), the Pinocchio
+assembly it is tested against as ``multibody-pinocchio``."""

@@ -1,0 +1,363 @@
+"""Closed-chain dynamics in pose coordinates, written out in CasADi and compiled.
+
+The Pinocchio models of :mod:`models.dynamics` carry every body of a platform (the moving
+platform, per leg a cylinder body on its U-joint and a rod body on the prismatic joint) as a tree
+closed by 3-D constraints: 6 + 6 x 3 coordinates per platform, 18 closure constraints, a proximal
+solve per evaluation and the closure held by Baumgarte terms. Every body's placement is a
+function of the platform pose alone (the leg direction fixes the U-joint angles, the leg length
+the prismatic joint), so the same mechanism has exactly 6 coordinates per platform: the pose
+``q = (x, y, z, phi, theta, psi)`` of eq. (1). Here the kinetic and potential energy of the same
+bodies (same masses, inertias and centres as :func:`models.dynamics._add_platform`) are written as
+expressions of ``(q, q')``, and Lagrange's equations give
+
+    M(q) q'' + c(q, q') + dV/dq = J_l(q)^T f + Q_ext,
+
+with ``J_l = dl/dq`` (:func:`models.kinematics.pose_jacobian`) and ``f`` the axial leg forces.
+The closure holds by construction (its residual is the round-off of one norm, ~1e-16 m); the
+Jacobians a linearly implicit integrator needs are exact (CasADi's algorithmic differentiation).
+The functions are generated as C and batched over runs (:class:`models.batched.BatchedFunction`).
+
+Two users: the leg-force observer (:class:`PlatformInverseDynamics`, the closed-chain inverse
+dynamics of one platform) and the fast multibody plant (:class:`AssemblyStepper`, both platforms,
+the welded workpiece, the bushing and the servos). Both are tested against the Pinocchio models
+(RNEA on the constrained tree; constraint dynamics integrated), which stay the reference.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .batched import BatchedFunction
+from .dynamics import STANDARD_GRAVITY, Masses
+from .geometry import StewartGeometry, WorkpieceGeometry
+
+__all__ = ["PlatformInverseDynamics", "AssemblyStepper", "LEG_RADIUS", "PLATFORM_THICKNESS"]
+
+LEG_RADIUS = 0.02
+"""Radius (m) of the cylinder and rod bodies (as in :func:`models.dynamics._rod_inertia`)."""
+PLATFORM_THICKNESS = 0.02
+"""Thickness (m) of the moving platform's disc (as in :func:`models.dynamics._add_platform_body`)."""
+
+
+def _rotation(angles: ca.SX) -> ca.SX:
+    """Rz(psi) Ry(theta) Rx(phi) of eq. (1), symbolic."""
+    cf, sf = ca.cos(angles[0]), ca.sin(angles[0])
+    ct, st = ca.cos(angles[1]), ca.sin(angles[1])
+    cp, sp = ca.cos(angles[2]), ca.sin(angles[2])
+    return ca.vertcat(
+        ca.horzcat(ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp),
+        ca.horzcat(ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp),
+        ca.horzcat(-st, sf * ct, cf * ct))
+
+
+def _euler_rate(angles: ca.SX) -> ca.SX:
+    """E with omega (fixed axes) = E (phi', theta', psi'), symbolic."""
+    ct, st = ca.cos(angles[1]), ca.sin(angles[1])
+    cp, sp = ca.cos(angles[2]), ca.sin(angles[2])
+    return ca.vertcat(ca.horzcat(ct * cp, -sp, 0), ca.horzcat(ct * sp, cp, 0), ca.horzcat(-st, 0, 1))
+
+
+def _leg_frame(direction: np.ndarray) -> np.ndarray:
+    """The rotation whose z axis is ``direction`` (as :func:`models.dynamics._leg_frame`)."""
+    from .dynamics import _leg_frame as frame  # noqa: PLC0415 (one definition of the U-joint frames)
+
+    return frame(direction)
+
+
+class _Body:
+    """A rigid body of the mechanism as expressions of (q, q'): mass (kg), centre (3,) in {B},
+    angular velocity (3,) and inertia about the centre (3x3), both in fixed axes."""
+
+    def __init__(self, mass: float | ca.SX, centre: ca.SX, omega: ca.SX, inertia: ca.SX) -> None:
+        self.mass, self.centre, self.omega, self.inertia = mass, centre, omega, inertia
+
+
+def _axisymmetric(mass: float, radius: float, length: float, axis: ca.SX) -> ca.SX:
+    """Inertia (3x3, fixed axes, about the centre) of a solid cylinder whose axis is the unit ``axis``:
+    ``I_side (1 - a a^T) + I_axial a a^T`` (no need for the spin angle about the axis)."""
+    side = mass * (3 * radius**2 + length**2) / 12
+    axial = mass * radius**2 / 2
+    return side * ca.SX.eye(3) + (axial - side) * ca.mtimes(axis, axis.T)
+
+
+class _Platform:
+    """The bodies and leg kinematics of one platform and its legs, symbolic in (q, q').
+
+    A leg's two bodies turn with its U-joint: perpendicular to the leg at ``n x n'`` (n the unit
+    leg direction), about it at ``alpha' (x0 . n)`` (alpha the U-joint's first angle about its
+    fixed axis x0; the second axis is perpendicular to the leg), as in the Pinocchio tree.
+    """
+
+    def __init__(self, geometry: StewartGeometry, masses: Masses, q: ca.SX, qd: ca.SX) -> None:
+        from .geometry import rotation_zyx  # noqa: PLC0415
+
+        rot = _rotation(q[3:])
+        home, home_length = geometry.home_pose, geometry.home_lengths
+        rot_home = rotation_zyx(home[3:])
+        radius = float(np.linalg.norm(geometry.moving_points[0, :2]))
+        # the moving platform: a disc centred at {P}'s origin
+        self.bodies = [_Body(masses.platform, q[:3], ca.mtimes(_euler_rate(q[3:]), qd[3:]),
+                             _axisymmetric(masses.platform, radius, PLATFORM_THICKNESS, rot[:, 2]))]
+        lengths = []
+        for i in range(6):
+            b = ca.DM(geometry.fixed_points[i])
+            leg = ca.mtimes(rot, ca.DM(geometry.moving_points[i])) + q[:3] - b
+            length = ca.norm_2(leg)
+            n = leg / length
+            n_rate = ca.jtimes(n, q, qd)
+            lengths.append(length)
+            frame = _leg_frame(rot_home @ geometry.moving_points[i] + home[:3] - geometry.fixed_points[i])
+            d, d_rate = ca.mtimes(ca.DM(frame.T), n), ca.mtimes(ca.DM(frame.T), n_rate)
+            # alpha = atan2(-d1, d2): z of Rx(alpha) Ry(beta) = (sin b, -sin a cos b, cos a cos b)
+            alpha_rate = (d[0 + 1] * d_rate[2] - d[2] * d_rate[1]) / (d[1] ** 2 + d[2] ** 2)
+            omega = ca.cross(n, n_rate) + alpha_rate * ca.dot(ca.DM(frame[:, 0]), n) * n
+            half = 0.5 * home_length[i]
+            for mass, centre in ((masses.cylinder, b + 0.5 * half * n),              # cylinder body
+                                 (masses.rod, b + (length - 0.5 * half) * n)):      # rod body
+                self.bodies.append(_Body(mass, centre, omega, _axisymmetric(mass, LEG_RADIUS, half, n)))
+        self.rotation = rot
+        self.lengths = ca.vertcat(*lengths)
+        self.leg_jacobian = ca.jacobian(self.lengths, q)       # dl/dq (6, 6)
+        self.extensions = self.lengths - ca.DM(home_length)
+
+
+def _inertial_forces(bodies: list[_Body], q: ca.SX, qd: ca.SX, acc: ca.SX, gravity: float) -> ca.SX:
+    """Kane's generalised inertia and gravity forces: sum over bodies of the partial velocities
+    transposed times (m (a - g), I alpha + w x I w); the left side of Lagrange's equations."""
+    out = ca.SX.zeros(q.shape[0])
+    lift = ca.DM([0.0, 0.0, gravity])
+    for body in bodies:
+        velocity = ca.jtimes(body.centre, q, qd)
+        accel = ca.jtimes(velocity, q, qd) + ca.jtimes(velocity, qd, acc)
+        out += ca.jtimes(velocity, qd, body.mass * (accel + lift), True)
+        inertia = body.inertia
+        alpha = ca.jtimes(body.omega, q, qd) + ca.jtimes(body.omega, qd, acc)
+        moment = ca.mtimes(inertia, alpha) + ca.cross(body.omega, ca.mtimes(inertia, body.omega))
+        out += ca.jtimes(body.omega, qd, moment, True)
+    return out
+
+
+def _mass_matrix(bodies: list[_Body], q: ca.SX, qd: ca.SX) -> ca.SX:
+    """M(q) = sum of m J_v^T J_v + J_w^T I J_w over the bodies (J the partial velocities)."""
+    out = ca.SX.zeros(qd.shape[0], qd.shape[0])
+    for body in bodies:
+        jv, jw = ca.jacobian(body.centre, q), ca.jacobian(body.omega, qd)
+        inertia = body.inertia
+        out += body.mass * ca.mtimes(jv.T, jv) + ca.mtimes(jw.T, ca.mtimes(inertia, jw))
+    return out
+
+
+def _wrench_force(q: ca.SX, wrench: ca.SX) -> ca.SX:
+    """Generalised force (6,) of a wrench (force, moment; {B} axes) at the platform origin."""
+    return ca.vertcat(wrench[:3], ca.mtimes(_euler_rate(q[3:]).T, wrench[3:]))
+
+
+_CACHE: dict[tuple, Any] = {}
+
+
+class PlatformInverseDynamics:
+    """Closed-chain inverse dynamics of one platform with its legs (pose coordinates, compiled).
+
+    ``tau = J_l^-T (M q'' + c + dV/dq - Q(wrench))``: the axial leg forces (N) that move the
+    platform along (q, q', q'') while the wrench (force N, moment N m; at the platform origin,
+    {B} axes) acts on it. The same quantity as
+    :meth:`models.dynamics.StewartDynamics.inverse_dynamics`, by a second method.
+
+    Parameters
+    ----------
+    geometry : StewartGeometry
+    masses : Masses
+    gravity : float
+        Along -z of {B}, m/s^2.
+    """
+
+    def __init__(self, geometry: StewartGeometry, masses: Masses, gravity: float = STANDARD_GRAVITY,
+                 backend: str | None = None) -> None:
+        key = ("id", geometry.cache_key(), masses, gravity, backend)
+        if key not in _CACHE:
+            q, qd, qdd, w = (ca.SX.sym(s, 6) for s in ("q", "qd", "qdd", "w"))
+            body = _Platform(geometry, masses, q, qd)
+            generalised = _inertial_forces(body.bodies, q, qd, qdd, gravity) - _wrench_force(q, w)
+            tau = ca.solve(body.leg_jacobian.T, generalised)
+            fn = ca.Function("hx_platform_id", [q, qd, qdd, w], [tau])
+            _CACHE[key] = BatchedFunction.build([fn], backend)[0]
+        self._id = _CACHE[key]
+
+    def __call__(self, pose: np.ndarray, pose_rate: np.ndarray, pose_acc: np.ndarray,
+                 wrench: np.ndarray | None = None) -> np.ndarray:
+        """Axial leg forces (N, 6), N, for N platform states (each input (N, 6) or (6,))."""
+        pose = np.atleast_2d(pose)
+        n = pose.shape[0]
+        args = [np.broadcast_to(np.asarray(x, dtype=float), (n, 6))
+                for x in (pose, pose_rate, pose_acc, np.zeros(6) if wrench is None else wrench)]
+        return self._id(*args)[0]
+
+
+class AssemblyStepper:
+    """Both platforms, the welded workpiece, the bushing and the servos in pose coordinates:
+    12 coordinates ``q = (q1, q2)`` (each platform's {P} in its {B}), compiled and batched over runs.
+
+    One step is the scheme of :func:`models.dynamics.implicit_step` on the reduced equations: with
+    ``F(q, v, a) = M(q) a + (inertial and gravity terms) - Q(q, v)`` and a0 its root,
+
+        (M + h theta F_v + (h theta)^2 F_q) dv = h M a0 - h^2 theta F_q v + h theta Q_m dm,
+        v+ = v + dv,  q+ = q + h (v + theta dv),
+
+    ``dm`` the motor sides' change over the step (the servo force of the step's end). F_q and F_v
+    are the stiff parts, exact at the step's start: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l``
+    and the bushing ``J_t^T K J_delta``, ``J_t^T D J_t`` (J_t the relative twist's Jacobian). The
+    rest of the Jacobian (inertia, Coriolis, gravity, the leg forces' geometric stiffness) is slow
+    next to 1/h and left explicit: a W-method, whose error from the left-out part is
+    ``h^2/2 (J - W) f`` per step. Theta = 1/2 keeps the stiff modes' true growth rate
+    (docs/readings.md §19).
+
+    State layout per run: ``x`` (24,) = (q1, q2, v1, v2); motor sides (24,) = 12 legs x
+    (position, rate), primary legs first; the servo's load feedforward (12,), N; the workpiece
+    mass (1,), kg.
+    """
+
+    def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, actuator: Any,
+                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float, substeps: int,
+                 theta: float = 0.5, gravity: float = STANDARD_GRAVITY, backend: str | None = None) -> None:
+        from .actuator import cylinder_physical_discrete  # noqa: PLC0415
+
+        stiff, damp = float(actuator.servo_stiffness), float(actuator.servo_damping)
+        step = period / substeps
+        cylinder = cylinder_physical_discrete(actuator, step)
+        motor_a, motor_b = np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float)[:, 0]
+        key = ("asm", geometry.cache_key(), masses, workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
+               workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
+               workpiece.secondary_base.tobytes(), stiff, damp, np.asarray(bushing_stiffness).tobytes(),
+               np.asarray(bushing_damping).tobytes(), step, substeps, motor_a.tobytes(), motor_b.tobytes(), theta,
+               gravity, backend)
+        if key not in _CACHE:
+            _CACHE[key] = self._build(geometry, workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
+                                      np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta,
+                                      gravity, backend)
+        self._period, self._outputs = _CACHE[key]
+        self.substeps = substeps
+
+    @staticmethod
+    def _build(geometry, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, theta, gravity,
+               backend):
+        x = ca.SX.sym("x", 24)
+        motor, command, free = ca.SX.sym("m", 24), ca.SX.sym("u", 12), ca.SX.sym("free", 12)
+        low, high = ca.SX.sym("low"), ca.SX.sym("high")
+        # the motor sides over the step: G(s) exactly (ZOH), a jammed drive (free = 0) held, a drive
+        # past an end stop put back on it with its outward rate removed (verify.endstops.hold_at_stops)
+        position = free * (motor_a[0, 0] * motor[0::2] + motor_a[0, 1] * motor[1::2] + motor_b[0] * command) \
+            + (1 - free) * motor[0::2]
+        speed = free * (motor_a[1, 0] * motor[0::2] + motor_a[1, 1] * motor[1::2] + motor_b[1] * command)
+        below, above = position < low, position > high
+        speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
+        position = ca.fmin(ca.fmax(position, low), high)
+        motor_next = ca.reshape(ca.horzcat(position, speed).T, 24, 1)
+        held = ca.fmax(below, above)
+        feedforward, load = ca.SX.sym("ff", 12), ca.SX.sym("load", 1)
+        acc = ca.SX.sym("a", 12)
+        q, v = x[:12], x[12:]
+        q1, q2, v1, v2 = q[:6], q[6:], v[:6], v[6:]
+        first, second = _Platform(geometry, masses, q1, v1), _Platform(geometry, masses, q2, v2)
+        # the workpiece: welded to the primary's {P} (attachment frames aligned with the workpiece)
+        base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)
+        rot1, rot2 = first.rotation, second.rotation
+        centre = base1 + q1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))
+        omega1 = first.bodies[0].omega
+        omega2 = second.bodies[0].omega
+        sx, sy, sz = (float(s) for s in workpiece.size)
+        box = ca.diag(ca.vertcat(sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2)) * load / 12
+        bodies = first.bodies + second.bodies + [_Body(load, centre, omega1, ca.mtimes(rot1, ca.mtimes(box, rot1.T)))]
+        inertial = _inertial_forces(bodies, q, v, acc, gravity)
+        bias = ca.substitute(inertial, acc, ca.DM.zeros(12))
+        # the bushing: pose and twist of the secondary {P} relative to the workpiece's attachment frame
+        origin2 = base2 + q2[:3]
+        attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment))
+        rel_rot = ca.mtimes(rot1.T, rot2)
+        vee = 0.5 * ca.vertcat(rel_rot[2, 1] - rel_rot[1, 2], rel_rot[0, 2] - rel_rot[2, 0],
+                               rel_rot[1, 0] - rel_rot[0, 1])
+        sin2 = ca.dot(vee, vee)
+        # angle / sin(angle) with sin = |vee| (angles below 90 degrees; the series below 1e-4 rad)
+        safe = ca.fmax(sin2, 1e-8)
+        factor = ca.if_else(sin2 < 1e-8, 1 + sin2 / 6 + 3 * sin2**2 / 40, ca.asin(ca.sqrt(safe)) / ca.sqrt(safe))
+        delta = ca.vertcat(ca.mtimes(rot1.T, origin2 - attachment), vee * factor)
+        centre_rate = ca.jtimes(centre, q, v)
+        point_rate = centre_rate + ca.cross(omega1, origin2 - centre)   # workpiece point at the secondary's origin
+        twist = ca.vertcat(ca.mtimes(rot1.T, v2[:3] - point_rate), ca.mtimes(rot1.T, omega2 - omega1))
+        wrench = -ca.DM(k_b) * delta - ca.DM(d_b) * twist
+        q_bushing = ca.jtimes(twist, v, wrench, True)
+        # the servos: the screw ties each leg to its motor side; the load feedforward on top
+        leg_jacobian = ca.diagcat(first.leg_jacobian, second.leg_jacobian)
+        ext = ca.vertcat(first.extensions, second.extensions)
+        rate = ca.mtimes(leg_jacobian, v)
+        servo = stiff * (motor[0::2] - ext) + damp * (motor[1::2] - rate) + feedforward
+        applied = q_bushing + ca.mtimes(leg_jacobian.T, servo)
+        # W: the stiff parts of dF/dq and dF/dv (servo screws and bushing), exact at the step's start
+        servo_metric = ca.mtimes(leg_jacobian.T, leg_jacobian)
+        twist_jacobian = ca.jacobian(twist, v)
+        f_q = stiff * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(k_b)), ca.jacobian(delta, q)))
+        f_v = damp * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(d_b)), twist_jacobian))
+        dmotor = motor_next - motor
+        rhs = (h * (applied - bias) - h**2 * theta * ca.mtimes(f_q, v)
+               + h * theta * ca.mtimes(leg_jacobian.T, stiff * dmotor[0::2] + damp * dmotor[1::2]))
+        lhs = _mass_matrix(bodies, q, v) + h * theta * f_v + (h * theta) ** 2 * f_q
+        dv = ca.solve(lhs, rhs)
+        x_next = ca.vertcat(q + h * (v + theta * dv), v + dv)
+        step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load],
+                           [x_next, motor_next, held])
+        workpiece_pose = ca.vertcat(centre, q1[3:])
+        outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
+                              [ext, rate, wrench, workpiece_pose, servo])
+        # one control period: the substeps as calls of one generated step (MX), the signals between
+        inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
+                                                ("high", 1), ("ff", 12), ("load", 1))]
+        state, drive, _, _, _, _, ff, mass = inputs
+        held_any, interior = ca.MX.zeros(12), []
+        for j in range(substeps):
+            state, drive, held_j = step(state, drive, *inputs[2:])
+            held_any = ca.fmax(held_any, held_j)
+            if j < substeps - 1:
+                e, r, w, _, f = outputs(state, drive, ff, mass)
+                interior.append(ca.vertcat(w, f, e, r))
+        end = outputs(state, drive, ff, mass)
+        period = ca.Function("hx_assembly_period", inputs,
+                             [state, drive, held_any, ca.vertcat(*interior) if interior else ca.MX.zeros(1), *end])
+        return BatchedFunction.build([period, outputs], backend)
+
+    def advance(self, x: np.ndarray, motor: np.ndarray, command: np.ndarray, free: np.ndarray, low: np.ndarray,
+                high: np.ndarray, feedforward: np.ndarray, load: np.ndarray) -> tuple[np.ndarray, ...]:
+        """One control period for R runs (one compiled call).
+
+        Parameters
+        ----------
+        x, motor : ndarray (R, 24)
+        command : ndarray (R, 12)
+            Servo commands held over the period, m.
+        free : ndarray (R, 12)
+            1 for a drive that moves, 0 for a jammed one.
+        low, high : ndarray (R, 1)
+            End stops of the motor sides, m (-inf, inf: none).
+        feedforward : ndarray (R, 12)
+        load : ndarray (R, 1)
+
+        Returns
+        -------
+        x, motor : ndarray (R, 24)
+            At the period's end.
+        held : ndarray (R, 12)
+            1 where a drive was on an end stop at some substep.
+        interior : ndarray (R, 42 (substeps - 1))
+            Per substep boundary inside the period: bushing wrench (6), servo forces, extensions
+            and rates (12 each).
+        ext, rate, wrench, workpiece_pose, servo : ndarray
+            :meth:`outputs` at the period's end.
+        """
+        return self._period(x, motor, command, free, low, high, feedforward, load)
+
+    def outputs(self, x: np.ndarray, motor: np.ndarray, feedforward: np.ndarray,
+                load: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Extensions and rates (R, 12), the bushing wrench on the secondary in the bushing frame
+        (R, 6), the workpiece pose in {W} (R, 6) and the servo forces (R, 12), N."""
+        return self._outputs(x, motor, feedforward, load)
