@@ -22,6 +22,7 @@ from hexalign import synthesize
 from hexalign import load_design
 from hexalign.models.dynamics import StewartDynamics
 from hexalign.models.observer import LegForceObserver
+from hexalign.models.pose_dynamics import PlatformInverseDynamics
 from record import machine, median_time, record
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import simulate
@@ -60,7 +61,9 @@ def main() -> None:
         obs.update(ext, rate, forces)
         per_call.append(time.perf_counter() - start)
     t_obs = statistics.median(per_call)
-    t_id, _ = median_time(lambda: dyn.inverse_dynamics(p2[0], np.full(6, 0.01), np.full(6, 0.1)), 200)
+    t_id_pin, _ = median_time(lambda: dyn.inverse_dynamics(p2[0], np.full(6, 0.01), np.full(6, 0.1)), 200)
+    compiled = PlatformInverseDynamics(g, build_cell(design).masses)
+    t_id, _ = median_time(lambda: compiled(p2[0], np.full(6, 0.01), np.full(6, 0.1)), 200)
     steps = n
     body = f"""## Leg-force observer (benchmarks/observer.py)
 
@@ -68,8 +71,9 @@ def main() -> None:
 
 | quantity | value |
 |---|---|
-| observer update (FK of 12 legs, 2 closed-chain inverse dynamics, split), per step | {t_obs * 1e3:.2f} ms |
-| closed-chain inverse dynamics, one platform, per call | {t_id * 1e3:.2f} ms |
+| observer update (FK of 12 legs, closed-chain inverse dynamics of both platforms, split), per step | {t_obs * 1e3:.2f} ms |
+| closed-chain inverse dynamics, one platform, per call: compiled (pose coordinates) | {t_id * 1e3:.3f} ms |
+| the same by Pinocchio (RNEA on the constrained tree; the peer, and the observer's before 2026-12-15) | {t_id_pin * 1e3:.3f} ms ({t_id_pin / t_id:.0f}x) |
 | headline segment {args.seconds:g} s, admittance from the bushing | {t_bushing:.2f} s ({t_bushing / steps * 1e3:.2f} ms/step, {args.seconds / t_bushing:.2f}x real time) |
 | the same, admittance from the legs (observer + the plant's true leg forces) | {t_legs:.2f} s ({t_legs / steps * 1e3:.2f} ms/step, {args.seconds / t_legs:.2f}x real time) |
 | ratio legs / bushing | {t_legs / t_bushing:.2f} |
@@ -77,7 +81,8 @@ def main() -> None:
 Per step the legs run adds the observer (~{t_obs * 1e3:.1f} ms) and the rigid-drive plant's own inverse
 dynamics of both loaded platforms (the "true" leg forces, two calls): four closed-chain inverse dynamics in all.
 The observer alone takes {t_obs / 1e-3:.2f}x the 1 ms control period: it
-{'fits a 1 kHz loop on this machine' if t_obs < 1e-3 else 'does not fit a 1 kHz loop yet (Python around Pinocchio: leg IK, the constraint Jacobian and its drift term per call; a compiled ID is the next step)'}.
+{'fits a 1 kHz loop on this machine' if t_obs < 1e-3 else 'does not fit a 1 kHz loop on this machine'}
+({'within' if t_obs <= 0.5e-3 else 'above'} the 0.5 ms budget that leaves half the period to the rest of the controller).
 """
     print(body)
     if not args.no_record:

@@ -65,12 +65,13 @@ def grasp_map(centre: np.ndarray, points: np.ndarray) -> np.ndarray:
     All in the same (world) axes, m; block i is ``[[I, 0], [skew(p_i - c), I]]``.
     """
     points = np.atleast_2d(np.asarray(points, dtype=float))
-    blocks = []
-    for p in points:
+    out = np.zeros((6, 6 * len(points)))
+    for i, p in enumerate(points):
         r = p - np.asarray(centre, dtype=float)
-        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-        blocks.append(np.block([[np.eye(3), np.zeros((3, 3))], [skew, np.eye(3)]]))
-    return np.hstack(blocks)
+        block = out[:, 6 * i:6 * i + 6]
+        block[[0, 1, 2, 3, 4, 5], [0, 1, 2, 3, 4, 5]] = 1.0
+        block[3:, :3] = [[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]]      # skew(p_i - c)
+    return out
 
 
 def split_wrenches(wrenches: np.ndarray, centre: np.ndarray, points: np.ndarray,

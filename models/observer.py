@@ -7,7 +7,8 @@ Per control period, from the measured leg extensions, extension rates and axial 
 2. the wrench the carried load exerts on each platform at its origin: the actuator forces are
    affine in that wrench, ``tau = tau_0(q, q', q'') - J^-T w`` (virtual work; ``J`` of eq. 3),
    with ``tau_0`` the closed-chain inverse dynamics of platform and legs alone
-   (:meth:`models.dynamics.StewartDynamics.inverse_dynamics`), so ``w = -J^T (tau - tau_0)``:
+   (:class:`models.pose_dynamics.PlatformInverseDynamics`, compiled; Pinocchio's
+   :meth:`models.dynamics.StewartDynamics.inverse_dynamics` in :func:`load_wrench_from_forces`), so ``w = -J^T (tau - tau_0)``:
    the legs' and the platform's own gravity and inertia are removed;
 3. both wrenches moved to the workpiece (action and reaction) at the grasp points, world axes,
    and split by :func:`models.coupling.split_wrenches` with the plant's own load distribution
@@ -29,6 +30,7 @@ from .dynamics import Masses, StewartDynamics
 from .errors import HexalignError
 from .geometry import StewartGeometry, WorkpieceGeometry, rotation_zyx
 from .kinematics import forward_kinematics, jacobian, pose_jacobian
+from .pose_dynamics import PlatformInverseDynamics
 
 __all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "LinearObserver", "load_wrench_from_forces",
            "linearise_observer"]
@@ -91,7 +93,7 @@ class LegForceObserver:
     def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses,
                  period: float) -> None:
         self.geometry, self.workpiece, self.period = geometry, workpiece, period
-        self.dynamics = StewartDynamics(geometry, masses)
+        self.inverse_dynamics = PlatformInverseDynamics(geometry, masses)   # both platforms in one call
         self._guess = np.tile(geometry.home_pose, (2, 1))
         self._home_lengths = np.tile(geometry.home_lengths, 2)
         self._last_rate: np.ndarray | None = None
@@ -117,8 +119,9 @@ class LegForceObserver:
         pose_acc = np.zeros((2, 6)) if self._last_rate is None else (pose_rate - self._last_rate) / self.period
         self._last_rate = pose_rate
         forces = np.asarray(axial_forces, dtype=float).reshape(2, 6)
-        on_platform = np.array([load_wrench_from_forces(self.dynamics, poses[i], pose_rate[i], pose_acc[i],
-                                                        forces[i]) for i in range(2)])
+        # as load_wrench_from_forces, both platforms at once with the compiled inverse dynamics
+        tau_0 = self.inverse_dynamics(poses, pose_rate, pose_acc)
+        on_platform = -np.einsum("pji,pj->pi", jacobian(g, poses), forces - tau_0)
         workpiece_pose = wp.workpiece_pose_from_primary(poses[0])
         origins = np.array([wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]])
         # the platforms' wrenches on the workpiece are the reactions of the load's on them

@@ -177,9 +177,9 @@ class RigidDrivePlant:
         intra-sample acceleration ripple of ``a2 v T / 2`` (about 30 m/s^2 at 0.05 m/s).
         """
         if self._dynamics is None:
-            from ..models.dynamics import StewartDynamics  # noqa: PLC0415
+            from ..models.pose_dynamics import PlatformInverseDynamics  # noqa: PLC0415
 
-            self._dynamics = StewartDynamics(self.model.geometry, self.model.masses)
+            self._dynamics = PlatformInverseDynamics(self.model.geometry, self.model.masses)
         g, wp = self.model.geometry, self.model.workpiece
         rate = self.xg[r, :, 1]
         leg_acc = (rate - self._rate_before[r]) / self.model.period
@@ -206,9 +206,7 @@ class RigidDrivePlant:
         by_primary = np.concatenate([load_mass * (acc_c - np.array([0.0, 0.0, -STANDARD_GRAVITY])) - reaction_about_c[:3],
                                      inertia @ alpha + np.cross(omega, inertia @ omega) - reaction_about_c[3:]])
         on_primary = -transport(by_primary, workpiece[:3] - o1)
-        out = [self._dynamics.inverse_dynamics(poses[i], q_rate[i], q_acc[i], w)[0]
-               for i, w in enumerate((on_primary, on_secondary))]
-        return np.concatenate(out)
+        return self._dynamics(poses, q_rate, q_acc, np.stack([on_primary, on_secondary])).reshape(12)
 
     def finite(self) -> np.ndarray:
         """Per run (R,): is the plant's state finite."""
