@@ -1,9 +1,10 @@
-"""The closed loop as users run it: ``hexalign simulate --condition 6`` (the two 4 s runs, rigid-drive and
-multibody), ``hexalign campaign --seeds 8`` (the 144-run study) and ``campaign --fidelity multibody --seeds 1``,
-each as a CLI command in its own process: wall, the loop's own wall per run (``sim_wall_s`` of the JSON),
-real-time factor and peak resident memory.
+"""The closed loop as users run it: ``hexalign simulate --condition 6`` (the two 4 s runs) on rigid drives,
+on the multibody plant and on its peer, the Pinocchio assembly (``multibody-pinocchio``, the multibody
+plant before 2026-12-15), ``hexalign campaign --seeds 8`` (the 144-run study) on both plants and
+``campaign --fidelity multibody --seeds 1``, each as a CLI command in its own process: wall, the loop's
+own wall per run (``sim_wall_s`` of the JSON), real-time factor and peak resident memory.
 
-Run: ``.venv/bin/python benchmarks/loop.py [--repeats 3] [--multibody-campaign]``
+Run: ``.venv/bin/python benchmarks/loop.py [--repeats 3]``
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ def _run(args: list[str]) -> tuple[float, dict, float]:
     return wall, json.loads(out.stdout), peak
 
 
-def _simulate_row(fidelity: str, repeats: int) -> str:
+def _simulate_row(fidelity: str, repeats: int) -> tuple[str, float]:
     walls, loops, peak = [], [], 0.0
     for _ in range(repeats):
         wall, data, rss = _run(["simulate", "--condition", "6", "--fidelity", fidelity])
@@ -42,7 +43,8 @@ def _simulate_row(fidelity: str, repeats: int) -> str:
     loop = statistics.median(w for w, _ in loops)
     duration = loops[0][1]
     return (f"| `hexalign simulate --condition 6 --fidelity {fidelity} --json` ({len(data['runs'])} runs of "
-            f"{duration:g} s) | {statistics.median(walls):.1f} s | {loop:.2f} s | {duration / loop:.2f}× | {peak:.0f} |")
+            f"{duration:g} s) | {statistics.median(walls):.1f} s | {loop:.2f} s | {duration / loop:.2f}× | {peak:.0f} |",
+            loop)
 
 
 def _campaign_row(args: list[str], repeats: int) -> str:
@@ -60,30 +62,33 @@ def _campaign_row(args: list[str], repeats: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--multibody-campaign", action="store_true", help="also the 18-run multibody campaign (minutes)")
     parser.add_argument("--no-record", action="store_true")
     args = parser.parse_args()
-    rows = [_simulate_row("rigid-drive", args.repeats), _simulate_row("multibody", 1),
-            _campaign_row(["--seeds", "8"], args.repeats)]
-    if args.multibody_campaign:
-        rows.append(_campaign_row(["--fidelity", "multibody", "--seeds", "1"], 1))
+    (rigid, t_rigid), (multibody, t_mb), (peer, t_peer) = (
+        _simulate_row("rigid-drive", args.repeats), _simulate_row("multibody", args.repeats),
+        _simulate_row("multibody-pinocchio", 1))
+    rows = [rigid, multibody, peer, _campaign_row(["--seeds", "8"], args.repeats),
+            _campaign_row(["--fidelity", "multibody", "--seeds", "1"], args.repeats),
+            _campaign_row(["--fidelity", "multibody", "--seeds", "8"], 1)]
     body = f"""## Closed loop as users run it (benchmarks/loop.py)
 
-Command: `.venv/bin/python benchmarks/loop.py --repeats {args.repeats}{' --multibody-campaign' if args.multibody_campaign else ''}`
-({machine()}; medians; multibody once). Each row is the CLI command in its own process: "wall" includes
-start-up and synthesis, "loop" is the JSON's own `sim_wall_s` per run (the campaign: its `wall_s`), the
-real-time factor is simulated time over loop wall, and the memory is the largest peak resident set among
-the command's process and the worker processes it waited for. There is no compiled loop yet, so the peer of issue 14 (the numpy
-loop) is what is measured.
+Command: `.venv/bin/python benchmarks/loop.py --repeats {args.repeats}`
+({machine()}; medians; the Pinocchio peer and the 144-run multibody study once). Each row is the CLI command
+in its own process: "wall" includes start-up and synthesis, "loop" is the JSON's own `sim_wall_s` per run
+(the campaign: its `wall_s`), the real-time factor is simulated time over loop wall, and the memory is the
+largest peak resident set among the command's process and the worker processes it waited for.
 
 | command | wall | loop | real-time factor | peak RSS (MiB) |
 |---|---|---|---|---|
 {chr(10).join(rows)}
 
-Targets of issue 14: multibody >= 2x, rigid-drive >= 50x per run, the 144-run study <= 5 s on two cores,
-under 2 GiB. Where the time goes: a rigid-drive step is about 0.7 ms of Python and numpy around one batched
-FK call, whatever the batch; a multibody substep about 1 ms (constraint dynamics, its derivatives, the
-bushing), four per period.
+The multibody plant in pose coordinates against its peer measured in the same run, the Pinocchio assembly
+(`multibody-pinocchio`, what `multibody` was before): {t_peer / t_mb:.1f}x faster per 4 s run; against
+rigid drives: {t_rigid / t_mb:.2f}x. Targets of issue 14: multibody >= 2x real time, rigid-drive >= 50x
+per run, the 144-run study <= 5 s on two cores, under 2 GiB. A multibody period is one compiled call
+(four substeps, all runs of the batch); what is left is the loop's own Python and numpy around the plant
+(IK of the secondary's command, the controllers, the admittance, the sensors and monitors), about 0.3 ms
+a period, and on rigid drives one batched FK call more per period.
 """
     print(body)
     if not args.no_record:

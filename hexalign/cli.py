@@ -75,7 +75,9 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="one condition of Table 5 in the primary-secondary loop")
     _add_design(p, positional=True)
     p.add_argument("--condition", type=int, required=True, help="condition id of Table 5 (1-9)")
-    p.add_argument("--fidelity", choices=("rigid-drive", "multibody"), default=None)
+    p.add_argument("--fidelity", choices=("rigid-drive", "multibody", "multibody-pinocchio"), default=None,
+                   help="plant (default: the design's); multibody-pinocchio is the Pinocchio assembly the "
+                        "multibody plant is tested against, about 20x slower")
     p.add_argument("--no-admittance", action="store_true", help="only the run without admittance")
     p.add_argument("--seed", type=int, default=0, help="disturbance draw (added to the design's seeds)")
     p.add_argument("--json", action="store_true", help="print JSON")
@@ -85,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--conditions", default=None, help="comma-separated ids (default: all)")
     p.add_argument("--seeds", type=int, default=None, help="disturbance draws (default: the design's)")
     p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
-    p.add_argument("--fidelity", choices=("rigid-drive", "multibody"), default=None)
+    p.add_argument("--fidelity", choices=("rigid-drive", "multibody", "multibody-pinocchio"), default=None)
     p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
                    help="Monte-Carlo: N seeds, statistics, resumable store in --out")
     p.add_argument("--workers", type=int, default=None, help="Monte-Carlo on a Dask LocalCluster of K workers")
@@ -427,10 +429,16 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
     print(f"  certificates: {'certified' if cert.certified else 'NOT certified'} ({cert.covers.split(':')[0]}), "
           f"decay rate {cert.decay_rate:.6f}, largest certified drift {cert.max_drift:.3f}")
     camp = r.campaign
-    print(f"  campaign: {camp.runs} runs, {camp.seeds} seeds, {camp.wall:.1f} s")
-    print("\n".join(_condition_lines(camp.conditions)))
-    misses = [c.id for c in camp.conditions if not c.accepted]
-    print(f"  acceptance (Table 1): {'all cells within spec' if not misses else f'conditions {misses} miss a cell'}")
+    misses: list[str] = []
+    for plant in (camp, r.multibody_campaign):
+        if plant is None:
+            continue
+        print(f"  campaign ({plant.fidelity}): {plant.runs} runs, {plant.seeds} seeds, {plant.wall:.1f} s")
+        print("\n".join(_condition_lines(plant.conditions)))
+        missed = [c.id for c in plant.conditions if not c.accepted]
+        misses += [f"{plant.fidelity} {i}" for i in missed]
+        print(f"  acceptance (Table 1, {plant.fidelity}): "
+              f"{'all cells within spec' if not missed else f'conditions {missed} miss a cell'}")
     obs, tun = r.observer, r.tuning
     print(f"  leg-force observer (condition {obs['condition']}): tracking error below {obs['band_hz']:g} Hz "
           f"{_fmt(list(obs['tracking_error_band_percent'].values()), 2)} %, raw "

@@ -2,7 +2,7 @@
 
 kinematic study of the targets -> re-identification of the cylinder -> H-infinity synthesis
 (:func:`hexalign.synthesize`) -> certificates (:func:`hexalign.certify`) -> the nine-condition
-campaign -> beyond the paper (observer, certified tuning, delay margins) -> figures and the report.
+campaign on both plants (rigid drives, multibody) -> beyond the paper (observer, certified tuning, delay margins) -> figures and the report.
 
 The kinematic study: for every target of the design, both platforms' leg extensions, stroke margins
 and Jacobian conditioning at the target; forward kinematics of the target's leg lengths from home by
@@ -167,7 +167,7 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
 
     Fig. 7: each platform on its plan (no asynchrony, no admittance), with and without the
     leg step of ``[disturbances.step]``. Fig. 8: the disturbed headline run with and without
-    admittance.
+    admittance, on both plants (``fig8`` rigid-drive, ``fig8_multibody``).
     """
     cond = 6 if any(c.id == 6 for c in design.conditions) else design.conditions[0].id
     plan = build_plan(design)
@@ -176,7 +176,9 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
     fig7 = [dataclasses.replace(plain, label="fig7/no step", asynchrony=plain.asynchrony * 0),
             dataclasses.replace(stepped, label="fig7/step", asynchrony=stepped.asynchrony * 0)]
     fig8 = run_specs(plan, [cond], 1)
-    records = simulate(build_cell(design).loop_model(controller), fig7 + fig8)
+    model = build_cell(design).loop_model(controller)
+    records = simulate(model, fig7 + fig8)
+    on_multibody = {r.label: r for r in simulate(model, fig8, "multibody")}
     by = {r.label: r for r in records}
     step = design.disturbances.step
     err = by["fig7/step"].leg_error
@@ -184,7 +186,7 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
     after = (t >= step.time) & np.any(np.abs(err) > design.acceptance.leg_length, axis=1)
     recovery = float(t[np.flatnonzero(after)[-1] + 1] - step.time) if np.any(after) else 0.0
     return {"condition": cond, "records": by, "step_recovery_in_loop_s": recovery,
-            "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"])}
+            "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"]), "fig8_multibody": (on_multibody[f"c{cond}/adm/s0"], on_multibody[f"c{cond}/none/s0"])}
 
 
 def _cell_figure(design: Design) -> bytes:
@@ -243,8 +245,10 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     rigid_certification = certify(design, controller, fidelity="rigid-drive")
     say("stability map over the servo-screw stiffness")
     smap = stability_map(design, controller=controller)
-    say("nine-condition campaign")
+    say("nine-condition campaign on rigid drives")
     campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
+    say("nine-condition campaign on the multibody plant")
+    multibody = run_campaign(design, seeds=seeds, workers=workers, controller=controller, fidelity="multibody")
     say("fixed-structure H-infinity: a per-leg PID against the full-order controller")
     structured, pid_controller = pid_study(design, position)
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
@@ -262,6 +266,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
                                           "step": by["fig7/step"].leg_error},
                                          design.acceptance.leg_length * 1e3),
         "workpiece_forces.png": workpiece_and_forces(*figs["fig8"]),
+        "workpiece_forces_multibody.png": workpiece_and_forces(*figs["fig8_multibody"]),
         "observer.png": observer_vs_bushing(observer_record),
         "stability_map.png": stability_map_figure(smap.to_dict()["points"]),
         "cell.png": _cell_figure(design),
@@ -275,7 +280,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         kinematics, identification, position, certification, campaign, observer, tuning, delay,
         {"condition": figs["condition"], "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]},
         time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap,
-        structured=structured)
+        structured=structured, multibody_campaign=multibody)
     files = [atomic_write_text(out / "results.json", result.to_json())]
     files += write_report(out, report_markdown(design, result), images, f"hexalign report: {design.name}")
     if tuning.written:

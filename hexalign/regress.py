@@ -2,7 +2,7 @@
 
 Key numbers: the synthesized gamma (LMI and Riccati), the certificates' decay rates (nominal,
 robust at the design's drift), and every cell of Tables 6 (final pose error) and 7 (suppression)
-of a reduced campaign. A baseline stores the numbers, the reduced run that made them (seeds,
+of a reduced campaign on both plants (rigid drives; multibody, keys ``.../multibody/c<id>/...``). A baseline stores the numbers, the reduced run that made them (seeds,
 conditions) and the design's hash; ``--update`` rewrites it and says so.
 """
 
@@ -63,14 +63,15 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
     for kind, drift in (("nominal", 0.0), ("robust", design.disturbances.drift.fraction)):
         cert = certify(parts, drift, grid=1)
         out[f"decay_rate/{kind}"] = cert.decay_rate if cert.certified else float("nan")
-    camp = campaign(design, conditions, seeds=seeds, workers=workers, controller=controller)
-    for c in camp.conditions:
-        for axis, value in zip(POSE_AXES[:3], c.final_error[:3] * 1e3):
-            out[f"final_error_mm/c{c.id}/{axis}"] = float(value)
-        for axis, value in zip(POSE_AXES[3:], np.rad2deg(c.final_error[3:])):
-            out[f"final_error_deg/c{c.id}/{axis}"] = float(value)
-        for comp, value in zip(WRENCH_AXES, c.suppression * 100):
-            out[f"suppression_percent/c{c.id}/{comp}"] = float(value)
+    for fidelity, tag in (("rigid-drive", ""), ("multibody", "multibody/")):
+        camp = campaign(design, conditions, seeds=seeds, fidelity=fidelity, workers=workers, controller=controller)
+        for c in camp.conditions:
+            for axis, value in zip(POSE_AXES[:3], c.final_error[:3] * 1e3):
+                out[f"final_error_mm/{tag}c{c.id}/{axis}"] = float(value)
+            for axis, value in zip(POSE_AXES[3:], np.rad2deg(c.final_error[3:])):
+                out[f"final_error_deg/{tag}c{c.id}/{axis}"] = float(value)
+            for comp, value in zip(WRENCH_AXES, c.suppression * 100):
+                out[f"suppression_percent/{tag}c{c.id}/{comp}"] = float(value)
     return out
 
 

@@ -42,11 +42,14 @@ class ReproduceResult(JsonResult):
     rigid_certification: CertificationResult | None = None
     stability_map: StabilityMap | None = None
     structured: dict[str, Any] | None = None
+    multibody_campaign: CampaignSummary | None = None
 
     @property
     def accepted(self) -> bool:
-        """Certified, and every cell of the campaign within Table 1 in the worst seed."""
-        return self.certification.certified and self.campaign.accepted
+        """Certified, and every cell of the campaign (of both campaigns when the multibody one ran)
+        within Table 1 in the worst seed."""
+        both = self.multibody_campaign is None or self.multibody_campaign.accepted
+        return self.certification.certified and self.campaign.accepted and both
 
     def _payload(self) -> dict[str, Any]:
         return {"design": self.design, "versions": self.versions, "kinematics": self.kinematics,
@@ -55,6 +58,7 @@ class ReproduceResult(JsonResult):
                 "certificates_rigid_drive": self.rigid_certification.to_dict() if self.rigid_certification else None,
                 "stability_map": self.stability_map.to_dict() if self.stability_map else None,
                 "campaign": self.campaign.to_dict(),
+                "campaign_multibody": self.multibody_campaign.to_dict() if self.multibody_campaign else None,
                 "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay,
                                "structured_pid": self.structured},
                 "figure_runs": self.figure_runs, "wall_s": self.wall}

@@ -21,7 +21,9 @@ from .verify.metrics import tracking_error
 
 __all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
 
-FIDELITIES = ("rigid-drive", "multibody")
+FIDELITIES = ("rigid-drive", "multibody", "multibody-pinocchio")
+"""Plants a run can be simulated on: ``multibody`` in pose coordinates (compiled), and the Pinocchio
+assembly it is tested against, ``multibody-pinocchio`` (the reference; about 20x slower)."""
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,7 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     design : Design
     condition : int
         Condition id.
-    fidelity : {"rigid-drive", "multibody"}, optional
+    fidelity : {"rigid-drive", "multibody", "multibody-pinocchio"}, optional
         Default: the design's ``[simulation] fidelity``.
     admittance : bool
         True: the run with admittance and the run without (for the suppression); False: without only.
@@ -88,7 +90,7 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     controller : control.StateSpace, optional
         Discrete per-leg controller; synthesized from the design when omitted.
     workers : int, optional
-        Processes (default: 2 on multibody, 1 on rigid-drive).
+        Processes (default: 2 on multibody-pinocchio, else 1: the compiled plants batch the runs).
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
@@ -96,7 +98,7 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
     specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
-    workers = workers if workers is not None else (2 if fidelity == "multibody" else 1)
+    workers = workers if workers is not None else (2 if fidelity == "multibody-pinocchio" else 1)
     records = simulate_runs(model, specs, workers=workers, fidelity=fidelity)
     summary = summarize_condition(plan, records, cond.id, range(seed, seed + 1))
     raw = band = None

@@ -19,6 +19,7 @@ import numpy as np
 from ..models.errors import HexalignError
 from .disturbance import asynchrony, drift_schedule, leg_step
 from .pools import process_pool
+from .fidelities import PLANTS
 from .loop import LoopModel, RunRecord, RunSpec, simulate
 from .files import POSE_AXES, WRENCH_AXES, JsonResult, keyed
 from .metrics import Acceptance, acceptance, final_leg_error, final_pose_error, mean_abs_internal, suppression
@@ -359,8 +360,8 @@ def run_campaign(model: LoopModel, plan: CampaignPlan, condition_ids: list[int] 
     if seeds < 1:
         raise CampaignError(f"--seeds must be >= 1, got {seeds}")
     fidelity = fidelity or plan.fidelity
-    if fidelity not in ("rigid-drive", "multibody"):
-        raise CampaignError(f"fidelity must be 'rigid-drive' or 'multibody', got {fidelity!r}")
+    if fidelity not in PLANTS:
+        raise CampaignError(f"fidelity must be one of {', '.join(repr(k) for k in PLANTS)}, got {fidelity!r}")
     start = time.perf_counter()
     records = simulate_runs(model, run_specs(plan, ids, seeds, seed_offset=seed_offset), workers, progress, fidelity)
     wall = time.perf_counter() - start

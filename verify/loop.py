@@ -51,7 +51,8 @@ from .endstops import END_STOP, EndStopLog
 from .faults import ChannelMonitor, inject, jammed_drives
 from .model import LoopModel, RunSpec
 from .protective import PathClock, at_path_time
-from .plants import PLANTS, LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
+from .fidelities import PLANTS
+from .plants import LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
 __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "Plant", "RigidDrivePlant",
            "MultibodyPlant"]

@@ -9,7 +9,7 @@ cylinder commands into leg motion, platform and workpiece poses and the bushing 
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -26,7 +26,7 @@ from .disturbance import clearance_offset
 from .endstops import END_STOP, hold_at_stops
 from .model import LoopModel, RunSpec
 
-__all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "PLANTS", "relative_pose"]
+__all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "relative_pose"]
 
 
 
@@ -331,15 +331,3 @@ class MultibodyPlant:
     def finite(self) -> np.ndarray:
         """Per run (R,): are the configuration and velocity finite."""
         return np.array([np.all(np.isfinite(q)) and np.all(np.isfinite(v)) for q, v in zip(self.q, self.v)])
-
-
-def _reduced_multibody(model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> Plant:
-    from .reduced_plant import ReducedMultibodyPlant  # noqa: PLC0415 (it builds on this module)
-
-    return ReducedMultibodyPlant(model, runs, p1, p2)
-
-
-PLANTS: dict[str, Callable[[LoopModel, list[RunSpec], np.ndarray, np.ndarray], Plant]] = {
-    "rigid-drive": RigidDrivePlant, "multibody": _reduced_multibody, "multibody-pinocchio": MultibodyPlant}
-"""The fidelities: ``multibody`` in pose coordinates (:mod:`verify.reduced_plant`), the Pinocchio
-assembly it is tested against as ``multibody-pinocchio``."""

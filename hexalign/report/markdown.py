@@ -103,58 +103,100 @@ def _certificates(cert: CertificationResult, rigid: CertificationResult | None,
     return lines
 
 
-def _campaign(design: Design, camp: CampaignSummary) -> list[str]:
+def _plants(camp: CampaignSummary, multibody: CampaignSummary | None) -> list[CampaignSummary]:
+    return [camp] + ([multibody] if multibody is not None else [])
+
+
+def _campaign(design: Design, camp: CampaignSummary, multibody: CampaignSummary | None = None) -> list[str]:
     acc, ref = design.acceptance, design.reference
     angles = " | ".join(f"{_GREEK[a]} (deg)" for a in POSE_AXES[3:])
+    plants = _plants(camp, multibody)
+    runs = "; ".join(f"{c.runs} runs on {c.fidelity} ({c.seeds} disturbance seeds) in {c.wall:.1f} s" for c in plants)
     lines = ["## Nine working conditions (Tables 5-7)", "",
-             f"{camp.runs} runs ({camp.fidelity}, {camp.seeds} disturbance seeds, mean and worst "
-             f"over the seeds) in {camp.wall:.1f} s. ✗ marks a cell outside Table 1 "
+             f"{runs}; mean and worst over the seeds. ✗ marks a cell outside Table 1 "
              f"(±{acc.position * 1e3:g} mm, ±{np.rad2deg(acc.orientation):g} deg, ≥ {acc.suppression:.0%}).", "",
+             ("Each condition has a row per plant: rigid drives (irreversible cylinders, poses by FK) and the "
+              "multibody assembly (both platforms with their legs' bodies, the welded workpiece, the bushing and "
+              "the servo screws; verify/reduced_plant.py)." if multibody is not None else ""), "",
              "### Table 6: final workpiece pose error (actual − target, mean over seeds)", "",
-             f"| id | load | range | x (mm) | y (mm) | z (mm) | {angles} | legs at 4 s (mm) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
-    for c in camp.conditions:
-        a = c.acceptance
-        cells = [f"{v * 1e3:+.4f}{_mark(ok)}" for v, ok in zip(c.final_error[:3], a.position)]
-        cells += [f"{np.rad2deg(v):+.4f}{_mark(ok)}" for v, ok in zip(c.final_error[3:], a.orientation)]
-        legs = f"{c.leg_error_final_max * 1e3:.4f}{_mark(bool(np.all(a.leg_length)))}"
-        lines.append(f"| {c.id} | {c.load} | {c.target} | " + " | ".join(cells) + f" | {legs} |")
+             f"| id | load | range | plant | x (mm) | y (mm) | z (mm) | {angles} | legs at 4 s (mm) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for row in zip(*(p.conditions for p in plants)):
+        for k, (c, p) in enumerate(zip(row, plants)):
+            a = c.acceptance
+            cells = [f"{v * 1e3:+.4f}{_mark(ok)}" for v, ok in zip(c.final_error[:3], a.position)]
+            cells += [f"{np.rad2deg(v):+.4f}{_mark(ok)}" for v, ok in zip(c.final_error[3:], a.orientation)]
+            legs = f"{c.leg_error_final_max * 1e3:.4f}{_mark(bool(np.all(a.leg_length)))}"
+            head = f"| {c.id} | {c.load} | {c.target} |" if k == 0 else "| | | |"
+            lines.append(f"{head} {p.fidelity} | " + " | ".join(cells) + f" | {legs} |")
     if ref is not None and ref.final_error is not None:
         cid, err = ref.final_error
         shown = [f"{a} {v * 1e3:+.4f} mm" for a, v in zip(POSE_AXES[:3], err[:3])]
         shown += [f"{a} {np.rad2deg(v):+.4f} deg" for a, v in zip(POSE_AXES[3:], err[3:])]
         lines += ["", f"Reference ({ref.source}), condition {cid}: " + ", ".join(shown)]
     lines += ["", "### Table 7: internal force-moment suppression, % (mean; worst over seeds)", "",
-              "| id | load | range | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|---|---|"]
-    for c in camp.conditions:
-        ok = c.acceptance.suppression
-        cells = [f"{m * 100:.1f}; {w * 100:.1f}{_mark(o)}" for m, w, o in zip(c.suppression, c.suppression_worst, ok)]
-        lines.append(f"| {c.id} | {c.load} | {c.target} | " + " | ".join(cells) + " |")
+              "| id | load | range | plant | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for row in zip(*(p.conditions for p in plants)):
+        for k, (c, p) in enumerate(zip(row, plants)):
+            ok = c.acceptance.suppression
+            cells = [f"{m * 100:.1f}; {w * 100:.1f}{_mark(o)}" for m, w, o in zip(c.suppression, c.suppression_worst, ok)]
+            head = f"| {c.id} | {c.load} | {c.target} |" if k == 0 else "| | | |"
+            lines.append(f"{head} {p.fidelity} | " + " | ".join(cells) + " |")
     if ref is not None and ref.suppression:
         lines += ["", f"Reference ({ref.source}), %:", "", "| id | " + " | ".join(WRENCH_AXES) + " |",
                   "|---|---|---|---|---|---|---|"]
         for cid, row in sorted(ref.suppression.items()):
             lines.append(f"| {cid} | " + " | ".join(f"{v * 100:.1f}{_mark(v >= acc.suppression)}" for v in row) + " |")
     lines += ["", "Mean |F_in| without admittance (N, N m), condition by condition:", "",
-              "| id | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|"]
-    for c in camp.conditions:
-        lines.append(f"| {c.id} | " + " | ".join(f"{v:.4g}" for v in c.internal_force_without) + " |")
+              "| id | plant | " + " | ".join(WRENCH_AXES) + " |", "|---|---|---|---|---|---|---|---|"]
+    for row in zip(*(p.conditions for p in plants)):
+        for c, p in zip(row, plants):
+            lines.append(f"| {c.id} | {p.fidelity} | " + " | ".join(f"{v:.4g}" for v in c.internal_force_without) + " |")
     lines += ["", "![Suppression per condition and component: mean over seeds and worst seed](suppression.png)"]
-    lines += _end_stops(camp)
+    for p in plants:
+        lines += _end_stops(p, p.fidelity if multibody is not None else "")
     lines += ["", "In the rigid-drive plant the load does not enter the loop (irreversible drives), so "
               "conditions that share a target give the same numbers; the secondary's legs at 4 s still "
               "follow the moving asynchrony and are reported in results.json, not judged.", ""]
+    if multibody is not None:
+        lines += _load_effect(multibody)
     return lines
 
 
-def _end_stops(camp: CampaignSummary) -> list[str]:
+def _load_effect(camp: CampaignSummary) -> list[str]:
+    """What the workpiece's mass changes on the multibody plant: per target, Table 6 and the worst
+    cell of Table 7 for each load, and the spread over the loads."""
+    by_target: dict[str, list[Any]] = {}
+    for c in camp.conditions:
+        by_target.setdefault(c.target, []).append(c)
+    lines = ["### What the load changes (multibody)", "",
+             "The screws yield under the load (force / servo stiffness) until the position loop takes them back, "
+             "and the heavier workpiece's inertia is carried through the weld. Per target, each load's final "
+             "error, worst leg error at 4 s and lowest worst-seed suppression, and the spread over the loads:", "",
+             "| range | load | x (mm) | y (mm) | z (mm) | legs at 4 s (mm) | lowest cell (%) |",
+             "|---|---|---|---|---|---|---|"]
+    for target, conds in by_target.items():
+        for c in conds:
+            err = c.final_error[:3] * 1e3
+            lines.append(f"| {target} | {c.load} ({c.mass:g} kg) | " + " | ".join(f"{v:+.4f}" for v in err)
+                         + f" | {c.leg_error_final_max * 1e3:.4f} | {c.suppression_worst.min() * 100:.2f} |")
+        if len(conds) > 1:
+            err = np.array([c.final_error[:3] for c in conds]) * 1e3
+            legs = np.array([c.leg_error_final_max for c in conds]) * 1e3
+            low = np.array([c.suppression_worst.min() for c in conds]) * 100
+            lines.append(f"| {target} | spread | " + " | ".join(f"{v:.4f}" for v in np.ptp(err, axis=0))
+                         + f" | {np.ptp(legs):.4f} | {np.ptp(low):.2f} |")
+    return lines + [""]
+
+
+def _end_stops(camp: CampaignSummary, plant: str = "") -> list[str]:
     """The end-stop touches per condition and mode (``stroke_overrun = "end-stop"``), or the count of
-    samples outside the window when the design lets legs pass through."""
+    samples outside the window when the design lets legs pass through; ``plant`` names the campaign."""
     if not any(c.end_stops for c in camp.conditions):
         total = sum(c.stroke_events for c in camp.conditions)
         return ["", f"End stops are not modelled in this design (`stroke_overrun`): {total} leg samples "
-                "outside the stroke window were recorded and passed through."]
-    lines = ["", "### End stops", "",
+                f"outside the stroke window were recorded and passed through{f' ({plant})' if plant else ''}."]
+    lines = ["", f"### End stops{f' ({plant})' if plant else ''}", "",
              "Every command is limited to the stroke window and a drive that reaches an end is held on its "
              "stop (docs/readings.md §3). Runs that touched a stop, per condition:", "",
              "| id | mode | runs touching | leg-periods on a stop | first touch (s) | legs | command beyond (mm) |",
@@ -219,11 +261,12 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         "",
         "![Leg tracking errors of both platforms, with and without the leg step (Fig. 7a-d)](leg_tracking.png)",
         "",
-        "![Workpiece pose and internal force and moment over time (Fig. 8a-d)](workpiece_forces.png)",
+        "![Workpiece pose and internal force and moment over time (Fig. 8a-d), rigid drives](workpiece_forces.png)",
         "",
-        "The runs above are on the rigid-drive plant. The multibody plant enters this report through its "
-        "certificate and the stability map; its nine-condition campaign (`hexalign campaign --fidelity multibody`, "
-        "about 15 s per 4 s run here) is not yet part of it.", ""]
+        "![The same run on the multibody plant (Fig. 8a-d)](workpiece_forces_multibody.png)",
+        "",
+        "Figs. 7 and the first Fig. 8 are on rigid drives; the second Fig. 8 is the same disturbed run on the "
+        "multibody plant, whose nine-condition campaign stands beside the rigid-drive one in Tables 6 and 7.", ""]
 
 
 def _observer(obs: dict[str, Any]) -> list[str]:
@@ -344,7 +387,7 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
              "", f"Versions: {versions}.", ""]
     lines += _kinematics(r.kinematics)
     lines += _certificates(r.certification, r.rigid_certification, r.stability_map)
-    lines += _campaign(design, r.campaign)
+    lines += _campaign(design, r.campaign, r.multibody_campaign)
     lines += ["## Electric cylinder (eq. 16), re-identified from a simulated step", "",
               f"{ident['samples']} samples, {ident['noise_fraction']:.0%} noise: "
               + ", ".join(f"{k} = {ident['identified'][k]:.6g} (design {ident['design'][k]:.6g}, "

@@ -81,7 +81,7 @@ def test_report_renders_in_headless_chromium(reproduced, tmp_path):
              f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
     url = (reproduced / "report.html").resolve().as_uri()
     dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
-    assert 'data-images-rendered="8"' in dom
+    assert 'data-images-rendered="9"' in dom
     md = (reproduced / "report.md").read_text()
     assert dom.count("<table>") == sum(line.startswith("|---") for line in md.splitlines())
     shot = tmp_path / "shot.png"
@@ -109,9 +109,17 @@ def test_reproduce_writes_report(reproduced, capsys):
     assert results["schema"] == "hexalign.reproduce/1" and results["campaign"]["schema"] == "hexalign.campaign/1"
     rows = results["campaign"]["conditions"]
     assert [r["id"] for r in rows] == list(range(1, 10))
+    # both nine-condition campaigns, each marked with its plant; the multibody one in spec with the
+    # paper's gains on this seed (rigid drives and multibody agree on the reference runs within a point)
+    assert results["campaign"]["fidelity"] == "rigid-drive"
+    mb_camp = results["campaign_multibody"]
+    assert mb_camp["fidelity"] == "multibody" and [r["id"] for r in mb_camp["conditions"]] == list(range(1, 10))
+    assert min(min(c["suppression_percent"].values()) for c in mb_camp["conditions"]) >= 90.0
+    assert (out / "workpiece_forces_multibody.png").stat().st_size > 1000
     report = (out / "report.md").read_text()
     assert "Table 7" in report and "Stability certificates" in report and "Beyond the paper" in report
     assert "Stability map over the servo-screw stiffness" in report and "On rigid drives" in report
+    assert "What the load changes (multibody)" in report and "| | | | multibody |" in report
     ext = results["extensions"]
     assert max(ext["observer"]["tracking_error_band_percent"].values()) <= 5.0
     # condition 6 on the multibody plant (the observer's study runs it with the legs, the bushing and no
@@ -157,7 +165,7 @@ def test_reproduce_writes_report(reproduced, capsys):
 
     page = Collect()
     page.feed((out / "report.html").read_text())
-    assert len(page.images) == 8 and all(src.startswith("data:image/png;base64,") for src in page.images)
+    assert len(page.images) == 9 and all(src.startswith("data:image/png;base64,") for src in page.images)
     assert page.tables == sum(line.startswith("|---") for line in report.splitlines()) >= 6
     import base64
     for src in page.images:
