@@ -28,8 +28,8 @@ import numpy as np
 from .coupling import split_wrenches
 from .dynamics import Masses, StewartDynamics
 from .errors import HexalignError
-from .geometry import StewartGeometry, WorkpieceGeometry, rotation_zyx
-from .kinematics import forward_kinematics, jacobian, pose_jacobian
+from .geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
+from .kinematics import forward_kinematics, jacobian
 from .pose_dynamics import PlatformInverseDynamics
 
 __all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "LinearObserver", "load_wrench_from_forces",
@@ -115,13 +115,16 @@ class LegForceObserver:
             raise ObserverError(f"observer: FK of the measured leg lengths failed: {fk.reason}")
         poses = fk.pose
         self._guess = poses
-        pose_rate = np.linalg.solve(pose_jacobian(g, poses), np.asarray(rates, dtype=float).reshape(2, 6, 1))[..., 0]
+        twist_jac = jacobian(g, poses)                  # eq. (3); dl/dq = J blockdiag(I, E)
+        pose_jac = twist_jac.copy()
+        pose_jac[..., 3:] = twist_jac[..., 3:] @ euler_rate_matrix(poses[:, 3:])
+        pose_rate = np.linalg.solve(pose_jac, np.asarray(rates, dtype=float).reshape(2, 6, 1))[..., 0]
         pose_acc = np.zeros((2, 6)) if self._last_rate is None else (pose_rate - self._last_rate) / self.period
         self._last_rate = pose_rate
         forces = np.asarray(axial_forces, dtype=float).reshape(2, 6)
         # as load_wrench_from_forces, both platforms at once with the compiled inverse dynamics
         tau_0 = self.inverse_dynamics(poses, pose_rate, pose_acc)
-        on_platform = -np.einsum("pji,pj->pi", jacobian(g, poses), forces - tau_0)
+        on_platform = -np.einsum("pji,pj->pi", twist_jac, forces - tau_0)
         workpiece_pose = wp.workpiece_pose_from_primary(poses[0])
         origins = np.array([wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]])
         # the platforms' wrenches on the workpiece are the reactions of the load's on them

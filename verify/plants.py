@@ -25,6 +25,7 @@ from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
 from .endstops import END_STOP, hold_at_stops
 from .model import LoopModel, RunSpec
+from .rigid_observation import FK_TOLERANCE, RigidObservation
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "relative_pose"]
 
@@ -112,6 +113,7 @@ class RigidDrivePlant:
         self.guess = np.concatenate([p1, p2])
         masses = np.array([r.load_mass for r in runs])
         self._dynamics = None
+        self._observation = None
         self._rate_before = np.zeros((self.nr, 12))
         self.platform_masses = np.concatenate([masses + model.platform_mass, np.full(self.nr, model.platform_mass)])
         self._held = np.zeros((self.nr, 12), dtype=bool)
@@ -122,7 +124,30 @@ class RigidDrivePlant:
 
     def observe(self, ext: np.ndarray, rate: np.ndarray, t: float,
                 labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Platform poses, workpiece pose, bushing wrench (bushing frame) and leg forces (R, ...)."""
+        """Secondary pose, workpiece pose, bushing wrench (bushing frame) and leg forces (R, ...): one
+        compiled call (:class:`verify.rigid_observation.RigidObservation`); a period whose FK does not
+        meet the tolerance there is redone by :meth:`observe_reference`, which names the failure."""
+        if self._observation is None:      # built (or loaded from the compile cache) on first use
+            m = self.model
+            self._observation = RigidObservation(m.geometry, m.workpiece, m.clearance, m.bushing_stiffness,
+                                                 m.bushing_damping)
+        nr = self.nr
+        poses, residual, same_mode, workpiece, f_mea, force = self._observation(
+            np.concatenate([self.guess[:nr], self.guess[nr:]], axis=1), ext, rate,
+            np.stack([self.platform_masses[:nr], self.platform_masses[nr:]], axis=1))
+        if not (np.all(residual <= FK_TOLERANCE) and np.all(same_mode > 0.5) and np.all(np.isfinite(poses))):
+            return self.observe_reference(ext, rate, t, labels)
+        # the angle in (-pi, pi], as forward_kinematics reports it
+        poses[:, 3:6], poses[:, 9:] = (np.pi - np.mod(np.pi - poses[:, 3:6], 2 * np.pi),
+                                       np.pi - np.mod(np.pi - poses[:, 9:], 2 * np.pi))
+        workpiece[:, 3:] = poses[:, 3:6]
+        self.guess = np.concatenate([poses[:, :6], poses[:, 6:]])
+        return poses[:, 6:], workpiece, f_mea, force
+
+    def observe_reference(self, ext: np.ndarray, rate: np.ndarray, t: float,
+                          labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`observe` in numpy: batched FK to convergence from the previous poses, the
+        bushing from :func:`relative_pose` and the twists (the readable reference)."""
         g, wp, nr = self.model.geometry, self.model.workpiece, self.nr
         force = _static_leg_forces(g, self.guess, self.platform_masses).reshape(2, nr, 6)
         force = np.concatenate([force[0], force[1]], axis=1)

@@ -1,0 +1,131 @@
+"""What the rigid-drive plant observes each period, as one compiled call for all runs.
+
+From the cylinders' extensions and rates and the previous poses: the legs' quasi-static forces
+(gravity through J^-T, for the U-joint clearance), the leg lengths with the clearance, both
+platforms' poses by Newton's method warm-started from the previous poses (a fixed number of
+iterations, then the residual and the assembly mode checked), the workpiece pose, and the bushing
+wrench from the relative pose and twist of the secondary and the workpiece's attachment frame.
+
+:meth:`verify.plants.RigidDrivePlant.observe_reference` is the same computation in numpy (batched FK
+to convergence, :func:`verify.plants.relative_pose`, ...), the readable reference this one is tested
+against (tests/verify/test_rigid_observation.py). A period whose compiled FK does not meet the
+tolerance falls back to it, so a failure is reported with the FK's own reason.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..models.batched import BatchedFunction
+from ..models.dynamics import STANDARD_GRAVITY
+from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.pose_dynamics import _rotation
+
+__all__ = ["RigidObservation", "NEWTON_ITERATIONS", "FK_TOLERANCE"]
+
+FK_TOLERANCE = 1.0e-12
+"""Largest leg-length residual (m) of an accepted pose, as :func:`models.kinematics.forward_kinematics`."""
+NEWTON_ITERATIONS = 3
+"""Newton iterations per period from the previous poses: a platform moves at most ~0.3 mm in a
+1 ms period; Newton's quadratic convergence takes that to ~1e-8 m, then ~1e-16 m (round-off)."""
+
+_CACHE: dict[tuple, BatchedFunction] = {}
+
+
+def _legs(geometry: StewartGeometry, q: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Leg vectors (6 x 3) from b_i to the platform points and the arms R a_i (6 x 3), {B}."""
+    rot = _rotation(q[3:])
+    arms = ca.mtimes(ca.DM(geometry.moving_points), rot.T)
+    legs = arms + ca.repmat(q[:3].T, 6, 1) - ca.DM(geometry.fixed_points)
+    return legs, arms
+
+
+def _twist_jacobian(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
+    """J of eq. (3) (6 x 6): rows [n_i, (R a_i) x n_i]."""
+    legs, arms = _legs(geometry, q)
+    rows = []
+    for i in range(6):
+        n = legs[i, :].T / ca.norm_2(legs[i, :])
+        rows.append(ca.horzcat(n.T, ca.cross(arms[i, :].T, n).T))
+    return ca.vertcat(*rows)
+
+
+def _lengths(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
+    legs, _ = _legs(geometry, q)
+    return ca.vertcat(*[ca.norm_2(legs[i, :]) for i in range(6)])
+
+
+def _rotation_vector(rot: ca.SX) -> ca.SX:
+    """Rotation vector of a rotation matrix (angles below 90 degrees), as models.coupling.rotation_vector."""
+    vee = 0.5 * ca.vertcat(rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1])
+    sin = ca.norm_2(vee)
+    cos = 0.5 * (ca.trace(rot) - 1.0)
+    return vee * ca.if_else(sin > 1e-12, ca.atan2(sin, cos) / ca.fmax(sin, 1e-12), 1.0)
+
+
+class RigidObservation:
+    """The compiled observation of the rigid-drive plant (see the module docstring).
+
+    Call with, per run (R rows): the previous poses (R, 12) = (p1, p2), the extensions and rates
+    (R, 12), the two platforms' carried masses (R, 2), kg. Returns poses (R, 12), the FK residual
+    (R, 2), m, whether each platform stayed in its assembly mode (R, 2; 1.0 or 0.0), the workpiece
+    pose (R, 6), the bushing wrench F_mea (R, 6) and the quasi-static leg forces (R, 12), N.
+    """
+
+    def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, clearance: float,
+                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, backend: str | None = None) -> None:
+        k_b, d_b = np.asarray(bushing_stiffness, dtype=float), np.asarray(bushing_damping, dtype=float)
+        key = (geometry.cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
+               workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
+               workpiece.secondary_base.tobytes(), float(clearance), k_b.tobytes(), d_b.tobytes(), backend)
+        if key not in _CACHE:
+            _CACHE[key] = self._build(geometry, workpiece, float(clearance), k_b, d_b, backend)
+        self._fn = _CACHE[key]
+
+    @staticmethod
+    def _build(geometry, workpiece, clearance, k_b, d_b, backend) -> BatchedFunction:
+        guess, ext, rate, mass = ca.SX.sym("guess", 12), ca.SX.sym("ext", 12), ca.SX.sym("rate", 12), ca.SX.sym("m", 2)
+        home = ca.DM(np.tile(geometry.home_lengths, 2))
+        poses, residual, same_mode, force = [], [], [], []
+        weight = [ca.vertcat(0, 0, mass[i] * STANDARD_GRAVITY, 0, 0, 0) for i in range(2)]
+        for i in range(2):
+            force.append(ca.solve(_twist_jacobian(geometry, guess[6 * i:6 * i + 6]).T, weight[i]))
+        force = ca.vertcat(*force)
+        lengths = home + ext + 2.0 * clearance * ca.tanh(force / 10.0)    # verify.disturbance.clearance_offset
+        q_sym = ca.SX.sym("q", 6)
+        jac_sym = ca.jacobian(_lengths(geometry, q_sym), q_sym)
+        det = ca.Function("det", [q_sym], [ca.det(jac_sym)])
+        for i in range(2):
+            q = guess[6 * i:6 * i + 6]
+            target = lengths[6 * i:6 * i + 6]
+            for _ in range(NEWTON_ITERATIONS):
+                # an iterate already within half the tolerance is kept, as forward_kinematics stops
+                # there: a cell at rest then repeats its poses to the last bit
+                error = _lengths(geometry, q) - target
+                step = ca.solve(ca.substitute(jac_sym, q_sym, q), error)
+                q = ca.if_else(ca.mmax(ca.fabs(error)) <= 0.5 * FK_TOLERANCE, q, q - step)
+            poses.append(q)
+            residual.append(ca.mmax(ca.fabs(_lengths(geometry, q) - target)))
+            same_mode.append(ca.sign(det(guess[6 * i:6 * i + 6])) == ca.sign(det(q)))
+        p1, p2 = poses
+        rot1, rot2 = _rotation(p1[3:]), _rotation(p2[3:])
+        base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)
+        centre = base1 + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))   # {W}
+        attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment)) - base2   # in {B2}
+        delta = ca.vertcat(ca.mtimes(rot1.T, p2[:3] - attachment), _rotation_vector(ca.mtimes(rot1.T, rot2)))
+        tw1 = ca.solve(_twist_jacobian(geometry, p1), rate[:6])
+        tw2 = ca.solve(_twist_jacobian(geometry, p2), rate[6:])
+        arm = attachment + base2 - (p1[:3] + base1)
+        v_att = tw1[:3] + ca.cross(tw1[3:], arm)
+        dv = tw2[:3] - v_att - ca.cross(tw1[3:], p2[:3] - attachment)
+        twist = ca.vertcat(ca.mtimes(rot1.T, dv), ca.mtimes(rot1.T, tw2[3:] - tw1[3:]))
+        wrench = -ca.DM(k_b) * delta - ca.DM(d_b) * twist
+        fn = ca.Function("hx_rigid_observe", [guess, ext, rate, mass],
+                         [ca.vertcat(p1, p2), ca.vertcat(*residual), ca.vertcat(*same_mode),
+                          ca.vertcat(centre, p1[3:]), wrench, force])
+        return BatchedFunction.build([fn], backend)[0]
+
+    def __call__(self, guess: np.ndarray, ext: np.ndarray, rate: np.ndarray,
+                 mass: np.ndarray) -> tuple[np.ndarray, ...]:
+        return self._fn(guess, ext, rate, mass)
