@@ -30,6 +30,8 @@ import numpy as np
 __all__ = ["BatchedFunction", "default_backend"]
 
 _BACKENDS = ("auto", "compiled", "vm")
+_STACK_WORK = 100_000
+"""Work vectors (doubles) above this size are allocated on the heap by the batch driver."""
 
 
 def default_backend() -> str:
@@ -52,18 +54,25 @@ def _batch_driver(fn: ca.Function) -> str:
     n_in, n_out = fn.n_in(), fn.n_out()
     params = [f"const casadi_real* in{i}" for i in range(n_in)]
     params += [f"casadi_real* out{j}" for j in range(n_out)]
+    # a large work vector (a chain of many steps keeps every step's outputs) goes on the heap: the
+    # stack of the calling thread has a few MB at most
+    on_heap = fn.sz_w() > _STACK_WORK
     lines = [
         f"CASADI_SYMBOL_EXPORT int {name}_batch({', '.join(params)}, long long n) {{",
         f"  const casadi_real* arg[{max(fn.sz_arg(), 1)}];",
         f"  casadi_real* res[{max(fn.sz_res(), 1)}];",
         f"  casadi_int iw[{max(fn.sz_iw(), 1)}];",
-        f"  casadi_real w[{max(fn.sz_w(), 1)}];",
+        (f"  casadi_real* w = (casadi_real*) malloc(sizeof(casadi_real) * {fn.sz_w()});" if on_heap
+         else f"  casadi_real w[{max(fn.sz_w(), 1)}];"),
         "  long long k;",
+        *(["  if (!w) return 2;"] if on_heap else []),
         "  for (k = 0; k < n; ++k) {",
     ]
     lines += [f"    arg[{i}] = in{i} + k * {fn.nnz_in(i)};" for i in range(n_in)]
     lines += [f"    res[{j}] = out{j} + k * {fn.nnz_out(j)};" for j in range(n_out)]
-    lines += [f"    if ({name}(arg, res, iw, w, 0)) return 1;", "  }", "  return 0;", "}", ""]
+    failed = "{ free(w); return 1; }" if on_heap else "return 1;"
+    lines += [f"    if ({name}(arg, res, iw, w, 0)) {failed}", "  }", *(["  free(w);"] if on_heap else []),
+              "  return 0;", "}", ""]
     return "\n".join(lines)
 
 
@@ -74,7 +83,10 @@ def _compile(functions: list[ca.Function]) -> ctypes.CDLL:
             gen.add(fn)
         gen.generate(tmp + os.sep)
         source = Path(tmp, "hexalign_gen.c").read_text()
-    source += "\n" + "\n".join(_batch_driver(fn) for fn in functions)
+    drivers = [_batch_driver(fn) for fn in functions]
+    if any(fn.sz_w() > _STACK_WORK for fn in functions):
+        source = "#include <stdlib.h>\n" + source
+    source += "\n" + "\n".join(drivers)
     digest = hashlib.sha256(source.encode()).hexdigest()[:24]
     library = _cache_dir() / f"hx_{digest}.so"
     if not library.exists():

@@ -143,12 +143,22 @@ class _Channels:
         return self.bushing.sample(), self.legs.sample()
 
 
-def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive") -> list[RunRecord]:
+ENGINES = ("auto", "compiled", "numpy")
+"""How :func:`simulate` runs the loop: ``numpy`` the readable reference loop below, ``compiled`` the
+chain of :mod:`verify.compiled_loop` (rigid-drive runs it covers), ``auto`` the chain where it covers
+the runs and the reference elsewhere."""
+
+
+def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive",
+             engine: str = "auto") -> list[RunRecord]:
     """Simulate the runs together (same length N) on a plant fidelity and return their records.
 
     The loop (commands, controllers, admittance, F_in) is the same for every fidelity; the plant
-    (``rigid-drive`` or ``multibody``) turns controller outputs into leg motion, poses and the
-    bushing wrench.
+    (``rigid-drive``, ``multibody`` or ``multibody-pinocchio``) turns controller outputs into leg
+    motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): on rigid drives the loop
+    runs compiled where :func:`verify.compiled_loop.compiled_eligible` says it is covered; a run
+    whose compiled chain meets an event (an FK failure, a protective stop, a frozen reading) is
+    redone by the reference loop, so the records are the reference's in every case.
 
     Raises
     ------
@@ -157,7 +167,28 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     """
     if fidelity not in PLANTS:
         raise LoopError(f"fidelity must be one of {sorted(PLANTS)}, got {fidelity!r}")
-    start = _time.perf_counter()
+    if engine not in ENGINES:
+        raise LoopError(f"engine must be one of {ENGINES}, got {engine!r}")
+    from .compiled_loop import compiled_eligible, simulate_compiled  # noqa: PLC0415 (it builds on this module)
+
+    covered = fidelity == "rigid-drive" and compiled_eligible(model, runs)
+    if engine == "compiled" and not covered:
+        raise LoopError("engine 'compiled' covers rigid-drive runs with end stops, the bushing as force source, "
+                        "an unfiltered bushing channel and no faults; use engine 'auto' or 'numpy'")
+    if engine == "numpy" or not covered:
+        return _simulate_reference(model, runs, fidelity)
+    plans = _plans(model, runs)
+    records, redo = simulate_compiled(model, runs, plans, [r.label for r in runs])
+    if redo:
+        for i, rec in zip(redo, _simulate_reference(model, [runs[i] for i in redo], fidelity)):
+            records[i] = rec
+    return records
+
+
+def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
+    """The plans every loop engine starts from: the primary's commanded extensions ``l1_cmd``, the
+    secondary's planned poses through its own legs ``p2_cmd_plan`` and ``f_sync`` (N, R, 6 each),
+    the start poses ``p1``, ``p2`` (R, 6) and the sample times ``time`` (N,)."""
     g, wp = model.geometry, model.workpiece
     n = runs[0].workpiece_path.shape[0]
     if any(r.workpiece_path.shape[0] != n or r.asynchrony.shape[0] != n for r in runs):
@@ -178,13 +209,26 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         raise LoopError(f"run '{labels[i % nr]}' at t = {time[i // nr]:.3f} s: FK of the secondary's "
                         f"planned legs failed: {fk_plan.reason[i]}")
     p2_cmd_plan = fk_plan.pose.reshape(n, nr, 6)
-    leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
-    use_adm = np.array([r.admittance for r in runs])
     # F_sync: the bushing wrench at the planned, synchronized poses (zero for a consistent plan)
     att_plan = wp.platform_poses(wp.workpiece_pose_from_primary(p1_plan))[1]
     f_sync = -relative_pose(att_plan, p2_plan) * model.bushing_stiffness
+    return {"l1_cmd": l1_cmd, "p2_cmd_plan": p2_cmd_plan, "f_sync": f_sync, "p1": p1_plan[0], "p2": p2_plan[0],
+            "time": time}
 
-    plant: Plant = PLANTS[fidelity](model, runs, p1_plan[0], p2_plan[0])
+
+def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) -> list[RunRecord]:
+    """The loop in numpy, period by period (the reference of every engine)."""
+    start = _time.perf_counter()
+    g, wp = model.geometry, model.workpiece
+    n = runs[0].workpiece_path.shape[0]
+    nr = len(runs)
+    labels = [r.label for r in runs]
+    plans = _plans(model, runs)
+    time, l1_cmd, p2_cmd_plan, f_sync = plans["time"], plans["l1_cmd"], plans["p2_cmd_plan"], plans["f_sync"]
+    home = g.home_lengths
+    leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
+    use_adm = np.array([r.admittance for r in runs])
+    plant: Plant = PLANTS[fidelity](model, runs, plans["p1"], plans["p2"])
     controllers = ControllerBank.of(model.controller, 12)      # primary legs 0-5, secondary 6-11
     xk = controllers.rest((nr,))
     xa = np.zeros((nr, 12))
@@ -277,7 +321,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     wall = _time.perf_counter() - start
     return [RunRecord(run.label, time, rec_pose[:, r], run.workpiece_path, rec_err[:, r], rec_fb[:, r],
                       rec_fin[:, r], rec_qc[:, r], rec_force[:, r], wall,
-                      {"batch": nr, "fidelity": fidelity,
+                      {"batch": nr, "fidelity": fidelity, "engine": "numpy",
                        "stroke_events": end_stops.periods(r) if end_stops is not None else len(events[r]),
                        "first_stroke_event": events[r][0] if events[r] else "",
                        "end_stops": end_stops.entries(r) if end_stops is not None else [],

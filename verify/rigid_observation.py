@@ -22,7 +22,8 @@ from ..models.dynamics import STANDARD_GRAVITY
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.pose_dynamics import _rotation
 
-__all__ = ["RigidObservation", "NEWTON_ITERATIONS", "FK_TOLERANCE"]
+__all__ = ["RigidObservation", "observation_function", "lengths", "twist_jacobian", "NEWTON_ITERATIONS",
+           "FK_TOLERANCE"]
 
 FK_TOLERANCE = 1.0e-12
 """Largest leg-length residual (m) of an accepted pose, as :func:`models.kinematics.forward_kinematics`."""
@@ -41,7 +42,7 @@ def _legs(geometry: StewartGeometry, q: ca.SX) -> tuple[ca.SX, ca.SX]:
     return legs, arms
 
 
-def _twist_jacobian(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
+def twist_jacobian(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
     """J of eq. (3) (6 x 6): rows [n_i, (R a_i) x n_i]."""
     legs, arms = _legs(geometry, q)
     rows = []
@@ -51,7 +52,8 @@ def _twist_jacobian(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
     return ca.vertcat(*rows)
 
 
-def _lengths(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
+def lengths(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
+    """Leg lengths (6,) at the pose q, m."""
     legs, _ = _legs(geometry, q)
     return ca.vertcat(*[ca.norm_2(legs[i, :]) for i in range(6)])
 
@@ -80,52 +82,56 @@ class RigidObservation:
                workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
                workpiece.secondary_base.tobytes(), float(clearance), k_b.tobytes(), d_b.tobytes(), backend)
         if key not in _CACHE:
-            _CACHE[key] = self._build(geometry, workpiece, float(clearance), k_b, d_b, backend)
+            _CACHE[key] = BatchedFunction.build([observation_function(geometry, workpiece, float(clearance), k_b, d_b)],
+                                                backend)[0]
         self._fn = _CACHE[key]
-
-    @staticmethod
-    def _build(geometry, workpiece, clearance, k_b, d_b, backend) -> BatchedFunction:
-        guess, ext, rate, mass = ca.SX.sym("guess", 12), ca.SX.sym("ext", 12), ca.SX.sym("rate", 12), ca.SX.sym("m", 2)
-        home = ca.DM(np.tile(geometry.home_lengths, 2))
-        poses, residual, same_mode, force = [], [], [], []
-        weight = [ca.vertcat(0, 0, mass[i] * STANDARD_GRAVITY, 0, 0, 0) for i in range(2)]
-        for i in range(2):
-            force.append(ca.solve(_twist_jacobian(geometry, guess[6 * i:6 * i + 6]).T, weight[i]))
-        force = ca.vertcat(*force)
-        lengths = home + ext + 2.0 * clearance * ca.tanh(force / 10.0)    # verify.disturbance.clearance_offset
-        q_sym = ca.SX.sym("q", 6)
-        jac_sym = ca.jacobian(_lengths(geometry, q_sym), q_sym)
-        det = ca.Function("det", [q_sym], [ca.det(jac_sym)])
-        for i in range(2):
-            q = guess[6 * i:6 * i + 6]
-            target = lengths[6 * i:6 * i + 6]
-            for _ in range(NEWTON_ITERATIONS):
-                # an iterate already within half the tolerance is kept, as forward_kinematics stops
-                # there: a cell at rest then repeats its poses to the last bit
-                error = _lengths(geometry, q) - target
-                step = ca.solve(ca.substitute(jac_sym, q_sym, q), error)
-                q = ca.if_else(ca.mmax(ca.fabs(error)) <= 0.5 * FK_TOLERANCE, q, q - step)
-            poses.append(q)
-            residual.append(ca.mmax(ca.fabs(_lengths(geometry, q) - target)))
-            same_mode.append(ca.sign(det(guess[6 * i:6 * i + 6])) == ca.sign(det(q)))
-        p1, p2 = poses
-        rot1, rot2 = _rotation(p1[3:]), _rotation(p2[3:])
-        base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)
-        centre = base1 + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))   # {W}
-        attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment)) - base2   # in {B2}
-        delta = ca.vertcat(ca.mtimes(rot1.T, p2[:3] - attachment), _rotation_vector(ca.mtimes(rot1.T, rot2)))
-        tw1 = ca.solve(_twist_jacobian(geometry, p1), rate[:6])
-        tw2 = ca.solve(_twist_jacobian(geometry, p2), rate[6:])
-        arm = attachment + base2 - (p1[:3] + base1)
-        v_att = tw1[:3] + ca.cross(tw1[3:], arm)
-        dv = tw2[:3] - v_att - ca.cross(tw1[3:], p2[:3] - attachment)
-        twist = ca.vertcat(ca.mtimes(rot1.T, dv), ca.mtimes(rot1.T, tw2[3:] - tw1[3:]))
-        wrench = -ca.DM(k_b) * delta - ca.DM(d_b) * twist
-        fn = ca.Function("hx_rigid_observe", [guess, ext, rate, mass],
-                         [ca.vertcat(p1, p2), ca.vertcat(*residual), ca.vertcat(*same_mode),
-                          ca.vertcat(centre, p1[3:]), wrench, force])
-        return BatchedFunction.build([fn], backend)[0]
 
     def __call__(self, guess: np.ndarray, ext: np.ndarray, rate: np.ndarray,
                  mass: np.ndarray) -> tuple[np.ndarray, ...]:
         return self._fn(guess, ext, rate, mass)
+
+
+def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, clearance: float,
+                         k_b: np.ndarray, d_b: np.ndarray) -> ca.Function:
+    """The observation of one run as a CasADi (SX) function: (previous poses (12), extensions (12),
+    rates (12), carried masses (2)) -> (poses (12), FK residuals (2), same assembly mode (2),
+    workpiece pose (6), F_mea (6), quasi-static leg forces (12)); see :class:`RigidObservation`."""
+    guess, ext, rate, mass = ca.SX.sym("guess", 12), ca.SX.sym("ext", 12), ca.SX.sym("rate", 12), ca.SX.sym("m", 2)
+    home = ca.DM(np.tile(geometry.home_lengths, 2))
+    poses, residual, same_mode, force = [], [], [], []
+    weight = [ca.vertcat(0, 0, mass[i] * STANDARD_GRAVITY, 0, 0, 0) for i in range(2)]
+    for i in range(2):
+        force.append(ca.solve(twist_jacobian(geometry, guess[6 * i:6 * i + 6]).T, weight[i]))
+    force = ca.vertcat(*force)
+    leg_lengths = home + ext + 2.0 * clearance * ca.tanh(force / 10.0)    # verify.disturbance.clearance_offset
+    q_sym = ca.SX.sym("q", 6)
+    jac_sym = ca.jacobian(lengths(geometry, q_sym), q_sym)
+    det = ca.Function("det", [q_sym], [ca.det(jac_sym)])
+    for i in range(2):
+        q = guess[6 * i:6 * i + 6]
+        target = leg_lengths[6 * i:6 * i + 6]
+        for _ in range(NEWTON_ITERATIONS):
+            # an iterate already within half the tolerance is kept, as forward_kinematics stops
+            # there: a cell at rest then repeats its poses to the last bit
+            error = lengths(geometry, q) - target
+            step = ca.solve(ca.substitute(jac_sym, q_sym, q), error)
+            q = ca.if_else(ca.mmax(ca.fabs(error)) <= 0.5 * FK_TOLERANCE, q, q - step)
+        poses.append(q)
+        residual.append(ca.mmax(ca.fabs(lengths(geometry, q) - target)))
+        same_mode.append(ca.sign(det(guess[6 * i:6 * i + 6])) == ca.sign(det(q)))
+    p1, p2 = poses
+    rot1, rot2 = _rotation(p1[3:]), _rotation(p2[3:])
+    base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)
+    centre = base1 + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))   # {W}
+    attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment)) - base2   # in {B2}
+    delta = ca.vertcat(ca.mtimes(rot1.T, p2[:3] - attachment), _rotation_vector(ca.mtimes(rot1.T, rot2)))
+    tw1 = ca.solve(twist_jacobian(geometry, p1), rate[:6])
+    tw2 = ca.solve(twist_jacobian(geometry, p2), rate[6:])
+    arm = attachment + base2 - (p1[:3] + base1)
+    v_att = tw1[:3] + ca.cross(tw1[3:], arm)
+    dv = tw2[:3] - v_att - ca.cross(tw1[3:], p2[:3] - attachment)
+    twist = ca.vertcat(ca.mtimes(rot1.T, dv), ca.mtimes(rot1.T, tw2[3:] - tw1[3:]))
+    wrench = -ca.DM(k_b) * delta - ca.DM(d_b) * twist
+    return ca.Function("hx_rigid_observe", [guess, ext, rate, mass],
+                       [ca.vertcat(p1, p2), ca.vertcat(*residual), ca.vertcat(*same_mode),
+                        ca.vertcat(centre, p1[3:]), wrench, force])

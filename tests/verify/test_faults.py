@@ -68,7 +68,9 @@ def test_a_settled_cell_with_a_constant_reading_raises_no_alarm(design, controll
     model = build_cell(design).loop_model(controller)
     spec = run_specs(build_plan(design), [1], 1, admittance=(False,))[0]
     spec = dataclasses.replace(spec, asynchrony=0 * spec.asynchrony)
-    (run,) = simulate(model, [spec])
+    # the reference loop settles to an exact fixed point (the compiled chain, evaluating in another
+    # order, may dither in the last bit, which the monitor does not call frozen either)
+    (run,) = simulate(model, [spec], engine="numpy")
     tail = run.bushing_wrench[-300:]
     assert np.all(tail == tail[-1])          # the case: bit-identical readings at rest
     assert run.info["faults_detected"] == []

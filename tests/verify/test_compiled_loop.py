@@ -1,0 +1,79 @@
+"""The compiled rigid-drive loop against the numpy reference loop (verify.loop._simulate_reference):
+the same records to round-off, and the reference taking over where an event needs it."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hexalign.design.cell import build_cell, build_plan
+from hexalign.verify.campaign import run_specs
+from hexalign.verify.faults import SensorFault
+from hexalign.verify.loop import LoopError, simulate
+
+
+@pytest.fixture(scope="module")
+def model(design, controller):
+    return build_cell(design).loop_model(controller)
+
+
+def _same(compiled, reference):
+    for a, b in zip(compiled, reference):
+        assert a.label == b.label
+        np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.secondary_pose, b.secondary_pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.leg_error, b.leg_error, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=1e-12)
+        scale = np.abs(b.internal_force).max()
+        np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(a.leg_force, b.leg_force, rtol=0, atol=1e-8)
+        for key in ("stroke_events", "end_stops", "faults_detected", "protective_stop"):
+            assert a.info[key] == b.info[key], key
+        assert a.info["internal_force_peak_N"] == pytest.approx(b.info["internal_force_peak_N"], rel=1e-10)
+
+
+def test_condition_1_with_end_stops_and_drift(model, design):
+    """Condition 1 over 4 s: the run with admittance under its drift schedule, the run without on the
+    secondary's retracted stops (hundreds of leg-periods)."""
+    specs = run_specs(build_plan(design), [1], 1)
+    assert specs[0].drift is not None
+    compiled = simulate(model, specs, engine="compiled")
+    reference = simulate(model, specs, engine="numpy")
+    assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]     # no event sent it back
+    assert compiled[1].info["stroke_events"] > 100            # the stops are exercised
+    _same(compiled, reference)
+
+
+def test_a_delayed_bushing_channel(model, design):
+    specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:800], asynchrony=s.asynchrony[:800])
+             for s in run_specs(build_plan(design), [6], 1)]
+    delayed = dataclasses.replace(model, bushing_sensor=dataclasses.replace(model.bushing_sensor, delay_samples=2))
+    compiled = simulate(delayed, specs, engine="compiled")
+    assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]     # no event sent it back
+    _same(compiled, simulate(delayed, specs, engine="numpy"))
+    # the delay matters: without it the records differ
+    plain = simulate(model, specs, engine="compiled")
+    assert np.abs(plain[0].compensation - simulate(delayed, specs, engine="compiled")[0].compensation).max() > 1e-7
+
+
+def test_a_protective_stop_is_left_to_the_reference(model, design):
+    """A limit the run with admittance passes: its chain is discarded and the reference loop redoes it
+    (with its protective stop); the run without admittance keeps its compiled record."""
+    specs = run_specs(build_plan(design), [6], 1)
+    low_limit = dataclasses.replace(model, internal_force_limit=2.0e4)
+    auto = simulate(low_limit, specs)
+    assert [r.info["engine"] for r in auto] == ["numpy", "compiled"]
+    assert auto[0].info["protective_stop"] is not None
+    _same(auto, simulate(low_limit, specs, engine="numpy"))
+
+
+def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
+    specs = run_specs(build_plan(design), [6], 1)
+    faulty = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 1.0, 0.1),))
+    with pytest.raises(LoopError, match="engine 'compiled' covers rigid-drive runs"):
+        simulate(faulty, specs, engine="compiled")
+    with pytest.raises(LoopError, match="engine must be one of"):
+        simulate(model, specs, engine="jit")

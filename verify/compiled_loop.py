@@ -1,0 +1,226 @@
+"""The rigid-drive loop of :func:`verify.loop.simulate` compiled: every period of a run in one C call.
+
+One control period (the secondary's IK with the compensation, the software limit of the commands,
+the plant's observation of :mod:`verify.rigid_observation`, the bushing channel's delay, F_in, the
+per-leg controllers, the cylinders with their hard stops, the admittance with the run's drift) is a
+CasADi function; ``mapaccum`` chains it over the run's periods and :class:`models.batched.BatchedFunction`
+runs the chain for every run of the batch in generated C. The numpy loop of :mod:`verify.loop` stays
+the readable reference this one is tested against (tests/verify/test_compiled_loop.py).
+
+What it covers, and what it leaves to the reference. A run takes this path when its model and spec
+have nothing the chain does not model: the rigid-drive plant, the bushing as the force source, a
+bushing channel without a filter (a delay is modelled), no injected faults, and ``stroke_overrun =
+"end-stop"``. The event-driven parts of the loop are then checked after the chain: a run whose FK
+missed its tolerance or left its assembly mode, whose state is not finite, whose protective stop
+would have tripped, or whose fault monitor would have judged its reading frozen, is run again by
+the reference loop (which stops, reports or reacts as it always does). So every record is the one the
+reference would have made, to round-off.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..models.batched import BatchedFunction
+from .endstops import END_STOP, EndStopLog
+from .faults import FROZEN_SAMPLES
+from .model import LoopModel, RunSpec
+from .rigid_observation import FK_TOLERANCE, lengths, observation_function
+
+__all__ = ["compiled_eligible", "simulate_compiled"]
+
+_CACHE: dict[tuple, BatchedFunction] = {}
+_OUTPUTS = (("workpiece", 6), ("err", 12), ("f_mea", 6), ("f_in", 6), ("q_c", 6), ("force", 12), ("p2", 6),
+            ("cmd_raw", 12), ("held", 12), ("residual", 2), ("same_mode", 2), ("frozen", 1), ("trip", 1))
+
+
+def compiled_eligible(model: LoopModel, runs: list[RunSpec]) -> bool:
+    """Whether the model and all ``runs`` are within what the compiled chain models (module docstring)."""
+    return (model.stroke_overrun == END_STOP and not model.faults and model.bushing_sensor.filter_order == 0
+            and all(r.force_source == "bushing" or not r.admittance for r in runs))
+
+
+def _admittance_axes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The 36 numbers (6 axes x [a_pp, a_pv, a_vp, a_vv, b_p, b_v]) of a decoupled admittance block."""
+    idx = np.arange(6)
+    out = np.stack([a[idx, idx], a[idx, 6 + idx], a[6 + idx, idx], a[6 + idx, 6 + idx], b[idx, idx], b[6 + idx, idx]],
+                   axis=1)
+    rebuilt_a, rebuilt_b = np.zeros_like(a), np.zeros_like(b)
+    rebuilt_a[idx, idx], rebuilt_a[idx, 6 + idx], rebuilt_a[6 + idx, idx], rebuilt_a[6 + idx, 6 + idx] = out[:, :4].T
+    rebuilt_b[idx, idx], rebuilt_b[6 + idx, idx] = out[:, 4], out[:, 5]
+    if not (np.array_equal(rebuilt_a, a) and np.array_equal(rebuilt_b, b)):
+        raise ValueError("internal: the admittance block is not decoupled per axis")
+    return out.reshape(36)
+
+
+def _period_function(model: LoopModel) -> ca.Function:
+    """One period of one run: (state, inputs of the period) -> (state, outputs of the period)."""
+    g, wp = model.geometry, model.workpiece
+    ctrl_a, ctrl_b, ctrl_c, ctrl_d = (np.asarray(m, dtype=float) for m in model.controller)
+    cyl_a, cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
+    nk, delay = ctrl_a.shape[0], model.bushing_sensor.delay_samples
+    observe = observation_function(g, wp, model.clearance, np.asarray(model.bushing_stiffness, float),
+                                   np.asarray(model.bushing_damping, float))
+    limit = np.inf if model.internal_force_limit is None else float(model.internal_force_limit)
+    low, high = g.stroke_min, g.stroke_max
+    # state: cylinders (24: [l, l'] per leg), previous poses (12), controllers (12 nk), admittance (12),
+    # the delay line (6 per sample, newest first), the last reading (6) and command (12), the frozen
+    # counter (1), and the run's constants: with admittance (1), carried masses (2), first period (1)
+    sizes = [("xg", 24), ("guess", 12), ("xk", 12 * nk), ("xa", 12), ("line", 6 * delay), ("last", 6),
+             ("cmd_last", 12), ("repeats", 1), ("adm", 1), ("mass", 2), ("first", 1)]
+    state = ca.SX.sym("state", sum(n for _, n in sizes))
+    parts, at = {}, 0
+    for name, n in sizes:
+        parts[name] = state[at:at + n]
+        at += n
+    inputs = ca.SX.sym("inputs", 6 + 6 + 6 + 12 + 36)   # l1_cmd, p2_cmd_plan, f_sync, leg_step, admittance
+    l1_now, p2_now, sync, leg_step, adm_axes = (inputs[0:6], inputs[6:12], inputs[12:18], inputs[18:30],
+                                               inputs[30:66])
+    xg = ca.reshape(parts["xg"], 2, 12)                # column j: [l, l'] of leg j
+    actual, rate = xg[0, :].T, xg[1, :].T
+    adm = parts["adm"]
+    q_c = adm * parts["xa"][:6]
+    home = ca.DM(g.home_lengths)
+    l2_cmd = lengths(g, p2_now + q_c) - home
+    cmd_raw = ca.vertcat(l1_now, l2_cmd)
+    cmd = ca.fmin(ca.fmax(cmd_raw, low), high)          # the drives' software limit
+    ext = actual + leg_step
+    poses, residual, same_mode, workpiece, f_mea, force = observe(parts["guess"], ext, rate, parts["mass"])
+    # the bushing channel: no filter, ``delay`` samples of delay (the line starts at the first reading)
+    if delay:
+        line = ca.if_else(parts["first"], ca.repmat(f_mea, delay, 1), parts["line"])
+        reading = line[6 * (delay - 1):]
+        line_next = ca.vertcat(f_mea, line[:6 * (delay - 1)])
+    else:
+        reading, line_next = f_mea, ca.SX.zeros(0)
+    f_in = f_mea - sync
+    drive = reading - sync
+    # what the event-driven parts would do (checked after the chain): the monitor's frozen judgement
+    # (verify.faults.ChannelMonitor) and the protective stop's trip (verify.protective.PathClock)
+    moving = (1 - parts["first"]) * ca.fmax(ca.mmax(ca.fabs(cmd - parts["cmd_last"])) > 0,
+                                            adm * (ca.mmax(ca.fabs(parts["xa"][6:])) > 0))
+    same = (1 - parts["first"]) * (ca.mmax(ca.fabs(reading - parts["last"])) == 0)
+    repeats = ca.if_else(same * moving, parts["repeats"] + 1, 0)
+    frozen = moving * (repeats >= FROZEN_SAMPLES - 1)
+    trip = adm * (ca.norm_2(drive[:3]) > limit)
+    # the bushing map T(p2) (synthesis.compensation.bushing_map): F = T^T drive
+    p2 = poses[6:]
+    from ..models.pose_dynamics import _euler_rate, _rotation  # noqa: PLC0415
+
+    rot_t = _rotation(p2[3:]).T
+    gen_force = ca.vertcat(ca.mtimes(rot_t.T, drive[:3]), ca.mtimes(ca.mtimes(rot_t, _euler_rate(p2[3:])).T, drive[3:]))
+    # the per-leg controllers, u = C x + D e, x+ = A x + B e
+    err = cmd - ext
+    xk = ca.reshape(parts["xk"], nk, 12)
+    u = ca.mtimes(ca.DM(ctrl_c), xk).T + ctrl_d[0, 0] * err
+    xk_next = ca.mtimes(ca.DM(ctrl_a), xk) + ca.mtimes(ca.DM(ctrl_b), err.T)
+    # the cylinders and their hard stops (verify.endstops.hold_at_stops)
+    xg_next = ca.mtimes(ca.DM(cyl_a), xg) + ca.mtimes(ca.DM(cyl_b), u.T)
+    position, speed = xg_next[0, :], xg_next[1, :]
+    below, above = position < low, position > high
+    speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
+    held = ca.fmax(below, above)
+    xg_next = ca.vertcat(ca.fmin(ca.fmax(position, low), high), speed)
+    # the admittance, per axis: [q_c; q_c'] <- A [q_c; q_c'] + B F (drift: this period's block)
+    axes = ca.reshape(adm_axes, 6, 6)                   # row: a_pp, a_pv, a_vp, a_vv, b_p, b_v; column: axis
+    pos, vel = parts["xa"][:6], parts["xa"][6:]
+    xa_next = ca.vertcat(axes[0, :].T * pos + axes[1, :].T * vel + axes[4, :].T * gen_force,
+                         axes[2, :].T * pos + axes[3, :].T * vel + axes[5, :].T * gen_force)
+    state_next = ca.vertcat(ca.reshape(xg_next, 24, 1), poses, ca.reshape(xk_next, 12 * nk, 1), xa_next, line_next,
+                            reading, cmd, repeats, adm, parts["mass"], 0)
+    outputs = ca.vertcat(workpiece, err, f_mea, f_in, q_c, force, p2, cmd_raw, held.T, residual, same_mode,
+                         frozen, trip)
+    return ca.Function("hx_loop_period", [state, inputs], [state_next, outputs])
+
+
+def _chain(model: LoopModel, periods: int) -> BatchedFunction:
+    key = (model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
+           model.workpiece.secondary_attachment.tobytes(), model.workpiece.primary_base.tobytes(),
+           model.workpiece.secondary_base.tobytes(), tuple(np.asarray(m).tobytes() for m in model.controller),
+           tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),
+           np.asarray(model.bushing_damping).tobytes(), model.clearance, model.internal_force_limit,
+           model.bushing_sensor.delay_samples, periods)
+    if key not in _CACHE:
+        period = _period_function(model)
+        n_state, n_in = period.size1_in(0), period.size1_in(1)
+        chain = period.mapaccum("hx_loop_chain", periods)
+        state0, seq = ca.MX.sym("state0", n_state), ca.MX.sym("inputs", n_in * periods)
+        _, out = chain(state0, ca.reshape(seq, n_in, periods))
+        fn = ca.Function("hx_loop_run", [state0, seq], [ca.reshape(out, -1, 1)])
+        _CACHE[key] = BatchedFunction.build([fn])[0]
+    return _CACHE[key]
+
+
+def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
+                      labels: list[str]) -> tuple[list[Any], list[int]]:
+    """The runs through the compiled chain (see the module docstring).
+
+    ``plan`` holds the loop's precomputed plans (``l1_cmd``, ``p2_cmd_plan``, ``f_sync``: (N, R, d)) and
+    the start poses ``p1``, ``p2`` (R, 6). Returns the records of the runs that passed the checks
+    (None for the others) and the indices of the runs the reference loop must redo.
+    """
+    from .loop import RunRecord  # noqa: PLC0415 (the record type is the loop's)
+
+    start = _time.perf_counter()
+    n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
+    ctrl_order = np.asarray(model.controller[0]).shape[0]
+    delay = model.bushing_sensor.delay_samples
+    # the inputs of every period, run by run
+    leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
+    blocks = {}
+    adm_seq = np.empty((n, nr, 36))
+    from ..synthesis.compensation import AdmittanceBlock  # noqa: PLC0415
+
+    for r, run in enumerate(runs):
+        for k in range(n):
+            f = np.ones(3) if run.drift is None else run.drift.factors_at(k)
+            key = tuple(f)
+            if key not in blocks:
+                block = AdmittanceBlock.from_gains(model.gains.scaled(*f), model.period)
+                blocks[key] = _admittance_axes(block.a, block.b)
+            adm_seq[k, r] = blocks[key]
+    seq = np.concatenate([plan["l1_cmd"], plan["p2_cmd_plan"], plan["f_sync"], leg_step, adm_seq], axis=2)
+    seq = np.ascontiguousarray(np.swapaxes(seq, 0, 1).reshape(nr, -1))
+    masses = np.array([[r.load_mass + model.platform_mass, model.platform_mass] for r in runs])
+    use_adm = np.array([float(r.admittance) for r in runs])
+    state0 = np.concatenate([np.zeros((nr, 24)), plan["p1"], plan["p2"], np.zeros((nr, 12 * ctrl_order + 12 + 6 * delay)),
+                             np.zeros((nr, 6 + 12 + 1)), use_adm[:, None], masses, np.ones((nr, 1))], axis=1)
+    (flat,) = _chain(model, n)(state0, seq)
+    width = sum(k for _, k in _OUTPUTS)
+    out, at = {}, 0
+    flat = flat.reshape(nr, n, width)
+    for name, k in _OUTPUTS:
+        out[name] = flat[..., at:at + k]
+        at += k
+    wall = _time.perf_counter() - start
+    records, redo = [None] * nr, []
+    time = np.arange(n) * model.period
+    for r, run in enumerate(runs):
+        ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
+              and np.all(np.isfinite(flat[r])) and not np.any(out["frozen"][r] > 0.5)
+              and not np.any(out["trip"][r] > 0.5))
+        if not ok:
+            redo.append(r)
+            continue
+        log = EndStopLog(1, g.stroke_min, g.stroke_max)
+        cmd_raw, held = out["cmd_raw"][r], out["held"][r] > 0.5
+        touching = np.flatnonzero(np.any((cmd_raw < g.stroke_min) | (cmd_raw > g.stroke_max), axis=1)
+                                  | np.any(held, axis=1))
+        for k in touching:             # the log as the loop keeps it, replayed at the periods with a touch
+            limited = log.limit(time[k], cmd_raw[k][None])
+            log.held(time[k], held[k][None], limited)
+        f_in = out["f_in"][r]
+        records[r] = RunRecord(
+            run.label, time, out["workpiece"][r].copy(), run.workpiece_path, out["err"][r].copy(),
+            out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
+            {"batch": nr, "fidelity": "rigid-drive", "engine": "compiled", "stroke_events": log.periods(0),
+             "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
+             "faults_injected": [], "faults_detected": [], "protective_stop": None,
+             "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
+             "internal_force_limit_N": model.internal_force_limit},
+            None, None, out["p2"][r].copy())
+    return records, redo
