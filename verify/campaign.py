@@ -20,7 +20,7 @@ from ..models.errors import HexalignError
 from .disturbance import asynchrony, drift_schedule, leg_step
 from .pools import process_pool
 from .fidelities import PLANTS
-from .loop import LoopModel, RunRecord, RunSpec, simulate
+from .loop import LoopModel, RunRecord, RunSpec, compiled_covers, simulate
 from .files import POSE_AXES, WRENCH_AXES, JsonResult, keyed
 from .metrics import Acceptance, acceptance, final_leg_error, final_pose_error, mean_abs_internal, suppression
 from .trajectory import rest_to_rest
@@ -139,7 +139,14 @@ def _simulate_chunk(args: tuple[LoopModel, list[RunSpec], str]) -> list[RunRecor
 def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
                   progress: Callable[[str], None] | None = None,
                   fidelity: str = "rigid-drive") -> list[RunRecord]:
-    """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept."""
+    """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept. Runs the
+    compiled rigid-drive chain covers stay in this process, on ``workers`` threads (the chain runs in C
+    without the GIL; a process pool would only add its start-up and the records' pickling)."""
+    if compiled_covers(model, specs, fidelity):
+        out = simulate(model, specs, fidelity, threads=workers)
+        if progress:
+            progress(f"{len(specs)}/{len(specs)} runs")
+        return out
     if workers <= 1 or len(specs) < 2:
         out = simulate(model, specs, fidelity)
         if progress:

@@ -3,8 +3,8 @@
 One control period (the secondary's IK with the compensation, the software limit of the commands,
 the plant's observation of :mod:`verify.rigid_observation`, the bushing channel's delay, F_in, the
 per-leg controllers, the cylinders with their hard stops, the admittance with the run's drift) is a
-CasADi function; ``mapaccum`` chains it over the run's periods and :class:`models.batched.BatchedFunction`
-runs the chain for every run of the batch in generated C. The numpy loop of :mod:`verify.loop` stays
+CasADi function; :class:`models.batched.ChainedFunction` runs it period after period, for every run of
+the batch, in generated C (one call per batch). The numpy loop of :mod:`verify.loop` stays
 the readable reference this one is tested against (tests/verify/test_compiled_loop.py).
 
 What it covers, and what it leaves to the reference. A run takes this path when its model and spec
@@ -20,12 +20,14 @@ reference would have made, to round-off.
 from __future__ import annotations
 
 import time as _time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ..models.batched import BatchedFunction
+from ..models.batched import ChainedFunction
+from ..synthesis.compensation import AdmittanceBlock
 from .endstops import END_STOP, EndStopLog
 from .faults import FROZEN_SAMPLES
 from .model import LoopModel, RunSpec
@@ -33,7 +35,9 @@ from .rigid_observation import FK_TOLERANCE, lengths, observation_function
 
 __all__ = ["compiled_eligible", "simulate_compiled"]
 
-_CACHE: dict[tuple, BatchedFunction] = {}
+_CACHE: dict[tuple, ChainedFunction] = {}
+_CHUNK = 16
+"""Runs whose inputs are built and chained together (bounds the input arrays to ~35 MB)."""
 _OUTPUTS = (("workpiece", 6), ("err", 12), ("f_mea", 6), ("f_in", 6), ("q_c", 6), ("force", 12), ("p2", 6),
             ("cmd_raw", 12), ("held", 12), ("residual", 2), ("same_mode", 2), ("frozen", 1), ("trip", 1))
 
@@ -137,31 +141,26 @@ def _period_function(model: LoopModel) -> ca.Function:
     return ca.Function("hx_loop_period", [state, inputs], [state_next, outputs])
 
 
-def _chain(model: LoopModel, periods: int) -> BatchedFunction:
+def _chain(model: LoopModel) -> ChainedFunction:
     key = (model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
            model.workpiece.secondary_attachment.tobytes(), model.workpiece.primary_base.tobytes(),
            model.workpiece.secondary_base.tobytes(), tuple(np.asarray(m).tobytes() for m in model.controller),
            tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),
            np.asarray(model.bushing_damping).tobytes(), model.clearance, model.internal_force_limit,
-           model.bushing_sensor.delay_samples, periods)
+           model.bushing_sensor.delay_samples)
     if key not in _CACHE:
-        period = _period_function(model)
-        n_state, n_in = period.size1_in(0), period.size1_in(1)
-        chain = period.mapaccum("hx_loop_chain", periods)
-        state0, seq = ca.MX.sym("state0", n_state), ca.MX.sym("inputs", n_in * periods)
-        _, out = chain(state0, ca.reshape(seq, n_in, periods))
-        fn = ca.Function("hx_loop_run", [state0, seq], [ca.reshape(out, -1, 1)])
-        _CACHE[key] = BatchedFunction.build([fn])[0]
+        _CACHE[key] = ChainedFunction(_period_function(model))
     return _CACHE[key]
 
 
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
-                      labels: list[str]) -> tuple[list[Any], list[int]]:
+                      threads: int = 1) -> tuple[list[Any], list[int]]:
     """The runs through the compiled chain (see the module docstring).
 
     ``plan`` holds the loop's precomputed plans (``l1_cmd``, ``p2_cmd_plan``, ``f_sync``: (N, R, d)) and
-    the start poses ``p1``, ``p2`` (R, 6). Returns the records of the runs that passed the checks
-    (None for the others) and the indices of the runs the reference loop must redo.
+    the start poses ``p1``, ``p2`` (R, 6). The chunks of runs go to ``threads`` threads (the chain
+    runs in C without the GIL). Returns the records of the runs that passed the checks (None for the
+    others) and the indices of the runs the reference loop must redo.
     """
     from .loop import RunRecord  # noqa: PLC0415 (the record type is the loop's)
 
@@ -169,30 +168,50 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
     ctrl_order = np.asarray(model.controller[0]).shape[0]
     delay = model.bushing_sensor.delay_samples
-    # the inputs of every period, run by run
-    leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
-    blocks = {}
-    adm_seq = np.empty((n, nr, 36))
-    from ..synthesis.compensation import AdmittanceBlock  # noqa: PLC0415
+    chain = _chain(model)
+    blocks: dict[tuple, np.ndarray] = {}
 
-    for r, run in enumerate(runs):
-        for k in range(n):
-            f = np.ones(3) if run.drift is None else run.drift.factors_at(k)
-            key = tuple(f)
-            if key not in blocks:
+    def admittance_sequence(run: RunSpec) -> np.ndarray:
+        """The run's admittance block per period (N, 36): its drift schedule's factors at each period."""
+        if run.drift is None:
+            steps, factors = np.zeros(1, dtype=int), np.ones((1, 3))
+        else:
+            steps, factors = np.concatenate([[-1], run.drift.steps]), np.vstack([np.ones(3), run.drift.factors])
+        table = []
+        for f in factors:
+            if tuple(f) not in blocks:
                 block = AdmittanceBlock.from_gains(model.gains.scaled(*f), model.period)
-                blocks[key] = _admittance_axes(block.a, block.b)
-            adm_seq[k, r] = blocks[key]
-    seq = np.concatenate([plan["l1_cmd"], plan["p2_cmd_plan"], plan["f_sync"], leg_step, adm_seq], axis=2)
-    seq = np.ascontiguousarray(np.swapaxes(seq, 0, 1).reshape(nr, -1))
+                blocks[tuple(f)] = _admittance_axes(block.a, block.b)
+            table.append(blocks[tuple(f)])
+        return np.asarray(table)[np.searchsorted(steps, np.arange(n), side="right") - 1]
+
     masses = np.array([[r.load_mass + model.platform_mass, model.platform_mass] for r in runs])
     use_adm = np.array([float(r.admittance) for r in runs])
     state0 = np.concatenate([np.zeros((nr, 24)), plan["p1"], plan["p2"], np.zeros((nr, 12 * ctrl_order + 12 + 6 * delay)),
                              np.zeros((nr, 6 + 12 + 1)), use_adm[:, None], masses, np.ones((nr, 1))], axis=1)
-    (flat,) = _chain(model, n)(state0, seq)
-    width = sum(k for _, k in _OUTPUTS)
+    flat = np.empty((nr, n, chain.output_size))
+    for run in runs:                         # the drift blocks, discretised once (not thread-safe)
+        admittance_sequence(run)
+
+    def chunk(lo: int) -> None:              # the inputs a chunk of runs at a time (memory)
+        hi = min(nr, lo + _CHUNK)
+        seq = np.empty((hi - lo, n, chain.input_size))
+        for i, r in enumerate(range(lo, hi)):
+            run = runs[r]
+            seq[i, :, 0:6], seq[i, :, 6:12], seq[i, :, 12:18] = (plan["l1_cmd"][:, r], plan["p2_cmd_plan"][:, r],
+                                                                  plan["f_sync"][:, r])
+            seq[i, :, 18:30] = 0.0 if run.leg_step is None else run.leg_step
+            seq[i, :, 30:66] = admittance_sequence(run)
+        flat[lo:hi] = chain(state0[lo:hi], seq)[0]
+
+    starts = range(0, nr, _CHUNK)
+    if threads > 1 and len(starts) > 1:
+        with ThreadPoolExecutor(max_workers=threads) as pool:
+            list(pool.map(chunk, starts))
+    else:
+        for lo in starts:
+            chunk(lo)
     out, at = {}, 0
-    flat = flat.reshape(nr, n, width)
     for name, k in _OUTPUTS:
         out[name] = flat[..., at:at + k]
         at += k
@@ -207,20 +226,15 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             redo.append(r)
             continue
         log = EndStopLog(1, g.stroke_min, g.stroke_max)
-        cmd_raw, held = out["cmd_raw"][r], out["held"][r] > 0.5
-        touching = np.flatnonzero(np.any((cmd_raw < g.stroke_min) | (cmd_raw > g.stroke_max), axis=1)
-                                  | np.any(held, axis=1))
-        for k in touching:             # the log as the loop keeps it, replayed at the periods with a touch
-            limited = log.limit(time[k], cmd_raw[k][None])
-            log.held(time[k], held[k][None], limited)
+        log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
         f_in = out["f_in"][r]
         records[r] = RunRecord(
-            run.label, time, out["workpiece"][r].copy(), run.workpiece_path, out["err"][r].copy(),
-            out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
+            run.label, time, out["workpiece"][r], run.workpiece_path, out["err"][r],
+            out["f_mea"][r], f_in, out["q_c"][r], out["force"][r], wall,
             {"batch": nr, "fidelity": "rigid-drive", "engine": "compiled", "stroke_events": log.periods(0),
              "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
              "faults_injected": [], "faults_detected": [], "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},
-            None, None, out["p2"][r].copy())
+            None, None, out["p2"][r])
     return records, redo

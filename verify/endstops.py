@@ -93,6 +93,25 @@ class EndStopLog:
             if touch is None or touch.last != t:
                 self._note(int(r), int(leg), side, t, 0.0)
 
+    def replay(self, r: int, time: np.ndarray, command: np.ndarray, held: np.ndarray) -> None:
+        """Run ``r``'s whole record at once: what :meth:`limit` and :meth:`held` note period by period,
+        from its commands before the limit (N, 12), m, and its held drives (N, 12) bool at ``time``
+        (N,), s (for a loop that steps all periods in one call)."""
+        limited = np.clip(command, self.low, self.high)
+        below, above = command < self.low, command > self.high
+        middle = 0.5 * (self.low + self.high)
+        for leg in range(command.shape[1]):
+            for side, beyond_side, held_side in (
+                    ("retracted", below[:, leg], held[:, leg] & (limited[:, leg] <= middle)),
+                    ("extended", above[:, leg], held[:, leg] & (limited[:, leg] > middle))):
+                periods = np.flatnonzero(beyond_side | held_side)
+                if periods.size == 0:
+                    continue
+                excess = (self.low - command[:, leg]) if side == "retracted" else (command[:, leg] - self.high)
+                beyond = float(excess[beyond_side].max()) if np.any(beyond_side) else 0.0
+                self._touches[r][(leg, side)] = _Touch(side, float(time[periods[0]]), float(time[periods[-1]]),
+                                                       int(periods.size), beyond)
+
     def periods(self, r: int) -> int:
         """Leg-periods run ``r`` spent at an end stop."""
         return sum(t.periods for t in self._touches[r].values())

@@ -150,7 +150,7 @@ the runs and the reference elsewhere."""
 
 
 def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive",
-             engine: str = "auto") -> list[RunRecord]:
+             engine: str = "auto", threads: int = 1) -> list[RunRecord]:
     """Simulate the runs together (same length N) on a plant fidelity and return their records.
 
     The loop (commands, controllers, admittance, F_in) is the same for every fidelity; the plant
@@ -158,7 +158,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): on rigid drives the loop
     runs compiled where :func:`verify.compiled_loop.compiled_eligible` says it is covered; a run
     whose compiled chain meets an event (an FK failure, a protective stop, a frozen reading) is
-    redone by the reference loop, so the records are the reference's in every case.
+    redone by the reference loop, so the records are the reference's in every case. ``threads``:
+    how many threads step the compiled chain's chunks of runs.
 
     Raises
     ------
@@ -169,20 +170,33 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         raise LoopError(f"fidelity must be one of {sorted(PLANTS)}, got {fidelity!r}")
     if engine not in ENGINES:
         raise LoopError(f"engine must be one of {ENGINES}, got {engine!r}")
-    from .compiled_loop import compiled_eligible, simulate_compiled  # noqa: PLC0415 (it builds on this module)
-
-    covered = fidelity == "rigid-drive" and compiled_eligible(model, runs)
+    covered = compiled_covers(model, runs, fidelity)
     if engine == "compiled" and not covered:
         raise LoopError("engine 'compiled' covers rigid-drive runs with end stops, the bushing as force source, "
                         "an unfiltered bushing channel and no faults; use engine 'auto' or 'numpy'")
     if engine == "numpy" or not covered:
         return _simulate_reference(model, runs, fidelity)
+    from .compiled_loop import simulate_compiled  # noqa: PLC0415 (it builds on this module)
+
     plans = _plans(model, runs)
-    records, redo = simulate_compiled(model, runs, plans, [r.label for r in runs])
+    records, redo = simulate_compiled(model, runs, plans, threads)
     if redo:
         for i, rec in zip(redo, _simulate_reference(model, [runs[i] for i in redo], fidelity)):
             records[i] = rec
     return records
+
+
+def compiled_covers(model: LoopModel, runs: list[RunSpec], fidelity: str) -> bool:
+    """Whether :func:`simulate` (engine ``auto``) runs these runs on the compiled chain."""
+    from .compiled_loop import compiled_eligible  # noqa: PLC0415 (it builds on this module)
+
+    return fidelity == "rigid-drive" and compiled_eligible(model, runs)
+
+
+def _distinct(arrays: list[np.ndarray]) -> list[int]:
+    """For each array, the index of its distinct content (0, 1, ... in order of first appearance)."""
+    seen: dict[bytes, int] = {}
+    return [seen.setdefault(a.tobytes(), len(seen)) for a in arrays]
 
 
 def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
@@ -193,25 +207,31 @@ def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
     n = runs[0].workpiece_path.shape[0]
     if any(r.workpiece_path.shape[0] != n or r.asynchrony.shape[0] != n for r in runs):
         raise ValueError("all runs must have the same number of samples")
-    nr = len(runs)
     labels = [r.label for r in runs]
     time = np.arange(n) * model.period
     home = g.home_lengths
-    path = np.stack([r.workpiece_path for r in runs], axis=1)               # (N, R, 6)
-    p1_plan, p2_plan = wp.platform_poses(path)                               # (N, R, 6)
-    l1_cmd = inverse_kinematics(g, p1_plan) - home                           # primary commands
+    # runs share their paths (a condition's, with and without admittance, over the seeds) and their
+    # asynchrony draws: each distinct path and (path, draw) is planned once
+    path_of = _distinct([r.workpiece_path for r in runs])
+    draw_of = _distinct([np.concatenate([r.workpiece_path, r.asynchrony], axis=1) for r in runs])
+    paths = np.stack([runs[path_of.index(u)].workpiece_path for u in sorted(set(path_of))], axis=1)   # (N, P, 6)
+    p1_u, p2_u = wp.platform_poses(paths)
+    l1_u = inverse_kinematics(g, p1_u) - home                                # primary commands
+    # F_sync: the bushing wrench at the planned, synchronized poses (zero for a consistent plan)
+    att_u = wp.platform_poses(wp.workpiece_pose_from_primary(p1_u))[1]
+    f_sync_u = -relative_pose(att_u, p2_u) * model.bushing_stiffness
     # secondary: its planned leg curves (with the asynchrony) turned back into poses by FK (Fig. 4)
-    p2_async = p2_plan + np.stack([r.asynchrony for r in runs], axis=1)
+    firsts = [draw_of.index(u) for u in sorted(set(draw_of))]
+    p2_async = np.stack([p2_u[:, path_of[r]] + runs[r].asynchrony for r in firsts], axis=1)   # (N, D, 6)
     fk_plan = forward_kinematics(g, inverse_kinematics(g, p2_async).reshape(-1, 6),
                                  guess=p2_async.reshape(-1, 6))
     if not fk_plan.all_converged:
         i = int(np.flatnonzero(~fk_plan.converged)[0])
-        raise LoopError(f"run '{labels[i % nr]}' at t = {time[i // nr]:.3f} s: FK of the secondary's "
-                        f"planned legs failed: {fk_plan.reason[i]}")
-    p2_cmd_plan = fk_plan.pose.reshape(n, nr, 6)
-    # F_sync: the bushing wrench at the planned, synchronized poses (zero for a consistent plan)
-    att_plan = wp.platform_poses(wp.workpiece_pose_from_primary(p1_plan))[1]
-    f_sync = -relative_pose(att_plan, p2_plan) * model.bushing_stiffness
+        raise LoopError(f"run '{labels[firsts[i % len(firsts)]]}' at t = {time[i // len(firsts)]:.3f} s: FK of the "
+                        f"secondary's planned legs failed: {fk_plan.reason[i]}")
+    p2_cmd_u = fk_plan.pose.reshape(n, len(firsts), 6)
+    p1_plan, p2_plan = p1_u[:, path_of], p2_u[:, path_of]
+    l1_cmd, f_sync, p2_cmd_plan = l1_u[:, path_of], f_sync_u[:, path_of], p2_cmd_u[:, draw_of]
     return {"l1_cmd": l1_cmd, "p2_cmd_plan": p2_cmd_plan, "f_sync": f_sync, "p1": p1_plan[0], "p2": p2_plan[0],
             "time": time}
 
