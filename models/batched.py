@@ -18,16 +18,18 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import os
 import subprocess
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["BatchedFunction", "default_backend"]
+__all__ = ["BatchedFunction", "ChainedFunction", "default_backend"]
 
 _BACKENDS = ("auto", "compiled", "vm")
 _STACK_WORK = 100_000
@@ -76,19 +78,74 @@ def _batch_driver(fn: ca.Function) -> str:
     return "\n".join(lines)
 
 
-def _compile(functions: list[ca.Function]) -> ctypes.CDLL:
+def _chain_driver(fn: ca.Function) -> str:
+    """C of ``<name>_chain``: ``fn(state, input) -> (state', output)`` applied period after period, for
+    each of ``runs`` runs (inputs and outputs period-major within a run, runs one after the other)."""
+    name, ns, ni, no = fn.name(), fn.nnz_in(0), fn.nnz_in(1), fn.nnz_out(1)
+    return "\n".join([
+        f"CASADI_SYMBOL_EXPORT int {name}_chain(const casadi_real* state0, const casadi_real* inputs, "
+        "casadi_real* outputs, casadi_real* final, long long runs, long long periods) {",
+        f"  const casadi_real* arg[{max(fn.sz_arg(), 1)}];",
+        f"  casadi_real* res[{max(fn.sz_res(), 1)}];",
+        f"  casadi_int iw[{max(fn.sz_iw(), 1)}];",
+        f"  casadi_real w[{max(fn.sz_w(), 1)}];",
+        f"  casadi_real now[{ns}], next[{ns}];",
+        "  long long r, k, i;",
+        "  for (r = 0; r < runs; ++r) {",
+        f"    for (i = 0; i < {ns}; ++i) now[i] = state0[r * {ns} + i];",
+        "    for (k = 0; k < periods; ++k) {",
+        f"      arg[0] = now; arg[1] = inputs + (r * periods + k) * {ni};",
+        f"      res[0] = next; res[1] = outputs + (r * periods + k) * {no};",
+        f"      if ({name}(arg, res, iw, w, 0)) return 1;",
+        f"      for (i = 0; i < {ns}; ++i) now[i] = next[i];",
+        "    }",
+        f"    for (i = 0; i < {ns}; ++i) final[r * {ns} + i] = now[i];",
+        "  }",
+        "  return 0;",
+        "}", ""])
+
+
+def _source(functions: list[ca.Function], chains: tuple[ca.Function, ...] = ()) -> str:
+    """The C of the functions (batched) and the chains."""
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator("hexalign_gen.c", {"with_header": False, "casadi_int": "long long"})
-        for fn in functions:
+        for fn in (*functions, *chains):
             gen.add(fn)
         gen.generate(tmp + os.sep)
         source = Path(tmp, "hexalign_gen.c").read_text()
-    drivers = [_batch_driver(fn) for fn in functions]
+    drivers = [_batch_driver(fn) for fn in functions] + [_chain_driver(fn) for fn in chains]
     if any(fn.sz_w() > _STACK_WORK for fn in functions):
         source = "#include <stdlib.h>\n" + source
-    source += "\n" + "\n".join(drivers)
-    digest = hashlib.sha256(source.encode()).hexdigest()[:24]
-    library = _cache_dir() / f"hx_{digest}.so"
+    return source + "\n" + "\n".join(drivers)
+
+
+def _entry(key: bytes, kind: str) -> Path:
+    """Where the cache records which library a key's functions are in (the key, this module's source,
+    which writes the drivers, and CasADi's version)."""
+    digest = hashlib.sha256(key + Path(__file__).read_bytes() + ca.__version__.encode()).hexdigest()[:24]
+    return _cache_dir() / f"{kind}_{digest}.json"
+
+
+def _read_entry(entry: Path) -> dict | None:
+    try:
+        return json.loads(entry.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _write_entry(entry: Path, meta: dict) -> None:
+    tmp = entry.with_name(f"{entry.name}.{os.getpid()}.tmp")        # then renamed: never half-written
+    tmp.write_text(json.dumps(meta))
+    os.replace(tmp, entry)
+
+
+def _library_path(source: str) -> Path:
+    return _cache_dir() / f"hx_{hashlib.sha256(source.encode()).hexdigest()[:24]}.so"
+
+
+def _compile(functions: list[ca.Function], chains: tuple[ca.Function, ...] = ()) -> ctypes.CDLL:
+    source = _source(functions, chains)
+    library = _library_path(source)
     if not library.exists():
         with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
             src = Path(tmp, "gen.c")
@@ -119,18 +176,45 @@ class BatchedFunction:
     output, each (N, nnz_out).
     """
 
-    def __init__(self, fn: ca.Function, library: ctypes.CDLL | None) -> None:
+    def __init__(self, fn: ca.Function | None, library: ctypes.CDLL | None,
+                 sizes: tuple[str, list[int], list[int]] | None = None) -> None:
         self.fn = fn
         self.backend = "compiled" if library is not None else "vm"
         # sizes asked once: CasADi's accessors cost ~1 us a call, and the loop calls per period
-        self._nnz_in = [fn.nnz_in(i) for i in range(fn.n_in())]
-        self._nnz_out = [fn.nnz_out(j) for j in range(fn.n_out())]
+        if fn is not None:
+            sizes = (fn.name(), [fn.nnz_in(i) for i in range(fn.n_in())], [fn.nnz_out(j) for j in range(fn.n_out())])
+        assert sizes is not None and (fn is not None or library is not None)
+        self.name, self._nnz_in, self._nnz_out = sizes
         self._maps: dict[int, ca.Function] = {}
         self._c = None
         if library is not None:
-            self._c = getattr(library, f"{fn.name()}_batch")
+            self._c = getattr(library, f"{self.name}_batch")
             self._c.restype = ctypes.c_int
-            self._c.argtypes = [ctypes.c_void_p] * (fn.n_in() + fn.n_out()) + [ctypes.c_longlong]
+            self._c.argtypes = [ctypes.c_void_p] * (len(self._nnz_in) + len(self._nnz_out)) + [ctypes.c_longlong]
+
+    @classmethod
+    def build_cached(cls, key: bytes, builder: Callable[[], list[ca.Function]],
+                     backend: str | None = None) -> list["BatchedFunction"]:
+        """:meth:`build` of ``builder()``, looked up by ``key`` first (bytes that fix the functions:
+        their parameters and the source of the code that writes them). A compiled hit skips building
+        the expressions and generating C (tens of ms a process)."""
+        backend = backend or default_backend()
+        if backend in ("auto", "compiled"):
+            entry = _entry(key, "batch")
+            meta = _read_entry(entry)
+            if meta is not None:
+                try:
+                    library = ctypes.CDLL(meta["library"])
+                    return [cls(None, library, (m["name"], m["inputs"], m["outputs"])) for m in meta["functions"]]
+                except (OSError, KeyError, TypeError):
+                    pass                                  # a stale entry: build afresh
+        functions = builder()
+        out = cls.build(functions, backend)
+        if out and out[0].backend == "compiled":
+            _write_entry(entry, {"library": str(_library_path(_source(functions))),
+                                 "functions": [{"name": b.name, "inputs": b._nnz_in, "outputs": b._nnz_out}
+                                               for b in out]})
+        return out
 
     @classmethod
     def build(cls, functions: list[ca.Function], backend: str | None = None) -> list["BatchedFunction"]:
@@ -153,6 +237,7 @@ class BatchedFunction:
         fn = self.fn
         n = inputs[0].shape[0]
         if self._c is None:
+            assert fn is not None
             if n not in self._maps:
                 self._maps[n] = fn.map(n, "serial")
             outs = self._maps[n](*(np.asarray(x).T for x in inputs))
@@ -161,9 +246,65 @@ class BatchedFunction:
         args = [np.ascontiguousarray(x, dtype=float) for x in inputs]
         for i, (x, size) in enumerate(zip(args, self._nnz_in)):
             if x.shape != (n, size):
-                raise ValueError(f"{fn.name()}: input {i} must be ({n}, {size}), got {x.shape}")
+                raise ValueError(f"{self.name}: input {i} must be ({n}, {size}), got {x.shape}")
         outs = tuple(np.empty((n, size)) for size in self._nnz_out)
         status = self._c(*(a.ctypes.data for a in args), *(o.ctypes.data for o in outs), n)
         if status:
-            raise RuntimeError(f"{fn.name()}: compiled evaluation failed")
+            raise RuntimeError(f"{self.name}: compiled evaluation failed")
         return outs
+
+
+class ChainedFunction:
+    """A CasADi step ``f(state, input) -> (state', output)`` chained over the periods of many runs in
+    generated C (one call; the number of periods is an argument, so any run length shares one build).
+
+    Compiled only: a chain is the loop itself, and the CasADi VM would be slower than the numpy
+    reference it replaces. Raises RuntimeError (from the compiler) or OSError when no C compiler works.
+    """
+
+    def __init__(self, fn: ca.Function | None, library: ctypes.CDLL | None = None,
+                 sizes: tuple[str, int, int, int] | None = None) -> None:
+        if fn is not None:
+            if fn.n_in() != 2 or fn.n_out() != 2 or fn.nnz_in(0) != fn.nnz_out(0):
+                raise ValueError(f"{fn.name()}: a chained step maps (state, input) to (state, output)")
+            sizes = (fn.name(), fn.nnz_in(0), fn.nnz_in(1), fn.nnz_out(1))
+            library = _compile([], (fn,))
+        assert library is not None and sizes is not None
+        self.name, self.state_size, self.input_size, self.output_size = sizes
+        self._c = getattr(library, f"{self.name}_chain")
+        self._c.restype = ctypes.c_int
+        self._c.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_longlong] * 2
+
+    @classmethod
+    def cached(cls, key: bytes, build: "Callable[[], ca.Function]") -> "ChainedFunction":
+        """The chain of ``build()``, looked up by ``key`` first (bytes that fix the step: its parameters
+        and the source of the code that writes it). A hit skips building the expression graph and
+        generating C (~0.1 s a process); a miss builds, compiles and records the key."""
+        entry = _entry(key, "chain")
+        meta = _read_entry(entry)
+        if meta is not None:
+            try:
+                library = ctypes.CDLL(meta["library"])
+                return cls(None, library, (meta["name"], meta["state"], meta["input"], meta["output"]))
+            except (OSError, KeyError, TypeError):
+                pass                                      # a stale entry: build afresh
+        fn = build()
+        out = cls(fn)
+        _write_entry(entry, {"library": str(_library_path(_source([], (fn,)))), "name": out.name,
+                             "state": out.state_size, "input": out.input_size, "output": out.output_size})
+        return out
+
+    def __call__(self, state0: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Outputs (R, N, output size) and final states (R, state size) from the start states (R, state
+        size) and the inputs (R, N, input size) of R runs of N periods."""
+        state0 = np.ascontiguousarray(state0, dtype=float)
+        inputs = np.ascontiguousarray(inputs, dtype=float)
+        runs, periods = inputs.shape[:2]
+        if state0.shape != (runs, self.state_size) or inputs.shape[2] != self.input_size:
+            raise ValueError(f"{self.name}: states ({runs}, {self.state_size}) and inputs (R, N, "
+                             f"{self.input_size}) expected, got {state0.shape} and {inputs.shape}")
+        outputs = np.empty((runs, periods, self.output_size))
+        final = np.empty((runs, self.state_size))
+        if self._c(state0.ctypes.data, inputs.ctypes.data, outputs.ctypes.data, final.ctypes.data, runs, periods):
+            raise RuntimeError(f"{self.name}: compiled evaluation failed")
+        return outputs, final

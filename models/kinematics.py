@@ -12,6 +12,7 @@ All quantities are SI: m for positions and lengths, rad for angles.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import casadi as ca
@@ -219,6 +220,12 @@ class _FKFunctions:
     """
 
     def __init__(self, geometry: StewartGeometry, backend: str | None = None) -> None:
+        # looked up by the geometry and this module's source before the expressions are built
+        key = geometry.cache_key() + Path(__file__).read_bytes()
+        self.newton, self.broyden_init, self.broyden, self.det = BatchedFunction.build_cached(
+            key, lambda: self._functions(geometry), backend)
+
+    def _functions(self, geometry: StewartGeometry) -> list[ca.Function]:
         q = ca.SX.sym("q", 6)
         lengths = ca.SX.sym("l", 6)
         residual = self._leg_lengths(geometry, q) - lengths
@@ -245,8 +252,7 @@ class _FKFunctions:
                               [q_next, ca.reshape(b_next, 36, 1), f_next,
                                ca.mmax(ca.fabs(f_next)), denom])
         det_fn = ca.Function("hx_fk_det", [q], [det])
-        self.newton, self.broyden_init, self.broyden, self.det = BatchedFunction.build(
-            [newton, broyden_init, broyden, det_fn], backend)
+        return [newton, broyden_init, broyden, det_fn]
 
     @staticmethod
     def _leg_lengths(geometry: StewartGeometry, q: ca.SX) -> ca.SX:

@@ -19,8 +19,10 @@ reference would have made, to round-off.
 
 from __future__ import annotations
 
+import sys
 import time as _time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -149,22 +151,29 @@ def _chain(model: LoopModel) -> ChainedFunction:
            np.asarray(model.bushing_damping).tobytes(), model.clearance, model.internal_force_limit,
            model.bushing_sensor.delay_samples)
     if key not in _CACHE:
-        _CACHE[key] = ChainedFunction(_period_function(model))
+        # the step is fixed by these parameters and by the code that writes it
+        from ..models import pose_dynamics  # noqa: PLC0415
+        from . import faults, rigid_observation  # noqa: PLC0415
+
+        code = b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], rigid_observation,
+                                                                 pose_dynamics, faults))
+        _CACHE[key] = ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model))
     return _CACHE[key]
 
 
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
-                      threads: int = 1) -> tuple[list[Any], list[int]]:
+                      threads: int = 1, started: float | None = None) -> tuple[list[Any], list[int]]:
     """The runs through the compiled chain (see the module docstring).
 
     ``plan`` holds the loop's precomputed plans (``l1_cmd``, ``p2_cmd_plan``, ``f_sync``: (N, R, d)) and
     the start poses ``p1``, ``p2`` (R, 6). The chunks of runs go to ``threads`` threads (the chain
     runs in C without the GIL). Returns the records of the runs that passed the checks (None for the
-    others) and the indices of the runs the reference loop must redo.
+    others) and the indices of the runs the reference loop must redo. The records' wall time counts
+    from ``started`` (a ``time.perf_counter()``; default: now), so that it can include the planning.
     """
     from .loop import RunRecord  # noqa: PLC0415 (the record type is the loop's)
 
-    start = _time.perf_counter()
+    start = _time.perf_counter() if started is None else started
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
     ctrl_order = np.asarray(model.controller[0]).shape[0]
     delay = model.bushing_sensor.delay_samples

@@ -178,8 +178,9 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         return _simulate_reference(model, runs, fidelity)
     from .compiled_loop import simulate_compiled  # noqa: PLC0415 (it builds on this module)
 
+    started = _time.perf_counter()           # the records' wall time includes the planning, as the reference's
     plans = _plans(model, runs)
-    records, redo = simulate_compiled(model, runs, plans, threads)
+    records, redo = simulate_compiled(model, runs, plans, threads, started)
     if redo:
         for i, rec in zip(redo, _simulate_reference(model, [runs[i] for i in redo], fidelity)):
             records[i] = rec
