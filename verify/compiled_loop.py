@@ -29,10 +29,12 @@ import casadi as ca
 import numpy as np
 
 from ..models.batched import ChainedFunction
+from ..models.pose_dynamics import _euler_rate, _rotation
 from ..synthesis.compensation import AdmittanceBlock
 from .endstops import END_STOP, EndStopLog
 from .faults import FROZEN_SAMPLES
 from .model import LoopModel, RunSpec
+from .record import RunRecord
 from .rigid_observation import FK_TOLERANCE, lengths, observation_function
 
 __all__ = ["compiled_eligible", "simulate_compiled"]
@@ -115,8 +117,6 @@ def _period_function(model: LoopModel) -> ca.Function:
     trip = adm * (ca.norm_2(drive[:3]) > limit)
     # the bushing map T(p2) (synthesis.compensation.bushing_map): F = T^T drive
     p2 = poses[6:]
-    from ..models.pose_dynamics import _euler_rate, _rotation  # noqa: PLC0415
-
     rot_t = _rotation(p2[3:]).T
     gen_force = ca.vertcat(ca.mtimes(rot_t.T, drive[:3]), ca.mtimes(ca.mtimes(rot_t, _euler_rate(p2[3:])).T, drive[3:]))
     # the per-leg controllers, u = C x + D e, x+ = A x + B e
@@ -171,8 +171,6 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     others) and the indices of the runs the reference loop must redo. The records' wall time counts
     from ``started`` (a ``time.perf_counter()``; default: now), so that it can include the planning.
     """
-    from .loop import RunRecord  # noqa: PLC0415 (the record type is the loop's)
-
     start = _time.perf_counter() if started is None else started
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
     ctrl_order = np.asarray(model.controller[0]).shape[0]

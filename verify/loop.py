@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
-from dataclasses import dataclass, field
+import warnings
 from typing import Any
 
 import numpy as np
@@ -50,32 +50,13 @@ from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, Controller
 from .endstops import END_STOP, EndStopLog
 from .faults import ChannelMonitor, inject, jammed_drives
 from .model import LoopModel, RunSpec
+from .record import RunRecord
 from .protective import PathClock, at_path_time
 from .fidelities import PLANTS
 from .plants import LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
 __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "Plant", "RigidDrivePlant",
            "MultibodyPlant"]
-
-
-@dataclass
-class RunRecord:
-    """Time series of one run (SI). Shapes (N, k)."""
-
-    label: str
-    time: np.ndarray
-    workpiece_pose: np.ndarray
-    workpiece_target: np.ndarray
-    leg_error: np.ndarray            # commanded - actual extension, primary 0-5, secondary 6-11
-    bushing_wrench: np.ndarray       # F_mea in the bushing frame (N, N m)
-    internal_force: np.ndarray       # F_in = F_mea - F_sync (N, N m)
-    compensation: np.ndarray         # q_c (m, rad)
-    leg_force: np.ndarray            # quasi-static axial forces (N), 12 legs
-    wall_time: float = 0.0
-    info: dict[str, Any] = field(default_factory=dict)
-    internal_force_estimate: np.ndarray | None = None   # the observer's F_in (legs source only)
-    resultant_estimate: np.ndarray | None = None        # the observer's resultant on the workpiece
-    secondary_pose: np.ndarray | None = None            # the secondary's {P} in its {B} (m, rad)
 
 
 def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t: float,
@@ -180,7 +161,14 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
     started = _time.perf_counter()           # the records' wall time includes the planning, as the reference's
     plans = _plans(model, runs)
-    records, redo = simulate_compiled(model, runs, plans, threads, started)
+    try:
+        records, redo = simulate_compiled(model, runs, plans, threads, started)
+    except (OSError, RuntimeError) as exc:   # no working C compiler: the chain cannot exist
+        if engine == "compiled":
+            raise LoopError(f"engine 'compiled' needs a C compiler: {exc}") from exc
+        warnings.warn(f"hexalign: the compiled loop is not available ({exc}); using the numpy loop",
+                      RuntimeWarning, stacklevel=2)
+        return _simulate_reference(model, runs, fidelity)
     if redo:
         for i, rec in zip(redo, _simulate_reference(model, [runs[i] for i in redo], fidelity)):
             records[i] = rec
@@ -188,10 +176,12 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
 
 def compiled_covers(model: LoopModel, runs: list[RunSpec], fidelity: str) -> bool:
-    """Whether :func:`simulate` (engine ``auto``) runs these runs on the compiled chain."""
+    """Whether :func:`simulate` (engine ``auto``) runs these runs on the compiled chain (never with
+    ``HEXALIGN_CASADI_BACKEND=vm``: the chain is generated C or nothing)."""
+    from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_eligible  # noqa: PLC0415 (it builds on this module)
 
-    return fidelity == "rigid-drive" and compiled_eligible(model, runs)
+    return fidelity == "rigid-drive" and default_backend() != "vm" and compiled_eligible(model, runs)
 
 
 def _distinct(arrays: list[np.ndarray]) -> list[int]:
