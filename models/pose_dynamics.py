@@ -240,6 +240,12 @@ class AssemblyStepper:
         self._period, self._outputs = _CACHE[key]
         self.substeps = substeps
 
+    @property
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """The period and outputs functions themselves (CasADi), for a caller that composes them
+        (the compiled loop of verify.compiled_loop): the arguments of :meth:`advance` and :meth:`outputs`."""
+        return self._period.fn, self._outputs.fn
+
     @staticmethod
     def _build(geometry, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, theta, gravity,
                backend):

@@ -29,13 +29,14 @@ import casadi as ca
 import numpy as np
 
 from ..models.batched import ChainedFunction
-from ..models.pose_dynamics import _euler_rate, _rotation
+from ..models.pose_dynamics import AssemblyStepper, _euler_rate, _rotation
 from ..synthesis.compensation import AdmittanceBlock
 from .endstops import END_STOP, EndStopLog
 from .faults import FROZEN_SAMPLES
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .rigid_observation import FK_TOLERANCE, lengths, observation_function
+from .reduced_plant import static_servo_forces
 
 __all__ = ["compiled_eligible", "simulate_compiled"]
 
@@ -46,9 +47,15 @@ _OUTPUTS = (("workpiece", 6), ("err", 12), ("f_mea", 6), ("f_in", 6), ("q_c", 6)
             ("cmd_raw", 12), ("held", 12), ("residual", 2), ("same_mode", 2), ("frozen", 1), ("trip", 1))
 
 
-def compiled_eligible(model: LoopModel, runs: list[RunSpec]) -> bool:
+FIDELITIES = ("rigid-drive", "multibody")
+"""The plants the chain has (``multibody`` in pose coordinates; the Pinocchio assembly has none)."""
+
+
+def compiled_eligible(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive") -> bool:
     """Whether the model and all ``runs`` are within what the compiled chain models (module docstring)."""
-    return (model.stroke_overrun == END_STOP and not model.faults and model.bushing_sensor.filter_order == 0
+    if fidelity == "multibody" and (model.actuator is None or model.masses is None):
+        return False
+    return (fidelity in FIDELITIES and model.stroke_overrun == END_STOP and not model.faults and model.bushing_sensor.filter_order == 0
             and all(r.force_source == "bushing" or not r.admittance for r in runs))
 
 
@@ -65,42 +72,52 @@ def _admittance_axes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out.reshape(36)
 
 
-def _period_function(model: LoopModel) -> ca.Function:
-    """One period of one run: (state, inputs of the period) -> (state, outputs of the period)."""
-    g, wp = model.geometry, model.workpiece
-    ctrl_a, ctrl_b, ctrl_c, ctrl_d = (np.asarray(m, dtype=float) for m in model.controller)
-    cyl_a, cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
-    nk, delay = ctrl_a.shape[0], model.bushing_sensor.delay_samples
-    observe = observation_function(g, wp, model.clearance, np.asarray(model.bushing_stiffness, float),
-                                   np.asarray(model.bushing_damping, float))
-    limit = np.inf if model.internal_force_limit is None else float(model.internal_force_limit)
-    low, high = g.stroke_min, g.stroke_max
-    # state: cylinders (24: [l, l'] per leg), previous poses (12), controllers (12 nk), admittance (12),
-    # the delay line (6 per sample, newest first), the last reading (6) and command (12), the frozen
-    # counter (1), and the run's constants: with admittance (1), carried masses (2), first period (1)
-    sizes = [("xg", 24), ("guess", 12), ("xk", 12 * nk), ("xa", 12), ("line", 6 * delay), ("last", 6),
-             ("cmd_last", 12), ("repeats", 1), ("adm", 1), ("mass", 2), ("first", 1)]
-    state = ca.SX.sym("state", sum(n for _, n in sizes))
+_NOW = (("actual", 12), ("rate", 12), ("p2", 6), ("workpiece", 6), ("f_mea", 6), ("force", 12))
+"""What a plant shows the loop at a sample: actual extensions and rates, the secondary's pose, the
+workpiece pose, the bushing wrench F_mea and the legs' forces."""
+
+
+def _split(vector: Any, sizes: list[tuple[str, int]]) -> dict[str, Any]:
     parts, at = {}, 0
     for name, n in sizes:
-        parts[name] = state[at:at + n]
+        parts[name] = vector[at:at + n]
         at += n
-    inputs = ca.SX.sym("inputs", 6 + 6 + 6 + 12 + 36)   # l1_cmd, p2_cmd_plan, f_sync, leg_step, admittance
+    return parts
+
+
+def _loop_sizes(model: LoopModel) -> list[tuple[str, int]]:
+    """The loop's state: controllers (12 nk), admittance (12), the bushing channel's delay line (6 per
+    sample, newest first), the last reading (6) and command (12), the frozen counter, with admittance
+    (1) and first period (1)."""
+    nk = np.asarray(model.controller[0]).shape[0]
+    return [("xk", 12 * nk), ("xa", 12), ("line", 6 * model.bushing_sensor.delay_samples), ("last", 6),
+            ("cmd_last", 12), ("repeats", 1), ("adm", 1), ("first", 1)]
+
+
+def _logic_function(model: LoopModel) -> ca.Function:
+    """The loop around the plant for one period (SX): (loop state, the period's inputs, what the plant
+    shows) -> (loop state, the servo commands u (12), the period's outputs), as verify.loop steps it."""
+    g = model.geometry
+    ctrl_a, ctrl_b, ctrl_c, ctrl_d = (np.asarray(m, dtype=float) for m in model.controller)
+    nk, delay = ctrl_a.shape[0], model.bushing_sensor.delay_samples
+    limit = np.inf if model.internal_force_limit is None else float(model.internal_force_limit)
+    sizes = _loop_sizes(model)
+    state = ca.SX.sym("loop", sum(n for _, n in sizes))
+    inputs = ca.SX.sym("inputs", _INPUTS)              # l1_cmd, p2_cmd_plan, f_sync, leg_step, admittance
+    now = ca.SX.sym("now", sum(n for _, n in _NOW))
+    parts, seen = _split(state, sizes), _split(now, list(_NOW))
     l1_now, p2_now, sync, leg_step, adm_axes = (inputs[0:6], inputs[6:12], inputs[12:18], inputs[18:30],
                                                inputs[30:66])
-    xg = ca.reshape(parts["xg"], 2, 12)                # column j: [l, l'] of leg j
-    actual, rate = xg[0, :].T, xg[1, :].T
-    adm = parts["adm"]
+    adm, first = parts["adm"], parts["first"]
     q_c = adm * parts["xa"][:6]
-    home = ca.DM(g.home_lengths)
-    l2_cmd = lengths(g, p2_now + q_c) - home
+    l2_cmd = lengths(g, p2_now + q_c) - ca.DM(g.home_lengths)
     cmd_raw = ca.vertcat(l1_now, l2_cmd)
-    cmd = ca.fmin(ca.fmax(cmd_raw, low), high)          # the drives' software limit
-    ext = actual + leg_step
-    poses, residual, same_mode, workpiece, f_mea, force = observe(parts["guess"], ext, rate, parts["mass"])
+    cmd = ca.fmin(ca.fmax(cmd_raw, g.stroke_min), g.stroke_max)      # the drives' software limit
+    ext = seen["actual"] + leg_step
+    f_mea = seen["f_mea"]
     # the bushing channel: no filter, ``delay`` samples of delay (the line starts at the first reading)
     if delay:
-        line = ca.if_else(parts["first"], ca.repmat(f_mea, delay, 1), parts["line"])
+        line = ca.if_else(first, ca.repmat(f_mea, delay, 1), parts["line"])
         reading = line[6 * (delay - 1):]
         line_next = ca.vertcat(f_mea, line[:6 * (delay - 1)])
     else:
@@ -109,14 +126,14 @@ def _period_function(model: LoopModel) -> ca.Function:
     drive = reading - sync
     # what the event-driven parts would do (checked after the chain): the monitor's frozen judgement
     # (verify.faults.ChannelMonitor) and the protective stop's trip (verify.protective.PathClock)
-    moving = (1 - parts["first"]) * ca.fmax(ca.mmax(ca.fabs(cmd - parts["cmd_last"])) > 0,
-                                            adm * (ca.mmax(ca.fabs(parts["xa"][6:])) > 0))
-    same = (1 - parts["first"]) * (ca.mmax(ca.fabs(reading - parts["last"])) == 0)
+    moving = (1 - first) * ca.fmax(ca.mmax(ca.fabs(cmd - parts["cmd_last"])) > 0,
+                                   adm * (ca.mmax(ca.fabs(parts["xa"][6:])) > 0))
+    same = (1 - first) * (ca.mmax(ca.fabs(reading - parts["last"])) == 0)
     repeats = ca.if_else(same * moving, parts["repeats"] + 1, 0)
     frozen = moving * (repeats >= FROZEN_SAMPLES - 1)
     trip = adm * (ca.norm_2(drive[:3]) > limit)
     # the bushing map T(p2) (synthesis.compensation.bushing_map): F = T^T drive
-    p2 = poses[6:]
+    p2 = seen["p2"]
     rot_t = _rotation(p2[3:]).T
     gen_force = ca.vertcat(ca.mtimes(rot_t.T, drive[:3]), ca.mtimes(ca.mtimes(rot_t, _euler_rate(p2[3:])).T, drive[3:]))
     # the per-leg controllers, u = C x + D e, x+ = A x + B e
@@ -124,27 +141,97 @@ def _period_function(model: LoopModel) -> ca.Function:
     xk = ca.reshape(parts["xk"], nk, 12)
     u = ca.mtimes(ca.DM(ctrl_c), xk).T + ctrl_d[0, 0] * err
     xk_next = ca.mtimes(ca.DM(ctrl_a), xk) + ca.mtimes(ca.DM(ctrl_b), err.T)
-    # the cylinders and their hard stops (verify.endstops.hold_at_stops)
-    xg_next = ca.mtimes(ca.DM(cyl_a), xg) + ca.mtimes(ca.DM(cyl_b), u.T)
-    position, speed = xg_next[0, :], xg_next[1, :]
-    below, above = position < low, position > high
-    speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
-    held = ca.fmax(below, above)
-    xg_next = ca.vertcat(ca.fmin(ca.fmax(position, low), high), speed)
     # the admittance, per axis: [q_c; q_c'] <- A [q_c; q_c'] + B F (drift: this period's block)
     axes = ca.reshape(adm_axes, 6, 6)                   # row: a_pp, a_pv, a_vp, a_vv, b_p, b_v; column: axis
     pos, vel = parts["xa"][:6], parts["xa"][6:]
     xa_next = ca.vertcat(axes[0, :].T * pos + axes[1, :].T * vel + axes[4, :].T * gen_force,
                          axes[2, :].T * pos + axes[3, :].T * vel + axes[5, :].T * gen_force)
-    state_next = ca.vertcat(ca.reshape(xg_next, 24, 1), poses, ca.reshape(xk_next, 12 * nk, 1), xa_next, line_next,
-                            reading, cmd, repeats, adm, parts["mass"], 0)
-    outputs = ca.vertcat(workpiece, err, f_mea, f_in, q_c, force, p2, cmd_raw, held.T, residual, same_mode,
-                         frozen, trip)
-    return ca.Function("hx_loop_period", [state, inputs], [state_next, outputs])
+    state_next = ca.vertcat(ca.reshape(xk_next, 12 * nk, 1), xa_next, line_next, reading, cmd, repeats, adm, 0)
+    outputs = ca.vertcat(seen["workpiece"], err, f_mea, f_in, q_c, seen["force"], p2, cmd_raw, frozen, trip)
+    return ca.Function("hx_loop_logic", [state, inputs, now], [state_next, u, outputs])
 
 
-def _chain(model: LoopModel) -> ChainedFunction:
-    key = (model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
+def _rigid_plant(model: LoopModel) -> tuple[list[tuple[str, int]], Any, Any]:
+    """The rigid-drive plant for the chain: its state sizes, ``observe(state, leg_step) -> (now,
+    poses, residual, same_mode)`` and ``advance(state, poses, u) -> (state, held)`` (SX)."""
+    g = model.geometry
+    cyl_a, cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
+    observation = observation_function(g, model.workpiece, model.clearance, np.asarray(model.bushing_stiffness, float),
+                                       np.asarray(model.bushing_damping, float))
+    sizes = [("xg", 24), ("guess", 12), ("mass", 2)]     # cylinders ([l, l'] per leg), previous poses, masses
+
+    def observe(state: Any, leg_step: Any) -> tuple[Any, ...]:
+        parts = _split(state, sizes)
+        xg = ca.reshape(parts["xg"], 2, 12)               # column j: [l, l'] of leg j
+        actual, rate = xg[0, :].T, xg[1, :].T
+        poses, residual, same_mode, workpiece, f_mea, force = observation(parts["guess"], actual + leg_step, rate,
+                                                                          parts["mass"])
+        return ca.vertcat(actual, rate, poses[6:], workpiece, f_mea, force), poses, residual, same_mode
+
+    def advance(state: Any, poses: Any, u: Any) -> tuple[Any, Any]:
+        parts = _split(state, sizes)
+        xg_next = ca.mtimes(ca.DM(cyl_a), ca.reshape(parts["xg"], 2, 12)) + ca.mtimes(ca.DM(cyl_b), u.T)
+        position, speed = xg_next[0, :], xg_next[1, :]      # the hard stops (verify.endstops.hold_at_stops)
+        below, above = position < g.stroke_min, position > g.stroke_max
+        speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
+        xg_next = ca.vertcat(ca.fmin(ca.fmax(position, g.stroke_min), g.stroke_max), speed)
+        return ca.vertcat(ca.reshape(xg_next, 24, 1), poses, parts["mass"]), ca.fmax(below, above).T
+
+    return sizes, observe, advance
+
+
+def _multibody_plant(model: LoopModel) -> tuple[list[tuple[str, int]], Any, Any]:
+    """The multibody plant in pose coordinates for the chain (models.pose_dynamics.AssemblyStepper):
+    its state sizes, ``observe`` and ``advance`` as :func:`_rigid_plant`'s (MX: the substeps are calls)."""
+    g = model.geometry
+    stepper = AssemblyStepper(model.geometry, model.workpiece, model.masses, model.actuator, model.bushing_stiffness,
+                              model.bushing_damping, model.period, model.substeps)
+    period, outputs = stepper.functions
+    sizes = [("x", 24), ("motor", 24), ("ff", 12), ("load", 1)]
+
+    def observe(state: Any, leg_step: Any) -> tuple[Any, ...]:
+        del leg_step                                       # the assembly has its own legs
+        parts = _split(state, sizes)
+        ext, rate, wrench, workpiece, servo = outputs(parts["x"], parts["motor"], parts["ff"], parts["load"])
+        return (ca.vertcat(ext, rate, parts["x"][6:12], workpiece, wrench, servo), None,
+                ca.MX.zeros(2), ca.MX.ones(2))
+
+    def advance(state: Any, poses: Any, u: Any) -> tuple[Any, Any]:
+        parts = _split(state, sizes)
+        x, motor, held, *_ = period(parts["x"], parts["motor"], u, ca.MX.ones(12), g.stroke_min, g.stroke_max,
+                                    parts["ff"], parts["load"])
+        return ca.vertcat(x, motor, parts["ff"], parts["load"]), held
+
+    return sizes, observe, advance
+
+
+_INPUTS = 6 + 6 + 6 + 12 + 36
+
+
+def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
+    """One period of one run on ``fidelity``: (state, inputs of the period) -> (state, outputs of the
+    period), the plant observed, the loop stepped, the plant advanced. SX (inlined) on rigid drives,
+    MX on multibody (its substeps stay calls of one generated step)."""
+    sym = ca.SX if fidelity == "rigid-drive" else ca.MX
+    plant_sizes, observe, advance = (_rigid_plant if fidelity == "rigid-drive" else _multibody_plant)(model)
+    loop_size = sum(n for _, n in _loop_sizes(model))
+    state = sym.sym("state", loop_size + sum(n for _, n in plant_sizes))
+    inputs = sym.sym("inputs", _INPUTS)
+    loop_state, plant_state = state[:loop_size], state[loop_size:]
+    now, poses, residual, same_mode = observe(plant_state, inputs[18:30])
+    loop_next, u, logic_out = _logic_function(model)(loop_state, inputs, now)
+    plant_next, held = advance(plant_state, poses, u)
+    # the outputs in the order of _OUTPUTS: the logic's first seven, then the plant's, then the checks
+    outputs = ca.vertcat(logic_out[:66], held, residual, same_mode, logic_out[66:])
+    return ca.Function(f"hx_loop_period_{fidelity.replace('-', '_')}", [state, inputs],
+                       [ca.vertcat(loop_next, plant_next), outputs])
+
+
+def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
+    actuator = model.actuator
+    servo = None if actuator is None else (actuator.servo_stiffness, actuator.servo_damping, actuator.a0,
+                                           actuator.a1, actuator.a2, actuator.b0)
+    key = (fidelity, model.masses, servo, model.substeps, model.platform_mass, model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
            model.workpiece.secondary_attachment.tobytes(), model.workpiece.primary_base.tobytes(),
            model.workpiece.secondary_base.tobytes(), tuple(np.asarray(m).tobytes() for m in model.controller),
            tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),
@@ -157,12 +244,13 @@ def _chain(model: LoopModel) -> ChainedFunction:
 
         code = b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], rigid_observation,
                                                                  pose_dynamics, faults))
-        _CACHE[key] = ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model))
+        _CACHE[key] = ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model, fidelity))
     return _CACHE[key]
 
 
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
-                      threads: int = 1, started: float | None = None) -> tuple[list[Any], list[int]]:
+                      threads: int = 1, started: float | None = None,
+                      fidelity: str = "rigid-drive") -> tuple[list[Any], list[int]]:
     """The runs through the compiled chain (see the module docstring).
 
     ``plan`` holds the loop's precomputed plans (``l1_cmd``, ``p2_cmd_plan``, ``f_sync``: (N, R, d)) and
@@ -175,7 +263,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
     ctrl_order = np.asarray(model.controller[0]).shape[0]
     delay = model.bushing_sensor.delay_samples
-    chain = _chain(model)
+    chain = _chain(model, fidelity)
     blocks: dict[tuple, np.ndarray] = {}
 
     def admittance_sequence(run: RunSpec) -> np.ndarray:
@@ -192,10 +280,17 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             table.append(blocks[tuple(f)])
         return np.asarray(table)[np.searchsorted(steps, np.arange(n), side="right") - 1]
 
-    masses = np.array([[r.load_mass + model.platform_mass, model.platform_mass] for r in runs])
-    use_adm = np.array([float(r.admittance) for r in runs])
-    state0 = np.concatenate([np.zeros((nr, 24)), plan["p1"], plan["p2"], np.zeros((nr, 12 * ctrl_order + 12 + 6 * delay)),
-                             np.zeros((nr, 6 + 12 + 1)), use_adm[:, None], masses, np.ones((nr, 1))], axis=1)
+    use_adm = np.array([[float(r.admittance)] for r in runs])
+    loop0 = np.concatenate([np.zeros((nr, 12 * ctrl_order + 12 + 6 * delay + 6 + 12 + 1)), use_adm, np.ones((nr, 1))],
+                           axis=1)
+    if fidelity == "rigid-drive":        # cylinders at rest, the plan's start poses, the carried masses
+        masses = np.array([[r.load_mass + model.platform_mass, model.platform_mass] for r in runs])
+        plant0 = np.concatenate([np.zeros((nr, 24)), plan["p1"], plan["p2"], masses], axis=1)
+    else:                                # at rest at the start poses, motor sides at zero, the static feedforward
+        load = np.array([[r.load_mass] for r in runs])
+        feedforward = static_servo_forces(model, plan["p1"], plan["p2"], load[:, 0])
+        plant0 = np.concatenate([plan["p1"], plan["p2"], np.zeros((nr, 12 + 24)), feedforward, load], axis=1)
+    state0 = np.concatenate([loop0, plant0], axis=1)
     flat = np.empty((nr, n, chain.output_size))
     for run in runs:                         # the drift blocks, discretised once (not thread-safe)
         admittance_sequence(run)
@@ -238,7 +333,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         records[r] = RunRecord(
             run.label, time, out["workpiece"][r], run.workpiece_path, out["err"][r],
             out["f_mea"][r], f_in, out["q_c"][r], out["force"][r], wall,
-            {"batch": nr, "fidelity": "rigid-drive", "engine": "compiled", "stroke_events": log.periods(0),
+            {"batch": nr, "fidelity": fidelity, "engine": "compiled", "stroke_events": log.periods(0),
              "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
              "faults_injected": [], "faults_detected": [], "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),

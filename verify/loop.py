@@ -153,8 +153,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         raise LoopError(f"engine must be one of {ENGINES}, got {engine!r}")
     covered = compiled_covers(model, runs, fidelity)
     if engine == "compiled" and not covered:
-        raise LoopError("engine 'compiled' covers rigid-drive runs with end stops, the bushing as force source, "
-                        "an unfiltered bushing channel and no faults; use engine 'auto' or 'numpy'")
+        raise LoopError("engine 'compiled' covers rigid-drive and multibody runs with end stops, the bushing as "
+                        "force source, an unfiltered bushing channel and no faults; use engine 'auto' or 'numpy'")
     if engine == "numpy" or not covered:
         return _simulate_reference(model, runs, fidelity)
     from .compiled_loop import simulate_compiled  # noqa: PLC0415 (it builds on this module)
@@ -162,7 +162,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     started = _time.perf_counter()           # the records' wall time includes the planning, as the reference's
     plans = _plans(model, runs)
     try:
-        records, redo = simulate_compiled(model, runs, plans, threads, started)
+        records, redo = simulate_compiled(model, runs, plans, threads, started, fidelity)
     except (OSError, RuntimeError) as exc:   # no working C compiler: the chain cannot exist
         if engine == "compiled":
             raise LoopError(f"engine 'compiled' needs a C compiler: {exc}") from exc
@@ -181,7 +181,7 @@ def compiled_covers(model: LoopModel, runs: list[RunSpec], fidelity: str) -> boo
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_eligible  # noqa: PLC0415 (it builds on this module)
 
-    return fidelity == "rigid-drive" and default_backend() != "vm" and compiled_eligible(model, runs)
+    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity)
 
 
 def _distinct(arrays: list[np.ndarray]) -> list[int]:

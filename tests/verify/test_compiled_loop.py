@@ -1,4 +1,4 @@
-"""The compiled rigid-drive loop against the numpy reference loop (verify.loop._simulate_reference):
+"""The compiled loop against the numpy reference loop (verify.loop._simulate_reference), on both plants:
 the same records to round-off, and the reference taking over where an event needs it."""
 
 from __future__ import annotations
@@ -29,19 +29,22 @@ def _same(compiled, reference):
         scale = np.abs(b.internal_force).max()
         np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=1e-10 * scale)
         np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=1e-10 * scale)
-        np.testing.assert_allclose(a.leg_force, b.leg_force, rtol=0, atol=1e-8)
+        # the servo forces are k (motor - leg) with k = 1e10 N/m: a 1e-16 m round-off of the leg is 1e-6 N
+        np.testing.assert_allclose(a.leg_force, b.leg_force, rtol=0, atol=1e-8 + 1e-9 * np.abs(b.leg_force).max())
         for key in ("stroke_events", "end_stops", "faults_detected", "protective_stop"):
             assert a.info[key] == b.info[key], key
         assert a.info["internal_force_peak_N"] == pytest.approx(b.info["internal_force_peak_N"], rel=1e-10)
 
 
-def test_condition_1_with_end_stops_and_drift(model, design):
-    """Condition 1 over 4 s: the run with admittance under its drift schedule, the run without on the
-    secondary's retracted stops (hundreds of leg-periods)."""
+@pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
+def test_condition_1_with_end_stops_and_drift(model, design, fidelity):
+    """Condition 1 over 4 s on both plants: the run with admittance under its drift schedule, the run
+    without on the secondary's retracted stops (hundreds of leg-periods)."""
     specs = run_specs(build_plan(design), [1], 1)
     assert specs[0].drift is not None
-    compiled = simulate(model, specs, engine="compiled")
-    reference = simulate(model, specs, engine="numpy")
+    compiled = simulate(model, specs, fidelity, engine="compiled")
+    reference = simulate(model, specs, fidelity, engine="numpy")
+    assert [r.info["fidelity"] for r in compiled] == [fidelity] * 2
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]     # no event sent it back
     assert compiled[1].info["stroke_events"] > 100            # the stops are exercised
     _same(compiled, reference)
@@ -73,7 +76,9 @@ def test_a_protective_stop_is_left_to_the_reference(model, design):
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
     specs = run_specs(build_plan(design), [6], 1)
     faulty = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 1.0, 0.1),))
-    with pytest.raises(LoopError, match="engine 'compiled' covers rigid-drive runs"):
+    with pytest.raises(LoopError, match="engine 'compiled' covers rigid-drive and multibody runs"):
         simulate(faulty, specs, engine="compiled")
+    with pytest.raises(LoopError, match="engine 'compiled' covers"):        # the Pinocchio assembly has no chain
+        simulate(model, specs, "multibody-pinocchio", engine="compiled")
     with pytest.raises(LoopError, match="engine must be one of"):
         simulate(model, specs, engine="jit")
