@@ -55,8 +55,33 @@ def _campaign_row(args: list[str], repeats: int) -> str:
         peak = max(peak, rss)
         runs = data["runs"]
     wall = statistics.median(walls)
-    return (f"| `hexalign campaign {' '.join(args)} --json` ({runs} runs of 4 s, 2 processes) | {wall:.1f} s | "
+    return (f"| `hexalign campaign {' '.join(args)} --json` ({runs} runs of 4 s, two threads) | {wall:.1f} s | "
             f"{data['wall_s']:.1f} s (campaign) | {runs * 4.0 / data['wall_s']:.1f}× | {peak:.0f} |")
+
+
+def _engine_rows(repeats: int) -> str:
+    """The loop's two engines on both plants, in this process (compiled code already built)."""
+    from hexalign import load_design, synthesize  # noqa: PLC0415
+    from hexalign.design.cell import build_cell, build_plan  # noqa: PLC0415
+    from hexalign.verify.campaign import run_specs  # noqa: PLC0415
+    from hexalign.verify.loop import simulate  # noqa: PLC0415
+
+    design = load_design()
+    model = build_cell(design).loop_model(synthesize(design).discrete)
+    specs = run_specs(build_plan(design), [6], 1)
+    cells = {}
+    for engine in ("compiled", "numpy"):
+        for fidelity in ("rigid-drive", "multibody"):
+            simulate(model, specs, fidelity, engine=engine)          # warm: the build is not the loop
+            walls = [simulate(model, specs, fidelity, engine=engine)[0].wall_time for _ in range(repeats)]
+            cells[engine, fidelity] = statistics.median(walls)
+    rows = []
+    for engine in ("compiled", "numpy"):
+        rows.append(f"| {engine} | " + " | ".join(f"{cells[engine, f]:.3f} s ({4.0 / cells[engine, f]:.1f}x)"
+                                               for f in ("rigid-drive", "multibody")) + " |")
+    rows.append("| numpy / compiled | " + " | ".join(f"{cells['numpy', f] / cells['compiled', f]:.1f}"
+                                                    for f in ("rigid-drive", "multibody")) + " |")
+    return "\n".join(rows)
 
 
 def main() -> None:
@@ -67,6 +92,7 @@ def main() -> None:
     (rigid, t_rigid), (multibody, t_mb), (peer, t_peer) = (
         _simulate_row("rigid-drive", args.repeats), _simulate_row("multibody", args.repeats),
         _simulate_row("multibody-pinocchio", 1))
+    engine_rows = _engine_rows(args.repeats)
     rows = [rigid, multibody, peer, _campaign_row(["--seeds", "8"], args.repeats),
             _campaign_row(["--fidelity", "multibody", "--seeds", "1"], args.repeats),
             _campaign_row(["--fidelity", "multibody", "--seeds", "8"], 1)]
@@ -82,13 +108,16 @@ largest peak resident set among the command's process and the worker processes i
 |---|---|---|---|---|
 {chr(10).join(rows)}
 
-The multibody plant in pose coordinates against its peer measured in the same run, the Pinocchio assembly
-(`multibody-pinocchio`, what `multibody` was before): {t_peer / t_mb:.1f}x faster per 4 s run; against
-rigid drives: {t_rigid / t_mb:.2f}x. Targets of issue 14: multibody >= 2x real time, rigid-drive >= 50x
-per run, the 144-run study <= 5 s on two cores, under 2 GiB. A multibody period is one compiled call
-(four substeps, all runs of the batch); what is left is the loop's own Python and numpy around the plant
-(IK of the secondary's command, the controllers, the admittance, the sensors and monitors), about 0.3 ms
-a period, and on rigid drives one batched FK call more per period.
+The peers, measured in the same run: the multibody plant in pose coordinates on the compiled chain is
+{t_peer / t_mb:.0f}x faster per 4 s run than the Pinocchio assembly (`multibody-pinocchio`, what `multibody`
+was before, on the numpy loop). Both plants' loops run on the compiled chain (docs/readings.md §25); the
+numpy loop is timed beside it by `benchmarks/loop.py`'s engine rows below. Targets of issue 14: multibody
+>= 2x real time (goal 10x), rigid-drive >= 50x per run, the 144-run study <= 5 s on two cores, under 2 GiB.
+The campaigns' runs stay in the command's process, on two threads (the chain runs in C without the GIL).
+
+| engine, `verify.loop.simulate` in-process (condition 6, 2 runs of 4 s, warm) | rigid-drive | multibody |
+|---|---|---|
+{engine_rows}
 """
     print(body)
     if not args.no_record:

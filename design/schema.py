@@ -58,8 +58,8 @@ class Field:
     unit : str or None
         Unit suffix (a key of :data:`UNITS`), None for dimensionless keys.
     kind : str
-        ``float``, ``int``, ``str``, ``vec`` (fixed length ``size``) or ``coeffs``
-        (a non-empty list of numbers).
+        ``float``, ``int``, ``str``, ``vec`` (fixed length ``size``), ``points`` (``size`` lists
+        ``[x, y, z]``) or ``coeffs`` (a non-empty list of numbers).
     bound : str
         ``any``, ``positive``, ``nonneg`` or ``open_0_120`` (angles of a pair layout).
     choices : tuple of str
@@ -164,6 +164,14 @@ def _read_field(ctx: _Context, f: Field, raw: Any) -> Any:
             raise ctx.fail(f.key, f"must be a number, got {_type_name(raw)} ({raw!r})")
         _check_bound(ctx, f, float(raw), raw)
         return float(raw) * scale
+    if f.kind == "points":                   # ``size`` points of 3 coordinates: [[x, y, z], ...]
+        if (not isinstance(raw, list) or len(raw) != f.size
+                or not all(isinstance(p, list) and len(p) == 3 and all(_is_number(v) for v in p) for p in raw)):
+            raise ctx.fail(f.key, f"must be a list of {f.size} points [x, y, z] (numbers), got {raw!r}")
+        for point in raw:
+            for v in point:
+                _check_bound(ctx, f, float(v), raw)
+        return tuple(tuple(float(v) * scale for v in point) for point in raw)
     if f.kind in ("vec", "coeffs"):
         if not isinstance(raw, list) or not all(_is_number(v) for v in raw):
             raise ctx.fail(f.key, f"must be a list of numbers, got {raw!r}")

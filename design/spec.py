@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +24,7 @@ from ..verify.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
 __all__ = ["Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
-           "SensorsSpec"]
+           "SensorsSpec", "CalibrationSpec", "platform_geometry"]
 
 BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
 
@@ -134,6 +134,13 @@ SCHEMA = Table((
         F("suppression", "percent", bound="positive"),
         F("internal_force_limit", "N", bound="positive", required=False),
     ))),
+    # the kinematic calibration of a platform (optional; hexalign calibrate writes it): every leg's
+    # attachment points and the offset of its length reading, overriding the symmetric layout
+    ("calibration", Table(tuple(
+        (name, Table((F("fixed_points", "mm", kind="points", size=6), F("moving_points", "mm", kind="points", size=6),
+                      F("length_offsets", "mm", kind="vec", size=6), F("measurements", kind="int", bound="positive"),
+                      F("source", kind="str", required=False)), required=False))
+        for name in ("primary", "secondary")), required=False)),
     # published results to compare against (optional): the report shows them only when declared
     ("reference", Table((
         F("source", kind="str"),
@@ -384,6 +391,7 @@ class Design:
     reference: ReferenceSpec | None = None
     sensors: SensorsSpec = SensorsSpec()
     faults: tuple[SensorFault | LegJam, ...] = ()
+    calibration: dict[str, "CalibrationSpec"] = field(default_factory=dict)
 
     def condition(self, condition_id: int) -> Condition:
         """The condition with Table 5 number ``condition_id``."""
@@ -477,9 +485,34 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
         reference=_reference(path, v["reference"], {c.id for c in conditions}),
         sensors=_sensors(path, v["sensors"]),
         faults=tuple(_fault(path, i, f) for i, f in enumerate(v["faults"] or ())),
+        calibration=_calibration(path, v["calibration"]),
     )
     _check_consistency(design)
     return design
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """One platform's calibrated legs (SI): base points (6, 3) in {B}, platform points (6, 3) in {P},
+    reading offsets (6,) (reading = true length + offset), from ``measurements`` measured poses."""
+
+    fixed_points: np.ndarray
+    moving_points: np.ndarray
+    length_offsets: np.ndarray
+    measurements: int
+    source: str = ""
+
+
+def _calibration(path: Path, raw: dict[str, Any] | None) -> dict[str, CalibrationSpec]:
+    """The ``[calibration.<platform>]`` tables; each point within 20 mm of its place in the symmetric
+    layout is checked against the layout once the geometry exists (:func:`_check_consistency`)."""
+    out = {}
+    for name, t in (raw or {}).items():
+        if t is None:
+            continue
+        out[name] = CalibrationSpec(np.array(t["fixed_points"]), np.array(t["moving_points"]),
+                                    _arr(t["length_offsets"]), t["measurements"], t["source"] or "")
+    return out
 
 
 def _fault(path: Path, i: int, f: dict[str, Any]) -> SensorFault | LegJam:
@@ -564,6 +597,22 @@ def _check_consistency(d: Design) -> None:
                               "give a non-zero denominator")
     _check_ranges(d)
     _check_targets(d)
+    _check_calibration(d)
+
+
+def _check_calibration(d: Design) -> None:
+    """Each calibrated point within 20 mm of the symmetric layout's, each offset within 20 mm: a
+    calibration is a correction of the layout, not another machine."""
+    nominal = stewart_geometry(d)
+    for name, cal in d.calibration.items():
+        for key, got, layout in (("fixed_points_mm", cal.fixed_points, nominal.fixed_points),
+                                 ("moving_points_mm", cal.moving_points, nominal.moving_points),
+                                 ("length_offsets_mm", cal.length_offsets, np.zeros(6))):
+            far = np.flatnonzero(np.max(np.abs(np.reshape(got - layout, (6, -1))), axis=1) > 0.02)
+            if far.size:
+                raise DesignError(f"{d.source}: [calibration.{name}] {key}: leg {far[0] + 1} is "
+                                  f"{np.max(np.abs(np.reshape(got - layout, (6, -1))[far[0]])) * 1e3:.1f} mm from "
+                                  "the symmetric layout of [platform] (at most 20 mm); recalibrate, or fix [platform]")
 
 
 MAX_SAMPLES = 100_000        # a run's samples: the campaign holds (samples, runs, 6) arrays
@@ -638,6 +687,17 @@ def stewart_geometry(design: Design) -> StewartGeometry:
     return StewartGeometry.from_layout(p.moving_radius, p.fixed_radius, p.moving_pair_separation,
                                        p.fixed_pair_separation, p.moving_pair_centre, p.home_height,
                                        p.stroke_min_extension, p.stroke_max_extension)
+
+
+def platform_geometry(design: Design, platform: str) -> tuple[StewartGeometry, np.ndarray]:
+    """The ``platform``'s ("primary" or "secondary") geometry and its legs' reading offsets (6,), m:
+    the ``[calibration.<platform>]`` legs when the design has them, else the symmetric layout and zeros."""
+    nominal = stewart_geometry(design)
+    cal = design.calibration.get(platform)
+    if cal is None:
+        return nominal, np.zeros(6)
+    return (StewartGeometry(cal.moving_points, cal.fixed_points, nominal.home_height, nominal.stroke_min,
+                            nominal.stroke_max), cal.length_offsets)
 
 
 def workpiece_geometry(design: Design) -> WorkpieceGeometry:

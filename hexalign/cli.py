@@ -44,6 +44,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("pose", nargs=6, type=float, metavar="POSE",
                    help="x y z (mm) phi theta psi (deg) of {P} in {B}")
     _add_design(p, positional=False)
+    p.add_argument("--platform", choices=("primary", "secondary"), default="primary",
+                   help="whose legs (a calibrated design has its own per platform; default primary)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("fk", help="platform pose from six leg lengths")
@@ -53,6 +55,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("newton", "broyden"), default="newton")
     p.add_argument("--tol-mm", type=float, default=1e-9, help="leg-length tolerance, mm (default 1e-9)")
     _add_design(p, positional=False)
+    p.add_argument("--platform", choices=("primary", "secondary"), default="primary",
+                   help="whose legs: with a calibrated platform the lengths are its legs' readings")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("calibrate", help="one platform's 42 kinematic parameters from measured poses and leg readings")
+    _add_design(p, positional=True)
+    p.add_argument("--platform", choices=("primary", "secondary"), required=True)
+    p.add_argument("--measurements", default=None, metavar="FILE.csv",
+                   help="one row per measurement: L1_mm..L6_mm, x_mm, y_mm, z_mm, phi_deg, theta_deg, psi_deg")
+    p.add_argument("--out", default=None, metavar="CALIBRATED.toml", help="the calibrated design file to write")
+    p.add_argument("--suggest", type=int, default=0, metavar="N", help="also plan N measurement poses (D-optimal)")
+    p.add_argument("--poses-out", default=None, metavar="FILE.csv", help="where the planned poses go")
+    p.add_argument("--seed", type=int, default=0, help="seed of the candidate poses (default 0)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("synthesize", help="H-infinity position controller of a design (LMI + Riccati)")
@@ -165,25 +180,30 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     cross = "" if found["cross_check_gamma"] is None else f" (Riccati {found['cross_check_gamma']:.6g})"
     lines.append(f"position controller: gamma {found['gamma']:.6g}{cross}, sampled loop stable; "
                  "cylinder re-identified from its step")
+    if design.calibration:
+        lines.append(f"calibration: {_calibration_notice(design)}")
     _emit({"valid": True, **study, "validation": found}, args.json, lines, "hexalign.check/1")
     return 0
 
 
 def _cmd_ik(args: argparse.Namespace, design: Any) -> int:
-    from .design.cell import build_cell  # noqa: PLC0415
+    from .design.spec import platform_geometry  # noqa: PLC0415
     from .models.kinematics import condition_number, inverse_kinematics, stroke_check  # noqa: PLC0415
     from .outputs import pose_keyed, pose_si  # noqa: PLC0415
 
-    geometry = build_cell(design).geometry
+    geometry, offsets = platform_geometry(design, args.platform)
     pose = pose_si(args.pose)
     lengths = inverse_kinematics(geometry, pose)
     stroke = stroke_check(geometry, lengths)
-    data = {**pose_keyed(pose), "leg_lengths_mm": (lengths * 1e3).tolist(),
+    data = {**pose_keyed(pose), "platform": args.platform, "calibrated": args.platform in design.calibration,
+            "leg_lengths_mm": (lengths * 1e3).tolist(), "length_readings_mm": ((lengths + offsets) * 1e3).tolist(),
             "extension_mm": (stroke.extension * 1e3).tolist(),
             "within_stroke": bool(stroke.within),
             "min_stroke_margin_mm": float(stroke.min_margin * 1e3),
             "jacobian_condition": float(condition_number(geometry, pose))}
-    lines = [f"leg lengths (mm): {_fmt(data['leg_lengths_mm'])}",
+    lines = [f"leg lengths (mm): {_fmt(data['leg_lengths_mm'])}"
+             + (f"\nreadings (mm):    {_fmt(data['length_readings_mm'])}  (calibrated {args.platform})"
+                if data["calibrated"] else ""),
              f"extension (mm):   {_fmt(data['extension_mm'])}",
              f"within stroke: {'yes' if data['within_stroke'] else 'NO'} "
              f"(min margin {data['min_stroke_margin_mm']:.3f} mm), cond J {data['jacobian_condition']:.1f}"]
@@ -195,12 +215,12 @@ def _cmd_fk(args: argparse.Namespace, design: Any) -> int:
     import numpy as np  # noqa: PLC0415
 
     from .models.errors import HexalignError  # noqa: PLC0415
-    from .design.cell import build_cell  # noqa: PLC0415
+    from .design.spec import platform_geometry  # noqa: PLC0415
     from .models.kinematics import forward_kinematics, stroke_check  # noqa: PLC0415
     from .outputs import pose_keyed, pose_mm_deg, pose_si  # noqa: PLC0415
 
-    geometry = build_cell(design).geometry
-    lengths = np.asarray(args.lengths) * 1e-3
+    geometry, offsets = platform_geometry(design, args.platform)
+    lengths = np.asarray(args.lengths) * 1e-3 - offsets      # a calibrated platform's readings -> lengths
     if not np.all(lengths > 0):
         raise HexalignError(f"fk: leg lengths must be > 0 mm, got {args.lengths}")
     if not args.tol_mm > 0:
@@ -503,7 +523,45 @@ def _cmd_tune(args: argparse.Namespace, design: Any) -> int:
     return 0 if res.accepted else 1
 
 
-_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "synthesize": _cmd_synthesize,
+def _cmd_calibrate(args: argparse.Namespace, design: Any) -> int:
+    import numpy as np  # noqa: PLC0415
+
+    from .calibration import calibrate_design  # noqa: PLC0415
+
+    res = calibrate_design(design, args.platform, args.measurements, args.out, args.suggest, args.poses_out,
+                           args.seed)
+    lines = []
+    r = res.result
+    if r is not None:
+        lines.append(f"calibrated the {res.platform} from {r.measurements} measurements ({r.iterations} Gauss-Newton "
+                     f"iterations); fit residual rms per leg (mm): {_fmt(list(r.residual_rms * 1e3))}")
+        change = np.array([r.params.leg(i) - r.nominal.leg(i) for i in range(6)]) * 1e3
+        for i in range(6):
+            lines.append(f"  leg {i + 1}: b {_fmt(list(change[i, :3]), 3)}, a {_fmt(list(change[i, 3:6]), 3)}, offset "
+                         f"{change[i, 6]:+.3f} mm from nominal; singular values {r.singular_values[i, 0]:.3g} .. "
+                         f"{r.singular_values[i, -1]:.3g}, O1 {r.observability[i]:.4f}")
+        lines.append("  cannot tell apart: " + ("; ".join(f"leg {leg}: {c}" for leg, c in r.unidentifiable)
+                                               if r.unidentifiable else "nothing (every leg's 7 parameters identified)"))
+        lines.append(f"  observability index of the measured poses (worst leg): {res.measured_observability:.4f}")
+    if res.suggested is not None:
+        lines.append(f"planned {len(res.suggested)} measurement poses, observability index {res.suggested_observability:.4f}")
+    lines.append("wrote " + ", ".join(res.written))
+    _emit(res, args.json, lines)
+    return 0
+
+
+_USE_CALIBRATION = ("ik", "fk", "calibrate", "check")
+"""The commands that use a design's [calibration.<platform>] legs (the others: the symmetric layout)."""
+
+
+def _calibration_notice(design: Any) -> str:
+    platforms = " and ".join(sorted(design.calibration))
+    return (f"{design.source} calibrates the {platforms} ([calibration.*]); ik, fk and calibrate use it, "
+            "this command uses the symmetric layout of [platform] for both platforms (per-platform geometry "
+            "in dynamics, synthesis, certificates and simulation is not built yet)")
+
+
+_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "synthesize": _cmd_synthesize,
              "certify": _cmd_certify, "simulate": _cmd_simulate, "campaign": _cmd_campaign,
              "regress": _cmd_regress, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
 
@@ -517,6 +575,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .design.spec import load_design  # noqa: PLC0415
 
         design = load_design(args.design)
+        if design.calibration and args.command not in _USE_CALIBRATION:
+            print(f"hexalign: warning: {_calibration_notice(design)}", file=sys.stderr)
         return _COMMANDS[args.command](args, design)
     except HexalignError as exc:
         print(f"hexalign: error: {exc}", file=sys.stderr)
