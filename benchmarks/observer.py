@@ -42,7 +42,8 @@ def main() -> None:
     base = run_specs(build_plan(design), [6], 1)[0]
     cut = dataclasses.replace(base, workpiece_path=base.workpiece_path[:n], asynchrony=base.asynchrony[:n], drift=None)
     legs = dataclasses.replace(cut, label="legs", force_source="legs", sensor_noise=0.01, sensor_seed=1)
-    t_bushing, _ = median_time(lambda: simulate(model, [cut]), args.repeats)
+    # both on the numpy loop (the observer-driven run has no compiled chain): like for like
+    t_bushing, _ = median_time(lambda: simulate(model, [cut], engine="numpy"), args.repeats)
     t_legs, recs = median_time(lambda: simulate(model, [legs]), args.repeats)
     # the observer alone on inputs of that run: extensions from the commanded path, forces from ID
     g, wp = build_cell(design).geometry, build_cell(design).workpiece
@@ -74,7 +75,7 @@ def main() -> None:
 | observer update (FK of 12 legs, closed-chain inverse dynamics of both platforms, split), per step | {t_obs * 1e3:.2f} ms |
 | closed-chain inverse dynamics, one platform, per call: compiled (pose coordinates) | {t_id * 1e3:.3f} ms |
 | the same by Pinocchio (RNEA on the constrained tree; the peer, and the observer's before 2026-12-15) | {t_id_pin * 1e3:.3f} ms ({t_id_pin / t_id:.0f}x) |
-| headline segment {args.seconds:g} s, admittance from the bushing | {t_bushing:.2f} s ({t_bushing / steps * 1e3:.2f} ms/step, {args.seconds / t_bushing:.2f}x real time) |
+| headline segment {args.seconds:g} s, admittance from the bushing (numpy loop) | {t_bushing:.2f} s ({t_bushing / steps * 1e3:.2f} ms/step, {args.seconds / t_bushing:.2f}x real time) |
 | the same, admittance from the legs (observer + the plant's true leg forces) | {t_legs:.2f} s ({t_legs / steps * 1e3:.2f} ms/step, {args.seconds / t_legs:.2f}x real time) |
 | ratio legs / bushing | {t_legs / t_bushing:.2f} |
 
