@@ -62,9 +62,10 @@ def test_assembly_at_rest_stays_at_rest(cell):
 
 
 def test_stepper_follows_pinocchio_free_response(cell):
-    """A 2 mm step of one primary motor side, 100 ms of free response: the pose-coordinate
-    trajectory and the Pinocchio assembly's (its own implicit steps with exact derivatives) agree
-    to well under a micrometre and the bushing wrench to a fraction of a percent."""
+    """A 2 mm step of one primary motor side, 100 ms of free response compared at every period: the
+    pose-coordinate plant and the Pinocchio assembly (its own trapezoidal steps with exact
+    derivatives) agree through the transient to a few micrometres of the legs and a fraction of a
+    percent of the bushing wrench."""
     from hexalign.models.dynamics import implicit_step  # noqa: PLC0415
 
     p1, p2 = cell.home_poses
@@ -80,14 +81,19 @@ def test_stepper_follows_pinocchio_free_response(cell):
     motor[0, 0] = 2e-3                       # held there: the screw pulls the leg after it
     inf = np.full((1, 1), np.inf)
     free = np.zeros((1, 12))                 # every motor side held where it is
-    for _ in range(100):
+    worst_ext, worst_wrench, peak_wrench = 0.0, 0.0, 0.0
+    for _ in range(100):                     # compared at every period, through the transient
         for _ in range(sub):
             q, v, _ = implicit_step(asm, q, v, cell.actuator, motor, ff, cell.period / sub, motor)
         x, m_out, _, _, ext, _, wrench, _, _ = stepper.advance(x, motor.reshape(1, 24), np.zeros((1, 12)), free,
                                                                 -inf, inf, ff[None], np.array([[load]]))
         np.testing.assert_array_equal(m_out[0], motor.reshape(24))
-    pin_wrench = asm.bushing(q, v)[0]
-    pin_ext = q[asm.q_index_prismatic]
-    assert abs(pin_ext[0]) > 1e-3            # the leg did follow its motor side
-    np.testing.assert_allclose(ext[0], pin_ext, rtol=0, atol=2e-8)
-    np.testing.assert_allclose(wrench[0], pin_wrench, rtol=0, atol=2e-3 * np.abs(pin_wrench).max())
+        pin_wrench = asm.bushing(q, v)[0]
+        worst_ext = max(worst_ext, np.abs(ext[0] - q[asm.q_index_prismatic]).max())
+        worst_wrench = max(worst_wrench, np.abs(wrench[0] - pin_wrench).max())
+        peak_wrench = max(peak_wrench, np.abs(pin_wrench).max())
+    assert abs(q[asm.q_index_prismatic][0]) > 1e-3          # the leg did follow its motor side
+    # measured: 1.5 um and 0.17 % (the W-method's stiff-only Jacobian against Pinocchio's exact one);
+    # implicit Euler in either integrator misses by 0.6 mm and 90 %
+    assert worst_ext < 5e-6
+    assert worst_wrench < 5e-3 * peak_wrench

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from hexalign.design.cell import build_cell, build_plan
+from hexalign.verify import plants
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.faults import SensorFault
 from hexalign.verify.loop import LoopError, simulate
@@ -37,12 +38,15 @@ def _same(compiled, reference):
 
 
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
-def test_condition_1_with_end_stops_and_drift(model, design, fidelity):
+def test_condition_1_with_end_stops_and_drift(model, design, fidelity, monkeypatch):
     """Condition 1 over 4 s on both plants: the run with admittance under its drift schedule, the run
-    without on the secondary's retracted stops (hundreds of leg-periods)."""
+    without on the secondary's retracted stops (hundreds of leg-periods). On rigid drives the
+    reference observes in numpy (observe_reference), so that it shares no code with the chain's
+    observation."""
     specs = run_specs(build_plan(design), [1], 1)
     assert specs[0].drift is not None
     compiled = simulate(model, specs, fidelity, engine="compiled")
+    monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
     reference = simulate(model, specs, fidelity, engine="numpy")
     assert [r.info["fidelity"] for r in compiled] == [fidelity] * 2
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]     # no event sent it back

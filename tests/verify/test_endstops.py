@@ -57,12 +57,13 @@ def overrunning(design, controller):
     return model, spec
 
 
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
-def test_runs_touch_the_stop_and_report_it(overrunning, fidelity):
+def test_runs_touch_the_stop_and_report_it(overrunning, fidelity, engine):
     model, spec = overrunning
     if fidelity == "multibody":
         spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:401], asynchrony=spec.asynchrony[:401])
-    record = simulate(model, [spec], fidelity)[0]
+    record = simulate(model, [spec], fidelity, engine=engine)[0]
     planned = _planned_secondary_extension(model, spec)
     beyond = model.geometry.stroke_min - planned                   # (N, 6) > 0: asked below the stop
     assert beyond.max() > 1e-3                                     # the case is a real overrun
@@ -87,8 +88,9 @@ def test_runs_touch_the_stop_and_report_it(overrunning, fidelity):
     assert np.all(np.isfinite(record.internal_force))
 
 
+@pytest.mark.parametrize("engine", ["compiled", "numpy"])
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
-def test_the_hard_stop_holds_a_drive_its_controller_pushes_out(overrunning, fidelity):
+def test_the_hard_stop_holds_a_drive_its_controller_pushes_out(overrunning, fidelity, engine):
     """A +4 mm offset on secondary leg 3's extension reading at home: its controller retracts the leg
     by 4 mm, three below the retracted end, while its command stays inside the window. The drive
     is held on the stop (rigid-drive exactly; multibody: the drive side is stopped, the leg arriving
@@ -99,7 +101,7 @@ def test_the_hard_stop_holds_a_drive_its_controller_pushes_out(overrunning, fide
     step[50:, 8] = 4e-3
     spec = dataclasses.replace(spec, workpiece_path=np.repeat(spec.workpiece_path[:1], n, axis=0),
                                asynchrony=0 * spec.asynchrony[:n], leg_step=step)
-    record = simulate(model, [spec], fidelity)[0]
+    record = simulate(model, [spec], fidelity, engine=engine)[0]
     commanded = np.zeros(n)             # the plan holds home, no asynchrony: every command is 0
     actual = commanded - record.leg_error[:, 8] - step[:, 8]
     impact, rest = (0.0, 0.0) if fidelity == "rigid-drive" else (60e-6, 10e-6)

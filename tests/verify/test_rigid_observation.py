@@ -24,9 +24,10 @@ def short_runs(design):
 
 def test_compiled_observation_matches_the_numpy_reference(design, controller, short_runs, monkeypatch):
     model = dataclasses.replace(build_cell(design).loop_model(controller), clearance=0.05e-3)  # clearance on
-    compiled = simulate(model, short_runs)
+    # both on the numpy loop, whose plant observes by the compiled function or by numpy
+    compiled = simulate(model, short_runs, engine="numpy")
     monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
-    reference = simulate(model, short_runs)
+    reference = simulate(model, short_runs, engine="numpy")
     for a, b in zip(compiled, reference):
         np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=1e-10)
         np.testing.assert_allclose(a.secondary_pose, b.secondary_pose, rtol=0, atol=1e-10)
@@ -44,4 +45,4 @@ def test_an_fk_failure_falls_back_and_names_the_run(design, controller, short_ru
     step[100:, 2] = 2.0                                 # +2 m on primary leg 3: no pose has that
     bad = dataclasses.replace(short_runs[1], leg_step=step)
     with pytest.raises(LoopError, match=r"run 'c6/none/s0' at t = 0\.100 s: FK of the primary platform failed"):
-        simulate(dataclasses.replace(model, stroke_overrun="record"), [bad])
+        simulate(dataclasses.replace(model, stroke_overrun="record"), [bad], engine="numpy")
