@@ -16,7 +16,7 @@ from .position import discrete_controller
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
 from .verify.files import WRENCH_AXES, JsonResult, keyed
-from .verify.loop import RunRecord
+from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
 
 __all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
@@ -90,7 +90,8 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     controller : control.StateSpace, optional
         Discrete per-leg controller; synthesized from the design when omitted.
     workers : int, optional
-        Processes (default: 2 on multibody-pinocchio, else 1: the compiled plants batch the runs).
+        Processes, or threads of the compiled chain (default: 2 where the compiled chain covers the runs
+        and on multibody-pinocchio, else 1).
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
@@ -98,7 +99,8 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
     specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
-    workers = workers if workers is not None else (2 if fidelity == "multibody-pinocchio" else 1)
+    if workers is None:      # two threads on the compiled chain, two processes for the Pinocchio assembly
+        workers = 2 if fidelity == "multibody-pinocchio" or compiled_covers(model, specs, fidelity) else 1
     records = simulate_runs(model, specs, workers=workers, fidelity=fidelity)
     summary = summarize_condition(plan, records, cond.id, range(seed, seed + 1))
     raw = band = None

@@ -182,7 +182,7 @@ class PlatformInverseDynamics:
             body = _Platform(geometry, masses, q, qd)
             generalised = _inertial_forces(body.bodies, q, qd, qdd, gravity) - _wrench_force(q, w)
             tau = ca.solve(body.leg_jacobian.T, generalised)
-            fn = ca.Function("hx_platform_id", [q, qd, qdd, w], [tau])
+            fn = ca.Function("hx_platform_id", [q, qd, qdd, w], [tau], {"cse": True})
             _CACHE[key] = BatchedFunction.build([fn], backend)[0]
         self._id = _CACHE[key]
 
@@ -312,10 +312,10 @@ class AssemblyStepper:
         dv = ca.solve(lhs, rhs)
         x_next = ca.vertcat(q + h * (v + theta * dv), v + dv)
         step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load],
-                           [x_next, motor_next, held])
+                           [x_next, motor_next, held], {"cse": True})
         workpiece_pose = ca.vertcat(centre, q1[3:])
         outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
-                              [ext, rate, wrench, workpiece_pose, servo])
+                              [ext, rate, wrench, workpiece_pose, servo], {"cse": True})
         # one control period: the substeps as calls of one generated step (MX), the signals between
         inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
                                                 ("high", 1), ("ff", 12), ("load", 1))]

@@ -41,6 +41,8 @@ from .reduced_plant import static_servo_forces
 __all__ = ["compiled_eligible", "simulate_compiled"]
 
 _CACHE: dict[tuple, ChainedFunction] = {}
+_CSE = {"cse": True}
+"""Common subexpressions eliminated in the generated steps (the rigid period: 22k -> 12k operations)."""
 _CHUNK = 16
 """Runs whose inputs are built and chained together (bounds the input arrays to ~35 MB)."""
 _OUTPUTS = (("workpiece", 6), ("err", 12), ("f_mea", 6), ("f_in", 6), ("q_c", 6), ("force", 12), ("p2", 6),
@@ -148,7 +150,7 @@ def _logic_function(model: LoopModel) -> ca.Function:
                          axes[2, :].T * pos + axes[3, :].T * vel + axes[5, :].T * gen_force)
     state_next = ca.vertcat(ca.reshape(xk_next, 12 * nk, 1), xa_next, line_next, reading, cmd, repeats, adm, 0)
     outputs = ca.vertcat(seen["workpiece"], err, f_mea, f_in, q_c, seen["force"], p2, cmd_raw, frozen, trip)
-    return ca.Function("hx_loop_logic", [state, inputs, now], [state_next, u, outputs])
+    return ca.Function("hx_loop_logic", [state, inputs, now], [state_next, u, outputs], _CSE)
 
 
 def _rigid_plant(model: LoopModel) -> tuple[list[tuple[str, int]], Any, Any]:
@@ -224,7 +226,7 @@ def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
     # the outputs in the order of _OUTPUTS: the logic's first seven, then the plant's, then the checks
     outputs = ca.vertcat(logic_out[:66], held, residual, same_mode, logic_out[66:])
     return ca.Function(f"hx_loop_period_{fidelity.replace('-', '_')}", [state, inputs],
-                       [ca.vertcat(loop_next, plant_next), outputs])
+                       [ca.vertcat(loop_next, plant_next), outputs], _CSE if sym is ca.SX else {})
 
 
 def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
@@ -295,8 +297,10 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     for run in runs:                         # the drift blocks, discretised once (not thread-safe)
         admittance_sequence(run)
 
+    size = min(_CHUNK, -(-nr // max(threads, 1)))     # every thread gets work, at most _CHUNK runs a chunk
+
     def chunk(lo: int) -> None:              # the inputs a chunk of runs at a time (memory)
-        hi = min(nr, lo + _CHUNK)
+        hi = min(nr, lo + size)
         seq = np.empty((hi - lo, n, chain.input_size))
         for i, r in enumerate(range(lo, hi)):
             run = runs[r]
@@ -306,7 +310,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             seq[i, :, 30:66] = admittance_sequence(run)
         flat[lo:hi] = chain(state0[lo:hi], seq)[0]
 
-    starts = range(0, nr, _CHUNK)
+    starts = range(0, nr, size)
     if threads > 1 and len(starts) > 1:
         with ThreadPoolExecutor(max_workers=threads) as pool:
             list(pool.map(chunk, starts))

@@ -134,4 +134,4 @@ def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry
     wrench = -ca.DM(k_b) * delta - ca.DM(d_b) * twist
     return ca.Function("hx_rigid_observe", [guess, ext, rate, mass],
                        [ca.vertcat(p1, p2), ca.vertcat(*residual), ca.vertcat(*same_mode),
-                        ca.vertcat(centre, p1[3:]), wrench, force])
+                        ca.vertcat(centre, p1[3:]), wrench, force], {"cse": True})
