@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from .coupling import split_wrenches
@@ -30,7 +31,9 @@ from .dynamics import Masses, StewartDynamics
 from .errors import HexalignError
 from .geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
 from .kinematics import forward_kinematics, jacobian
-from .pose_dynamics import PlatformInverseDynamics
+from .batched import BatchedFunction
+from .pose_dynamics import PlatformInverseDynamics, _rotation
+from .symbolic_kinematics import FK_TOLERANCE, lengths, twist_jacobian, warm_newton
 
 __all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "LinearObserver", "load_wrench_from_forces",
            "linearise_observer"]
@@ -97,9 +100,12 @@ class LegForceObserver:
         self._guess = np.tile(geometry.home_pose, (2, 1))
         self._home_lengths = np.tile(geometry.home_lengths, 2)
         self._last_rate: np.ndarray | None = None
+        self._compiled = _update_function(geometry, workpiece, masses, period)
 
     def update(self, extensions: np.ndarray, rates: np.ndarray, axial_forces: np.ndarray) -> ObserverEstimate:
-        """Estimate from one sample of the 12 legs (primary 0-5, secondary 6-11).
+        """Estimate from one sample of the 12 legs (primary 0-5, secondary 6-11): one compiled call
+        (FK by warm-started Newton, pose rates, inverse dynamics, split); a sample whose FK misses the
+        tolerance there is redone by :meth:`update_reference`, which names the failure.
 
         Parameters
         ----------
@@ -108,6 +114,22 @@ class LegForceObserver:
         axial_forces : ndarray (12,)
             Measured axial forces, N.
         """
+        last = np.zeros(12) if self._last_rate is None else self._last_rate.reshape(12)
+        poses, residual, same_mode, pose_rate, f_mea, resultant = self._compiled(
+            self._guess.reshape(1, 12), np.asarray(extensions, dtype=float).reshape(1, 12),
+            np.asarray(rates, dtype=float).reshape(1, 12), np.asarray(axial_forces, dtype=float).reshape(1, 12),
+            last[None], np.array([[0.0 if self._last_rate is None else 1.0]]))
+        if not (np.all(residual <= FK_TOLERANCE) and np.all(same_mode > 0.5) and np.all(np.isfinite(poses))):
+            return self.update_reference(extensions, rates, axial_forces)
+        poses = poses.reshape(2, 6)
+        poses[:, 3:] = np.pi - np.mod(np.pi - poses[:, 3:], 2.0 * np.pi)   # as forward_kinematics reports them
+        self._guess, self._last_rate = poses, pose_rate.reshape(2, 6)
+        return ObserverEstimate(f_mea[0], resultant[0], poses)
+
+    def update_reference(self, extensions: np.ndarray, rates: np.ndarray,
+                         axial_forces: np.ndarray) -> ObserverEstimate:
+        """:meth:`update` in numpy, with its parameters: batched FK to convergence, the pose Jacobians
+        and the split of :func:`models.coupling.split_wrenches` (the readable reference)."""
         g, wp = self.geometry, self.workpiece
         lengths = self._home_lengths + np.asarray(extensions, dtype=float)
         fk = forward_kinematics(g, lengths.reshape(2, 6), guess=self._guess)
@@ -133,6 +155,55 @@ class LegForceObserver:
         f_mea = -internal[1]                             # back to "on the secondary platform"
         f_mea = np.concatenate([rot_att.T @ f_mea[:3], rot_att.T @ f_mea[3:]])
         return ObserverEstimate(f_mea, resultant, poses)
+
+
+def _update_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses,
+                     period: float) -> BatchedFunction:
+    """:meth:`LegForceObserver.update` as one compiled function: (previous poses, extensions, rates,
+    forces, previous pose rates (12 each), whether there is a previous sample (1)) -> (poses (12), FK
+    residuals (2), same assembly modes (2), pose rates (12), F_mea (6), resultant (6))."""
+    key = (geometry.cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
+           workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
+           workpiece.secondary_base.tobytes(), masses, period)
+    if key in _UPDATE_CACHE:
+        return _UPDATE_CACHE[key]
+    guess, ext, rates, forces, last = (ca.SX.sym(n, 12) for n in ("guess", "ext", "rate", "force", "last"))
+    has_last = ca.SX.sym("has_last")
+    inverse = PlatformInverseDynamics(geometry, masses)._id.fn
+    home = ca.DM(geometry.home_lengths)
+    q_sym = ca.SX.sym("q", 6)
+    pose_jacobian_fn = ca.Function("dl_dq", [q_sym], [ca.jacobian(lengths(geometry, q_sym), q_sym)])
+    poses, residual, same_mode, pose_rate, on_platform = [], [], [], [], []
+    for i in range(2):
+        part = slice(6 * i, 6 * i + 6)
+        q, res, mode = warm_newton(geometry, guess[part], home + ext[part])
+        rate = ca.solve(pose_jacobian_fn(q), rates[part])
+        acc = has_last * (rate - last[part]) / period
+        tau_0 = inverse(q, rate, acc, ca.SX.zeros(6))
+        on_platform.append(-ca.mtimes(twist_jacobian(geometry, q).T, forces[part] - tau_0))   # load on platform i
+        poses.append(q)
+        residual.append(res)
+        same_mode.append(mode)
+        pose_rate.append(rate)
+    p1, p2 = poses
+    rot1 = _rotation(p1[3:])
+    centre = ca.DM(workpiece.primary_base) + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))
+    resultant = ca.SX.zeros(6)
+    for q, base, wrench in zip(poses, (workpiece.primary_base, workpiece.secondary_base), on_platform):
+        on_workpiece = -wrench                         # the platform's wrench on the workpiece, at its origin
+        arm = ca.DM(base) + q[:3] - centre
+        resultant += ca.vertcat(on_workpiece[:3], on_workpiece[3:] + ca.cross(arm, on_workpiece[:3]))
+    # the plant's load share (split_wrenches, "plant"): the weld carries the motion, so the internal part
+    # at the secondary grasp is the secondary's whole wrench; back to "on the secondary", bushing axes
+    f_mea = ca.vertcat(ca.mtimes(rot1.T, on_platform[1][:3]), ca.mtimes(rot1.T, on_platform[1][3:]))
+    fn = ca.Function("hx_observer_update", [guess, ext, rates, forces, last, has_last],
+                     [ca.vertcat(*poses), ca.vertcat(*residual), ca.vertcat(*same_mode), ca.vertcat(*pose_rate),
+                      f_mea, resultant], {"cse": True})
+    _UPDATE_CACHE[key] = BatchedFunction.build([fn])[0]
+    return _UPDATE_CACHE[key]
+
+
+_UPDATE_CACHE: dict[tuple, BatchedFunction] = {}
 
 
 @dataclass(frozen=True)

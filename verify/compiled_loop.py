@@ -35,7 +35,8 @@ from .endstops import END_STOP, EndStopLog
 from .faults import FROZEN_SAMPLES
 from .model import LoopModel, RunSpec
 from .record import RunRecord
-from .rigid_observation import FK_TOLERANCE, lengths, observation_function
+from ..models.symbolic_kinematics import FK_TOLERANCE, lengths
+from .rigid_observation import observation_function
 from .reduced_plant import static_servo_forces
 
 __all__ = ["compiled_eligible", "simulate_compiled"]
@@ -242,10 +243,11 @@ def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
     if key not in _CACHE:
         # the step is fixed by these parameters and by the code that writes it
         from ..models import pose_dynamics  # noqa: PLC0415
+        from ..models import symbolic_kinematics  # noqa: PLC0415
         from . import faults, rigid_observation  # noqa: PLC0415
 
         code = b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], rigid_observation,
-                                                                 pose_dynamics, faults))
+                                                                 pose_dynamics, symbolic_kinematics, faults))
         _CACHE[key] = ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model, fidelity))
     return _CACHE[key]
 

@@ -25,7 +25,8 @@ from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
 from .endstops import END_STOP, hold_at_stops
 from .model import LoopModel, RunSpec
-from .rigid_observation import FK_TOLERANCE, RigidObservation
+from ..models.symbolic_kinematics import FK_TOLERANCE
+from .rigid_observation import RigidObservation
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "relative_pose"]
 

@@ -21,41 +21,11 @@ from ..models.batched import BatchedFunction
 from ..models.dynamics import STANDARD_GRAVITY
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.pose_dynamics import _rotation
+from ..models.symbolic_kinematics import FK_TOLERANCE, twist_jacobian, warm_newton
 
-__all__ = ["RigidObservation", "observation_function", "lengths", "twist_jacobian", "NEWTON_ITERATIONS",
-           "FK_TOLERANCE"]
-
-FK_TOLERANCE = 1.0e-12
-"""Largest leg-length residual (m) of an accepted pose, as :func:`models.kinematics.forward_kinematics`."""
-NEWTON_ITERATIONS = 3
-"""Newton iterations per period from the previous poses: a platform moves at most ~0.3 mm in a
-1 ms period; Newton's quadratic convergence takes that to ~1e-8 m, then ~1e-16 m (round-off)."""
+__all__ = ["RigidObservation", "observation_function", "FK_TOLERANCE"]
 
 _CACHE: dict[tuple, BatchedFunction] = {}
-
-
-def _legs(geometry: StewartGeometry, q: ca.SX) -> tuple[ca.SX, ca.SX]:
-    """Leg vectors (6 x 3) from b_i to the platform points and the arms R a_i (6 x 3), {B}."""
-    rot = _rotation(q[3:])
-    arms = ca.mtimes(ca.DM(geometry.moving_points), rot.T)
-    legs = arms + ca.repmat(q[:3].T, 6, 1) - ca.DM(geometry.fixed_points)
-    return legs, arms
-
-
-def twist_jacobian(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
-    """J of eq. (3) (6 x 6): rows [n_i, (R a_i) x n_i]."""
-    legs, arms = _legs(geometry, q)
-    rows = []
-    for i in range(6):
-        n = legs[i, :].T / ca.norm_2(legs[i, :])
-        rows.append(ca.horzcat(n.T, ca.cross(arms[i, :].T, n).T))
-    return ca.vertcat(*rows)
-
-
-def lengths(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
-    """Leg lengths (6,) at the pose q, m."""
-    legs, _ = _legs(geometry, q)
-    return ca.vertcat(*[ca.norm_2(legs[i, :]) for i in range(6)])
 
 
 def _rotation_vector(rot: ca.SX) -> ca.SX:
@@ -104,21 +74,11 @@ def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry
         force.append(ca.solve(twist_jacobian(geometry, guess[6 * i:6 * i + 6]).T, weight[i]))
     force = ca.vertcat(*force)
     leg_lengths = home + ext + 2.0 * clearance * ca.tanh(force / 10.0)    # verify.disturbance.clearance_offset
-    q_sym = ca.SX.sym("q", 6)
-    jac_sym = ca.jacobian(lengths(geometry, q_sym), q_sym)
-    det = ca.Function("det", [q_sym], [ca.det(jac_sym)])
     for i in range(2):
-        q = guess[6 * i:6 * i + 6]
-        target = leg_lengths[6 * i:6 * i + 6]
-        for _ in range(NEWTON_ITERATIONS):
-            # an iterate already within half the tolerance is kept, as forward_kinematics stops
-            # there: a cell at rest then repeats its poses to the last bit
-            error = lengths(geometry, q) - target
-            step = ca.solve(ca.substitute(jac_sym, q_sym, q), error)
-            q = ca.if_else(ca.mmax(ca.fabs(error)) <= 0.5 * FK_TOLERANCE, q, q - step)
+        q, res, mode = warm_newton(geometry, guess[6 * i:6 * i + 6], leg_lengths[6 * i:6 * i + 6])
         poses.append(q)
-        residual.append(ca.mmax(ca.fabs(lengths(geometry, q) - target)))
-        same_mode.append(ca.sign(det(guess[6 * i:6 * i + 6])) == ca.sign(det(q)))
+        residual.append(res)
+        same_mode.append(mode)
     p1, p2 = poses
     rot1, rot2 = _rotation(p1[3:]), _rotation(p2[3:])
     base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)

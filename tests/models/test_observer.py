@@ -116,3 +116,25 @@ def test_observer_in_motion_removes_the_platforms_inertia(design, geometry, work
     # the inertial part is far above that tolerance: the test would see it dropped
     moving = dynamics.inverse_dynamics(p2, rate_now, acc)[0] - dynamics.inverse_dynamics(p2)[0]
     assert np.abs(moving).max() > 10.0
+
+
+def test_compiled_update_matches_the_numpy_reference(design):
+    """A moving, loaded sequence of leg samples: the compiled update (warm Newton FK, pose rates,
+    inverse dynamics, split in one call) and update_reference (FK to convergence, numpy split) agree
+    to round-off, step after step (the second step on uses the backward-difference acceleration)."""
+    from hexalign.design.cell import build_cell
+    from hexalign.models.observer import LegForceObserver
+
+    cell = build_cell(design)
+    compiled = LegForceObserver(cell.geometry, cell.workpiece, cell.masses, cell.period)
+    reference = LegForceObserver(cell.geometry, cell.workpiece, cell.masses, cell.period)
+    rng = np.random.default_rng(4)
+    ext, rate = np.zeros(12), np.zeros(12)
+    for k in range(20):
+        rate = rate + rng.normal(0, 0.01, 12)
+        ext = ext + rate * cell.period + rng.normal(0, 2e-6, 12)
+        forces = 1e4 + rng.normal(0, 500.0, 12)
+        a, b = compiled.update(ext, rate, forces), reference.update_reference(ext, rate, forces)
+        np.testing.assert_allclose(a.platform_poses, b.platform_poses, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=1e-7 * np.abs(b.bushing_wrench).max())
+        np.testing.assert_allclose(a.resultant, b.resultant, rtol=0, atol=1e-7 * np.abs(b.resultant).max())
