@@ -188,9 +188,8 @@ def calibrate_design(design: Design, platform: str, measurements: str | Path | N
         raise HexalignError("calibrate: --suggest needs --poses-out FILE.csv, where the poses go")
     if suggest < 0:
         raise HexalignError(f"calibrate: --suggest must be >= 0, got {suggest}")
-    geometry, _ = platform_geometry(design, platform)
-    start = LegParameters(geometry.fixed_points, geometry.moving_points,
-                          design.calibration[platform].length_offsets if platform in design.calibration else np.zeros(6))
+    geometry, offsets = platform_geometry(design, platform)
+    start = LegParameters(geometry.fixed_points, geometry.moving_points, offsets)
     result = measured_index = suggested = suggested_index = None
     text = None
     if measurements is not None:

@@ -8,7 +8,8 @@ Per control period, from the measured leg extensions, extension rates and axial 
    affine in that wrench, ``tau = tau_0(q, q', q'') - J^-T w`` (virtual work; ``J`` of eq. 3),
    with ``tau_0`` the closed-chain inverse dynamics of platform and legs alone
    (:class:`models.pose_dynamics.PlatformInverseDynamics`, compiled; Pinocchio's
-   :meth:`models.dynamics.StewartDynamics.inverse_dynamics` in :func:`load_wrench_from_forces`), so ``w = -J^T (tau - tau_0)``:
+   :meth:`models.dynamics.StewartDynamics.inverse_dynamics` in :func:`load_wrench_from_forces`), so
+   ``w = -J^T (tau - tau_0)``:
    the legs' and the platform's own gravity and inertia are removed;
 3. both wrenches moved to the workpiece (action and reaction) at the grasp points, world axes,
    and split by :func:`models.coupling.split_wrenches` with the plant's own load distribution

@@ -58,7 +58,8 @@ def compiled_eligible(model: LoopModel, runs: list[RunSpec], fidelity: str = "ri
     """Whether the model and all ``runs`` are within what the compiled chain models (module docstring)."""
     if fidelity == "multibody" and (model.actuator is None or model.masses is None):
         return False
-    return (fidelity in FIDELITIES and model.stroke_overrun == END_STOP and not model.faults and model.bushing_sensor.filter_order == 0
+    return (fidelity in FIDELITIES and model.stroke_overrun == END_STOP and not model.faults
+            and model.bushing_sensor.filter_order == 0
             and all(r.force_source == "bushing" or not r.admittance for r in runs))
 
 
@@ -231,10 +232,13 @@ def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
 
 
 def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
+    """The compiled chain of ``model`` on ``fidelity``, keyed by everything of the model that enters the
+    generated step (the admittance gains and the plans are inputs, not code)."""
     actuator = model.actuator
     servo = None if actuator is None else (actuator.servo_stiffness, actuator.servo_damping, actuator.a0,
                                            actuator.a1, actuator.a2, actuator.b0)
-    key = (fidelity, model.masses, servo, model.substeps, model.platform_mass, model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
+    key = (fidelity, model.period, model.masses, servo, model.substeps, model.platform_mass,
+           model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
            model.workpiece.secondary_attachment.tobytes(), model.workpiece.primary_base.tobytes(),
            model.workpiece.secondary_base.tobytes(), tuple(np.asarray(m).tobytes() for m in model.controller),
            tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),
