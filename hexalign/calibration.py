@@ -52,15 +52,16 @@ def read_measurements(path: str | Path, design: Design, platform: str) -> tuple[
     """
     path = Path(path)
     try:
-        with path.open(newline="") as handle:
+        with path.open(newline="", encoding="utf-8-sig") as handle:     # a spreadsheet's BOM is not a column
             reader = csv.DictReader(handle)
             header = [c.strip() for c in (reader.fieldnames or [])]
             missing = [c for c in COLUMNS if c not in header]
             if missing:
                 raise HexalignError(f"--measurements {path}: missing column(s) {', '.join(missing)}; the file needs "
                                     f"the columns {', '.join(COLUMNS)}")
-            rows = []
-            for number, row in enumerate(reader, start=2):          # row 1 is the header
+            rows, lines = [], []
+            for row in reader:
+                number = reader.line_num                           # the file's own line (blank lines skipped)
                 row = {(k or "").strip(): v for k, v in row.items()}
                 values = []
                 for column in COLUMNS:
@@ -74,6 +75,7 @@ def read_measurements(path: str | Path, design: Design, platform: str) -> tuple[
                                             "finite number; fix or remove the row")
                     values.append(value)
                 rows.append(values)
+                lines.append(number)
     except OSError as exc:
         raise HexalignError(f"--measurements {path}: cannot read it ({exc.strerror or exc})") from None
     except csv.Error as exc:
@@ -89,7 +91,7 @@ def read_measurements(path: str | Path, design: Design, platform: str) -> tuple[
     outside = (ext < nominal.stroke_min - WORKSPACE_MARGIN) | (ext > nominal.stroke_max + WORKSPACE_MARGIN)
     if np.any(outside):
         r, leg = np.argwhere(outside)[0]
-        raise HexalignError(f"--measurements {path}: row {r + 2}: the pose puts leg {leg + 1} at "
+        raise HexalignError(f"--measurements {path}: row {lines[r]}: the pose puts leg {leg + 1} at "
                             f"{ext[r, leg] * 1e3:.1f} mm extension, outside the {platform}'s workspace (stroke "
                             f"window [{nominal.stroke_min * 1e3:g}, {nominal.stroke_max * 1e3:g}] mm); check the "
                             "pose's units (mm, deg) and its frame ({P} in {B})")
@@ -203,7 +205,7 @@ def calibrate_design(design: Design, platform: str, measurements: str | Path | N
         text = source.rstrip("\n") + "\n" + _section(platform, result, Path(measurements).name)
     if suggest:
         suggested = suggest_poses(stewart_geometry(design), suggest, seed=seed)
-        suggested_index = observability(start, suggested)
+        suggested_index = observability(LegParameters.nominal(stewart_geometry(design)), suggested)
     written = []
     if text is not None:
         with tempfile.TemporaryDirectory() as scratch:          # the design to be written must load
@@ -212,10 +214,13 @@ def calibrate_design(design: Design, platform: str, measurements: str | Path | N
             try:
                 load_design(check)
             except DesignError as exc:
-                raise HexalignError(f"calibrate: the calibrated design would not load: {exc}") from None
-        written.append(str(atomic_write_text(Path(out), text)))
+                shown = str(exc).replace(str(check), str(out))
+                raise HexalignError(f"calibrate: the calibrated design would not load: {shown}") from None
+    # both outputs are ready: each written to a temporary name and renamed
     if suggested is not None:
         written.append(str(write_poses(poses_out, suggested)))
+    if text is not None:
+        written.insert(0, str(atomic_write_text(Path(out), text)))
     return CalibrateResult(platform, result, measured_index, suggested, suggested_index, tuple(written))
 
 

@@ -29,7 +29,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-__all__ = ["BatchedFunction", "ChainedFunction", "default_backend"]
+__all__ = ["BatchedFunction", "ChainedFunction", "CompilerUnavailable", "default_backend"]
 
 _BACKENDS = ("auto", "compiled", "vm")
 _STACK_WORK = 100_000
@@ -134,8 +134,9 @@ def _read_entry(entry: Path) -> dict | None:
 
 
 def _write_entry(entry: Path, meta: dict) -> None:
-    tmp = entry.with_name(f"{entry.name}.{os.getpid()}.tmp")        # then renamed: never half-written
-    tmp.write_text(json.dumps(meta))
+    handle, tmp = tempfile.mkstemp(dir=entry.parent, suffix=".tmp")   # then renamed: never half-written
+    with os.fdopen(handle, "w") as out:
+        out.write(json.dumps(meta))
     os.replace(tmp, entry)
 
 
@@ -143,7 +144,11 @@ def _library_path(source: str) -> Path:
     return _cache_dir() / f"hx_{hashlib.sha256(source.encode()).hexdigest()[:24]}.so"
 
 
-def _compile(functions: list[ca.Function], chains: tuple[ca.Function, ...] = ()) -> ctypes.CDLL:
+class CompilerUnavailable(RuntimeError):
+    """No working C compiler: generated C cannot be built here (the callers fall back or say so)."""
+
+
+def _compile(functions: list[ca.Function], chains: tuple[ca.Function, ...] = (), _retry: bool = True) -> ctypes.CDLL:
     source = _source(functions, chains)
     library = _library_path(source)
     if not library.exists():
@@ -152,12 +157,21 @@ def _compile(functions: list[ca.Function], chains: tuple[ca.Function, ...] = ())
             src.write_text(source)
             out = Path(tmp, "gen.so")
             compiler = os.environ.get("CC", "cc")
-            proc = subprocess.run([compiler, "-O2", "-fPIC", "-shared", str(src), "-o", str(out)],
-                                  capture_output=True, text=True)
+            try:
+                proc = subprocess.run([compiler, "-O2", "-fPIC", "-shared", str(src), "-o", str(out)],
+                                      capture_output=True, text=True)
+            except OSError as exc:
+                raise CompilerUnavailable(f"{compiler} cannot run: {exc}") from exc
             if proc.returncode != 0:
-                raise RuntimeError(f"{compiler} failed: {proc.stderr.strip()[:500]}")
+                raise CompilerUnavailable(f"{compiler} failed: {proc.stderr.strip()[:500]}")
             os.replace(out, library)
-    return ctypes.CDLL(str(library))
+    try:
+        return ctypes.CDLL(str(library))
+    except OSError:                           # a damaged cached library: build it once more
+        library.unlink(missing_ok=True)
+        if _retry:
+            return _compile(functions, chains, _retry=False)
+        raise
 
 
 class BatchedFunction:

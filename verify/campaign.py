@@ -140,7 +140,7 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
                   progress: Callable[[str], None] | None = None,
                   fidelity: str = "rigid-drive") -> list[RunRecord]:
     """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept. Runs the
-    compiled rigid-drive chain covers stay in this process, on ``workers`` threads (the chain runs in C
+    compiled chain covers stay in this process, on ``workers`` threads (the chain runs in C
     without the GIL; a process pool would only add its start-up and the records' pickling)."""
     if compiled_covers(model, specs, fidelity):
         out = simulate(model, specs, fidelity, threads=workers)

@@ -1,14 +1,15 @@
-"""The rigid-drive loop of :func:`verify.loop.simulate` compiled: every period of a run in one C call.
+"""The loop of :func:`verify.loop.simulate` compiled, on both plants: every period of a run in one C call.
 
-One control period (the secondary's IK with the compensation, the software limit of the commands,
-the plant's observation of :mod:`verify.rigid_observation`, the bushing channel's delay, F_in, the
-per-leg controllers, the cylinders with their hard stops, the admittance with the run's drift) is a
-CasADi function; :class:`models.batched.ChainedFunction` runs it period after period, for every run of
+One control period (the plant observed: on rigid drives by :mod:`verify.rigid_observation`, on
+multibody by the pose-coordinate assembly's outputs; the secondary's IK with the compensation, the
+software limit of the commands, the bushing channel's delay, F_in, the per-leg controllers, the
+admittance with the run's drift; the plant advanced: the cylinders with their hard stops, or the
+assembly's substeps) is a CasADi function; :class:`models.batched.ChainedFunction` runs it period after period, for every run of
 the batch, in generated C (one call per batch). The numpy loop of :mod:`verify.loop` stays
 the readable reference this one is tested against (tests/verify/test_compiled_loop.py).
 
 What it covers, and what it leaves to the reference. A run takes this path when its model and spec
-have nothing the chain does not model: the rigid-drive plant, the bushing as the force source, a
+have nothing the chain does not model: the rigid-drive or multibody plant, the bushing as the force source, a
 bushing channel without a filter (a delay is modelled), no injected faults, and ``stroke_overrun =
 "end-stop"``. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, whose protective stop
@@ -225,7 +226,7 @@ def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
     now, poses, residual, same_mode = observe(plant_state, inputs[18:30])
     loop_next, u, logic_out = _logic_function(model)(loop_state, inputs, now)
     plant_next, held = advance(plant_state, poses, u)
-    # the outputs in the order of _OUTPUTS: the logic's first seven, then the plant's, then the checks
+    # the outputs in the order of _OUTPUTS: the logic's first eight, then the plant's, then the checks
     outputs = ca.vertcat(logic_out[:66], held, residual, same_mode, logic_out[66:])
     return ca.Function(f"hx_loop_period_{fidelity.replace('-', '_')}", [state, inputs],
                        [ca.vertcat(loop_next, plant_next), outputs], _CSE if sym is ca.SX else {})
@@ -246,12 +247,13 @@ def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
            model.bushing_sensor.delay_samples)
     if key not in _CACHE:
         # the step is fixed by these parameters and by the code that writes it
-        from ..models import pose_dynamics  # noqa: PLC0415
+        from ..models import actuator as actuator_model, dynamics, geometry, pose_dynamics  # noqa: PLC0415
         from ..models import symbolic_kinematics  # noqa: PLC0415
-        from . import faults, rigid_observation  # noqa: PLC0415
+        from . import faults, reduced_plant, rigid_observation  # noqa: PLC0415
 
-        code = b"".join(Path(m.__file__).read_bytes() for m in (sys.modules[__name__], rigid_observation,
-                                                                 pose_dynamics, symbolic_kinematics, faults))
+        modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
+                   dynamics, actuator_model, geometry, faults)
+        code = b"".join(Path(m.__file__).read_bytes() for m in modules)
         _CACHE[key] = ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model, fidelity))
     return _CACHE[key]
 
@@ -300,6 +302,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         plant0 = np.concatenate([plan["p1"], plan["p2"], np.zeros((nr, 12 + 24)), feedforward, load], axis=1)
     state0 = np.concatenate([loop0, plant0], axis=1)
     flat = np.empty((nr, n, chain.output_size))
+    final = np.empty((nr, chain.state_size))
     for run in runs:                         # the drift blocks, discretised once (not thread-safe)
         admittance_sequence(run)
 
@@ -314,7 +317,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
                                                                   plan["f_sync"][:, r])
             seq[i, :, 18:30] = 0.0 if run.leg_step is None else run.leg_step
             seq[i, :, 30:66] = admittance_sequence(run)
-        flat[lo:hi] = chain(state0[lo:hi], seq)[0]
+        flat[lo:hi], final[lo:hi] = chain(state0[lo:hi], seq)
 
     starts = range(0, nr, size)
     if threads > 1 and len(starts) > 1:
@@ -332,7 +335,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     time = np.arange(n) * model.period
     for r, run in enumerate(runs):
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
-              and np.all(np.isfinite(flat[r])) and not np.any(out["frozen"][r] > 0.5)
+              and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
+              and not np.any(out["frozen"][r] > 0.5)
               and not np.any(out["trip"][r] > 0.5))
         if not ok:
             redo.append(r)
@@ -340,13 +344,13 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         log = EndStopLog(1, g.stroke_min, g.stroke_max)
         log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
         f_in = out["f_in"][r]
-        records[r] = RunRecord(
-            run.label, time, out["workpiece"][r], run.workpiece_path, out["err"][r],
-            out["f_mea"][r], f_in, out["q_c"][r], out["force"][r], wall,
+        records[r] = RunRecord(                # copies: a kept record does not hold the whole batch
+            run.label, time, out["workpiece"][r].copy(), run.workpiece_path, out["err"][r].copy(),
+            out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
             {"batch": nr, "fidelity": fidelity, "engine": "compiled", "stroke_events": log.periods(0),
              "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
              "faults_injected": [], "faults_detected": [], "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},
-            None, None, out["p2"][r])
+            None, None, out["p2"][r].copy())
     return records, redo

@@ -1,4 +1,5 @@
-"""The primary-secondary loop of Fig. 4 at the control period, rigid-drive fidelity, batched.
+"""The primary-secondary loop of Fig. 4 at the control period, batched: the numpy reference engine
+(:func:`simulate` runs :mod:`verify.compiled_loop`'s chain instead where it covers the runs).
 
 Primary: q_d -> IK -> leg extensions -> per-leg discrete H-infinity controller -> cylinder.
 Secondary: its planned leg extensions from q_d + Delta q -> FK -> + q_c -> IK -> per-leg
@@ -13,10 +14,12 @@ Two plants behind one loop: ``rigid-drive`` (paper Sect. 4.2: irreversible cylin
 length = home length + cylinder extension (+ U-joint clearance); platform poses by warm-started
 FK; workpiece pose from the primary (welded); leg forces quasi-static (gravity through J^-T), for
 the record and for the clearance model. Many runs advance together: every array has a leading run
-axis and each FK call solves all platforms of all runs at once. ``multibody``: the Pinocchio
-assembly (models.dynamics.DualAssembly) with the servo as a force source, integrated by linearly
-implicit trapezoidal steps (the servo screws and the bushing are the stiff parts; docs/readings.md
-§19). With screws softer than the design's, the cantilevered workpiece rocks on the primary's
+axis and each FK call solves all platforms of all runs at once. ``multibody``: both platforms with
+their legs' bodies, the welded workpiece, the bushing and the servos as force sources, in pose
+coordinates (:mod:`verify.reduced_plant`, docs/readings.md §24); ``multibody-pinocchio``: the same
+assembly as a Pinocchio tree (models.dynamics.DualAssembly), the reference it is tested against. Both
+are integrated by linearly implicit trapezoidal steps (the servo screws and the bushing are the stiff
+parts; docs/readings.md §19). With screws softer than the design's, the cantilevered workpiece rocks on the primary's
 screws and the closed loop diverges; ``hexalign certify`` (the multibody certificate) tells where.
 
 Safety and faults (docs/readings.md §3, §21, §22): with ``stroke_overrun = "end-stop"`` every command
@@ -52,6 +55,7 @@ from .faults import ChannelMonitor, inject, jammed_drives
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
+from ..models.batched import CompilerUnavailable
 from .fidelities import PLANTS
 from .plants import LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
@@ -126,8 +130,8 @@ class _Channels:
 
 ENGINES = ("auto", "compiled", "numpy")
 """How :func:`simulate` runs the loop: ``numpy`` the readable reference loop below, ``compiled`` the
-chain of :mod:`verify.compiled_loop` (rigid-drive runs it covers), ``auto`` the chain where it covers
-the runs and the reference elsewhere."""
+chain of :mod:`verify.compiled_loop` (the rigid-drive and multibody runs it covers), ``auto`` the chain
+where it covers the runs and the reference elsewhere."""
 
 
 def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive",
@@ -136,8 +140,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
     The loop (commands, controllers, admittance, F_in) is the same for every fidelity; the plant
     (``rigid-drive``, ``multibody`` or ``multibody-pinocchio``) turns controller outputs into leg
-    motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): on rigid drives the loop
-    runs compiled where :func:`verify.compiled_loop.compiled_eligible` says it is covered; a run
+    motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): the loop runs compiled where :func:`verify.compiled_loop.compiled_eligible` says it is covered; a run
     whose compiled chain meets an event (an FK failure, a protective stop, a frozen reading) is
     redone by the reference loop, so the records are the reference's in every case. ``threads``:
     how many threads step the compiled chain's chunks of runs.
@@ -151,6 +154,9 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         raise LoopError(f"fidelity must be one of {sorted(PLANTS)}, got {fidelity!r}")
     if engine not in ENGINES:
         raise LoopError(f"engine must be one of {ENGINES}, got {engine!r}")
+    unknown = sorted({r.force_source for r in runs} - {"bushing", "legs"})
+    if unknown:
+        raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
     covered = compiled_covers(model, runs, fidelity)
     if engine == "compiled" and not covered:
         raise LoopError("engine 'compiled' covers rigid-drive and multibody runs with end stops, the bushing as "
@@ -163,7 +169,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     plans = _plans(model, runs)
     try:
         records, redo = simulate_compiled(model, runs, plans, threads, started, fidelity)
-    except (OSError, RuntimeError) as exc:   # no working C compiler: the chain cannot exist
+    except CompilerUnavailable as exc:       # no working C compiler: the chain cannot exist
         if engine == "compiled":
             raise LoopError(f"engine 'compiled' needs a C compiler: {exc}") from exc
         warnings.warn(f"hexalign: the compiled loop is not available ({exc}); using the numpy loop",

@@ -2,8 +2,9 @@
 cylinder commands into leg motion, platform and workpiece poses and the bushing wrench.
 
 ``rigid-drive`` (:class:`RigidDrivePlant`): irreversible cylinders, the cylinder bank of
-:mod:`synthesis.compensation` stepped per leg, poses by batched FK. ``multibody``
-(:class:`MultibodyPlant`): the Pinocchio assembly with the servo as a force source. Both satisfy
+:mod:`synthesis.compensation` stepped per leg, poses by batched FK. ``multibody-pinocchio``
+(:class:`MultibodyPlant`): the Pinocchio assembly with the servo as a force source (the ``multibody``
+fidelity is the same assembly in pose coordinates, :mod:`verify.reduced_plant`). All satisfy
 :class:`Plant`. Every array has a leading run axis R.
 """
 

@@ -124,6 +124,7 @@ def test_calibrate_cli_writes_a_design_that_ik_uses(geometry, tmp_path, capsys):
     (lambda rows: [rows[0], *rows[1:3], rows[3][:2] + ["nan"] + rows[3][3:], *rows[4:]], "row 4, column L3_mm"),
     (lambda rows: [rows[0], *rows[1:3], rows[3][:7] + ["x"] + rows[3][8:], *rows[4:]], "row 4, column y_mm"),
     (lambda rows: rows[:6], "5 measurement rows; calibration needs at least 10"),
+    (lambda rows: [rows[0], rows[1], [""], rows[2][:2] + ["nan"] + rows[2][3:], *rows[3:]], "row 4, column L3_mm"),
     (lambda rows: [rows[0], rows[1][:8] + ["900.0"] + rows[1][9:], *rows[2:]], "row 2: the pose puts leg"),
 ])
 def test_bad_measurement_files_are_clear_errors(geometry, tmp_path, capsys, mutate, message):
@@ -134,7 +135,7 @@ def test_bad_measurement_files_are_clear_errors(geometry, tmp_path, capsys, muta
     rows = [line.split(",") for line in good.read_text().splitlines()]
     assert rows[0] == list(COLUMNS)
     bad = tmp_path / "bad.csv"
-    bad.write_text("\n".join(",".join(r) for r in mutate(rows)) + "\n")
+    bad.write_text("\ufeff" + "\n".join(",".join(r) for r in mutate(rows)) + "\n")   # with a spreadsheet's BOM
     out = tmp_path / "cal.toml"
     assert main(["calibrate", "--platform", "secondary", "--measurements", str(bad), "--out", str(out)]) == 2
     err = capsys.readouterr().err
