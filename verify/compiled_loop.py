@@ -21,6 +21,7 @@ reference would have made, to round-off.
 from __future__ import annotations
 
 import sys
+import threading
 import time as _time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -43,6 +44,7 @@ from .reduced_plant import static_servo_forces
 __all__ = ["compiled_eligible", "simulate_compiled"]
 
 _CACHE: dict[tuple, ChainedFunction] = {}
+_CACHE_LOCK = threading.Lock()
 _CSE = {"cse": True}
 """Common subexpressions eliminated in the generated steps (the rigid period: 22k -> 12k operations)."""
 _CHUNK = 16
@@ -245,17 +247,23 @@ def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
            tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),
            np.asarray(model.bushing_damping).tobytes(), model.clearance, model.internal_force_limit,
            model.bushing_sensor.delay_samples)
-    if key not in _CACHE:
-        # the step is fixed by these parameters and by the code that writes it
-        from ..models import actuator as actuator_model, dynamics, geometry, pose_dynamics  # noqa: PLC0415
-        from ..models import symbolic_kinematics  # noqa: PLC0415
-        from . import faults, reduced_plant, rigid_observation  # noqa: PLC0415
+    with _CACHE_LOCK:                        # one build per key, whichever thread asks first
+        if key not in _CACHE:
+            _CACHE[key] = _build_chain(model, fidelity, key)
+        return _CACHE[key]
 
-        modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
-                   dynamics, actuator_model, geometry, faults)
-        code = b"".join(Path(m.__file__).read_bytes() for m in modules)
-        _CACHE[key] = ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model, fidelity))
-    return _CACHE[key]
+
+def _build_chain(model: LoopModel, fidelity: str, key: tuple) -> ChainedFunction:
+    """The chain looked up on disk by ``key`` and the source of the code that writes it, else built."""
+    # the step is fixed by these parameters and by the code that writes it
+    from ..models import actuator as actuator_model, dynamics, geometry, pose_dynamics  # noqa: PLC0415
+    from ..models import symbolic_kinematics  # noqa: PLC0415
+    from . import faults, reduced_plant, rigid_observation  # noqa: PLC0415
+
+    modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
+               dynamics, actuator_model, geometry, faults)
+    code = b"".join(Path(m.__file__).read_bytes() for m in modules)
+    return ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model, fidelity))
 
 
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
