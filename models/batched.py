@@ -199,6 +199,7 @@ class BatchedFunction:
             sizes = (fn.name(), [fn.nnz_in(i) for i in range(fn.n_in())], [fn.nnz_out(j) for j in range(fn.n_out())])
         assert sizes is not None and (fn is not None or library is not None)
         self.name, self._nnz_in, self._nnz_out = sizes
+        self.library_path = getattr(library, "_name", None)       # where the compiled code is (None: VM)
         self._maps: dict[int, ca.Function] = {}
         self._c = None
         if library is not None:
@@ -225,7 +226,7 @@ class BatchedFunction:
         functions = builder()
         out = cls.build(functions, backend)
         if out and out[0].backend == "compiled":
-            _write_entry(entry, {"library": str(_library_path(_source(functions))),
+            _write_entry(entry, {"library": out[0].library_path,
                                  "functions": [{"name": b.name, "inputs": b._nnz_in, "outputs": b._nnz_out}
                                                for b in out]})
         return out
@@ -285,6 +286,7 @@ class ChainedFunction:
             library = _compile([], (fn,))
         assert library is not None and sizes is not None
         self.name, self.state_size, self.input_size, self.output_size = sizes
+        self.library_path = library._name
         self._c = getattr(library, f"{self.name}_chain")
         self._c.restype = ctypes.c_int
         self._c.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_longlong] * 2
@@ -304,7 +306,7 @@ class ChainedFunction:
                 pass                                      # a stale entry: build afresh
         fn = build()
         out = cls(fn)
-        _write_entry(entry, {"library": str(_library_path(_source([], (fn,)))), "name": out.name,
+        _write_entry(entry, {"library": out.library_path, "name": out.name,
                              "state": out.state_size, "input": out.input_size, "output": out.output_size})
         return out
 

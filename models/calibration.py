@@ -27,6 +27,7 @@ import numpy as np
 
 from .errors import HexalignError
 from .geometry import StewartGeometry, rotation_zyx
+from .symbolic_kinematics import rotation
 
 __all__ = ["LegParameters", "CalibrationResult", "CalibrationError", "predict_readings", "calibrate",
            "identification_jacobian", "suggest_poses", "PARAMETER_NAMES"]
@@ -85,11 +86,7 @@ def predict_readings(params: LegParameters, poses: np.ndarray) -> np.ndarray:
 def _leg_function() -> ca.Function:
     """(theta (7), pose (6), reading) -> (residual, d residual / d theta (1 x 7)) for one leg."""
     theta, pose, reading = ca.SX.sym("theta", 7), ca.SX.sym("pose", 6), ca.SX.sym("reading")
-    cf, sf, ct, st, cp, sp = (ca.cos(pose[3]), ca.sin(pose[3]), ca.cos(pose[4]), ca.sin(pose[4]),
-                              ca.cos(pose[5]), ca.sin(pose[5]))
-    rot = ca.vertcat(ca.horzcat(ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp),
-                     ca.horzcat(ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp),
-                     ca.horzcat(-st, sf * ct, cf * ct))
+    rot = rotation(pose[3:])
     residual = ca.norm_2(ca.mtimes(rot, theta[3:6]) + pose[:3] - theta[:3]) + theta[6] - reading
     return ca.Function("hx_calibration_leg", [theta, pose, reading], [residual, ca.jacobian(residual, theta)])
 

@@ -21,6 +21,7 @@ import numpy as np
 from .batched import BatchedFunction, default_backend
 from .errors import KinematicsError
 from .geometry import StewartGeometry, cross, euler_rate_matrix, rotation_zyx
+from .symbolic_kinematics import lengths as symbolic_lengths
 
 __all__ = [
     "FKResult",
@@ -228,7 +229,7 @@ class _FKFunctions:
     def _functions(self, geometry: StewartGeometry) -> list[ca.Function]:
         q = ca.SX.sym("q", 6)
         lengths = ca.SX.sym("l", 6)
-        residual = self._leg_lengths(geometry, q) - lengths
+        residual = symbolic_lengths(geometry, q) - lengths
         dfdq = ca.jacobian(residual, q)
         err = ca.mmax(ca.fabs(residual))
         det = ca.det(dfdq)
@@ -253,22 +254,6 @@ class _FKFunctions:
                                ca.mmax(ca.fabs(f_next)), denom])
         det_fn = ca.Function("hx_fk_det", [q], [det])
         return [newton, broyden_init, broyden, det_fn]
-
-    @staticmethod
-    def _leg_lengths(geometry: StewartGeometry, q: ca.SX) -> ca.SX:
-        cf, sf = ca.cos(q[3]), ca.sin(q[3])
-        ct, st = ca.cos(q[4]), ca.sin(q[4])
-        cp, sp = ca.cos(q[5]), ca.sin(q[5])
-        rot = ca.vertcat(
-            ca.horzcat(ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp),
-            ca.horzcat(ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp),
-            ca.horzcat(-st, sf * ct, cf * ct))
-        out = []
-        for a, b in zip(geometry.moving_points, geometry.fixed_points):
-            leg = ca.mtimes(rot, ca.DM(a)) + q[:3] - ca.DM(b)
-            out.append(ca.norm_2(leg))
-        return ca.vertcat(*out)
-
 
 _FK_CACHE: dict[tuple[bytes, str], _FKFunctions] = {}
 

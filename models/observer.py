@@ -33,8 +33,8 @@ from .errors import HexalignError
 from .geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
 from .kinematics import forward_kinematics, jacobian
 from .batched import BatchedFunction
-from .pose_dynamics import PlatformInverseDynamics, _rotation
-from .symbolic_kinematics import FK_TOLERANCE, lengths, twist_jacobian, warm_newton
+from .pose_dynamics import PlatformInverseDynamics
+from .symbolic_kinematics import FK_TOLERANCE, lengths, rotation, twist_jacobian, warm_newton
 
 __all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "LinearObserver", "load_wrench_from_forces",
            "linearise_observer"]
@@ -187,7 +187,7 @@ def _update_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, ma
         same_mode.append(mode)
         pose_rate.append(rate)
     p1, p2 = poses
-    rot1 = _rotation(p1[3:])
+    rot1 = rotation(p1[3:])
     centre = ca.DM(workpiece.primary_base) + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))
     resultant = ca.SX.zeros(6)
     for q, base, wrench in zip(poses, (workpiece.primary_base, workpiece.secondary_base), on_platform):

@@ -33,6 +33,7 @@ import numpy as np
 from .batched import BatchedFunction
 from .dynamics import STANDARD_GRAVITY, Masses
 from .geometry import StewartGeometry, WorkpieceGeometry
+from .symbolic_kinematics import euler_rate, rotation, rotation_vector
 
 __all__ = ["PlatformInverseDynamics", "AssemblyStepper", "LEG_RADIUS", "PLATFORM_THICKNESS"]
 
@@ -40,24 +41,6 @@ LEG_RADIUS = 0.02
 """Radius (m) of the cylinder and rod bodies (as in :func:`models.dynamics._rod_inertia`)."""
 PLATFORM_THICKNESS = 0.02
 """Thickness (m) of the moving platform's disc (as in :func:`models.dynamics._add_platform_body`)."""
-
-
-def _rotation(angles: ca.SX) -> ca.SX:
-    """Rz(psi) Ry(theta) Rx(phi) of eq. (1), symbolic."""
-    cf, sf = ca.cos(angles[0]), ca.sin(angles[0])
-    ct, st = ca.cos(angles[1]), ca.sin(angles[1])
-    cp, sp = ca.cos(angles[2]), ca.sin(angles[2])
-    return ca.vertcat(
-        ca.horzcat(ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp),
-        ca.horzcat(ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp),
-        ca.horzcat(-st, sf * ct, cf * ct))
-
-
-def _euler_rate(angles: ca.SX) -> ca.SX:
-    """E with omega (fixed axes) = E (phi', theta', psi'), symbolic."""
-    ct, st = ca.cos(angles[1]), ca.sin(angles[1])
-    cp, sp = ca.cos(angles[2]), ca.sin(angles[2])
-    return ca.vertcat(ca.horzcat(ct * cp, -sp, 0), ca.horzcat(ct * sp, cp, 0), ca.horzcat(-st, 0, 1))
 
 
 def _leg_frame(direction: np.ndarray) -> np.ndarray:
@@ -94,12 +77,12 @@ class _Platform:
     def __init__(self, geometry: StewartGeometry, masses: Masses, q: ca.SX, qd: ca.SX) -> None:
         from .geometry import rotation_zyx  # noqa: PLC0415
 
-        rot = _rotation(q[3:])
+        rot = rotation(q[3:])
         home, home_length = geometry.home_pose, geometry.home_lengths
         rot_home = rotation_zyx(home[3:])
         radius = float(np.linalg.norm(geometry.moving_points[0, :2]))
         # the moving platform: a disc centred at {P}'s origin
-        self.bodies = [_Body(masses.platform, q[:3], ca.mtimes(_euler_rate(q[3:]), qd[3:]),
+        self.bodies = [_Body(masses.platform, q[:3], ca.mtimes(euler_rate(q[3:]), qd[3:]),
                              _axisymmetric(masses.platform, radius, PLATFORM_THICKNESS, rot[:, 2]))]
         lengths = []
         for i in range(6):
@@ -152,7 +135,7 @@ def _mass_matrix(bodies: list[_Body], q: ca.SX, qd: ca.SX) -> ca.SX:
 
 def _wrench_force(q: ca.SX, wrench: ca.SX) -> ca.SX:
     """Generalised force (6,) of a wrench (force, moment; {B} axes) at the platform origin."""
-    return ca.vertcat(wrench[:3], ca.mtimes(_euler_rate(q[3:]).T, wrench[3:]))
+    return ca.vertcat(wrench[:3], ca.mtimes(euler_rate(q[3:]).T, wrench[3:]))
 
 
 _CACHE: dict[tuple, Any] = {}
@@ -281,14 +264,7 @@ class AssemblyStepper:
         # the bushing: pose and twist of the secondary {P} relative to the workpiece's attachment frame
         origin2 = base2 + q2[:3]
         attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment))
-        rel_rot = ca.mtimes(rot1.T, rot2)
-        vee = 0.5 * ca.vertcat(rel_rot[2, 1] - rel_rot[1, 2], rel_rot[0, 2] - rel_rot[2, 0],
-                               rel_rot[1, 0] - rel_rot[0, 1])
-        sin2 = ca.dot(vee, vee)
-        # angle / sin(angle) with sin = |vee| (angles below 90 degrees; the series below 1e-4 rad)
-        safe = ca.fmax(sin2, 1e-8)
-        factor = ca.if_else(sin2 < 1e-8, 1 + sin2 / 6 + 3 * sin2**2 / 40, ca.asin(ca.sqrt(safe)) / ca.sqrt(safe))
-        delta = ca.vertcat(ca.mtimes(rot1.T, origin2 - attachment), vee * factor)
+        delta = ca.vertcat(ca.mtimes(rot1.T, origin2 - attachment), rotation_vector(ca.mtimes(rot1.T, rot2)))
         centre_rate = ca.jtimes(centre, q, v)
         point_rate = centre_rate + ca.cross(omega1, origin2 - centre)   # workpiece point at the secondary's origin
         twist = ca.vertcat(ca.mtimes(rot1.T, v2[:3] - point_rate), ca.mtimes(rot1.T, omega2 - omega1))

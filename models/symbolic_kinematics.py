@@ -1,15 +1,17 @@
 """Stewart kinematics as CasADi (SX) expressions, for the compiled functions that need them inside a
-larger step: leg lengths, the Jacobian of eq. (3), and Newton's FK from a warm start with its checks
-(the same rules as :func:`models.kinematics.forward_kinematics`)."""
+larger step: the rotation of eq. (1), its Euler-rate matrix and rotation vector, leg lengths, the
+Jacobian of eq. (3), and Newton's FK from a warm start with its checks (the same rules as
+:func:`models.kinematics.forward_kinematics`). The numpy twins are in :mod:`models.geometry` and
+:mod:`models.coupling`."""
 
 from __future__ import annotations
 
 import casadi as ca
 
 from .geometry import StewartGeometry
-from .pose_dynamics import _rotation
 
-__all__ = ["FK_TOLERANCE", "NEWTON_ITERATIONS", "lengths", "twist_jacobian", "warm_newton"]
+__all__ = ["FK_TOLERANCE", "NEWTON_ITERATIONS", "rotation", "euler_rate", "rotation_vector", "lengths",
+           "twist_jacobian", "warm_newton"]
 
 FK_TOLERANCE = 1.0e-12
 """Largest leg-length residual (m) of an accepted pose, as :func:`models.kinematics.forward_kinematics`."""
@@ -18,9 +20,35 @@ NEWTON_ITERATIONS = 3
 1 ms period; Newton's quadratic convergence takes that to ~1e-8 m, then ~1e-16 m (round-off)."""
 
 
+def rotation(angles: ca.SX) -> ca.SX:
+    """Rz(psi) Ry(theta) Rx(phi) of eq. (1) (as :func:`models.geometry.rotation_zyx`)."""
+    cf, sf = ca.cos(angles[0]), ca.sin(angles[0])
+    ct, st = ca.cos(angles[1]), ca.sin(angles[1])
+    cp, sp = ca.cos(angles[2]), ca.sin(angles[2])
+    return ca.vertcat(
+        ca.horzcat(ct * cp, -cf * sp + sf * st * cp, sf * sp + cf * st * cp),
+        ca.horzcat(ct * sp, cf * cp + sf * st * sp, -sf * cp + cf * st * sp),
+        ca.horzcat(-st, sf * ct, cf * ct))
+
+
+def euler_rate(angles: ca.SX) -> ca.SX:
+    """E with omega (fixed axes) = E (phi', theta', psi') (as :func:`models.geometry.euler_rate_matrix`)."""
+    ct, st = ca.cos(angles[1]), ca.sin(angles[1])
+    cp, sp = ca.cos(angles[2]), ca.sin(angles[2])
+    return ca.vertcat(ca.horzcat(ct * cp, -sp, 0), ca.horzcat(ct * sp, cp, 0), ca.horzcat(-st, 0, 1))
+
+
+def rotation_vector(rot: ca.SX) -> ca.SX:
+    """Rotation vector of a rotation matrix (as :func:`models.coupling.rotation_vector`)."""
+    vee = 0.5 * ca.vertcat(rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1])
+    sin = ca.norm_2(vee)
+    cos = 0.5 * (ca.trace(rot) - 1.0)
+    return vee * ca.if_else(sin > 1e-12, ca.atan2(sin, cos) / ca.fmax(sin, 1e-12), 1.0)
+
+
 def _legs(geometry: StewartGeometry, q: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Leg vectors (6 x 3) from b_i to the platform points and the arms R a_i (6 x 3), {B}."""
-    rot = _rotation(q[3:])
+    rot = rotation(q[3:])
     arms = ca.mtimes(ca.DM(geometry.moving_points), rot.T)
     legs = arms + ca.repmat(q[:3].T, 6, 1) - ca.DM(geometry.fixed_points)
     return legs, arms

@@ -31,13 +31,13 @@ import casadi as ca
 import numpy as np
 
 from ..models.batched import ChainedFunction
-from ..models.pose_dynamics import AssemblyStepper, _euler_rate, _rotation
+from ..models.pose_dynamics import AssemblyStepper
 from ..synthesis.compensation import AdmittanceBlock
 from .endstops import END_STOP, EndStopLog
 from .faults import FROZEN_SAMPLES
 from .model import LoopModel, RunSpec
 from .record import RunRecord
-from ..models.symbolic_kinematics import FK_TOLERANCE, lengths
+from ..models.symbolic_kinematics import FK_TOLERANCE, euler_rate, lengths, rotation
 from .rigid_observation import observation_function
 from .reduced_plant import static_servo_forces
 
@@ -141,8 +141,8 @@ def _logic_function(model: LoopModel) -> ca.Function:
     trip = adm * (ca.norm_2(drive[:3]) > limit)
     # the bushing map T(p2) (synthesis.compensation.bushing_map): F = T^T drive
     p2 = seen["p2"]
-    rot_t = _rotation(p2[3:]).T
-    gen_force = ca.vertcat(ca.mtimes(rot_t.T, drive[:3]), ca.mtimes(ca.mtimes(rot_t, _euler_rate(p2[3:])).T, drive[3:]))
+    rot_t = rotation(p2[3:]).T
+    gen_force = ca.vertcat(ca.mtimes(rot_t.T, drive[:3]), ca.mtimes(ca.mtimes(rot_t, euler_rate(p2[3:])).T, drive[3:]))
     # the per-leg controllers, u = C x + D e, x+ = A x + B e
     err = cmd - ext
     xk = ca.reshape(parts["xk"], nk, 12)
@@ -284,19 +284,20 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     chain = _chain(model, fidelity)
     blocks: dict[tuple, np.ndarray] = {}
 
-    def admittance_sequence(run: RunSpec) -> np.ndarray:
-        """The run's admittance block per period (N, 36): its drift schedule's factors at each period."""
+    def drift_table(run: RunSpec) -> tuple[np.ndarray, np.ndarray]:
+        """The run's switch periods and its admittance blocks (36 numbers each), nominal first."""
         if run.drift is None:
             steps, factors = np.zeros(1, dtype=int), np.ones((1, 3))
         else:
             steps, factors = np.concatenate([[-1], run.drift.steps]), np.vstack([np.ones(3), run.drift.factors])
-        table = []
         for f in factors:
             if tuple(f) not in blocks:
                 block = AdmittanceBlock.from_gains(model.gains.scaled(*f), model.period)
                 blocks[tuple(f)] = _admittance_axes(block.a, block.b)
-            table.append(blocks[tuple(f)])
-        return np.asarray(table)[np.searchsorted(steps, np.arange(n), side="right") - 1]
+        return steps, np.array([blocks[tuple(f)] for f in factors])
+
+    # discretised here, once, before any thread (the block cache is a plain dict)
+    tables = [drift_table(run) for run in runs]
 
     use_adm = np.array([[float(r.admittance)] for r in runs])
     loop0 = np.concatenate([np.zeros((nr, 12 * ctrl_order + 12 + 6 * delay + 6 + 12 + 1)), use_adm, np.ones((nr, 1))],
@@ -311,9 +312,6 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     state0 = np.concatenate([loop0, plant0], axis=1)
     flat = np.empty((nr, n, chain.output_size))
     final = np.empty((nr, chain.state_size))
-    for run in runs:                         # the drift blocks, discretised once (not thread-safe)
-        admittance_sequence(run)
-
     size = min(_CHUNK, -(-nr // max(threads, 1)))     # every thread gets work, at most _CHUNK runs a chunk
 
     def chunk(lo: int) -> None:              # the inputs a chunk of runs at a time (memory)
@@ -324,7 +322,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             seq[i, :, 0:6], seq[i, :, 6:12], seq[i, :, 12:18] = (plan["l1_cmd"][:, r], plan["p2_cmd_plan"][:, r],
                                                                   plan["f_sync"][:, r])
             seq[i, :, 18:30] = 0.0 if run.leg_step is None else run.leg_step
-            seq[i, :, 30:66] = admittance_sequence(run)
+            steps, table = tables[r]          # each period's block: the schedule's factors there
+            seq[i, :, 30:66] = table[np.searchsorted(steps, np.arange(n), side="right") - 1]
         flat[lo:hi], final[lo:hi] = chain(state0[lo:hi], seq)
 
     starts = range(0, nr, size)

@@ -20,20 +20,11 @@ import numpy as np
 from ..models.batched import BatchedFunction
 from ..models.dynamics import STANDARD_GRAVITY
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
-from ..models.pose_dynamics import _rotation
-from ..models.symbolic_kinematics import FK_TOLERANCE, twist_jacobian, warm_newton
+from ..models.symbolic_kinematics import FK_TOLERANCE, rotation, rotation_vector, twist_jacobian, warm_newton
 
 __all__ = ["RigidObservation", "observation_function", "FK_TOLERANCE"]
 
 _CACHE: dict[tuple, BatchedFunction] = {}
-
-
-def _rotation_vector(rot: ca.SX) -> ca.SX:
-    """Rotation vector of a rotation matrix (angles below 90 degrees), as models.coupling.rotation_vector."""
-    vee = 0.5 * ca.vertcat(rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1])
-    sin = ca.norm_2(vee)
-    cos = 0.5 * (ca.trace(rot) - 1.0)
-    return vee * ca.if_else(sin > 1e-12, ca.atan2(sin, cos) / ca.fmax(sin, 1e-12), 1.0)
 
 
 class RigidObservation:
@@ -80,11 +71,11 @@ def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry
         residual.append(res)
         same_mode.append(mode)
     p1, p2 = poses
-    rot1, rot2 = _rotation(p1[3:]), _rotation(p2[3:])
+    rot1, rot2 = rotation(p1[3:]), rotation(p2[3:])
     base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)
     centre = base1 + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))   # {W}
     attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment)) - base2   # in {B2}
-    delta = ca.vertcat(ca.mtimes(rot1.T, p2[:3] - attachment), _rotation_vector(ca.mtimes(rot1.T, rot2)))
+    delta = ca.vertcat(ca.mtimes(rot1.T, p2[:3] - attachment), rotation_vector(ca.mtimes(rot1.T, rot2)))
     tw1 = ca.solve(twist_jacobian(geometry, p1), rate[:6])
     tw2 = ca.solve(twist_jacobian(geometry, p2), rate[6:])
     arm = attachment + base2 - (p1[:3] + base1)
