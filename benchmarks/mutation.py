@@ -41,7 +41,7 @@ MUTANTS = (
            "sup_worst = None if sup is None else np.max(sup, axis=0)",
            ("tests/app/test_result_schemas.py", "-k", "mean_and_worst"),
            "the campaign's worst seed is the best one"),
-    Mutant("drift-ignored", "verify/loop.py", "        _follow_drift(model, runs, k, admittance, factors_now)\n", "",
+    Mutant("drift-ignored", "verify/loop.py", "        _follow_drift(model, runs, k, admittance, factors_now, primary)\n", "",
            ("tests/verify/test_loop.py", "tests/verify/test_compiled_loop.py", "-k",
             "drift_schedule_switches or condition_1"),
            "the drift schedule never reaches the numpy loop's admittance"),
@@ -179,6 +179,19 @@ MUTANTS = (
            'at_rate = design.position_route == "at-control-rate"', "at_rate = False",
            ("tests/synthesis/test_position_route.py",),
            "the design's synthesis route is ignored (always the continuous one)"),
+    Mutant("shared-reaction-sign", "verify/loop.py",
+           "primary.step(xa1, -drive)", "primary.step(xa1, drive)",
+           ("tests/verify/test_shared_impedance.py", "-k", "stiffness_share"),
+           "in shared impedance the primary's admittance is driven by the bushing wrench, not its reaction"),
+    Mutant("prediction-ignored", "verify/loop.py",
+           "            drive = prediction.correct(k, drive, z_now)\n", "",
+           ("tests/verify/test_shared_impedance.py", "-k", "bare_loop_cannot"),
+           "the time-domain loop leaves the wrench prediction out"),
+    Mutant("certificate-prediction-sign", "synthesis/multibody_certificate.py",
+           "wrench = wrench - parts.prediction[:, None] * (z - oldest)",
+           "wrench = wrench + parts.prediction[:, None] * (z - oldest)",
+           ("tests/verify/test_shared_impedance.py", "-k", "bare_loop_cannot"),
+           "the multibody certificate's wrench prediction has the wrong sign"),
 )
 
 

@@ -25,7 +25,8 @@ from ..verify.faults import LegJam, SensorFault
 from ..verify.loop import LoopModel
 from .spec import ActuatorSpec, Design, SensorsSpec, stewart_geometry, workpiece_geometry
 
-__all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains"]
+__all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains",
+           "primary_gains"]
 
 
 def masses(design: Design) -> Masses:
@@ -74,6 +75,10 @@ class Cell:
         N: an internal force magnitude above it trips the protective stop (None: no protective stop).
     protective_stop_time : float
         s from a protective stop's trip to rest on the path.
+    primary_gains : AdmittanceGains or None
+        Shared impedance: the primary's admittance on the bushing's axes (None: primary-secondary).
+    wrench_prediction : bool
+        The admittances read the wrench predicted over the channel's delay (docs/readings.md §29).
     """
 
     geometry: StewartGeometry
@@ -92,6 +97,13 @@ class Cell:
     faults: tuple[SensorFault | LegJam, ...] = ()
     internal_force_limit: float | None = None
     protective_stop_time: float = 0.02
+    primary_gains: AdmittanceGains | None = None
+    wrench_prediction: bool = False
+
+    @property
+    def shared(self) -> bool:
+        """Whether both platforms comply (shared impedance)."""
+        return self.primary_gains is not None
 
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
@@ -115,6 +127,11 @@ class Cell:
             multibody certificate does).
         """
         sensor = self.sensors.bushing
+        if self.shared or (self.wrench_prediction and sensor.delay_samples):
+            what = "shared impedance" if self.shared else "the wrench prediction"
+            raise SensorError(f"{self.source}: {what} is not in the rigid-drive loop model (the secondary's "
+                              "loop alone): certify on the multibody linearisation (hexalign certify, its default "
+                              "fidelity)")
         if sensor.filter_order:
             raise SensorError(f"{self.source}: the bushing sensor's filter ({sensor.describe()}) is not in the rigid-drive "
                               "loop model: certify on the multibody linearisation (hexalign certify, its default "
@@ -130,7 +147,7 @@ class Cell:
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
                                self.clearance, self.stroke_overrun, self.multibody_substeps,
                                self.sensors.bushing, self.sensors.legs, self.faults, self.internal_force_limit,
-                               self.protective_stop_time)
+                               self.protective_stop_time, self.primary_gains, self.wrench_prediction)
 
 
 def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
@@ -154,15 +171,22 @@ def position_problem(design: Design) -> tuple[ct.TransferFunction, ...]:
     return (cylinder_transfer_function(design.actuator), *weights(design))
 
 
+def primary_gains(design: Design) -> AdmittanceGains | None:
+    """The primary's admittance on the bushing's axes in shared mode (SI), None in primary-secondary."""
+    a = design.admittance
+    return AdmittanceGains(*a.primary) if a.shared else None
+
+
 def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
-    """The cell of ``design`` (``gains``: other admittance gains than the design's)."""
+    """The cell of ``design`` (``gains``: other admittance gains than the design's, the secondary's)."""
     return Cell(stewart_geometry(design), workpiece_geometry(design), masses(design),
                 gains if gains is not None else admittance_gains(design), design.actuator,
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
                 design.simulation.control_period, design.disturbances.clearance.radial_clearance,
                 design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors,
                 str(design.source), design.faults, design.acceptance.internal_force_limit,
-                design.simulation.stop_time)
+                design.simulation.stop_time, primary_gains(design),
+                design.admittance.delay_compensation == "wrench-prediction")
 
 
 def build_plan(design: Design) -> CampaignPlan:

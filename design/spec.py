@@ -25,8 +25,12 @@ from ..models.kinematics import inverse_kinematics, require_well_conditioned, re
 
 # the position controller's synthesis routes; the first is the default
 POSITION_ROUTES = ("at-control-rate", "continuous-tustin")
+# who complies with the internal wrench (docs/readings.md §29); the first is the default
+ADMITTANCE_MODES = ("primary-secondary", "shared")
+# what the admittance does about the wrench channel's delay; the first is the default
+DELAY_COMPENSATIONS = ("none", "wrench-prediction")
 
-__all__ = ["POSITION_ROUTES", "Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
+__all__ = ["POSITION_ROUTES", "ADMITTANCE_MODES", "DELAY_COMPENSATIONS", "Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
            "SensorsSpec", "CalibrationSpec", "platform_geometry"]
 
 BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
@@ -89,6 +93,18 @@ SCHEMA = Table((
         F("force_source", kind="str", choices=("bushing", "legs")),
         F("leg_force_noise_fraction", bound="nonneg"),
         F("leg_force_noise_seed", kind="int", bound="nonneg"),
+        F("mode", kind="str", choices=ADMITTANCE_MODES, required=False),
+        F("delay_compensation", kind="str", choices=DELAY_COMPENSATIONS, required=False),
+        # shared impedance: the primary's admittance on the bushing's axes (optional; mode = "shared"
+        # needs it, and a primary-secondary design that has it is compared with its shared twin)
+        ("shared", Table((
+            F("mass_translation", "N_s2_per_mm", **_VEC_POS),
+            F("mass_rotation", "N_mm_s2_per_rad", **_VEC_POS),
+            F("damping_translation", "N_s_per_mm", **_VEC_POS),
+            F("damping_rotation", "N_mm_s_per_rad", **_VEC_POS),
+            F("stiffness_translation", "N_per_mm", **_VEC_POS),
+            F("stiffness_rotation", "N_mm_per_rad", **_VEC_POS),
+        ), required=False)),
     ))),
     ("bushing", Table((
         F("stiffness_translation", "N_per_mm", **_VEC_POS),
@@ -259,7 +275,10 @@ class AdmittanceSpec:
     """Diagonal admittance of eq. (19) in SI, axes (x, y, z, phi, theta, psi).
 
     ``mass`` in kg and kg*m^2/rad, ``damping`` in N*s/m and N*m*s/rad,
-    ``stiffness`` in N/m and N*m/rad, ``desired_wrench`` F_d in N and N*m; all (6,).
+    ``stiffness`` in N/m and N*m/rad, ``desired_wrench`` F_d in N and N*m; all (6,): the
+    secondary's. ``mode``: :data:`ADMITTANCE_MODES`; ``primary``: the primary's (mass, damping,
+    stiffness) on the bushing's axes for shared impedance (``[admittance.shared]``), or None;
+    ``delay_compensation``: :data:`DELAY_COMPENSATIONS`.
     """
 
     mass: np.ndarray
@@ -269,6 +288,14 @@ class AdmittanceSpec:
     force_source: str
     leg_force_noise_fraction: float = 0.0
     leg_force_noise_seed: int = 0
+    mode: str = ADMITTANCE_MODES[0]
+    delay_compensation: str = DELAY_COMPENSATIONS[0]
+    primary: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def shared(self) -> bool:
+        """Whether both platforms comply (shared impedance)."""
+        return self.mode == "shared"
 
 
 @dataclass(frozen=True)
@@ -476,7 +503,12 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
             desired_wrench=_arr(ad["desired_force"] + ad["desired_moment"]),
             force_source=ad["force_source"],
             leg_force_noise_fraction=ad["leg_force_noise_fraction"],
-            leg_force_noise_seed=ad["leg_force_noise_seed"]),
+            leg_force_noise_seed=ad["leg_force_noise_seed"],
+            mode=ad["mode"] or ADMITTANCE_MODES[0],
+            delay_compensation=ad["delay_compensation"] or DELAY_COMPENSATIONS[0],
+            primary=None if ad["shared"] is None else tuple(
+                _arr(ad["shared"][f"{q}_translation"] + ad["shared"][f"{q}_rotation"])
+                for q in ("mass", "damping", "stiffness"))),
         bushing=BushingSpec(
             stiffness=_arr(bu["stiffness_translation"] + bu["stiffness_rotation"]),
             damping=_arr(bu["damping_translation"] + bu["damping_rotation"]),
@@ -605,8 +637,32 @@ def _check_consistency(d: Design) -> None:
             raise DesignError(f"{src}: [weights.{name}] denominator_coeffs is all zeros; "
                               "give a non-zero denominator")
     _check_ranges(d)
+    _check_shared(d)
     _check_targets(d)
     _check_calibration(d)
+
+
+def _check_shared(d: Design) -> None:
+    """Shared impedance needs the primary's gains, and the primary is the stiffer platform: its
+    stiffness and damping at least the secondary's on every axis."""
+    ad = d.admittance
+    if ad.shared and ad.primary is None:
+        raise DesignError(f"{d.source}: [admittance] mode = \"shared\" needs the primary's gains: add an "
+                          "[admittance.shared] table (mass, damping and stiffness on the bushing's axes), or set "
+                          "mode = \"primary-secondary\"")
+    if ad.primary is None:
+        return
+    _, damping, stiffness = ad.primary
+    axes = ("x", "y", "z", "phi", "theta", "psi")
+    for name, primary, secondary in (("stiffness", stiffness, ad.stiffness), ("damping", damping, ad.damping)):
+        soft = np.flatnonzero(primary < secondary)
+        if soft.size:
+            i = int(soft[0])
+            units = {"stiffness": ("N_per_mm", "N_mm_per_rad"), "damping": ("N_s_per_mm", "N_mm_s_per_rad")}[name]
+            key = f"{name}_translation_{units[0]}" if i < 3 else f"{name}_rotation_{units[1]}"
+            raise DesignError(f"{d.source}: [admittance.shared] {key}: the primary's {name} on axis {axes[i]} is "
+                              f"below the secondary's ([admittance] {key}); in shared impedance the primary is "
+                              "the stiffer platform: raise it to at least the secondary's")
 
 
 def _check_calibration(d: Design) -> None:

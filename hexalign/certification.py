@@ -13,6 +13,7 @@ irreversible drives), as the simulation's ``rigid-drive`` plant does.
 
 from __future__ import annotations
 
+import time
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -32,11 +33,12 @@ from .models.kinematics import inverse_kinematics, pose_jacobian
 from .models.linear_assembly import LinearisationError, body_energy_shares, linearise_assembly
 from .models.observer import linearise_observer
 from .models.sensors import SensorSpec
-from .synthesis.compensation import bushing_map
+from .synthesis.compensation import PrimaryCompliance, bushing_map, primary_bushing_map
 from .synthesis.multibody_certificate import MultibodyLoopParts, certify_multibody, max_multibody_delay
 from .verify.files import POSE_AXES, JsonResult, keyed
+from .verify.pools import process_pool
 
-__all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "CertificationError", "COVERS",
+__all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "CertificationError", "COVERS",
            "FIDELITIES"]
 
 # what the certificates model, said in every verdict
@@ -196,6 +198,10 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         raise CertificationError(f"certify: along must be >= 1, got {along}")
     if delay_limit < 0:
         raise CertificationError(f"certify: delay_limit must be >= 0, got {delay_limit}")
+    if fidelity == "rigid-drive" and design.admittance.shared:
+        raise CertificationError(f"certify: {design.source} uses shared impedance ([admittance] mode = \"shared\"), "
+                                 "which the rigid-drive loop (the secondary's alone) does not model; certify it on "
+                                 "the multibody linearisation (--fidelity multibody, the default)")
     controller = discrete_controller(design, controller)
     drift = design.disturbances.drift.fraction if drift is None else drift
     if fidelity == "multibody":
@@ -237,7 +243,13 @@ def _covers(design: Design, fidelity: str) -> str:
                    "the admittance (the multibody certificate covers the observer)" if legs else ""))
         return COVERS[fidelity] + note
     source = "the leg-force observer on the legs' axial force sensors" if legs else "the bushing's force/torque sensor"
-    return f"{COVERS[fidelity]}; here the admittance is driven by {source}: {sensor.describe()}"
+    ad = design.admittance
+    mode = ("shared impedance (both platforms comply, the primary on the bushing's axes)" if ad.shared else
+            "primary-secondary (the secondary complies)")
+    compensation = ("; the wrench the admittances read is predicted over the channel's delay (wrench prediction)"
+                    if ad.delay_compensation == "wrench-prediction" else "")
+    return (f"{COVERS[fidelity]}; here the admittance is driven by {source}: {sensor.describe()}; mode: {mode}"
+            f"{compensation}")
 
 
 def loads_used(design: Design) -> dict[str, float]:
@@ -292,10 +304,49 @@ class MultibodyCell:
             extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths for p in (p1, p2)])
             observer = linearise_observer(g, cell.workpiece, cell.masses, cell.period, extensions,
                                           static_actuator_forces(self.single, cell.workpiece, p1, p2, mass))
+        primary = None if cell.primary_gains is None else PrimaryCompliance(
+            cell.primary_gains, pose_jacobian(cell.geometry, p1), primary_bushing_map(p1, cell.workpiece.bushing_attachment))
         parts = MultibodyLoopParts.sample(lin, self.controller, cell.gains, cell.period,
                                           pose_jacobian(cell.geometry, p2), bushing_map(p2),
-                                          sensor=self.sensor, observer=observer)
+                                          sensor=self.sensor, observer=observer, primary=primary,
+                                          prediction=cell.bushing_stiffness if cell.wrench_prediction else None)
         return parts, _describe(asm, lin)
+
+
+def _load_delay_margin(args: tuple[Any, ...]) -> tuple[int, int, Certificate | None]:
+    design, matrices, dt, load, limit = args
+    # python-control systems do not pickle: a worker rebuilds the controller from its matrices
+    mb = MultibodyCell(design, ct.ss(*matrices, dt), None)
+    return max_multibody_delay(mb.parts(load, mb.cell.workpiece.home_pose, "at home")[0], 0.0, limit=limit)
+
+
+def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit: int = 40,
+                 workers: int = 1) -> dict[str, Any]:
+    """The multibody delay margin of ``design`` alone (no other certificate): the most extra samples of
+    wrench delay certified at every delay up to it, at home, nominal gains, every load of the design
+    (the least of them), with the stable boundary it is measured against; the loads on ``workers``
+    processes.
+
+    Returns
+    -------
+    dict
+        ``certified_samples``, ``stable_samples`` (int; ``limit`` when the search ended there),
+        ``limit``, ``first_failure`` (the first failing certificate's reason, or ""), ``wall_s``.
+    """
+    if limit < 0:
+        raise CertificationError(f"delay_margin: limit must be >= 0, got {limit}")
+    start = time.perf_counter()
+    controller = discrete_controller(design, controller)
+    matrices = tuple(np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D))
+    jobs = [(design, matrices, controller.dt, load, limit) for load in loads_used(design)]
+    if workers > 1 and len(jobs) > 1:
+        with process_pool(min(workers, len(jobs))) as pool:
+            margins = list(pool.map(_load_delay_margin, jobs))
+    else:
+        margins = [_load_delay_margin(job) for job in jobs]
+    failing = next((m[2].reason for m in sorted(margins, key=lambda m: m[0]) if m[2] is not None), "")
+    return {"certified_samples": min(m[0] for m in margins), "stable_samples": min(m[1] for m in margins),
+            "limit": limit, "first_failure": failing, "wall_s": time.perf_counter() - start}
 
 
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
@@ -331,6 +382,10 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
                for c in (v.nominal, v.robust) if not c.certified]
     passivity = certify_passivity(mb.cell.gains, drift)
     reasons += [f"passivity: {passivity.reason}"] if not passivity.certified else []
+    if mb.cell.primary_gains is not None:
+        primary_passivity = certify_passivity(mb.cell.primary_gains, drift)
+        reasons += [f"passivity of the primary's admittance: {primary_passivity.reason}"] \
+            if not primary_passivity.certified else []
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, worst.robust.decay_rate, "; ".join(reasons), drift, found_drift,
                                found_delay, worst.nominal, worst.robust, passivity, tuple(verdicts),

@@ -2,7 +2,8 @@
 
 kinematic study of the targets -> re-identification of the cylinder -> H-infinity synthesis
 (:func:`hexalign.synthesize`) -> certificates (:func:`hexalign.certify`) -> the nine-condition
-campaign on both plants (rigid drives, multibody) -> beyond the paper (observer, certified tuning, delay margins) -> figures and the report.
+campaign on both plants (rigid drives, multibody) -> beyond the paper (observer, certified tuning, delay margins,
+the admittance modes side by side) -> figures and the report.
 
 The kinematic study: for every target of the design, both platforms' leg extensions, stroke margins
 and Jacobian conditioning at the target; forward kinematics of the target's leg lengths from home by
@@ -23,6 +24,7 @@ from .certification import certify
 from .stability import stability_map
 from .design.spec import Design
 from .extensions import run_extensions
+from .modes import mode_study
 from .models.actuator import identify_actuator, step_response
 from .design.cell import build_cell, build_plan, position_problem
 from .models.geometry import StewartGeometry
@@ -253,6 +255,10 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     structured, pid_controller = pid_study(design, position)
     observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
                                                               delay_limit)
+    say("admittance modes side by side: primary-secondary and shared impedance (campaign, multibody certificates, "
+        "delay margins)")
+    modes = mode_study(design, controller, seeds, workers, base=(campaign, certification), delay_limit=delay_limit,
+                       say=say)
     say("figure runs and report")
     figs = figure_runs(design, controller)
     G, W1, W2, W3 = position_problem(design)
@@ -280,7 +286,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         kinematics, identification, position, certification, campaign, observer, tuning, delay,
         {"condition": figs["condition"], "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]},
         time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap,
-        structured=structured, multibody_campaign=multibody)
+        structured=structured, multibody_campaign=multibody, modes=modes)
     files = [atomic_write_text(out / "results.json", result.to_json())]
     files += write_report(out, report_markdown(design, result), images, f"hexalign report: {design.name}")
     if tuning.written:

@@ -43,6 +43,7 @@ class ReproduceResult(JsonResult):
     stability_map: StabilityMap | None = None
     structured: dict[str, Any] | None = None
     multibody_campaign: CampaignSummary | None = None
+    modes: dict[str, Any] | None = None
 
     @property
     def accepted(self) -> bool:
@@ -60,5 +61,5 @@ class ReproduceResult(JsonResult):
                 "campaign": self.campaign.to_dict(),
                 "campaign_multibody": self.multibody_campaign.to_dict() if self.multibody_campaign else None,
                 "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay,
-                               "structured_pid": self.structured},
+                               "structured_pid": self.structured, "admittance_modes": self.modes},
                 "figure_runs": self.figure_runs, "wall_s": self.wall}

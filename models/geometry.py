@@ -273,6 +273,14 @@ class WorkpieceGeometry:
             out.append(transform_to_pose(t_base_inv @ t_wp @ t_att))
         return out[0], out[1]
 
+    @property
+    def bushing_attachment(self) -> np.ndarray:
+        """X (4, 4): the bushing's attachment frame (where the secondary's {P} sits when the bushing
+        is relaxed) in the primary's {P}, m; the workpiece is welded to the primary, so X is fixed."""
+        x = np.eye(4)
+        x[:3, 3] = self.secondary_attachment - self.primary_attachment
+        return x
+
     def workpiece_pose_from_primary(self, primary_pose: np.ndarray) -> np.ndarray:
         """Workpiece pose (..., 6) in {W} from the primary's {P} pose (..., 6) in its {B}."""
         t_base = np.eye(4)

@@ -32,7 +32,7 @@ from ..models.geometry import euler_rate_matrix, rotation_zyx
 from .admittance import AdmittanceGains, admittance_axes_discrete
 
 __all__ = ["AdmittanceBlock", "AdmittanceBank", "ControllerBank", "CylinderBank", "BushingBlock", "WrenchDelay", "SampledLoop",
-           "sampled_loop", "bushing_map"]
+           "sampled_loop", "bushing_map", "primary_bushing_map", "PrimaryCompliance"]
 
 
 def _bank(matrix: np.ndarray, copies: int) -> np.ndarray:
@@ -207,6 +207,62 @@ def bushing_map(pose: np.ndarray) -> np.ndarray:
     out[..., :3, :3] = rot_t
     out[..., 3:, 3:] = rot_t @ euler_rate_matrix(pose[..., 3:])
     return out
+
+
+def primary_bushing_map(primary_pose: np.ndarray, attachment: np.ndarray) -> np.ndarray:
+    """T_1 (..., 6, 6): small pose-coordinate deviation of the primary's {P} -> relative pose of the
+    bushing frame, at a relaxed bushing (the relative pose near zero).
+
+    The bushing's attachment frame rides on the primary (the workpiece is welded to it) at the fixed
+    transform X of {P_1}; a body twist xi of {P_1} moves it by Ad(X^-1) xi, which the relative pose
+    of the secondary's {P} in it sees with the opposite sign: T_1 = -Ad(X^-1) B(q_1), with B the body
+    twist of a pose deviation (:func:`bushing_map`).
+
+    Parameters
+    ----------
+    primary_pose : ndarray (..., 6)
+        The primary's pose (m, rad; ZYX Euler angles).
+    attachment : ndarray (4, 4)
+        X: the attachment frame in the primary's {P} (homogeneous, m).
+    """
+    rot, p = np.asarray(attachment, dtype=float)[:3, :3], np.asarray(attachment, dtype=float)[:3, 3]
+    skew = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+    adjoint_inv = np.zeros((6, 6))
+    adjoint_inv[:3, :3], adjoint_inv[:3, 3:], adjoint_inv[3:, 3:] = rot.T, -rot.T @ skew, rot.T
+    return -adjoint_inv @ bushing_map(primary_pose)
+
+
+@dataclass(frozen=True)
+class PrimaryCompliance:
+    """The primary's side of shared impedance at one pose (SI).
+
+    Attributes
+    ----------
+    The primary's admittance acts on the bushing's axes (the port where the two platforms meet):
+    its state w is the deviation of the bushing's attachment frame it yields, driven by the reaction
+    -F of the bushing wrench F; the primary's pose moves by ``q_c1 = -T_1^-1 w`` (so the relative pose
+    changes by -w). Gains on the port, not on the primary's pose axes: there a rotation of the
+    primary swings the bushing on a 1.3 m arm, and the bushing's translational stiffness would load
+    the primary's rotational admittance ~1.7 m^2 x K_b (the loop was unstable at any delay).
+
+    Attributes
+    ----------
+    gains : AdmittanceGains
+        The primary's admittance on the bushing axes (stiffer than the secondary's).
+    leg_jacobian : ndarray (6, 6)
+        dl/dq of the primary at its pose.
+    bushing_map : ndarray (6, 6)
+        T_1 of :func:`primary_bushing_map`.
+    """
+
+    gains: AdmittanceGains
+    leg_jacobian: np.ndarray
+    bushing_map: np.ndarray
+
+    @property
+    def pose_map(self) -> np.ndarray:
+        """-T_1^-1 (6, 6): the port deviation w -> the primary's pose deviation."""
+        return -np.linalg.inv(self.bushing_map)
 
 
 @dataclass(frozen=True)

@@ -44,7 +44,7 @@ from ..models.observer import LinearObserver
 from ..models.sensors import SensorSpec, filter_bank
 from .admittance import AdmittanceGains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
-from .compensation import AdmittanceBlock, ControllerBank, WrenchDelay
+from .compensation import AdmittanceBlock, ControllerBank, PrimaryCompliance, WrenchDelay
 
 __all__ = ["MultibodyLoopParts", "multibody_loop", "certify_multibody", "max_multibody_delay",
            "zoh", "slowest_mode", "mode_text"]
@@ -84,6 +84,12 @@ class MultibodyLoopParts:
         The channel that drives the admittance: the bushing's (``observer`` None) or the legs'.
     observer : LinearObserver or None
         The leg-force observer linearised at the pose; None when the bushing sensor drives.
+    primary : PrimaryCompliance or None
+        Shared impedance: the primary's admittance, its leg Jacobian and bushing map T_1 (the
+        primary's pose deviation -> bushing relative pose); None in primary-secondary mode.
+    prediction : ndarray (6,) or None
+        The wrench prediction's bushing stiffness (bushing frame, SI): the admittance reads
+        F_read - K_b (z_k - z_(k-d)), z = T q_c - w, d = :attr:`wrench_delay`; None: none.
     """
 
     plant: AssemblyLinearisation
@@ -96,11 +102,15 @@ class MultibodyLoopParts:
     delay: int = 0
     sensor: SensorSpec = SensorSpec()
     observer: LinearObserver | None = None
+    primary: PrimaryCompliance | None = None
+    prediction: np.ndarray | None = None
 
     @classmethod
     def sample(cls, plant: AssemblyLinearisation, controller: Any, gains: AdmittanceGains, period: float,
                leg_jacobian: np.ndarray, bushing_map: np.ndarray, delay: int = 0,
-               sensor: SensorSpec = SensorSpec(), observer: LinearObserver | None = None) -> "MultibodyLoopParts":
+               sensor: SensorSpec = SensorSpec(), observer: LinearObserver | None = None,
+               primary: PrimaryCompliance | None = None,
+               prediction: np.ndarray | None = None) -> "MultibodyLoopParts":
         """Parts with the plant and the sensor's analog filter sampled together (ZOH) at ``period``."""
         source = _source(plant, observer is not None)
         af, bf, _ = filter_bank(sensor, source.shape[0])
@@ -109,7 +119,13 @@ class MultibodyLoopParts:
         a[:n, :n], a[n:, :n], a[n:, n:] = plant.a, bf @ source, af
         b = np.vstack([plant.b, np.zeros((nf, plant.b.shape[1]))])
         return cls(plant, zoh(a, b, period), controller, gains, period, np.asarray(leg_jacobian),
-                   np.asarray(bushing_map), delay, sensor, observer)
+                   np.asarray(bushing_map), delay, sensor, observer, primary,
+                   None if prediction is None else np.asarray(prediction, dtype=float))
+
+    @property
+    def wrench_delay(self) -> int:
+        """Samples between the wrench and the admittance: the driving channel's own and the extra."""
+        return self.sensor.delay_samples + self.delay
 
     @property
     def reading(self) -> np.ndarray:
@@ -132,36 +148,57 @@ def _pad(rows: np.ndarray, width: int) -> np.ndarray:
     return np.hstack([rows, np.zeros((rows.shape[0], width - rows.shape[1]))])
 
 
+def _drifted(reference: AdmittanceGains, drifted: AdmittanceGains, other: AdmittanceGains) -> AdmittanceGains:
+    """``other`` scaled, axis by axis, by the factors that turn ``reference`` into ``drifted`` (the
+    primary's gains follow the secondary's drift in shared mode)."""
+    def ratio(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+        return np.divide(new, old, out=np.ones_like(new), where=old != 0)
+    return AdmittanceGains(other.mass * ratio(drifted.mass, reference.mass),
+                           other.damping * ratio(drifted.damping, reference.damping),
+                           other.stiffness * ratio(drifted.stiffness, reference.stiffness))
+
+
 def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
     """State matrix of the autonomous sampled loop.
 
     State: plant with the sensor filter (48 + filter states), controllers (12 x nk, leg by leg),
     admittance ``[q_c; q_c']`` (12), the sensor's delay line (channels x its delay, newest first),
     the observer's previous leg-rate reading (12, legs source only), the extra wrench delay line
-    (6 x delay, newest first).
+    (6 x delay, newest first), the primary's admittance ``[w; w']`` on the bushing axes (12, shared
+    impedance only: driven by the reaction -F, it moves the primary by ``q_c1 = -T_1^-1 w``), the wrench
+    prediction's line of commanded bushing deviations z (6 x :attr:`MultibodyLoopParts.wrench_delay`,
+    newest first; prediction only). ``gains``: the secondary's gains in place of the parts' (the
+    primary's scaled by the same factors).
     """
     ad, bd = parts.plant_discrete
     bank = ControllerBank.of(parts.controller, 12)
     ak, bk, ck, dk = bank.matrices
-    adm = AdmittanceBlock.from_gains(gains or parts.gains, parts.period)
+    gains = gains or parts.gains
+    adm = AdmittanceBlock.from_gains(gains, parts.period)
+    shared = parts.primary
     reading = parts.reading
     channels = reading.shape[0]
     sensor_line, line = WrenchDelay(parts.sensor.delay_samples, channels), WrenchDelay(parts.delay, 6)
+    predicted = parts.prediction is not None and parts.wrench_delay > 0
+    z_line = WrenchDelay(parts.wrench_delay if predicted else 0, 6)
     npl, nkk = ad.shape[0], ak.shape[0]
-    sizes = np.cumsum([0, npl, nkk, 12, sensor_line.states, 12 if parts.observer is not None else 0, line.states])
-    ip, ik, ia, isl, ipr, idl = (slice(int(lo), int(hi)) for lo, hi in zip(sizes[:-1], sizes[1:]))
+    sizes = np.cumsum([0, npl, nkk, 12, sensor_line.states, 12 if parts.observer is not None else 0, line.states,
+                       12 if shared is not None else 0, z_line.states])
+    ip, ik, ia, isl, ipr, idl, ia1, iz = (slice(int(lo), int(hi)) for lo, hi in zip(sizes[:-1], sizes[1:]))
     size = int(sizes[-1])
     a = np.zeros((size, size))
     c_l = _pad(parts.plant.c_extension, npl)
-    # leg errors e = E_a x_a - C_l x_p, the secondary's commands J q_c
-    e_a = np.zeros((12, 12))
-    e_a[6:, :6] = parts.leg_jacobian
+    # leg errors e = E_a x - C_l x_p: the secondary's commands J q_c (and the primary's J_1 q_c1)
+    e_a = np.zeros((12, size))
+    e_a[6:, ia.start:ia.start + 6] = parts.leg_jacobian
+    if shared is not None:
+        e_a[:6, ia1.start:ia1.start + 6] = shared.leg_jacobian @ shared.pose_map
     a[ip, ip] = ad - bd @ dk @ c_l
     a[ip, ik] = bd @ ck
-    a[ip, ia] = bd @ dk @ e_a
+    a[ip] += bd @ dk @ e_a
     a[ik, ip] = -bk @ c_l
     a[ik, ik] = ak
-    a[ik, ia] = bk @ e_a
+    a[ik] += bk @ e_a
     # the reading the admittance's wrench comes from: now, or through the sensor's delay line
     read = np.zeros((channels, size))
     if sensor_line.samples == 0:
@@ -177,14 +214,30 @@ def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = No
         a[ipr] = read[24:36]                                       # the previous sample's leg rates
         wrench = obs.force @ read[:12] + obs.extension @ read[12:24] + obs.rate @ read[24:36]
         wrench[:, ipr] += obs.previous_rate
-    force = parts.bushing_map.T @ wrench                           # generalised force on the pose axes
-    a[ia, ia] = adm.a
-    if parts.delay == 0:
-        a[ia] += adm.b @ force
-    else:
+    # the extra delay (the delay-margin search) on the wrench before the prediction and the admittances
+    if parts.delay > 0:
         a[idl, idl] = line.shift()
-        a[idl.start:idl.start + 6] += force
-        a[ia, idl.stop - 6:idl.stop] = adm.b
+        a[idl.start:idl.start + 6] += wrench
+        wrench = np.zeros((6, size))
+        wrench[:, idl.stop - 6:idl.stop] = np.eye(6)
+    if predicted:
+        # z = T q_c (- w): the bushing deviation the compensation commands now; the prediction
+        # adds the wrench its change over the delay will make, -K_b (z_k - z_(k-d))
+        z = np.zeros((6, size))
+        z[:, ia.start:ia.start + 6] = parts.bushing_map
+        if shared is not None:
+            z[:, ia1.start:ia1.start + 6] = -np.eye(6)
+        a[iz, iz] = z_line.shift()
+        a[iz.start:iz.start + 6] += z
+        oldest = np.zeros((6, size))
+        oldest[:, iz.stop - 6:iz.stop] = np.eye(6)
+        wrench = wrench - parts.prediction[:, None] * (z - oldest)
+    a[ia, ia] = adm.a
+    a[ia] += adm.b @ (parts.bushing_map.T @ wrench)                # generalised force on the pose axes
+    if shared is not None:
+        primary = AdmittanceBlock.from_gains(_drifted(parts.gains, gains, shared.gains), parts.period)
+        a[ia1, ia1] = primary.a
+        a[ia1] -= primary.b @ wrench                               # the reaction, on the bushing axes
     return a
 
 
@@ -416,6 +469,11 @@ def max_multibody_delay(parts: MultibodyLoopParts, drift: float = 0.0,
                 certified = d
             else:
                 failing = cert
+            if drift == 0:           # its one spectral radius is the nominal loop's: no second eigensolve
+                if cert.vertex_spectral_radii[0] < 1:
+                    stable = d
+                    continue
+                break
         if spectral_radius(multibody_loop(delayed)) < 1:
             stable = d
         else:

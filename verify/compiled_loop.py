@@ -10,8 +10,8 @@ the readable reference this one is tested against (tests/verify/test_compiled_lo
 
 What it covers, and what it leaves to the reference. A run takes this path when its model and spec
 have nothing the chain does not model: the rigid-drive or multibody plant, the bushing as the force source, a
-bushing channel without a filter (a delay is modelled), no injected faults, and ``stroke_overrun =
-"end-stop"``. The event-driven parts of the loop are then checked after the chain: a run whose FK
+bushing channel without a filter (a delay is modelled), no injected faults, ``stroke_overrun =
+"end-stop"``, primary-secondary admittance and no wrench prediction on a delayed channel. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, whose protective stop
 would have tripped, or whose fault monitor would have judged its reading frozen, is run again by
 the reference loop (which stops, reports or reacts as it always does). So every record is the one the
@@ -61,8 +61,9 @@ def compiled_eligible(model: LoopModel, runs: list[RunSpec], fidelity: str = "ri
     """Whether the model and all ``runs`` are within what the compiled chain models (module docstring)."""
     if fidelity == "multibody" and (model.actuator is None or model.masses is None):
         return False
+    predicted = model.wrench_prediction and model.bushing_sensor.delay_samples > 0
     return (fidelity in FIDELITIES and model.stroke_overrun == END_STOP and not model.faults
-            and model.bushing_sensor.filter_order == 0
+            and model.bushing_sensor.filter_order == 0 and not model.shared and not predicted
             and all(r.force_source == "bushing" or not r.admittance for r in runs))
 
 

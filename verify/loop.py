@@ -49,7 +49,7 @@ from ..models.geometry import StewartGeometry
 from ..models.kinematics import forward_kinematics, inverse_kinematics
 from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
-from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map
+from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
 from .faults import ChannelMonitor, inject, jammed_drives
 from .model import LoopModel, RunSpec
@@ -89,15 +89,34 @@ def _fault_entry(fault: object) -> dict[str, Any]:
 
 
 def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: AdmittanceBank,
-                  factors: np.ndarray) -> None:
+                  factors: np.ndarray, primary: AdmittanceBank | None = None) -> None:
     """Switch each run's admittance block (and its M, D, K factors (R, 3), in place) to its drift
-    schedule's gains at ``step``."""
+    schedule's gains at ``step``; the primary's blocks too (shared impedance: the same factors)."""
     for r, run in enumerate(runs):
         if run.drift is not None:
             f = run.drift.factors_at(step)
             if not np.array_equal(f, factors[r]):
                 admittance.set(r, AdmittanceBlock.from_gains(model.gains.scaled(*f), model.period))
+                if primary is not None:
+                    primary.set(r, AdmittanceBlock.from_gains(model.primary_gains.scaled(*f), model.period))
                 factors[r] = f
+
+
+class _WrenchPrediction:
+    """The delay compensation of docs/readings.md §29: the admittances read
+    ``F_read - K_b (z_k - z_(k-d))``, z = T q_c - w the bushing deviation the compensation commands
+    (the secondary's T q_c, the primary's yield w), d the driving channel's delay (R,) in samples."""
+
+    def __init__(self, stiffness: np.ndarray, delays: np.ndarray, samples: int) -> None:
+        self.stiffness, self.delays = stiffness, delays
+        self.z = np.zeros((samples + int(delays.max(initial=0)), delays.size, 6))   # z before k = 0 is 0
+
+    def correct(self, k: int, drive: np.ndarray, z_now: np.ndarray) -> np.ndarray:
+        """The predicted wrench (R, 6) at sample ``k`` from the delivered one and z_k (R, 6)."""
+        base = int(self.delays.max(initial=0))
+        self.z[base + k] = z_now
+        old = self.z[base + k - self.delays, np.arange(self.delays.size)]
+        return drive - self.stiffness * (z_now - old)
 
 
 class _Channels:
@@ -160,7 +179,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     covered = compiled_covers(model, runs, fidelity)
     if engine == "compiled" and not covered:
         raise LoopError("engine 'compiled' covers rigid-drive and multibody runs with end stops, the bushing as "
-                        "force source, an unfiltered bushing channel and no faults; use engine 'auto' or 'numpy'")
+                        "force source, an unfiltered bushing channel, no faults, primary-secondary admittance and "
+                        "no wrench prediction on a delayed channel; use engine 'auto' or 'numpy'")
     if engine == "numpy" or not covered:
         return _simulate_reference(model, runs, fidelity)
     from .compiled_loop import simulate_compiled  # noqa: PLC0415 (it builds on this module)
@@ -197,8 +217,9 @@ def _distinct(arrays: list[np.ndarray]) -> list[int]:
 
 
 def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
-    """The plans every loop engine starts from: the primary's commanded extensions ``l1_cmd``, the
-    secondary's planned poses through its own legs ``p2_cmd_plan`` and ``f_sync`` (N, R, 6 each),
+    """The plans every loop engine starts from: the primary's commanded extensions ``l1_cmd`` and
+    planned poses ``p1_plan``, the secondary's planned poses through its own legs ``p2_cmd_plan`` and
+    ``f_sync`` (N, R, 6 each),
     the start poses ``p1``, ``p2`` (R, 6) and the sample times ``time`` (N,)."""
     g, wp = model.geometry, model.workpiece
     n = runs[0].workpiece_path.shape[0]
@@ -230,7 +251,7 @@ def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
     p1_plan, p2_plan = p1_u[:, path_of], p2_u[:, path_of]
     l1_cmd, f_sync, p2_cmd_plan = l1_u[:, path_of], f_sync_u[:, path_of], p2_cmd_u[:, draw_of]
     return {"l1_cmd": l1_cmd, "p2_cmd_plan": p2_cmd_plan, "f_sync": f_sync, "p1": p1_plan[0], "p2": p2_plan[0],
-            "time": time}
+            "p1_plan": p1_plan, "time": time}
 
 
 def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) -> list[RunRecord]:
@@ -250,11 +271,18 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     xk = controllers.rest((nr,))
     xa = np.zeros((nr, 12))
     admittance = AdmittanceBank(AdmittanceBlock.from_gains(model.gains, model.period), nr)
+    # shared impedance: the primary yields w on the bushing's axes, its pose moves by -T_1^-1 w
+    primary = AdmittanceBank(AdmittanceBlock.from_gains(model.primary_gains, model.period), nr) if model.shared else None
+    xa1 = np.zeros((nr, 12))
+    p1_plan, attachment = plans["p1_plan"], wp.bushing_attachment
     factors_now = np.ones((nr, 3))
     unknown = sorted({r.force_source for r in runs} - {"bushing", "legs"})
     if unknown:
         raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
     legs_runs = [r for r, run in enumerate(runs) if run.force_source == "legs" and run.admittance]
+    delays = np.array([(model.leg_sensor if r in legs_runs else model.bushing_sensor).delay_samples for r in range(nr)])
+    prediction = (_WrenchPrediction(model.bushing_stiffness, delays, n)
+                  if model.wrench_prediction and np.any(delays > 0) else None)
     observers = {r: LegForceObserver(g, wp, model.masses, model.period) for r in legs_runs}
     noise = {r: np.random.default_rng(runs[r].sensor_seed) for r in legs_runs}
     rec_est = np.full((n, nr, 6), np.nan)
@@ -276,12 +304,17 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     peak = np.zeros(nr)
     for k in range(n):
         t = time[k]
-        _follow_drift(model, runs, k, admittance, factors_now)
+        _follow_drift(model, runs, k, admittance, factors_now, primary)
         q_c = np.where(use_adm[:, None], xa[:, :6], 0.0)
         if np.any(clock.stopping):    # the plans at each run's path time (k itself while none stops)
-            l1_now, p2_now, sync_now = (at_path_time(a, clock.tau) for a in (l1_cmd, p2_cmd_plan, f_sync))
+            l1_now, p2_now, sync_now, p1_now = (at_path_time(a, clock.tau) for a in (l1_cmd, p2_cmd_plan, f_sync,
+                                                                                       p1_plan))
         else:
-            l1_now, p2_now, sync_now = l1_cmd[k], p2_cmd_plan[k], f_sync[k]
+            l1_now, p2_now, sync_now, p1_now = l1_cmd[k], p2_cmd_plan[k], f_sync[k], p1_plan[k]
+        if primary is not None:
+            yield_w = np.where(use_adm[:, None], xa1[:, :6], 0.0)
+            pose_maps = -np.linalg.inv(primary_bushing_map(p1_now, attachment))
+            l1_now = inverse_kinematics(g, p1_now + np.einsum("rij,rj->ri", pose_maps, yield_w)) - home
         l2_cmd = inverse_kinematics(g, p2_now + q_c) - home
         cmd = np.concatenate([l1_now, l2_cmd], axis=1)                         # (R, 12)
         actual, rate = plant.legs()
@@ -318,7 +351,11 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
             drive[r] = est.bushing_wrench - sync_now[r]
             rec_est[k, r], rec_res[k, r] = drive[r], est.resultant
         clock.judge(k, drive, valid)                                           # trips the protective stop
-        gen_force = np.einsum("rji,rj->ri", bushing_map(p2), drive)
+        t2 = bushing_map(p2)
+        if prediction is not None:
+            z_now = np.einsum("rij,rj->ri", t2, q_c) - (yield_w if primary is not None else 0.0)
+            drive = prediction.correct(k, drive, z_now)
+        gen_force = np.einsum("rji,rj->ri", t2, drive)
         # controllers, then the plant over one period, then the admittance with this sample's wrench
         err = cmd - ext
         u, xk = controllers.step(xk, err)
@@ -330,7 +367,9 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         # velocity zeroed (with a jammed leg the compensation would push the other five legs on)
         adapting = valid & ~clock.stopping
         xa = np.where(adapting[:, None], admittance.step(xa, gen_force), np.concatenate([xa[:, :6], 0 * xa[:, 6:]], 1))
-        bad = ~(plant.finite() & np.all(np.isfinite(xa), axis=1))
+        if primary is not None:         # the primary yields to the reaction -F, on the bushing's axes
+            xa1 = np.where(adapting[:, None], primary.step(xa1, -drive), np.concatenate([xa1[:, :6], 0 * xa1[:, 6:]], 1))
+        bad = ~(plant.finite() & np.all(np.isfinite(xa), axis=1) & np.all(np.isfinite(xa1), axis=1))
         if np.any(bad):
             raise LoopError(f"run '{labels[int(np.flatnonzero(bad)[0])]}' at t = {t:.3f} s: the state is not "
                             "finite (NaN/inf)")

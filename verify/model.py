@@ -42,6 +42,13 @@ class LoopModel:
     faults: tuple[SensorFault | LegJam, ...] = ()   # injected faults: the bushing channel, jammed cylinders
     internal_force_limit: float | None = None   # N: the protective stop's trip level (None: no protective stop)
     protective_stop_time: float = 0.02          # s from the trip to rest on the path
+    primary_gains: AdmittanceGains | None = None   # shared impedance: the primary's, on the bushing axes
+    wrench_prediction: bool = False             # the admittances read the wrench predicted over its delay
+
+    @property
+    def shared(self) -> bool:
+        """Whether both platforms comply (shared impedance)."""
+        return self.primary_gains is not None
 
     @classmethod
     def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
@@ -49,18 +56,21 @@ class LoopModel:
               masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4,
               bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec(),
               faults: tuple[SensorFault | LegJam, ...] = (), internal_force_limit: float | None = None,
-              protective_stop_time: float = 0.02) -> "LoopModel":
+              protective_stop_time: float = 0.02, primary_gains: AdmittanceGains | None = None,
+              wrench_prediction: bool = False) -> "LoopModel":
         """The model from the cell's objects.
 
         ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
-        ``actuator``: the cylinder of eq. (16) with the servo screw (``a0 .. b0``, ``servo_*``).
+        ``actuator``: the cylinder of eq. (16) with the servo screw (``a0 .. b0``, ``servo_*``);
+        ``primary_gains``: shared impedance's primary admittance (None: primary-secondary);
+        ``wrench_prediction``: the delay compensation of docs/readings.md §29.
         """
         cyl = cylinder_physical_discrete(actuator, period)
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
         return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
                    stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults),
-                   internal_force_limit, protective_stop_time)
+                   internal_force_limit, protective_stop_time, primary_gains, wrench_prediction)
 
 
 @dataclass(frozen=True)

@@ -367,6 +367,56 @@ def _delay(design: Design, dl: dict[str, Any]) -> list[str]:
                     "less delay; `hexalign tune --min-delay-samples` sets the delay it must keep.", ""]
 
 
+def _modes(design: Design, md: dict[str, Any] | None) -> list[str]:
+    """Primary-secondary and shared impedance side by side (docs/readings.md §29)."""
+    lines = ["### Admittance modes: primary-secondary and shared impedance", ""]
+    if not md or not md.get("available"):
+        return lines + [(md or {}).get("reason", "Not run."), ""]
+    period_ms = design.simulation.control_period * 1e3
+    ids = md["primary-secondary"]["conditions"]
+    lines += [f"The paper's mode (the secondary complies) beside shared impedance (both platforms comply, the "
+              f"primary stiffer on the bushing's axes, and the admittances read the wrench predicted over the "
+              f"channel's delay). Each: the {len(ids)} conditions over {md['seeds']} seeds on the "
+              f"{md['fidelity']} plant, the multibody certificates (every load, nominal and robust at home, nominal "
+              f"along the motions), and the multibody delay margin at home (extra samples of {period_ms:g} ms "
+              "certified at every delay up to it, every load).", "",
+              "| mode | delay compensation | certified (multibody) | delay margin certified / stable (samples) | "
+              "lowest worst-seed suppression (%) | conditions within Table 1 | worst final position error (mm) | "
+              "worst final orientation error (deg) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name in ("primary-secondary", "shared"):
+        e = md[name]
+        dm = e["delay_margin"]
+        bound = " (search limit)" if dm["certified_samples"] >= dm["limit"] else ""
+        lines.append(f"| {name} | {e['delay_compensation']} | {'yes' if e['certified'] else 'NO: ' + e['certificate_reason']} | "
+                     f"{dm['certified_samples']}{bound} / {dm['stable_samples']} | {e['suppression_worst_min_percent']:.2f} | "
+                     f"{e['conditions_accepted']} of {len(ids)} | {e['final_position_error_worst_mm']:.4f} | "
+                     f"{e['final_orientation_error_worst_deg']:.4f} |")
+    bare = md["shared_without_prediction"]["delay_margin"]
+    acc = md["acceptance"]
+    lines += ["", "Worst-seed suppression per condition (%, Fx Fy Fz Mx My Mz), primary-secondary / shared:", "",
+              "| condition | primary-secondary | shared |", "|---|---|---|"]
+    for i, cid in enumerate(ids):
+        row = [" ".join(f"{v:.2f}" for v in md[name]["suppression_worst_percent"][i])
+               for name in ("primary-secondary", "shared")]
+        lines.append(f"| {cid} | {row[0]} | {row[1]} |")
+    ratio = f"at least {acc['margin_ratio']:.2f}" if acc["shared_at_limit"] else f"{acc['margin_ratio']:.2f}"
+    verdict = {True: "met", False: "NOT met",
+               None: "not judged: the primary-secondary search stopped at its limit, so its margin is unmeasured "
+                     "(raise --delay-limit)"}[acc["met"]]
+    lines += ["", f"Delay margin ratio shared / primary-secondary: {ratio}; the lowest worst-seed suppression "
+              f"{acc['suppression_min_shared_percent']:.2f} % against {acc['suppression_min_primary_secondary_percent']:.2f} %"
+              f" ({acc['cells_below_primary_secondary']} of {6 * len(ids)} cells lower in shared). Acceptance "
+              f"(twice the margin at equal or better worst-seed suppression, both certified): "
+              f"{verdict}.", "",
+              f"Where the margin comes from: shared impedance without the prediction is certified to "
+              f"{bare['certified_samples']} samples (stable to {bare['stable_samples']}): the two compliances add, "
+              "so the sharing alone lowers the margin; the prediction is what raises it. What the sharing costs: the "
+              "primary yields its share of the mismatch, which moves the workpiece off its plan (the final pose "
+              "errors above).", ""]
+    return lines
+
+
 def _structured(st: dict[str, Any] | None) -> list[str]:
     """The per-leg PID of fixed-structure H-infinity beside the full-order controller."""
     if not st:
@@ -407,5 +457,6 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
     lines += _observer(r.observer)
     lines += _tuning(r.tuning, r.campaign.suppression_cells() * 100)
     lines += _delay(design, r.delay)
+    lines += _modes(design, r.modes)
     lines += _structured(r.structured)
     return "\n".join(lines)

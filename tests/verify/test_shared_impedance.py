@@ -1,0 +1,103 @@
+"""Shared impedance and the wrench prediction (docs/readings.md §29), against closed forms, finite
+differences and the multibody certificate."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hexalign.certification import MultibodyCell
+from hexalign.design.cell import build_cell
+from hexalign.models.sensors import SensorSpec
+from hexalign.modes import mode_twin
+from hexalign.synthesis.admittance import AdmittanceGains
+from hexalign.synthesis.certificate import spectral_radius
+from hexalign.synthesis.compensation import bushing_map, primary_bushing_map
+from hexalign.synthesis.multibody_certificate import certify_multibody, multibody_loop
+from hexalign.verify.campaign import run_specs
+from hexalign.verify.loop import RunSpec, simulate
+from hexalign.verify.metrics import mean_abs_internal, suppression
+from hexalign.verify.plants import relative_pose
+
+
+def test_the_primary_bushing_map_is_the_derivative_of_the_bushing_pose(workpiece):
+    # second method: central differences of the nonlinear relative pose of the bushing frames, at a pose
+    # away from home (the secondary's map checked the same way)
+    pose = workpiece.home_pose + np.array([0.01, -0.02, 0.05, 0.05, -0.04, 0.06])
+    p1, p2 = workpiece.platform_poses(pose)
+
+    def rel(q1, q2):
+        return relative_pose(workpiece.platform_poses(workpiece.workpiece_pose_from_primary(q1))[1], q2)
+
+    h = 1e-6
+    t1 = np.column_stack([(rel(p1 + h * e, p2) - rel(p1 - h * e, p2)) / (2 * h) for e in np.eye(6)])
+    t2 = np.column_stack([(rel(p1, p2 + h * e) - rel(p1, p2 - h * e)) / (2 * h) for e in np.eye(6)])
+    np.testing.assert_allclose(primary_bushing_map(p1, workpiece.bushing_attachment), t1, atol=1e-8)
+    np.testing.assert_allclose(bushing_map(p2), t2, atol=1e-8)
+
+
+def _fast_gains(scale: float = 1.0) -> AdmittanceGains:
+    """Gains that settle within a second (K / D = 20 /s on every axis), times ``scale``."""
+    mass = np.array([1e4, 1e4, 1e4, 1e2, 1e2, 1e2])
+    damping = np.array([2.5e6, 2.5e6, 2.5e6, 1e4, 1e4, 1e4])
+    return AdmittanceGains(scale * mass, scale * damping, scale * 20.0 * damping)
+
+
+def test_the_primary_yields_its_stiffness_share_of_a_held_mismatch(cell, controller, workpiece):
+    # closed form at rest: the bushing wrench F loads the secondary's spring (K2 q2 = F) and, as the
+    # reaction, the primary's (K1 w = -F), so the primary yields w = -(K2 / K1) q2 and F = K2 q2
+    ratio = 4.0
+    shared = dataclasses.replace(cell, gains=_fast_gains(), primary_gains=_fast_gains(ratio))
+    n = 2501
+    path = np.tile(workpiece.home_pose, (n, 1))
+    mismatch = np.tile([0.0, 1e-3, 0.0, 0.0, 0.0, 0.0], (n, 1))
+    rec, = simulate(shared.loop_model(controller), [RunSpec("held", path, mismatch, load_mass=693.5706)])
+    q2 = rec.compensation[-1, 1]
+    w = rec.workpiece_pose[-1, 1] - path[-1, 1]       # at home the primary's yield moves the workpiece 1:1
+    assert abs(q2) > 1e-4                               # the secondary took its part of the 1 mm (against it)
+    np.testing.assert_allclose(w / q2, -1 / ratio, rtol=2e-3)
+    np.testing.assert_allclose(rec.internal_force[-1, 1], _fast_gains().stiffness[1] * q2, rtol=2e-3)
+
+
+@pytest.fixture(scope="module")
+def shared_design(design):
+    return mode_twin(design, "shared", "wrench-prediction")
+
+
+DELAY = 35     # samples: beyond the uncompensated shared loop's stable delay (18), within the predicted one's
+
+
+def test_the_prediction_holds_a_delay_the_bare_loop_cannot(shared_design, controller, plan):
+    # the time domain (rigid-drive, numpy) and the multibody certificate agree: at 35 samples of bushing
+    # channel delay the shared loop diverges without the prediction and is stable with it
+    specs = run_specs(plan, [6], 1)
+    delayed = SensorSpec(delay_samples=DELAY)
+    records = {}
+    for predicted in (True, False):
+        model = dataclasses.replace(build_cell(shared_design).loop_model(controller), bushing_sensor=delayed,
+                                    wrench_prediction=predicted)
+        records[predicted] = simulate(model, specs)
+    with_, none = records[True]
+    assert with_.info["engine"] == "numpy" and with_.info["protective_stop"] is None
+    assert np.all(suppression(mean_abs_internal(with_), mean_abs_internal(none)) > 0.8)
+    bare = records[False][0]
+    assert bare.info["protective_stop"] is not None        # the internal force ran away and tripped it
+
+    mb = MultibodyCell(shared_design, controller, None)
+    parts, _ = mb.parts("medium", mb.cell.workpiece.home_pose, "at home")
+    assert certify_multibody(dataclasses.replace(parts, delay=DELAY), 0.0, grid=1, steps=0).certified
+    assert spectral_radius(multibody_loop(dataclasses.replace(parts, delay=DELAY, prediction=None))) > 1
+
+
+def test_sharing_alone_adds_the_primary_compliance_to_the_loop(shared_design, design, controller):
+    # the primary's compliance adds to the secondary's, so the uncompensated shared loop's stable delay
+    # is below the primary-secondary one (certificate of the linearised multibody loop)
+    def stable_delay(d):
+        mb = MultibodyCell(d, controller, None)
+        parts, _ = mb.parts("medium", mb.cell.workpiece.home_pose, "at home")
+        parts = dataclasses.replace(parts, prediction=None)
+        return next(k for k in range(60) if spectral_radius(multibody_loop(dataclasses.replace(parts, delay=k))) >= 1)
+
+    assert stable_delay(shared_design) < stable_delay(design)
