@@ -180,9 +180,14 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     cross = "" if found["cross_check_gamma"] is None else f" (Riccati {found['cross_check_gamma']:.6g})"
     lines.append(f"position controller: gamma {found['gamma']:.6g}{cross}, sampled loop stable; "
                  "cylinder re-identified from its step")
+    ad = design.admittance
+    lines.append(f"admittance: {ad.mode} ({'both platforms comply, the primary on the bushing axes' if ad.shared else 'the secondary complies'}), "
+                 f"delay compensation {ad.delay_compensation}"
+                 + ("; [admittance.shared] declares the primary's gains" if ad.primary is not None and not ad.shared else ""))
     if design.calibration:
         lines.append(f"calibration: {_calibration_notice(design)}")
-    _emit({"valid": True, **study, "validation": found}, args.json, lines, "hexalign.check/1")
+    admittance = {"mode": ad.mode, "delay_compensation": ad.delay_compensation, "shared_gains": ad.primary is not None}
+    _emit({"valid": True, **study, "validation": found, "admittance": admittance}, args.json, lines, "hexalign.check/1")
     return 0
 
 

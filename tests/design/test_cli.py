@@ -145,6 +145,17 @@ def test_reproduce_writes_report(reproduced, capsys):
     rate = results["position_controller"]["at_control_rate"]
     assert rate["discrete_gamma_opt"] == pytest.approx(3.341, abs=1e-3)
     assert rate["discrete_gamma_opt"] < rate["tustin_norm"]
+    # both admittance modes side by side, each certified on the multibody linearisation with its delay margin;
+    # with --delay-limit 6 both searches end at their limits, so the comparison is reported as not judged
+    modes = ext["admittance_modes"]
+    assert modes["available"] and modes["primary-secondary"]["certified"] and modes["shared"]["certified"]
+    assert modes["primary-secondary"]["delay_margin"]["certified_samples"] == 6
+    assert modes["shared"]["delay_margin"]["limit"] == 12 and modes["shared"]["delay_margin"]["certified_samples"] == 12
+    assert modes["acceptance"]["met"] is None and "not judged" in report
+    # the primary-secondary twin is the design itself: its campaign is the main one
+    assert modes["primary-secondary"]["suppression_worst_min_percent"] == pytest.approx(
+        min(min(c["suppression_percent_worst"].values()) for c in rows))
+    assert "### Admittance modes: primary-secondary and shared impedance" in report
     # end stops: no run with admittance touches one; every touch is listed per condition
     assert all(r["end_stops"]["adm"]["runs_touching"] == 0 for r in rows)
     assert "### End stops" in report and "A per-leg PID by fixed-structure H-infinity" in report

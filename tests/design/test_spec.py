@@ -92,6 +92,12 @@ CASES = {
                               r"\[sensors.legs\] delay_samples must be >= 0, got -1"),
     "filter order too high": ("filter_order = 2 ", "filter_order = 9 ",
                               r"\[sensors.legs\] filter_order must be 0 .. 8, got 9"),
+    "bad admittance mode": ('mode = "primary-secondary"', 'mode = "bilateral"',
+                            r"\[admittance\] mode must be one of 'primary-secondary', 'shared'"),
+    "softer primary": ("stiffness_translation_N_per_mm = [1.0e5, 1.0e5, 1.0e5]",
+                       "stiffness_translation_N_per_mm = [1.0e5, 50.0, 1.0e5]",
+                       r"\[admittance.shared\] stiffness_translation_N_per_mm: the primary's stiffness on axis y is "
+                       r"below the secondary's"),
     "window wider than stroke": ("stroke_max_extension_mm = 179.0", "stroke_max_extension_mm = 189.0",
                                  r"stroke window is 190 mm wide, more than stroke_mm = 180"),
 }
@@ -176,3 +182,18 @@ def test_a_leg_jam_is_read(tmp_path):
     (jam,) = load_design(path).faults
     assert (jam.kind, jam.start, jam.platform, jam.leg, jam.drive, jam.duration) == (
         "leg_jam", 1.5, "secondary", 3, 8, float("inf"))
+
+
+def test_shared_mode_needs_the_primary_gains_and_is_refused_by_the_rigid_drive_certificate(tmp_path, capsys):
+    text = BASE_TEXT.replace('mode = "primary-secondary"', 'mode = "shared"')
+    cut = text[text.index("[admittance.shared]"):text.index("[bushing]")]
+    bare = tmp_path / "bare.toml"
+    bare.write_text(text.replace(cut, ""))
+    with pytest.raises(DesignError, match=r'mode = "shared" needs the primary\'s gains: add an \[admittance.shared\]'):
+        load_design(bare)
+    shared = tmp_path / "shared.toml"
+    shared.write_text(text)
+    assert load_design(shared).admittance.shared
+    assert main(["certify", str(shared), "--fidelity", "rigid-drive"]) == 2
+    err = capsys.readouterr().err
+    assert str(shared) in err and "shared impedance" in err and "multibody" in err and "Traceback" not in err
