@@ -26,7 +26,7 @@ from .synthesis.certificate import max_certified_delay
 from .certification import CertificationResult, certify
 from .position import discrete_controller
 from .simulation import campaign as run_campaign
-from .synthesis.tuning import AXES, TuningResult, axis_loops, tune_gains
+from .synthesis.tuning import AXES, TuningError, TuningResult, axis_loops, tune_gains
 from .design.cell import admittance_gains, build_cell, build_plan
 from .verify.campaign import CampaignSummary, disturbance_draw
 from .verify.files import JsonResult, atomic_write_text, keyed
@@ -176,10 +176,18 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
         required at every one of them.
     progress : callable, optional
         ``progress(message)`` at each step.
+
+    Raises
+    ------
+    TuningError
+        For a shared-impedance design (the surrogate models the secondary's loop alone).
     """
     import time  # noqa: PLC0415
 
-
+    if design.admittance.shared:
+        raise TuningError(f"tune: {design.source} uses shared impedance ([admittance] mode = \"shared\"); the tuning "
+                          "surrogate and its certificates model the secondary's loop alone, so only a "
+                          "primary-secondary design can be tuned: tune it with mode = \"primary-secondary\"")
     begun = time.perf_counter()
     controller = discrete_controller(design, controller)
     say = progress or (lambda _m: None)

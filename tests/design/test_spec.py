@@ -197,3 +197,6 @@ def test_shared_mode_needs_the_primary_gains_and_is_refused_by_the_rigid_drive_c
     assert main(["certify", str(shared), "--fidelity", "rigid-drive"]) == 2
     err = capsys.readouterr().err
     assert str(shared) in err and "shared impedance" in err and "multibody" in err and "Traceback" not in err
+    assert main(["tune", str(shared), "--out", str(tmp_path / "tuned.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "only a primary-secondary design can be tuned" in err and not (tmp_path / "tuned.toml").exists()
