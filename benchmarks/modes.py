@@ -21,6 +21,8 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=40, help="delay-margin search limit (samples)")
     parser.add_argument("--reach", type=int, default=150, help="how far the predicted loop's stable boundary is sought")
     parser.add_argument("--delay", type=int, default=35, help="bushing channel delay of the time-domain runs")
+    parser.add_argument("--horizons", type=int, nargs="*", default=[10, 20, 40],
+                        help="fixed prediction horizons whose certified delay range is sought")
     args = parser.parse_args()
 
     from hexalign import load_design
@@ -30,7 +32,7 @@ def main() -> None:
     from hexalign.modes import mode_study, mode_twin
     from hexalign.position import discrete_controller
     from hexalign.synthesis.certificate import spectral_radius
-    from hexalign.synthesis.multibody_certificate import multibody_loop
+    from hexalign.synthesis.multibody_certificate import certify_multibody, multibody_loop
     from hexalign.verify.campaign import run_specs
     from hexalign.verify.loop import simulate
     from hexalign.verify.metrics import mean_abs_internal, suppression
@@ -78,6 +80,34 @@ def main() -> None:
                      f"{' '.join(f'{v:.2f}' for v in sup) if not stop else '-'} | {wall:.1f} |")
         print(timed[-1], flush=True)
 
+    # a fixed horizon H: the delays (unknown to the prediction) certified around it, heavy load, and what the
+    # horizon costs at the paper's zero delay (conditions 1 and 6, seeds 0-1, numpy loop)
+    ranged = ["| mode | horizon H (samples) | delays certified (every one in the range) | lowest suppression at zero "
+              "delay (%, Fx Fy Fz Mx My Mz) |", "|---|---|---|---|"]
+    cost_specs = run_specs(build_plan(design), [1, 6], 2)
+    for mode in ("primary-secondary", "shared"):
+        mb = MultibodyCell(mode_twin(design, mode, "wrench-prediction"), controller, None)
+        parts, _ = mb.parts("heavy", mb.cell.workpiece.home_pose, "at home")
+        for horizon in [0] + list(args.horizons):
+            ends = []
+            for sign in (-1, 1):
+                reach_e = 0
+                for e in range(1, 200):
+                    d = horizon + sign * e
+                    if d < 0 or not certify_multibody(dataclasses.replace(parts, delay=d, prediction_horizon=horizon),
+                                                      0.0, grid=1, steps=0).certified:
+                        break
+                    reach_e = e
+                ends.append(horizon + sign * reach_e)
+            model = dataclasses.replace(build_cell(mode_twin(design, mode, "wrench-prediction")).loop_model(controller),
+                                        prediction_horizon=horizon)
+            by = {r.label: r for r in simulate(model, cost_specs, engine="numpy")}
+            sups = [suppression(mean_abs_internal(by[f"c{c}/adm/s{s}"]), mean_abs_internal(by[f"c{c}/none/s{s}"]))
+                    for c in (1, 6) for s in (0, 1)]
+            ranged.append(f"| {mode} | {horizon} | {ends[0]} .. {ends[1]} | "
+                          f"{' '.join(f'{v:.2f}' for v in np.min(sups, axis=0) * 100)} |")
+            print(ranged[-1], flush=True)
+
     start = time.perf_counter()
     md = mode_study(design, controller, workers=2)
     study_wall = time.perf_counter() - start
@@ -105,6 +135,12 @@ samples of bushing-channel delay). Without the prediction the internal force run
 protective stop, as the certificate's stable boundary (below {args.delay}) says:
 
 {chr(10).join(timed)}
+
+A fixed horizon H (`[admittance] prediction_horizon_samples`): every delay in the range is certified
+although the prediction does not know it, and what the horizon costs at zero delay. H = 0 is the bare
+loop: the prediction does nothing.
+
+{chr(10).join(ranged)}
 
 The report's comparison (`hexalign.modes.mode_study`, 8 seeds, both twins run; {study_wall:.0f} s):
 

@@ -79,6 +79,8 @@ class Cell:
         Shared impedance: the primary's admittance on the bushing's axes (None: primary-secondary).
     wrench_prediction : bool
         The admittances read the wrench predicted over the channel's delay (docs/readings.md §29).
+    prediction_horizon : int or None
+        Samples the prediction spans (None: the driving channel's delay).
     """
 
     geometry: StewartGeometry
@@ -99,6 +101,7 @@ class Cell:
     protective_stop_time: float = 0.02
     primary_gains: AdmittanceGains | None = None
     wrench_prediction: bool = False
+    prediction_horizon: int | None = None
 
     @property
     def shared(self) -> bool:
@@ -127,7 +130,7 @@ class Cell:
             multibody certificate does).
         """
         sensor = self.sensors.bushing
-        if self.shared or (self.wrench_prediction and sensor.delay_samples):
+        if self.shared or (self.wrench_prediction and (sensor.delay_samples or self.prediction_horizon)):
             what = "shared impedance" if self.shared else "the wrench prediction"
             raise SensorError(f"{self.source}: {what} is not in the rigid-drive loop model (the secondary's "
                               "loop alone): certify on the multibody linearisation (hexalign certify, its default "
@@ -147,7 +150,8 @@ class Cell:
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
                                self.clearance, self.stroke_overrun, self.multibody_substeps,
                                self.sensors.bushing, self.sensors.legs, self.faults, self.internal_force_limit,
-                               self.protective_stop_time, self.primary_gains, self.wrench_prediction)
+                               self.protective_stop_time, self.primary_gains, self.wrench_prediction,
+                               self.prediction_horizon)
 
 
 def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
@@ -186,7 +190,7 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors,
                 str(design.source), design.faults, design.acceptance.internal_force_limit,
                 design.simulation.stop_time, primary_gains(design),
-                design.admittance.delay_compensation == "wrench-prediction")
+                design.admittance.delay_compensation == "wrench-prediction", design.admittance.prediction_horizon)
 
 
 def build_plan(design: Design) -> CampaignPlan:

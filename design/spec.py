@@ -95,6 +95,8 @@ SCHEMA = Table((
         F("leg_force_noise_seed", kind="int", bound="nonneg"),
         F("mode", kind="str", choices=ADMITTANCE_MODES, required=False),
         F("delay_compensation", kind="str", choices=DELAY_COMPENSATIONS, required=False),
+        # the prediction's horizon (optional; default the driving channel's delay, a delay it knows)
+        F("prediction_horizon_samples", kind="int", bound="nonneg", required=False),
         # shared impedance: the primary's admittance on the bushing's axes (optional; mode = "shared"
         # needs it, and a primary-secondary design that has it is compared with its shared twin)
         ("shared", Table((
@@ -278,7 +280,8 @@ class AdmittanceSpec:
     ``stiffness`` in N/m and N*m/rad, ``desired_wrench`` F_d in N and N*m; all (6,): the
     secondary's. ``mode``: :data:`ADMITTANCE_MODES`; ``primary``: the primary's (mass, damping,
     stiffness) on the bushing's axes for shared impedance (``[admittance.shared]``), or None;
-    ``delay_compensation``: :data:`DELAY_COMPENSATIONS`.
+    ``delay_compensation``: :data:`DELAY_COMPENSATIONS`; ``prediction_horizon``: samples the
+    wrench prediction spans (None: the driving channel's delay).
     """
 
     mass: np.ndarray
@@ -291,6 +294,7 @@ class AdmittanceSpec:
     mode: str = ADMITTANCE_MODES[0]
     delay_compensation: str = DELAY_COMPENSATIONS[0]
     primary: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    prediction_horizon: int | None = None
 
     @property
     def shared(self) -> bool:
@@ -506,6 +510,7 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
             leg_force_noise_seed=ad["leg_force_noise_seed"],
             mode=ad["mode"] or ADMITTANCE_MODES[0],
             delay_compensation=ad["delay_compensation"] or DELAY_COMPENSATIONS[0],
+            prediction_horizon=ad["prediction_horizon_samples"],
             primary=None if ad["shared"] is None else tuple(
                 _arr(ad["shared"][f"{q}_translation"] + ad["shared"][f"{q}_rotation"])
                 for q in ("mass", "damping", "stiffness"))),
@@ -646,6 +651,12 @@ def _check_shared(d: Design) -> None:
     """Shared impedance needs the primary's gains, and the primary is the stiffer platform: its
     stiffness and damping at least the secondary's on every axis."""
     ad = d.admittance
+    if ad.prediction_horizon is not None and ad.delay_compensation != "wrench-prediction":
+        raise DesignError(f"{d.source}: [admittance] prediction_horizon_samples is given but delay_compensation = "
+                          f"\"{ad.delay_compensation}\": set delay_compensation = \"wrench-prediction\" or remove the horizon")
+    if ad.prediction_horizon is not None and ad.prediction_horizon > MAX_DELAY_SAMPLES:
+        raise DesignError(f"{d.source}: [admittance] prediction_horizon_samples ({ad.prediction_horizon}) must be at most "
+                          f"{MAX_DELAY_SAMPLES}")
     if ad.shared and ad.primary is None:
         raise DesignError(f"{d.source}: [admittance] mode = \"shared\" needs the primary's gains: add an "
                           "[admittance.shared] table (mass, damping and stiffness on the bushing's axes), or set "

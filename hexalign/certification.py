@@ -246,7 +246,11 @@ def _covers(design: Design, fidelity: str) -> str:
     ad = design.admittance
     mode = ("shared impedance (both platforms comply, the primary on the bushing's axes)" if ad.shared else
             "primary-secondary (the secondary complies)")
-    compensation = ("; the wrench the admittances read is predicted over the channel's delay (wrench prediction)"
+    horizon = ("over the channel's delay, which it is taken to know (in a delay-margin search its horizon follows "
+               "the delay)" if ad.prediction_horizon is None else
+               f"over a fixed horizon of {ad.prediction_horizon} samples (a delay-margin search's extra delay is "
+               "unknown to it)")
+    compensation = (f"; the wrench the admittances read is predicted {horizon} (wrench prediction)"
                     if ad.delay_compensation == "wrench-prediction" else "")
     return (f"{COVERS[fidelity]}; here the admittance is driven by {source}: {sensor.describe()}; mode: {mode}"
             f"{compensation}")
@@ -309,7 +313,8 @@ class MultibodyCell:
         parts = MultibodyLoopParts.sample(lin, self.controller, cell.gains, cell.period,
                                           pose_jacobian(cell.geometry, p2), bushing_map(p2),
                                           sensor=self.sensor, observer=observer, primary=primary,
-                                          prediction=cell.bushing_stiffness if cell.wrench_prediction else None)
+                                          prediction=cell.bushing_stiffness if cell.wrench_prediction else None,
+                                          prediction_horizon=cell.prediction_horizon)
         return parts, _describe(asm, lin)
 
 

@@ -86,7 +86,8 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
                           "shared twin to compare"}
     start = time.perf_counter()
     out: dict[str, Any] = {"available": True, "seeds": seeds or design.simulation.seeds,
-                           "fidelity": design.simulation.fidelity}
+                           "fidelity": design.simulation.fidelity,
+                           "prediction_horizon_samples": design.admittance.prediction_horizon}
     own = (design.admittance.mode, design.admittance.delay_compensation)
     for name, (mode, compensation) in MODE_TWINS.items():
         twin = mode_twin(design, mode, compensation)

@@ -89,7 +89,10 @@ class MultibodyLoopParts:
         primary's pose deviation -> bushing relative pose); None in primary-secondary mode.
     prediction : ndarray (6,) or None
         The wrench prediction's bushing stiffness (bushing frame, SI): the admittance reads
-        F_read - K_b (z_k - z_(k-d)), z = T q_c - w, d = :attr:`wrench_delay`; None: none.
+        F_read - K_b (z_k - z_(k-d)), z = T q_c - w; None: none.
+    prediction_horizon : int or None
+        d of the prediction, samples; None: :attr:`wrench_delay` (the delay is known). Another value
+        certifies the loop with a delay the prediction does not know (jitter, a wrong estimate).
     """
 
     plant: AssemblyLinearisation
@@ -104,13 +107,14 @@ class MultibodyLoopParts:
     observer: LinearObserver | None = None
     primary: PrimaryCompliance | None = None
     prediction: np.ndarray | None = None
+    prediction_horizon: int | None = None
 
     @classmethod
     def sample(cls, plant: AssemblyLinearisation, controller: Any, gains: AdmittanceGains, period: float,
                leg_jacobian: np.ndarray, bushing_map: np.ndarray, delay: int = 0,
                sensor: SensorSpec = SensorSpec(), observer: LinearObserver | None = None,
-               primary: PrimaryCompliance | None = None,
-               prediction: np.ndarray | None = None) -> "MultibodyLoopParts":
+               primary: PrimaryCompliance | None = None, prediction: np.ndarray | None = None,
+               prediction_horizon: int | None = None) -> "MultibodyLoopParts":
         """Parts with the plant and the sensor's analog filter sampled together (ZOH) at ``period``."""
         source = _source(plant, observer is not None)
         af, bf, _ = filter_bank(sensor, source.shape[0])
@@ -120,7 +124,7 @@ class MultibodyLoopParts:
         b = np.vstack([plant.b, np.zeros((nf, plant.b.shape[1]))])
         return cls(plant, zoh(a, b, period), controller, gains, period, np.asarray(leg_jacobian),
                    np.asarray(bushing_map), delay, sensor, observer, primary,
-                   None if prediction is None else np.asarray(prediction, dtype=float))
+                   None if prediction is None else np.asarray(prediction, dtype=float), prediction_horizon)
 
     @property
     def wrench_delay(self) -> int:
@@ -166,8 +170,7 @@ def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = No
     the observer's previous leg-rate reading (12, legs source only), the extra wrench delay line
     (6 x delay, newest first), the primary's admittance ``[w; w']`` on the bushing axes (12, shared
     impedance only: driven by the reaction -F, it moves the primary by ``q_c1 = -T_1^-1 w``), the wrench
-    prediction's line of commanded bushing deviations z (6 x :attr:`MultibodyLoopParts.wrench_delay`,
-    newest first; prediction only). ``gains``: the secondary's gains in place of the parts' (the
+    prediction's line of commanded bushing deviations z (6 x its horizon, newest first; prediction only). ``gains``: the secondary's gains in place of the parts' (the
     primary's scaled by the same factors).
     """
     ad, bd = parts.plant_discrete
@@ -179,8 +182,9 @@ def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = No
     reading = parts.reading
     channels = reading.shape[0]
     sensor_line, line = WrenchDelay(parts.sensor.delay_samples, channels), WrenchDelay(parts.delay, 6)
-    predicted = parts.prediction is not None and parts.wrench_delay > 0
-    z_line = WrenchDelay(parts.wrench_delay if predicted else 0, 6)
+    horizon = parts.wrench_delay if parts.prediction_horizon is None else parts.prediction_horizon
+    predicted = parts.prediction is not None and horizon > 0
+    z_line = WrenchDelay(horizon if predicted else 0, 6)
     npl, nkk = ad.shape[0], ak.shape[0]
     sizes = np.cumsum([0, npl, nkk, 12, sensor_line.states, 12 if parts.observer is not None else 0, line.states,
                        12 if shared is not None else 0, z_line.states])

@@ -61,7 +61,7 @@ def compiled_eligible(model: LoopModel, runs: list[RunSpec], fidelity: str = "ri
     """Whether the model and all ``runs`` are within what the compiled chain models (module docstring)."""
     if fidelity == "multibody" and (model.actuator is None or model.masses is None):
         return False
-    predicted = model.wrench_prediction and model.bushing_sensor.delay_samples > 0
+    predicted = model.wrench_prediction and (model.bushing_sensor.delay_samples > 0 or bool(model.prediction_horizon))
     return (fidelity in FIDELITIES and model.stroke_overrun == END_STOP and not model.faults
             and model.bushing_sensor.filter_order == 0 and not model.shared and not predicted
             and all(r.force_source == "bushing" or not r.admittance for r in runs))

@@ -105,7 +105,8 @@ def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: 
 class _WrenchPrediction:
     """The delay compensation of docs/readings.md §29: the admittances read
     ``F_read - K_b (z_k - z_(k-d))``, z = T q_c - w the bushing deviation the compensation commands
-    (the secondary's T q_c, the primary's yield w), d the driving channel's delay (R,) in samples."""
+    (the secondary's T q_c, the primary's yield w), d the prediction's horizon (R,) in samples: the
+    design's ``prediction_horizon_samples``, or the driving channel's delay."""
 
     def __init__(self, stiffness: np.ndarray, delays: np.ndarray, samples: int) -> None:
         self.stiffness, self.delays = stiffness, delays
@@ -281,8 +282,9 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
     legs_runs = [r for r, run in enumerate(runs) if run.force_source == "legs" and run.admittance]
     delays = np.array([(model.leg_sensor if r in legs_runs else model.bushing_sensor).delay_samples for r in range(nr)])
-    prediction = (_WrenchPrediction(model.bushing_stiffness, delays, n)
-                  if model.wrench_prediction and np.any(delays > 0) else None)
+    horizons = delays if model.prediction_horizon is None else np.full(nr, model.prediction_horizon)
+    prediction = (_WrenchPrediction(model.bushing_stiffness, horizons, n)
+                  if model.wrench_prediction and np.any(horizons > 0) else None)
     observers = {r: LegForceObserver(g, wp, model.masses, model.period) for r in legs_runs}
     noise = {r: np.random.default_rng(runs[r].sensor_seed) for r in legs_runs}
     rec_est = np.full((n, nr, 6), np.nan)

@@ -44,6 +44,7 @@ class LoopModel:
     protective_stop_time: float = 0.02          # s from the trip to rest on the path
     primary_gains: AdmittanceGains | None = None   # shared impedance: the primary's, on the bushing axes
     wrench_prediction: bool = False             # the admittances read the wrench predicted over its delay
+    prediction_horizon: int | None = None       # samples the prediction spans (None: the channel's delay)
 
     @property
     def shared(self) -> bool:
@@ -57,20 +58,21 @@ class LoopModel:
               bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec(),
               faults: tuple[SensorFault | LegJam, ...] = (), internal_force_limit: float | None = None,
               protective_stop_time: float = 0.02, primary_gains: AdmittanceGains | None = None,
-              wrench_prediction: bool = False) -> "LoopModel":
+              wrench_prediction: bool = False, prediction_horizon: int | None = None) -> "LoopModel":
         """The model from the cell's objects.
 
         ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
         ``actuator``: the cylinder of eq. (16) with the servo screw (``a0 .. b0``, ``servo_*``);
         ``primary_gains``: shared impedance's primary admittance (None: primary-secondary);
-        ``wrench_prediction``: the delay compensation of docs/readings.md §29.
+        ``wrench_prediction``: the delay compensation of docs/readings.md §29, over
+        ``prediction_horizon`` samples (None: the driving channel's delay).
         """
         cyl = cylinder_physical_discrete(actuator, period)
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
         return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
                    stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults),
-                   internal_force_limit, protective_stop_time, primary_gains, wrench_prediction)
+                   internal_force_limit, protective_stop_time, primary_gains, wrench_prediction, prediction_horizon)
 
 
 @dataclass(frozen=True)

@@ -393,6 +393,11 @@ def _modes(design: Design, md: dict[str, Any] | None) -> list[str]:
                      f"{e['conditions_accepted']} of {len(ids)} | {e['final_position_error_worst_mm']:.4f} | "
                      f"{e['final_orientation_error_worst_deg']:.4f} |")
     bare = md["shared_without_prediction"]["delay_margin"]
+    horizon = md.get("prediction_horizon_samples")
+    lines += ["", ("The prediction's horizon follows the delay: it is taken to know the channel's delay, and the "
+                   "margin is the longest known delay it is certified for." if horizon is None else
+                   f"The prediction's horizon is fixed at {horizon} samples: the margin is the longest delay, known to "
+                   "it or not, it is certified for at every delay up to it.")]
     acc = md["acceptance"]
     lines += ["", "Worst-seed suppression per condition (%, Fx Fy Fz Mx My Mz), primary-secondary / shared:", "",
               "| condition | primary-secondary | shared |", "|---|---|---|"]

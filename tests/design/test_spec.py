@@ -98,6 +98,8 @@ CASES = {
                        "stiffness_translation_N_per_mm = [1.0e5, 50.0, 1.0e5]",
                        r"\[admittance.shared\] stiffness_translation_N_per_mm: the primary's stiffness on axis y is "
                        r"below the secondary's"),
+    "horizon without prediction": ('delay_compensation = "none"', 'delay_compensation = "none"\nprediction_horizon_samples = 5',
+                                   r"prediction_horizon_samples is given but delay_compensation = \"none\""),
     "window wider than stroke": ("stroke_max_extension_mm = 179.0", "stroke_max_extension_mm = 189.0",
                                  r"stroke window is 190 mm wide, more than stroke_mm = 180"),
 }

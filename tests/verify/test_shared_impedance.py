@@ -91,6 +91,21 @@ def test_the_prediction_holds_a_delay_the_bare_loop_cannot(shared_design, contro
     assert spectral_radius(multibody_loop(dataclasses.replace(parts, delay=DELAY, prediction=None))) > 1
 
 
+def test_a_fixed_horizon_holds_a_delay_it_does_not_know(shared_design, controller, plan):
+    # the prediction spans 20 samples, the channel delays 50: the certificate and the time domain agree
+    # that the loop holds (the bare loop is unstable beyond 18)
+    delay, horizon = 50, 20
+    mb = MultibodyCell(shared_design, controller, None)
+    parts, _ = mb.parts("medium", mb.cell.workpiece.home_pose, "at home")
+    parts = dataclasses.replace(parts, delay=delay, prediction_horizon=horizon)
+    assert certify_multibody(parts, 0.0, grid=1, steps=0).certified
+    model = dataclasses.replace(build_cell(shared_design).loop_model(controller), prediction_horizon=horizon,
+                                bushing_sensor=SensorSpec(delay_samples=delay))
+    adm, none = simulate(model, run_specs(plan, [6], 1))
+    assert adm.info["protective_stop"] is None
+    assert np.all(suppression(mean_abs_internal(adm), mean_abs_internal(none)) > 0.8)
+
+
 def test_sharing_alone_adds_the_primary_compliance_to_the_loop(shared_design, design, controller):
     # the primary's compliance adds to the secondary's, so the uncompensated shared loop's stable delay
     # is below the primary-secondary one (certificate of the linearised multibody loop)
