@@ -9,8 +9,9 @@ A design that declares ``[admittance.shared]`` (the primary's gains) is compared
 Each twin runs the nine conditions over the seeds on the design's fidelity and is certified on the
 multibody linearisation (every load, nominal and robust at home, nominal along the motions); its
 delay margin is the multibody one (:func:`hexalign.certification.delay_margin`). The shared mode's
-margin is also found without the prediction, which says how much of it the sharing itself gives.
-The shared search stops at twice the primary-secondary margin: the acceptance asks for that much.
+margin is also found without the prediction, and the primary-secondary one with it: together they say
+how much of the margin the sharing itself gives and how much the prediction. The shared searches stop
+at twice the primary-secondary margin: the acceptance asks for that much.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from .design.spec import Design
 from .simulation import campaign as run_campaign
 from .verify.campaign import CampaignSummary
 
-__all__ = ["MODE_TWINS", "mode_twin", "mode_study"]
+__all__ = ["MODE_TWINS", "mode_twin", "mode_study", "comparison_verdict"]
 
 MODE_TWINS = {"primary-secondary": ("primary-secondary", "none"), "shared": ("shared", "wrench-prediction")}
 """Twin name -> ([admittance] mode, delay_compensation)."""
@@ -51,6 +52,43 @@ def _campaign_entry(summary: CampaignSummary) -> dict[str, Any]:
             "accepted": summary.accepted, "runs": summary.runs, "wall_s": summary.wall}
 
 
+def comparison_verdict(ps_margin: int, ps_limit: int, shared_margin: int, shared_limit: int,
+                       ps_suppression: Any, shared_suppression: Any, certified: bool) -> dict[str, Any]:
+    """The acceptance of the comparison: the shared mode's certified delay margin at least twice the
+    primary-secondary one, at equal or better worst-seed suppression, both twins certified.
+
+    Parameters
+    ----------
+    ps_margin, shared_margin : int
+        Certified delay margins, samples.
+    ps_limit, shared_limit : int
+        Where their searches stopped (a margin at its limit is a lower bound).
+    ps_suppression, shared_suppression : array_like (conditions, 6)
+        Worst-seed suppression, %.
+    certified : bool
+        Both twins' multibody certificates hold.
+
+    Returns
+    -------
+    dict
+        ``margin_ratio`` (None without a positive primary-secondary margin), ``shared_at_limit`` (the ratio
+        is then a lower bound), ``primary_secondary_at_limit``, the lowest suppressions, the cells lower in
+        shared, and ``met``: True or False, or None when it cannot be judged (the primary-secondary margin is
+        0 or unmeasured because its search ended at its limit).
+    """
+    ps_sup, sh_sup = np.asarray(ps_suppression, dtype=float), np.asarray(shared_suppression, dtype=float)
+    judged = 0 < ps_margin < ps_limit
+    met = None
+    if judged:
+        met = bool(certified and shared_margin >= 2 * ps_margin and sh_sup.min() >= ps_sup.min())
+    return {"margin_ratio": shared_margin / ps_margin if ps_margin > 0 else None,
+            "shared_search_limit": shared_limit, "shared_at_limit": shared_margin >= shared_limit,
+            "primary_secondary_at_limit": ps_margin >= ps_limit,
+            "suppression_min_shared_percent": float(sh_sup.min()),
+            "suppression_min_primary_secondary_percent": float(ps_sup.min()),
+            "cells_below_primary_secondary": int(np.sum(sh_sup < ps_sup)), "met": met}
+
+
 def mode_study(design: Design, controller: Any, seeds: int | None = None, workers: int = 2,
                base: tuple[CampaignSummary, Any] | None = None, along: int = 3, delay_limit: int = 40,
                say: Callable[[str], None] = lambda _m: None) -> dict[str, Any]:
@@ -68,7 +106,8 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
     base : (CampaignSummary, CertificationResult), optional
         The campaign and certificate of ``design`` itself, reused for the twin it already is.
     along : int
-        Poses per target motion of the twins' multibody certificates.
+        Poses per target motion of the multibody certificates of the twins run here (a reused certificate
+        keeps its own, ``reproduce``'s 5 and its drift search: only stricter).
     delay_limit : int
         Where the primary-secondary delay-margin search stops (samples); the shared ones stop at twice
         the primary-secondary margin.
@@ -108,21 +147,13 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
     out["shared"]["delay_margin"] = delay_margin(mode_twin(design, *MODE_TWINS["shared"]), controller, limit, workers)
     out["shared_without_prediction"] = {"delay_margin": delay_margin(mode_twin(design, "shared", "none"),
                                                                      controller, delay_limit, workers)}
+    say("  modes: the prediction alone, on the primary-secondary mode")
+    out["primary_secondary_with_prediction"] = {"delay_margin": delay_margin(
+        mode_twin(design, "primary-secondary", "wrench-prediction"), controller, limit, workers)}
     sh, pm = out["shared"], out["primary-secondary"]
-    ratio = (sh["delay_margin"]["certified_samples"] / pm["delay_margin"]["certified_samples"]
-             if pm["delay_margin"]["certified_samples"] > 0 else float("inf"))
-    below = int(np.sum(np.array(sh["suppression_worst_percent"]) < np.array(pm["suppression_worst_percent"])))
-    out["acceptance"] = {
-        "margin_ratio": ratio, "shared_search_limit": limit,
-        "shared_at_limit": sh["delay_margin"]["certified_samples"] >= limit,   # the ratio is then a lower bound
-        "suppression_min_shared_percent": sh["suppression_worst_min_percent"],
-        "suppression_min_primary_secondary_percent": pm["suppression_worst_min_percent"],
-        "cells_below_primary_secondary": below,
-        # the primary-secondary search ending at its limit leaves its margin, and so the ratio, unmeasured
-        "primary_secondary_at_limit": pm["delay_margin"]["certified_samples"] >= delay_limit,
-        "met": None if pm["delay_margin"]["certified_samples"] >= delay_limit else bool(
-            ratio >= 2 and sh["certified"] and pm["certified"]
-            and sh["suppression_worst_min_percent"] >= pm["suppression_worst_min_percent"]),
-    }
+    out["acceptance"] = comparison_verdict(
+        pm["delay_margin"]["certified_samples"], delay_limit, sh["delay_margin"]["certified_samples"], limit,
+        pm["suppression_worst_percent"], sh["suppression_worst_percent"], pm["certified"] and sh["certified"])
+    out["acceptance"]["shared_within_table1"] = sh["accepted"]
     out["wall_s"] = time.perf_counter() - start
     return out

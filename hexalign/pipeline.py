@@ -27,6 +27,7 @@ from .extensions import run_extensions
 from .modes import mode_study
 from .models.actuator import identify_actuator, step_response
 from .design.cell import build_cell, build_plan, position_problem
+from .models.errors import HexalignError
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
 from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
@@ -43,7 +44,7 @@ from .verify.campaign import run_specs
 from .verify.loop import simulate
 from .verify.trajectory import rest_to_rest
 
-__all__ = ["kinematic_study", "actuator_identification", "reproduce", "ReproduceResult", "package_versions"]
+__all__ = ["kinematic_study", "actuator_identification", "reproduce", "ReproduceError", "ReproduceResult", "package_versions"]
 
 _PLATFORMS = ("primary", "secondary")
 
@@ -206,6 +207,10 @@ def _step_responses(design: Design, controllers: dict[str, Any],
     return next(iter(out.values()))[0], {label: y for label, (_, y) in out.items()}
 
 
+class ReproduceError(HexalignError):
+    """A design the paper's pipeline cannot run."""
+
+
 def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = None,
               workers: int = 2, progress: Callable[[str], None] | None = None,
               delay_limit: int = 30) -> ReproduceResult:
@@ -230,7 +235,18 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     ------
     OutputError
         When ``out_dir`` cannot be written (nothing is written then).
+    ReproduceError
+        For a design in shared impedance or predicting a delayed channel (reproduce its twin).
     """
+    ad = design.admittance
+    if ad.shared or (ad.delay_compensation == "wrench-prediction"
+                     and (design.sensors.bushing.delay_samples or ad.prediction_horizon)):
+        what = "shared impedance" if ad.shared else "the wrench prediction on a delayed channel"
+        raise ReproduceError(f"reproduce: {design.source} uses {what}, which the paper's pipeline (its rigid-drive "
+                             "certificates, the tuning and its delay study model the secondary's loop alone) cannot "
+                             "cover; reproduce its primary-secondary twin (mode = \"primary-secondary\", "
+                             "delay_compensation = \"none\", keeping [admittance.shared]): the report compares it with "
+                             "the shared twin, certified on the multibody linearisation")
     out = prepare_output_dir(out_dir)
     start = time.perf_counter()
     say = progress or (lambda _message: None)

@@ -405,20 +405,33 @@ def _modes(design: Design, md: dict[str, Any] | None) -> list[str]:
         row = [" ".join(f"{v:.2f}" for v in md[name]["suppression_worst_percent"][i])
                for name in ("primary-secondary", "shared")]
         lines.append(f"| {cid} | {row[0]} | {row[1]} |")
-    ratio = f"at least {acc['margin_ratio']:.2f}" if acc["shared_at_limit"] else f"{acc['margin_ratio']:.2f}"
+    alone = md["primary_secondary_with_prediction"]["delay_margin"]
+    ps_margin = md["primary-secondary"]["delay_margin"]["certified_samples"]
+    shared_margin = md["shared"]["delay_margin"]["certified_samples"]
+    if acc["margin_ratio"] is None:
+        ratio = "not defined (the primary-secondary margin is 0)"
+    else:
+        ratio = f"at least {acc['margin_ratio']:.2f}" if acc["shared_at_limit"] else f"{acc['margin_ratio']:.2f}"
     verdict = {True: "met", False: "NOT met",
-               None: "not judged: the primary-secondary search stopped at its limit, so its margin is unmeasured "
-                     "(raise --delay-limit)"}[acc["met"]]
+               None: "not judged: the primary-secondary margin is 0 or its search stopped at its limit, so it is "
+                     "unmeasured (raise --delay-limit)"}[acc["met"]]
+    sharing = ("lowers" if bare["certified_samples"] < ps_margin else
+               "raises" if bare["certified_samples"] > ps_margin else "does not change")
     lines += ["", f"Delay margin ratio shared / primary-secondary: {ratio}; the lowest worst-seed suppression "
               f"{acc['suppression_min_shared_percent']:.2f} % against {acc['suppression_min_primary_secondary_percent']:.2f} %"
               f" ({acc['cells_below_primary_secondary']} of {6 * len(ids)} cells lower in shared). Acceptance "
-              f"(twice the margin at equal or better worst-seed suppression, both certified): "
-              f"{verdict}.", "",
+              f"(twice the margin at equal or better worst-seed suppression, both certified): {verdict}. The shared "
+              f"twin is {'within' if acc['shared_within_table1'] else 'outside'} Table 1 in every condition's worst "
+              f"seed{'' if acc['shared_within_table1'] else ' (see its final pose errors)'}.", "",
               f"Where the margin comes from: shared impedance without the prediction is certified to "
-              f"{bare['certified_samples']} samples (stable to {bare['stable_samples']}): the two compliances add, "
-              "so the sharing alone lowers the margin; the prediction is what raises it. What the sharing costs: the "
-              "primary yields its share of the mismatch, which moves the workpiece off its plan (the final pose "
-              "errors above).", ""]
+              f"{bare['certified_samples']} samples (stable to {bare['stable_samples']}), so the sharing alone "
+              f"{sharing} the margin ({ps_margin} primary-secondary); the prediction on the primary-secondary mode "
+              f"alone is certified to {alone['certified_samples']}"
+              f"{' (its search limit)' if alone['certified_samples'] >= alone['limit'] else ''} against the shared "
+              f"mode's {shared_margin}. The suppression columns are at the design's own channel delay "
+              f"({design.sensors.bushing.delay_samples} samples), where a prediction whose horizon follows the delay "
+              "has nothing to predict. What the sharing costs: the primary yields its share of the mismatch, which "
+              f"moves the workpiece off its plan (Table 1 allows {design.acceptance.position * 1e3:g} mm).", ""]
     return lines
 
 

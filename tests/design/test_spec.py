@@ -202,3 +202,7 @@ def test_shared_mode_needs_the_primary_gains_and_is_refused_by_the_rigid_drive_c
     assert main(["tune", str(shared), "--out", str(tmp_path / "tuned.toml")]) == 2
     err = capsys.readouterr().err
     assert "only a primary-secondary design can be tuned" in err and not (tmp_path / "tuned.toml").exists()
+    out = tmp_path / "out"
+    assert main(["reproduce", str(shared), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "reproduce its primary-secondary twin" in err and "Traceback" not in err and not out.exists()

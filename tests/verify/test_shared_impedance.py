@@ -14,7 +14,7 @@ from hexalign.models.sensors import SensorSpec
 from hexalign.modes import mode_twin
 from hexalign.synthesis.admittance import AdmittanceGains
 from hexalign.synthesis.certificate import spectral_radius
-from hexalign.synthesis.compensation import bushing_map, primary_bushing_map
+from hexalign.synthesis.compensation import ControllerBank, bushing_map, primary_bushing_map
 from hexalign.synthesis.multibody_certificate import certify_multibody, multibody_loop
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import RunSpec, simulate
@@ -116,3 +116,60 @@ def test_sharing_alone_adds_the_primary_compliance_to_the_loop(shared_design, de
         return next(k for k in range(60) if spectral_radius(multibody_loop(dataclasses.replace(parts, delay=k))) >= 1)
 
     assert stable_delay(shared_design) < stable_delay(design)
+
+
+def test_the_linearised_shared_loop_predicts_the_nonlinear_multibody_loop(shared_design, controller):
+    # a 1 um measurement step on secondary leg 3 with 3 samples of bushing-channel delay, the prediction on:
+    # the secondary's compensation q_c of the nonlinear multibody run (minus the run at rest) against the
+    # loop matrix the certificate proves, stepped from the same input (a z line one sample off, the primary
+    # driven by +F, or +w in z each err by 3 % or more of the peak)
+    from hexalign.design.spec import SensorsSpec
+
+    delayed = dataclasses.replace(shared_design, sensors=SensorsSpec(bushing=SensorSpec(delay_samples=3)))
+    mb = MultibodyCell(delayed, controller, None)
+    home = mb.cell.workpiece.home_pose
+    parts, _ = mb.parts("light", home, "at home")
+    n = 100
+    path, legs = np.tile(home, (n, 1)), np.zeros((n, 12))
+    legs[5:, 8] = 1e-6
+    mass = mb.masses["light"]
+    model = dataclasses.replace(mb.cell, multibody_substeps=8).loop_model(controller)
+    step, rest = simulate(model, [RunSpec("step", path, np.zeros((n, 6)), True, mass, leg_step=legs),
+                                  RunSpec("rest", path, np.zeros((n, 6)), True, mass)], "multibody")
+    assert step.info["engine"] == "numpy"
+    nonlinear = step.compensation - rest.compensation
+    a = multibody_loop(parts)
+    ad, bd = parts.plant_discrete
+    _, bk, _, dk = ControllerBank.of(controller, 12).matrices
+    npl, nkk = ad.shape[0], bk.shape[0]
+    b_step = np.zeros((a.shape[0], 12))
+    b_step[:npl], b_step[npl:npl + nkk] = -bd @ dk, -bk      # the step enters the measured extensions
+    x, linear = np.zeros(a.shape[0]), []
+    for k in range(n):
+        linear.append(x[npl + nkk:npl + nkk + 6])
+        x = a @ x + b_step @ legs[k]
+    linear = np.array(linear)
+    peak = np.abs(linear).max()
+    assert peak > 1e-9
+    assert np.abs(nonlinear - linear).max() <= 5e-3 * peak
+
+
+@pytest.mark.parametrize("ps, ps_limit, shared, shared_limit, shift, certified, met", [
+    (20, 30, 40, 40, 0.0, True, True),          # exactly twice, equal suppression
+    (20, 30, 39, 40, 0.0, True, False),         # short of twice
+    (20, 30, 40, 40, -0.01, True, False),       # the shared mode's lowest suppression below
+    (20, 30, 40, 40, 0.5, False, False),        # a twin not certified
+    (0, 30, 10, 1, 0.0, True, None),            # no primary-secondary margin: no ratio to judge
+    (30, 30, 60, 60, 0.0, True, None),          # the primary-secondary search ended at its limit: unmeasured
+])
+def test_the_comparison_verdict(ps, ps_limit, shared, shared_limit, shift, certified, met):
+    from hexalign.modes import comparison_verdict
+
+    ps_sup = np.full((9, 6), 90.0)
+    ps_sup[3, 2] = 88.0
+    shared_sup = ps_sup + 0.2
+    shared_sup[3, 2] = 88.0 + shift
+    verdict = comparison_verdict(ps, ps_limit, shared, shared_limit, ps_sup, shared_sup, certified)
+    assert verdict["met"] is met
+    assert verdict["margin_ratio"] == (None if ps == 0 else shared / ps)
+    assert verdict["cells_below_primary_secondary"] == (1 if shift < 0 else 0)
