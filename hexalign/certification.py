@@ -330,7 +330,8 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
     """The multibody delay margin of ``design`` alone (no other certificate): the most extra samples of
     wrench delay certified at every delay up to it, at home, nominal gains, every load of the design
     (the least of them), with the stable boundary it is measured against; the loads on ``workers``
-    processes.
+    processes. A wrench prediction without ``prediction_horizon_samples`` is told each delay of the
+    search; with a horizon the extra delay is unknown to it (:func:`max_multibody_delay`).
 
     Returns
     -------

@@ -236,8 +236,6 @@ def primary_bushing_map(primary_pose: np.ndarray, attachment: np.ndarray) -> np.
 class PrimaryCompliance:
     """The primary's side of shared impedance at one pose (SI).
 
-    Attributes
-    ----------
     The primary's admittance acts on the bushing's axes (the port where the two platforms meet):
     its state w is the deviation of the bushing's attachment frame it yields, driven by the reaction
     -F of the bushing wrench F; the primary's pose moves by ``q_c1 = -T_1^-1 w`` (so the relative pose

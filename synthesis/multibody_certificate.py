@@ -463,7 +463,11 @@ def max_multibody_delay(parts: MultibodyLoopParts, drift: float = 0.0,
                         limit: int = 50) -> tuple[int, int, Certificate | None]:
     """Largest extra wrench delay d (<= ``limit``) certified at every delay 0..d, the largest delay
     for which the loop is stable (spectral radius < 1, every delay up to it), and the first failing
-    certificate."""
+    certificate.
+
+    With a wrench prediction and no fixed ``prediction_horizon`` the prediction's horizon follows each
+    delay of the search (a delay it knows); with a fixed horizon the extra delay is unknown to it.
+    """
     certified, stable, failing = -1, -1, None
     for d in range(limit + 1):
         delayed = replace(parts, delay=d)
