@@ -23,7 +23,7 @@ from ..synthesis.weights import make_weight
 from ..verify.campaign import CampaignPlan, ConditionSpec
 from ..verify.faults import LegJam, SensorFault
 from ..verify.loop import LoopModel
-from .spec import ActuatorSpec, Design, SensorsSpec, stewart_geometry, workpiece_geometry
+from .spec import ActuatorSpec, Design, SensorsSpec, platform_geometry, stewart_geometry, workpiece_geometry
 
 __all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains",
            "primary_gains"]
@@ -48,7 +48,8 @@ class Cell:
     Attributes
     ----------
     geometry : StewartGeometry
-        Each platform's geometry (both alike).
+        The primary platform's geometry (its ``[calibration.primary]`` legs when the design has
+        them, else the symmetric layout of ``[platform]``).
     workpiece : WorkpieceGeometry
     masses : Masses
     gains : AdmittanceGains
@@ -79,6 +80,16 @@ class Cell:
         Shared impedance: the primary's admittance on the bushing's axes (None: primary-secondary).
     wrench_prediction : bool
         The admittances read the wrench predicted over the channel's delay (docs/readings.md §29).
+    secondary_geometry : StewartGeometry or None
+        The secondary platform's geometry (its ``[calibration.secondary]`` legs, else the symmetric
+        layout); None: as the primary's.
+
+    Notes
+    -----
+    Calibration also identifies each leg's length-reading offset (m); it is a sensor offset that
+    calibration removes from the readings. The simulated legs act on extensions (length minus home
+    length), so the offsets do not enter the dynamics and the cell does not carry them; the
+    attachment points do.
     """
 
     geometry: StewartGeometry
@@ -99,6 +110,16 @@ class Cell:
     protective_stop_time: float = 0.02
     primary_gains: AdmittanceGains | None = None
     wrench_prediction: bool = False
+    secondary_geometry: StewartGeometry | None = None
+
+    def __post_init__(self) -> None:
+        if self.secondary_geometry is None:
+            object.__setattr__(self, "secondary_geometry", self.geometry)
+
+    @property
+    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
+        """The primary's and the secondary's geometry."""
+        return self.geometry, self.secondary_geometry
 
     @property
     def shared(self) -> bool:
@@ -137,7 +158,7 @@ class Cell:
                               "loop model: certify on the multibody linearisation (hexalign certify, its default "
                               "fidelity), or set [sensors.bushing] filter_order = 0")
         pose = self.secondary_home if secondary_pose is None else secondary_pose
-        return loop_parts(self.geometry, self.actuator, self.bushing_stiffness, self.bushing_damping,
+        return loop_parts(self.secondary_geometry, self.actuator, self.bushing_stiffness, self.bushing_damping,
                           gains if gains is not None else self.gains, controller, self.period, pose,
                           delay + sensor.delay_samples)
 
@@ -147,7 +168,8 @@ class Cell:
                                self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
                                self.clearance, self.stroke_overrun, self.multibody_substeps,
                                self.sensors.bushing, self.sensors.legs, self.faults, self.internal_force_limit,
-                               self.protective_stop_time, self.primary_gains, self.wrench_prediction)
+                               self.protective_stop_time, self.primary_gains, self.wrench_prediction,
+                               self.secondary_geometry)
 
 
 def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
@@ -178,15 +200,18 @@ def primary_gains(design: Design) -> AdmittanceGains | None:
 
 
 def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
-    """The cell of ``design`` (``gains``: other admittance gains than the design's, the secondary's)."""
-    return Cell(stewart_geometry(design), workpiece_geometry(design), masses(design),
+    """The cell of ``design`` (``gains``: other admittance gains than the design's, the secondary's):
+    each platform with its calibrated legs when the design has ``[calibration.<platform>]``, else
+    the symmetric layout (:func:`design.spec.platform_geometry`; the reading offsets stay out)."""
+    return Cell(platform_geometry(design, "primary")[0], workpiece_geometry(design), masses(design),
                 gains if gains is not None else admittance_gains(design), design.actuator,
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
                 design.simulation.control_period, design.disturbances.clearance.radial_clearance,
                 design.simulation.stroke_overrun, design.simulation.multibody_substeps, design.sensors,
                 str(design.source), design.faults, design.acceptance.internal_force_limit,
                 design.simulation.stop_time, primary_gains(design),
-                design.admittance.delay_compensation == "wrench-prediction")
+                design.admittance.delay_compensation == "wrench-prediction",
+                platform_geometry(design, "secondary")[0])
 
 
 def build_plan(design: Design) -> CampaignPlan:

@@ -278,7 +278,8 @@ class MultibodyCell:
 
     def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None) -> None:
         self.cell = build_cell(design, gains)
-        self.single = StewartDynamics(self.cell.geometry, self.cell.masses)
+        # each platform alone (its own geometry), for the drives' static feedforward
+        self.single, self.second = (StewartDynamics(g, self.cell.masses) for g in self.cell.geometries)
         self.controller = controller
         self.assemblies: dict[str, DualAssembly] = {}
         self.masses = loads_used(design)
@@ -289,25 +290,28 @@ class MultibodyCell:
         mass = self.masses[load]
         if load not in self.assemblies:
             self.assemblies[load] = DualAssembly(cell.geometry, cell.workpiece, cell.masses, mass,
-                                                 cell.bushing_stiffness, cell.bushing_damping)
+                                                 cell.bushing_stiffness, cell.bushing_damping,
+                                                 secondary_geometry=cell.secondary_geometry)
         asm = self.assemblies[load]
         p1, p2 = cell.workpiece.platform_poses(np.asarray(workpiece_pose, dtype=float))
         try:
-            lin = linearise_assembly(asm, self.single, cell.actuator, p1, p2, mass)
+            lin = linearise_assembly(asm, self.single, cell.actuator, p1, p2, mass, secondary=self.second)
         except LinearisationError as exc:
             pose = ", ".join(f"{a} {v:.1f}" for a, v in zip(("x_mm", "y_mm", "z_mm"), 1e3 * p2[:3]))
             raise CertificationError(f"certify: the multibody cell cannot be linearised {where} (load '{load}', "
                                      f"secondary at {pose}): {exc}") from exc
         observer = None
         if self.legs_source:
-            g = cell.geometry
-            extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths for p in (p1, p2)])
-            observer = linearise_observer(g, cell.workpiece, cell.masses, cell.period, extensions,
-                                          static_actuator_forces(self.single, cell.workpiece, p1, p2, mass))
+            extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths
+                                         for g, p in zip(cell.geometries, (p1, p2))])
+            observer = linearise_observer(cell.geometry, cell.workpiece, cell.masses, cell.period, extensions,
+                                          static_actuator_forces(self.single, cell.workpiece, p1, p2, mass,
+                                                                 secondary=self.second),
+                                          secondary_geometry=cell.secondary_geometry)
         primary = None if cell.primary_gains is None else PrimaryCompliance(
             cell.primary_gains, pose_jacobian(cell.geometry, p1), primary_bushing_map(p1, cell.workpiece.bushing_attachment))
         parts = MultibodyLoopParts.sample(lin, self.controller, cell.gains, cell.period,
-                                          pose_jacobian(cell.geometry, p2), bushing_map(p2),
+                                          pose_jacobian(cell.secondary_geometry, p2), bushing_map(p2),
                                           sensor=self.sensor, observer=observer, primary=primary,
                                           prediction=cell.bushing_stiffness if cell.wrench_prediction else None)
         return parts, _describe(asm, lin)

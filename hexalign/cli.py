@@ -181,7 +181,7 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     lines.append(f"position controller: gamma {found['gamma']:.6g}{cross}, sampled loop stable; "
                  "cylinder re-identified from its step")
     if design.calibration:
-        lines.append(f"calibration: {_calibration_notice(design)}")
+        lines.append(f"calibration: {_calibration_note(design)}")
     _emit({"valid": True, **study, "validation": found}, args.json, lines, "hexalign.check/1")
     return 0
 
@@ -554,15 +554,10 @@ def _cmd_calibrate(args: argparse.Namespace, design: Any) -> int:
     return 0
 
 
-_USE_CALIBRATION = ("ik", "fk", "calibrate", "check")
-"""The commands that use a design's [calibration.<platform>] legs (the others: the symmetric layout)."""
-
-
-def _calibration_notice(design: Any) -> str:
+def _calibration_note(design: Any) -> str:
     platforms = " and ".join(sorted(design.calibration))
-    return (f"{design.source} calibrates the {platforms} ([calibration.*]); ik, fk and calibrate use it, "
-            "this command uses the symmetric layout of [platform] for both platforms (per-platform geometry "
-            "in dynamics, synthesis, certificates and simulation is not built yet)")
+    return (f"{design.source} calibrates the {platforms} ([calibration.*]): every command models each platform "
+            "with its own legs (the others: the symmetric layout of [platform])")
 
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "synthesize": _cmd_synthesize,
@@ -579,8 +574,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .design.spec import load_design  # noqa: PLC0415
 
         design = load_design(args.design)
-        if design.calibration and args.command not in _USE_CALIBRATION:
-            print(f"hexalign: warning: {_calibration_notice(design)}", file=sys.stderr)
         return _COMMANDS[args.command](args, design)
     except HexalignError as exc:
         print(f"hexalign: error: {exc}", file=sys.stderr)

@@ -103,7 +103,7 @@ def kinematic_study(design: Design) -> dict[str, Any]:
         JSON-ready, lengths in mm and angles in degrees.
     """
     cell = build_cell(design)
-    geometry, workpiece = cell.geometry, cell.workpiece
+    geometry, workpiece = cell.geometry, cell.workpiece      # each platform with its own legs below
     sim = design.simulation
     targets, paths = {}, []
     for name, target in design.targets.items():
@@ -112,17 +112,21 @@ def kinematic_study(design: Design) -> dict[str, Any]:
         trajectory = rest_to_rest(workpiece.home_pose, target.pose, sim.motion_time, sim.duration,
                                   sim.control_period)
         path = workpiece.platform_poses(trajectory.position)
-        for label, pose, along in zip(_PLATFORMS, poses, path):
-            entry[label] = _platform_at_target(geometry, pose)
-            path_stroke = stroke_check(geometry, inverse_kinematics(geometry, along))
+        for label, own, pose, along in zip(_PLATFORMS, cell.geometries, poses, path):
+            entry[label] = _platform_at_target(own, pose)
+            path_stroke = stroke_check(own, inverse_kinematics(own, along))
             entry[label]["trajectory_within_stroke"] = bool(np.all(path_stroke.within))
             entry[label]["trajectory_min_stroke_margin_mm"] = float(path_stroke.min_margin.min() * 1e3)
             entry[label]["tracking"] = {}
             paths.append((entry[label]["tracking"], along))
         targets[name] = entry
+    # paths alternate primary, secondary: one batch when both platforms are alike, else one each
+    same = cell.geometry.cache_key() == cell.secondary_geometry.cache_key()
+    batches = [(geometry, paths)] if same else [(own, paths[i::2]) for i, own in enumerate(cell.geometries)]
     for method in ("newton", "broyden"):
-        for (tracking, _), found in zip(paths, _track(geometry, np.stack([p for _, p in paths]), method)):
-            tracking[method] = found
+        for own, mine in batches:
+            for (tracking, _), found in zip(mine, _track(own, np.stack([p for _, p in mine]), method)):
+                tracking[method] = found
     return {
         "design": design.name,
         "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),

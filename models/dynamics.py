@@ -363,26 +363,33 @@ class DualAssembly:
     Parameters
     ----------
     geometry : StewartGeometry
+        The primary's geometry.
     workpiece : WorkpieceGeometry
     masses : Masses
     load_mass : float
         Workpiece mass, kg.
     bushing_stiffness, bushing_damping : ndarray (6,)
+    gravity : float
+        m/s^2 along -z of {W}.
+    secondary_geometry : StewartGeometry, optional
+        The secondary's geometry (default: the primary's).
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: Any, masses: Masses, load_mass: float,
-                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, gravity: float = STANDARD_GRAVITY) -> None:
+                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, gravity: float = STANDARD_GRAVITY,
+                 secondary_geometry: StewartGeometry | None = None) -> None:
         self.geometry, self.workpiece = geometry, workpiece
+        self.geometries = (geometry, geometry if secondary_geometry is None else secondary_geometry)
         self.k_b, self.d_b = np.asarray(bushing_stiffness), np.asarray(bushing_damping)
         model = pin.Model()
         model.gravity = pin.Motion(np.array([0, 0, -gravity, 0, 0, 0]))
         self.bases = [pin.SE3(np.eye(3), np.asarray(workpiece.primary_base)),
                       pin.SE3(np.eye(3), np.asarray(workpiece.secondary_base))]
         self.platform_joints, self.ids = [], []
-        for k, (base, name) in enumerate(zip(self.bases, ("primary", "secondary"))):
-            joint = _add_platform_body(model, geometry, masses.platform, base, f"{name}_platform")
+        for base, name, platform in zip(self.bases, ("primary", "secondary"), self.geometries):
+            joint = _add_platform_body(model, platform, masses.platform, base, f"{name}_platform")
             self.platform_joints.append(joint)
-            self.ids.append(_add_platform(model, geometry, masses, base, f"{name}_", joint))
+            self.ids.append(_add_platform(model, platform, masses, base, f"{name}_", joint))
         self.workpiece_joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "workpiece")
         sx, sy, sz = (float(v) for v in workpiece.size)
         model.appendBodyToJoint(self.workpiece_joint, pin.Inertia.FromBox(load_mass, sx, sy, sz), pin.SE3.Identity())
@@ -390,11 +397,11 @@ class DualAssembly:
         self.primary_attachment = pin.SE3(np.eye(3), np.asarray(workpiece.primary_attachment))
         self.secondary_attachment = pin.SE3(np.eye(3), np.asarray(workpiece.secondary_attachment))
         self.constraints = pin.StdVec_RigidConstraintModel()
-        for ids in self.ids:
+        for ids, platform in zip(self.ids, self.geometries):
             for i, (jp, placement) in enumerate(ids.rod_ends):
                 self.constraints.append(pin.RigidConstraintModel(
                     pin.ContactType.CONTACT_3D, model, jp, placement, ids.platform_joint,
-                    pin.SE3(np.eye(3), geometry.moving_points[i]), pin.ReferenceFrame.LOCAL))
+                    pin.SE3(np.eye(3), platform.moving_points[i]), pin.ReferenceFrame.LOCAL))
         self.weld_index = len(self.constraints)
         baumgarte = (1e4, 200.0)  # stabilises the closure drift of long runs (rad/s^2, 1/s)
         self.constraints.append(pin.RigidConstraintModel(
@@ -415,8 +422,8 @@ class DualAssembly:
         primary unless ``workpiece_pose`` (in {W}) is given."""
         q = pin.neutral(self.model)
         # the free joints are placed at their bases, so platform poses are in their own {B}
-        for ids, pose in zip(self.ids, (primary_pose, secondary_pose)):
-            _platform_configuration(self.model, ids, self.geometry, np.asarray(pose, dtype=float), q)
+        for ids, platform, pose in zip(self.ids, self.geometries, (primary_pose, secondary_pose)):
+            _platform_configuration(self.model, ids, platform, np.asarray(pose, dtype=float), q)
         if workpiece_pose is None:
             workpiece_pose = self.workpiece.workpiece_pose_from_primary(np.asarray(primary_pose, dtype=float))
         iq = self.model.joints[self.workpiece_joint].idx_q
@@ -514,15 +521,16 @@ class DualAssembly:
 
 def static_actuator_forces(single: StewartDynamics, workpiece: Any, primary_pose: np.ndarray,
                            secondary_pose: np.ndarray, load_mass: float,
-                           gravity: float = STANDARD_GRAVITY) -> np.ndarray:
+                           gravity: float = STANDARD_GRAVITY, secondary: StewartDynamics | None = None) -> np.ndarray:
     """Actuator forces (12,) that hold the assembly at rest with no bushing load: the primary
-    carries the welded workpiece (its weight at the workpiece centre), the secondary itself."""
+    carries the welded workpiece (its weight at the workpiece centre), the secondary itself.
+    ``single`` is the primary's platform, ``secondary`` the secondary's (default: ``single``)."""
     wp_pose = workpiece.workpiece_pose_from_primary(primary_pose)
     arm = wp_pose[:3] - np.asarray(workpiece.primary_base) - primary_pose[:3]
     weight = np.array([0.0, 0.0, -load_mass * gravity])
     payload = np.concatenate([weight, np.cross(arm, weight)])
     return np.concatenate([single.inverse_dynamics(primary_pose, wrench=payload)[0],
-                           single.inverse_dynamics(secondary_pose)[0]])
+                           (single if secondary is None else secondary).inverse_dynamics(secondary_pose)[0]])
 
 
 def implicit_step(asm: "DualAssembly", q: np.ndarray, v: np.ndarray, actuator: Any, motor: np.ndarray,

@@ -121,7 +121,8 @@ def closure_error(asm: DualAssembly, q: np.ndarray) -> float:
 
 
 def linearise_assembly(asm: DualAssembly, single: StewartDynamics, actuator: Any, primary_pose: np.ndarray,
-                       secondary_pose: np.ndarray, load_mass: float) -> AssemblyLinearisation:
+                       secondary_pose: np.ndarray, load_mass: float,
+                       secondary: StewartDynamics | None = None) -> AssemblyLinearisation:
     """Linearise ``asm`` with its servo drives at rest at two platform poses (each in its own {B}).
 
     Parameters
@@ -129,13 +130,15 @@ def linearise_assembly(asm: DualAssembly, single: StewartDynamics, actuator: Any
     asm : DualAssembly
         The assembly of the load (``load_mass`` kg).
     single : StewartDynamics
-        One platform alone, for the drives' static feedforward.
+        The primary platform alone, for the drives' static feedforward.
     actuator : ActuatorSpec
         ``a0 .. b0`` of eq. (16) and ``servo_stiffness`` (N/m), ``servo_damping`` (N s/m).
     primary_pose, secondary_pose : ndarray (6,)
         m and rad.
     load_mass : float
         kg.
+    secondary : StewartDynamics, optional
+        The secondary platform alone (default: ``single``; the assembly's own secondary geometry).
 
     Raises
     ------
@@ -151,7 +154,8 @@ def linearise_assembly(asm: DualAssembly, single: StewartDynamics, actuator: Any
                                  "cannot reach its platform point there")
     basis = closure_basis(asm, q0)
     v0 = np.zeros(nv)
-    feedforward = static_actuator_forces(single, asm.workpiece, primary_pose, secondary_pose, load_mass)
+    feedforward = static_actuator_forces(single, asm.workpiece, primary_pose, secondary_pose, load_mass,
+                                         secondary=secondary)
     acc, _, _ = asm.forward_dynamics(q0, v0, feedforward)
     rest = float(np.abs(acc).max())
     if not np.isfinite(rest) or rest > 1e-6:

@@ -86,22 +86,33 @@ class LegForceObserver:
     Parameters
     ----------
     geometry : StewartGeometry
-        Both platforms (identical).
+        The primary platform's geometry.
     workpiece : WorkpieceGeometry
     masses : Masses
         Platform and leg masses of the model that is removed.
     period : float
         Sample period, s (for the acceleration estimate).
+    secondary_geometry : StewartGeometry, optional
+        The secondary platform's geometry (default: the primary's).
+
+    Notes
+    -----
+    The observer reads extensions and adds each platform's own home lengths: a calibration's
+    leg-reading offsets are removed from the readings before (they are a sensor offset), so they
+    are not a parameter here.
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses,
-                 period: float) -> None:
-        self.geometry, self.workpiece, self.period = geometry, workpiece, period
-        self.inverse_dynamics = PlatformInverseDynamics(geometry, masses)   # both platforms in one call
-        self._guess = np.tile(geometry.home_pose, (2, 1))
-        self._home_lengths = np.tile(geometry.home_lengths, 2)
+                 period: float, secondary_geometry: StewartGeometry | None = None) -> None:
+        second = geometry if secondary_geometry is None else secondary_geometry
+        self.geometry, self.secondary_geometry = geometry, second
+        self.workpiece, self.period = workpiece, period
+        self.inverse_dynamics = (PlatformInverseDynamics(geometry, masses),
+                                 PlatformInverseDynamics(second, masses))
+        self._guess = np.stack([geometry.home_pose, second.home_pose])
+        self._home_lengths = np.concatenate([geometry.home_lengths, second.home_lengths])
         self._last_rate: np.ndarray | None = None
-        self._compiled = _update_function(geometry, workpiece, masses, period)
+        self._compiled = _update_function((geometry, second), workpiece, masses, period)
 
     def update(self, extensions: np.ndarray, rates: np.ndarray, axial_forces: np.ndarray) -> ObserverEstimate:
         """Estimate from one sample of the 12 legs (primary 0-5, secondary 6-11): one compiled call
@@ -131,14 +142,18 @@ class LegForceObserver:
                          axial_forces: np.ndarray) -> ObserverEstimate:
         """:meth:`update` in numpy, with its parameters: batched FK to convergence, the pose Jacobians
         and the split of :func:`models.coupling.split_wrenches` (the readable reference)."""
-        g, wp = self.geometry, self.workpiece
-        lengths = self._home_lengths + np.asarray(extensions, dtype=float)
-        fk = forward_kinematics(g, lengths.reshape(2, 6), guess=self._guess)
-        if not fk.all_converged:
-            raise ObserverError(f"observer: FK of the measured leg lengths failed: {fk.reason}")
-        poses = fk.pose
+        wp = self.workpiece
+        geometries = (self.geometry, self.secondary_geometry)
+        lengths = (self._home_lengths + np.asarray(extensions, dtype=float)).reshape(2, 6)
+        poses = np.empty((2, 6))
+        for i, g in enumerate(geometries):          # each platform with its own legs
+            fk = forward_kinematics(g, lengths[i], guess=self._guess[i])
+            if not fk.all_converged:
+                raise ObserverError(f"observer: FK of the {('primary', 'secondary')[i]}'s measured leg lengths "
+                                    f"failed: {fk.reason}")
+            poses[i] = fk.pose
         self._guess = poses
-        twist_jac = jacobian(g, poses)                  # eq. (3); dl/dq = J blockdiag(I, E)
+        twist_jac = np.stack([jacobian(g, p) for g, p in zip(geometries, poses)])   # eq. (3); dl/dq = J blockdiag(I, E)
         pose_jac = twist_jac.copy()
         pose_jac[..., 3:] = twist_jac[..., 3:] @ euler_rate_matrix(poses[:, 3:])
         pose_rate = np.linalg.solve(pose_jac, np.asarray(rates, dtype=float).reshape(2, 6, 1))[..., 0]
@@ -146,7 +161,8 @@ class LegForceObserver:
         self._last_rate = pose_rate
         forces = np.asarray(axial_forces, dtype=float).reshape(2, 6)
         # as load_wrench_from_forces, both platforms at once with the compiled inverse dynamics
-        tau_0 = self.inverse_dynamics(poses, pose_rate, pose_acc)
+        tau_0 = np.concatenate([inverse(poses[i], pose_rate[i], pose_acc[i])
+                                for i, inverse in enumerate(self.inverse_dynamics)])
         on_platform = -np.einsum("pji,pj->pi", twist_jac, forces - tau_0)
         workpiece_pose = wp.workpiece_pose_from_primary(poses[0])
         origins = np.array([wp.primary_base + poses[0, :3], wp.secondary_base + poses[1, :3]])
@@ -158,24 +174,25 @@ class LegForceObserver:
         return ObserverEstimate(f_mea, resultant, poses)
 
 
-def _update_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses,
-                     period: float) -> BatchedFunction:
-    """:meth:`LegForceObserver.update` as one compiled function: (previous poses, extensions, rates,
-    forces, previous pose rates (12 each), whether there is a previous sample (1)) -> (poses (12), FK
-    residuals (2), same assembly modes (2), pose rates (12), F_mea (6), resultant (6))."""
-    key = (geometry.cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
+def _update_function(geometries: tuple[StewartGeometry, StewartGeometry], workpiece: WorkpieceGeometry,
+                     masses: Masses, period: float) -> BatchedFunction:
+    """:meth:`LegForceObserver.update` as one compiled function of the primary's and the secondary's
+    ``geometries``: (previous poses, extensions, rates, forces, previous pose rates (12 each), whether
+    there is a previous sample (1)) -> (poses (12), FK residuals (2), same assembly modes (2), pose
+    rates (12), F_mea (6), resultant (6))."""
+    key = (geometries[0].cache_key(), geometries[1].cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
            workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
            workpiece.secondary_base.tobytes(), masses, period)
     if key in _UPDATE_CACHE:
         return _UPDATE_CACHE[key]
     guess, ext, rates, forces, last = (ca.SX.sym(n, 12) for n in ("guess", "ext", "rate", "force", "last"))
     has_last = ca.SX.sym("has_last")
-    inverse = PlatformInverseDynamics(geometry, masses)._id.fn
-    home = ca.DM(geometry.home_lengths)
     q_sym = ca.SX.sym("q", 6)
-    pose_jacobian_fn = ca.Function("dl_dq", [q_sym], [ca.jacobian(lengths(geometry, q_sym), q_sym)])
     poses, residual, same_mode, pose_rate, on_platform = [], [], [], [], []
-    for i in range(2):
+    for i, geometry in enumerate(geometries):
+        inverse = PlatformInverseDynamics(geometry, masses)._id.fn
+        home = ca.DM(geometry.home_lengths)
+        pose_jacobian_fn = ca.Function("dl_dq", [q_sym], [ca.jacobian(lengths(geometry, q_sym), q_sym)])
         part = slice(6 * i, 6 * i + 6)
         q, res, mode = warm_newton(geometry, guess[part], home + ext[part])
         rate = ca.solve(pose_jacobian_fn(q), rates[part])
@@ -225,9 +242,11 @@ class LinearObserver:
 
 
 def linearise_observer(geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, period: float,
-                       extensions: np.ndarray, axial_forces: np.ndarray) -> LinearObserver:
+                       extensions: np.ndarray, axial_forces: np.ndarray,
+                       secondary_geometry: StewartGeometry | None = None) -> LinearObserver:
     """:class:`LegForceObserver` linearised about rest at ``extensions`` (12,), m, with the axial
-    forces ``axial_forces`` (12,), N, there, by central differences.
+    forces ``axial_forces`` (12,), N, there, by central differences (``geometry`` the primary's,
+    ``secondary_geometry`` the secondary's, default the primary's).
 
     The estimate is affine in the forces and in the acceleration; it is quadratic in the rates
     (Coriolis), whose central differences at zero rate are exact; only the extensions (through FK
@@ -237,7 +256,7 @@ def linearise_observer(geometry: StewartGeometry, workpiece: WorkpieceGeometry, 
     axial_forces = np.asarray(axial_forces, dtype=float)
     zero = np.zeros(12)
 
-    obs = LegForceObserver(geometry, workpiece, masses, period)
+    obs = LegForceObserver(geometry, workpiece, masses, period, secondary_geometry)
     start = obs._guess.copy()
 
     def estimate(ext: np.ndarray, rate: np.ndarray, previous: np.ndarray, force: np.ndarray) -> np.ndarray:

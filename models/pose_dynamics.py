@@ -200,24 +200,28 @@ class AssemblyStepper:
     State layout per run: ``x`` (24,) = (q1, q2, v1, v2); motor sides (24,) = 12 legs x
     (position, rate), primary legs first; the servo's load feedforward (12,), N; the workpiece
     mass (1,), kg.
+
+    ``geometry`` is the primary's, ``secondary_geometry`` the secondary's (default: the primary's).
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, actuator: Any,
                  bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float, substeps: int,
-                 theta: float = 0.5, gravity: float = STANDARD_GRAVITY, backend: str | None = None) -> None:
+                 theta: float = 0.5, gravity: float = STANDARD_GRAVITY, backend: str | None = None,
+                 secondary_geometry: StewartGeometry | None = None) -> None:
         from .actuator import cylinder_physical_discrete  # noqa: PLC0415
 
         stiff, damp = float(actuator.servo_stiffness), float(actuator.servo_damping)
         step = period / substeps
         cylinder = cylinder_physical_discrete(actuator, step)
         motor_a, motor_b = np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float)[:, 0]
-        key = ("asm", geometry.cache_key(), masses, workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
+        second = geometry if secondary_geometry is None else secondary_geometry
+        key = ("asm", geometry.cache_key(), second.cache_key(), masses, workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
                workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
                workpiece.secondary_base.tobytes(), stiff, damp, np.asarray(bushing_stiffness).tobytes(),
                np.asarray(bushing_damping).tobytes(), step, substeps, motor_a.tobytes(), motor_b.tobytes(), theta,
                gravity, backend)
         if key not in _CACHE:
-            _CACHE[key] = self._build(geometry, workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
+            _CACHE[key] = self._build((geometry, second), workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
                                       np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta,
                                       gravity, backend)
         self._period, self._outputs = _CACHE[key]
@@ -230,7 +234,7 @@ class AssemblyStepper:
         return self._period.fn, self._outputs.fn
 
     @staticmethod
-    def _build(geometry, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, theta, gravity,
+    def _build(geometries, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, theta, gravity,
                backend):
         x = ca.SX.sym("x", 24)
         motor, command, free = ca.SX.sym("m", 24), ca.SX.sym("u", 12), ca.SX.sym("free", 12)
@@ -249,7 +253,7 @@ class AssemblyStepper:
         acc = ca.SX.sym("a", 12)
         q, v = x[:12], x[12:]
         q1, q2, v1, v2 = q[:6], q[6:], v[:6], v[6:]
-        first, second = _Platform(geometry, masses, q1, v1), _Platform(geometry, masses, q2, v2)
+        first, second = _Platform(geometries[0], masses, q1, v1), _Platform(geometries[1], masses, q2, v2)
         # the workpiece: welded to the primary's {P} (attachment frames aligned with the workpiece)
         base1, base2 = ca.DM(workpiece.primary_base), ca.DM(workpiece.secondary_base)
         rot1, rot2 = first.rotation, second.rotation

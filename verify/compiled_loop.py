@@ -11,7 +11,9 @@ the readable reference this one is tested against (tests/verify/test_compiled_lo
 What it covers, and what it leaves to the reference. A run takes this path when its model and spec
 have nothing the chain does not model: the rigid-drive or multibody plant, the bushing as the force source, a
 bushing channel without a filter (a delay is modelled), no injected faults, ``stroke_overrun =
-"end-stop"``, primary-secondary admittance and no wrench prediction on a delayed channel. The event-driven parts of the loop are then checked after the chain: a run whose FK
+"end-stop"``, primary-secondary admittance and no wrench prediction on a delayed channel. Each
+platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
+so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, whose protective stop
 would have tripped, or whose fault monitor would have judged its reading frozen, is run again by
 the reference loop (which stops, reports or reacts as it always does). So every record is the one the
@@ -105,7 +107,7 @@ def _loop_sizes(model: LoopModel) -> list[tuple[str, int]]:
 def _logic_function(model: LoopModel) -> ca.Function:
     """The loop around the plant for one period (SX): (loop state, the period's inputs, what the plant
     shows) -> (loop state, the servo commands u (12), the period's outputs), as verify.loop steps it."""
-    g = model.geometry
+    g = model.secondary_geometry        # the secondary's IK; one stroke window for all 12 legs (LoopModel)
     ctrl_a, ctrl_b, ctrl_c, ctrl_d = (np.asarray(m, dtype=float) for m in model.controller)
     nk, delay = ctrl_a.shape[0], model.bushing_sensor.delay_samples
     limit = np.inf if model.internal_force_limit is None else float(model.internal_force_limit)
@@ -167,7 +169,7 @@ def _rigid_plant(model: LoopModel) -> tuple[list[tuple[str, int]], Any, Any]:
     g = model.geometry
     cyl_a, cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
     observation = observation_function(g, model.workpiece, model.clearance, np.asarray(model.bushing_stiffness, float),
-                                       np.asarray(model.bushing_damping, float))
+                                       np.asarray(model.bushing_damping, float), model.secondary_geometry)
     sizes = [("xg", 24), ("guess", 12), ("mass", 2)]     # cylinders ([l, l'] per leg), previous poses, masses
 
     def observe(state: Any, leg_step: Any) -> tuple[Any, ...]:
@@ -195,7 +197,8 @@ def _multibody_plant(model: LoopModel) -> tuple[list[tuple[str, int]], Any, Any]
     its state sizes, ``observe`` and ``advance`` as :func:`_rigid_plant`'s (MX: the substeps are calls)."""
     g = model.geometry
     stepper = AssemblyStepper(model.geometry, model.workpiece, model.masses, model.actuator, model.bushing_stiffness,
-                              model.bushing_damping, model.period, model.substeps)
+                              model.bushing_damping, model.period, model.substeps,
+                              secondary_geometry=model.secondary_geometry)
     period, outputs = stepper.functions
     sizes = [("x", 24), ("motor", 24), ("ff", 12), ("load", 1)]
 
@@ -244,7 +247,7 @@ def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
     servo = None if actuator is None else (actuator.servo_stiffness, actuator.servo_damping, actuator.a0,
                                            actuator.a1, actuator.a2, actuator.b0)
     key = (fidelity, model.period, model.masses, servo, model.substeps, model.platform_mass,
-           model.geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
+           model.geometry.cache_key(), model.secondary_geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
            model.workpiece.secondary_attachment.tobytes(), model.workpiece.primary_base.tobytes(),
            model.workpiece.secondary_base.tobytes(), tuple(np.asarray(m).tobytes() for m in model.controller),
            tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),

@@ -221,27 +221,26 @@ def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
     planned poses ``p1_plan``, the secondary's planned poses through its own legs ``p2_cmd_plan`` and
     ``f_sync`` (N, R, 6 each),
     the start poses ``p1``, ``p2`` (R, 6) and the sample times ``time`` (N,)."""
-    g, wp = model.geometry, model.workpiece
+    (g1, g2), wp = model.geometries, model.workpiece
     n = runs[0].workpiece_path.shape[0]
     if any(r.workpiece_path.shape[0] != n or r.asynchrony.shape[0] != n for r in runs):
         raise ValueError("all runs must have the same number of samples")
     labels = [r.label for r in runs]
     time = np.arange(n) * model.period
-    home = g.home_lengths
     # runs share their paths (a condition's, with and without admittance, over the seeds) and their
     # asynchrony draws: each distinct path and (path, draw) is planned once
     path_of = _distinct([r.workpiece_path for r in runs])
     draw_of = _distinct([np.concatenate([r.workpiece_path, r.asynchrony], axis=1) for r in runs])
     paths = np.stack([runs[path_of.index(u)].workpiece_path for u in sorted(set(path_of))], axis=1)   # (N, P, 6)
     p1_u, p2_u = wp.platform_poses(paths)
-    l1_u = inverse_kinematics(g, p1_u) - home                                # primary commands
+    l1_u = inverse_kinematics(g1, p1_u) - g1.home_lengths                    # primary commands
     # F_sync: the bushing wrench at the planned, synchronized poses (zero for a consistent plan)
     att_u = wp.platform_poses(wp.workpiece_pose_from_primary(p1_u))[1]
     f_sync_u = -relative_pose(att_u, p2_u) * model.bushing_stiffness
     # secondary: its planned leg curves (with the asynchrony) turned back into poses by FK (Fig. 4)
     firsts = [draw_of.index(u) for u in sorted(set(draw_of))]
     p2_async = np.stack([p2_u[:, path_of[r]] + runs[r].asynchrony for r in firsts], axis=1)   # (N, D, 6)
-    fk_plan = forward_kinematics(g, inverse_kinematics(g, p2_async).reshape(-1, 6),
+    fk_plan = forward_kinematics(g2, inverse_kinematics(g2, p2_async).reshape(-1, 6),
                                  guess=p2_async.reshape(-1, 6))
     if not fk_plan.all_converged:
         i = int(np.flatnonzero(~fk_plan.converged)[0])
@@ -257,13 +256,12 @@ def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
 def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) -> list[RunRecord]:
     """The loop in numpy, period by period (the reference of every engine)."""
     start = _time.perf_counter()
-    g, wp = model.geometry, model.workpiece
+    (g, g2), wp = model.geometries, model.workpiece     # the stroke window is the same for both (LoopModel)
     n = runs[0].workpiece_path.shape[0]
     nr = len(runs)
     labels = [r.label for r in runs]
     plans = _plans(model, runs)
     time, l1_cmd, p2_cmd_plan, f_sync = plans["time"], plans["l1_cmd"], plans["p2_cmd_plan"], plans["f_sync"]
-    home = g.home_lengths
     leg_step = np.stack([r.leg_step if r.leg_step is not None else np.zeros((n, 12)) for r in runs], axis=1)
     use_adm = np.array([r.admittance for r in runs])
     plant: Plant = PLANTS[fidelity](model, runs, plans["p1"], plans["p2"])
@@ -283,7 +281,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     delays = np.array([(model.leg_sensor if r in legs_runs else model.bushing_sensor).delay_samples for r in range(nr)])
     prediction = (_WrenchPrediction(model.bushing_stiffness, delays, n)
                   if model.wrench_prediction and np.any(delays > 0) else None)
-    observers = {r: LegForceObserver(g, wp, model.masses, model.period) for r in legs_runs}
+    observers = {r: LegForceObserver(g, wp, model.masses, model.period, g2) for r in legs_runs}
     noise = {r: np.random.default_rng(runs[r].sensor_seed) for r in legs_runs}
     rec_est = np.full((n, nr, 6), np.nan)
     rec_res = np.full((n, nr, 6), np.nan)
@@ -314,8 +312,8 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         if primary is not None:
             yield_w = np.where(use_adm[:, None], xa1[:, :6], 0.0)
             pose_maps = -np.linalg.inv(primary_bushing_map(p1_now, attachment))
-            l1_now = inverse_kinematics(g, p1_now + np.einsum("rij,rj->ri", pose_maps, yield_w)) - home
-        l2_cmd = inverse_kinematics(g, p2_now + q_c) - home
+            l1_now = inverse_kinematics(g, p1_now + np.einsum("rij,rj->ri", pose_maps, yield_w)) - g.home_lengths
+        l2_cmd = inverse_kinematics(g2, p2_now + q_c) - g2.home_lengths
         cmd = np.concatenate([l1_now, l2_cmd], axis=1)                         # (R, 12)
         actual, rate = plant.legs()
         ext = actual + leg_step[k]                                             # measured extensions

@@ -21,7 +21,12 @@ __all__ = ["LoopModel", "RunSpec"]
 
 @dataclass(frozen=True)
 class LoopModel:
-    """Everything fixed for a design: geometry, controller, cylinder, admittance, bushing (SI)."""
+    """Everything fixed for a design: geometry, controller, cylinder, admittance, bushing (SI).
+
+    ``geometry`` is the primary platform's, ``secondary_geometry`` the secondary's (None: as the
+    primary's; :attr:`geometries` gives both). The legs act on extensions (length minus each
+    platform's own home length), so a calibration's leg-reading offsets do not enter the model.
+    """
 
     geometry: StewartGeometry
     workpiece: WorkpieceGeometry
@@ -44,6 +49,25 @@ class LoopModel:
     protective_stop_time: float = 0.02          # s from the trip to rest on the path
     primary_gains: AdmittanceGains | None = None   # shared impedance: the primary's, on the bushing axes
     wrench_prediction: bool = False             # the admittances read the wrench predicted over its delay
+    secondary_geometry: StewartGeometry | None = None   # the secondary's (None: as the primary's)
+
+    def __post_init__(self) -> None:
+        if self.secondary_geometry is None:
+            object.__setattr__(self, "secondary_geometry", self.geometry)
+        g1, g2 = self.geometry, self.secondary_geometry
+        if (g1.stroke_min, g1.stroke_max) != (g2.stroke_min, g2.stroke_max):
+            raise ValueError("the two platforms' stroke windows differ: the loop models one window for "
+                             f"all 12 legs ([{g1.stroke_min}, {g1.stroke_max}] m, [{g2.stroke_min}, {g2.stroke_max}] m)")
+
+    @property
+    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
+        """The primary's and the secondary's geometry."""
+        return self.geometry, self.secondary_geometry
+
+    @property
+    def same_geometry(self) -> bool:
+        """Whether both platforms have the same geometry."""
+        return self.geometry.cache_key() == self.secondary_geometry.cache_key()
 
     @property
     def shared(self) -> bool:
@@ -57,20 +81,23 @@ class LoopModel:
               bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec(),
               faults: tuple[SensorFault | LegJam, ...] = (), internal_force_limit: float | None = None,
               protective_stop_time: float = 0.02, primary_gains: AdmittanceGains | None = None,
-              wrench_prediction: bool = False) -> "LoopModel":
+              wrench_prediction: bool = False,
+              secondary_geometry: StewartGeometry | None = None) -> "LoopModel":
         """The model from the cell's objects.
 
         ``controller``: the discrete per-leg controller (python-control, ``dt`` = ``period`` s);
         ``actuator``: the cylinder of eq. (16) with the servo screw (``a0 .. b0``, ``servo_*``);
         ``primary_gains``: shared impedance's primary admittance (None: primary-secondary);
-        ``wrench_prediction``: the delay compensation of docs/readings.md §29.
+        ``wrench_prediction``: the delay compensation of docs/readings.md §29;
+        ``geometry``, ``secondary_geometry``: the primary's and the secondary's (None: the primary's).
         """
         cyl = cylinder_physical_discrete(actuator, period)
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
         return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
                    stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults),
-                   internal_force_limit, protective_stop_time, primary_gains, wrench_prediction)
+                   internal_force_limit, protective_stop_time, primary_gains, wrench_prediction,
+                   secondary_geometry)
 
 
 @dataclass(frozen=True)

@@ -132,7 +132,7 @@ class RigidDrivePlant:
         if self._observation is None:      # built (or loaded from the compile cache) on first use
             m = self.model
             self._observation = RigidObservation(m.geometry, m.workpiece, m.clearance, m.bushing_stiffness,
-                                                 m.bushing_damping)
+                                                 m.bushing_damping, secondary_geometry=m.secondary_geometry)
         nr = self.nr
         poses, residual, same_mode, workpiece, f_mea, force = self._observation(
             np.concatenate([self.guess[:nr], self.guess[nr:]], axis=1), ext, rate,
@@ -150,23 +150,28 @@ class RigidDrivePlant:
                           labels: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`observe` in numpy: batched FK to convergence from the previous poses, the
         bushing from :func:`relative_pose` and the twists (the readable reference)."""
-        g, wp, nr = self.model.geometry, self.model.workpiece, self.nr
-        force = _static_leg_forces(g, self.guess, self.platform_masses).reshape(2, nr, 6)
-        force = np.concatenate([force[0], force[1]], axis=1)
-        lengths = np.tile(g.home_lengths, 2) + ext + clearance_offset(force, self.model.clearance)
-        fk = forward_kinematics(g, np.concatenate([lengths[:, :6], lengths[:, 6:]]), guess=self.guess)
-        if not fk.all_converged:
-            i = int(np.flatnonzero(~fk.converged)[0])
-            raise LoopError(f"run '{labels[i % nr]}' at t = {t:.3f} s: FK of the "
-                            f"{'primary' if i < nr else 'secondary'} platform failed: {fk.reason[i]}")
-        self.guess = fk.pose
-        p1, p2 = fk.pose[:nr], fk.pose[nr:]
+        (g1, g2), wp, nr = self.model.geometries, self.model.workpiece, self.nr
+        guess1, guess2 = self.guess[:nr], self.guess[nr:]
+        force = np.concatenate([_static_leg_forces(g1, guess1, self.platform_masses[:nr]),
+                                _static_leg_forces(g2, guess2, self.platform_masses[nr:])], axis=1)
+        lengths = (np.concatenate([g1.home_lengths, g2.home_lengths]) + ext
+                   + clearance_offset(force, self.model.clearance))
+        poses = []
+        for name, g, part, guess in (("primary", g1, lengths[:, :6], guess1), ("secondary", g2, lengths[:, 6:], guess2)):
+            fk = forward_kinematics(g, part, guess=guess)     # each platform with its own legs
+            if not fk.all_converged:
+                i = int(np.flatnonzero(~fk.converged)[0])
+                raise LoopError(f"run '{labels[i]}' at t = {t:.3f} s: FK of the {name} platform failed: "
+                                f"{fk.reason[i]}")
+            poses.append(fk.pose)
+        p1, p2 = poses
+        self.guess = np.concatenate([p1, p2])
         workpiece = wp.workpiece_pose_from_primary(p1)
         att = wp.platform_poses(workpiece)[1]
         # bushing: relative pose and twist of the secondary frame w.r.t. the workpiece's attachment
         delta = relative_pose(att, p2)
-        tw1 = _twist(g, p1, rate[:, :6])
-        tw2 = _twist(g, p2, rate[:, 6:])
+        tw1 = _twist(g1, p1, rate[:, :6])
+        tw2 = _twist(g2, p2, rate[:, 6:])
         arm = att[:, :3] + wp.secondary_base - (p1[:, :3] + wp.primary_base)
         v_att = tw1[:, :3] + cross(tw1[:, 3:], arm)
         rot_att_t = np.swapaxes(pose_to_transform(att)[:, :3, :3], -1, -2)
@@ -206,15 +211,19 @@ class RigidDrivePlant:
         if self._dynamics is None:
             from ..models.pose_dynamics import PlatformInverseDynamics  # noqa: PLC0415
 
-            self._dynamics = PlatformInverseDynamics(self.model.geometry, self.model.masses)
-        g, wp = self.model.geometry, self.model.workpiece
+            self._dynamics = tuple(PlatformInverseDynamics(g, self.model.masses) for g in self.model.geometries)
+        geometries, wp = self.model.geometries, self.model.workpiece
         rate = self.xg[r, :, 1]
         leg_acc = (rate - self._rate_before[r]) / self.model.period
         poses = self.guess[[r, self.nr + r]]
-        jp = pose_jacobian(g, poses)
+
+        def each(q: np.ndarray) -> np.ndarray:           # dl/dq (2, 6, 6), each platform its own
+            return np.stack([pose_jacobian(g, q[i]) for i, g in enumerate(geometries)])
+
+        jp = each(poses)
         q_rate = np.linalg.solve(jp, rate.reshape(2, 6, 1))[..., 0]
         h = 1e-6
-        jp_dot = (pose_jacobian(g, poses + h * q_rate) - pose_jacobian(g, poses - h * q_rate)) / (2 * h)
+        jp_dot = (each(poses + h * q_rate) - each(poses - h * q_rate)) / (2 * h)
         q_acc = np.linalg.solve(jp, (leg_acc.reshape(2, 6) - np.einsum("pij,pj->pi", jp_dot, q_rate))[..., None])[..., 0]
         # the bushing's wrench on the secondary at its origin, world axes (attachment = workpiece axes)
         workpiece = wp.workpiece_pose_from_primary(poses[0])
@@ -233,7 +242,8 @@ class RigidDrivePlant:
         by_primary = np.concatenate([load_mass * (acc_c - np.array([0.0, 0.0, -STANDARD_GRAVITY])) - reaction_about_c[:3],
                                      inertia @ alpha + np.cross(omega, inertia @ omega) - reaction_about_c[3:]])
         on_primary = -transport(by_primary, workpiece[:3] - o1)
-        return self._dynamics(poses, q_rate, q_acc, np.stack([on_primary, on_secondary])).reshape(12)
+        return np.concatenate([inverse(poses[i], q_rate[i], q_acc[i], wrench)[0] for i, (inverse, wrench)
+                               in enumerate(zip(self._dynamics, (on_primary, on_secondary)))])
 
     def finite(self) -> np.ndarray:
         """Per run (R,): is the plant's state finite."""
@@ -256,16 +266,18 @@ class MultibodyPlant:
             raise LoopError("the multibody plant needs the actuator servo and the masses: build the "
                             "LoopModel with LoopModel.build (hexalign.design.cell.Cell.loop_model)")
         self.model, self.nr = model, len(runs)
-        single = StewartDynamics(model.geometry, model.masses)
+        single, second = (StewartDynamics(g, model.masses) for g in model.geometries)
         self.assemblies, self.q, self.v, self.motor, self.feedforward = [], [], [], [], []
         for r, run in enumerate(runs):
             asm = DualAssembly(model.geometry, model.workpiece, model.masses, run.load_mass,
-                               model.bushing_stiffness, model.bushing_damping)
+                               model.bushing_stiffness, model.bushing_damping,
+                               secondary_geometry=model.secondary_geometry)
             self.assemblies.append(asm)
             self.q.append(asm.configuration(p1[r], p2[r]))
             self.v.append(np.zeros(asm.model.nv))
             # the drive's load feedforward: the static forces of the home pose
-            self.feedforward.append(static_actuator_forces(single, model.workpiece, p1[r], p2[r], run.load_mass))
+            self.feedforward.append(static_actuator_forces(single, model.workpiece, p1[r], p2[r], run.load_mass,
+                                                           secondary=second))
             self.motor.append(np.zeros((12, 2)))
         sub = model.period / model.substeps
         cyl = cylinder_physical_discrete(model.actuator, sub)

@@ -25,14 +25,14 @@ def static_servo_forces(model: LoopModel, p1: np.ndarray, p2: np.ndarray, load_m
     load: the primary carries the welded workpiece of ``load_mass`` (R,) kg, the secondary itself
     (as :func:`models.dynamics.static_actuator_forces`, by the pose-coordinate inverse dynamics)."""
     wp = model.workpiece
-    inverse = PlatformInverseDynamics(model.geometry, model.masses)
+    inverse1, inverse2 = (PlatformInverseDynamics(g, model.masses) for g in model.geometries)
     centre = wp.workpiece_pose_from_primary(p1)[:, :3]
     arm = centre - wp.primary_base - p1[:, :3]
     weight = np.zeros_like(arm)
     weight[:, 2] = -load_mass * STANDARD_GRAVITY
     payload = np.concatenate([weight, np.cross(arm, weight)], axis=1)
     zero = np.zeros_like(p1)
-    return np.concatenate([inverse(p1, zero, zero, payload), inverse(p2, zero, zero)], axis=1)
+    return np.concatenate([inverse1(p1, zero, zero, payload), inverse2(p2, zero, zero)], axis=1)
 
 
 class ReducedMultibodyPlant:
@@ -46,13 +46,14 @@ class ReducedMultibodyPlant:
                             "LoopModel with LoopModel.build (hexalign.design.cell.Cell.loop_model)")
         self.model, self.nr = model, len(runs)
         self.stepper = AssemblyStepper(model.geometry, model.workpiece, model.masses, model.actuator,
-                                       model.bushing_stiffness, model.bushing_damping, model.period, model.substeps)
+                                       model.bushing_stiffness, model.bushing_damping, model.period, model.substeps,
+                                       secondary_geometry=model.secondary_geometry)
         p1, p2 = np.atleast_2d(p1), np.atleast_2d(p2)
         self.load = np.array([[r.load_mass] for r in runs], dtype=float)
         self.x = np.concatenate([p1, p2, np.zeros((self.nr, 12))], axis=1)
         self.motor = np.zeros((self.nr, 24))
         self.feedforward = static_servo_forces(model, p1, p2, self.load[:, 0])
-        g = model.geometry
+        g = model.geometry          # one stroke window for both platforms (LoopModel)
         self._stops = (np.full((self.nr, 1), g.stroke_min), np.full((self.nr, 1), g.stroke_max)) \
             if model.stroke_overrun == END_STOP else (np.full((self.nr, 1), -np.inf), np.full((self.nr, 1), np.inf))
         self._interior_bushing = bool(model.bushing_sensor.filter_order)

@@ -34,17 +34,20 @@ class RigidObservation:
     (R, 12), the two platforms' carried masses (R, 2), kg. Returns poses (R, 12), the FK residual
     (R, 2), m, whether each platform stayed in its assembly mode (R, 2; 1.0 or 0.0), the workpiece
     pose (R, 6), the bushing wrench F_mea (R, 6) and the quasi-static leg forces (R, 12), N.
+    ``geometry`` is the primary's, ``secondary_geometry`` the secondary's (default: the primary's).
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, clearance: float,
-                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, backend: str | None = None) -> None:
+                 bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, backend: str | None = None,
+                 secondary_geometry: StewartGeometry | None = None) -> None:
         k_b, d_b = np.asarray(bushing_stiffness, dtype=float), np.asarray(bushing_damping, dtype=float)
-        key = (geometry.cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
+        second = geometry if secondary_geometry is None else secondary_geometry
+        key = (geometry.cache_key(), second.cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
                workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
                workpiece.secondary_base.tobytes(), float(clearance), k_b.tobytes(), d_b.tobytes(), backend)
         if key not in _CACHE:
-            _CACHE[key] = BatchedFunction.build([observation_function(geometry, workpiece, float(clearance), k_b, d_b)],
-                                                backend)[0]
+            _CACHE[key] = BatchedFunction.build([observation_function(geometry, workpiece, float(clearance), k_b, d_b,
+                                                                      second)], backend)[0]
         self._fn = _CACHE[key]
 
     def __call__(self, guess: np.ndarray, ext: np.ndarray, rate: np.ndarray,
@@ -53,20 +56,23 @@ class RigidObservation:
 
 
 def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, clearance: float,
-                         k_b: np.ndarray, d_b: np.ndarray) -> ca.Function:
+                         k_b: np.ndarray, d_b: np.ndarray,
+                         secondary_geometry: StewartGeometry | None = None) -> ca.Function:
     """The observation of one run as a CasADi (SX) function: (previous poses (12), extensions (12),
     rates (12), carried masses (2)) -> (poses (12), FK residuals (2), same assembly mode (2),
-    workpiece pose (6), F_mea (6), quasi-static leg forces (12)); see :class:`RigidObservation`."""
+    workpiece pose (6), F_mea (6), quasi-static leg forces (12)); see :class:`RigidObservation`.
+    ``geometry``: the primary's; ``secondary_geometry``: the secondary's (default: the primary's)."""
+    geometries = (geometry, geometry if secondary_geometry is None else secondary_geometry)
     guess, ext, rate, mass = ca.SX.sym("guess", 12), ca.SX.sym("ext", 12), ca.SX.sym("rate", 12), ca.SX.sym("m", 2)
-    home = ca.DM(np.tile(geometry.home_lengths, 2))
+    home = ca.DM(np.concatenate([g.home_lengths for g in geometries]))
     poses, residual, same_mode, force = [], [], [], []
     weight = [ca.vertcat(0, 0, mass[i] * STANDARD_GRAVITY, 0, 0, 0) for i in range(2)]
-    for i in range(2):
-        force.append(ca.solve(twist_jacobian(geometry, guess[6 * i:6 * i + 6]).T, weight[i]))
+    for i, g in enumerate(geometries):
+        force.append(ca.solve(twist_jacobian(g, guess[6 * i:6 * i + 6]).T, weight[i]))
     force = ca.vertcat(*force)
     leg_lengths = home + ext + 2.0 * clearance * ca.tanh(force / 10.0)    # verify.disturbance.clearance_offset
-    for i in range(2):
-        q, res, mode = warm_newton(geometry, guess[6 * i:6 * i + 6], leg_lengths[6 * i:6 * i + 6])
+    for i, g in enumerate(geometries):
+        q, res, mode = warm_newton(g, guess[6 * i:6 * i + 6], leg_lengths[6 * i:6 * i + 6])
         poses.append(q)
         residual.append(res)
         same_mode.append(mode)
@@ -76,8 +82,8 @@ def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry
     centre = base1 + p1[:3] - ca.mtimes(rot1, ca.DM(workpiece.primary_attachment))   # {W}
     attachment = centre + ca.mtimes(rot1, ca.DM(workpiece.secondary_attachment)) - base2   # in {B2}
     delta = ca.vertcat(ca.mtimes(rot1.T, p2[:3] - attachment), rotation_vector(ca.mtimes(rot1.T, rot2)))
-    tw1 = ca.solve(twist_jacobian(geometry, p1), rate[:6])
-    tw2 = ca.solve(twist_jacobian(geometry, p2), rate[6:])
+    tw1 = ca.solve(twist_jacobian(geometries[0], p1), rate[:6])
+    tw2 = ca.solve(twist_jacobian(geometries[1], p2), rate[6:])
     arm = attachment + base2 - (p1[:3] + base1)
     v_att = tw1[:3] + ca.cross(tw1[3:], arm)
     dv = tw2[:3] - v_att - ca.cross(tw1[3:], p2[:3] - attachment)
