@@ -37,6 +37,7 @@ def test_static_forces_match_pinocchio(cell):
 
     class _Model:
         geometry, workpiece, masses = cell.geometry, cell.workpiece, cell.masses
+        geometries = cell.geometries
 
     ours = static_servo_forces(_Model, p1[None], p2[None], np.array([693.57]))[0]
     np.testing.assert_allclose(ours, pin, rtol=1e-10, atol=1e-6)

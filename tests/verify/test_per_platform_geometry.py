@@ -1,0 +1,178 @@
+"""Each platform with its own geometry: a design whose platforms are calibrated ([calibration.*]) is
+modelled with each platform's calibrated legs in the loop's plans and commands, both loop engines,
+the plants, and the rigid-drive and multibody certificates. The checks are against leg lengths and
+Jacobians computed here from the calibration tables' points, and against the bushing force a
+controller with the symmetric layout would leave on the calibrated machine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexalign import load_design
+from hexalign.design.cell import build_cell
+from hexalign.design.spec import BASELINE, stewart_geometry
+from hexalign.models.geometry import rotation_zyx
+from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
+from hexalign.verify.loop import _plans, compiled_covers, simulate
+from hexalign.verify.model import RunSpec
+from hexalign.verify.plants import relative_pose
+from hexalign.verify.trajectory import rest_to_rest
+
+OFF_HOME = np.array([2e-3, -1e-3, 6e-3, np.deg2rad(0.2), np.deg2rad(-0.1), np.deg2rad(0.2)])
+"""A workpiece pose offset from home (m, rad) inside every leg's stroke window."""
+
+
+def _section(platform: str, seed: int) -> tuple[str, np.ndarray, np.ndarray]:
+    """A ``[calibration.<platform>]`` table: every point of the symmetric layout moved by ~1 mm
+    (at most 2 mm), and reading offsets; returns the text and the base and platform points (m)."""
+    nominal = stewart_geometry(load_design())
+    rng = np.random.default_rng(seed)
+    fixed = nominal.fixed_points + np.clip(rng.normal(0, 1e-3, (6, 3)), -2e-3, 2e-3)
+    moving = nominal.moving_points + np.clip(rng.normal(0, 1e-3, (6, 3)), -2e-3, 2e-3)
+    offsets = rng.normal(0, 1e-3, 6)
+
+    def points(values: np.ndarray) -> str:
+        return "[" + ", ".join("[" + ", ".join(f"{v * 1e3:.6f}" for v in p) + "]" for p in values) + "]"
+
+    text = (f"\n[calibration.{platform}]\nfixed_points_mm = {points(fixed)}\nmoving_points_mm = {points(moving)}\n"
+            f"length_offsets_mm = [{', '.join(f'{v * 1e3:.6f}' for v in offsets)}]\nmeasurements = 50\n"
+            "source = 'tests'\n")
+    # the points as the file holds them (6 decimals of mm)
+    return text, np.round(fixed * 1e3, 6) * 1e-3, np.round(moving * 1e3, 6) * 1e-3
+
+
+def _lengths(fixed: np.ndarray, moving: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Leg lengths (..., 6), m, of the legs b_i -> a_i at ``pose`` (..., 6), written out here."""
+    rot = rotation_zyx(pose[..., 3:])
+    legs = np.einsum("...ij,kj->...ki", rot, moving) + pose[..., None, :3] - fixed
+    return np.linalg.norm(legs, axis=-1)
+
+
+def _jacobian(fixed: np.ndarray, moving: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """dl/dq (6, 6) of :func:`_lengths` by central differences."""
+    h = 1e-7
+    cols = [(_lengths(fixed, moving, pose + h * e) - _lengths(fixed, moving, pose - h * e)) / (2 * h)
+            for e in np.eye(6)]
+    return np.array(cols).T
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """The paper's design with its secondary calibrated, and the secondary's points."""
+    text, fixed, moving = _section("secondary", seed=7)
+    path = tmp_path_factory.mktemp("cal") / "secondary.toml"
+    path.write_text(BASELINE.read_text() + text)
+    return load_design(path), fixed, moving
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory):
+    """The paper's design with both platforms calibrated (each its own machine), and their points."""
+    primary, fixed1, moving1 = _section("primary", seed=3)
+    secondary, fixed2, moving2 = _section("secondary", seed=4)
+    path = tmp_path_factory.mktemp("cal") / "both.toml"
+    path.write_text(BASELINE.read_text() + primary + secondary)
+    return load_design(path), (fixed1, moving1), (fixed2, moving2)
+
+
+def test_the_cell_carries_each_platforms_own_legs(both, controller):
+    design, (fixed1, moving1), (fixed2, moving2) = both
+    cell = build_cell(design)
+    np.testing.assert_allclose(cell.geometry.fixed_points, fixed1, atol=1e-12)
+    np.testing.assert_allclose(cell.secondary_geometry.moving_points, moving2, atol=1e-12)
+    model = cell.loop_model(controller)
+    for built, (fixed, moving) in zip(model.geometries, ((fixed1, moving1), (fixed2, moving2))):
+        np.testing.assert_allclose(built.fixed_points, fixed, atol=1e-12)
+        np.testing.assert_allclose(built.moving_points, moving, atol=1e-12)
+        np.testing.assert_allclose(built.home_lengths, _lengths(fixed, moving, built.home_pose), atol=1e-12)
+    symmetric = build_cell(load_design())
+    assert symmetric.geometry.cache_key() == symmetric.secondary_geometry.cache_key()
+
+
+def test_the_plans_use_each_platforms_legs(both, controller):
+    """The primary's commanded extensions are its calibrated legs' lengths less their home lengths;
+    the secondary's planned poses are FK of its own legs at the asynchronous pose (a round trip)."""
+    design, (fixed1, moving1), (fixed2, moving2) = both
+    cell = build_cell(design)
+    model = cell.loop_model(controller)
+    wp = cell.workpiece
+    n = 200
+    path = rest_to_rest(wp.home_pose, wp.home_pose + OFF_HOME, 0.1, (n - 1) * 1e-3, 1e-3).position
+    rng = np.random.default_rng(0)
+    drift = np.cumsum(rng.normal(0, 1e-6, (n, 6)), axis=0)
+    plans = _plans(model, [RunSpec("a", path, drift)])
+    p1, p2 = wp.platform_poses(path)
+    home1 = _lengths(fixed1, moving1, cell.geometry.home_pose)
+    expected = _lengths(fixed1, moving1, p1) - home1
+    np.testing.assert_allclose(plans["l1_cmd"][:, 0], expected, atol=1e-12)
+    # the symmetric layout would command other extensions (the check can tell them apart)
+    symmetric = stewart_geometry(design)
+    assert np.abs(inverse_kinematics(symmetric, p1) - symmetric.home_lengths - expected).max() > 1e-5
+    np.testing.assert_allclose(plans["p2_cmd_plan"][:, 0], p2 + drift, atol=1e-9)
+    # and its planned legs are the secondary's own
+    np.testing.assert_allclose(_lengths(fixed2, moving2, plans["p2_cmd_plan"][:, 0]),
+                               _lengths(fixed2, moving2, p2 + drift), atol=1e-9)
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_at_rest_the_calibrated_cell_keeps_the_bushing_relaxed(calibrated, controller, engine):
+    """Moved off home and held, without asynchrony or admittance: with the secondary's IK on its own
+    legs both platforms reach their planned poses and the bushing carries (almost) nothing; a
+    controller with the symmetric layout would leave hundreds of newtons in it."""
+    design, fixed, moving = calibrated
+    cell = build_cell(design)
+    model = cell.loop_model(controller)
+    wp = cell.workpiece
+    n = 1200
+    target = wp.home_pose + OFF_HOME
+    path = rest_to_rest(wp.home_pose, target, 0.4, (n - 1) * 1e-3, 1e-3).position
+    run = RunSpec("rest", path, np.zeros((n, 6)), admittance=False)
+    assert compiled_covers(model, [run], "rigid-drive")        # the chain has both geometries
+    record = simulate(model, [run], engine=engine)[0]
+    assert record.info["engine"] == engine
+    assert np.abs(record.internal_force[-100:, :3]).max() < 5.0                    # N
+    p1, p2 = wp.platform_poses(target)
+    np.testing.assert_allclose(record.secondary_pose[-1, :3], p2[:3], atol=5e-6)
+    # what the symmetric layout's commands would do on this secondary (FK of the calibrated legs)
+    symmetric = stewart_geometry(design)
+    legs = _lengths(fixed, moving, cell.secondary_geometry.home_pose) + inverse_kinematics(symmetric, p2) \
+        - symmetric.home_lengths
+    reached = forward_kinematics(cell.secondary_geometry, legs, guess=p2).pose
+    np.testing.assert_allclose(_lengths(fixed, moving, reached), legs, atol=1e-9)
+    attachment = wp.platform_poses(wp.workpiece_pose_from_primary(p1))[1]
+    mismatch = -relative_pose(attachment[None], reached[None])[0] * model.bushing_stiffness
+    assert np.abs(mismatch[:3]).max() > 200.0
+
+
+def test_the_rigid_drive_certificate_uses_the_secondarys_legs(calibrated, controller):
+    design, fixed, moving = calibrated
+    cell = build_cell(design)
+    pose = cell.workpiece.platform_poses(cell.workpiece.home_pose + OFF_HOME)[1]
+    parts = cell.loop_parts(controller, pose)
+    np.testing.assert_allclose(parts.leg_jacobian, _jacobian(fixed, moving, pose), atol=1e-6)
+    from hexalign.models.kinematics import pose_jacobian
+
+    assert np.abs(pose_jacobian(stewart_geometry(design), pose) - parts.leg_jacobian).max() > 1e-3
+
+
+def test_the_multibody_certificate_uses_each_platforms_legs(both, controller):
+    """The assembly is closed with each platform's own legs at rest under its feedforward (the
+    linearisation refuses otherwise), and the secondary's leg Jacobian is its own."""
+    from hexalign.certification import MultibodyCell
+    from hexalign.models.linear_assembly import closure_error
+
+    design, (fixed1, moving1), (fixed2, moving2) = both
+    mb = MultibodyCell(design, controller, None)
+    load = next(iter(mb.masses))
+    pose = mb.cell.workpiece.home_pose + OFF_HOME
+    parts, _ = mb.parts(load, pose, "off home")
+    p1, p2 = mb.cell.workpiece.platform_poses(pose)
+    np.testing.assert_allclose(parts.leg_jacobian, _jacobian(fixed2, moving2, p2), atol=1e-6)
+    asm = mb.assemblies[load]
+    q = asm.configuration(p1, p2)
+    assert closure_error(asm, q) < 1e-9
+    np.testing.assert_allclose(np.asarray(q)[asm.q_index_prismatic],
+                               np.concatenate([_lengths(fixed1, moving1, p1) - _lengths(fixed1, moving1, mb.cell.geometry.home_pose),
+                                               _lengths(fixed2, moving2, p2) - _lengths(fixed2, moving2, mb.cell.secondary_geometry.home_pose)]),
+                               atol=1e-9)
