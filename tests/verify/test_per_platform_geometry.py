@@ -14,6 +14,7 @@ from hexalign.design.cell import build_cell
 from hexalign.design.spec import BASELINE, stewart_geometry
 from hexalign.models.geometry import rotation_zyx
 from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
+from hexalign.verify import plants
 from hexalign.verify.loop import _plans, compiled_covers, simulate
 from hexalign.verify.model import RunSpec
 from hexalign.verify.plants import relative_pose
@@ -115,22 +116,35 @@ def test_the_plans_use_each_platforms_legs(both, controller):
                                _lengths(fixed2, moving2, p2 + drift), atol=1e-9)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
-def test_at_rest_the_calibrated_cell_keeps_the_bushing_relaxed(calibrated, controller, engine):
+def _held_off_home(cell, n: int = 1200, **kwargs) -> tuple[RunSpec, np.ndarray]:
+    """A run moved off home in 0.4 s and held, without asynchrony; and its target (workpiece pose)."""
+    wp = cell.workpiece
+    target = wp.home_pose + OFF_HOME
+    path = rest_to_rest(wp.home_pose, target, 0.4, (n - 1) * 1e-3, 1e-3).position
+    return RunSpec("rest", path, np.zeros((n, 6)), load_mass=100.0, **kwargs), target
+
+
+@pytest.mark.parametrize("fidelity, engine", [("rigid-drive", "numpy"), ("rigid-drive", "compiled"),
+                                              ("rigid-drive", "numpy-reference-observation"),
+                                              ("multibody", "numpy"), ("multibody", "compiled"),
+                                              ("multibody-pinocchio", "numpy")])
+def test_at_rest_the_calibrated_cell_keeps_the_bushing_relaxed(calibrated, controller, fidelity, engine,
+                                                                monkeypatch):
     """Moved off home and held, without asynchrony or admittance: with the secondary's IK on its own
-    legs both platforms reach their planned poses and the bushing carries (almost) nothing; a
-    controller with the symmetric layout would leave hundreds of newtons in it."""
+    legs (and the plant's FK, its dynamics and its drives' feedforward on the same legs) both
+    platforms reach their planned poses and the bushing carries (almost) nothing; a controller with
+    the symmetric layout would leave hundreds of newtons in it."""
     design, fixed, moving = calibrated
     cell = build_cell(design)
     model = cell.loop_model(controller)
     wp = cell.workpiece
-    n = 1200
-    target = wp.home_pose + OFF_HOME
-    path = rest_to_rest(wp.home_pose, target, 0.4, (n - 1) * 1e-3, 1e-3).position
-    run = RunSpec("rest", path, np.zeros((n, 6)), admittance=False)
-    assert compiled_covers(model, [run], "rigid-drive")        # the chain has both geometries
-    record = simulate(model, [run], engine=engine)[0]
-    assert record.info["engine"] == engine
+    run, target = _held_off_home(cell, admittance=False)
+    if fidelity != "multibody-pinocchio":
+        assert compiled_covers(model, [run], fidelity)        # the chain has both geometries
+    if engine == "numpy-reference-observation":               # the plant's numpy observation
+        monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
+    record = simulate(model, [run], fidelity=fidelity, engine=engine.split("-")[0])[0]
+    assert record.info["engine"] == engine.split("-")[0]
     assert np.abs(record.internal_force[-100:, :3]).max() < 5.0                    # N
     p1, p2 = wp.platform_poses(target)
     np.testing.assert_allclose(record.secondary_pose[-1, :3], p2[:3], atol=5e-6)
@@ -176,3 +190,15 @@ def test_the_multibody_certificate_uses_each_platforms_legs(both, controller):
                                np.concatenate([_lengths(fixed1, moving1, p1) - _lengths(fixed1, moving1, mb.cell.geometry.home_pose),
                                                _lengths(fixed2, moving2, p2) - _lengths(fixed2, moving2, mb.cell.secondary_geometry.home_pose)]),
                                atol=1e-9)
+
+
+def test_the_leg_force_observer_uses_each_platforms_legs(calibrated, controller):
+    """Driven by the leg-force observer, held off home: its bushing wrench is the plant's to 0.01 N
+    (an observer that solved the secondary's FK on the symmetric layout is off by about 1 N)."""
+    design, _, _ = calibrated
+    cell = build_cell(design)
+    run, _ = _held_off_home(cell, force_source="legs")
+    record = simulate(cell.loop_model(controller), [run], engine="numpy")[0]
+    assert record.info["force_source"] == "legs"
+    error = record.internal_force_estimate[-100:] - record.internal_force[-100:]
+    assert np.abs(error[:, :3]).max() < 0.01
