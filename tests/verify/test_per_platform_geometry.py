@@ -202,3 +202,43 @@ def test_the_leg_force_observer_uses_each_platforms_legs(calibrated, controller)
     assert record.info["force_source"] == "legs"
     error = record.internal_force_estimate[-100:] - record.internal_force[-100:]
     assert np.abs(error[:, :3]).max() < 0.01
+
+
+def test_the_compiled_observation_matches_the_numpy_one_in_motion(both, controller, monkeypatch):
+    """Both platforms calibrated, condition 6 through its acceleration (with asynchrony and
+    admittance): the plant's compiled observation (poses, bushing wrench from the twists) is its
+    numpy reference's, each with each platform's own legs."""
+    import dataclasses
+
+    from hexalign.design.cell import build_plan
+    from hexalign.verify.campaign import run_specs
+
+    design = both[0]
+    n = 500
+    runs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:n], asynchrony=s.asynchrony[:n], drift=None)
+            for s in run_specs(build_plan(design), [6], 1)]
+    model = build_cell(design).loop_model(controller)
+    compiled = simulate(model, runs, engine="numpy")
+    monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
+    reference = simulate(model, runs, engine="numpy")
+    for a, b in zip(compiled, reference):
+        np.testing.assert_allclose(a.secondary_pose, b.secondary_pose, rtol=0, atol=1e-10)
+        scale = np.abs(b.bushing_wrench).max()
+        assert scale > 1e2                              # the bushing is loaded: the comparison means something
+        np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=1e-8 * scale)
+
+
+def test_the_reduced_plants_feedforward_is_pinocchios_per_platform(both, controller):
+    """The multibody plant's drives hold each platform with its own legs: the pose-coordinate
+    feedforward equals the Pinocchio one of each platform alone (a second method)."""
+    from hexalign.models.dynamics import StewartDynamics, static_actuator_forces
+    from hexalign.verify.reduced_plant import static_servo_forces
+
+    cell = build_cell(both[0])
+    p1, p2 = cell.workpiece.platform_poses(cell.workpiece.home_pose + OFF_HOME)
+    primary, secondary = (StewartDynamics(g, cell.masses) for g in cell.geometries)
+    expected = static_actuator_forces(primary, cell.workpiece, p1, p2, 100.0, secondary=secondary)
+    ours = static_servo_forces(cell.loop_model(controller), p1[None], p2[None], np.array([100.0]))[0]
+    np.testing.assert_allclose(ours, expected, rtol=1e-9, atol=1e-9)
+    symmetric = StewartDynamics(stewart_geometry(both[0]), cell.masses).inverse_dynamics(p2)[0]
+    assert np.abs(symmetric - expected[6:]).max() > 1e-3          # N: the check can tell the legs apart
