@@ -110,9 +110,10 @@ def test_calibrate_cli_writes_a_design_that_ik_uses(geometry, tmp_path, capsys):
                  "--json"]) == 0
     fk = json.loads(capsys.readouterr().out)
     np.testing.assert_allclose(list(fk["position_mm"].values()), pose[:3] * 1e3, atol=1e-6)
-    # what does not use the calibration says so
+    # every command models the calibrated platform with its legs (tests/verify/test_per_platform_geometry.py):
+    # none warns of the symmetric layout any more
     assert main(["simulate", str(out), "--condition", "1", "--no-admittance", "--json"]) == 0
-    assert "uses the symmetric layout" in capsys.readouterr().err
+    assert "warning" not in capsys.readouterr().err
     # the same platform twice is refused
     assert main(["calibrate", str(out), "--platform", "primary", "--measurements", str(tmp_path / "measured.csv"),
                  "--out", str(tmp_path / "again.toml")]) == 2

@@ -242,3 +242,70 @@ def test_the_reduced_plants_feedforward_is_pinocchios_per_platform(both, control
     np.testing.assert_allclose(ours, expected, rtol=1e-9, atol=1e-9)
     symmetric = StewartDynamics(stewart_geometry(both[0]), cell.masses).inverse_dynamics(p2)[0]
     assert np.abs(symmetric - expected[6:]).max() > 1e-3          # N: the check can tell the legs apart
+
+
+def test_the_rigid_drive_legs_forces_in_motion_are_each_platforms(both, controller):
+    """What the rigid-drive plant's leg-force sensors read (``axial_forces``) while the secondary
+    moves and accelerates under a bushing wrench: Pinocchio's inverse dynamics of the secondary on
+    its own legs, with its pose rate and acceleration turned into leg rates here (from the points)."""
+    from hexalign.models.dynamics import StewartDynamics
+
+    design, _, (fixed2, moving2) = both
+    cell = build_cell(design)
+    model = cell.loop_model(controller)
+    wp = cell.workpiece
+    p1, p2 = wp.platform_poses(wp.home_pose + OFF_HOME)
+    run = RunSpec("moving", np.tile(wp.home_pose, (2, 1)), np.zeros((2, 6)))
+    plant = plants.RigidDrivePlant(model, [run], p1[None], p2[None])
+    q_rate = np.array([0.03, -0.02, 0.05, 0.1, -0.05, 0.08])
+    q_acc = np.array([1.5, -2.0, 3.0, 6.0, -4.0, 5.0])
+    h, period = 1e-6, model.period
+    jac = _jacobian(fixed2, moving2, p2)
+    jac_dot = (_jacobian(fixed2, moving2, p2 + h * q_rate) - _jacobian(fixed2, moving2, p2 - h * q_rate)) / (2 * h)
+    rate2 = jac @ q_rate
+    rate2_before = rate2 - period * (jac @ q_acc + jac_dot @ q_rate)
+    plant.xg[0, 6:, 1], plant._rate_before[0, 6:] = rate2, rate2_before
+    f_mea = np.array([300.0, -900.0, 1200.0, 20.0, -35.0, 15.0])
+    forces = plant.axial_forces(0, f_mea, 100.0)
+    rot = rotation_zyx(wp.workpiece_pose_from_primary(p1)[3:])
+    on_secondary = np.concatenate([rot @ f_mea[:3], rot @ f_mea[3:]])
+    expected = StewartDynamics(cell.secondary_geometry, cell.masses).inverse_dynamics(p2, q_rate, q_acc, on_secondary)[0]
+    np.testing.assert_allclose(forces[6:], expected, rtol=0, atol=0.01)           # N (differences of differences)
+    at_rest = StewartDynamics(cell.secondary_geometry, cell.masses).inverse_dynamics(p2, wrench=on_secondary)[0]
+    assert np.abs(at_rest - expected).max() > 1.0                                # the motion is seen
+
+
+def test_shared_impedance_certificate_uses_the_primarys_legs(both, controller):
+    """Shared impedance: the multibody certificate's primary compliance has the primary's own leg
+    Jacobian, the secondary's part the secondary's."""
+    from hexalign.certification import MultibodyCell
+    from hexalign.modes import mode_twin
+
+    design, (fixed1, moving1), (fixed2, moving2) = both
+    mb = MultibodyCell(mode_twin(design, "shared", "wrench-prediction"), controller, None)
+    pose = mb.cell.workpiece.home_pose + OFF_HOME
+    parts, _ = mb.parts(next(iter(mb.masses)), pose, "off home")
+    p1, p2 = mb.cell.workpiece.platform_poses(pose)
+    np.testing.assert_allclose(parts.primary.leg_jacobian, _jacobian(fixed1, moving1, p1), atol=1e-6)
+    np.testing.assert_allclose(parts.leg_jacobian, _jacobian(fixed2, moving2, p2), atol=1e-6)
+
+
+def test_check_reports_each_platforms_own_legs(both, capsys):
+    """``hexalign check`` (the kinematic study) gives each platform's leg lengths on its own legs, and
+    says the design is calibrated (no warning of a symmetric layout)."""
+    from hexalign.cli import main
+    from hexalign.pipeline import kinematic_study
+
+    design, (fixed1, moving1), (fixed2, moving2) = both
+    study = kinematic_study(design)
+    for name, target in design.targets.items():
+        p1, p2 = build_cell(design).workpiece.platform_poses(target.pose)
+        entry = study["targets"][name]
+        np.testing.assert_allclose(np.array(entry["primary"]["leg_lengths_mm"]) * 1e-3,
+                                   _lengths(fixed1, moving1, p1), atol=1e-12)
+        np.testing.assert_allclose(np.array(entry["secondary"]["leg_lengths_mm"]) * 1e-3,
+                                   _lengths(fixed2, moving2, p2), atol=1e-12)
+        assert entry["secondary"]["tracking"]["newton"]["failures"] == 0
+    assert main(["check", str(design.source)]) == 0
+    out = capsys.readouterr()
+    assert "calibrates the primary and secondary" in out.out and "warning" not in out.err
