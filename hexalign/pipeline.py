@@ -199,7 +199,7 @@ def _cell_figure(design: Design) -> bytes:
     """The cell in 3-D at home and at each target."""
     cell = build_cell(design)
     poses = {"home": cell.workpiece.home_pose} | {name: t.pose for name, t in design.targets.items()}
-    return cell_3d(cell.geometry, cell.workpiece, poses)
+    return cell_3d(cell.geometries, cell.workpiece, poses)
 
 
 def _step_responses(design: Design, controllers: dict[str, Any],

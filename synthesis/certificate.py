@@ -108,6 +108,7 @@ def loop_parts(geometry: StewartGeometry, actuator: Any, bushing_stiffness: np.n
                delay: int = 0) -> LoopParts:
     """The loop parts at a secondary pose (6,) in its base frame.
 
+    ``geometry``: the secondary platform's (its leg Jacobian; the loop is the secondary's alone);
     ``actuator``: the cylinder of eq. (16) (``a0 .. b0``), sampled here by ZOH at ``period`` s;
     ``controller``: the discrete per-leg controller; ``delay``: extra samples of wrench delay.
     """

@@ -177,7 +177,7 @@ def step_response_figure(time: np.ndarray, responses: dict[str, np.ndarray], siz
 def cell_3d(geometry: Any, workpiece: Any, poses: dict[str, np.ndarray]) -> bytes:
     """The cell in 3-D in {W} (mm): both platforms (fixed and moving hexagons, the six legs) and the
     workpiece box, at each workpiece pose of ``poses`` (label -> pose (6,), m and rad; the first solid,
-    the others faint)."""
+    the others faint). ``geometry``: both platforms' StewartGeometry, or the pair (primary, secondary)."""
     from ..models.geometry import pose_to_transform  # noqa: PLC0415
 
     fig = plt.figure(figsize=(9, 6))
@@ -190,10 +190,12 @@ def cell_3d(geometry: Any, workpiece: Any, poses: dict[str, np.ndarray]) -> byte
         box = corners @ t_wp[:3, :3].T + t_wp[:3, 3]
         for a, b in edges:
             ax.plot(*(box[[a, b]] * 1e3).T, color=colour, alpha=alpha, lw=1.2, label=label if (a, b) == edges[0] else None)
-        for base, platform_pose in zip((workpiece.primary_base, workpiece.secondary_base), workpiece.platform_poses(pose)):
+        pair = tuple(geometry) if isinstance(geometry, (tuple, list)) else (geometry, geometry)
+        for own, base, platform_pose in zip(pair, (workpiece.primary_base, workpiece.secondary_base),
+                                            workpiece.platform_poses(pose)):
             t_p = pose_to_transform(platform_pose)
-            fixed = geometry.fixed_points + base
-            moving = geometry.moving_points @ t_p[:3, :3].T + t_p[:3, 3] + base
+            fixed = own.fixed_points + base
+            moving = own.moving_points @ t_p[:3, :3].T + t_p[:3, 3] + base
             for ring, shade in ((fixed, "0.4"), (moving, colour)):
                 closed = np.vstack([ring, ring[:1]]) * 1e3
                 ax.plot(*closed.T, color=shade, alpha=alpha, lw=1.0)
