@@ -309,3 +309,26 @@ def test_check_reports_each_platforms_own_legs(both, capsys):
     assert main(["check", str(design.source)]) == 0
     out = capsys.readouterr()
     assert "calibrates the primary and secondary" in out.out and "warning" not in out.err
+
+
+def test_the_linearised_observer_maps_the_secondarys_forces_by_its_own_legs(both, controller):
+    """The multibody certificate driven by the leg-force observer (force source "legs"): the
+    linearised estimate moves with the secondary's axial forces by -blockdiag(R1^T, R1^T) J2^T, J2
+    the twist Jacobian of eq. (3) written out here from the secondary's calibrated points."""
+    import dataclasses
+
+    from hexalign.certification import MultibodyCell
+
+    design, _, (fixed2, moving2) = both
+    observed = dataclasses.replace(design, admittance=dataclasses.replace(design.admittance, force_source="legs"))
+    mb = MultibodyCell(observed, controller, None)
+    pose = mb.cell.workpiece.home_pose + OFF_HOME
+    parts, _ = mb.parts(next(iter(mb.masses)), pose, "off home")
+    p1, p2 = mb.cell.workpiece.platform_poses(pose)
+    arms = moving2 @ rotation_zyx(p2[3:]).T
+    legs = arms + p2[:3] - fixed2
+    n = legs / np.linalg.norm(legs, axis=1, keepdims=True)
+    twist_jacobian = np.hstack([n, np.cross(arms, n)])                   # (6 legs, 6)
+    rot1_t = rotation_zyx(p1[3:]).T
+    expected = -np.block([[rot1_t, np.zeros((3, 3))], [np.zeros((3, 3)), rot1_t]]) @ twist_jacobian.T
+    np.testing.assert_allclose(parts.observer.force[:, 6:], expected, atol=1e-6)
