@@ -556,8 +556,10 @@ def _cmd_calibrate(args: argparse.Namespace, design: Any) -> int:
 
 def _calibration_note(design: Any) -> str:
     platforms = " and ".join(sorted(design.calibration))
-    return (f"{design.source} calibrates the {platforms} ([calibration.*]): every command models each platform "
-            "with its own legs (the others: the symmetric layout of [platform])")
+    both = len(design.calibration) == 2
+    rest = "" if both else " (the other one: the symmetric layout of [platform])"
+    return (f"{design.source} calibrates the {platforms} ([calibration.*]): every command models "
+            f"{'each' if both else 'it'} with its own legs{rest}")
 
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "synthesize": _cmd_synthesize,

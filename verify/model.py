@@ -65,11 +65,6 @@ class LoopModel:
         return self.geometry, self.secondary_geometry
 
     @property
-    def same_geometry(self) -> bool:
-        """Whether both platforms have the same geometry."""
-        return self.geometry.cache_key() == self.secondary_geometry.cache_key()
-
-    @property
     def shared(self) -> bool:
         """Whether both platforms comply (shared impedance)."""
         return self.primary_gains is not None

@@ -6,6 +6,8 @@ controller with the symmetric layout would leave on the calibrated machine."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,7 @@ from hexalign import load_design
 from hexalign.design.cell import build_cell
 from hexalign.design.spec import BASELINE, stewart_geometry
 from hexalign.models.geometry import rotation_zyx
-from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
+from hexalign.models.kinematics import forward_kinematics, inverse_kinematics, pose_jacobian
 from hexalign.verify import plants
 from hexalign.verify.loop import _plans, compiled_covers, simulate
 from hexalign.verify.model import RunSpec
@@ -165,8 +167,6 @@ def test_the_rigid_drive_certificate_uses_the_secondarys_legs(calibrated, contro
     pose = cell.workpiece.platform_poses(cell.workpiece.home_pose + OFF_HOME)[1]
     parts = cell.loop_parts(controller, pose)
     np.testing.assert_allclose(parts.leg_jacobian, _jacobian(fixed, moving, pose), atol=1e-6)
-    from hexalign.models.kinematics import pose_jacobian
-
     assert np.abs(pose_jacobian(stewart_geometry(design), pose) - parts.leg_jacobian).max() > 1e-3
 
 
@@ -208,8 +208,6 @@ def test_the_compiled_observation_matches_the_numpy_one_in_motion(both, controll
     """Both platforms calibrated, condition 6 through its acceleration (with asynchrony and
     admittance): the plant's compiled observation (poses, bushing wrench from the twists) is its
     numpy reference's, each with each platform's own legs."""
-    import dataclasses
-
     from hexalign.design.cell import build_plan
     from hexalign.verify.campaign import run_specs
 
@@ -308,15 +306,14 @@ def test_check_reports_each_platforms_own_legs(both, capsys):
         assert entry["secondary"]["tracking"]["newton"]["failures"] == 0
     assert main(["check", str(design.source)]) == 0
     out = capsys.readouterr()
-    assert "calibrates the primary and secondary" in out.out and "warning" not in out.err
+    assert "calibrates the primary and secondary" in out.out and "its own legs" in out.out
+    assert "warning" not in out.err
 
 
 def test_the_linearised_observer_maps_the_secondarys_forces_by_its_own_legs(both, controller):
     """The multibody certificate driven by the leg-force observer (force source "legs"): the
     linearised estimate moves with the secondary's axial forces by -blockdiag(R1^T, R1^T) J2^T, J2
     the twist Jacobian of eq. (3) written out here from the secondary's calibrated points."""
-    import dataclasses
-
     from hexalign.certification import MultibodyCell
 
     design, _, (fixed2, moving2) = both
