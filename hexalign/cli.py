@@ -185,7 +185,7 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
                  f"delay compensation {ad.delay_compensation}"
                  + ("; [admittance.shared] declares the primary's gains" if ad.primary is not None and not ad.shared else ""))
     if design.calibration:
-        lines.append(f"calibration: {_calibration_notice(design)}")
+        lines.append(f"calibration: {_calibration_note(design)}")
     admittance = {"mode": ad.mode, "delay_compensation": ad.delay_compensation, "shared_gains": ad.primary is not None}
     _emit({"valid": True, **study, "validation": found, "admittance": admittance}, args.json, lines, "hexalign.check/1")
     return 0
@@ -559,15 +559,12 @@ def _cmd_calibrate(args: argparse.Namespace, design: Any) -> int:
     return 0
 
 
-_USE_CALIBRATION = ("ik", "fk", "calibrate", "check")
-"""The commands that use a design's [calibration.<platform>] legs (the others: the symmetric layout)."""
-
-
-def _calibration_notice(design: Any) -> str:
+def _calibration_note(design: Any) -> str:
     platforms = " and ".join(sorted(design.calibration))
-    return (f"{design.source} calibrates the {platforms} ([calibration.*]); ik, fk and calibrate use it, "
-            "this command uses the symmetric layout of [platform] for both platforms (per-platform geometry "
-            "in dynamics, synthesis, certificates and simulation is not built yet)")
+    both = len(design.calibration) == 2
+    rest = "" if both else " (the other one: the symmetric layout of [platform])"
+    return (f"{design.source} calibrates the {platforms} ([calibration.*]): every command models "
+            f"{'each' if both else 'it'} with its own legs{rest}")
 
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "synthesize": _cmd_synthesize,
@@ -584,8 +581,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .design.spec import load_design  # noqa: PLC0415
 
         design = load_design(args.design)
-        if design.calibration and args.command not in _USE_CALIBRATION:
-            print(f"hexalign: warning: {_calibration_notice(design)}", file=sys.stderr)
         return _COMMANDS[args.command](args, design)
     except HexalignError as exc:
         print(f"hexalign: error: {exc}", file=sys.stderr)
