@@ -117,7 +117,9 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
     dict
         ``available`` False with a ``reason`` when the design has no ``[admittance.shared]``; else one
         entry per twin (campaign metrics, certificate, delay margin), the shared mode's margin without
-        the prediction, and the ``acceptance`` verdict of the comparison.
+        the prediction (``shared_without_prediction``), the primary-secondary one with it
+        (``primary_secondary_with_prediction``), and the ``acceptance`` verdict of the comparison
+        (:func:`comparison_verdict`, with ``shared_within_table1``).
     """
     if design.admittance.primary is None:
         return {"available": False,
