@@ -170,8 +170,9 @@ def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = No
     the observer's previous leg-rate reading (12, legs source only), the extra wrench delay line
     (6 x delay, newest first), the primary's admittance ``[w; w']`` on the bushing axes (12, shared
     impedance only: driven by the reaction -F, it moves the primary by ``q_c1 = -T_1^-1 w``), the wrench
-    prediction's line of commanded bushing deviations z (6 x its horizon, newest first; prediction only). ``gains``: the secondary's gains in place of the parts' (the
-    primary's scaled by the same factors).
+    prediction's line of commanded bushing deviations z (6 x its horizon, newest first; prediction
+    only). ``gains``: the secondary's gains in place of the parts' (the primary's scaled by the same
+    factors).
     """
     ad, bd = parts.plant_discrete
     bank = ControllerBank.of(parts.controller, 12)
