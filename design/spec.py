@@ -190,7 +190,8 @@ def _arr(values: Any) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PlatformSpec:
-    """Platform geometry and masses (m, rad, kg); both platforms are identical."""
+    """Platform geometry and masses (m, rad, kg): the symmetric layout both platforms share, which a
+    ``[calibration.<platform>]`` table overrides leg by leg (:func:`platform_geometry`)."""
 
     moving_radius: float
     fixed_radius: float
@@ -643,8 +644,8 @@ def _check_consistency(d: Design) -> None:
                               "give a non-zero denominator")
     _check_ranges(d)
     _check_shared(d)
+    _check_calibration(d)        # first: the target checks use the calibrated legs
     _check_targets(d)
-    _check_calibration(d)
 
 
 def _check_shared(d: Design) -> None:
@@ -758,7 +759,8 @@ def _check_ranges(d: Design) -> None:
 
 
 def stewart_geometry(design: Design) -> StewartGeometry:
-    """One platform's geometry (both platforms are alike), SI."""
+    """The symmetric layout of ``[platform]`` (SI), without any calibration: a platform's own legs are
+    :func:`platform_geometry`'s."""
     p = design.platform
     return StewartGeometry.from_layout(p.moving_radius, p.fixed_radius, p.moving_pair_separation,
                                        p.fixed_pair_separation, p.moving_pair_centre, p.home_height,
@@ -794,12 +796,13 @@ def _check_targets(d: Design) -> None:
                 f"{np.round(pose[:3] * 1e3, 4).tolist()} mm in its base frame, not at the platform's "
                 f"home {np.round(geometry.home_pose[:3] * 1e3, 4).tolist()} mm; make "
                 "home_centre_mm, the attachments and [placement] agree")
+    legs = {label: platform_geometry(d, label)[0] for label in ("primary", "secondary")}   # each its own legs
     for target in d.targets.values():
         for label, pose in zip(("primary", "secondary"), workpiece.platform_poses(target.pose)):
             try:
-                require_within_stroke(geometry, inverse_kinematics(geometry, pose),
+                require_within_stroke(legs[label], inverse_kinematics(legs[label], pose),
                                       what=f"{label} platform at the target")
-                require_well_conditioned(geometry, pose, d.platform.max_jacobian_condition)
+                require_well_conditioned(legs[label], pose, d.platform.max_jacobian_condition)
             except KinematicsError as exc:
                 raise DesignError(f"{d.source}: [targets.{target.name}] {exc}") from None
 

@@ -165,11 +165,17 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
 
     from .validation import validate_design  # noqa: PLC0415
 
-    geometry = build_cell(design).geometry
+    cell = build_cell(design)
+    geometry = cell.geometry
     study = kinematic_study(design)
     found = validate_design(design)
+    import numpy as np  # noqa: PLC0415
+
+    homes = np.concatenate([g.home_lengths for g in cell.geometries]) * 1e3
+    home = (f"home leg length {homes[0]:.3f} mm" if np.ptp(homes) < 1e-6 else
+            f"home leg lengths {homes.min():.3f} .. {homes.max():.3f} mm (primary and secondary, calibrated)")
     lines = [f"{design.source}: valid design '{design.name}' (sha256 {design.sha256[:12]})",
-             f"home leg length {geometry.home_lengths[0] * 1e3:.3f} mm, stroke window "
+             f"{home}, stroke window "
              f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm, "
              f"{len(design.conditions)} conditions"]
     for name, entry in study["targets"].items():

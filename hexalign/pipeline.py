@@ -130,7 +130,8 @@ def kinematic_study(design: Design) -> dict[str, Any]:
                 tracking[method] = found
     return {
         "design": design.name,
-        "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),
+        "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),         # the primary's
+        "home_leg_length_secondary_mm": (cell.secondary_geometry.home_lengths * 1e3).tolist(),
         "stroke_window_mm": [geometry.stroke_min * 1e3, geometry.stroke_max * 1e3],
         "control_period_s": sim.control_period,
         "targets": targets,

@@ -138,13 +138,17 @@ def linearise_assembly(asm: DualAssembly, single: StewartDynamics, actuator: Any
     load_mass : float
         kg.
     secondary : StewartDynamics, optional
-        The secondary platform alone (default: ``single``; the assembly's own secondary geometry).
+        The secondary platform alone; it may be left out only when the assembly's secondary has the
+        primary's geometry (then ``single`` serves both).
 
     Raises
     ------
     LinearisationError
         At a singular pose, or when the feedforward does not hold the assembly at rest there.
     """
+    if secondary is None and asm.geometries[1].cache_key() != single.geometry.cache_key():
+        raise ValueError("linearise_assembly: the assembly's secondary has its own geometry (calibrated legs); "
+                         "pass its StewartDynamics as secondary=")
     model, data = asm.model, asm.data
     nv = model.nv
     q0 = asm.configuration(np.asarray(primary_pose, float), np.asarray(secondary_pose, float))

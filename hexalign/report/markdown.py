@@ -31,8 +31,15 @@ def _mark(ok: bool) -> str:
 
 
 def _kinematics(kin: dict[str, Any]) -> list[str]:
+    legs = {"primary": kin["home_leg_length_mm"],
+            "secondary": kin.get("home_leg_length_secondary_mm", kin["home_leg_length_mm"])}
+    spans = {k: (min(v), max(v)) for k, v in legs.items()}
+    if len({round(x, 6) for v in spans.values() for x in v}) == 1:
+        home = f"Home leg length: {legs['primary'][0]:.3f} mm (all twelve legs)"
+    else:
+        home = "Home leg lengths: " + ", ".join(f"{k} {lo:.3f} .. {hi:.3f} mm" for k, (lo, hi) in spans.items())
     lines = ["## Kinematics", "",
-             f"Home leg length: {kin['home_leg_length_mm'][0]:.3f} mm (all six legs); stroke window "
+             f"{home}; stroke window "
              f"[{kin['stroke_window_mm'][0]:.1f}, {kin['stroke_window_mm'][1]:.1f}] mm about home.", "",
              "| target | platform | max extension (mm) | min margin (mm) | cond J | FK Newton it. | "
              "FK Broyden it. | tracking failures | tracking max error (m) |",

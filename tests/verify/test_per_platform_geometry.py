@@ -242,6 +242,25 @@ def test_the_reduced_plants_feedforward_is_pinocchios_per_platform(both, control
     assert np.abs(symmetric - expected[6:]).max() > 1e-3          # N: the check can tell the legs apart
 
 
+def test_the_pinocchio_plants_feedforward_is_each_platforms(both, controller):
+    """The Pinocchio plant's drive feedforward holds each platform with its own legs (review: this call
+    site had no test): Pinocchio's inverse dynamics of each platform alone, built here from the geometries."""
+    from hexalign.models.dynamics import StewartDynamics, static_actuator_forces
+    from hexalign.verify.model import RunSpec
+    from hexalign.verify.plants import MultibodyPlant
+
+    cell = build_cell(both[0])
+    p1, p2 = cell.workpiece.platform_poses(cell.workpiece.home_pose + OFF_HOME)
+    primary, secondary = (StewartDynamics(g, cell.masses) for g in cell.geometries)
+    expected = static_actuator_forces(primary, cell.workpiece, p1, p2, 100.0, secondary=secondary)
+    path = np.tile(cell.workpiece.home_pose + OFF_HOME, (2, 1))
+    plant = MultibodyPlant(cell.loop_model(controller), [RunSpec("ff", path, np.zeros((2, 6)), load_mass=100.0)],
+                           p1[None], p2[None])
+    np.testing.assert_allclose(plant.feedforward[0], expected, rtol=1e-9, atol=1e-9)
+    symmetric = StewartDynamics(stewart_geometry(both[0]), cell.masses).inverse_dynamics(p2)[0]
+    assert np.abs(symmetric - expected[6:]).max() > 1e-3          # N: the check can tell the legs apart
+
+
 def test_the_rigid_drive_legs_forces_in_motion_are_each_platforms(both, controller):
     """What the rigid-drive plant's leg-force sensors read (``axial_forces``) while the secondary
     moves and accelerates under a bushing wrench: Pinocchio's inverse dynamics of the secondary on
