@@ -173,3 +173,24 @@ def test_the_comparison_verdict(ps, ps_limit, shared, shared_limit, shift, certi
     assert verdict["met"] is met
     assert verdict["margin_ratio"] == (None if ps == 0 else shared / ps)
     assert verdict["cells_below_primary_secondary"] == (1 if shift < 0 else 0)
+
+
+def test_the_primary_admittance_follows_the_drift_schedule(shared_design, controller, plan):
+    # second method: a schedule that jumps to (M, D, K) factors at sample 0 is the same run as both gain sets
+    # scaled by those factors from the start (the primary's blocks switch with the secondary's)
+    from hexalign.verify.disturbance import DriftSchedule
+
+    factors = np.array([0.9, 1.1, 0.95])
+    spec = run_specs(plan, [6], 1)[0]
+    cell = build_cell(shared_design)
+    drifted = dataclasses.replace(spec, drift=DriftSchedule(np.array([0]), factors[None]))
+    scaled_cell = dataclasses.replace(cell, gains=cell.gains.scaled(*factors),
+                                      primary_gains=cell.primary_gains.scaled(*factors))
+    a, = simulate(cell.loop_model(controller), [drifted])
+    b, = simulate(scaled_cell.loop_model(controller), [dataclasses.replace(spec, drift=None)])
+    np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=1e-9, atol=1e-6)
+    # and the primary's drift matters: without it (the secondary's blocks alone scaled) the workpiece differs
+    half = dataclasses.replace(cell, gains=cell.gains.scaled(*factors))
+    c, = simulate(half.loop_model(controller), [dataclasses.replace(spec, drift=None)])
+    assert np.abs(c.workpiece_pose - a.workpiece_pose).max() > 1e-7
