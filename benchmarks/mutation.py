@@ -193,6 +193,7 @@ MUTANTS = (
            ("tests/verify/test_shared_impedance.py", "-k", "linearised"),
            "the time-domain prediction adds the primary's yield to the commanded bushing deviation"),
     Mutant("primary-drift-ignored", "verify/loop.py",
+           "                if primary is not None:\n"
            "                    primary.set(r, AdmittanceBlock.from_gains(model.primary_gains.scaled(*f), model.period))\n",
            "",
            ("tests/verify/test_shared_impedance.py", "-k", "drift_schedule"),
