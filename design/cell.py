@@ -23,6 +23,7 @@ from ..synthesis.weights import make_weight
 from ..verify.campaign import CampaignPlan, ConditionSpec
 from ..verify.faults import LegJam, SensorFault
 from ..verify.loop import LoopModel
+from ..verify.model import TwoPlatforms
 from .spec import ActuatorSpec, Design, SensorsSpec, platform_geometry, stewart_geometry, workpiece_geometry
 
 __all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains",
@@ -42,7 +43,7 @@ def admittance_gains(design: Design) -> AdmittanceGains:
 
 
 @dataclass(frozen=True)
-class Cell:
+class Cell(TwoPlatforms):
     """The two-platform cell as model objects (SI).
 
     Attributes
@@ -114,20 +115,6 @@ class Cell:
     wrench_prediction: bool = False
     prediction_horizon: int | None = None
     secondary_geometry: StewartGeometry | None = None
-
-    def __post_init__(self) -> None:
-        if self.secondary_geometry is None:
-            object.__setattr__(self, "secondary_geometry", self.geometry)
-
-    @property
-    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
-        """The primary's and the secondary's geometry."""
-        return self.geometry, self.secondary_geometry
-
-    @property
-    def shared(self) -> bool:
-        """Whether both platforms comply (shared impedance)."""
-        return self.primary_gains is not None
 
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:

@@ -37,6 +37,16 @@ BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
 
 F = Field
 _VEC_POS = dict(kind="vec", bound="positive")
+# the diagonal M, D, K of an admittance (eq. 19): the secondary's in [admittance], the primary's in
+# [admittance.shared]
+_GAIN_FIELDS = (
+    F("mass_translation", "N_s2_per_mm", **_VEC_POS),
+    F("mass_rotation", "N_mm_s2_per_rad", **_VEC_POS),
+    F("damping_translation", "N_s_per_mm", **_VEC_POS),
+    F("damping_rotation", "N_mm_s_per_rad", **_VEC_POS),
+    F("stiffness_translation", "N_per_mm", **_VEC_POS),
+    F("stiffness_rotation", "N_mm_per_rad", **_VEC_POS),
+)
 
 SCHEMA = Table((
     ("meta", Table((F("name", kind="str"), F("description", kind="str", required=False),
@@ -82,12 +92,7 @@ SCHEMA = Table((
     ("synthesis", Table((F("position_route", kind="str", choices=POSITION_ROUTES, required=False),),
                         required=False)),
     ("admittance", Table((
-        F("mass_translation", "N_s2_per_mm", **_VEC_POS),
-        F("mass_rotation", "N_mm_s2_per_rad", **_VEC_POS),
-        F("damping_translation", "N_s_per_mm", **_VEC_POS),
-        F("damping_rotation", "N_mm_s_per_rad", **_VEC_POS),
-        F("stiffness_translation", "N_per_mm", **_VEC_POS),
-        F("stiffness_rotation", "N_mm_per_rad", **_VEC_POS),
+        *_GAIN_FIELDS,
         F("desired_force", "N", kind="vec"),
         F("desired_moment", "N_mm", kind="vec"),
         F("force_source", kind="str", choices=("bushing", "legs")),
@@ -99,14 +104,7 @@ SCHEMA = Table((
         F("prediction_horizon_samples", kind="int", bound="nonneg", required=False),
         # shared impedance: the primary's admittance on the bushing's axes (optional; mode = "shared"
         # needs it, and a primary-secondary design that has it is compared with its shared twin)
-        ("shared", Table((
-            F("mass_translation", "N_s2_per_mm", **_VEC_POS),
-            F("mass_rotation", "N_mm_s2_per_rad", **_VEC_POS),
-            F("damping_translation", "N_s_per_mm", **_VEC_POS),
-            F("damping_rotation", "N_mm_s_per_rad", **_VEC_POS),
-            F("stiffness_translation", "N_per_mm", **_VEC_POS),
-            F("stiffness_rotation", "N_mm_per_rad", **_VEC_POS),
-        ), required=False)),
+        ("shared", Table(_GAIN_FIELDS, required=False)),
     ))),
     ("bushing", Table((
         F("stiffness_translation", "N_per_mm", **_VEC_POS),
@@ -502,9 +500,7 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
         actuator=ActuatorSpec(**v["actuator"]),
         weights=weights,
         admittance=AdmittanceSpec(
-            mass=_arr(ad["mass_translation"] + ad["mass_rotation"]),
-            damping=_arr(ad["damping_translation"] + ad["damping_rotation"]),
-            stiffness=_arr(ad["stiffness_translation"] + ad["stiffness_rotation"]),
+            **dict(zip(("mass", "damping", "stiffness"), _gains(ad))),
             desired_wrench=_arr(ad["desired_force"] + ad["desired_moment"]),
             force_source=ad["force_source"],
             leg_force_noise_fraction=ad["leg_force_noise_fraction"],
@@ -512,9 +508,7 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
             mode=ad["mode"] or ADMITTANCE_MODES[0],
             delay_compensation=ad["delay_compensation"] or DELAY_COMPENSATIONS[0],
             prediction_horizon=ad["prediction_horizon_samples"],
-            primary=None if ad["shared"] is None else tuple(
-                _arr(ad["shared"][f"{q}_translation"] + ad["shared"][f"{q}_rotation"])
-                for q in ("mass", "damping", "stiffness"))),
+            primary=None if ad["shared"] is None else _gains(ad["shared"])),
         bushing=BushingSpec(
             stiffness=_arr(bu["stiffness_translation"] + bu["stiffness_rotation"]),
             damping=_arr(bu["damping_translation"] + bu["damping_rotation"]),
@@ -548,6 +542,11 @@ class CalibrationSpec:
     length_offsets: np.ndarray
     measurements: int
     source: str = ""
+
+
+def _gains(table: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mass, damping, stiffness) (6,) each, SI, from a table read with :data:`_GAIN_FIELDS`."""
+    return tuple(_arr(table[f"{q}_translation"] + table[f"{q}_rotation"]) for q in ("mass", "damping", "stiffness"))
 
 
 def _calibration(path: Path, raw: dict[str, Any] | None) -> dict[str, CalibrationSpec]:

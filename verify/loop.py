@@ -110,13 +110,13 @@ class _WrenchPrediction:
 
     def __init__(self, stiffness: np.ndarray, delays: np.ndarray, samples: int) -> None:
         self.stiffness, self.delays = stiffness, delays
-        self.z = np.zeros((samples + int(delays.max(initial=0)), delays.size, 6))   # z before k = 0 is 0
+        self.base = int(delays.max(initial=0))                    # z_k sits at row base + k; z before k = 0 is 0
+        self.z = np.zeros((samples + self.base, delays.size, 6))
 
     def correct(self, k: int, drive: np.ndarray, z_now: np.ndarray) -> np.ndarray:
         """The predicted wrench (R, 6) at sample ``k`` from the delivered one and z_k (R, 6)."""
-        base = int(self.delays.max(initial=0))
-        self.z[base + k] = z_now
-        old = self.z[base + k - self.delays, np.arange(self.delays.size)]
+        self.z[self.base + k] = z_now
+        old = self.z[self.base + k - self.delays, np.arange(self.delays.size)]
         return drive - self.stiffness * (z_now - old)
 
 

@@ -16,11 +16,35 @@ from ..synthesis.admittance import AdmittanceGains
 from .disturbance import DriftSchedule
 from .faults import LegJam, SensorFault
 
-__all__ = ["LoopModel", "RunSpec"]
+__all__ = ["LoopModel", "RunSpec", "TwoPlatforms"]
+
+
+class TwoPlatforms:
+    """What the cell (:class:`hexalign.design.cell.Cell`) and the loop model share about the two
+    platforms: each one's geometry (``secondary_geometry`` None: the primary's) and whether both comply
+    (``primary_gains`` set: shared impedance). A base of frozen dataclasses that have those fields."""
+
+    geometry: StewartGeometry
+    secondary_geometry: StewartGeometry | None
+    primary_gains: AdmittanceGains | None
+
+    def __post_init__(self) -> None:
+        if self.secondary_geometry is None:
+            object.__setattr__(self, "secondary_geometry", self.geometry)
+
+    @property
+    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
+        """The primary's and the secondary's geometry."""
+        return self.geometry, self.secondary_geometry
+
+    @property
+    def shared(self) -> bool:
+        """Whether both platforms comply (shared impedance)."""
+        return self.primary_gains is not None
 
 
 @dataclass(frozen=True)
-class LoopModel:
+class LoopModel(TwoPlatforms):
     """Everything fixed for a design: geometry, controller, cylinder, admittance, bushing (SI).
 
     ``geometry`` is the primary platform's, ``secondary_geometry`` the secondary's (None: as the
@@ -53,22 +77,11 @@ class LoopModel:
     secondary_geometry: StewartGeometry | None = None   # the secondary's (None: as the primary's)
 
     def __post_init__(self) -> None:
-        if self.secondary_geometry is None:
-            object.__setattr__(self, "secondary_geometry", self.geometry)
-        g1, g2 = self.geometry, self.secondary_geometry
+        super().__post_init__()
+        g1, g2 = self.geometries
         if (g1.stroke_min, g1.stroke_max) != (g2.stroke_min, g2.stroke_max):
             raise ValueError("the two platforms' stroke windows differ: the loop models one window for "
                              f"all 12 legs ([{g1.stroke_min}, {g1.stroke_max}] m, [{g2.stroke_min}, {g2.stroke_max}] m)")
-
-    @property
-    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
-        """The primary's and the secondary's geometry."""
-        return self.geometry, self.secondary_geometry
-
-    @property
-    def shared(self) -> bool:
-        """Whether both platforms comply (shared impedance)."""
-        return self.primary_gains is not None
 
     @classmethod
     def build(cls, geometry: StewartGeometry, workpiece: WorkpieceGeometry, controller: Any, actuator: Any,
