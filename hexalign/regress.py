@@ -1,8 +1,12 @@
 """Design regression: a run's key numbers against a stored baseline, under stated tolerances.
 
-Key numbers: the synthesized gamma (LMI and Riccati), the certificates' decay rates (nominal,
-robust at the design's drift), and every cell of Tables 6 (final pose error) and 7 (suppression)
-of a reduced campaign on both plants (rigid drives; multibody, keys ``.../multibody/c<id>/...``). A baseline stores the numbers, the reduced run that made them (seeds,
+Key numbers: the design's admittance gains, the synthesized gamma (LMI and Riccati), the
+certificates' decay rates (nominal, robust at the design's drift), and every cell of Tables 6 (final
+pose error) and 7 (suppression) of a reduced campaign on both plants (rigid drives; multibody, keys
+``.../multibody/c<id>/...``). The gains are judged within the tolerance a re-tune may move them on
+another machine (:data:`synthesis.tuning.TUNED_GAIN_RTOL`): a tuned design written again by
+``hexalign tune`` or ``reproduce`` on another CPU passes against the shipped tuned baseline when it
+has the same properties, and is refused when its gains or key numbers moved further. A baseline stores the numbers, the reduced run that made them (seeds,
 conditions) and the design's hash; ``--update`` rewrites it and says so.
 """
 
@@ -19,11 +23,13 @@ from .outputs import atomic_write_text, to_json
 from .verify.files import WRENCH_AXES
 from .design.spec import Design
 from .models.errors import HexalignError
+from .synthesis.tuning import AXES, TUNED_GAIN_RTOL
 
 __all__ = ["TOLERANCES", "key_numbers", "compare", "Moved", "load_baseline", "write_baseline", "RegressionError"]
 
-# absolute tolerance per family of key numbers (gamma: relative)
-TOLERANCES = {"gamma": 1e-4, "decay_rate": 1e-6, "final_error_mm": 2e-4, "final_error_deg": 2e-4,
+# absolute tolerance per family of key numbers (gamma and the admittance gains: relative)
+RELATIVE = ("gamma", "admittance_gain")
+TOLERANCES = {"admittance_gain": TUNED_GAIN_RTOL, "gamma": 1e-4, "decay_rate": 1e-6, "final_error_mm": 2e-4, "final_error_deg": 2e-4,
               "suppression_percent": 0.5}
 
 
@@ -54,8 +60,12 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
     from .synthesis.certificate import certify  # noqa: PLC0415
     from .verify.files import POSE_AXES  # noqa: PLC0415
 
+    out: dict[str, float] = {}
+    for attr in ("mass", "damping", "stiffness"):
+        for axis, value in zip(AXES, getattr(design.admittance, attr)):
+            out[f"admittance_gain/{attr}/{axis}"] = float(value)
     position = synthesize(design)
-    out: dict[str, float] = {"gamma/lmi": position.gamma_opt}
+    out["gamma/lmi"] = position.gamma_opt
     if position.cross_check is not None:
         out["gamma/riccati"] = position.cross_check.gamma_opt
     controller = position.discrete
@@ -78,7 +88,7 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
 def _tolerance(name: str, value: float) -> float:
     family = name.split("/")[0]
     tol = TOLERANCES[family]
-    return tol * abs(value) if family == "gamma" else tol
+    return tol * abs(value) if family in RELATIVE else tol
 
 
 def compare(baseline: dict[str, float], fresh: dict[str, float]) -> list[Moved]:

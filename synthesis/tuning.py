@@ -44,10 +44,20 @@ from ..models.errors import HexalignError
 from .admittance import AdmittanceGains
 from .compensation import AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay, sampled_loop
 
-__all__ = ["TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "position_response", "axis_margins",
+__all__ = ["TUNED_GAIN_RTOL", "TUNED_SUPPRESSION_ATOL", "TuningError", "AxisLoop", "axis_loops", "surrogate_suppression", "position_response", "axis_margins",
            "TuningResult", "tune_gains"]
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
+
+# What a re-tune may move on another machine (docs/readings.md §30). The simplex stops at its evaluation
+# budget, not at its tolerances, so its path, and the gains it ends on, follow the surrogate's last bits;
+# relative noise of 1e-12 .. 1e-10 on every objective and margin evaluation left the gains unchanged,
+# 1e-8 moved them by up to 1.4e-3, 1e-6 by up to 0.53, while the predicted worst-seed suppression
+# moved by at most 0.04 points. Gains are compared within 1 %, the predicted suppression within 0.05
+# points; what a user relies on is that the re-tuned gains are certified and validated, which ``tune``
+# requires before it writes them.
+TUNED_GAIN_RTOL = 1e-2
+TUNED_SUPPRESSION_ATOL = 5e-4
 
 
 class TuningError(HexalignError):

@@ -36,7 +36,7 @@ from ..models.batched import ChainedFunction
 from ..models.pose_dynamics import AssemblyStepper
 from ..synthesis.compensation import AdmittanceBlock
 from .endstops import END_STOP, EndStopLog
-from .faults import FROZEN_SAMPLES
+from .faults import FROZEN_SAMPLES, MOTION_RESOLUTION
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from ..models.symbolic_kinematics import FK_TOLERANCE, euler_rate, lengths, rotation
@@ -136,8 +136,8 @@ def _logic_function(model: LoopModel) -> ca.Function:
     drive = reading - sync
     # what the event-driven parts would do (checked after the chain): the monitor's frozen judgement
     # (verify.faults.ChannelMonitor) and the protective stop's trip (verify.protective.PathClock)
-    moving = (1 - first) * ca.fmax(ca.mmax(ca.fabs(cmd - parts["cmd_last"])) > 0,
-                                   adm * (ca.mmax(ca.fabs(parts["xa"][6:])) > 0))
+    moving = (1 - first) * ca.fmax(ca.mmax(ca.fabs(cmd - parts["cmd_last"])) > MOTION_RESOLUTION,
+                                   adm * (ca.mmax(ca.fabs(parts["xa"][6:])) * model.period > MOTION_RESOLUTION))
     same = (1 - first) * (ca.mmax(ca.fabs(reading - parts["last"])) == 0)
     # the delay line's fill repeats the first sample (the reference loop does not judge it): the count
     # starts at -delay, so the chain never calls a reading frozen before the reference would

@@ -11,9 +11,11 @@ Declared in a design's ``[[faults]]`` tables (``kind``, ``start_s`` and per kind
 
 The loop does not know what was injected: a :class:`ChannelMonitor` judges each sample. A reading
 that is not finite is invalid; so is one that repeats bit for bit for :data:`FROZEN_SAMPLES` samples
-while the cell moves (its plan or its compensation changes): a live channel of a moving cell never
-does. A cell at rest is not judged frozen: its force can be constant to the last bit in simulation,
-and a stale reading of a resting cell is the value it would read. While the
+while the cell moves: a live channel of a moving cell never does. The cell moves when a leg command
+changes, or the admittance's compensation moves, by more than :data:`MOTION_RESOLUTION` in one
+sample; a settled loop's commands may stay put to the last bit on one machine and dither in it on
+another, and neither is motion. A cell at rest is not judged frozen: its force can be constant to
+the last bit in simulation, and a stale reading of a resting cell is the value it would read. While the
 reading is invalid the admittance's compensation is held (its position kept, its velocity zeroed)
 and the run goes on; each detection is reported with when it started and cleared.
 """
@@ -24,12 +26,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["FAULT_KINDS", "SENSOR_FAULT_KINDS", "FROZEN_SAMPLES", "SensorFault", "LegJam", "jammed_drives", "inject",
-           "ChannelMonitor"]
+__all__ = ["FAULT_KINDS", "SENSOR_FAULT_KINDS", "FROZEN_SAMPLES", "MOTION_RESOLUTION", "SensorFault", "LegJam",
+           "jammed_drives", "inject", "ChannelMonitor"]
 
 SENSOR_FAULT_KINDS = ("force_sensor_dropout", "force_sensor_stuck")
 FAULT_KINDS = SENSOR_FAULT_KINDS + ("leg_jam",)
 FROZEN_SAMPLES = 5
+# least change per sample (m of a leg command, m or rad of the compensation) that counts as motion:
+# a nanometre, far below any drive's resolution and far above a settled loop's rounding
+MOTION_RESOLUTION = 1e-9
 
 
 class _Timed:

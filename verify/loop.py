@@ -51,7 +51,7 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
-from .faults import ChannelMonitor, inject, jammed_drives
+from .faults import MOTION_RESOLUTION, ChannelMonitor, inject, jammed_drives
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
@@ -335,7 +335,8 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         reading = inject(model.faults, t, bushing_reading, stuck_values)
         # the cell moves when its commands change or its compensation is moving (judged frozen only then);
         # while the channel's delay line fills, its readings repeat the first sample: not judged either
-        moving = (np.any(cmd != cmd_before, axis=1) | (use_adm & np.any(xa[:, 6:] != 0, axis=1))
+        moving = (np.any(np.abs(cmd - cmd_before) > MOTION_RESOLUTION, axis=1)
+                  | (use_adm & np.any(np.abs(xa[:, 6:]) * model.period > MOTION_RESOLUTION, axis=1))
                   if k > model.bushing_sensor.delay_samples else np.zeros(nr, bool))
         cmd_before = cmd
         valid = monitor.update(k, reading, reads_bushing, moving)              # faults caught, not known

@@ -55,3 +55,17 @@ def test_tuned_design_matches_its_baseline(capsys):
     assert fresh["schema"] == "hexalign.regress/1" and fresh["moved"] == []
     cells = [v for k, v in fresh["values"].items() if k.startswith("suppression_percent/")]
     assert len(cells) >= 54 and min(cells) >= 95.0   # the fresh run meets the shipped design's promise
+
+
+def test_a_re_tune_is_judged_by_the_tuning_tolerance():
+    """A tuned design written again on another CPU moves its gains a little (4.3e-4 on the theta axis
+    between two machines): within the re-tune tolerance it is not a regression; gains moved further
+    are, and so is a gain whose key number disappeared."""
+    from hexalign.synthesis.tuning import TUNED_GAIN_RTOL  # noqa: PLC0415
+
+    base = {"admittance_gain/stiffness/theta": 2.79297e6, "admittance_gain/mass/theta": 24090.8}
+    re_tuned = {"admittance_gain/stiffness/theta": 2.79177e6, "admittance_gain/mass/theta": 24098.0}
+    assert compare(base, re_tuned) == []
+    moved = compare(base, {**re_tuned, "admittance_gain/mass/theta": 24090.8 * (1 + 2 * TUNED_GAIN_RTOL)})
+    assert [m.name for m in moved] == ["admittance_gain/mass/theta"]
+    assert moved[0].tolerance == TUNED_GAIN_RTOL * 24090.8

@@ -13,7 +13,8 @@ from hexalign.tuning import tuned_design_text, with_gains
 from hexalign.models.actuator import cylinder_physical_discrete
 from hexalign.synthesis.admittance import AdmittanceGains
 from hexalign.synthesis.certificate import certify
-from hexalign.synthesis.tuning import TuningError, axis_loops, axis_margins, surrogate_suppression, tune_gains
+from hexalign.synthesis.tuning import (TUNED_GAIN_RTOL, TUNED_SUPPRESSION_ATOL, TuningError, axis_loops, axis_margins,
+                                       surrogate_suppression, tune_gains)
 from hexalign import campaign
 from hexalign.verify.campaign import disturbance_draw, run_specs, simulate_runs
 from hexalign.verify.metrics import mean_abs_internal, suppression
@@ -64,14 +65,35 @@ def test_search_improves_every_axis_within_the_margin_and_is_certified(design, c
     assert certify(build_cell(design).loop_parts(controller, home, gains=res.gains), 0.05).certified
 
 
-def test_search_reproduces_the_shipped_tuned_design(design, loops):
-    """What ``hexalign tune`` searches (its defaults) gives the shipped file's gains, to the digit."""
+def test_search_reproduces_the_shipped_tuned_design_by_its_properties(design, loops):
+    """What ``hexalign tune`` searches (its defaults) gives, on any machine, gains with the shipped
+    file's properties: the drift-robust margins the search promises, the same predicted worst-seed
+    suppression, and gains within the re-tune tolerance of the shipped ones (docs/readings.md §30).
+    Not the same digits: the simplex stops at its evaluation budget, and its path over a surrogate
+    whose last bits depend on the CPU lands elsewhere on another machine (4e-4 apart on the theta axis
+    between the machine that wrote the file and an AMD EPYC)."""
     res = tune_gains(loops, build_cell(design).gains, _draws(design, design.simulation.seeds),
                      design.disturbances.drift.fraction, modulus_margin=0.5, max_evaluations=150, min_delay=5)
-    body = tuned_design_text(Path(design.source).read_text(encoding="utf-8"), res.gains, "x").split("\n", 1)[1]
-    shipped = TUNED.read_text(encoding="utf-8")
-    assert shipped.endswith(body)
-    assert f"per axis {np.round(res.predicted_worst * 100, 2).tolist()} %" in shipped
+    shipped = load_design(TUNED).admittance
+    for attr in ("mass", "damping", "stiffness"):
+        np.testing.assert_allclose(getattr(res.gains, attr), getattr(shipped, attr), rtol=TUNED_GAIN_RTOL)
+    header = TUNED.read_text(encoding="utf-8").split("\n", 2)[1]
+    stated = np.array([float(v) for v in header.split("[", 1)[1].split("]", 1)[0].split(",")])
+    # the header rounds to 0.01 points; the objective is flat where the search stops
+    np.testing.assert_allclose(res.predicted_worst * 100, stated, atol=TUNED_SUPPRESSION_ATOL * 100 + 0.005)
+    freqs = np.logspace(-2, np.log10(np.pi / 1e-3) - 1e-3, 300)
+    for j, loop in enumerate(loops):
+        radius, peak = axis_margins(loop, (res.gains.mass[j], res.gains.damping[j], res.gains.stiffness[j]),
+                                    0.05, freqs, delays=range(6))
+        assert radius < 1 and peak <= 2.0 + 1e-9
+
+
+def test_the_shipped_tuned_file_is_what_tune_writes_from_its_gains(design):
+    """The shipped file below its header is the paper's design with the tuned gains written in, nothing else."""
+    gains = load_design(TUNED).admittance
+    body = tuned_design_text(Path(design.source).read_text(encoding="utf-8"),
+                             AdmittanceGains(gains.mass, gains.damping, gains.stiffness), "x").split("\n", 1)[1]
+    assert TUNED.read_text(encoding="utf-8").endswith(body)
 
 
 def test_search_refuses_an_impossible_margin(design, loops):

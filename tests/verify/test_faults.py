@@ -10,7 +10,7 @@ import pytest
 
 from hexalign.design.cell import build_cell, build_plan
 from hexalign.verify.campaign import RunSummary, run_specs
-from hexalign.verify.faults import FROZEN_SAMPLES, ChannelMonitor, SensorFault
+from hexalign.verify.faults import FROZEN_SAMPLES, MOTION_RESOLUTION, ChannelMonitor, SensorFault
 from hexalign.verify.loop import simulate
 from hexalign.verify.metrics import final_pose_error, mean_abs_internal, suppression
 
@@ -62,17 +62,26 @@ def test_a_reading_stuck_from_the_start_is_caught_once_the_cell_moves(design, co
     assert event["cleared_at_s"] == pytest.approx(0.2)
 
 
+def _settled_run(design, controller, engine, faults=()):
+    """Condition 1 without asynchrony or drift, with admittance: the cell comes to rest before 3.5 s."""
+    model = dataclasses.replace(build_cell(design).loop_model(controller), faults=faults)
+    spec = run_specs(build_plan(design), [1], 1, admittance=(True,))[0]
+    spec = dataclasses.replace(spec, asynchrony=0 * spec.asynchrony, drift=None)
+    (run,) = simulate(model, [spec], engine=engine)
+    tail = slice(int(round(3.5 / model.period)), None)
+    # the premise, with a tolerance: the legs and the compensation have settled to far below a nanometre
+    # per sample over the last half second
+    for series in (run.leg_error[tail], run.compensation[tail]):
+        assert np.abs(np.diff(series, axis=0)).max() < MOTION_RESOLUTION
+    return run
+
+
 def test_a_settled_cell_with_a_constant_reading_raises_no_alarm(design, controller):
-    """No asynchrony: after the motion the rigid-drive cell settles to the last bit and its bushing
-    reading repeats exactly; that is rest, not a fault."""
-    model = build_cell(design).loop_model(controller)
-    spec = run_specs(build_plan(design), [1], 1, admittance=(False,))[0]
-    spec = dataclasses.replace(spec, asynchrony=0 * spec.asynchrony)
-    # the reference loop settles to an exact fixed point (the compiled chain, evaluating in another
-    # order, may dither in the last bit, which the monitor does not call frozen either)
-    (run,) = simulate(model, [spec], engine="numpy")
-    tail = run.bushing_wrench[-300:]
-    assert np.all(tail == tail[-1])          # the case: bit-identical readings at rest
+    """After the motion the cell is at rest; a bushing reading that then repeats exactly is rest, not a
+    fault. The repeat is built, not hoped for: the reading is held from 3.5 s on (a stuck channel), so it
+    repeats bit for bit on every machine, whether the settled loop's own rounding stays put or dithers
+    in the last bit. The same hold while the cell moves is caught (the tests above)."""
+    run = _settled_run(design, controller, "numpy", (SensorFault("force_sensor_stuck", 3.5, 1.0),))
     assert run.info["faults_detected"] == []
 
 
