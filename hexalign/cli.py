@@ -108,6 +108,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=None, help="Monte-Carlo on a Dask LocalCluster of K workers")
     p.add_argument("--scheduler", default=None, help="Monte-Carlo on the Dask scheduler at ADDRESS")
     p.add_argument("--out", default="out/montecarlo", help="Monte-Carlo store folder (default out/montecarlo)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="Monte-Carlo: clear the store's records in --out (of any design) and start again")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("regress", help="compare a reduced run's key numbers with a stored baseline")
@@ -376,8 +378,8 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
     ids = _parse_ids(args.conditions, "--conditions")
     if args.processes < 1:
         raise CampaignError(f"--processes must be >= 1, got {args.processes}")
-    if args.monte_carlo is None and (args.workers is not None or args.scheduler is not None):
-        raise CampaignError("--workers and --scheduler go with --monte-carlo N")
+    if args.monte_carlo is None and (args.workers is not None or args.scheduler is not None or args.overwrite):
+        raise CampaignError("--workers, --scheduler and --overwrite go with --monte-carlo N")
     if args.workers is not None and args.scheduler is not None:
         raise CampaignError("give --workers (a local Dask cluster) or --scheduler (an existing one), not both")
     if args.workers is not None and args.workers < 1:
@@ -391,8 +393,10 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
         prepare_output_dir(args.out)
         model = build_cell(design).loop_model(synthesize(design).discrete)
         out = run_monte_carlo(build_plan(design), model, args.monte_carlo, args.out, ids, args.processes,
-                              args.workers, args.scheduler, None if args.json else stderr_progress)
-        lines = [f"Monte-Carlo: {out['records']} records ({out['seeds']} seeds) in {out['store']}",
+                              args.workers, args.scheduler, None if args.json else stderr_progress,
+                              design=design, overwrite=args.overwrite)
+        lines = [f"Monte-Carlo: {out['records']} records ({out['seeds']} seeds) of design '{design.name}' "
+                 f"(sha256 {design.sha256[:12]}) in {out['store']}",
                  "  id  suppression % mean (worst, p5..p95) Fx Fy Fz Mx My Mz"]
         for row in out["conditions"]:
             cells = "  ".join(f"{v['mean']:.1f} ({v['worst']:.1f}, {v['p5']:.1f}..{v['p95']:.1f})"

@@ -5,13 +5,20 @@ batch of N points. Two back ends give the same numbers:
 
 - ``compiled``: CasADi generates C for the function, a short C loop runs it over
   the batch in place on the numpy buffers, the C compiler (``$CC``, default
-  ``cc``) builds a shared library once, cached by the hash of its source in
+  ``cc``) builds a shared library once, cached by the hash of its source, the
+  compiler and its flags in
   ``$HEXALIGN_CACHE_DIR`` (default ``~/.cache/hexalign``); called through ctypes.
 - ``vm``: CasADi's own virtual machine through ``Function.map`` (no compiler
   needed, several times slower: numpy <-> DM copies and interpretation).
 
 ``auto`` (the default, or ``$HEXALIGN_CASADI_BACKEND``) takes ``compiled`` when a
 compiler works and falls back to ``vm`` with a warning.
+
+A lookup by key (:meth:`BatchedFunction.build_cached`, :meth:`ChainedFunction.cached`) finds the
+library without generating C again; the callers' keys are fingerprints of every field of what the
+code is generated from (:mod:`models.fingerprint`) and of the source of the code that generates it.
+Libraries and entries are written under a temporary name and renamed: processes that compile the
+same code at once each leave a whole file, the last rename wins.
 """
 
 from __future__ import annotations
@@ -119,10 +126,25 @@ def _source(functions: list[ca.Function], chains: tuple[ca.Function, ...] = ()) 
     return source + "\n" + "\n".join(drivers)
 
 
+_FLAGS = ("-O2", "-fPIC", "-shared")
+"""The compiler's flags (part of every library's key)."""
+
+
+def _compiler() -> str:
+    """The C compiler: ``$CC``, default ``cc``."""
+    return os.environ.get("CC", "cc")
+
+
+def _toolchain() -> bytes:
+    """The compiler and its flags, as bytes for the keys."""
+    return "\0".join((_compiler(), *_FLAGS)).encode()
+
+
 def _entry(key: bytes, kind: str) -> Path:
     """Where the cache records which library a key's functions are in (the key, this module's source,
-    which writes the drivers, and CasADi's version)."""
-    digest = hashlib.sha256(key + Path(__file__).read_bytes() + ca.__version__.encode()).hexdigest()[:24]
+    which writes the drivers, CasADi's version, the compiler and its flags)."""
+    digest = hashlib.sha256(key + Path(__file__).read_bytes() + ca.__version__.encode() + b"\0"
+                            + _toolchain()).hexdigest()[:24]
     return _cache_dir() / f"{kind}_{digest}.json"
 
 
@@ -141,7 +163,10 @@ def _write_entry(entry: Path, meta: dict) -> None:
 
 
 def _library_path(source: str) -> Path:
-    return _cache_dir() / f"hx_{hashlib.sha256(source.encode()).hexdigest()[:24]}.so"
+    """The library of generated C ``source``: named by the SHA-256 of the source itself, the compiler
+    and its flags, so that any change in what is generated or how it is built is a new library."""
+    digest = hashlib.sha256(source.encode() + b"\0" + _toolchain()).hexdigest()[:24]
+    return _cache_dir() / f"hx_{digest}.so"
 
 
 class CompilerUnavailable(RuntimeError):
@@ -156,9 +181,9 @@ def _compile(functions: list[ca.Function], chains: tuple[ca.Function, ...] = (),
             src = Path(tmp, "gen.c")
             src.write_text(source)
             out = Path(tmp, "gen.so")
-            compiler = os.environ.get("CC", "cc")
+            compiler = _compiler()
             try:
-                proc = subprocess.run([compiler, "-O2", "-fPIC", "-shared", str(src), "-o", str(out)],
+                proc = subprocess.run([compiler, *_FLAGS, str(src), "-o", str(out)],
                                       capture_output=True, text=True)
             except OSError as exc:
                 raise CompilerUnavailable(f"{compiler} cannot run: {exc}") from exc

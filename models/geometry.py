@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from .fingerprint import fingerprint
+
 __all__ = [
     "cross",
     "StewartGeometry",
@@ -210,9 +212,8 @@ class StewartGeometry:
         return np.linalg.norm(legs, axis=-1)
 
     def cache_key(self) -> bytes:
-        """Bytes that identify this geometry (for caches of compiled functions)."""
-        return (self.moving_points.tobytes() + self.fixed_points.tobytes()
-                + np.array([self.home_height, self.stroke_min, self.stroke_max]).tobytes())
+        """Bytes that identify this geometry, from all its fields (for caches of compiled functions)."""
+        return fingerprint(self).encode()          # every field: a new one cannot be left out
 
 
 @dataclass(frozen=True)

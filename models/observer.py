@@ -33,6 +33,7 @@ from .errors import HexalignError
 from .geometry import StewartGeometry, WorkpieceGeometry, euler_rate_matrix, rotation_zyx
 from .kinematics import forward_kinematics, jacobian
 from .batched import BatchedFunction
+from .fingerprint import fingerprint
 from .pose_dynamics import PlatformInverseDynamics
 from .symbolic_kinematics import FK_TOLERANCE, lengths, rotation, twist_jacobian, warm_newton
 
@@ -180,9 +181,7 @@ def _update_function(geometries: tuple[StewartGeometry, StewartGeometry], workpi
     ``geometries``: (previous poses, extensions, rates, forces, previous pose rates (12 each), whether
     there is a previous sample (1)) -> (poses (12), FK residuals (2), same assembly modes (2), pose
     rates (12), F_mea (6), resultant (6))."""
-    key = (geometries[0].cache_key(), geometries[1].cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
-           workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
-           workpiece.secondary_base.tobytes(), masses, period)
+    key = fingerprint(geometries, workpiece, masses, period)     # every argument, every field
     if key in _UPDATE_CACHE:
         return _UPDATE_CACHE[key]
     guess, ext, rates, forces, last = (ca.SX.sym(n, 12) for n in ("guess", "ext", "rate", "force", "last"))
@@ -221,7 +220,7 @@ def _update_function(geometries: tuple[StewartGeometry, StewartGeometry], workpi
     return _UPDATE_CACHE[key]
 
 
-_UPDATE_CACHE: dict[tuple, BatchedFunction] = {}
+_UPDATE_CACHE: dict[str, BatchedFunction] = {}
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from .batched import BatchedFunction
+from .fingerprint import fingerprint
 from .dynamics import STANDARD_GRAVITY, Masses
 from .geometry import StewartGeometry, WorkpieceGeometry
 from .symbolic_kinematics import euler_rate, rotation, rotation_vector
@@ -138,7 +139,7 @@ def _wrench_force(q: ca.SX, wrench: ca.SX) -> ca.SX:
     return ca.vertcat(wrench[:3], ca.mtimes(euler_rate(q[3:]).T, wrench[3:]))
 
 
-_CACHE: dict[tuple, Any] = {}
+_CACHE: dict[str, Any] = {}
 
 
 class PlatformInverseDynamics:
@@ -159,7 +160,7 @@ class PlatformInverseDynamics:
 
     def __init__(self, geometry: StewartGeometry, masses: Masses, gravity: float = STANDARD_GRAVITY,
                  backend: str | None = None) -> None:
-        key = ("id", geometry.cache_key(), masses, gravity, backend)
+        key = fingerprint("id", geometry, masses, gravity, backend)
         if key not in _CACHE:
             q, qd, qdd, w = (ca.SX.sym(s, 6) for s in ("q", "qd", "qdd", "w"))
             body = _Platform(geometry, masses, q, qd)
@@ -215,11 +216,8 @@ class AssemblyStepper:
         cylinder = cylinder_physical_discrete(actuator, step)
         motor_a, motor_b = np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float)[:, 0]
         second = geometry if secondary_geometry is None else secondary_geometry
-        key = ("asm", geometry.cache_key(), second.cache_key(), masses, workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
-               workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
-               workpiece.secondary_base.tobytes(), stiff, damp, np.asarray(bushing_stiffness).tobytes(),
-               np.asarray(bushing_damping).tobytes(), step, substeps, motor_a.tobytes(), motor_b.tobytes(), theta,
-               gravity, backend)
+        key = fingerprint("asm", geometry, second, workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
+                          np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta, gravity, backend)
         if key not in _CACHE:
             _CACHE[key] = self._build((geometry, second), workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
                                       np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta,

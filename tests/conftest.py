@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import pytest
+
+# the compiled-code cache of the suite: .cache/hexalign at the repository's root (gitignored), never
+# ~/.cache/hexalign. Set when this file is imported, before any test compiles: every pytest-xdist
+# worker imports it and computes the same folder (and inherits it from the controller), and the
+# folder survives between runs, so the suite does not recompile its libraries every time.
+TEST_CACHE_DIR = Path(__file__).resolve().parents[1] / ".cache" / "hexalign"
+os.environ["HEXALIGN_CACHE_DIR"] = str(TEST_CACHE_DIR)
 from hypothesis import settings
 
 from hexalign import load_design

@@ -22,6 +22,7 @@ reference would have made, to round-off.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import time as _time
@@ -33,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..models.batched import ChainedFunction
+from ..models.fingerprint import fingerprint
 from ..models.pose_dynamics import AssemblyStepper
 from ..synthesis.compensation import AdmittanceBlock
 from .endstops import END_STOP, EndStopLog
@@ -43,9 +45,9 @@ from ..models.symbolic_kinematics import FK_TOLERANCE, euler_rate, lengths, rota
 from .rigid_observation import observation_function
 from .reduced_plant import static_servo_forces
 
-__all__ = ["compiled_eligible", "simulate_compiled"]
+__all__ = ["compiled_eligible", "simulate_compiled", "chain_key", "INPUT_FIELDS"]
 
-_CACHE: dict[tuple, ChainedFunction] = {}
+_CACHE: dict[str, ChainedFunction] = {}
 _CACHE_LOCK = threading.Lock()
 _CSE = {"cse": True}
 """Common subexpressions eliminated in the generated steps (the rigid period: 22k -> 12k operations)."""
@@ -240,26 +242,29 @@ def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
                        [ca.vertcat(loop_next, plant_next), outputs], _CSE if sym is ca.SX else {})
 
 
+INPUT_FIELDS = frozenset({"gains"})
+"""The :class:`LoopModel` fields the chain reads as inputs, not as code (the admittance blocks of the
+drift schedule are built from ``gains`` for every run): the only fields left out of its key."""
+
+
+def chain_key(model: LoopModel, fidelity: str) -> str:
+    """The key of ``model``'s chain on ``fidelity``: a fingerprint of every field of the model
+    (:func:`models.fingerprint.fingerprint`, recursively through its dataclasses) but
+    :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the key by construction."""
+    fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model) if f.name not in INPUT_FIELDS}
+    return fingerprint("chain", fidelity, fields)
+
+
 def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
-    """The compiled chain of ``model`` on ``fidelity``, keyed by everything of the model that enters the
-    generated step (the admittance gains and the plans are inputs, not code)."""
-    actuator = model.actuator
-    servo = None if actuator is None else (actuator.servo_stiffness, actuator.servo_damping, actuator.a0,
-                                           actuator.a1, actuator.a2, actuator.b0)
-    key = (fidelity, model.period, model.masses, servo, model.substeps, model.platform_mass,
-           model.geometry.cache_key(), model.secondary_geometry.cache_key(), model.workpiece.size.tobytes(), model.workpiece.primary_attachment.tobytes(),
-           model.workpiece.secondary_attachment.tobytes(), model.workpiece.primary_base.tobytes(),
-           model.workpiece.secondary_base.tobytes(), tuple(np.asarray(m).tobytes() for m in model.controller),
-           tuple(np.asarray(m).tobytes() for m in model.cylinder), np.asarray(model.bushing_stiffness).tobytes(),
-           np.asarray(model.bushing_damping).tobytes(), model.clearance, model.internal_force_limit,
-           model.bushing_sensor.delay_samples)
+    """The compiled chain of ``model`` on ``fidelity``, built once per :func:`chain_key`."""
+    key = chain_key(model, fidelity)
     with _CACHE_LOCK:                        # one build per key, whichever thread asks first
         if key not in _CACHE:
             _CACHE[key] = _build_chain(model, fidelity, key)
         return _CACHE[key]
 
 
-def _build_chain(model: LoopModel, fidelity: str, key: tuple) -> ChainedFunction:
+def _build_chain(model: LoopModel, fidelity: str, key: str) -> ChainedFunction:
     """The chain looked up on disk by ``key`` and the source of the code that writes it, else built."""
     # the step is fixed by these parameters and by the code that writes it
     from ..models import actuator as actuator_model, dynamics, geometry, pose_dynamics  # noqa: PLC0415
@@ -269,7 +274,7 @@ def _build_chain(model: LoopModel, fidelity: str, key: tuple) -> ChainedFunction
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
-    return ChainedFunction.cached(repr(key).encode() + code, lambda: _period_function(model, fidelity))
+    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity))
 
 
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],

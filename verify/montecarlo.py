@@ -6,6 +6,10 @@ append-only store, a folder of JSON files named by (seed, condition), each writt
 temporary name and renamed: a killed campaign leaves only whole records, and rerunning the same
 command skips the seeds whose records are all there and never writes a record twice.
 
+The records belong to their design (:mod:`verify.store`): the store's manifest names the design and
+the fingerprints of the model, the plan and the options, and every record carries their key. A run
+of another design (or other options) is refused, not merged; ``overwrite`` starts the store again.
+
 The same task function runs on local processes (default), on a Dask ``LocalCluster``
 (``workers``) or on an existing Dask cluster (``scheduler``).
 """
@@ -22,6 +26,7 @@ from .files import atomic_write_text, to_json
 from ..models.errors import HexalignError
 from .campaign import CampaignPlan, run_specs
 from .pools import process_pool
+from .store import RECORD_GLOB, check_records, open_store, record_path, store_key
 from .loop import LoopModel, simulate
 from .metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
 
@@ -32,16 +37,22 @@ class MonteCarloError(HexalignError):
     """A Monte-Carlo request that cannot run (bad counts, a scheduler that does not answer)."""
 
 
-def seed_task(plan: CampaignPlan, model: LoopModel, conditions: list[int], seed: int) -> list[dict[str, Any]]:
-    """Records (one per condition) of one disturbance seed; pure function of its arguments."""
+FIDELITY = "rigid-drive"
+"""The plant of every Monte-Carlo record (part of the store's key)."""
+
+
+def seed_task(plan: CampaignPlan, model: LoopModel, conditions: list[int], seed: int,
+              key: str | None = None) -> list[dict[str, Any]]:
+    """Records (one per condition) of one disturbance seed, each carrying the store's ``key``; pure
+    function of its arguments."""
     specs = run_specs(plan, conditions, 1, seed_offset=seed)
-    by = {r.label: r for r in simulate(model, specs)}
+    by = {r.label: r for r in simulate(model, specs, FIDELITY)}
     out = []
     for cid in conditions:
         w, wo = by[f"c{cid}/adm/s{seed}"], by[f"c{cid}/none/s{seed}"]
         mw, mwo = mean_abs_internal(w), mean_abs_internal(wo)
         err = final_pose_error(w)
-        out.append({"seed": seed, "condition": cid,
+        out.append({"seed": seed, "condition": cid, "key": key,
                     "final_error_mm": (err[:3] * 1e3).tolist(), "final_error_deg": np.rad2deg(err[3:]).tolist(),
                     "leg_error_final_max_mm": float(np.abs(final_leg_error(w)[:6]).max() * 1e3),
                     "suppression_percent": ((1 - mw / mwo) * 100).tolist(),
@@ -49,29 +60,25 @@ def seed_task(plan: CampaignPlan, model: LoopModel, conditions: list[int], seed:
     return out
 
 
-def _record_path(store: Path, seed: int, condition: int) -> Path:
-    return store / f"seed{seed:06d}_c{condition:02d}.json"
-
-
 def read_store(store: str | Path) -> list[dict[str, Any]]:
     """Every record in a store, ordered by (seed, condition)."""
-    records = [json.loads(p.read_text()) for p in sorted(Path(store).glob("seed*_c*.json"))]
+    records = [json.loads(p.read_text()) for p in sorted(Path(store).glob(RECORD_GLOB))]
     return sorted(records, key=lambda r: (r["seed"], r["condition"]))
 
 
 def _write(store: Path, records: list[dict[str, Any]]) -> None:
     for rec in records:
-        atomic_write_text(_record_path(store, rec["seed"], rec["condition"]), to_json(rec))
+        atomic_write_text(record_path(store, rec["seed"], rec["condition"]), to_json(rec))
 
 
 def _local_task(args):
-    plan, model, conditions, seed = args
-    return seed_task(plan, model, conditions, seed)
+    return seed_task(*args)
 
 
 def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str | Path,
                     conditions: list[int] | None = None, processes: int = 1, workers: int | None = None,
-                    scheduler: str | None = None, progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                    scheduler: str | None = None, progress: Callable[[str], None] | None = None,
+                    design: Any = None, overwrite: bool = False) -> dict[str, Any]:
     """Run (or resume) a Monte-Carlo campaign into ``store`` and return its statistics.
 
     Parameters
@@ -88,18 +95,28 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
         Start a Dask ``LocalCluster`` with this many single-threaded workers.
     scheduler : str, optional
         Address of a running Dask scheduler.
+    design : Design, optional
+        The design ``plan`` and ``model`` come from: its name and SHA-256 go into the store's key
+        (:mod:`verify.store`), so that a store of another design file is refused.
+    overwrite : bool
+        Clear the store's records (and manifest) and start again.
 
     Raises
     ------
     MonteCarloError
         Bad counts, Dask not installed, or a scheduler that does not answer.
+    StoreError
+        The store holds records of another design or other options (:class:`verify.store.StoreMismatch`),
+        or records without a manifest.
     """
     if seeds < 1:
         raise MonteCarloError(f"--monte-carlo must be >= 1, got {seeds}")
     conditions = plan.condition_ids if conditions is None else list(conditions)
-    store = Path(store)
-    store.mkdir(parents=True, exist_ok=True)
-    done = {(r["seed"], r["condition"]) for r in read_store(store)}
+    key = store_key(model, plan, FIDELITY, design)
+    store = open_store(store, key, overwrite)
+    stored = read_store(store)
+    check_records(store, stored, key)
+    done = {(r["seed"], r["condition"]) for r in stored}
     todo = [s for s in range(seeds) if not all((s, c) in done for c in conditions)]
     if progress:
         progress(f"{seeds - len(todo)}/{seeds} seeds already in {store}")
@@ -122,7 +139,7 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
                                        dashboard_address=None)
                 client = Client(cluster)
             with client:
-                futures = [client.submit(seed_task, plan, model, conditions, s, pure=False) for s in todo]
+                futures = [client.submit(seed_task, plan, model, conditions, s, key.key, pure=False) for s in todo]
                 for future in as_completed(futures):
                     _write(store, future.result())
                     finished += 1
@@ -134,20 +151,20 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
     elif todo:
         if processes <= 1:
             for s in todo:
-                _write(store, seed_task(plan, model, conditions, s))
+                _write(store, seed_task(plan, model, conditions, s, key.key))
                 finished += 1
                 if progress:
                     progress(f"{finished}/{seeds} seeds")
         else:
             with process_pool(processes) as pool:
-                for records in pool.map(_local_task, [(plan, model, conditions, s) for s in todo]):
+                for records in pool.map(_local_task, [(plan, model, conditions, s, key.key) for s in todo]):
                     _write(store, records)
                     finished += 1
                     if progress:
                         progress(f"{finished}/{seeds} seeds")
     records = [r for r in read_store(store) if r["seed"] < seeds and r["condition"] in conditions]
     return {"schema": "hexalign.montecarlo/1", "seeds": seeds, "records": len(records), "store": str(store),
-            "conditions": statistics(records, conditions)}
+            "design": key.manifest()["design"], "key": key.key, "conditions": statistics(records, conditions)}
 
 
 def statistics(records: list[dict[str, Any]], conditions: list[int]) -> list[dict[str, Any]]:

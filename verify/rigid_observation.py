@@ -19,12 +19,13 @@ import numpy as np
 
 from ..models.batched import BatchedFunction
 from ..models.dynamics import STANDARD_GRAVITY
+from ..models.fingerprint import fingerprint
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.symbolic_kinematics import FK_TOLERANCE, rotation, rotation_vector, twist_jacobian, warm_newton
 
 __all__ = ["RigidObservation", "observation_function", "FK_TOLERANCE"]
 
-_CACHE: dict[tuple, BatchedFunction] = {}
+_CACHE: dict[str, BatchedFunction] = {}
 
 
 class RigidObservation:
@@ -42,9 +43,7 @@ class RigidObservation:
                  secondary_geometry: StewartGeometry | None = None) -> None:
         k_b, d_b = np.asarray(bushing_stiffness, dtype=float), np.asarray(bushing_damping, dtype=float)
         second = geometry if secondary_geometry is None else secondary_geometry
-        key = (geometry.cache_key(), second.cache_key(), workpiece.size.tobytes(), workpiece.primary_attachment.tobytes(),
-               workpiece.secondary_attachment.tobytes(), workpiece.primary_base.tobytes(),
-               workpiece.secondary_base.tobytes(), float(clearance), k_b.tobytes(), d_b.tobytes(), backend)
+        key = fingerprint(geometry, second, workpiece, float(clearance), k_b, d_b, backend)   # every argument
         if key not in _CACHE:
             _CACHE[key] = BatchedFunction.build([observation_function(geometry, workpiece, float(clearance), k_b, d_b,
                                                                       second)], backend)[0]

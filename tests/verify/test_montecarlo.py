@@ -72,9 +72,9 @@ def test_bad_requests(tmp_path, capsys):
 def test_resume_skips_finished_seeds_and_never_rewrites_them(tmp_path, design, controller, reference):
     store = tmp_path / "resume"
     plan, model = build_plan(design), build_cell(design).loop_model(controller)
-    # two seeds finished by an earlier run (copied from the reference store, byte for byte)
+    # two seeds finished by an earlier run (copied from the reference store with its manifest, byte for byte)
     store.mkdir()
-    for name in ("seed000000_c06.json", "seed000001_c06.json"):
+    for name in ("manifest.json", "seed000000_c06.json", "seed000001_c06.json"):
         (store / name).write_bytes((reference[0] / name).read_bytes())
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
     told = []
