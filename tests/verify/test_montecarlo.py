@@ -18,7 +18,8 @@ from hexalign.design.cell import build_cell, build_plan
 @pytest.fixture(scope="module")
 def reference(design, controller, tmp_path_factory):
     store = tmp_path_factory.mktemp("mc_ref")
-    out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], processes=1)
+    out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], processes=1,
+                          design=design)
     return store, out
 
 
@@ -54,7 +55,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
 def test_dask_local_cluster_matches_local(tmp_path, design, controller, reference):
     pytest.importorskip("dask.distributed")
     store = tmp_path / "dask"
-    run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], workers=2)
+    run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], workers=2,
+                    design=design)
     assert read_store(store) == read_store(reference[0])
 
 
@@ -78,7 +80,7 @@ def test_resume_skips_finished_seeds_and_never_rewrites_them(tmp_path, design, c
         (store / name).write_bytes((reference[0] / name).read_bytes())
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
     told = []
-    run_monte_carlo(plan, model, 3, store, conditions=[6], processes=1, progress=told.append)
+    run_monte_carlo(plan, model, 3, store, conditions=[6], processes=1, progress=told.append, design=design)
     assert told[0] == f"2/3 seeds already in {store}"
     after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
     assert {k: after[k] for k in before} == before          # the finished seeds' files untouched
