@@ -18,7 +18,8 @@ from hexalign.design.cell import build_cell, build_plan
 @pytest.fixture(scope="module")
 def reference(design, controller, tmp_path_factory):
     store = tmp_path_factory.mktemp("mc_ref")
-    out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], processes=1)
+    out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], processes=1,
+                          design=design)
     return store, out
 
 
@@ -54,7 +55,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
 def test_dask_local_cluster_matches_local(tmp_path, design, controller, reference):
     pytest.importorskip("dask.distributed")
     store = tmp_path / "dask"
-    run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], workers=2)
+    run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], workers=2,
+                    design=design)
     assert read_store(store) == read_store(reference[0])
 
 
@@ -72,13 +74,13 @@ def test_bad_requests(tmp_path, capsys):
 def test_resume_skips_finished_seeds_and_never_rewrites_them(tmp_path, design, controller, reference):
     store = tmp_path / "resume"
     plan, model = build_plan(design), build_cell(design).loop_model(controller)
-    # two seeds finished by an earlier run (copied from the reference store, byte for byte)
+    # two seeds finished by an earlier run (copied from the reference store with its manifest, byte for byte)
     store.mkdir()
-    for name in ("seed000000_c06.json", "seed000001_c06.json"):
+    for name in ("manifest.json", "seed000000_c06.json", "seed000001_c06.json"):
         (store / name).write_bytes((reference[0] / name).read_bytes())
     before = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
     told = []
-    run_monte_carlo(plan, model, 3, store, conditions=[6], processes=1, progress=told.append)
+    run_monte_carlo(plan, model, 3, store, conditions=[6], processes=1, progress=told.append, design=design)
     assert told[0] == f"2/3 seeds already in {store}"
     after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in store.glob("seed*.json")}
     assert {k: after[k] for k in before} == before          # the finished seeds' files untouched
