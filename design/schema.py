@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -61,7 +62,8 @@ class Field:
         ``float``, ``int``, ``str``, ``vec`` (fixed length ``size``), ``points`` (``size`` lists
         ``[x, y, z]``) or ``coeffs`` (a non-empty list of numbers).
     bound : str
-        ``any``, ``positive``, ``nonneg`` or ``open_0_120`` (angles of a pair layout).
+        ``any``, ``positive``, ``nonneg`` or ``open_0_120`` (angles of a pair layout); of a ``str``
+        key ``sha256`` (64 lower-case hex digits).
     choices : tuple of str
         Allowed values of a ``str`` key (empty: any string).
     required : bool
@@ -150,6 +152,9 @@ def _read_field(ctx: _Context, f: Field, raw: Any) -> Any:
     if f.kind == "str":
         if not isinstance(raw, str):
             raise ctx.fail(f.key, f"must be a string, got {_type_name(raw)} ({raw!r})")
+        if f.bound == "sha256" and not re.fullmatch(r"[0-9a-f]{64}", raw):
+            raise ctx.fail(f.key, f"must be a sha256 (64 lower-case hex digits), got {raw!r}; "
+                                  "hexalign check --json prints the design's own as design_sha256")
         if f.choices and raw not in f.choices:
             raise ctx.fail(f.key, f"must be one of {', '.join(repr(c) for c in f.choices)}, "
                                   f"got {raw!r}")

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from .fingerprint import design_sha256
 from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context, read_table
 from ..models.errors import KinematicsError
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
@@ -167,6 +168,8 @@ SCHEMA = Table((
     # published results to compare against (optional): the report shows them only when declared
     ("reference", Table((
         F("source", kind="str"),
+        # the fingerprint (design/fingerprint.py) of the design the numbers were measured on
+        F("design_sha256", kind="str", bound="sha256", required=False),
         F("step_recovery", "s", bound="positive", required=False),
         ("final_error", Table((F("condition", kind="int", bound="positive"),
                                F("position", "mm", kind="vec"), F("orientation", "deg", kind="vec")),
@@ -392,20 +395,25 @@ class ReferenceSpec:
     """Published results the design is compared against (SI; None / empty when not declared).
 
     ``final_error`` is ``(condition id, pose error (6,) actual - target, m and rad)``;
-    ``suppression`` maps a condition id to its six suppression fractions (Fx..Mz).
+    ``suppression`` maps a condition id to its six suppression fractions (Fx..Mz);
+    ``design_sha256`` the fingerprint (:func:`design.fingerprint.design_sha256`) of the design the
+    numbers were measured on (None when the section does not say).
     """
 
     source: str
     step_recovery: float | None
     final_error: tuple[int, np.ndarray] | None
     suppression: dict[int, np.ndarray]
+    design_sha256: str | None = None
 
 
 @dataclass(frozen=True)
 class Design:
     """A validated design, SI throughout.
 
-    ``source`` is the file it came from and ``sha256`` the hash of its bytes.
+    ``source`` is the file it came from and ``sha256`` the hash of its bytes; ``design_sha256`` the
+    fingerprint of its content without ``[meta]`` and ``[reference]``
+    (:func:`design.fingerprint.design_sha256`), which a reference measured on it records.
     """
 
     source: Path
@@ -430,6 +438,7 @@ class Design:
     faults: tuple[SensorFault | LegJam, ...] = ()
     calibration: dict[str, "CalibrationSpec"] = field(default_factory=dict)
     position_route: str = POSITION_ROUTES[0]
+    design_sha256: str = ""
 
     def condition(self, condition_id: int) -> Condition:
         """The condition with Table 5 number ``condition_id``."""
@@ -462,6 +471,7 @@ def _parse(path: Path) -> dict[str, Any]:
 
 def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
     ctx = _Context(str(path))
+    fingerprint = design_sha256(raw)
     v = read_table(ctx, SCHEMA, raw)
     p = v["platform"]
     w = v["workpiece"]
@@ -527,6 +537,7 @@ def _build(path: Path, raw: dict[str, Any], sha256: str) -> Design:
         faults=tuple(_fault(path, i, f) for i, f in enumerate(v["faults"] or ())),
         calibration=_calibration(path, v["calibration"]),
         position_route=(v["synthesis"] or {}).get("position_route") or POSITION_ROUTES[0],
+        design_sha256=fingerprint,
     )
     _check_consistency(design)
     return design
@@ -612,7 +623,7 @@ def _reference(path: Path, ref: dict[str, Any] | None, ids: set[int]) -> Referen
         raise DesignError(f"{path}: [[reference.suppression]] lists a condition twice ({seen}); give each once")
     return ReferenceSpec(ref["source"], ref["step_recovery"],
                          (fe["condition"], _arr(fe["position"] + fe["orientation"])) if fe else None,
-                         {r["condition"]: _arr(r["suppression"]) for r in rows})
+                         {r["condition"]: _arr(r["suppression"]) for r in rows}, ref["design_sha256"])
 
 
 def _check_consistency(d: Design) -> None:

@@ -174,7 +174,8 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     homes = np.concatenate([g.home_lengths for g in cell.geometries]) * 1e3
     home = (f"home leg length {homes[0]:.3f} mm" if np.ptp(homes) < 1e-6 else
             f"home leg lengths {homes.min():.3f} .. {homes.max():.3f} mm (primary and secondary, calibrated)")
-    lines = [f"{design.source}: valid design '{design.name}' (sha256 {design.sha256[:12]})",
+    lines = [f"{design.source}: valid design '{design.name}' (sha256 {design.sha256[:12]}, "
+             f"design_sha256 {design.design_sha256})",
              f"{home}, stroke window "
              f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm, "
              f"{len(design.conditions)} conditions"]
@@ -193,7 +194,7 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     if design.calibration:
         lines.append(f"calibration: {_calibration_note(design)}")
     admittance = {"mode": ad.mode, "delay_compensation": ad.delay_compensation, "shared_gains": ad.primary is not None}
-    _emit({"valid": True, **study, "validation": found, "admittance": admittance}, args.json, lines, "hexalign.check/1")
+    _emit({"valid": True, "design_sha256": design.design_sha256, **study, "validation": found, "admittance": admittance}, args.json, lines, "hexalign.check/1")
     return 0
 
 

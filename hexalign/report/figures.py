@@ -8,6 +8,7 @@ import io
 from typing import Any
 
 import matplotlib
+import matplotlib.ticker  # noqa: E402
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -62,29 +63,46 @@ def leg_tracking(time: np.ndarray, errors: dict[str, np.ndarray], spec_mm: float
     return _png(fig)
 
 
+_ATTITUDE = ("φ", "θ", "ψ")       # the ZYX Euler angles of the pose
+
+
+def _pose_error(ax: Any, t: np.ndarray, with_: Any, without: Any, rows: slice, scale: Any,
+                names: tuple[str, ...]) -> None:
+    """Actual − planned pose components over time: with admittance bold, without faint."""
+    for k, name in enumerate(names):
+        col = rows.start + k
+        ax.plot(t, scale(without.workpiece_pose[:, col] - without.workpiece_target[:, col]), lw=0.6, alpha=0.5,
+                color=f"C{k}")
+        ax.plot(t, scale(with_.workpiece_pose[:, col] - with_.workpiece_target[:, col]), lw=1.0, color=f"C{k}",
+                label=name)
+
+
+def _wrench(ax: Any, t: np.ndarray, record: Any, first: int, names: tuple[str, ...], lw: float = 1.0) -> None:
+    for k, name in enumerate(names):
+        ax.plot(t, record.internal_force[:, first + k], lw=lw, color=f"C{k}", label=name)
+
+
 def workpiece_and_forces(record_with: Any, record_without: Any) -> bytes:
-    """Fig. 8a-d: workpiece position and attitude, internal force and moment, with and without admittance."""
+    """Fig. 8: the workpiece's pose error (actual − planned) and the internal force and moment, with
+    admittance and, in panels of their own (they are orders of magnitude larger), without it."""
     t = record_with.time
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
-    pose = record_with.workpiece_pose
-    for k, name in enumerate("xyz"):
-        axes[0, 0].plot(t, pose[:, k] * 1e3, label=name)
-    for k, name in enumerate(("φ", "θ", "Φ")):
-        axes[0, 1].plot(t, np.rad2deg(pose[:, 3 + k]), label=name)
-    for k, name in enumerate(("Fx", "Fy", "Fz")):
-        axes[1, 0].plot(t, record_without.internal_force[:, k], lw=0.6, alpha=0.5, color=f"C{k}")
-        axes[1, 0].plot(t, record_with.internal_force[:, k], lw=1.0, color=f"C{k}", label=name)
-    for k, name in enumerate(("Mx", "My", "Mz")):
-        axes[1, 1].plot(t, record_without.internal_force[:, 3 + k], lw=0.6, alpha=0.5, color=f"C{k}")
-        axes[1, 1].plot(t, record_with.internal_force[:, 3 + k], lw=1.0, color=f"C{k}", label=name)
-    titles = ("(a) workpiece position (mm)", "(b) workpiece attitude (deg)",
-              "(c) internal force (N): with admittance bold, without faint",
-              "(d) internal moment (N m): with admittance bold, without faint")
+    fig, axes = plt.subplots(3, 2, figsize=(10, 8.4), sharex=True, layout="constrained")
+    _pose_error(axes[0, 0], t, record_with, record_without, slice(0, 3), lambda v: v * 1e3, ("x", "y", "z"))
+    _pose_error(axes[0, 1], t, record_with, record_without, slice(3, 6), np.rad2deg, _ATTITUDE)
+    _wrench(axes[1, 0], t, record_with, 0, ("Fx", "Fy", "Fz"))
+    _wrench(axes[1, 1], t, record_with, 3, ("Mx", "My", "Mz"))
+    _wrench(axes[2, 0], t, record_without, 0, ("Fx", "Fy", "Fz"), lw=0.8)
+    _wrench(axes[2, 1], t, record_without, 3, ("Mx", "My", "Mz"), lw=0.8)
+    titles = ("(a) position error, actual − planned (mm): with admittance bold, without faint",
+              "(b) attitude error, actual − planned (deg): with admittance bold, without faint",
+              "(c) internal force with admittance (N)", "(d) internal moment with admittance (N m)",
+              "(e) internal force without admittance (N)", "(f) internal moment without admittance (N m)")
     for ax, title in zip(axes.ravel(), titles):
-        ax.set_title(title, fontsize=9)
+        ax.set_title(title, fontsize=8.5)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    for ax in axes[1]:
+        ax.legend(fontsize=7.5, loc="best")
+        ax.yaxis.set_major_locator(matplotlib.ticker.MaxNLocator(6))
+    for ax in axes[2]:
         ax.set_xlabel("time (s)")
     return _png(fig)
 

@@ -19,11 +19,12 @@ from ..synthesis.tuning import AXES
 from ..tuning import TuneResult, file_units
 from ..verify.campaign import CampaignSummary
 from ..verify.files import POSE_AXES, WRENCH_AXES
+from .tables import align_tables
+from .summary import GREEK as _GREEK, reference_provenance, summary_lines
 
 __all__ = ["report_markdown"]
 
 _PLATFORMS = ("primary", "secondary")
-_GREEK = {"phi": "φ", "theta": "θ", "psi": "ψ"}
 
 
 def _mark(ok: bool) -> str:
@@ -136,6 +137,8 @@ def _campaign(design: Design, camp: CampaignSummary, multibody: CampaignSummary 
             legs = f"{c.leg_error_final_max * 1e3:.4f}{_mark(bool(np.all(a.leg_length)))}"
             head = f"| {c.id} | {c.load} | {c.target} |" if k == 0 else "| | | |"
             lines.append(f"{head} {p.fidelity} | " + " | ".join(cells) + f" | {legs} |")
+    provenance = reference_provenance(design)
+    lines += ["", provenance] if provenance else []
     if ref is not None and ref.final_error is not None:
         cid, err = ref.final_error
         shown = [f"{a} {v * 1e3:+.4f} mm" for a, v in zip(POSE_AXES[:3], err[:3])]
@@ -468,8 +471,9 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
     """The whole report of a :class:`hexalign.pipeline.ReproduceResult` as Markdown."""
     versions = ", ".join(f"{k} {v}" for k, v in r.versions.items())
     ident = r.identification
-    lines = [f"# hexalign report: {design.name}", "", f"Design file `{design.source}` (sha256 `{design.sha256}`).",
-             "", f"Versions: {versions}.", ""]
+    lines = [f"# hexalign report: {design.name}", ""] + summary_lines(design, r)
+    lines += ["## Design file and versions", "", f"Design file `{design.source}` (sha256 `{design.sha256}`; design_sha256 `{design.design_sha256}`, "
+              "its content without [meta] and [reference]).", "", f"Versions: {versions}.", ""]
     lines += _kinematics(r.kinematics)
     lines += _certificates(r.certification, r.rigid_certification, r.stability_map)
     lines += _campaign(design, r.campaign, r.multibody_campaign)
@@ -484,4 +488,4 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
     lines += _delay(design, r.delay)
     lines += _modes(design, r.modes)
     lines += _structured(r.structured)
-    return "\n".join(lines)
+    return align_tables("\n".join(lines))
