@@ -44,7 +44,7 @@ def loop_shapes(freq: dict[str, np.ndarray], gamma: float) -> bytes:
 
 def leg_tracking(time: np.ndarray, errors: dict[str, np.ndarray], spec_mm: float) -> bytes:
     """Fig. 7a-d: leg tracking errors (mm) of both platforms, with and without the leg step."""
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True, layout="constrained")
     panels = (("primary", "no step", 0, 0), ("primary", "step", 0, 1),
               ("secondary", "no step", 1, 0), ("secondary", "step", 1, 1))
     for platform, case, i, j in panels:
@@ -128,7 +128,7 @@ def observer_vs_bushing(record: Any) -> bytes:
 def stability_map_figure(points: list[dict[str, Any]]) -> bytes:
     """The multibody certificate over servo-screw stiffness and load: the largest spectral radius of the
     sampled loop met along the motions, certified points filled."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.0))
+    fig, ax = plt.subplots(figsize=(7.5, 4.0), layout="constrained")
     loads = sorted({p["load"] for p in points}, key=lambda name: min(q["mass_kg"] for q in points if q["load"] == name))
     for k, load in enumerate(loads):
         mine = sorted((p for p in points if p["load"] == load), key=lambda p: p["servo_stiffness_N_per_mm"])
@@ -139,11 +139,12 @@ def stability_map_figure(points: list[dict[str, Any]]) -> bytes:
             ax.plot(p["servo_stiffness_N_per_mm"], p["spectral_radius"], "o", color=f"C{k}",
                     mfc=f"C{k}" if p["certified"] else "white")
     ax.axhline(1.0, color="k", ls=":", lw=0.8)
+    ax.margins(x=0.06, y=0.12)           # the end points inside the axes, not on their frame
     ax.set_xlabel("servo-screw stiffness (N/mm)")
     ax.set_ylabel("largest spectral radius along the motions")
     ax.set_title("Stability map of the multibody certificate (filled: certified; dotted: |z| = 1)", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _png(fig)
 
 

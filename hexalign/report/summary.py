@@ -84,7 +84,7 @@ def failed_cells(c: ConditionSummary) -> list[str]:
 
 def _table1(plants: list[CampaignSummary]) -> list[str]:
     ids = [c.id for c in plants[0].conditions]
-    lines = ["| Table 1 | " + " | ".join(str(i) for i in ids) + " | plant |",
+    lines = ["| Table 1 | " + " | ".join(str(i) for i in ids) + " | all |",
              "|:---|" + "---:|" * len(ids) + ":---|"]
     for p in plants:
         cells = ["pass" if c.accepted else "FAIL" for c in p.conditions]

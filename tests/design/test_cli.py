@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -80,12 +81,24 @@ def test_report_renders_in_headless_chromium(reproduced, tmp_path):
              "--disable-background-networking", "--disable-component-update", "--disable-sync",
              f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
     url = (reproduced / "report.html").resolve().as_uri()
-    dom = subprocess.run([browser, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
+    dom = subprocess.run([browser, *flags, "--window-size=1280,800", "--dump-dom", url], capture_output=True,
+                         text=True, timeout=120).stdout
     assert 'data-images-rendered="9"' in dom
     md = (reproduced / "report.md").read_text()
-    assert dom.count("<table>") == sum(line.startswith("|---") for line in md.splitlines())
+    assert dom.count("<table>") == sum(bool(re.match(r"\|:?-{3}", line)) for line in md.splitlines())
+    # the verdict leads: the summary is the first section, laid out on the first screen (1280 x 800), before
+    # the first detail section, and it says the verdict in its words
+    laid = {k: v for k, v in re.findall(r'data-(summary-top|summary-bottom|after-summary-top|after-summary)="([^"]*)"',
+                                        dom)}
+    assert dom.index("<section id=") == dom.index('<section id="summary">') < dom.index('<section id="kinematics">')
+    assert "<h2>" not in dom[:dom.index('<section id="summary">')]
+    assert 0 <= int(laid["summary-top"]) < int(laid["summary-bottom"]) <= 800
+    assert int(laid["summary-bottom"]) <= int(laid["after-summary-top"])
+    summary = dom[dom.index('<section id="summary">'):dom.index("</section>")]
+    assert "Verdict: ACCEPTED" in summary and "Table 1" in summary and "stability on the multibody plant: <strong>certified</strong>" in summary
+    assert "does not cover" in summary and "were measured on this design" in summary
     shot = tmp_path / "shot.png"
-    subprocess.run([browser, *flags, f"--screenshot={shot}", "--window-size=1200,2400", url],
+    subprocess.run([browser, *flags, f"--screenshot={shot}", "--window-size=1280,800", url],
                    capture_output=True, timeout=120)
     assert shot.exists() and shot.stat().st_size > 20_000
 
@@ -177,7 +190,7 @@ def test_reproduce_writes_report(reproduced, capsys):
     page = Collect()
     page.feed((out / "report.html").read_text())
     assert len(page.images) == 9 and all(src.startswith("data:image/png;base64,") for src in page.images)
-    assert page.tables == sum(line.startswith("|---") for line in report.splitlines()) >= 6
+    assert page.tables == sum(bool(re.match(r"\|:?-{3}", line)) for line in report.splitlines()) >= 6
     import base64
     for src in page.images:
         assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
