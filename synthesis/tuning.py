@@ -49,7 +49,7 @@ __all__ = ["TUNED_GAIN_RTOL", "TUNED_SUPPRESSION_ATOL", "TuningError", "AxisLoop
 
 AXES = ("x", "y", "z", "phi", "theta", "psi")
 
-# What a re-tune may move on another machine (docs/readings.md §30). The simplex stops at its evaluation
+# What a re-tune may move on another machine (docs/readings.md §32). The simplex stops at its evaluation
 # budget, not at its tolerances, so its path, and the gains it ends on, follow the surrogate's last bits;
 # relative noise of 1e-12 .. 1e-10 on every objective and margin evaluation left the gains unchanged,
 # 1e-8 moved them by up to 1.4e-3, 1e-6 by up to 0.53, while the predicted worst-seed suppression

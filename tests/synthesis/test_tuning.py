@@ -68,7 +68,7 @@ def test_search_improves_every_axis_within_the_margin_and_is_certified(design, c
 def test_search_reproduces_the_shipped_tuned_design_by_its_properties(design, loops):
     """What ``hexalign tune`` searches (its defaults) gives, on any machine, gains with the shipped
     file's properties: the drift-robust margins the search promises, the same predicted worst-seed
-    suppression, and gains within the re-tune tolerance of the shipped ones (docs/readings.md §30).
+    suppression, and gains within the re-tune tolerance of the shipped ones (docs/readings.md §32).
     Not the same digits: the simplex stops at its evaluation budget, and its path over a surrogate
     whose last bits depend on the CPU lands elsewhere on another machine (4e-4 apart on the theta axis
     between the machine that wrote the file and an AMD EPYC)."""
