@@ -126,8 +126,21 @@ def _source(functions: list[ca.Function], chains: tuple[ca.Function, ...] = ()) 
     return source + "\n" + "\n".join(drivers)
 
 
-_FLAGS = ("-O2", "-fPIC", "-shared")
-"""The compiler's flags (part of every library's key)."""
+_OPTIMISATION = ("-O0", "-O1", "-O2", "-O3", "-Os")
+
+
+def _optimisation() -> str:
+    """The optimisation level: ``$HEXALIGN_OPT`` (one of ``_OPTIMISATION``), default ``-O2``. Results must
+    not depend on it beyond round-off: the suite is run at ``-O0`` and ``-O2`` (BENCHMARKS.md)."""
+    level = os.environ.get("HEXALIGN_OPT", "-O2")
+    if level not in _OPTIMISATION:
+        raise ValueError(f"HEXALIGN_OPT must be one of {_OPTIMISATION}, got {level!r}")
+    return level
+
+
+def _flags() -> tuple[str, ...]:
+    """The compiler's flags (part of every library's key)."""
+    return (_optimisation(), "-fPIC", "-shared")
 
 
 def _compiler() -> str:
@@ -137,7 +150,7 @@ def _compiler() -> str:
 
 def _toolchain() -> bytes:
     """The compiler and its flags, as bytes for the keys."""
-    return "\0".join((_compiler(), *_FLAGS)).encode()
+    return "\0".join((_compiler(), *_flags())).encode()
 
 
 def _entry(key: bytes, kind: str) -> Path:
@@ -183,7 +196,7 @@ def _compile(functions: list[ca.Function], chains: tuple[ca.Function, ...] = (),
             out = Path(tmp, "gen.so")
             compiler = _compiler()
             try:
-                proc = subprocess.run([compiler, *_FLAGS, str(src), "-o", str(out)],
+                proc = subprocess.run([compiler, *_flags(), str(src), "-o", str(out)],
                                       capture_output=True, text=True)
             except OSError as exc:
                 raise CompilerUnavailable(f"{compiler} cannot run: {exc}") from exc

@@ -110,15 +110,19 @@ def test_fingerprint_tells_apart_what_differs_and_refuses_what_it_cannot_read():
 def test_library_name_follows_the_source_the_compiler_and_its_flags(monkeypatch):
     source = "int hx_probe(void) { return 1; }\n"
     monkeypatch.setenv("CC", "cc")
+    monkeypatch.setenv("HEXALIGN_OPT", "-O2")
     base = batched._library_path(source)
     assert batched._library_path(source + " ") != base
     monkeypatch.setenv("CC", "gcc")
     assert batched._library_path(source) != base
     monkeypatch.setenv("CC", "cc")
-    monkeypatch.setattr(batched, "_FLAGS", ("-O0", "-fPIC", "-shared"))
+    monkeypatch.setenv("HEXALIGN_OPT", "-O0")
     assert batched._library_path(source) != base
-    monkeypatch.setattr(batched, "_FLAGS", ("-O2", "-fPIC", "-shared"))
+    monkeypatch.setenv("HEXALIGN_OPT", "-O2")
     assert batched._library_path(source) == base
+    monkeypatch.setenv("HEXALIGN_OPT", "-O9")
+    with pytest.raises(ValueError, match="HEXALIGN_OPT must be one of"):
+        batched._library_path(source)
 
 
 def test_the_suite_compiles_into_the_repository_cache():
