@@ -14,7 +14,7 @@ irreversible drives), as the simulation's ``rigid-drive`` plant does.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import control as ct
@@ -24,7 +24,8 @@ from .design.cell import build_cell
 from .design.spec import Design
 from .position import discrete_controller
 from .synthesis.admittance import AdmittanceGains
-from .synthesis.certificate import (Certificate, certify as certify_loop, certify_passivity, max_certified_delay,
+from .synthesis.certificate import (Certificate, combined_verdict, certify as certify_loop, certify_passivity,
+                                    max_certified_delay, max_stable_delay,
                                     max_certified_drift, secondary_poses_along, bisect_drift,
                                     blend_from_home)
 from .models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces
@@ -72,9 +73,10 @@ class PoseVerdict:
     decay_rate: float | None
     reason: str
     load: str | None = None
+    verdict: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {"target": self.target, "sample": self.sample, "load": self.load,
+        return {"target": self.target, "sample": self.sample, "load": self.load, "verdict": self.verdict,
                 "secondary_position_mm": keyed(POSE_AXES[:3], self.secondary_pose[:3], 1e3),
                 "secondary_orientation_deg": keyed(POSE_AXES[3:], np.rad2deg(self.secondary_pose[3:])),
                 "certified": self.certified, "decay_rate": self.decay_rate, "reason": self.reason}
@@ -93,8 +95,12 @@ class LoadVerdict:
     def certified(self) -> bool:
         return self.nominal.certified and self.robust.certified
 
+    @property
+    def verdict(self) -> str:
+        return combined_verdict([self.nominal.verdict, self.robust.verdict])
+
     def to_dict(self) -> dict[str, Any]:
-        return {"load": self.load, "mass_kg": self.mass, "certified": self.certified,
+        return {"load": self.load, "mass_kg": self.mass, "certified": self.certified, "verdict": self.verdict,
                 "nominal": asdict(self.nominal), "robust": asdict(self.robust)}
 
 
@@ -106,6 +112,10 @@ class CertificationResult(JsonResult):
     ----------
     certified : bool
         Nominal, robust, passivity and every pose along the motions certified.
+    verdict : str
+        ``certified``; ``not stable`` when an eigenvalue of one of the certified loops shows it unstable
+        (the reason gives it); ``not proven`` when neither (a solver or a re-check failed: which, where
+        and at what rate is in the reason).
     decay_rate : float or None
         Of the robust certificate at home (rho: ||x_k|| <= c rho^k).
     reason : str
@@ -144,9 +154,18 @@ class CertificationResult(JsonResult):
     fidelity: str = "rigid-drive"
     loads: tuple[LoadVerdict, ...] = ()
     stable_delay_samples: int | None = None
+    verdict: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        parts = [c.verdict for c in (self.nominal, self.robust, self.passivity)]
+        parts += [v.verdict for v in self.loads] + [v.verdict for v in self.along_motion]
+        verdict = combined_verdict(parts)
+        if not self.certified and verdict == "certified":    # refused by a part not listed (the primary's)
+            verdict = "not proven"
+        object.__setattr__(self, "verdict", "certified" if self.certified else verdict)
 
     def _payload(self) -> dict[str, Any]:
-        return {"certified": self.certified, "fidelity": self.fidelity, "decay_rate": self.decay_rate,
+        return {"certified": self.certified, "verdict": self.verdict, "fidelity": self.fidelity, "decay_rate": self.decay_rate,
                 "reason": self.reason, "covers": self.covers, "drift": self.drift, "max_drift": self.max_drift,
                 "max_delay_samples": self.max_delay_samples, "stable_delay_samples": self.stable_delay_samples,
                 "loads": [v.to_dict() for v in self.loads],
@@ -217,15 +236,18 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
     for name, target in design.targets.items():
         for k, pose in enumerate(secondary_poses_along(cell.workpiece, target.pose, along)):
             cert = certify_loop(cell.loop_parts(controller, pose), drift, grid=1)
-            verdicts.append(PoseVerdict(name, k, np.asarray(pose), cert.certified, cert.decay_rate, cert.reason))
+            verdicts.append(PoseVerdict(name, k, np.asarray(pose), cert.certified, cert.decay_rate, cert.reason,
+                                        verdict=cert.verdict))
             if not cert.certified and not failed_at:
                 failed_at = f"along the motion to '{name}', sample {k}: {cert.reason}"
     found_drift = max_certified_drift(parts) if max_drift else None
     found_delay = max_certified_delay(parts, 0.0, limit=delay_limit)[0] if delay else None
+    stable_delay = max_stable_delay(parts, 0.0, limit=delay_limit) if delay else None
     reasons = [f"{c.kind}: {c.reason}" for c in (nominal, robust, passivity) if not c.certified]
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, robust.decay_rate, "; ".join(reasons), drift, found_drift, found_delay,
-                               nominal, robust, passivity, tuple(verdicts), _covers(design, "rigid-drive"))
+                               nominal, robust, passivity, tuple(verdicts), _covers(design, "rigid-drive"),
+                               stable_delay_samples=stable_delay)
 
 
 def _driving_sensor(design: Design) -> tuple[bool, SensorSpec]:
@@ -377,7 +399,8 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
                 parts, describe = mb.parts(load, pose, f"along the motion to '{name}', sample {k}")
                 cert = certify_multibody(parts, 0.0, describe=describe, steps=6)
                 p2 = wp.platform_poses(pose)[1]
-                verdicts.append(PoseVerdict(name, k, p2, cert.certified, cert.decay_rate, cert.reason, load))
+                verdicts.append(PoseVerdict(name, k, p2, cert.certified, cert.decay_rate, cert.reason, load,
+                                            cert.verdict))
                 if not cert.certified and not failed_at:
                     failed_at = f"along the motion to '{name}', sample {k}, load '{load}': {cert.reason}"
     refused = [v for v in loads if not v.certified]

@@ -75,7 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--method", choices=("lmi", "riccati"), default="lmi")
     p.add_argument("--json", action="store_true", help="print JSON")
 
-    p = sub.add_parser("certify", help="stability certificates of the cell's loop (Lyapunov/LMI, re-checked)")
+    p = sub.add_parser("certify", help="stability certificates of the cell's loop (Lyapunov/LMI, re-checked); exit code 0 "
+                       "when certified, 1 when not (not stable or not proven)")
     _add_design(p, positional=True)
     p.add_argument("--drift", type=float, default=None,
                    help="drift delta of M, D, K (default: the design's [disturbances.drift] fraction)")
@@ -296,12 +297,12 @@ def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
 
     out = certify(design, drift=args.drift, along=args.along, delay=args.delay_limit > 0, fidelity=args.fidelity,
                   delay_limit=max(args.delay_limit, 0))
-    lines = [f"{'CERTIFIED' if out.certified else 'NOT CERTIFIED'}" + (f": {out.reason}" if out.reason else ""),
+    lines = [out.verdict.upper() + (f": {out.reason}" if out.reason else ""),
              f"  plant covered: {out.covers}"]
 
     def verdict_line(c: Any, prefix: str = "") -> str:
         rate = f", decay rate {c.decay_rate:.9f}" if c.decay_rate else ""
-        return (f"  {prefix}{c.kind:<10} {'certified' if c.certified else 'NOT certified'}{rate}: {c.claim}"
+        return (f"  {prefix}{c.kind:<10} {c.verdict}{rate}: {c.claim}"
                 + (f" -- {c.reason}" if c.reason else ""))
 
     for load in out.loads:
@@ -314,11 +315,11 @@ def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
     if out.max_delay_samples is not None:
         stable = (f"; the loop is stable up to {out.stable_delay_samples}" if out.stable_delay_samples is not None
                   else "")
-        lines.append(f"  delay margin: {out.max_delay_samples} extra samples "
+        lines.append(f"  delay margin ({out.fidelity}): {out.max_delay_samples} extra samples "
                      f"({out.max_delay_samples * design.simulation.control_period * 1e3:g} ms) certified, "
                      f"nominal gains{stable}")
     _emit(out, args.json, lines)
-    return 0
+    return 0 if out.certified else 1      # CI can gate on it, as on reproduce --strict
 
 
 def _condition_lines(rows: Sequence[Any]) -> list[str]:
@@ -488,8 +489,9 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
     print(f"  tuned gains: {'accepted' if tun.accepted else 'NOT accepted: ' + tun.reason}; lowest cell "
           f"{tun.campaign.suppression_cells().min() * 100:.2f} % (design {camp.suppression_cells().min() * 100:.2f} %)"
           + (f", written to {tun.written}" if tun.written else ""))
-    print("  robust delay margin: " + ", ".join(f"{k} {v['robust_samples']} samples" for k, v in r.delay.items()
-                                               if isinstance(v, dict)))
+    print("  robust delay margin (rigid-drive): " + ", ".join(
+        f"{k} {v['robust_samples']} samples certified, {v['stable_samples']} stable" for k, v in r.delay.items()
+        if isinstance(v, dict)))
     md = r.modes or {}
     if md.get("available"):
         ps, sh, acc = md["primary-secondary"], md["shared"], md["acceptance"]

@@ -15,7 +15,7 @@ from .tuning import TuneResult, tune
 from .design.cell import admittance_gains, build_cell, build_plan
 from .models.dynamics import STANDARD_GRAVITY
 from .synthesis.admittance import AdmittanceGains
-from .synthesis.certificate import max_certified_delay
+from .synthesis.certificate import max_certified_delay, max_stable_delay
 from .verify.campaign import run_specs
 from .verify.loop import RunRecord, simulate
 from .verify.pools import process_pool
@@ -86,7 +86,8 @@ def _robust_delay(args: tuple[Any, ...]) -> dict[str, Any]:
     parts = cell.loop_parts(ct.ss(*matrices, dt), gains=gains)
     start = time.perf_counter()
     found, first = max_certified_delay(parts, drift, limit)
-    return {"robust_samples": found, "first_failure": first.reason if first else "",
+    return {"robust_samples": found, "stable_samples": max_stable_delay(parts, drift, limit),
+            "first_failure": first.reason if first else "", "first_failure_verdict": first.verdict if first else "",
             "wall_s": time.perf_counter() - start}
 
 

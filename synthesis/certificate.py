@@ -60,8 +60,8 @@ from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, Cylind
                            bushing_map, sampled_loop)
 
 __all__ = ["LoopParts", "vertex_loops", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
-           "max_certified_drift", "bisect_drift", "max_certified_delay", "blend_from_home", "lyapunov_margins", "certify_passivity", "loop_parts",
-           "spectral_radius"]
+           "max_certified_drift", "bisect_drift", "max_certified_delay", "max_stable_delay", "blend_from_home", "lyapunov_margins", "certify_passivity", "loop_parts",
+           "spectral_radius", "VERDICTS", "verdict_of", "combined_verdict"]
 
 
 def spectral_radius(a: np.ndarray) -> float:
@@ -163,6 +163,28 @@ def vertex_loops(loop: Any, gains: AdmittanceGains,
     return factors, mats, [spectral_radius(a) for a in mats]
 
 
+VERDICTS = ("certified", "not stable", "not proven")
+"""What a verdict can say: the proof holds (re-checked by numpy); an eigenvalue on or outside the unit
+circle shows the loop unstable; or neither: a solver or a re-check failed, so nothing is claimed
+either way (docs/readings.md §32)."""
+
+
+def verdict_of(certified: bool, spectral_radii: list[float]) -> str:
+    """The verdict word of a certificate: ``certified``, ``not stable`` (a spectral radius >= 1 among
+    ``spectral_radii``) or ``not proven``."""
+    if certified:
+        return "certified"
+    return "not stable" if spectral_radii and max(spectral_radii) >= 1 else "not proven"
+
+
+def combined_verdict(verdicts: list[str]) -> str:
+    """The verdict of several certificates together: certified when all are, not stable when one is,
+    otherwise not proven."""
+    if all(v == "certified" for v in verdicts):
+        return "certified"
+    return "not stable" if "not stable" in verdicts else "not proven"
+
+
 @dataclass(frozen=True)
 class Certificate:
     """A stability verdict and what backs it.
@@ -187,13 +209,16 @@ class Certificate:
     solver_status: str
     solve_time_s: float
     extra: dict[str, Any] = field(default_factory=dict)
+    verdict: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "verdict", verdict_of(self.certified, self.vertex_spectral_radii))
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, default=float)
 
     def summary(self) -> str:
-        verdict = "CERTIFIED" if self.certified else "NOT CERTIFIED"
-        lines = [f"{self.kind}: {verdict}" + (f" (decay rate {self.decay_rate:.9f})" if self.decay_rate else ""),
+        lines = [f"{self.kind}: {self.verdict.upper()}" + (f" (decay rate {self.decay_rate:.9f})" if self.decay_rate else ""),
                  f"  claim: {self.claim}"]
         if self.reason:
             lines.append(f"  reason: {self.reason}")
@@ -326,6 +351,19 @@ def _components(mats: list[np.ndarray], axes: list[np.ndarray], tol: float = 1e-
     return [np.concatenate([axes[i] for i in np.flatnonzero(label == g)]) for g in range(count)]
 
 
+def _stein(a: np.ndarray, rho: float) -> tuple[str, np.ndarray | None]:
+    """P of (A / rho)^T P (A / rho) - P = -I (scipy), for one loop with spectral radius below ``rho``;
+    status ``optimal`` when P is finite and symmetric positive definite to the eye, else why not (the
+    caller re-checks P with numpy either way)."""
+    try:
+        p = sla.solve_discrete_lyapunov((a / rho).T, np.eye(a.shape[0]))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return f"Stein equation failed ({exc})", None
+    if not np.all(np.isfinite(p)):
+        return "Stein equation gave a non-finite P", None
+    return cp.OPTIMAL, (p + p.T) / 2
+
+
 def _certify_block(mats: list[np.ndarray], worst: float,
                    steps: int = 0) -> tuple[float | None, np.ndarray | None, str]:
     """Common P for one block of all vertex matrices: the first decay rate of a ladder that the LMI
@@ -336,16 +374,25 @@ def _certify_block(mats: list[np.ndarray], worst: float,
     mats_t = [ti @ a @ t for a in mats]
     reason = ""
 
+    tried: list[str] = []
+
     def attempt(rho: float) -> np.ndarray | None:
         nonlocal reason
         status, p = _lyapunov_lmi(mats_t, rho)
+        if (status != cp.OPTIMAL or p is None) and len(mats_t) == 1:
+            # one loop (no drift): its Lyapunov function needs no solver, the Stein equation of A / rho
+            # gives it (A^T P A - rho^2 P = -rho^2 I); a solver status is then no reason to refuse
+            tried.append(f"LMI at rho = {rho:.9f}: solver status {status!r}, then the Stein equation")
+            status, p = _stein(mats_t[0], rho)
         if status != cp.OPTIMAL or p is None:
-            reason = f"LMI at rho = {rho:.9f}: solver status {status!r}"
+            tried.append(f"LMI at rho = {rho:.9f}: solver status {status!r}")
+            reason = "; ".join(tried)
             return None
         pmin, margins = lyapunov_margins(mats_t, p, rho)
         if pmin <= 0 or max(margins) >= 0:
-            reason = (f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
-                      f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
+            tried.append(f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
+                         f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
+            reason = "; ".join(tried)
             return None
         return p
 
@@ -489,6 +536,22 @@ def max_certified_delay(parts: LoopParts, drift: float = 0.0, limit: int = 50) -
         if not cert.certified:
             return d - 1, cert
     return limit, None
+
+
+def max_stable_delay(parts: LoopParts, drift: float = 0.0, limit: int = 50) -> int:
+    """Largest extra wrench delay d (<= ``limit``, beyond ``parts.delay``) for which every drift vertex of
+    the loop is stable (spectral radius < 1) at every extra delay 0..d: the eigenvalue boundary a
+    certified delay margin (:func:`max_certified_delay`) is measured against; -1 when the undelayed
+    loop is not stable."""
+    import dataclasses  # noqa: PLC0415
+
+    stable = -1
+    for d in range(limit + 1):
+        delayed = dataclasses.replace(parts, delay=parts.delay + d)
+        if max(vertex_loops(lambda g: compensation_loop(delayed, g), delayed.gains, drift)[2]) >= 1:
+            break
+        stable = d
+    return stable
 
 
 def certify_passivity(gains: AdmittanceGains, drift: float = 0.0) -> Certificate:

@@ -367,12 +367,17 @@ def _delay(design: Design, dl: dict[str, Any]) -> list[str]:
              f"Most extra samples ({dl['period_s'] * 1e3:g} ms each) of wrench-measurement delay for which the "
              "LMI certificate holds at every delay up to it (state augmentation, numpy re-check), at home; the "
              f"search stops at {dl['limit']}.", "",
-             f"| gains | certified delay, robust to ±{design.disturbances.drift.fraction:g} drift | first failure |",
-             "|---|---|---|"]
+             f"| gains | certified delay, robust to ±{design.disturbances.drift.fraction:g} drift "
+             "| stable up to (eigenvalues) | first failure |",
+             "|---|---|---|---|"]
     for name in ("design", "tuned"):
         if name in dl:
-            lines.append(f"| {name} | {dl[name]['robust_samples']} samples "
-                         f"({dl[name]['robust_samples'] * dl['period_s'] * 1e3:g} ms) | {dl[name]['first_failure']} |")
+            row = dl[name]
+            first = (f"{row.get('first_failure_verdict', '')}: {row['first_failure']}" if row["first_failure"]
+                     else "")
+            stable = f"{row['stable_samples']} samples" if "stable_samples" in row else ""
+            lines.append(f"| {name} | {row['robust_samples']} samples "
+                         f"({row['robust_samples'] * dl['period_s'] * 1e3:g} ms) | {stable} | {first} |")
     return lines + ["", "The tuned gains buy suppression with speed: their admittance loop is faster and tolerates "
                     "less delay; `hexalign tune --min-delay-samples` sets the delay it must keep.", ""]
 

@@ -16,31 +16,20 @@ import numpy as np
 from ..certification import CertificationResult
 from ..design.spec import Design
 from ..results import ReproduceResult
-from ..synthesis.certificate import Certificate
+from ..synthesis.certificate import VERDICTS
 from ..verify.campaign import CampaignSummary, ConditionSummary
 from ..verify.files import POSE_AXES, WRENCH_AXES
 
 __all__ = ["verdict_word", "reference_provenance", "summary_lines", "failed_cells", "covered_and_not",
            "VERDICT_WORDS", "GREEK"]
 
-VERDICT_WORDS = ("certified", "not stable", "not proven")
+VERDICT_WORDS = VERDICTS
 GREEK = {"phi": "φ", "theta": "θ", "psi": "ψ"}   # the ZYX Euler angles
 
 
-def _eigenvalue_unstable(c: Certificate) -> bool:
-    """Whether a certificate's own eigenvalue check found the loop unstable (a spectral radius >= 1
-    at a vertex gain set, or inside the drift box)."""
-    radii = [*c.vertex_spectral_radii, c.extra.get("grid_spectral_radius", 0.0)]
-    return max(radii, default=0.0) >= 1.0 or c.solver_status == "unstable"
-
-
 def verdict_word(cert: CertificationResult) -> str:
-    """One of :data:`VERDICT_WORDS` for a certification result.
-
-    ``certified`` when the proof holds (re-checked); ``not stable`` when a spectral radius >= 1 says a
-    loop the certificates looked at is unstable (at home, per load, or along a motion, whose per-pose
-    verdicts keep only the refusal's reason: "is unstable" there is the eigenvalue's refusal);
-    otherwise ``not proven`` (a solver or a re-check failed, or passivity did not hold).
+    """One of :data:`VERDICT_WORDS` for a certification result: its ``verdict`` (certified, not stable
+    when an eigenvalue shows a loop unstable, otherwise not proven; docs/readings.md §32).
 
     Parameters
     ----------
@@ -50,11 +39,7 @@ def verdict_word(cert: CertificationResult) -> str:
     -------
     str
     """
-    if cert.certified:
-        return "certified"
-    certs = [cert.nominal, cert.robust, *(c for v in cert.loads for c in (v.nominal, v.robust))]
-    along = any(not a.certified and "is unstable" in a.reason for a in cert.along_motion)
-    return "not stable" if along or any(_eigenvalue_unstable(c) for c in certs) else "not proven"
+    return cert.verdict
 
 
 def reference_provenance(design: Design) -> str | None:
@@ -141,7 +126,9 @@ def _delays(r: ReproduceResult) -> dict[str, str]:
     if "design" in r.delay:
         d = r.delay["design"]["robust_samples"]
         limit = " (search limit)" if d >= r.delay["limit"] else ""
-        out["rigid-drive"] = f"{d}{limit} certified (robust to drift)"
+        stable = r.delay["design"].get("stable_samples")
+        out["rigid-drive"] = f"{d}{limit} certified (robust to drift)" + (f", {stable} stable" if stable is not None
+                                                                          else "")
     return out
 
 

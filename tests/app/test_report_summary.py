@@ -45,10 +45,11 @@ def test_verdict_word_has_three_values():
     # the spectral radius below 1 but no Lyapunov function passed the re-check: not proven
     failed = _cert(False, 0.9999, "recheck_failed", "no Lyapunov function passes the numpy re-check")
     assert verdict_word(_result(failed)) == "not proven"
-    # along the motion the verdicts keep the refusal's reason only
-    pose = PoseVerdict("extensive", 3, np.zeros(6), False, None, "gain set (1, 1, 1) is unstable: eigenvalue 1.01")
+    # along the motion: each pose's verdict counts
+    pose = PoseVerdict("extensive", 3, np.zeros(6), False, None, "gain set (1, 1, 1) is unstable: eigenvalue 1.01",
+                       verdict="not stable")
     assert verdict_word(_result(_cert(), (pose,))) == "not stable"
-    pose = dataclasses.replace(pose, reason="solver status infeasible")
+    pose = dataclasses.replace(pose, reason="solver status infeasible", verdict="not proven")
     assert verdict_word(_result(_cert(), (pose,))) == "not proven"
 
 
