@@ -31,9 +31,28 @@ def _add_design(parser: argparse.ArgumentParser, positional: bool) -> None:
                             help="design file (TOML); default: the paper's baseline")
 
 
+def _version() -> str:
+    """The installed distribution's version (its metadata, as pip installed it).
+
+    Returns
+    -------
+    str
+        ``importlib.metadata.version("hexalign")``, or a sentence saying how to install it when
+        the package runs from a source tree that was never installed.
+    """
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    try:
+        return version("hexalign")
+    except PackageNotFoundError:
+        return "(not installed: run make, which installs it into .venv)"
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hexalign", description="Controller-design workbench for dual-Stewart posture adjustment.")
+    parser.add_argument("--version", action="version", version=f"hexalign {_version()}",
+                        help="print 'hexalign <version>' (the installed package's) and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("check", help="validate a design file and summarise its kinematics")
