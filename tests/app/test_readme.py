@@ -15,6 +15,7 @@ import argparse
 import ast
 import hashlib
 import inspect
+import os
 import re
 import shlex
 import subprocess
@@ -196,6 +197,15 @@ def test_options_in_readme_prose_exist():
     assert len(spans) >= 3
     unknown = {o for s in spans for o in re.findall(r"--[a-z][a-z0-9-]*", s)} - known
     assert not unknown, f"README names options no command has: {sorted(unknown)}"
+    named = {s.split()[1] for s in spans if s.startswith("hexalign ")}
+    assert named and named <= set(_subparsers()), f"README names commands hexalign lacks: {named - set(_subparsers())}"
+
+
+def test_the_benchmarks_readme_lists_exist():
+    listed = re.search(r"`\.venv/bin/python benchmarks/<name>\.py` \(([^)]*)\)", README)
+    assert listed, "README's Benchmarks line moved: update this test"
+    names = [n.strip() for n in listed.group(1).replace("\n", " ").split(",")]
+    assert len(names) >= 5 and [n for n in names if not (ROOT / "benchmarks" / f"{n}.py").is_file()] == []
 
 
 # --- the examples, run as written ------------------------------------------------------------------------------
@@ -353,6 +363,13 @@ def test_each_subcommand_is_run_here_or_by_a_named_test():
 # --- make -------------------------------------------------------------------------------------------------------
 
 
+def _make_dry(*args: str) -> subprocess.CompletedProcess:
+    """``make -n`` in the repository, away from the flags of a ``make test`` that may be running the suite."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    return subprocess.run(["make", "-n", "--no-print-directory", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+
+
 def test_make_targets_expand_to_what_readme_says():
     said = re.findall(r"`make ([^`]+)` runs\s+`([^`]+)`", README)
     assert {s[0].split()[0] for s in said} >= {"reproduce", "test"}
@@ -360,15 +377,13 @@ def test_make_targets_expand_to_what_readme_says():
              if line.startswith("make ")}
     assert shown <= {s[0].split()[0] for s in said}, "a make command of README's blocks without its `runs` line"
     for target, command in said:
-        proc = subprocess.run(["make", "-n", "--no-print-directory", *target.split()], cwd=ROOT,
-                              capture_output=True, text=True, timeout=60)
+        proc = _make_dry(*target.split())
         assert proc.returncode == 0, proc.stderr
         # the target's own recipe comes last (an out-of-date .venv would put its installation first)
         assert proc.stdout.strip().splitlines()[-1].split() == command.split(), (target, proc.stdout)
         if command.startswith(".venv/bin/hexalign "):
             _parser().parse_args(command.split()[1:])
-    assert "-m venv .venv" in subprocess.run(["make", "-n", "-B", "--no-print-directory"], cwd=ROOT,
-                                             capture_output=True, text=True, timeout=60).stdout
+    assert "-m venv .venv" in _make_dry("-B").stdout      # `make` alone: (re)creates the environment
 
 
 def test_the_path_readme_gives_holds_the_command():
