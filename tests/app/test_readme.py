@@ -321,7 +321,8 @@ RUN_ELSEWHERE: dict[str, tuple[str, str, str]] = {
     "reproduce": ("tests/design/test_cli.py", "test_reproduce_writes_report", "main"),
     # the command end to end is not run by the suite (only its refusals, tests/design/test_cli.py); its search
     # with the command's defaults is, and so is the whole of it inside reproduce
-    "tune": ("tests/synthesis/test_tuning.py", "test_search_reproduces_the_shipped_tuned_design", "tune_gains"),
+    "tune": ("tests/synthesis/test_tuning.py", "test_search_reproduces_the_shipped_tuned_design_by_its_properties",
+             "tune_gains"),
 }
 MONTE_CARLO = ("tests/verify/test_montecarlo.py", "test_sigkill_then_resume_equals_uninterrupted",
                "argv:campaign --monte-carlo")
