@@ -562,9 +562,11 @@ def _cmd_tune(args: argparse.Namespace, design: Any) -> int:
                  + ", ".join(f"{a} {b * 100:.2f} -> {c * 100:.2f}" for a, b, c in
                              zip(AXES, res.search.predicted_worst_start, res.search.predicted_worst)))
     cert = res.certification
-    lines.append(f"  certificates: {'certified' if cert.certified else 'NOT certified'} at drift {cert.drift:g}, "
+    lines.append(f"  certificates: {cert.verdict} at drift {cert.drift:g}, "
                  f"{sum(a.certified for a in cert.along_motion)}/{len(cert.along_motion)} poses along the motions, "
-                 f"wrench delay certified up to {res.certified_delay_samples} samples (required {res.min_delay})")
+                 f"the required wrench delay: certified (rigid-drive, robust to the drift) at every delay up to "
+                 f"{res.certified_delay_samples} of the {res.min_delay} samples required (a requirement checked, "
+                 f"not searched as a margin: hexalign certify gives the delay margin)")
     cells, worst = res.campaign.suppression_cells() * 100, res.campaign.suppression_cells(worst=True) * 100
     lines.append(f"  validation ({res.seeds} seeds): lowest of {cells.size} cells {cells.min():.2f} % (mean over "
                  f"seeds), worst seed {worst.min():.2f} %; positioning within spec: {res.positioning_within_spec}")
