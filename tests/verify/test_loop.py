@@ -94,7 +94,9 @@ def test_final_error_is_the_static_loop_gain(design, workpiece, geometry, model,
 
 def test_same_seed_same_numbers_other_seed_other_draw(design, model, headline):
     again = {r.label: r for r in simulate(model, run_specs(build_plan(design), [6], 1))}
-    np.testing.assert_array_equal(again["c6/adm/s0"].internal_force, headline["c6/adm/s0"].internal_force)
+    # the same draw to round-off: a batch of another size may take BLAS through other kernels
+    same = headline["c6/adm/s0"].internal_force
+    np.testing.assert_allclose(again["c6/adm/s0"].internal_force, same, rtol=1e-9, atol=1e-9 * np.abs(same).max())
     assert not np.allclose(headline["c6/adm/s1"].internal_force, headline["c6/adm/s0"].internal_force)
 
 
@@ -259,4 +261,6 @@ def test_pools_spawn_and_run_after_a_clarabel_solve(design, model):
              for s in run_specs(build_plan(design), [3], 1)]
     pooled, serial = simulate_runs(model, specs, workers=2), simulate(model, specs)
     for a, b in zip(pooled, serial):
-        np.testing.assert_array_equal(a.internal_force, b.internal_force)
+        # to round-off: the chunks are batches of other sizes
+        np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=1e-9,
+                                   atol=1e-9 * np.abs(b.internal_force).max())
