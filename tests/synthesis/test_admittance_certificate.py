@@ -170,9 +170,11 @@ def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):
     def at(d):
         return certify(dataclasses.replace(home_parts, delay=d), 0.0, grid=1)
 
-    # certified at 19, one sample inside the boundary (the earlier absolute 1e-9 re-check tolerance
-    # stopped at 14), not at 20, and never beyond the boundary: that would certify an unstable loop
-    assert at(19).certified and not at(20).certified and not at(21).certified
+    # certified up to the boundary (the LMI's solver gives up at 20; one loop's Lyapunov function is then
+    # the Stein equation's, re-checked the same way), and never beyond it: that would certify an
+    # unstable loop, which the verdict calls not stable
+    assert at(19).certified and at(20).certified and not at(21).certified
+    assert at(21).verdict == "not stable"
     # the certified matrix at 19 is the python-control loop: same eigenvalues
     delayed = dataclasses.replace(home_parts, delay=19)
     mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(delayed))))
