@@ -566,7 +566,10 @@ def _cmd_tune(args: argparse.Namespace, design: Any) -> int:
                  f"{sum(a.certified for a in cert.along_motion)}/{len(cert.along_motion)} poses along the motions, "
                  f"the required wrench delay: certified (rigid-drive, robust to the drift) at every delay up to "
                  f"{res.certified_delay_samples} of the {res.min_delay} samples required (a requirement checked, "
-                 f"not searched as a margin: hexalign certify gives the delay margin)")
+                 f"not searched as a margin)")
+    if cert.max_delay_samples is not None:
+        lines.append(f"  delay margin of the tuned loop ({cert.fidelity}, nominal gains, as hexalign certify): "
+                     f"{cert.max_delay_samples} extra samples certified; stable up to {cert.stable_delay_samples}")
     cells, worst = res.campaign.suppression_cells() * 100, res.campaign.suppression_cells(worst=True) * 100
     lines.append(f"  validation ({res.seeds} seeds): lowest of {cells.size} cells {cells.min():.2f} % (mean over "
                  f"seeds), worst seed {worst.min():.2f} %; positioning within spec: {res.positioning_within_spec}")

@@ -122,6 +122,7 @@ def run_extensions(design: Design, controller: Any, out_dir: Path, seeds: int | 
     obs, rec = observer_study(design, controller)
     say("certified tuning of the admittance gains (hexalign tune)")
     tuned = tune(design, controller, out_dir / f"{design.name}_tuned.toml", seeds=seeds, workers=workers,
+                 delay_limit=delay_limit,
                  progress=lambda m: say(f"  tune: {m}"))
     say("delay margins of the paper's and the tuned gains")
     gains = {"design": admittance_gains(design)}

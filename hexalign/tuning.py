@@ -101,7 +101,10 @@ class TuneResult(JsonResult):
     certification : CertificationResult
         The certificates of the tuned gains.
     certified_delay_samples : int
-        The largest wrench delay certified robust to the drift at home (searched up to ``min_delay``).
+        The requirement checked: the largest wrench delay certified robust to the drift at home on the
+        rigid-drive loop, searched up to ``min_delay`` only. The delay margin of the tuned loop is
+        ``certification.max_delay_samples`` (multibody, nominal, beside ``stable_delay_samples``), the
+        number ``hexalign certify`` gives for the tuned design.
     campaign : CampaignSummary
         The validation on the nonlinear loop with the tuned gains.
     """
@@ -144,7 +147,9 @@ class TuneResult(JsonResult):
                              "along_motion_certified": sum(a.certified for a in certs.along_motion),
                              "along_motion_total": len(certs.along_motion),
                              "min_delay_samples": self.min_delay,
-                             "certified_delay_samples": self.certified_delay_samples},
+                             "certified_delay_samples": self.certified_delay_samples,
+                             "delay_margin": {"fidelity": certs.fidelity, "certified_samples": certs.max_delay_samples,
+                                              "stable_samples": certs.stable_delay_samples}},
             "campaign": self.campaign.to_dict(), "positioning_within_spec": self.positioning_within_spec,
             "wall_s": self.wall,
         }
@@ -152,7 +157,7 @@ class TuneResult(JsonResult):
 
 def tune(design: Design, controller: Any = None, out_path: str | Path | None = None, seeds: int | None = None,
          modulus_margin: float = 0.5, max_evaluations: int = 150, workers: int = 2, min_delay: int = 5,
-         progress: Callable[[str], None] | None = None) -> TuneResult:
+         delay_limit: int = 40, progress: Callable[[str], None] | None = None) -> TuneResult:
     """Tune, certify, validate and (when all holds and ``out_path`` is given) write the design.
 
     Parameters
@@ -174,6 +179,9 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
         Samples of wrench-measurement delay the tuned loop must tolerate; the search keeps its
         margins at every delay up to it and the LMI certificate (robust to the drift, at home) is
         required at every one of them.
+    delay_limit : int
+        Where the tuned loop's delay-margin search stops (samples; :func:`hexalign.certify`'s default;
+        0 skips it).
     progress : callable, optional
         ``progress(message)`` at each step.
 
@@ -204,8 +212,9 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
     result = tune_gains(loops, start, asynchrony, design.disturbances.drift.fraction, modulus_margin,
                         max_evaluations=max_evaluations, min_delay=min_delay, progress=say)
     tuned = with_gains(design, result.gains)
-    say("certificates of the tuned gains (nominal, robust, passivity, along the motions)")
-    certs = certify(tuned, controller, max_drift=False)
+    say("certificates of the tuned gains (nominal, robust, passivity, along the motions, the delay margin)")
+    # the delay margin as hexalign certify finds it (multibody, nominal, every load): one number for this loop
+    certs = certify(tuned, controller, max_drift=False, delay=delay_limit > 0, delay_limit=delay_limit)
     if min_delay > 0:
         say(f"delay certificates of the tuned gains (robust, 1 .. {min_delay} samples)")
     parts = build_cell(tuned).loop_parts(controller)

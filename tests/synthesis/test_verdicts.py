@@ -69,3 +69,29 @@ def test_certify_exit_codes(capsys, drift, code, word):
     assert main(argv) == code
     out = json.loads(capsys.readouterr().out)
     assert out["verdict"] == word and out["certified"] == (code == 0)
+
+
+def test_a_user_cell_has_one_delay_margin(tmp_path, capsys):
+    """A user-like cell (a heavier part, a slower cylinder, 3 samples of bushing delay): the delay margin
+    that certify --json prints, the one the report's mode comparison computes
+    (:func:`hexalign.certification.delay_margin`) and the one tune reports (its certification of the tuned
+    gains is this same call) are one number, with the eigenvalue-stable limit beside it and never above it."""
+    from hexalign import load_design  # noqa: PLC0415
+    from hexalign.certification import delay_margin  # noqa: PLC0415
+    from hexalign.design.spec import BASELINE  # noqa: PLC0415
+
+    text = (BASELINE.read_text().replace("mass_kg = 1387.1412", "mass_kg = 1900.0")
+            .replace("a1_per_s = 1925.0", "a1_per_s = 1500.0")
+            .replace("delay_samples = 0                        # a real F/T",
+                     "delay_samples = 3                        # a real F/T"))
+    path = tmp_path / "user_cell.toml"
+    path.write_text(text)
+    user = load_design(path)
+    assert user.sensors.bushing.delay_samples == 3 and user.actuator.a1 == 1500.0
+    limit = 20
+    code = main(["certify", str(path), "--along", "1", "--delay-limit", str(limit), "--json"])
+    printed = json.loads(capsys.readouterr().out)
+    assert code == (0 if printed["certified"] else 1)
+    margin = delay_margin(user, limit=limit)
+    assert printed["max_delay_samples"] == margin["certified_samples"]
+    assert printed["stable_delay_samples"] == margin["stable_samples"] >= margin["certified_samples"]
