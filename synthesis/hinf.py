@@ -371,10 +371,25 @@ def _rebalancings(p: Partition, r: np.ndarray | None, s: np.ndarray | None,
     return out
 
 
+def _floored(m: np.ndarray, floor: float) -> np.ndarray:
+    """The symmetric ``m`` with its eigenvalues raised to at least ``floor``."""
+    w, v = np.linalg.eigh(m)
+    return (v * np.maximum(w, floor)) @ v.T
+
+
 def _rebalanced(p: Partition, r: np.ndarray, s: np.ndarray) -> Partition | None:
-    """The plant in coordinates where the LMI solution is balanced: T^-1 R T^-T = T^T S T."""
+    """The plant in coordinates where the LMI solution is balanced: T^-1 R T^-T = T^T S T.
+
+    An inaccurate solution (the gamma minimisation stops on the boundary) can leave R with an eigenvalue a
+    rounding error below zero, which flips with the BLAS kernel; R is then repaired with what its coupling
+    ``[[R, I], [I, S]] >= 0`` implies, ``R >= S^-1 >= I / lambda_max(S)`` (docs/readings.md §28)."""
+    r = (r + r.T) / 2
     try:
-        lr = np.linalg.cholesky((r + r.T) / 2)
+        np.linalg.cholesky(r)
+    except np.linalg.LinAlgError:
+        r = _floored(r, 1.0 / max(np.linalg.eigvalsh((s + s.T) / 2).max(), 1e-300))
+    try:
+        lr = np.linalg.cholesky(r)
         u, sv, _ = np.linalg.svd(lr.T @ s @ lr)
         t = lr @ u @ np.diag(sv ** -0.25)
         ti = np.linalg.inv(t)
@@ -487,11 +502,34 @@ def _gamma_lmi(scaled: Partition, raw: Partition, outside: float | None = None,
             gamma, name = _bisect(fixed, lo, gamma, name)
         # the coordinates go back in their fixed order (the last re-balancing first), not led by the one
         # that happened to verify gamma: which one that is flips with the last digit of a ceiling, and the
-        # delivered controller with it
+        # delivered controller with it; the re-balancings on the verified solution come last
+        coords = coords | _verified_rebalancings(fixed[name], gamma, name)
         return gamma / c, {"gamma_estimate": estimate / c, "verified_step": gamma / estimate - 1,
                            "verified_in": name, "performance_scale": c}, coords, c
     raise HinfError(f"the LMI route could not verify any gamma up to {estimate * (1 + _LADDER[-1]) / c:.6g} "
                     f"(estimate {estimate / c:.6g}); the problem is numerically too hard for it")
+
+
+def _verified_rebalancings(fixed: _FixedGamma, gamma: float, name: str, rounds: int = 3) -> dict[str, Partition]:
+    """Up to ``rounds`` re-balancings on the solution (R, S) that verified ``gamma`` in the coordinates
+    ``name``, each on the previous one's solution, re-verified at ``gamma``. These coordinates are fitted to
+    the problem at gamma_opt itself, not to the gamma minimisation's inaccurate solution (which can be missing,
+    or flip with the BLAS kernel): on ill-conditioned problems Scherer's controller LMI solves in them when it
+    does not in the others (docs/readings.md §28). Keyed ``"<name> rebalanced at gamma_opt[ kx]"``."""
+    out: dict[str, Partition] = {}
+    if not fixed.feasible(gamma):
+        return out
+    q, r, s = fixed.p, fixed.r.value, fixed.s.value
+    for k in range(rounds):
+        nxt = _rebalanced(q, r, s)
+        if nxt is None:
+            break
+        out[f"{name} rebalanced at gamma_opt" + ("" if k == 0 else f" {k + 1}x")] = nxt
+        again = _FixedGamma(nxt)
+        if k == rounds - 1 or not again.feasible(gamma):
+            break
+        q, r, s = nxt, again.r.value, again.s.value
+    return out
 
 
 def _feasible_in(fixed: dict[str, _FixedGamma], gamma: float, first: str | None = None) -> str | None:
@@ -756,7 +794,8 @@ def _lmi_candidates(P: ct.StateSpace, nmeas: int, ncon: int, p: Partition, scale
         except _NUMERIC_ERRORS as exc:
             yield f"controller LMI in {name} coordinates: the reconstruction failed ({exc})"
             continue
-        K = _loop_shift((identity if name == "raw" else scaled).unscale(ak, bk, ck, dk), p.D22)
+        # a state transform of the raw plant (re-balanced) keeps its channels unscaled
+        K = _loop_shift((identity if name.startswith("raw") else scaled).unscale(ak, bk, ck, dk), p.D22)
         # cond(I - X Y): how hard the reconstruction's inversion was
         yield K, {"controller_in": name, "reconstruction_condition": conditioning}, []
     for candidate in _riccati_candidates(P, nmeas, ncon, designs):
