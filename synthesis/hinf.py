@@ -663,6 +663,10 @@ def _loop_shift(K0: ct.StateSpace, d22: np.ndarray) -> ct.StateSpace:
     return ct.feedback(K0, ct.ss(np.zeros((0, 0)), np.zeros((0, d22.shape[1])), np.zeros((d22.shape[0], 0)), d22), sign=-1)
 
 
+# relative steps above SLICOT's estimate at which the central controller's verified norm is also tried
+_JUST_ABOVE = (1e-6, 3e-6, 1e-5)
+
+
 def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
     """gamma_opt by the LMIs and, on a regular problem, by SLICOT's central controller's verified closed
     loop, whichever is less; the controller candidates at the relaxed level."""
@@ -683,6 +687,16 @@ def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma
             by_controller, design = _riccati_verified_gamma(P, nmeas, ncon, outside, 1e-4, with_design=True)
         except (HinfError,) + _NUMERIC_ERRORS:
             pass
+        # sb10fd's closed-loop norm is not monotone in its design gamma just above SLICOT's estimate, and the
+        # bisection can step over the designs there that reach the least norm (which ones do moves with the
+        # BLAS kernel): a few are tried as well, each norm verified like the others
+        for step in _JUST_ABOVE:
+            try:
+                norm = _riccati_norm(P, nmeas, ncon, outside * (1 + step))
+            except _NUMERIC_ERRORS:
+                continue
+            if norm < by_controller:
+                by_controller, design = norm, outside * (1 + step)
     regularised = _regularised_controllers(P, nmeas, ncon, scaled, violations)
     if regularised:
         by_controller = min(norm for norm, _ in regularised)
