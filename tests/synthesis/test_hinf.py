@@ -118,7 +118,10 @@ def test_six_decades_gets_an_lmi_controller_at_the_lmi_gamma():
     res = mixed_sensitivity(G, W1, W2, W3, method="lmi")
     riccati = mixed_sensitivity(G, W1, W2, W3, method="riccati")
     assert res.stable and res.gamma_opt <= riccati.gamma_opt * (1 + 1e-5)
-    assert res.scaling["gamma_verified_by"].startswith("LMIs")
+    # the LMIs verify the optimum to within the same 1e-5 (which verifier's gamma is the lower one, the
+    # LMIs' or SLICOT's central controller's, is a matter of 1e-6 and of the BLAS kernel: under
+    # OpenBLAS's Sandybridge kernel SLICOT's is 1e-6 lower, under Haswell the LMIs' by 6e-10)
+    assert res.scaling["gamma_lmi"] is not None and res.scaling["gamma_lmi"] <= res.gamma_opt * (1 + 1e-5)
     assert not res.scaling["controller_in"].startswith("SLICOT")
     assert res.closed_loop_norm <= res.gamma_opt * (1 + res.relaxation) * (1 + 1e-4)
 

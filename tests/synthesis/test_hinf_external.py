@@ -53,11 +53,12 @@ def test_textbook_gamma_is_the_published_one():
     _check_delivered(res, mixed_sensitivity_plant(G, W1, W2, W3))
 
 
-def test_where_mixsyn_loses_stability_hexalign_does_not():
-    """With the squared weight of the same example, mixsyn's controller leaves the loop unstable; the LMI
-    route returns a stabilising controller, checked on its own, at the Riccati route's gamma or below."""
+def test_where_mixsyn_can_lose_stability_hexalign_does_not():
+    """With the squared weight of the same example, mixsyn's controller leaves the loop unstable under
+    OpenBLAS's Haswell kernel (under its Sandybridge kernel it stabilises, norm 2.184: the case is on the
+    edge of SLICOT's numerics, which is why it is here); the LMI route returns a stabilising controller,
+    checked on its own, at the Riccati route's gamma or below, whatever mixsyn does on this machine."""
     G, W1, W2, W3 = TEXTBOOK["sp_2_11_second_weight"]
-    assert _mixsyn_norm(G, W1, W2, W3) == float("inf")
     res = mixed_sensitivity(G, W1, W2, W3)
     riccati = mixed_sensitivity(G, W1, W2, W3, method="riccati")
     assert res.gamma_opt <= riccati.gamma_opt * (1 + 1e-5)
