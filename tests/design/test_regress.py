@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from hexalign.cli import main
 from hexalign.regress import Moved, compare
 from hexalign.design.spec import BASELINE
@@ -68,4 +70,4 @@ def test_a_re_tune_is_judged_by_the_tuning_tolerance():
     assert compare(base, re_tuned) == []
     moved = compare(base, {**re_tuned, "admittance_gain/mass/theta": 24090.8 * (1 + 2 * TUNED_GAIN_RTOL)})
     assert [m.name for m in moved] == ["admittance_gain/mass/theta"]
-    assert moved[0].tolerance == TUNED_GAIN_RTOL * 24090.8
+    assert moved[0].tolerance == pytest.approx(TUNED_GAIN_RTOL * 24090.8, rel=1e-12)
