@@ -14,7 +14,7 @@ irreversible drives), as the simulation's ``rigid-drive`` plant does.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import control as ct
@@ -37,6 +37,7 @@ from .models.sensors import SensorSpec
 from .synthesis.compensation import PrimaryCompliance, bushing_map, primary_bushing_map
 from .synthesis.multibody_certificate import MultibodyLoopParts, certify_multibody, max_multibody_delay
 from .verify.files import POSE_AXES, JsonResult, keyed
+from .verify.period import MultibodyLoopMatrix
 from .verify.pools import process_pool
 
 __all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "CertificationError", "COVERS",
@@ -341,7 +342,10 @@ class MultibodyCell:
                                           sensor=self.sensor, observer=observer, primary=primary,
                                           prediction=cell.bushing_stiffness if cell.wrench_prediction else None,
                                           prediction_horizon=cell.prediction_horizon)
-        return parts, _describe(asm, lin)
+        # the loop matrix is the Jacobian of the period map the engines run, around this sampled plant
+        matrix = MultibodyLoopMatrix(cell.geometry, cell.secondary_geometry, p1, p2,
+                                     cell.workpiece.bushing_attachment if cell.shared else None)
+        return replace(parts, loop_matrix=matrix), _describe(asm, lin)
 
 
 def _load_delay_margin(args: tuple[Any, ...]) -> tuple[int, int, Certificate | None]:

@@ -33,7 +33,7 @@ from __future__ import annotations
 import functools
 import itertools
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -46,7 +46,7 @@ from .admittance import AdmittanceGains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, PrimaryCompliance, WrenchDelay
 
-__all__ = ["MultibodyLoopParts", "multibody_loop", "certify_multibody", "max_multibody_delay",
+__all__ = ["MultibodyLoopParts", "multibody_loop", "drifted_gains", "certify_multibody", "max_multibody_delay",
            "zoh", "slowest_mode", "mode_text"]
 
 
@@ -93,6 +93,11 @@ class MultibodyLoopParts:
     prediction_horizon : int or None
         d of the prediction, samples; None: :attr:`wrench_delay` (the delay is known). Another value
         certifies the loop with a delay the prediction does not know (jitter, a wrong estimate).
+    loop_matrix : callable or None
+        ``loop_matrix(parts, gains) -> A``: where the loop matrix comes from; the application hands
+        the period map's Jacobian (:class:`verify.period.MultibodyLoopMatrix`), so that the loop
+        certified is the loop that runs. None: :func:`multibody_loop`, the matrix written out here
+        (the oracle the period map's Jacobian is tested against).
     """
 
     plant: AssemblyLinearisation
@@ -108,6 +113,12 @@ class MultibodyLoopParts:
     primary: PrimaryCompliance | None = None
     prediction: np.ndarray | None = None
     prediction_horizon: int | None = None
+    loop_matrix: Callable[["MultibodyLoopParts", AdmittanceGains | None], np.ndarray] | None = field(
+        default=None, compare=False, repr=False)
+
+    def matrix(self, gains: AdmittanceGains | None = None) -> np.ndarray:
+        """The autonomous sampled loop's state matrix at ``gains`` (default the parts')."""
+        return (self.loop_matrix or multibody_loop)(self, gains)
 
     @classmethod
     def sample(cls, plant: AssemblyLinearisation, controller: Any, gains: AdmittanceGains, period: float,
@@ -152,7 +163,7 @@ def _pad(rows: np.ndarray, width: int) -> np.ndarray:
     return np.hstack([rows, np.zeros((rows.shape[0], width - rows.shape[1]))])
 
 
-def _drifted(reference: AdmittanceGains, drifted: AdmittanceGains, other: AdmittanceGains) -> AdmittanceGains:
+def drifted_gains(reference: AdmittanceGains, drifted: AdmittanceGains, other: AdmittanceGains) -> AdmittanceGains:
     """``other`` scaled, axis by axis, by the factors that turn ``reference`` into ``drifted`` (the
     primary's gains follow the secondary's drift in shared mode)."""
     def ratio(new: np.ndarray, old: np.ndarray) -> np.ndarray:
@@ -240,7 +251,7 @@ def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = No
     a[ia, ia] = adm.a
     a[ia] += adm.b @ (parts.bushing_map.T @ wrench)                # generalised force on the pose axes
     if shared is not None:
-        primary = AdmittanceBlock.from_gains(_drifted(parts.gains, gains, shared.gains), parts.period)
+        primary = AdmittanceBlock.from_gains(drifted_gains(parts.gains, gains, shared.gains), parts.period)
         a[ia1, ia1] = primary.a
         a[ia1] -= primary.b @ wrench                               # the reaction, on the bushing axes
     return a
@@ -395,7 +406,7 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
         Bisection steps of the decay rate (0: the first rate that passes, for a yes/no answer).
     """
     start = time.perf_counter()
-    factors, mats, radii = vertex_loops(lambda g: multibody_loop(parts, g), parts.gains, drift)
+    factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift)
     kind = kind or ("nominal" if drift == 0 else "robust")
     claim = ("the nominal sampled loop on the linearised multibody plant is exponentially stable with the "
              "reported decay rate (Lyapunov function re-checked by numpy)" if drift == 0 else
@@ -449,7 +460,7 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
                      "the gain sets is not covered here")
         if grid > 1:
             levels = np.linspace(1 - drift, 1 + drift, grid)
-            inner = [spectral_radius(multibody_loop(parts, parts.gains.scaled(*g)))
+            inner = [spectral_radius(parts.matrix(parts.gains.scaled(*g)))
                      for g in itertools.product(levels, repeat=3)]
             checked = len(inner)
             extra["grid_spectral_radius"] = float(max(inner))
@@ -483,7 +494,7 @@ def max_multibody_delay(parts: MultibodyLoopParts, drift: float = 0.0,
                     stable = d
                     continue
                 break
-        if spectral_radius(multibody_loop(delayed)) < 1:
+        if spectral_radius(delayed.matrix()) < 1:
             stable = d
         else:
             break

@@ -177,15 +177,15 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     unknown = sorted({r.force_source for r in runs} - {"bushing", "legs"})
     if unknown:
         raise LoopError(f"force_source must be 'bushing' or 'legs', got {unknown}")
-    covered = compiled_covers(model, runs, fidelity)
-    if engine == "compiled" and not covered:
-        raise LoopError("engine 'compiled' covers rigid-drive and multibody runs with end stops, the bushing as "
-                        "force source, an unfiltered bushing channel, no faults, primary-secondary admittance and "
-                        "no wrench prediction on a delayed channel; use engine 'auto' or 'numpy'")
-    if engine == "numpy" or not covered:
-        return _simulate_reference(model, runs, fidelity)
-    from .compiled_loop import simulate_compiled  # noqa: PLC0415 (it builds on this module)
+    from ..models.batched import default_backend  # noqa: PLC0415
+    from .compiled_loop import compiled_refusal, simulate_compiled  # noqa: PLC0415 (it builds on this module)
 
+    refusal = ("HEXALIGN_CASADI_BACKEND=vm (the chain is generated C or nothing)" if default_backend() == "vm"
+               else compiled_refusal(model, runs, fidelity))
+    if engine == "compiled" and refusal:
+        raise LoopError(f"engine 'compiled' does not cover these runs: {refusal}; use engine 'auto' or 'numpy'")
+    if engine == "numpy" or refusal:
+        return _noted(_simulate_reference(model, runs, fidelity), refusal or "engine 'numpy' was asked for")
     started = _time.perf_counter()           # the records' wall time includes the planning, as the reference's
     plans = _plans(model, runs)
     try:
@@ -195,10 +195,20 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
             raise LoopError(f"engine 'compiled' needs a C compiler: {exc}") from exc
         warnings.warn(f"hexalign: the compiled loop is not available ({exc}); using the numpy loop",
                       RuntimeWarning, stacklevel=2)
-        return _simulate_reference(model, runs, fidelity)
+        return _noted(_simulate_reference(model, runs, fidelity), f"no C compiler: {exc}")
     if redo:
-        for i, rec in zip(redo, _simulate_reference(model, [runs[i] for i in redo], fidelity)):
+        again = _noted(_simulate_reference(model, [runs[i] for i in redo], fidelity),
+                       "an event the chain does not model (an FK miss, a frozen reading, a protective stop's "
+                       "trip, a state that is not finite): the numpy loop redid the run")
+        for i, rec in zip(redo, again):
             records[i] = rec
+    return records
+
+
+def _noted(records: list[RunRecord], reason: str) -> list[RunRecord]:
+    """The records with ``info["engine_reason"]``: why the numpy loop ran them."""
+    for rec in records:
+        rec.info["engine_reason"] = reason
     return records
 
 

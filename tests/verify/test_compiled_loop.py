@@ -80,9 +80,11 @@ def test_a_protective_stop_is_left_to_the_reference(model, design):
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
     specs = run_specs(build_plan(design), [6], 1)
     faulty = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 1.0, 0.1),))
-    with pytest.raises(LoopError, match="engine 'compiled' covers rigid-drive and multibody runs"):
+    with pytest.raises(LoopError, match="engine 'compiled' does not cover these runs: injected faults"):
         simulate(faulty, specs, engine="compiled")
-    with pytest.raises(LoopError, match="engine 'compiled' covers"):        # the Pinocchio assembly has no chain
+    with pytest.raises(LoopError, match="multibody-pinocchio plant has no compiled step"):   # no chain there
         simulate(model, specs, "multibody-pinocchio", engine="compiled")
+    # auto: the numpy loop runs them, and each record says why
+    assert simulate(faulty, specs)[0].info["engine_reason"].startswith("injected faults")
     with pytest.raises(LoopError, match="engine must be one of"):
         simulate(model, specs, engine="jit")

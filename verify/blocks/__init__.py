@@ -1,0 +1,15 @@
+"""The blocks of the primary-secondary loop, each written once (CasADi expressions with named ports and
+states): :mod:`verify.wire` composes them into the period map that the compiled engine runs and that
+the certificates linearise."""
+
+from .admittance import Admittance, admittance_coefficients, coefficients_of_gains
+from .base import Block, LinearBlock, Linearisation
+from .channel import BushingDeviation, EventFlags, ForceChannel, GeneralisedForce, SyncedWrench, WrenchPrediction
+from .control import LegCommands, PositionControllers
+from .observer import LinearObserverBlock
+from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
+
+__all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
+           "Linearisation", "BushingDeviation", "EventFlags", "ForceChannel", "GeneralisedForce", "SyncedWrench",
+           "WrenchPrediction", "LegCommands", "PositionControllers", "LinearObserverBlock", "MultibodyPlantBlock",
+           "RigidDrivePlantBlock", "SampledPlantBlock"]

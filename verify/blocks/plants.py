@@ -1,0 +1,128 @@
+"""The plant blocks, one per fidelity the period map has: what the plant shows the loop at a sample
+(the drives' actual extensions and rates, the secondary's pose, the workpiece pose, the bushing wrench
+F_mea, the legs' forces) and its advance over the period under the servo commands u.
+
+- :class:`RigidDrivePlantBlock`: irreversible cylinders (the ZOH cylinder bank with its hard stops),
+  poses by warm-started FK (:mod:`verify.rigid_observation`), the workpiece welded to the primary;
+- :class:`MultibodyPlantBlock`: both platforms, the workpiece, the bushing and the servos in pose
+  coordinates (:class:`models.pose_dynamics.AssemblyStepper`, its substeps inside the period);
+- :class:`SampledPlantBlock`: a plant linearised and sampled at the period (the multibody
+  certificate's, :class:`synthesis.multibody_certificate.MultibodyLoopParts`), whose matrices the
+  loop's linearisation takes as they are.
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ...models.pose_dynamics import AssemblyStepper
+from ..rigid_observation import observation_function
+from .base import Block, LinearBlock
+
+__all__ = ["RigidDrivePlantBlock", "MultibodyPlantBlock", "SampledPlantBlock", "PLANT_OUTPUTS"]
+
+PLANT_OUTPUTS = (("actual", 12), ("rate", 12), ("p2", 6), ("workpiece", 6), ("f_mea", 6), ("force", 12),
+                 ("residual", 2), ("same_mode", 2))
+"""What a time-domain plant block shows: extensions (m) and rates (m/s) of the 12 drives, the
+secondary's pose and the workpiece pose (m, rad), the bushing wrench (N, N m), the legs' forces (N),
+and the checks of its pose solution (FK residual, m; assembly mode kept, 1 or 0)."""
+
+
+class RigidDrivePlantBlock(Block):
+    """The rigid-drive plant (module docstring). States: the cylinders ``xg`` (24: [l, l'] per leg),
+    the previous poses ``guess`` (12, FK's warm start), the carried masses ``mass`` (2, kg)."""
+
+    name = "plant"
+    states = (("xg", 24), ("guess", 12), ("mass", 2))
+    inputs = (("u", 12), ("leg_step", 12))
+    outputs = PLANT_OUTPUTS
+    post = (("held", 12),)
+    feedthrough = frozenset({"leg_step"})
+
+    def __init__(self, model: Any) -> None:
+        self.model, self.geometry = model, model.geometry
+        self.cyl_a, self.cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
+
+    @cached_property
+    def observation(self) -> ca.Function:
+        """The observation of :mod:`verify.rigid_observation` (built when the step is first written)."""
+        m = self.model
+        return observation_function(m.geometry, m.workpiece, m.clearance, np.asarray(m.bushing_stiffness, float),
+                                    np.asarray(m.bushing_damping, float), m.secondary_geometry)
+
+    def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
+        xg = ca.reshape(x["xg"], 2, 12)                   # column j: [l, l'] of leg j
+        actual, rate = xg[0, :].T, xg[1, :].T
+        poses, residual, same_mode, workpiece, f_mea, force = self.observation(x["guess"], actual + u["leg_step"],
+                                                                               rate, x["mass"])
+        return {"actual": actual, "rate": rate, "p2": poses[6:], "workpiece": workpiece, "f_mea": f_mea,
+                "force": force, "residual": residual, "same_mode": same_mode, "_poses": poses}
+
+    def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
+        g = self.geometry
+        xg_next = ca.mtimes(ca.DM(self.cyl_a), ca.reshape(x["xg"], 2, 12)) + ca.mtimes(ca.DM(self.cyl_b), u["u"].T)
+        position, speed = xg_next[0, :], xg_next[1, :]      # the hard stops (verify.endstops.hold_at_stops)
+        below, above = position < g.stroke_min, position > g.stroke_max
+        speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
+        xg_next = ca.vertcat(ca.fmin(ca.fmax(position, g.stroke_min), g.stroke_max), speed)
+        return {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"],
+                "held": ca.fmax(below, above).T}
+
+
+class MultibodyPlantBlock(Block):
+    """The multibody plant in pose coordinates (module docstring). States as
+    :class:`models.pose_dynamics.AssemblyStepper`'s: ``x`` (24: q1, q2, v1, v2), the motor sides
+    ``motor`` (24), the servo's load feedforward ``ff`` (12, N), the workpiece mass ``load`` (1, kg).
+    MX: the substeps stay calls of one generated step."""
+
+    name = "plant"
+    states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1))
+    inputs = (("u", 12), ("leg_step", 12))
+    outputs = PLANT_OUTPUTS
+    post = (("held", 12),)
+    symbols = ca.MX
+
+    def __init__(self, model: Any) -> None:
+        self.model, self.geometry = model, model.geometry
+
+    @cached_property
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """The assembly's period and outputs functions (built when the step is first written)."""
+        m = self.model
+        return AssemblyStepper(m.geometry, m.workpiece, m.masses, m.actuator, m.bushing_stiffness, m.bushing_damping,
+                               m.period, m.substeps, secondary_geometry=m.secondary_geometry).functions
+
+    def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
+        ext, rate, wrench, workpiece, servo = self.functions[1](x["x"], x["motor"], x["ff"], x["load"])
+        return {"actual": ext, "rate": rate, "p2": x["x"][6:12], "workpiece": workpiece, "f_mea": wrench,
+                "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2)}
+
+    def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
+        g = self.geometry
+        nxt, motor, held, *_ = self.functions[0](x["x"], x["motor"], u["u"], ca.MX.ones(12), g.stroke_min,
+                                                    g.stroke_max, x["ff"], x["load"])
+        return {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "held": held}
+
+
+class SampledPlantBlock(LinearBlock):
+    """A sampled linear plant about an operating point: ``x+ = A x + B u``; ``actual`` = the operating
+    extensions + C_l x, ``rate`` = C_r x, ``signal`` = what the force channel reads (C_s x: the bushing
+    wrench, or the legs' forces, extensions and rates for the observer), ``f_mea`` the bushing wrench
+    (C_F x), ``p2`` the operating pose of
+    the secondary (its deviation does not enter the loop's linearisation: the wrench it maps is zero
+    there)."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, c_extension: np.ndarray, c_rate: np.ndarray,
+                 c_signal: np.ndarray, c_wrench: np.ndarray, extensions: np.ndarray,
+                 secondary_pose: np.ndarray) -> None:
+        n = a.shape[0]
+        pad = (lambda rows: np.hstack([rows, np.zeros((rows.shape[0], n - rows.shape[1]))]))
+        super().__init__("plant", a, {"u": b}, {"actual": pad(c_extension), "rate": pad(c_rate),
+                                                 "signal": c_signal, "f_mea": pad(c_wrench), "p2": np.zeros((6, n))},
+                         {"actual": extensions, "p2": secondary_pose})
+
+

@@ -1,0 +1,198 @@
+"""The primary-secondary loop's period map, defined once: which blocks, wired how.
+
+:func:`loop_map` wires the blocks of :mod:`verify.blocks` around a plant block into the map of one
+control period (:class:`verify.wire.PeriodMap`). The same definition serves
+
+- the compiled engine (:mod:`verify.compiled_loop`), around the rigid-drive or the multibody plant
+  block, with the flags of the event-driven parts (:class:`verify.blocks.EventFlags`);
+- the multibody certificate (:func:`multibody_loop_matrix`), around the plant linearised and sampled
+  at the operating point, whose loop matrix is the map's Jacobian there;
+
+so the loop that is certified and the loop that runs are one wiring. The numpy loop of
+:mod:`verify.loop` is written separately and kept as the oracle both are tested against.
+
+The wiring, one period: the plant shows its extensions, poses and the bushing wrench; the force
+channel delays the reading (the legs' readings through the observer when it drives); an extra line
+of delay (the delay-margin search's) follows; F_in = F_mea - F_sync and the drive reading - F_sync;
+the wrench prediction corrects the drive by the bushing deviation z the compensation commanded over
+its horizon; the secondary's admittance reads T^T of it, the primary's (shared impedance) its
+reaction; the commands are the secondary's IK of the planned pose plus q_c and the primary's plan
+(or its IK of the yield); the controllers drive the plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..models.fingerprint import fingerprint
+from ..models.geometry import StewartGeometry
+from ..models.kinematics import inverse_kinematics
+from ..models.observer import LinearObserver
+from ..synthesis.admittance import AdmittanceGains
+from ..synthesis.multibody_certificate import MultibodyLoopParts, drifted_gains
+from .blocks import (Admittance, BushingDeviation, EventFlags, ForceChannel, GeneralisedForce, LegCommands,
+                     LinearObserverBlock, PositionControllers, SampledPlantBlock, SyncedWrench, WrenchPrediction,
+                     coefficients_of_gains)
+from .blocks.base import Block
+from .wire import PeriodMap, wire
+
+__all__ = ["LoopDefinition", "loop_map", "MultibodyLoopMatrix"]
+
+
+@dataclass(frozen=True)
+class LoopDefinition:
+    """What fixes the loop's wiring apart from the plant (SI).
+
+    Attributes
+    ----------
+    primary, secondary : StewartGeometry
+        Each platform's geometry (the IK of the commands; one stroke window for all 12 legs).
+    controller : tuple of ndarray
+        The discrete per-leg controller (A, B, C, D).
+    channel_delay : int
+        Samples of delay of the channel that drives the admittances.
+    attachment : ndarray (4, 4) or None
+        Shared impedance: the bushing's attachment frame in the primary's {P}; None: primary-secondary.
+    prediction : ndarray (6,) or None
+        The wrench prediction's bushing stiffness (None: no prediction).
+    horizon : int or None
+        The prediction's horizon, samples (None: the channel's delay plus ``extra_delay``).
+    observer : LinearObserver or None
+        The linearised leg-force observer when it drives (certificate only; 36 channels).
+    extra_delay : int
+        Samples of delay after the channel (the delay-margin search's).
+    limit : bool
+        Whether the commands are limited to the stroke window.
+    """
+
+    primary: StewartGeometry
+    secondary: StewartGeometry
+    controller: tuple[np.ndarray, ...]
+    channel_delay: int = 0
+    attachment: np.ndarray | None = None
+    prediction: np.ndarray | None = None
+    horizon: int | None = None
+    observer: LinearObserver | None = None
+    extra_delay: int = 0
+    limit: bool = True
+
+    @property
+    def shared(self) -> bool:
+        return self.attachment is not None
+
+    @property
+    def prediction_horizon(self) -> int:
+        """Samples the prediction spans (0: no prediction)."""
+        if self.prediction is None:
+            return 0
+        return self.channel_delay + self.extra_delay if self.horizon is None else int(self.horizon)
+
+
+_BLOCKS: dict[str, Block] = {}
+
+
+def _shared_block(key: str, make: Any) -> Block:
+    """A block built once per key (its CasADi Jacobian is built once with it)."""
+    if key not in _BLOCKS:
+        _BLOCKS[key] = make()
+    return _BLOCKS[key]
+
+
+def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) -> PeriodMap:
+    """The period map of ``d`` around ``plant`` (module docstring), with the event flags when given.
+
+    External inputs: ``l1_plan``, ``p1_plan``, ``p2_plan`` (6 each: the primary's planned commands and
+    pose, the secondary's planned pose through its own legs), ``leg_step`` (12), ``first`` (1 at the
+    first sample), ``sync`` (F_sync, 6), ``coefficients`` (36: the secondary's admittance block this
+    period), ``on`` (1: the run has admittance) and, shared, ``primary_coefficients`` (36).
+    """
+    legs = d.observer is not None
+    blocks: list[Block] = [plant,
+                           _shared_block(fingerprint("controllers", d.controller),
+                                         lambda: PositionControllers(d.controller)),
+                           _shared_block("admittance", Admittance),
+                           _shared_block(f"channel/{d.channel_delay}/{36 if legs else 6}",
+                                         lambda: ForceChannel(d.channel_delay, 36 if legs else 6))]
+    if legs:
+        blocks.append(LinearObserverBlock(d.observer))
+    blocks.append(_shared_block(f"extra/{d.extra_delay}", lambda: ForceChannel(d.extra_delay, 6, "extra")))
+    if d.shared:
+        blocks.append(_shared_block("primary", lambda: Admittance("primary", -1.0)))
+    horizon = d.prediction_horizon
+    blocks.append(_shared_block(fingerprint("prediction", d.prediction, horizon),
+                                lambda: WrenchPrediction(d.prediction, horizon)))
+    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment, d.limit),
+                                lambda: LegCommands(d.primary, d.secondary, d.attachment, d.limit)))
+    blocks += [_shared_block("synced", SyncedWrench),
+               _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),
+               _shared_block("force", GeneralisedForce)]
+    if events is not None:
+        blocks.append(events)
+    plant_inputs = dict(plant.inputs)
+    c = {"commands.l1_plan": "in.l1_plan", "commands.p1_plan": "in.p1_plan", "commands.p2_plan": "in.p2_plan",
+         "controllers.leg_step": "in.leg_step", "channel.first": "in.first", "synced.sync": "in.sync",
+         "admittance.coefficients": "in.coefficients", "admittance.on": "in.on",
+         "commands.q_c": "admittance.position", "controllers.cmd": "commands.cmd", "controllers.actual": "plant.actual",
+         "plant.u": "controllers.u",
+         "channel.signal": "plant.signal" if legs else "plant.f_mea",
+         "extra.signal": "observer.wrench" if legs else "channel.reading", "extra.first": "in.first",
+         "synced.f_mea": "plant.f_mea", "synced.reading": "extra.reading",
+         "deviation.p2": "plant.p2", "deviation.q_c": "admittance.position",
+         "prediction.drive": "synced.drive", "prediction.z": "deviation.z",
+         "force.p2": "plant.p2", "force.wrench": "prediction.predicted", "admittance.force": "force.force"}
+    if "leg_step" in plant_inputs:
+        c["plant.leg_step"] = "in.leg_step"
+    if legs:
+        c["observer.reading"] = "channel.reading"
+    if d.shared:
+        c.update({"primary.force": "prediction.predicted", "primary.coefficients": "in.primary_coefficients",
+                  "primary.on": "in.on", "commands.w": "primary.position", "deviation.w": "primary.position"})
+    if events is not None:
+        c.update({"events.reading": "extra.reading", "events.cmd": "commands.cmd", "events.rate": "admittance.rate",
+                  "events.on": "in.on", "events.first": "in.first", "events.drive": "synced.drive"})
+    return wire(blocks, c)
+
+
+class MultibodyLoopMatrix:
+    """The multibody certificate's loop matrix as the Jacobian of the period map (:func:`loop_map`)
+    around the sampled plant of :class:`synthesis.multibody_certificate.MultibodyLoopParts`, at the
+    operating poses ``p1``, ``p2`` (6,) of the primary and the secondary.
+
+    Called as ``matrix(parts, gains)``, the signature of
+    :func:`synthesis.multibody_certificate.multibody_loop` (``gains``: the secondary's in place of the
+    parts', the primary's scaled by the same factors), so that it is the certificate's
+    ``parts.loop_matrix``.
+    """
+
+    def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, p1: np.ndarray, p2: np.ndarray,
+                 attachment: np.ndarray | None) -> None:
+        self.primary, self.secondary, self.attachment = primary, secondary, attachment
+        self.p1, self.p2 = np.asarray(p1, float), np.asarray(p2, float)
+        self.extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths
+                                          for g, p in ((primary, self.p1), (secondary, self.p2))])
+
+    def __call__(self, parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
+        ctrl = parts.controller
+        mats = tuple(np.asarray(m, float) for m in (ctrl.A, ctrl.B, ctrl.C, ctrl.D))
+        shared = parts.primary is not None
+        if shared != (self.attachment is not None):
+            raise ValueError("the parts' admittance mode differs from the operating point's")
+        definition = LoopDefinition(self.primary, self.secondary, mats, parts.sensor.delay_samples,
+                                    self.attachment if shared else None, parts.prediction, parts.prediction_horizon,
+                                    parts.observer, parts.delay)
+        ad, bd = parts.plant_discrete
+        plant = SampledPlantBlock(ad, bd, parts.plant.c_extension, parts.plant.c_rate, parts.reading,
+                                  parts.plant.c_wrench, self.extensions, self.p2)
+        period_map = loop_map(plant, definition)
+        gains = gains or parts.gains
+        values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
+                  "coefficients": coefficients_of_gains(gains, parts.period), "on": np.ones(1)}
+        if shared:
+            values["primary_coefficients"] = coefficients_of_gains(drifted_gains(parts.gains, gains,
+                                                                                 parts.primary.gains), parts.period)
+        inputs = period_map.pack(values, period_map.input_layout, period_map.input_size)
+        return period_map.linearise(np.zeros(period_map.state_size), inputs)
+
