@@ -137,7 +137,9 @@ def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) 
          "admittance.coefficients": "in.coefficients", "admittance.on": "in.on",
          "commands.q_c": "admittance.position", "controllers.cmd": "commands.cmd", "controllers.actual": "plant.actual",
          "plant.u": "controllers.u",
-         "channel.signal": "plant.signal" if legs else "plant.f_mea",
+         # what the channel reads: the plant's sensor signal where the plant block has one (the sampled
+         # plant with the sensor's analog filter, or the legs' 36 signals), else the bushing wrench
+         "channel.signal": "plant.signal" if "signal" in dict(plant.outputs) else "plant.f_mea",
          "extra.signal": "observer.wrench" if legs else "channel.reading", "extra.first": "in.first",
          "synced.f_mea": "plant.f_mea", "synced.reading": "extra.reading",
          "deviation.p2": "plant.p2", "deviation.q_c": "admittance.position",
@@ -174,7 +176,8 @@ class MultibodyLoopMatrix:
         self.extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths
                                           for g, p in ((primary, self.p1), (secondary, self.p2))])
 
-    def __call__(self, parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
+    def period_map(self, parts: MultibodyLoopParts) -> PeriodMap:
+        """The period map of ``parts`` around their sampled plant."""
         ctrl = parts.controller
         mats = tuple(np.asarray(m, float) for m in (ctrl.A, ctrl.B, ctrl.C, ctrl.D))
         shared = parts.primary is not None
@@ -186,13 +189,21 @@ class MultibodyLoopMatrix:
         ad, bd = parts.plant_discrete
         plant = SampledPlantBlock(ad, bd, parts.plant.c_extension, parts.plant.c_rate, parts.reading,
                                   parts.plant.c_wrench, self.extensions, self.p2)
-        period_map = loop_map(plant, definition)
+        return loop_map(plant, definition)
+
+    def operating_inputs(self, parts: MultibodyLoopParts, gains: AdmittanceGains | None,
+                         period_map: PeriodMap) -> np.ndarray:
+        """The map's inputs at the operating point: the plans at the poses, no disturbance, the
+        admittance on with ``gains`` (default the parts'; the primary's scaled by the same factors)."""
         gains = gains or parts.gains
         values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
                   "coefficients": coefficients_of_gains(gains, parts.period), "on": np.ones(1)}
-        if shared:
+        if parts.primary is not None:
             values["primary_coefficients"] = coefficients_of_gains(drifted_gains(parts.gains, gains,
                                                                                  parts.primary.gains), parts.period)
-        inputs = period_map.pack(values, period_map.input_layout, period_map.input_size)
-        return period_map.linearise(np.zeros(period_map.state_size), inputs)
+        return period_map.pack(values, period_map.input_layout, period_map.input_size)
 
+    def __call__(self, parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
+        period_map = self.period_map(parts)
+        inputs = self.operating_inputs(parts, gains, period_map)
+        return period_map.linearise(np.zeros(period_map.state_size), inputs)

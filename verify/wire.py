@@ -211,7 +211,8 @@ def wire(blocks: list[Block], connections: dict[str, str]) -> PeriodMap:
                     else "no such block output"
                 raise WiringError(f"connection {dest!r} <- {src!r}: {what}")
             if dict(by_name[sb].outputs)[sp] != k:
-                raise WiringError(f"connection {dest!r} <- {src!r}: sizes {k} and {dict(by_name[sb].outputs)[sp]}")
+                raise WiringError(f"connection {dest!r} <- {src!r}: sizes differ ({dest} takes {k}, "
+                                  f"{src} gives {dict(by_name[sb].outputs)[sp]})")
         sources[(db, dp)] = (sb, sp)
     missing = [f"{b.name}.{p}" for b in blocks for p, _ in b.inputs if (b.name, p) not in sources]
     if missing:

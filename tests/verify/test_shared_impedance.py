@@ -80,7 +80,7 @@ def test_the_prediction_holds_a_delay_the_bare_loop_cannot(shared_design, contro
                                     wrench_prediction=predicted)
         records[predicted] = simulate(model, specs)
     with_, none = records[True]
-    assert with_.info["engine"] == "numpy" and with_.info["protective_stop"] is None
+    assert with_.info["engine"] == "compiled" and with_.info["protective_stop"] is None
     assert np.all(suppression(mean_abs_internal(with_), mean_abs_internal(none)) > 0.8)
     bare = records[False][0]
     assert bare.info["protective_stop"] is not None        # the internal force ran away and tripped it
@@ -136,9 +136,9 @@ def test_the_linearised_shared_loop_predicts_the_nonlinear_multibody_loop(shared
     model = dataclasses.replace(mb.cell, multibody_substeps=8).loop_model(controller)
     step, rest = simulate(model, [RunSpec("step", path, np.zeros((n, 6)), True, mass, leg_step=legs),
                                   RunSpec("rest", path, np.zeros((n, 6)), True, mass)], "multibody")
-    assert step.info["engine"] == "numpy"
+    assert step.info["engine"] == "compiled"            # the period map the certificate linearises, run
     nonlinear = step.compensation - rest.compensation
-    a = multibody_loop(parts)
+    a = parts.matrix()
     ad, bd = parts.plant_discrete
     _, bk, _, dk = ControllerBank.of(controller, 12).matrices
     npl, nkk = ad.shape[0], bk.shape[0]
