@@ -35,15 +35,22 @@ from .models.linear_assembly import LinearisationError, body_energy_shares, line
 from .models.observer import linearise_observer
 from .models.sensors import SensorSpec
 from .synthesis.compensation import PrimaryCompliance, bushing_map, primary_bushing_map
-from .synthesis.multibody_certificate import MultibodyLoopParts, certify_multibody, max_multibody_delay
+from .synthesis.multibody_certificate import (MultibodyLoopParts, SampledLoopFamily, certify_multibody,
+                                             max_multibody_delay)
 from .verify.files import POSE_AXES, JsonResult, keyed
-from .verify.period import MultibodyLoopMatrix
+from .verify.period import MultibodyLoopMatrix, RigidLoopMatrix
 from .verify.pools import process_pool
 
 __all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "CertificationError", "COVERS",
            "FIDELITIES"]
 
 # what the certificates model, said in every verdict
+WIRED_RIGID_COVERS = ("rigid-drive: the cell's loop as the period map wires it, linearised at each pose, both "
+                      "platforms' legs rigid and drives irreversible (the H-infinity controller and ZOH cylinder per "
+                      "leg, the bushing between the two platforms, the admittances, the channel's delay); the same "
+                      "loop at every load; the multibody plant's leg and servo-screw modes are not in it")
+"""What the rigid-drive certificate covers when the period map wires it (:class:`RigidDriveCell`)."""
+
 COVERS = {
     "rigid-drive": ("rigid-drive: the secondary's compensation loop linearised at each pose, legs rigid and drives "
                     "irreversible (the H-infinity controller and ZOH cylinder per leg, the bushing, the admittance); "
@@ -177,7 +184,7 @@ class CertificationResult(JsonResult):
 def certify(design: Design, controller: ct.StateSpace | None = None, drift: float | None = None,
             along: int = 5, max_drift: bool = True, delay: bool = False,
             gains: AdmittanceGains | None = None, fidelity: str = "multibody",
-            delay_limit: int = 40) -> CertificationResult:
+            delay_limit: int = 40, drive_blocks: tuple = ()) -> CertificationResult:
     """Certificates of the compensation loop of ``design`` on a plant fidelity.
 
     Parameters
@@ -203,7 +210,11 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
     fidelity : str
         ``multibody`` (default: the whole cell on the linearised Pinocchio assembly, every load of the
         design; along the motions the nominal certificate) or ``rigid-drive`` (the secondary's loop with
-        rigid legs; along the motions the robust certificate).
+        rigid legs, LMIs; along the motions the robust certificate; with shared impedance, the wrench
+        prediction or ``drive_blocks``: both platforms' rigid drives wired by the period map,
+        Lyapunov functions, along the motions the nominal certificate).
+    drive_blocks : tuple of verify.blocks.Block
+        A user's blocks between the drive and the admittances (:class:`verify.period.LoopDefinition`).
 
     Raises
     ------
@@ -218,14 +229,18 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         raise CertificationError(f"certify: along must be >= 1, got {along}")
     if delay_limit < 0:
         raise CertificationError(f"certify: delay_limit must be >= 0, got {delay_limit}")
-    if fidelity == "rigid-drive" and design.admittance.shared:
-        raise CertificationError(f"certify: {design.source} uses shared impedance ([admittance] mode = \"shared\"), "
-                                 "which the rigid-drive loop (the secondary's alone) does not model; certify it on "
-                                 "the multibody linearisation (--fidelity multibody, the default)")
     controller = discrete_controller(design, controller)
     drift = design.disturbances.drift.fraction if drift is None else drift
     if fidelity == "multibody":
-        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None, gains)
+        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None, gains,
+                                  MultibodyCell(design, controller, gains, drive_blocks))
+    if wired_rigid_drive(design, drive_blocks):
+        if design.sensors.bushing.filter_order:
+            raise CertificationError(f"certify: {design.source}: the bushing sensor's filter "
+                                     f"({design.sensors.bushing.describe()}) is not in the rigid-drive loop model: "
+                                     "certify on the multibody linearisation (--fidelity multibody, the default)")
+        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None, gains,
+                                  RigidDriveCell(design, controller, gains, drive_blocks))
     cell = build_cell(design, gains)
     gains = cell.gains
     parts = cell.loop_parts(controller)
@@ -257,15 +272,25 @@ def _driving_sensor(design: Design) -> tuple[bool, SensorSpec]:
     return legs, design.sensors.legs if legs else design.sensors.bushing
 
 
-def _covers(design: Design, fidelity: str) -> str:
-    """What a certificate of ``design`` on ``fidelity`` models, with the sensor that drives the admittance."""
+def _covers(design: Design, fidelity: str, wired: bool = False) -> str:
+    """What a certificate of ``design`` on ``fidelity`` models, with the sensor that drives the admittance
+    (``wired``: the rigid-drive loop of both platforms wired by the period map)."""
     legs, sensor = _driving_sensor(design)
+    if fidelity == "rigid-drive" and wired:
+        return (WIRED_RIGID_COVERS + _mode_text(design)
+                + ("; the leg-force observer is not in it: the loop is certified as if the bushing sensor drove the "
+                   "admittance (the multibody certificate covers the observer)" if legs else ""))
     if fidelity == "rigid-drive":
         note = (f"; the bushing sensor's delay ({design.sensors.bushing.delay_samples} samples) is in it"
                 + ("; the leg-force observer is not: the loop is certified as if the bushing sensor drove "
                    "the admittance (the multibody certificate covers the observer)" if legs else ""))
         return COVERS[fidelity] + note
     source = "the leg-force observer on the legs' axial force sensors" if legs else "the bushing's force/torque sensor"
+    return f"{COVERS[fidelity]}; here the admittance is driven by {source}: {sensor.describe()}{_mode_text(design)}"
+
+
+def _mode_text(design: Design) -> str:
+    """``; mode: ...`` and the wrench prediction, as a certificate's coverage states them."""
     ad = design.admittance
     mode = ("shared impedance (both platforms comply, the primary on the bushing's axes)" if ad.shared else
             "primary-secondary (the secondary complies)")
@@ -275,8 +300,7 @@ def _covers(design: Design, fidelity: str) -> str:
                "unknown to it)")
     compensation = (f"; the wrench the admittances read is predicted {horizon} (wrench prediction)"
                     if ad.delay_compensation == "wrench-prediction" else "")
-    return (f"{COVERS[fidelity]}; here the admittance is driven by {source}: {sensor.describe()}; mode: {mode}"
-            f"{compensation}")
+    return f"; mode: {mode}{compensation}"
 
 
 def loads_used(design: Design) -> dict[str, float]:
@@ -303,8 +327,12 @@ def _describe(asm: DualAssembly, lin: Any) -> Any:
 class MultibodyCell:
     """Linearisations of a design's cell per load, sampled and ready to close (cached per pose)."""
 
-    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None) -> None:
+    fidelity = "multibody"
+
+    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None,
+                 drive_blocks: tuple = ()) -> None:
         self.cell = build_cell(design, gains)
+        self.drive_blocks = tuple(drive_blocks)
         # each platform alone (its own geometry), for the drives' static feedforward
         self.single, self.second = (StewartDynamics(g, self.cell.masses) for g in self.cell.geometries)
         self.controller = controller
@@ -344,8 +372,46 @@ class MultibodyCell:
                                           prediction_horizon=cell.prediction_horizon)
         # the loop matrix is the Jacobian of the period map the engines run, around this sampled plant
         matrix = MultibodyLoopMatrix(cell.geometry, cell.secondary_geometry, p1, p2,
-                                     cell.workpiece.bushing_attachment if cell.shared else None)
+                                     cell.workpiece.bushing_attachment if cell.shared else None, self.drive_blocks)
         return replace(parts, loop_matrix=matrix), _describe(asm, lin)
+
+
+class RigidDriveCell:
+    """The rigid-drive loop of a design wired by the period map (:class:`verify.period.RigidLoopMatrix`):
+    for what the paper's secondary-only loop (the LMI certificates) does not model, i.e. shared
+    impedance, the wrench prediction and a user's blocks. The rigid-drive loop does not depend on the
+    load (the drives are irreversible), so every load of the design has the same loop (built once per pose)."""
+
+    fidelity = "rigid-drive"
+
+    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None,
+                 drive_blocks: tuple = ()) -> None:
+        self.cell = build_cell(design, gains)
+        self.model = self.cell.loop_model(controller)
+        self.masses = loads_used(design)
+        self.drive_blocks = tuple(drive_blocks)
+        self._families: dict[bytes, SampledLoopFamily] = {}
+
+    def parts(self, load: str, workpiece_pose: np.ndarray, where: str) -> tuple[SampledLoopFamily, Any]:
+        del load, where                          # the same loop at every load; linearised in closed form
+        pose = np.asarray(workpiece_pose, dtype=float)
+        key = pose.tobytes()
+        if key not in self._families:
+            p1, p2 = self.cell.workpiece.platform_poses(pose)
+            matrix = RigidLoopMatrix(self.cell, tuple(self.model.controller), self.model.cylinder, p1, p2,
+                                     self.drive_blocks)
+            self._families[key] = SampledLoopFamily(self.cell.gains, self.cell.period, matrix, "rigid-drive", 24)
+        return self._families[key], None
+
+
+def wired_rigid_drive(design: Design, drive_blocks: tuple = ()) -> bool:
+    """Whether the rigid-drive certificate of ``design`` takes the period map's route (shared impedance,
+    the wrench prediction on a delayed channel or with a horizon, a user's blocks) instead of the LMIs
+    of the secondary's loop alone."""
+    ad, sensor = design.admittance, design.sensors.bushing
+    predicted = ad.delay_compensation == "wrench-prediction" and (sensor.delay_samples > 0
+                                                                  or ad.prediction_horizon is not None)
+    return bool(ad.shared or predicted or drive_blocks)
 
 
 def _load_delay_margin(args: tuple[Any, ...]) -> tuple[int, int, Certificate | None]:
@@ -386,8 +452,11 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
 
 
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
-                       delay_limit: int | None, gains: AdmittanceGains | None) -> CertificationResult:
-    mb = MultibodyCell(design, controller, gains)
+                       delay_limit: int | None, gains: AdmittanceGains | None,
+                       mb: "MultibodyCell | RigidDriveCell | None" = None) -> CertificationResult:
+    """The Lyapunov route of the certificates, over every load and along the motions, on the plant of
+    ``mb`` (default: the multibody cell)."""
+    mb = mb or MultibodyCell(design, controller, gains)
     wp = mb.cell.workpiece
     loads, home_parts = [], []
     for load in mb.masses:
@@ -426,4 +495,5 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
     reasons += [failed_at] if failed_at else []
     return CertificationResult(not reasons, worst.robust.decay_rate, "; ".join(reasons), drift, found_drift,
                                found_delay, worst.nominal, worst.robust, passivity, tuple(verdicts),
-                               _covers(design, "multibody"), "multibody", tuple(loads), stable_delay)
+                               _covers(design, mb.fidelity, isinstance(mb, RigidDriveCell)), mb.fidelity, tuple(loads),
+                               stable_delay)

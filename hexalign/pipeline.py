@@ -247,9 +247,9 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     if ad.shared or (ad.delay_compensation == "wrench-prediction"
                      and (design.sensors.bushing.delay_samples or ad.prediction_horizon)):
         what = "shared impedance" if ad.shared else "the wrench prediction on a delayed channel"
-        raise ReproduceError(f"reproduce: {design.source} uses {what}, which the paper's pipeline (its rigid-drive "
+        raise ReproduceError(f"reproduce: {design.source} uses {what}, which the paper's pipeline (its LMI "
                              "certificates, the tuning and its delay study model the secondary's loop alone) cannot "
-                             "cover; reproduce its primary-secondary twin (mode = \"primary-secondary\", "
+                             "cover (hexalign certify covers it on either plant); reproduce its primary-secondary twin (mode = \"primary-secondary\", "
                              "delay_compensation = \"none\", keeping [admittance.shared]): the report compares it with "
                              "the shared twin, certified on the multibody linearisation")
     out = prepare_output_dir(out_dir)

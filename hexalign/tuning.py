@@ -193,9 +193,15 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
     import time  # noqa: PLC0415
 
     if design.admittance.shared:
+        # how much of a held mismatch the primary takes: its spring in series with the secondary's
+        k2, k1 = np.asarray(design.admittance.stiffness), np.asarray(design.admittance.primary[2])
+        share = 100 * k2 / (k1 + k2)
         raise TuningError(f"tune: {design.source} uses shared impedance ([admittance] mode = \"shared\"); the tuning "
-                          "surrogate and its certificates model the secondary's loop alone, so only a "
-                          "primary-secondary design can be tuned: tune it with mode = \"primary-secondary\"")
+                          "surrogate models the secondary's axis loop alone, and here the primary's compliance takes "
+                          f"{share.min():.0f}-{share.max():.0f} % of a held mismatch (K2 / (K1 + K2) over the axes), "
+                          "so a surrogate without it would tune another loop; tune the primary-secondary twin "
+                          "(mode = \"primary-secondary\") and certify the shared design (hexalign certify, either "
+                          "fidelity)")
     begun = time.perf_counter()
     controller = discrete_controller(design, controller)
     say = progress or (lambda _m: None)

@@ -46,7 +46,7 @@ from .admittance import AdmittanceGains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, PrimaryCompliance, WrenchDelay
 
-__all__ = ["MultibodyLoopParts", "multibody_loop", "drifted_gains", "certify_multibody", "max_multibody_delay",
+__all__ = ["MultibodyLoopParts", "SampledLoopFamily", "multibody_loop", "drifted_gains", "certify_multibody", "max_multibody_delay",
            "zoh", "slowest_mode", "mode_text"]
 
 
@@ -120,6 +120,14 @@ class MultibodyLoopParts:
         """The autonomous sampled loop's state matrix at ``gains`` (default the parts')."""
         return (self.loop_matrix or multibody_loop)(self, gains)
 
+    plant_name = "multibody"
+    """The plant the loop is linearised on (for the certificate's claim)."""
+
+    @property
+    def plant_states(self) -> int:
+        """The plant's own states (the first of the loop's; a refused mode's eigenvector there is described)."""
+        return self.plant.states
+
     @classmethod
     def sample(cls, plant: AssemblyLinearisation, controller: Any, gains: AdmittanceGains, period: float,
                leg_jacobian: np.ndarray, bushing_map: np.ndarray, delay: int = 0,
@@ -171,6 +179,42 @@ def drifted_gains(reference: AdmittanceGains, drifted: AdmittanceGains, other: A
     return AdmittanceGains(other.mass * ratio(drifted.mass, reference.mass),
                            other.damping * ratio(drifted.damping, reference.damping),
                            other.stiffness * ratio(drifted.stiffness, reference.stiffness))
+
+
+@dataclass(frozen=True)
+class SampledLoopFamily:
+    """A sampled loop given by its matrix at each gain set, for :func:`certify_multibody` on another
+    plant than the multibody one (the rigid-drive plant wired by the period map).
+
+    Attributes
+    ----------
+    gains : AdmittanceGains
+        The nominal gains (the drift box is around them).
+    period : float
+        s.
+    loop_matrix : callable
+        ``loop_matrix(family, gains) -> A``.
+    plant_name : str
+        The plant the loop is linearised on (for the claim).
+    plant_states : int
+        The plant's states, first in the loop's state.
+    delay : int
+        Extra samples of wrench delay (the delay-margin search's).
+    prediction_horizon : int or None
+        As :class:`MultibodyLoopParts`'.
+    """
+
+    gains: AdmittanceGains
+    period: float
+    loop_matrix: Callable[["SampledLoopFamily", AdmittanceGains | None], np.ndarray] = field(compare=False, repr=False)
+    plant_name: str = "rigid-drive"
+    plant_states: int = 0
+    delay: int = 0
+    prediction_horizon: int | None = None
+
+    def matrix(self, gains: AdmittanceGains | None = None) -> np.ndarray:
+        """The autonomous sampled loop's state matrix at ``gains`` (default the family's)."""
+        return self.loop_matrix(self, gains)
 
 
 def multibody_loop(parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
@@ -382,7 +426,7 @@ def _common_rate(mats: list[np.ndarray], p: np.ndarray) -> tuple[float, list[flo
     return (rho, [worst]) if pmin > 0 and worst < 0 else None
 
 
-def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str | None = None,
+def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
                       describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
                       steps: int = 14) -> Certificate:
     """Certify the sampled multibody loop at the nominal gains (``drift=0``) or at every M, D, K
@@ -408,10 +452,11 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
     start = time.perf_counter()
     factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift)
     kind = kind or ("nominal" if drift == 0 else "robust")
-    claim = ("the nominal sampled loop on the linearised multibody plant is exponentially stable with the "
+    plant = parts.plant_name
+    claim = (f"the nominal sampled loop on the linearised {plant} plant is exponentially stable with the "
              "reported decay rate (Lyapunov function re-checked by numpy)" if drift == 0 else
              f"each of the 8 gain sets with M, D, K scaled by 1 +- {drift:g} is exponentially stable on the "
-             "linearised multibody plant (its own Lyapunov function, re-checked by numpy)")
+             f"linearised {plant} plant (its own Lyapunov function, re-checked by numpy)")
 
     def verdict(ok: bool, reason: str, rho=None, margins=(), pmin=None, status="", checked=0, extra=None,
                 text=claim) -> Certificate:
@@ -421,7 +466,7 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
     worst = int(np.argmax(radii))
     if radii[worst] >= 1:
         z, vec = slowest_mode(mats[worst])
-        where = f"; {describe(vec[:parts.plant.states])}" if describe is not None else ""
+        where = f"; {describe(vec[:parts.plant_states])}" if describe is not None else ""
         return verdict(False, f"gain set (M, D, K factors) {factors[worst]} is unstable: "
                               f"{mode_text(z, parts.period)}{where}", status="unstable")
     rates, order, margins, pmins = [], [], [], []
@@ -471,7 +516,7 @@ def certify_multibody(parts: MultibodyLoopParts, drift: float = 0.0, kind: str |
     return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text)
 
 
-def max_multibody_delay(parts: MultibodyLoopParts, drift: float = 0.0,
+def max_multibody_delay(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0,
                         limit: int = 50) -> tuple[int, int, Certificate | None]:
     """Largest extra wrench delay d (<= ``limit``) certified at every delay 0..d, the largest delay
     for which the loop is stable (spectral radius < 1, every delay up to it), and the first failing

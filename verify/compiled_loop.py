@@ -23,6 +23,7 @@ reference would have made, to round-off.
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import sys
 import threading
 import time as _time
@@ -93,7 +94,7 @@ def definition(model: LoopModel) -> LoopDefinition:
                           model.bushing_sensor.delay_samples,
                           model.workpiece.bushing_attachment if model.shared else None,
                           np.asarray(model.bushing_stiffness, float) if model.wrench_prediction else None,
-                          model.prediction_horizon)
+                          model.prediction_horizon, drive_blocks=tuple(model.drive_blocks))
 
 
 _MAPS: dict[str, PeriodMap] = {}
@@ -128,7 +129,44 @@ def chain_key(model: LoopModel, fidelity: str) -> str:
     (:func:`models.fingerprint.fingerprint`, recursively through its dataclasses) but
     :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the key by construction."""
     fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model) if f.name not in INPUT_FIELDS}
-    return fingerprint("chain", fidelity, fields)
+    # a user's blocks: their parameters (fields) and the code of their classes
+    sources = [inspect.getsource(type(b)) for b in model.drive_blocks]
+    return fingerprint("chain", fidelity, fields, sources)
+
+
+class VirtualMachineChain:
+    """The period map chained over the periods in CasADi's virtual machine (``Function.mapaccum``):
+    no C compiler needed, the same step as the compiled chain, several times slower. Called as
+    :class:`models.batched.ChainedFunction`."""
+
+    def __init__(self, step: ca.Function) -> None:
+        self.step = step
+        self.state_size, self.input_size, self.output_size = step.nnz_in(0), step.nnz_in(1), step.nnz_out(1)
+        self._accumulated: dict[int, ca.Function] = {}
+
+    def __call__(self, state0: np.ndarray, inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        runs, periods = inputs.shape[:2]
+        if periods not in self._accumulated:
+            self._accumulated[periods] = self.step.mapaccum("hx_loop_accumulated", periods)
+        acc = self._accumulated[periods]
+        outputs, final = np.empty((runs, periods, self.output_size)), np.empty((runs, self.state_size))
+        for r in range(runs):
+            states, outs = acc(state0[r], inputs[r].T)
+            outputs[r] = np.asarray(outs).T
+            final[r] = np.asarray(states)[:, -1]
+        return outputs, final
+
+
+_VM_CACHE: dict[str, VirtualMachineChain] = {}
+
+
+def _vm_chain(model: LoopModel, fidelity: str) -> VirtualMachineChain:
+    """The period map of ``model`` on ``fidelity`` in CasADi's virtual machine, built once per key."""
+    key = chain_key(model, fidelity)
+    with _CACHE_LOCK:
+        if key not in _VM_CACHE:
+            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity))
+        return _VM_CACHE[key]
 
 
 def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
@@ -158,7 +196,7 @@ def _build_chain(model: LoopModel, fidelity: str, key: str) -> ChainedFunction:
 
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
                       threads: int = 1, started: float | None = None,
-                      fidelity: str = "rigid-drive") -> tuple[list[Any], list[int]]:
+                      fidelity: str = "rigid-drive", machine: str = "compiled") -> tuple[list[Any], list[int]]:
     """The runs through the compiled chain (see the module docstring).
 
     ``plan`` holds the loop's precomputed plans (``l1_cmd``, ``p2_cmd_plan``, ``f_sync``: (N, R, d)) and
@@ -166,10 +204,11 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     runs in C without the GIL). Returns the records of the runs that passed the checks (None for the
     others) and the indices of the runs the reference loop must redo. The records' wall time counts
     from ``started`` (a ``time.perf_counter()``; default: now), so that it can include the planning.
+    ``machine``: ``compiled`` (generated C) or ``casadi`` (the same map in CasADi's virtual machine).
     """
     start = _time.perf_counter() if started is None else started
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
-    chain = _chain(model, fidelity)
+    chain = _chain(model, fidelity) if machine == "compiled" else _vm_chain(model, fidelity)
     pmap = period_map(model, fidelity)        # its layout only (the step itself is the cached chain)
     blocks: dict[tuple, np.ndarray] = {}
 
@@ -252,7 +291,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         records[r] = RunRecord(                # copies: a kept record does not hold the whole batch
             run.label, time, out["workpiece"][r].copy(), run.workpiece_path, out["err"][r].copy(),
             out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
-            {"batch": nr, "fidelity": fidelity, "engine": "compiled", "stroke_events": log.periods(0),
+            {"batch": nr, "fidelity": fidelity, "engine": machine, "stroke_events": log.periods(0),
              "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
              "faults_injected": [], "faults_detected": [], "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),

@@ -148,10 +148,11 @@ class _Channels:
         return self.bushing.sample(), self.legs.sample()
 
 
-ENGINES = ("auto", "compiled", "numpy")
-"""How :func:`simulate` runs the loop: ``numpy`` the readable reference loop below, ``compiled`` the
-chain of :mod:`verify.compiled_loop` (the rigid-drive and multibody runs it covers), ``auto`` the chain
-where it covers the runs and the reference elsewhere."""
+ENGINES = ("auto", "compiled", "casadi", "numpy")
+"""How :func:`simulate` runs the loop: ``compiled`` the period map of :mod:`verify.period` chained in
+generated C (:mod:`verify.compiled_loop`), ``casadi`` the same map in CasADi's virtual machine (no C
+compiler needed), ``numpy`` the readable reference loop below (written separately: the oracle the map
+is tested against), ``auto`` the compiled map where it covers the runs and the reference elsewhere."""
 
 
 def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive",
@@ -160,9 +161,11 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
     The loop (commands, controllers, admittance, F_in) is the same for every fidelity; the plant
     (``rigid-drive``, ``multibody`` or ``multibody-pinocchio``) turns controller outputs into leg
-    motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): the loop runs compiled where :func:`verify.compiled_loop.compiled_eligible` says it is covered; a run
-    whose compiled chain meets an event (an FK failure, a protective stop, a frozen reading) is
-    redone by the reference loop, so the records are the reference's in every case. ``threads``:
+    motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): ``auto`` runs the compiled period
+    map where :func:`verify.compiled_loop.compiled_refusal` finds nothing it does not cover (each record
+    of the numpy loop says why in ``info["engine_reason"]``); a run whose map meets an event (an FK
+    failure, a protective stop, a frozen reading) is redone by the reference loop, so the records are
+    the reference's in every case. ``threads``:
     how many threads step the compiled chain's chunks of runs.
 
     Raises
@@ -180,22 +183,36 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_refusal, simulate_compiled  # noqa: PLC0415 (it builds on this module)
 
-    refusal = ("HEXALIGN_CASADI_BACKEND=vm (the chain is generated C or nothing)" if default_backend() == "vm"
-               else compiled_refusal(model, runs, fidelity))
-    if engine == "compiled" and refusal:
-        raise LoopError(f"engine 'compiled' does not cover these runs: {refusal}; use engine 'auto' or 'numpy'")
-    if engine == "numpy" or refusal:
+    refusal = compiled_refusal(model, runs, fidelity)
+    if engine in ("compiled", "casadi") and refusal:
+        raise LoopError(f"engine {engine!r} does not cover these runs: {refusal}; use engine 'auto' or 'numpy'")
+    own_blocks = [b.name for b in model.drive_blocks]
+    if own_blocks and (engine == "numpy" or refusal):
+        raise LoopError(f"the loop has blocks of its own ({', '.join(own_blocks)}), which only the period map runs "
+                        f"(engine 'compiled' or 'casadi'), and the map does not cover these runs: "
+                        f"{refusal or 'engine numpy was asked for'}")
+    if engine == "auto" and not refusal and default_backend() == "vm":
+        refusal = "HEXALIGN_CASADI_BACKEND=vm (use engine 'casadi' for the map in the virtual machine)"
+    if engine == "numpy" or (engine == "auto" and refusal):
         return _noted(_simulate_reference(model, runs, fidelity), refusal or "engine 'numpy' was asked for")
+    machine = "casadi" if engine == "casadi" else "compiled"
     started = _time.perf_counter()           # the records' wall time includes the planning, as the reference's
     plans = _plans(model, runs)
     try:
-        records, redo = simulate_compiled(model, runs, plans, threads, started, fidelity)
+        records, redo = simulate_compiled(model, runs, plans, threads, started, fidelity, machine)
     except CompilerUnavailable as exc:       # no working C compiler: the chain cannot exist
         if engine == "compiled":
             raise LoopError(f"engine 'compiled' needs a C compiler: {exc}") from exc
-        warnings.warn(f"hexalign: the compiled loop is not available ({exc}); using the numpy loop",
+        warnings.warn(f"hexalign: the compiled loop is not available ({exc}); using "
+                      f"{'the period map in the CasADi VM' if own_blocks else 'the numpy loop'}",
                       RuntimeWarning, stacklevel=2)
+        if own_blocks:
+            return simulate(model, runs, fidelity, "casadi", threads)
         return _noted(_simulate_reference(model, runs, fidelity), f"no C compiler: {exc}")
+    if redo and own_blocks:
+        raise LoopError(f"run '{runs[redo[0]].label}' meets an event the period map does not model (an FK miss, a "
+                        "frozen reading, a protective stop's trip, a state that is not finite), which the numpy "
+                        f"loop would take over, but it cannot run the loop's own blocks ({', '.join(own_blocks)})")
     if redo:
         again = _noted(_simulate_reference(model, [runs[i] for i in redo], fidelity),
                        "an event the chain does not model (an FK miss, a frozen reading, a protective stop's "

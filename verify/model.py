@@ -75,6 +75,7 @@ class LoopModel(TwoPlatforms):
     wrench_prediction: bool = False             # the admittances read the wrench predicted over its delay
     prediction_horizon: int | None = None       # samples the prediction spans (None: the channel's delay)
     secondary_geometry: StewartGeometry | None = None   # the secondary's (None: as the primary's)
+    drive_blocks: tuple[Any, ...] = ()          # a user's blocks between the drive and the admittances (verify.period)
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -29,9 +29,10 @@ import numpy as np
 
 from ..models.fingerprint import fingerprint
 from ..models.geometry import StewartGeometry
-from ..models.kinematics import inverse_kinematics
+from ..models.kinematics import inverse_kinematics, pose_jacobian
 from ..models.observer import LinearObserver
 from ..synthesis.admittance import AdmittanceGains
+from ..synthesis.compensation import bushing_map, primary_bushing_map
 from ..synthesis.multibody_certificate import MultibodyLoopParts, drifted_gains
 from .blocks import (Admittance, BushingDeviation, EventFlags, ForceChannel, GeneralisedForce, LegCommands,
                      LinearObserverBlock, PositionControllers, SampledPlantBlock, SyncedWrench, WrenchPrediction,
@@ -39,7 +40,7 @@ from .blocks import (Admittance, BushingDeviation, EventFlags, ForceChannel, Gen
 from .blocks.base import Block
 from .wire import PeriodMap, wire
 
-__all__ = ["LoopDefinition", "loop_map", "MultibodyLoopMatrix"]
+__all__ = ["LoopDefinition", "loop_map", "MultibodyLoopMatrix", "RigidLoopMatrix", "rigid_drive_plant"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,10 @@ class LoopDefinition:
         Samples of delay after the channel (the delay-margin search's).
     limit : bool
         Whether the commands are limited to the stroke window.
+    drive_blocks : tuple of Block
+        A user's blocks between the (predicted) drive and the admittances, in order: each has an input
+        ``wrench`` (6) and an output ``wrench`` (6), N and N m in the bushing frame (e.g. a force
+        filter in front of the admittance; ``examples/custom_admittance_law.py``).
     """
 
     primary: StewartGeometry
@@ -78,6 +83,7 @@ class LoopDefinition:
     observer: LinearObserver | None = None
     extra_delay: int = 0
     limit: bool = True
+    drive_blocks: tuple[Block, ...] = ()
 
     @property
     def shared(self) -> bool:
@@ -126,6 +132,7 @@ def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) 
                                 lambda: WrenchPrediction(d.prediction, horizon)))
     blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment, d.limit),
                                 lambda: LegCommands(d.primary, d.secondary, d.attachment, d.limit)))
+    blocks += list(d.drive_blocks)
     blocks += [_shared_block("synced", SyncedWrench),
                _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),
                _shared_block("force", GeneralisedForce)]
@@ -144,13 +151,17 @@ def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) 
          "synced.f_mea": "plant.f_mea", "synced.reading": "extra.reading",
          "deviation.p2": "plant.p2", "deviation.q_c": "admittance.position",
          "prediction.drive": "synced.drive", "prediction.z": "deviation.z",
-         "force.p2": "plant.p2", "force.wrench": "prediction.predicted", "admittance.force": "force.force"}
+         "force.p2": "plant.p2", "admittance.force": "force.force"}
+    drive = "prediction.predicted"               # through the user's blocks, in order, to the admittances
+    for b in d.drive_blocks:
+        c[f"{b.name}.wrench"], drive = drive, f"{b.name}.wrench"
+    c["force.wrench"] = drive
     if "leg_step" in plant_inputs:
         c["plant.leg_step"] = "in.leg_step"
     if legs:
         c["observer.reading"] = "channel.reading"
     if d.shared:
-        c.update({"primary.force": "prediction.predicted", "primary.coefficients": "in.primary_coefficients",
+        c.update({"primary.force": drive, "primary.coefficients": "in.primary_coefficients",
                   "primary.on": "in.on", "commands.w": "primary.position", "deviation.w": "primary.position"})
     if events is not None:
         c.update({"events.reading": "extra.reading", "events.cmd": "commands.cmd", "events.rate": "admittance.rate",
@@ -170,8 +181,9 @@ class MultibodyLoopMatrix:
     """
 
     def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, p1: np.ndarray, p2: np.ndarray,
-                 attachment: np.ndarray | None) -> None:
+                 attachment: np.ndarray | None, drive_blocks: tuple[Block, ...] = ()) -> None:
         self.primary, self.secondary, self.attachment = primary, secondary, attachment
+        self.drive_blocks = tuple(drive_blocks)
         self.p1, self.p2 = np.asarray(p1, float), np.asarray(p2, float)
         self.extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths
                                           for g, p in ((primary, self.p1), (secondary, self.p2))])
@@ -185,7 +197,7 @@ class MultibodyLoopMatrix:
             raise ValueError("the parts' admittance mode differs from the operating point's")
         definition = LoopDefinition(self.primary, self.secondary, mats, parts.sensor.delay_samples,
                                     self.attachment if shared else None, parts.prediction, parts.prediction_horizon,
-                                    parts.observer, parts.delay)
+                                    parts.observer, parts.delay, drive_blocks=self.drive_blocks)
         ad, bd = parts.plant_discrete
         plant = SampledPlantBlock(ad, bd, parts.plant.c_extension, parts.plant.c_rate, parts.reading,
                                   parts.plant.c_wrench, self.extensions, self.p2)
@@ -207,3 +219,51 @@ class MultibodyLoopMatrix:
         period_map = self.period_map(parts)
         inputs = self.operating_inputs(parts, gains, period_map)
         return period_map.linearise(np.zeros(period_map.state_size), inputs)
+
+
+def rigid_drive_plant(cylinder: tuple[np.ndarray, np.ndarray], primary: StewartGeometry, secondary: StewartGeometry,
+                      p1: np.ndarray, p2: np.ndarray, attachment: np.ndarray, bushing_stiffness: np.ndarray,
+                      bushing_damping: np.ndarray) -> SampledPlantBlock:
+    """The rigid-drive plant linearised at the poses ``p1``, ``p2`` (6,): the twelve ZOH cylinders
+    (state [l, l'] leg by leg), the platforms' pose deviations J^-1 dl, the bushing's relative pose
+    T_2 dq_2 + T_1 dq_1 and its wrench -K_b (.) - D_b (.)' (the U-joint clearance's offset left out: it
+    depends on the poses only through the quasi-static leg forces)."""
+    cyl_a, cyl_b = (np.asarray(m, float) for m in cylinder)
+    a, b = np.kron(np.eye(12), cyl_a), np.kron(np.eye(12), cyl_b)
+    pick_l, pick_r = np.kron(np.eye(12), [[1.0, 0.0]]), np.kron(np.eye(12), [[0.0, 1.0]])
+    rel = np.hstack([primary_bushing_map(p1, attachment) @ np.linalg.inv(pose_jacobian(primary, p1)),
+                     bushing_map(p2) @ np.linalg.inv(pose_jacobian(secondary, p2))])       # (6, 12): dl -> delta
+    wrench = -np.diag(bushing_stiffness) @ rel @ pick_l - np.diag(bushing_damping) @ rel @ pick_r
+    extensions = np.concatenate([inverse_kinematics(g, p) - g.home_lengths for g, p in ((primary, p1), (secondary, p2))])
+    return SampledPlantBlock(a, b, pick_l, pick_r, wrench, wrench, extensions, p2)
+
+
+class RigidLoopMatrix(MultibodyLoopMatrix):
+    """The rigid-drive certificate's loop matrix as the Jacobian of the period map around the
+    rigid-drive plant linearised at ``p1``, ``p2`` (:func:`rigid_drive_plant`): the same map, the same
+    blocks, another plant block. Called as ``matrix(family, gains)`` on a
+    :class:`synthesis.multibody_certificate.SampledLoopFamily`."""
+
+    def __init__(self, cell: Any, controller: tuple[np.ndarray, ...], cylinder: tuple[np.ndarray, np.ndarray],
+                 p1: np.ndarray, p2: np.ndarray, drive_blocks: tuple[Block, ...] = ()) -> None:
+        super().__init__(cell.geometry, cell.secondary_geometry, p1, p2,
+                         cell.workpiece.bushing_attachment if cell.shared else None, drive_blocks)
+        self.controller, self.channel_delay = controller, cell.sensors.bushing.delay_samples
+        self.prediction = np.asarray(cell.bushing_stiffness, float) if cell.wrench_prediction else None
+        self.horizon, self.primary_gains = cell.prediction_horizon, cell.primary_gains
+        self.plant = rigid_drive_plant(cylinder, cell.geometry, cell.secondary_geometry, self.p1, self.p2,
+                                       cell.workpiece.bushing_attachment, cell.bushing_stiffness, cell.bushing_damping)
+
+    def period_map(self, family: Any) -> PeriodMap:
+        definition = LoopDefinition(self.primary, self.secondary, self.controller, self.channel_delay, self.attachment,
+                                    self.prediction, self.horizon, None, family.delay, drive_blocks=self.drive_blocks)
+        return loop_map(self.plant, definition)
+
+    def operating_inputs(self, family: Any, gains: AdmittanceGains | None, period_map: PeriodMap) -> np.ndarray:
+        gains = gains or family.gains
+        values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
+                  "coefficients": coefficients_of_gains(gains, family.period), "on": np.ones(1)}
+        if self.primary_gains is not None:
+            values["primary_coefficients"] = coefficients_of_gains(drifted_gains(family.gains, gains,
+                                                                                 self.primary_gains), family.period)
+        return period_map.pack(values, period_map.input_layout, period_map.input_size)

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+
 import dataclasses
+import json
 import math
 import re
 
+import numpy as np
 import pytest
 
 from hexalign.cli import main
@@ -186,7 +189,7 @@ def test_a_leg_jam_is_read(tmp_path):
         "leg_jam", 1.5, "secondary", 3, 8, float("inf"))
 
 
-def test_shared_mode_needs_the_primary_gains_and_is_refused_by_the_rigid_drive_certificate(tmp_path, capsys):
+def test_shared_mode_needs_the_primary_gains_is_certified_on_rigid_drives_and_refused_by_tune(tmp_path, capsys):
     text = BASE_TEXT.replace('mode = "primary-secondary"', 'mode = "shared"')
     cut = text[text.index("[admittance.shared]"):text.index("[bushing]")]
     bare = tmp_path / "bare.toml"
@@ -196,12 +199,18 @@ def test_shared_mode_needs_the_primary_gains_and_is_refused_by_the_rigid_drive_c
     shared = tmp_path / "shared.toml"
     shared.write_text(text)
     assert load_design(shared).admittance.shared
-    assert main(["certify", str(shared), "--fidelity", "rigid-drive"]) == 2
-    err = capsys.readouterr().err
-    assert str(shared) in err and "shared impedance" in err and "multibody" in err and "Traceback" not in err
+    # the rigid-drive certificate of both platforms, wired by the period map (the paper's LMIs model the
+    # secondary's loop alone)
+    assert main(["certify", str(shared), "--fidelity", "rigid-drive", "--along", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["fidelity"] == "rigid-drive" and result["verdict"] == "certified"
+    assert "period map" in result["covers"] and "shared impedance" in result["covers"]
     assert main(["tune", str(shared), "--out", str(tmp_path / "tuned.toml")]) == 2
     err = capsys.readouterr().err
-    assert "only a primary-secondary design can be tuned" in err and not (tmp_path / "tuned.toml").exists()
+    ad = load_design(shared).admittance
+    share = 100 * np.asarray(ad.stiffness) / (np.asarray(ad.primary[2]) + np.asarray(ad.stiffness))   # springs in series
+    assert f"takes {share.min():.0f}-{share.max():.0f} % of a held mismatch" in err
+    assert "tune the primary-secondary twin" in err and not (tmp_path / "tuned.toml").exists()
     out = tmp_path / "out"
     assert main(["reproduce", str(shared), "--out", str(out)]) == 2
     err = capsys.readouterr().err
