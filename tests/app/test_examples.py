@@ -45,3 +45,18 @@ def test_design_regression_test_passes_in_a_users_repository(tmp_path):
     out = _run(["-m", "pytest", "-q", "-p", "no:cacheprovider", str(target)], tmp_path)
     assert out.returncode == 0, out.stdout[-3000:]
     assert "3 passed" in out.stdout
+
+
+def test_a_custom_admittance_law_runs_on_both_engines_and_is_certified_on_both_plants(tmp_path):
+    out = _run([str(EXAMPLES / "custom_admittance_law.py"), "--samples", "300", "--drift", "0"], tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr[-2000:]
+    lines = out.stdout.splitlines()
+    for fidelity in ("rigid-drive", "multibody"):
+        run = next(line for line in lines if line.startswith(f"{fidelity}: engines"))
+        assert "engines compiled and casadi" in run and "(agree)" in run
+        assert next(line for line in lines if line.startswith(f"certificate on {fidelity}: certified"))
+    # the filter is in the loop that ran: the suppression differs from the loop without it
+    run = next(line for line in lines if line.startswith("rigid-drive: engines"))
+    with_filter, without = run.split("filter ")[1].split(" %, without ")
+    assert with_filter != without.rstrip(" %")
+    assert lines[-1] == "OK"
