@@ -118,3 +118,26 @@ def test_wiring_mistakes_are_refused():
     with pytest.raises(WiringError, match="algebraic loop"):
         wire([force, synced], {"force.p2": "in.p2", "force.wrench": "synced.drive", "synced.f_mea": "force.force",
                                "synced.reading": "force.force", "synced.sync": "in.s"})
+
+
+@pytest.mark.parametrize("delay", [0, 3])
+def test_the_rigid_drive_map_is_the_secondary_loop_beside_the_primary_leg_loops(cell, controller, delay):
+    # the rigid-drive plant wired by the period map (both platforms) against the paper's secondary loop written
+    # out by hand (synthesis.compensation.sampled_loop): in primary-secondary mode the primary's legs only
+    # feed the bushing, so the spectrum is the secondary loop's and six copies of one leg's position loop
+    from hexalign.synthesis.certificate import compensation_loop
+    from hexalign.synthesis.compensation import BushingBlock, ControllerBank, CylinderBank, sampled_loop
+    from hexalign.synthesis.multibody_certificate import SampledLoopFamily
+    from hexalign.verify.period import RigidLoopMatrix
+
+    model = cell.loop_model(controller)
+    p1, p2 = cell.home_poses
+    family = SampledLoopFamily(cell.gains, cell.period, RigidLoopMatrix(cell, tuple(model.controller), model.cylinder,
+                                                                        p1, p2), delay=delay)
+    wired = np.linalg.eigvals(family.matrix())
+    leg = sampled_loop(ControllerBank.of(controller, 1), CylinderBank.of(model.cylinder, 1), BushingBlock.axis(0, 0)).a
+    expected = np.concatenate([np.linalg.eigvals(compensation_loop(cell.loop_parts(controller, delay=delay))),
+                               np.tile(np.linalg.eigvals(leg), 6)])
+    assert wired.size == expected.size
+    gap = np.abs(wired[:, None] - expected[None, :])
+    assert gap.min(axis=1).max() < 1e-12 and gap.min(axis=0).max() < 1e-12
