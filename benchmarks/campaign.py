@@ -17,7 +17,9 @@ from hexalign import synthesize
 from hexalign import load_design
 from record import machine, record
 from hexalign.verify.montecarlo import run_monte_carlo
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
+from hexalign.verify.model import loop_model
 
 
 def main() -> None:
@@ -37,7 +39,7 @@ def main() -> None:
     for workers in (1, 2):
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), args.seeds, tmp, workers=workers)
+            out = run_monte_carlo(build_plan(design), loop_model(build_cell(design), controller), args.seeds, tmp, workers=workers)
             wall = time.perf_counter() - start
         runs = out["records"] * 2
         rates[workers] = (runs / wall, wall)

@@ -19,6 +19,7 @@ from hexalign.design.cell import build_cell
 from hexalign.synthesis.certificate import (_lyapunov_lmi, certify, compensation_loop,
                                    max_certified_drift, secondary_poses_along,
                                    spectral_radius)
+from hexalign.synthesis.certificate import cell_loop_parts
 
 
 def main() -> None:
@@ -32,12 +33,12 @@ def main() -> None:
     controller = synthesize(design).discrete
     workpiece = build_cell(design).workpiece
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    parts = build_cell(design).loop_parts(controller, home)
+    parts = cell_loop_parts(build_cell(design), controller, home)
     t_nom, nom = median_time(lambda: certify(parts, 0.0), args.repeats)
     t_rob, rob = median_time(lambda: certify(parts, 0.05), args.repeats)
 
     def along():
-        return [certify(build_cell(design).loop_parts(controller, pose), 0.05, grid=1).certified
+        return [certify(cell_loop_parts(build_cell(design), controller, pose), 0.05, grid=1).certified
                 for target in design.targets.values()
                 for pose in secondary_poses_along(build_cell(design).workpiece, target.pose, 5)]
 

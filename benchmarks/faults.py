@@ -64,7 +64,7 @@ def _fault_rows(design, model, specs) -> list[str]:
 
 
 def _end_stop_rows(design, model) -> list[str]:
-    from hexalign.design.cell import build_plan  # noqa: PLC0415
+    from hexalign.plan import build_plan  # noqa: PLC0415
     from hexalign.verify.campaign import run_campaign  # noqa: PLC0415
 
     camp = run_campaign(model, build_plan(design), None, design.simulation.seeds, 2)
@@ -131,11 +131,13 @@ def main() -> None:
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     import hexalign  # noqa: PLC0415
-    from hexalign.design.cell import build_cell, build_plan  # noqa: PLC0415
+    from hexalign.design.cell import build_cell  # noqa: PLC0415
+    from hexalign.plan import build_plan  # noqa: PLC0415
     from hexalign.verify.campaign import run_specs  # noqa: PLC0415
+    from hexalign.verify.model import loop_model  # noqa: PLC0415
 
     design = hexalign.load_design()
-    model = build_cell(design).loop_model(hexalign.synthesize(design).discrete)
+    model = loop_model(build_cell(design), hexalign.synthesize(design).discrete)
     specs = run_specs(build_plan(design), [6], 1)
     body = "\n".join([
         "## What the cell survives (benchmarks/faults.py)", "",

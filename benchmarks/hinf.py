@@ -20,7 +20,7 @@ from record import machine, record
 from hexalign.synthesis.hinf import HinfError, closed_loop, hinf_norm, mixed_sensitivity
 from hexalign.synthesis.structured import hinfstruct
 from hexalign.synthesis.plant import mixed_sensitivity_plant
-from hexalign.design.cell import position_problem
+from hexalign.problem import position_problem
 from hexalign.synthesis.problems import problem_set, random_problems, sampled_problems, textbook_problems
 
 

@@ -62,12 +62,14 @@ def _campaign_row(args: list[str], repeats: int) -> str:
 def _engine_rows(repeats: int) -> str:
     """The loop's two engines on both plants, in this process (compiled code already built)."""
     from hexalign import load_design, synthesize  # noqa: PLC0415
-    from hexalign.design.cell import build_cell, build_plan  # noqa: PLC0415
+    from hexalign.design.cell import build_cell  # noqa: PLC0415
+    from hexalign.verify.model import loop_model  # noqa: PLC0415
+    from hexalign.plan import build_plan  # noqa: PLC0415
     from hexalign.verify.campaign import run_specs  # noqa: PLC0415
     from hexalign.verify.loop import simulate  # noqa: PLC0415
 
     design = load_design()
-    model = build_cell(design).loop_model(synthesize(design).discrete)
+    model = loop_model(build_cell(design), synthesize(design).discrete)
     specs = run_specs(build_plan(design), [6], 1)
     cells = {}
     for engine in ("compiled", "numpy"):

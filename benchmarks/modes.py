@@ -27,7 +27,9 @@ def main() -> None:
 
     from hexalign import load_design
     from hexalign.certification import MultibodyCell, delay_margin
-    from hexalign.design.cell import build_cell, build_plan
+    from hexalign.design.cell import build_cell
+    from hexalign.verify.model import loop_model  # noqa: PLC0415
+    from hexalign.plan import build_plan
     from hexalign.models.sensors import SensorSpec
     from hexalign.modes import mode_study, mode_twin
     from hexalign.position import discrete_controller
@@ -69,7 +71,7 @@ def main() -> None:
     timed = ["| mode | delay compensation | protective stop | suppression (%, Fx Fy Fz Mx My Mz) | wall s |",
              "|---|---|---|---|---|"]
     for mode, comp in combos:
-        model = dataclasses.replace(build_cell(mode_twin(design, mode, comp)).loop_model(controller),
+        model = dataclasses.replace(loop_model(build_cell(mode_twin(design, mode, comp)), controller),
                                     bushing_sensor=SensorSpec(delay_samples=args.delay))
         start = time.perf_counter()
         adm, none = simulate(model, specs)
@@ -99,7 +101,7 @@ def main() -> None:
                         break
                     reach_e = e
                 ends.append(horizon + sign * reach_e)
-            model = dataclasses.replace(build_cell(mode_twin(design, mode, "wrench-prediction")).loop_model(controller),
+            model = dataclasses.replace(loop_model(build_cell(mode_twin(design, mode, "wrench-prediction")), controller),
                                         prediction_horizon=horizon)
             by = {r.label: r for r in simulate(model, cost_specs, engine="numpy")}
             sups = [suppression(mean_abs_internal(by[f"c{c}/adm/s{s}"]), mean_abs_internal(by[f"c{c}/none/s{s}"]))

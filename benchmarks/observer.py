@@ -26,7 +26,9 @@ from hexalign.models.pose_dynamics import PlatformInverseDynamics
 from record import machine, median_time, record
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import simulate
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
+from hexalign.verify.model import loop_model
 
 
 def main() -> None:
@@ -37,7 +39,7 @@ def main() -> None:
     args = parser.parse_args()
     design = load_design()
     controller = synthesize(design).discrete
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     n = int(round(args.seconds / model.period)) + 1
     base = run_specs(build_plan(design), [6], 1)[0]
     cut = dataclasses.replace(base, workpiece_path=base.workpiece_path[:n], asynchrony=base.asynchrony[:n], drift=None)

@@ -31,7 +31,9 @@ def main() -> None:
     import hexalign  # noqa: PLC0415
     from hexalign.design.spec import SensorsSpec  # noqa: PLC0415
     from hexalign.extensions import _observer_entries  # noqa: PLC0415
-    from hexalign.design.cell import build_cell, build_plan  # noqa: PLC0415
+    from hexalign.design.cell import build_cell  # noqa: PLC0415
+    from hexalign.verify.model import loop_model  # noqa: PLC0415
+    from hexalign.plan import build_plan  # noqa: PLC0415
     from hexalign.models.sensors import SensorSpec  # noqa: PLC0415
     from hexalign.verify.campaign import run_specs  # noqa: PLC0415
     from hexalign.verify.loop import simulate  # noqa: PLC0415
@@ -60,7 +62,7 @@ def main() -> None:
             legs = dataclasses.replace(specs[0], label="legs", force_source="legs",
                                        sensor_noise=ad.leg_force_noise_fraction, sensor_seed=ad.leg_force_noise_seed)
             bushing = dataclasses.replace(specs[0], force_source="bushing")
-            recs = simulate(build_cell(variant).loop_model(controller), [legs, bushing, specs[1]], "multibody")
+            recs = simulate(loop_model(build_cell(variant), controller), [legs, bushing, specs[1]], "multibody")
             entry = _observer_entries(*recs, variant.simulation.control_period)
             band, sup = entry["tracking_error_band_percent"], entry["suppression_legs_percent"]
             ref = entry["suppression_bushing_percent"]

@@ -26,7 +26,9 @@ from record import machine, record
 def _run(args: tuple[float, int]) -> tuple[float, int, str, float]:
     warnings.simplefilter("ignore")
     import hexalign  # noqa: PLC0415
-    from hexalign.design.cell import build_cell, build_plan  # noqa: PLC0415
+    from hexalign.design.cell import build_cell  # noqa: PLC0415
+    from hexalign.verify.model import loop_model  # noqa: PLC0415
+    from hexalign.plan import build_plan  # noqa: PLC0415
     from hexalign.models.errors import HexalignError  # noqa: PLC0415
     from hexalign.verify.campaign import run_specs  # noqa: PLC0415
     from hexalign.verify.loop import simulate  # noqa: PLC0415
@@ -34,7 +36,7 @@ def _run(args: tuple[float, int]) -> tuple[float, int, str, float]:
     stiffness, condition = args
     design = hexalign.load_design()
     design = dataclasses.replace(design, actuator=dataclasses.replace(design.actuator, servo_stiffness=stiffness))
-    model = build_cell(design).loop_model(hexalign.synthesize(design).discrete)
+    model = loop_model(build_cell(design), hexalign.synthesize(design).discrete)
     start = time.perf_counter()
     try:
         simulate(model, run_specs(build_plan(design), [condition], 1, admittance=(True,)), "multibody")

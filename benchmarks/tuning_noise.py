@@ -17,7 +17,8 @@ import numpy as np
 
 import hexalign.synthesis.tuning as tuning
 from hexalign import load_design, synthesize
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.design.spec import BASELINE
 from hexalign.models.actuator import cylinder_physical_discrete
 from hexalign.verify.campaign import disturbance_draw

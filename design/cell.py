@@ -2,32 +2,25 @@
 
 :func:`build_cell` turns the validated design into what the lower layers take: the platforms'
 geometry, the workpiece and base placement, the masses, the admittance gains, the cylinder, the
-bushing, the control period and the home poses (:class:`Cell`); :func:`build_plan` turns its
-conditions, timing, disturbances and specs into the campaign plan of :mod:`hexalign.verify`.
+bushing, the control period and the home poses (:class:`Cell`). It imports nothing above models/:
+the loop model of a cell is :func:`verify.model.loop_model`, its rigid-drive certificate parts
+:func:`synthesis.certificate.cell_loop_parts`, and the campaign plan of a design
+:func:`hexalign.plan.build_plan`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 
-from ..models.actuator import cylinder_transfer_function
 from ..models.dynamics import Masses
-from ..models.geometry import StewartGeometry, WorkpieceGeometry
-from ..models.sensors import SensorError
-from ..synthesis.admittance import AdmittanceGains
-from ..synthesis.certificate import LoopParts, loop_parts
-from ..synthesis.weights import make_weight
-from ..verify.campaign import CampaignPlan, ConditionSpec
-from ..verify.faults import LegJam, SensorFault
-from ..verify.loop import LoopModel
-from ..verify.model import TwoPlatforms
+from ..models.faults import LegJam, SensorFault
+from ..models.gains import AdmittanceGains
+from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
 from .spec import ActuatorSpec, Design, SensorsSpec, platform_geometry, stewart_geometry, workpiece_geometry
 
-__all__ = ["Cell", "build_cell", "build_plan", "weights", "position_problem", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains",
-           "primary_gains"]
+__all__ = ["Cell", "build_cell", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains", "primary_gains"]
 
 
 def masses(design: Design) -> Masses:
@@ -125,63 +118,6 @@ class Cell(TwoPlatforms):
     def secondary_home(self) -> np.ndarray:
         return self.home_poses[1]
 
-    def loop_parts(self, controller: ct.StateSpace, secondary_pose: np.ndarray | None = None,
-                   gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
-        """The compensation loop's parts at a secondary pose (default: home) for the rigid-drive
-        certificates and the tuning surrogate; ``delay`` samples of wrench delay beyond the bushing
-        sensor's own.
-
-        Raises
-        ------
-        SensorError
-            When the bushing sensor has a filter: the rigid-drive loop does not model it (the
-            multibody certificate does).
-        """
-        sensor = self.sensors.bushing
-        if self.shared or (self.wrench_prediction and (sensor.delay_samples or self.prediction_horizon)):
-            what = "shared impedance" if self.shared else "the wrench prediction"
-            raise SensorError(f"{self.source}: {what} is not in the rigid-drive loop model (the secondary's "
-                              "loop alone): certify on the multibody linearisation (hexalign certify, its default "
-                              "fidelity)")
-        if sensor.filter_order:
-            raise SensorError(f"{self.source}: the bushing sensor's filter ({sensor.describe()}) is not in the rigid-drive "
-                              "loop model: certify on the multibody linearisation (hexalign certify, its default "
-                              "fidelity), or set [sensors.bushing] filter_order = 0")
-        pose = self.secondary_home if secondary_pose is None else secondary_pose
-        return loop_parts(self.secondary_geometry, self.actuator, self.bushing_stiffness, self.bushing_damping,
-                          gains if gains is not None else self.gains, controller, self.period, pose,
-                          delay + sensor.delay_samples)
-
-    def loop_model(self, controller: ct.StateSpace) -> LoopModel:
-        """The time-domain loop of Fig. 4 with ``controller`` (discrete, ``dt`` = the control period)."""
-        return LoopModel.build(self.geometry, self.workpiece, controller, self.actuator, self.gains,
-                               self.bushing_stiffness, self.bushing_damping, self.period, self.masses,
-                               self.clearance, self.stroke_overrun, self.multibody_substeps,
-                               self.sensors.bushing, self.sensors.legs, self.faults, self.internal_force_limit,
-                               self.protective_stop_time, self.primary_gains, self.wrench_prediction,
-                               self.prediction_horizon, self.secondary_geometry)
-
-
-def weights(design: Design) -> tuple[ct.TransferFunction, ct.TransferFunction | None, ct.TransferFunction | None]:
-    """W1, W2, W3 of eq. (17) (s in rad/s); W2, W3 None when the design omits them.
-
-    Raises
-    ------
-    WeightError
-        Naming the file and table, when a weight is improper, unstable or has a pole on the axis.
-    """
-    out = []
-    for key in ("W1", "W2", "W3"):
-        spec = getattr(design.weights, key)
-        out.append(None if spec is None else
-                   make_weight(spec.numerator, spec.denominator, f"{design.source}: [weights.{key}]"))
-    return out[0], out[1], out[2]
-
-
-def position_problem(design: Design) -> tuple[ct.TransferFunction, ...]:
-    """The mixed-sensitivity problem ``(G, W1, W2, W3)`` of the per-leg position loop."""
-    return (cylinder_transfer_function(design.actuator), *weights(design))
-
 
 def primary_gains(design: Design) -> AdmittanceGains | None:
     """The primary's admittance on the bushing's axes in shared mode (SI), None in primary-secondary."""
@@ -202,14 +138,3 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 design.simulation.stop_time, primary_gains(design),
                 design.admittance.delay_compensation == "wrench-prediction", design.admittance.prediction_horizon,
                 platform_geometry(design, "secondary")[0])
-
-
-def build_plan(design: Design) -> CampaignPlan:
-    """The campaign plan of ``design``: its conditions, timing, disturbances, force source and specs."""
-    sim, dist, ad = design.simulation, design.disturbances, design.admittance
-    conditions = tuple(ConditionSpec(c.id, c.load, c.mass, c.target.name, np.asarray(c.target.pose))
-                       for c in design.conditions)
-    return CampaignPlan(conditions, np.concatenate([design.workpiece.home_centre, np.zeros(3)]),
-                        sim.control_period, sim.duration, sim.motion_time, dist.asynchrony, dist.drift, dist.step,
-                        design.acceptance, ad.force_source, ad.leg_force_noise_fraction, ad.leg_force_noise_seed,
-                        sim.seeds, sim.fidelity)

@@ -21,7 +21,7 @@ from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context
 from ..models.errors import KinematicsError
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorError, SensorSpec
-from ..verify.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
+from ..models.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
 # the position controller's synthesis routes; the first is the default

@@ -21,11 +21,13 @@ from typing import Any
 import numpy as np
 
 import hexalign
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.verify.blocks import Block
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import simulate
 from hexalign.verify.metrics import mean_abs_internal, suppression
+from hexalign.verify.model import loop_model
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,7 +70,7 @@ def main() -> int:
     design = hexalign.load_design(args.design)
     controller = hexalign.synthesize(design).discrete
     lowpass = ForceLowPass(args.corner_hz, design.simulation.control_period)
-    plain = build_cell(design).loop_model(controller)
+    plain = loop_model(build_cell(design), controller)
     model = dataclasses.replace(plain, drive_blocks=(lowpass,))
     specs = run_specs(build_plan(design), [args.condition], 1)
     if args.samples is not None:

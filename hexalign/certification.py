@@ -40,6 +40,8 @@ from .synthesis.multibody_certificate import (MultibodyLoopParts, SampledLoopFam
 from .verify.files import POSE_AXES, JsonResult, keyed
 from .verify.period import MultibodyLoopMatrix, RigidLoopMatrix
 from .verify.pools import process_pool
+from .verify.model import loop_model
+from .synthesis.certificate import cell_loop_parts
 
 __all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "CertificationError", "COVERS",
            "FIDELITIES"]
@@ -243,7 +245,7 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
                                   RigidDriveCell(design, controller, gains, drive_blocks))
     cell = build_cell(design, gains)
     gains = cell.gains
-    parts = cell.loop_parts(controller)
+    parts = cell_loop_parts(cell, controller)
     nominal = certify_loop(parts, 0.0, steps=10)
     robust = certify_loop(parts, drift, steps=10)
     passivity = certify_passivity(gains, drift)
@@ -251,7 +253,7 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
     failed_at = ""
     for name, target in design.targets.items():
         for k, pose in enumerate(secondary_poses_along(cell.workpiece, target.pose, along)):
-            cert = certify_loop(cell.loop_parts(controller, pose), drift, grid=1)
+            cert = certify_loop(cell_loop_parts(cell, controller, pose), drift, grid=1)
             verdicts.append(PoseVerdict(name, k, np.asarray(pose), cert.certified, cert.decay_rate, cert.reason,
                                         verdict=cert.verdict))
             if not cert.certified and not failed_at:
@@ -387,7 +389,7 @@ class RigidDriveCell:
     def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None,
                  drive_blocks: tuple = ()) -> None:
         self.cell = build_cell(design, gains)
-        self.model = self.cell.loop_model(controller)
+        self.model = loop_model(self.cell, controller)
         self.masses = loads_used(design)
         self.drive_blocks = tuple(drive_blocks)
         self._families: dict[bytes, SampledLoopFamily] = {}

@@ -406,13 +406,15 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
     if args.workers is not None and args.workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {args.workers}")
     if args.monte_carlo is not None:
-        from .design.cell import build_cell, build_plan  # noqa: PLC0415
+        from .design.cell import build_cell  # noqa: PLC0415
+        from .plan import build_plan  # noqa: PLC0415
         from .outputs import prepare_output_dir  # noqa: PLC0415
         from .position import synthesize  # noqa: PLC0415
+        from .verify.model import loop_model  # noqa: PLC0415
         from .verify.montecarlo import run_monte_carlo  # noqa: PLC0415
 
         prepare_output_dir(args.out)
-        model = build_cell(design).loop_model(synthesize(design).discrete)
+        model = loop_model(build_cell(design), synthesize(design).discrete)
         out = run_monte_carlo(build_plan(design), model, args.monte_carlo, args.out, ids, args.processes,
                               args.workers, args.scheduler, None if args.json else stderr_progress,
                               design=design, overwrite=args.overwrite)

@@ -12,7 +12,8 @@ import numpy as np
 
 from .design.spec import Design
 from .tuning import TuneResult, tune
-from .design.cell import admittance_gains, build_cell, build_plan
+from .design.cell import admittance_gains, build_cell
+from .plan import build_plan
 from .models.dynamics import STANDARD_GRAVITY
 from .synthesis.admittance import AdmittanceGains
 from .synthesis.certificate import max_certified_delay, max_stable_delay
@@ -21,6 +22,8 @@ from .verify.loop import RunRecord, simulate
 from .verify.pools import process_pool
 from .outputs import pose_keyed
 from .verify.metrics import COMPONENTS, final_pose_error, mean_abs_internal, suppression, tracking_error
+from .verify.model import loop_model
+from .synthesis.certificate import cell_loop_parts
 
 __all__ = ["observer_study", "delay_study", "run_extensions"]
 
@@ -55,7 +58,7 @@ def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple
     legs = dataclasses.replace(specs[0], label="legs", force_source="legs", sensor_noise=noise,
                                sensor_seed=ad.leg_force_noise_seed)
     bushing = dataclasses.replace(specs[0], force_source="bushing")
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     start = time.perf_counter()
     rec_legs, rec_bushing, rec_none = simulate(model, [legs, bushing, specs[1]])
     wall = time.perf_counter() - start
@@ -83,7 +86,7 @@ def _robust_delay(args: tuple[Any, ...]) -> dict[str, Any]:
     import control as ct  # noqa: PLC0415
 
     # python-control systems do not pickle: the worker rebuilds the controller from its matrices
-    parts = cell.loop_parts(ct.ss(*matrices, dt), gains=gains)
+    parts = cell_loop_parts(cell, ct.ss(*matrices, dt), gains=gains)
     start = time.perf_counter()
     found, first = max_certified_delay(parts, drift, limit)
     return {"robust_samples": found, "stable_samples": max_stable_delay(parts, drift, limit),

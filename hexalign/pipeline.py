@@ -26,7 +26,9 @@ from .design.spec import Design
 from .extensions import run_extensions
 from .modes import mode_study
 from .models.actuator import identify_actuator, step_response
-from .design.cell import build_cell, build_plan, position_problem
+from .design.cell import build_cell
+from .plan import build_plan
+from .problem import position_problem
 from .models.errors import HexalignError
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
@@ -43,6 +45,7 @@ from .simulation import campaign as run_campaign
 from .verify.campaign import run_specs
 from .verify.loop import simulate
 from .verify.trajectory import rest_to_rest
+from .verify.model import loop_model
 
 __all__ = ["kinematic_study", "actuator_identification", "reproduce", "ReproduceError", "ReproduceResult", "package_versions"]
 
@@ -184,7 +187,7 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
     fig7 = [dataclasses.replace(plain, label="fig7/no step", asynchrony=plain.asynchrony * 0),
             dataclasses.replace(stepped, label="fig7/step", asynchrony=stepped.asynchrony * 0)]
     fig8 = run_specs(plan, [cond], 1)
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     records = simulate(model, fig7 + fig8)
     on_multibody = {r.label: r for r in simulate(model, fig8, "multibody")}
     by = {r.label: r for r in records}

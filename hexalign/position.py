@@ -14,7 +14,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .design.cell import position_problem
+from .problem import position_problem
 from .design.spec import Design
 from .synthesis.hinf import HinfError, HinfResult, closed_loop, hinf_norm, mixed_sensitivity
 from .synthesis.plant import mixed_sensitivity_plant

@@ -24,6 +24,7 @@ from .verify.files import WRENCH_AXES
 from .design.spec import Design
 from .models.errors import HexalignError
 from .synthesis.tuning import AXES, TUNED_GAIN_RTOL
+from .synthesis.certificate import cell_loop_parts
 
 __all__ = ["TOLERANCES", "key_numbers", "compare", "Moved", "load_baseline", "write_baseline", "RegressionError"]
 
@@ -69,7 +70,7 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
     if position.cross_check is not None:
         out["gamma/riccati"] = position.cross_check.gamma_opt
     controller = position.discrete
-    parts = build_cell(design).loop_parts(controller)
+    parts = cell_loop_parts(build_cell(design), controller)
     for kind, drift in (("nominal", 0.0), ("robust", design.disturbances.drift.fraction)):
         cert = certify(parts, drift, grid=1)
         out[f"decay_rate/{kind}"] = cert.decay_rate if cert.certified else float("nan")

@@ -10,7 +10,8 @@ from typing import Any, Callable
 import control as ct
 import numpy as np
 
-from .design.cell import build_cell, build_plan
+from .design.cell import build_cell
+from .plan import build_plan
 from .design.spec import Design
 from .position import discrete_controller
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
@@ -18,6 +19,7 @@ from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, 
 from .verify.files import WRENCH_AXES, JsonResult, keyed
 from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
+from .verify.model import loop_model
 
 __all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
 
@@ -95,7 +97,7 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
-    model = build_cell(design).loop_model(discrete_controller(design, controller))
+    model = loop_model(build_cell(design), discrete_controller(design, controller))
     plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
     specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
@@ -124,5 +126,5 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
     """
     if workers < 1:
         raise CampaignError(f"workers must be >= 1, got {workers}")
-    model = build_cell(design).loop_model(discrete_controller(design, controller))
+    model = loop_model(build_cell(design), discrete_controller(design, controller))
     return run_campaign(model, build_plan(design), conditions, seeds, workers, fidelity, progress=progress)

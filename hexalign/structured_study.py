@@ -9,7 +9,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .design.cell import position_problem
+from .problem import position_problem
 from .design.spec import Design
 from .position import SynthesisResult
 from .synthesis.plant import mixed_sensitivity_plant

@@ -27,9 +27,11 @@ from .certification import CertificationResult, certify
 from .position import discrete_controller
 from .simulation import campaign as run_campaign
 from .synthesis.tuning import AXES, TuningError, TuningResult, axis_loops, tune_gains
-from .design.cell import admittance_gains, build_cell, build_plan
+from .design.cell import admittance_gains, build_cell
+from .plan import build_plan
 from .verify.campaign import CampaignSummary, disturbance_draw
 from .verify.files import JsonResult, atomic_write_text, keyed
+from .synthesis.certificate import cell_loop_parts
 
 __all__ = ["tune", "TuneResult", "tuned_design_text", "with_gains", "file_units"]
 
@@ -223,7 +225,7 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
     certs = certify(tuned, controller, max_drift=False, delay=delay_limit > 0, delay_limit=delay_limit)
     if min_delay > 0:
         say(f"delay certificates of the tuned gains (robust, 1 .. {min_delay} samples)")
-    parts = build_cell(tuned).loop_parts(controller)
+    parts = cell_loop_parts(build_cell(tuned), controller)
     certified_delay, delay_cert = (max_certified_delay(parts, design.disturbances.drift.fraction, limit=min_delay)
                                    if min_delay > 0 else (0, None))
     say("validation: the nine conditions on the nonlinear loop with the tuned gains")

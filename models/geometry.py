@@ -14,7 +14,7 @@ import numpy as np
 
 from .fingerprint import fingerprint
 
-__all__ = [
+__all__ = ["TwoPlatforms", 
     "cross",
     "StewartGeometry",
     "WorkpieceGeometry",
@@ -289,3 +289,27 @@ class WorkpieceGeometry:
         t_att_inv = np.eye(4)
         t_att_inv[:3, 3] = -self.primary_attachment
         return transform_to_pose(t_base @ pose_to_transform(primary_pose) @ t_att_inv)
+
+
+class TwoPlatforms:
+    """What the cell (:class:`hexalign.design.cell.Cell`) and the loop model share about the two
+    platforms: each one's geometry (``secondary_geometry`` None: the primary's) and whether both comply
+    (``primary_gains`` set: shared impedance). A base of frozen dataclasses that have those fields."""
+
+    geometry: StewartGeometry
+    secondary_geometry: StewartGeometry | None
+    primary_gains: Any
+
+    def __post_init__(self) -> None:
+        if self.secondary_geometry is None:
+            object.__setattr__(self, "secondary_geometry", self.geometry)
+
+    @property
+    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
+        """The primary's and the secondary's geometry."""
+        return self.geometry, self.secondary_geometry
+
+    @property
+    def shared(self) -> bool:
+        """Whether both platforms comply (shared impedance)."""
+        return self.primary_gains is not None

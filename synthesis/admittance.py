@@ -9,59 +9,15 @@ held constant over each period (zero-order hold). The loop's admittance block
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import control as ct
 import numpy as np
 
-from ..models.errors import HexalignError
+from ..models.gains import AdmittanceError, AdmittanceGains
 
 __all__ = ["AdmittanceError", "AdmittanceGains", "admittance_axes_ss", "admittance_ss", "admittance_axes_discrete",
            "admittance_discrete"]
-
-
-class AdmittanceError(HexalignError):
-    """Admittance gains that cannot be used."""
-
-
-def _vec6(name: str, value: Any) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape == ():
-        arr = np.full(6, float(arr))
-    if arr.shape != (6,):
-        raise AdmittanceError(f"admittance {name} must have 6 diagonal entries (x, y, z, phi, theta, "
-                              f"psi), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise AdmittanceError(f"admittance {name} must be finite, got {arr.tolist()}")
-    return arr
-
-
-@dataclass(frozen=True)
-class AdmittanceGains:
-    """Diagonals (6,) of M (> 0), D (>= 0) and K (>= 0), SI units."""
-
-    mass: np.ndarray
-    damping: np.ndarray
-    stiffness: np.ndarray
-
-    def __post_init__(self) -> None:
-        mass = _vec6("mass", self.mass)
-        damping = _vec6("damping", self.damping)
-        stiffness = _vec6("stiffness", self.stiffness)
-        if np.any(mass <= 0):
-            raise AdmittanceError(f"admittance mass must be > 0 on every axis, got {mass.tolist()}")
-        if np.any(damping < 0):
-            raise AdmittanceError(f"admittance damping must be >= 0 on every axis, got {damping.tolist()}")
-        if np.any(stiffness < 0):
-            raise AdmittanceError(f"admittance stiffness must be >= 0 on every axis, got {stiffness.tolist()}")
-        for name, arr in (("mass", mass), ("damping", damping), ("stiffness", stiffness)):
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-
-    def scaled(self, mass: float = 1.0, damping: float = 1.0, stiffness: float = 1.0) -> "AdmittanceGains":
-        """The gains with M, D, K multiplied by the given factors (parameter drift)."""
-        return AdmittanceGains(self.mass * mass, self.damping * damping, self.stiffness * stiffness)
 
 
 def admittance_axes_ss(mass: Any, damping: Any, stiffness: Any) -> ct.StateSpace:

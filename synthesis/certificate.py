@@ -54,12 +54,13 @@ from scipy.sparse.csgraph import connected_components
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.actuator import cylinder_physical_discrete
 from ..models.kinematics import pose_jacobian
+from ..models.sensors import SensorError
 from .sdp import lyapunov_lmi, solve_clarabel
 from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
                            bushing_map, sampled_loop)
 
-__all__ = ["LoopParts", "vertex_loops", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
+__all__ = ["LoopParts", "cell_loop_parts", "vertex_loops", "compensation_blocks", "compensation_loop", "bushing_map", "Certificate", "certify",
            "max_certified_drift", "bisect_drift", "max_certified_delay", "max_stable_delay", "blend_from_home", "lyapunov_margins", "certify_passivity", "loop_parts",
            "spectral_radius", "VERDICTS", "verdict_of", "combined_verdict"]
 
@@ -117,6 +118,34 @@ def loop_parts(geometry: StewartGeometry, actuator: Any, bushing_stiffness: np.n
         cylinder=cylinder_physical_discrete(actuator, period),
         leg_jacobian=pose_jacobian(geometry, secondary_pose), bushing_map=bushing_map(secondary_pose),
         bushing_stiffness=np.asarray(bushing_stiffness), bushing_damping=np.asarray(bushing_damping), delay=delay)
+
+
+def cell_loop_parts(cell: Any, controller: ct.StateSpace, secondary_pose: np.ndarray | None = None,
+                    gains: AdmittanceGains | None = None, delay: int = 0) -> LoopParts:
+    """The compensation loop's parts of a cell (:class:`hexalign.design.cell.Cell`) at a secondary pose
+    (default: home) for the rigid-drive LMI certificates and the tuning surrogate; ``delay`` samples of
+    wrench delay beyond the bushing sensor's own.
+
+    Raises
+    ------
+    SensorError
+        When the bushing sensor has a filter, or the cell is in shared impedance or predicts the wrench
+        over a delay: the secondary's loop alone does not model them (the multibody certificate does,
+        and the rigid-drive certificate of the period map).
+    """
+    sensor = cell.sensors.bushing
+    if cell.shared or (cell.wrench_prediction and (sensor.delay_samples or cell.prediction_horizon)):
+        what = "shared impedance" if cell.shared else "the wrench prediction"
+        raise SensorError(f"{cell.source}: {what} is not in the rigid-drive LMI loop model (the secondary's loop "
+                          "alone): certify with hexalign certify (either fidelity: the period map wires it)")
+    if sensor.filter_order:
+        raise SensorError(f"{cell.source}: the bushing sensor's filter ({sensor.describe()}) is not in the rigid-drive "
+                          "loop model: certify on the multibody linearisation (hexalign certify, its default "
+                          "fidelity), or set [sensors.bushing] filter_order = 0")
+    pose = cell.secondary_home if secondary_pose is None else secondary_pose
+    return loop_parts(cell.secondary_geometry, cell.actuator, cell.bushing_stiffness, cell.bushing_damping,
+                      gains if gains is not None else cell.gains, controller, cell.period, pose,
+                      delay + sensor.delay_samples)
 
 
 def blend_from_home(workpiece: WorkpieceGeometry, target_pose: np.ndarray, samples: int) -> np.ndarray:

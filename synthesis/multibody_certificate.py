@@ -43,6 +43,7 @@ from ..models.linear_assembly import AssemblyLinearisation
 from ..models.observer import LinearObserver
 from ..models.sensors import SensorSpec, filter_bank
 from .admittance import AdmittanceGains
+from ..models.gains import drifted_gains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, PrimaryCompliance, WrenchDelay
 
@@ -169,16 +170,6 @@ def _source(plant: AssemblyLinearisation, legs: bool) -> np.ndarray:
 def _pad(rows: np.ndarray, width: int) -> np.ndarray:
     """Rows over the plant's 48 states widened with zeros to ``width`` columns."""
     return np.hstack([rows, np.zeros((rows.shape[0], width - rows.shape[1]))])
-
-
-def drifted_gains(reference: AdmittanceGains, drifted: AdmittanceGains, other: AdmittanceGains) -> AdmittanceGains:
-    """``other`` scaled, axis by axis, by the factors that turn ``reference`` into ``drifted`` (the
-    primary's gains follow the secondary's drift in shared mode)."""
-    def ratio(new: np.ndarray, old: np.ndarray) -> np.ndarray:
-        return np.divide(new, old, out=np.ones_like(new), where=old != 0)
-    return AdmittanceGains(other.mass * ratio(drifted.mass, reference.mass),
-                           other.damping * ratio(drifted.damping, reference.damping),
-                           other.stiffness * ratio(drifted.stiffness, reference.stiffness))
 
 
 @dataclass(frozen=True)

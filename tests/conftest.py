@@ -54,6 +54,6 @@ def cell(design):
 
 @pytest.fixture(scope="session")
 def plan(design):
-    from hexalign.design.cell import build_plan  # noqa: PLC0415
+    from hexalign.plan import build_plan  # noqa: PLC0415
 
     return build_plan(design)

@@ -10,12 +10,13 @@ reference this one is tested against (tests/verify/test_compiled_loop.py).
 
 What it covers, and what it leaves to the reference (:func:`compiled_refusal` says why). A run takes
 this path when its model and spec have nothing the chain does not model: the rigid-drive or multibody
-plant, the bushing as the force source, a bushing channel without a filter (a delay is modelled), no
-injected faults, ``stroke_overrun = "end-stop"``; both admittance modes and the wrench prediction. Each
+plant, the bushing as the force source, a bushing channel without a filter (a delay is modelled),
+``stroke_overrun = "end-stop"``; both admittance modes, the wrench prediction, the channel's injected
+faults (one at a time) with the monitor that holds the compensation, and jammed drives. Each
 platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
 so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
-missed its tolerance or left its assembly mode, whose state is not finite, whose protective stop
-would have tripped, or whose fault monitor would have judged its reading frozen, is run again by
+missed its tolerance or left its assembly mode, whose state is not finite, or whose protective stop
+would have tripped (it moves the plans' time, which the chain takes as inputs), is run again by
 the reference loop (which stops, reports or reacts as it always does). So every record is the one the
 reference would have made, to round-off.
 """
@@ -40,7 +41,8 @@ from .endstops import END_STOP, EndStopLog
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from ..models.symbolic_kinematics import FK_TOLERANCE
-from .blocks import EventFlags, MultibodyPlantBlock, RigidDrivePlantBlock, coefficients_of_gains
+from .blocks import ChannelMonitorBlock, MultibodyPlantBlock, RigidDrivePlantBlock, coefficients_of_gains
+from .faults import FROZEN_SAMPLES, SensorFault, fault_entry, jammed_drives
 from .period import LoopDefinition, loop_map
 from .wire import PeriodMap
 from .reduced_plant import static_servo_forces
@@ -71,8 +73,9 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
         return "the loop model has no servo or masses for the multibody plant"
     if model.stroke_overrun != END_STOP:
         return f"stroke_overrun = {model.stroke_overrun!r} (the chain models 'end-stop')"
-    if model.faults:
-        return "injected faults (the fault monitor runs in the numpy loop)"
+    sensor_faults = sorted((f for f in model.faults if isinstance(f, SensorFault)), key=lambda f: f.start)
+    if any(b.start < a.start + a.duration for a, b in zip(sensor_faults, sensor_faults[1:])):
+        return "sensor faults whose windows overlap (the chain injects one at a time)"
     if model.bushing_sensor.filter_order:
         return "a filtered bushing channel (the filter runs in the numpy loop)"
     if any(r.force_source != "bushing" and r.admittance for r in runs):
@@ -81,8 +84,8 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
 
 
 _EXPOSED = ["plant.workpiece", "controllers.err", "plant.f_mea", "synced.f_in", "admittance.position", "plant.force",
-            "plant.p2", "commands.cmd_raw", "plant.held", "plant.residual", "plant.same_mode", "events.frozen",
-            "events.trip"]
+            "plant.p2", "commands.cmd_raw", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
+            "monitor.finite", "monitor.trip"]
 """The chain's outputs per period, as ``block.port`` of the period map."""
 
 _PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": MultibodyPlantBlock}
@@ -106,8 +109,8 @@ def period_map(model: LoopModel, fidelity: str) -> PeriodMap:
     only when the step is written)."""
     key = chain_key(model, fidelity)
     if key not in _MAPS:
-        events = EventFlags(model.bushing_sensor.delay_samples, model.period, model.internal_force_limit)
-        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model), definition(model), events)
+        monitor = ChannelMonitorBlock(model.period, model.internal_force_limit)
+        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model), definition(model), monitor)
     return _MAPS[key]
 
 
@@ -119,9 +122,10 @@ def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
                                                 _CSE if sym is ca.SX else {}, sym)
 
 
-INPUT_FIELDS = frozenset({"gains"})
+INPUT_FIELDS = frozenset({"gains", "faults"})
 """The :class:`LoopModel` fields the chain reads as inputs, not as code (the admittance blocks of the
-drift schedule are built from ``gains`` for every run): the only fields left out of its key."""
+drift schedule are built from ``gains`` for every run; the faults' effect at each sample is a table of
+inputs): the only fields left out of its key."""
 
 
 def chain_key(model: LoopModel, fidelity: str) -> str:
@@ -194,6 +198,22 @@ def _build_chain(model: LoopModel, fidelity: str, key: str) -> ChainedFunction:
     return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity))
 
 
+def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[dict[str, Any]]:
+    """The monitor's detections (as :class:`verify.faults.ChannelMonitor` records them) from the
+    per-sample validity (N,) and finiteness (N,) of the reading."""
+    events: list[dict[str, Any]] = []
+    before = True
+    for k, ok in enumerate(valid):
+        if before and not ok:
+            what = "non-finite reading (dropout)" if not finite[k] else f"frozen reading ({FROZEN_SAMPLES} equal samples)"
+            events.append({"detected": what, "detected_at_s": k * period, "cleared_at_s": None,
+                           "reaction": "admittance compensation held"})
+        elif ok and not before:
+            events[-1]["cleared_at_s"] = k * period
+        before = bool(ok)
+    return events
+
+
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
                       threads: int = 1, started: float | None = None,
                       fidelity: str = "rigid-drive", machine: str = "compiled") -> tuple[list[Any], list[int]]:
@@ -238,6 +258,17 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         load = np.array([[r.load_mass] for r in runs])
         plant0 = {"plant.x": np.concatenate([plan["p1"], plan["p2"], np.zeros((nr, 12))], axis=1),
                   "plant.ff": static_servo_forces(model, plan["p1"], plan["p2"], load[:, 0]), "plant.load": load}
+    # what the faults do at each sample (the same for every run: the design's [[faults]])
+    time = np.arange(n) * model.period
+    dropout, stuck, free = np.zeros(n), np.zeros(n), np.ones((n, 12))
+    for k, t in enumerate(time):
+        for i, fault in enumerate(model.faults):
+            if isinstance(fault, SensorFault) and fault.active(t):
+                dropout[k], stuck[k] = (1.0, stuck[k]) if fault.kind == "force_sensor_dropout" else (dropout[k], i + 1.0)
+        jammed = jammed_drives(model.faults, t)
+        if jammed is not None:
+            free[k, jammed] = 0.0
+    judged = (np.arange(n) > model.bushing_sensor.delay_samples).astype(float)
     state0 = np.zeros((nr, chain.state_size))
     for name, value in plant0.items():
         state0[:, pmap.layout[name]] = value
@@ -257,6 +288,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             if run.leg_step is not None:
                 seq[i, :, at["leg_step"]] = run.leg_step
             seq[i, 0, at["first"]] = 1.0
+            seq[i, :, at["dropout"]], seq[i, :, at["stuck"]] = dropout[:, None], stuck[:, None]
+            seq[i, :, at["free"]], seq[i, :, at["judged"]] = free, judged[:, None]
             seq[i, :, at["on"]] = float(run.admittance)
             steps, table, primary = tables[r]          # each period's block: the schedule's factors there
             which = np.searchsorted(steps, np.arange(n), side="right") - 1
@@ -276,11 +309,10 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
     records, redo = [None] * nr, []
-    time = np.arange(n) * model.period
+    injected = [fault_entry(f) for f in model.faults]
     for r, run in enumerate(runs):
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
               and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
-              and not np.any(out["frozen"][r] > 0.5)
               and not np.any(out["trip"][r] > 0.5))
         if not ok:
             redo.append(r)
@@ -293,7 +325,9 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
             {"batch": nr, "fidelity": fidelity, "engine": machine, "stroke_events": log.periods(0),
              "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
-             "faults_injected": [], "faults_detected": [], "protective_stop": None,
+             "faults_injected": injected,
+             "faults_detected": _detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period),
+             "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},
             None, None, out["p2"][r].copy())

@@ -22,71 +22,28 @@ and the run goes on; each detection is reported with when it started and cleared
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 
 import numpy as np
 
-__all__ = ["FAULT_KINDS", "SENSOR_FAULT_KINDS", "FROZEN_SAMPLES", "MOTION_RESOLUTION", "SensorFault", "LegJam",
-           "jammed_drives", "inject", "ChannelMonitor"]
+from ..models.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
 
-SENSOR_FAULT_KINDS = ("force_sensor_dropout", "force_sensor_stuck")
-FAULT_KINDS = SENSOR_FAULT_KINDS + ("leg_jam",)
+__all__ = ["FAULT_KINDS", "SENSOR_FAULT_KINDS", "FROZEN_SAMPLES", "MOTION_RESOLUTION", "SensorFault", "LegJam",
+           "jammed_drives", "inject", "ChannelMonitor", "fault_entry"]
+
 FROZEN_SAMPLES = 5
 # least change per sample (m of a leg command, m or rad of the compensation) that counts as motion:
 # a nanometre, far below any drive's resolution and far above a settled loop's rounding
 MOTION_RESOLUTION = 1e-9
 
 
-class _Timed:
-    """What every fault shares: it acts from ``start`` s for ``duration`` s (inf: for ever)."""
-
-    start: float
-    duration: float
-
-    def _check_window(self) -> None:
-        if not (self.start >= 0 and self.duration > 0):
-            raise ValueError(f"a fault needs start >= 0 s and duration > 0 s, got {self.start}, {self.duration}")
-
-    def active(self, t: float) -> bool:
-        return self.start <= t < self.start + self.duration
-
-
-@dataclass(frozen=True)
-class SensorFault(_Timed):
-    """One injected fault of the bushing channel: ``kind`` of :data:`SENSOR_FAULT_KINDS`, ``start`` and
-    ``duration`` in s."""
-
-    kind: str
-    start: float
-    duration: float
-
-    def __post_init__(self) -> None:
-        if self.kind not in SENSOR_FAULT_KINDS:
-            raise ValueError(f"sensor fault kind must be one of {SENSOR_FAULT_KINDS}, got {self.kind!r}")
-        self._check_window()
-
-
-@dataclass(frozen=True)
-class LegJam(_Timed):
-    """A cylinder whose drive stops moving at ``start`` s (for ``duration`` s; inf: for ever):
-    ``platform`` ``"primary"`` or ``"secondary"``, ``leg`` 1-6."""
-
-    start: float
-    platform: str
-    leg: int
-    duration: float = float("inf")
-    kind: str = "leg_jam"
-
-    def __post_init__(self) -> None:
-        if self.platform not in ("primary", "secondary") or not 1 <= self.leg <= 6:
-            raise ValueError(f"a leg jam needs platform 'primary' or 'secondary' and leg 1-6, got "
-                             f"{self.platform!r}, {self.leg}")
-        self._check_window()
-
-    @property
-    def drive(self) -> int:
-        """Index among the 12 drives (primary 0-5, secondary 6-11)."""
-        return self.leg - 1 + (6 if self.platform == "secondary" else 0)
+def fault_entry(fault: SensorFault | LegJam) -> dict[str, object]:
+    """An injected fault as JSON-safe data (times in s; a permanent fault's duration None)."""
+    units = {"start": "start_s", "duration": "duration_s"}
+    entry = {units.get(k, k): v for k, v in dataclasses.asdict(fault).items()}
+    if entry.get("duration_s") == float("inf"):
+        entry["duration_s"] = None
+    return entry
 
 
 def jammed_drives(faults: tuple[object, ...], t: float) -> np.ndarray | None:

@@ -51,7 +51,7 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
-from .faults import MOTION_RESOLUTION, ChannelMonitor, inject, jammed_drives
+from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
@@ -77,15 +77,6 @@ def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t
         if policy == "stop":
             raise LoopError(message)
         events[r].append(message)
-
-
-def _fault_entry(fault: object) -> dict[str, Any]:
-    """An injected fault as JSON-safe data (times in s; a permanent fault's duration None)."""
-    units = {"start": "start_s", "duration": "duration_s"}
-    entry = {units.get(k, k): v for k, v in dataclasses.asdict(fault).items()}
-    if entry.get("duration_s") == float("inf"):
-        entry["duration_s"] = None
-    return entry
 
 
 def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: AdmittanceBank,
@@ -211,12 +202,12 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         return _noted(_simulate_reference(model, runs, fidelity), f"no C compiler: {exc}")
     if redo and own_blocks:
         raise LoopError(f"run '{runs[redo[0]].label}' meets an event the period map does not model (an FK miss, a "
-                        "frozen reading, a protective stop's trip, a state that is not finite), which the numpy "
+                        "protective stop's trip, a state that is not finite), which the numpy "
                         f"loop would take over, but it cannot run the loop's own blocks ({', '.join(own_blocks)})")
     if redo:
         again = _noted(_simulate_reference(model, [runs[i] for i in redo], fidelity),
-                       "an event the chain does not model (an FK miss, a frozen reading, a protective stop's "
-                       "trip, a state that is not finite): the numpy loop redid the run")
+                       "an event the chain does not model (an FK miss, a protective stop's trip, a state that is "
+                       "not finite): the numpy loop redid the run")
         for i, rec in zip(redo, again):
             records[i] = rec
     return records
@@ -411,7 +402,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
                        "first_stroke_event": events[r][0] if events[r] else "",
                        "end_stops": end_stops.entries(r) if end_stops is not None else [],
                        "force_source": run.force_source if r in observers else "bushing",
-                       "faults_injected": [_fault_entry(f) for f in model.faults],
+                       "faults_injected": [fault_entry(f) for f in model.faults],
                        "faults_detected": monitor.events[r],
                        "protective_stop": clock.stops[r], "internal_force_peak_N": float(peak[r]),
                        "internal_force_limit_N": model.internal_force_limit},

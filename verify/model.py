@@ -10,37 +10,13 @@ import numpy as np
 
 from ..models.actuator import cylinder_physical_discrete
 from ..models.dynamics import Masses
-from ..models.geometry import StewartGeometry, WorkpieceGeometry
+from ..models.gains import AdmittanceGains
+from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
 from ..models.sensors import SensorSpec
-from ..synthesis.admittance import AdmittanceGains
 from .disturbance import DriftSchedule
 from .faults import LegJam, SensorFault
 
-__all__ = ["LoopModel", "RunSpec", "TwoPlatforms"]
-
-
-class TwoPlatforms:
-    """What the cell (:class:`hexalign.design.cell.Cell`) and the loop model share about the two
-    platforms: each one's geometry (``secondary_geometry`` None: the primary's) and whether both comply
-    (``primary_gains`` set: shared impedance). A base of frozen dataclasses that have those fields."""
-
-    geometry: StewartGeometry
-    secondary_geometry: StewartGeometry | None
-    primary_gains: AdmittanceGains | None
-
-    def __post_init__(self) -> None:
-        if self.secondary_geometry is None:
-            object.__setattr__(self, "secondary_geometry", self.geometry)
-
-    @property
-    def geometries(self) -> tuple[StewartGeometry, StewartGeometry]:
-        """The primary's and the secondary's geometry."""
-        return self.geometry, self.secondary_geometry
-
-    @property
-    def shared(self) -> bool:
-        """Whether both platforms comply (shared impedance)."""
-        return self.primary_gains is not None
+__all__ = ["LoopModel", "RunSpec", "TwoPlatforms", "loop_model"]
 
 
 @dataclass(frozen=True)
@@ -132,3 +108,14 @@ class RunSpec:
     force_source: str = "bushing"
     sensor_noise: float = 0.0
     sensor_seed: int = 0
+
+
+def loop_model(cell: Any, controller: Any) -> LoopModel:
+    """The time-domain loop of Fig. 4 of a cell (:class:`hexalign.design.cell.Cell`) with ``controller``
+    (discrete, ``dt`` = the control period)."""
+    return LoopModel.build(cell.geometry, cell.workpiece, controller, cell.actuator, cell.gains,
+                           cell.bushing_stiffness, cell.bushing_damping, cell.period, cell.masses,
+                           cell.clearance, cell.stroke_overrun, cell.multibody_substeps,
+                           cell.sensors.bushing, cell.sensors.legs, cell.faults, cell.internal_force_limit,
+                           cell.protective_stop_time, cell.primary_gains, cell.wrench_prediction,
+                           cell.prediction_horizon, cell.secondary_geometry)

@@ -4,7 +4,7 @@
 control period (:class:`verify.wire.PeriodMap`). The same definition serves
 
 - the compiled engine (:mod:`verify.compiled_loop`), around the rigid-drive or the multibody plant
-  block, with the flags of the event-driven parts (:class:`verify.blocks.EventFlags`);
+  block, with the injected faults and the fault monitor (:class:`verify.blocks.ChannelMonitorBlock`);
 - the multibody certificate (:func:`multibody_loop_matrix`), around the plant linearised and sampled
   at the operating point, whose loop matrix is the map's Jacobian there;
 
@@ -23,22 +23,25 @@ reaction; the commands are the secondary's IK of the planned pose plus q_c and t
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..models.fingerprint import fingerprint
 from ..models.geometry import StewartGeometry
 from ..models.kinematics import inverse_kinematics, pose_jacobian
-from ..models.observer import LinearObserver
-from ..synthesis.admittance import AdmittanceGains
+from ..models.gains import AdmittanceGains, drifted_gains
 from ..synthesis.compensation import bushing_map, primary_bushing_map
-from ..synthesis.multibody_certificate import MultibodyLoopParts, drifted_gains
-from .blocks import (Admittance, BushingDeviation, EventFlags, ForceChannel, GeneralisedForce, LegCommands,
+from .blocks import (Admittance, BushingDeviation, ChannelMonitorBlock, FaultInjection, ForceChannel,
+                     GeneralisedForce, LegCommands,
                      LinearObserverBlock, PositionControllers, SampledPlantBlock, SyncedWrench, WrenchPrediction,
                      coefficients_of_gains)
 from .blocks.base import Block
 from .wire import PeriodMap, wire
+
+if TYPE_CHECKING:                 # types only: the chain's import stays light
+    from ..models.observer import LinearObserver
+    from ..synthesis.multibody_certificate import MultibodyLoopParts
 
 __all__ = ["LoopDefinition", "loop_map", "MultibodyLoopMatrix", "RigidLoopMatrix", "rigid_drive_plant"]
 
@@ -107,8 +110,10 @@ def _shared_block(key: str, make: Any) -> Block:
     return _BLOCKS[key]
 
 
-def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) -> PeriodMap:
-    """The period map of ``d`` around ``plant`` (module docstring), with the event flags when given.
+def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | None = None) -> PeriodMap:
+    """The period map of ``d`` around ``plant`` (module docstring); with ``monitor``, the channel's
+    injected faults and the monitor that holds the compensation while the reading is refused (the
+    time-domain map), else the compensation always adapts (the certificates' map).
 
     External inputs: ``l1_plan``, ``p1_plan``, ``p2_plan`` (6 each: the primary's planned commands and
     pose, the secondary's planned pose through its own legs), ``leg_step`` (12), ``first`` (1 at the
@@ -136,8 +141,8 @@ def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) 
     blocks += [_shared_block("synced", SyncedWrench),
                _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),
                _shared_block("force", GeneralisedForce)]
-    if events is not None:
-        blocks.append(events)
+    if monitor is not None:
+        blocks += [_shared_block("faults", FaultInjection), monitor]
     plant_inputs = dict(plant.inputs)
     c = {"commands.l1_plan": "in.l1_plan", "commands.p1_plan": "in.p1_plan", "commands.p2_plan": "in.p2_plan",
          "controllers.leg_step": "in.leg_step", "channel.first": "in.first", "synced.sync": "in.sync",
@@ -148,7 +153,7 @@ def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) 
          # plant with the sensor's analog filter, or the legs' 36 signals), else the bushing wrench
          "channel.signal": "plant.signal" if "signal" in dict(plant.outputs) else "plant.f_mea",
          "extra.signal": "observer.wrench" if legs else "channel.reading", "extra.first": "in.first",
-         "synced.f_mea": "plant.f_mea", "synced.reading": "extra.reading",
+         "synced.f_mea": "plant.f_mea",
          "deviation.p2": "plant.p2", "deviation.q_c": "admittance.position",
          "prediction.drive": "synced.drive", "prediction.z": "deviation.z",
          "force.p2": "plant.p2", "admittance.force": "force.force"}
@@ -156,16 +161,24 @@ def loop_map(plant: Block, d: LoopDefinition, events: EventFlags | None = None) 
     for b in d.drive_blocks:
         c[f"{b.name}.wrench"], drive = drive, f"{b.name}.wrench"
     c["force.wrench"] = drive
-    if "leg_step" in plant_inputs:
-        c["plant.leg_step"] = "in.leg_step"
+    for name in ("leg_step", "free"):
+        if name in plant_inputs:
+            c[f"plant.{name}"] = f"in.{name}"
+    adapting = "in.adapting" if monitor is None else "monitor.valid"
+    c["admittance.adapting"] = adapting
     if legs:
         c["observer.reading"] = "channel.reading"
     if d.shared:
         c.update({"primary.force": drive, "primary.coefficients": "in.primary_coefficients",
-                  "primary.on": "in.on", "commands.w": "primary.position", "deviation.w": "primary.position"})
-    if events is not None:
-        c.update({"events.reading": "extra.reading", "events.cmd": "commands.cmd", "events.rate": "admittance.rate",
-                  "events.on": "in.on", "events.first": "in.first", "events.drive": "synced.drive"})
+                  "primary.on": "in.on", "primary.adapting": adapting, "commands.w": "primary.position",
+                  "deviation.w": "primary.position"})
+    if monitor is None:
+        c["synced.reading"] = "extra.reading"
+    else:
+        c.update({"faults.reading": "extra.reading", "faults.dropout": "in.dropout", "faults.stuck": "in.stuck",
+                  "monitor.reading": "faults.injected", "monitor.cmd": "commands.cmd", "monitor.rate": "admittance.rate",
+                  "monitor.on": "in.on", "monitor.judged": "in.judged", "monitor.sync": "in.sync",
+                  "synced.reading": "monitor.masked"})
     return wire(blocks, c)
 
 
@@ -209,7 +222,7 @@ class MultibodyLoopMatrix:
         admittance on with ``gains`` (default the parts'; the primary's scaled by the same factors)."""
         gains = gains or parts.gains
         values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
-                  "coefficients": coefficients_of_gains(gains, parts.period), "on": np.ones(1)}
+                  "coefficients": coefficients_of_gains(gains, parts.period), "on": np.ones(1), "adapting": np.ones(1)}
         if parts.primary is not None:
             values["primary_coefficients"] = coefficients_of_gains(drifted_gains(parts.gains, gains,
                                                                                  parts.primary.gains), parts.period)
@@ -262,7 +275,7 @@ class RigidLoopMatrix(MultibodyLoopMatrix):
     def operating_inputs(self, family: Any, gains: AdmittanceGains | None, period_map: PeriodMap) -> np.ndarray:
         gains = gains or family.gains
         values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
-                  "coefficients": coefficients_of_gains(gains, family.period), "on": np.ones(1)}
+                  "coefficients": coefficients_of_gains(gains, family.period), "on": np.ones(1), "adapting": np.ones(1)}
         if self.primary_gains is not None:
             values["primary_coefficients"] = coefficients_of_gains(drifted_gains(family.gains, gains,
                                                                                  self.primary_gains), family.period)

@@ -18,6 +18,7 @@ from hexalign.design.cell import build_cell
 from hexalign.models import batched
 from hexalign.models.fingerprint import fingerprint
 from hexalign.verify.compiled_loop import INPUT_FIELDS, chain_key
+from hexalign.verify.model import loop_model
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -53,7 +54,7 @@ def _with(obj, name, value):
 
 @pytest.fixture(scope="module")
 def model(design, controller):
-    return build_cell(design).loop_model(controller)
+    return loop_model(build_cell(design), controller)
 
 
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])

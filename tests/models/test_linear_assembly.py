@@ -12,6 +12,7 @@ import scipy.linalg as sla
 from hexalign.models.actuator import servo_force
 from hexalign.models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces
 from hexalign.models.linear_assembly import LinearisationError, closure_basis, linearise_assembly
+from hexalign.synthesis.certificate import cell_loop_parts
 
 LIGHT = 346.7853
 
@@ -87,7 +88,7 @@ def test_stiff_screws_approach_the_rigid_drive_loop(design, cell, controller):
     from hexalign.synthesis.multibody_certificate import multibody_loop
     from hexalign.certification import MultibodyCell
 
-    rigid = spectral_radius(compensation_loop(cell.loop_parts(controller)))
+    rigid = spectral_radius(compensation_loop(cell_loop_parts(cell, controller)))
     gaps = []
     for stiffness in (2e9, 1e11):
         stiff = dataclasses.replace(design, actuator=dataclasses.replace(design.actuator, servo_stiffness=stiffness))

@@ -15,12 +15,13 @@ from hexalign.synthesis.admittance import AdmittanceError, AdmittanceGains, admi
 from hexalign.design.cell import build_cell
 from hexalign.synthesis.certificate import (certify, certify_passivity, compensation_loop,
                                    secondary_poses_along, spectral_radius)
+from hexalign.synthesis.certificate import cell_loop_parts
 
 
 @pytest.fixture(scope="module")
 def home_parts(design, workpiece, controller):
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    return build_cell(design).loop_parts(controller, home)
+    return cell_loop_parts(build_cell(design), controller, home)
 
 
 def test_discrete_admittance_matches_continuous_step(design):
@@ -80,7 +81,7 @@ def _pc_loop(parts, gains, delay=0):
 @pytest.mark.parametrize("factors", [(1, 1, 1), (1, 1e-3, 1), (2.0, 0.5, 3.0)])
 def test_loop_matrix_matches_python_control_interconnection(home_parts, design, workpiece, controller, factors):
     _, pose = workpiece.platform_poses(design.targets["extensive"].pose)
-    for parts in (home_parts, build_cell(design).loop_parts(controller, pose)):
+    for parts in (home_parts, cell_loop_parts(build_cell(design), controller, pose)):
         gains = parts.gains.scaled(*factors)
         mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(parts, gains))))
         theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(parts, gains))))

@@ -15,6 +15,7 @@ from hexalign.synthesis.certificate import compensation_blocks, compensation_loo
 from hexalign.design.cell import build_cell
 from hexalign.synthesis.compensation import (AdmittanceBank, AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank,
                                              WrenchDelay, sampled_loop)
+from hexalign.synthesis.certificate import cell_loop_parts
 
 TUNED = "ms17_657_tuned.toml"
 
@@ -100,7 +101,7 @@ def test_six_axis_loop_at_home_is_six_axis_loops(design, controller, cylinder, w
     1-axis loops' (axis j with its own admittance gains and bushing stiffness and damping)."""
     _, home = workpiece.platform_poses(workpiece.home_pose)
     g = build_cell(load_design(design.source.parent / TUNED)).gains
-    parts = build_cell(design).loop_parts(controller, home, gains=g, delay=delay)
+    parts = cell_loop_parts(build_cell(design), controller, home, gains=g, delay=delay)
     full = np.linalg.eigvals(sampled_loop(**compensation_blocks(parts)).a)
     axes = np.concatenate([np.linalg.eigvals(_axis(controller, cylinder, design.bushing.stiffness[j],
                                                    design.bushing.damping[j],

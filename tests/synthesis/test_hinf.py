@@ -12,7 +12,7 @@ from hexalign.synthesis.plant import check_assumptions, mixed_sensitivity_plant,
 from hexalign.synthesis.position_loop import discretize, frequency_data, output_step_recovery, per_leg_controller
 from hexalign.synthesis.problems import problem_set
 from hexalign.synthesis.weights import WeightError, make_weight
-from hexalign.design.cell import weights as weights_from_design
+from hexalign.problem import weights as weights_from_design
 
 PROBLEMS = problem_set()
 

@@ -9,7 +9,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from hexalign.design.cell import position_problem
+from hexalign.problem import position_problem
 from hexalign.synthesis.hinf import (bilinear_to_continuous, bilinear_to_discrete, closed_loop, hinf_norm,
                                      hinf_synthesis, mixed_sensitivity, optimal_gamma)
 from hexalign.synthesis.plant import mixed_sensitivity_plant

@@ -14,6 +14,7 @@ from hexalign.synthesis.compensation import AdmittanceBlock, ControllerBank
 from hexalign.synthesis.multibody_certificate import certify_multibody, max_multibody_delay, multibody_loop
 from hexalign.verify.loop import simulate
 from hexalign.verify.model import RunSpec
+from hexalign.verify.model import loop_model
 
 
 def _with_screw(design, stiffness):
@@ -36,7 +37,7 @@ def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at
     mb = MultibodyCell(_with_screw(design, stiffness), controller, None)
     home = mb.cell.workpiece.home_pose
     parts, describe = mb.parts(load, home, "home")
-    model = dataclasses.replace(mb.cell, multibody_substeps=substeps).loop_model(controller)
+    model = loop_model(dataclasses.replace(mb.cell, multibody_substeps=substeps), controller)
     n = int(round(seconds / mb.cell.period))
     path = np.tile(home, (n, 1))
     legs = np.zeros((n, 12))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hexalign import load_design, synthesize
-from hexalign.design.cell import position_problem
+from hexalign.problem import position_problem
 from hexalign.design.schema import DesignError
 from hexalign.design.spec import BASELINE
 from hexalign.synthesis.hinf import closed_loop, hinf_norm

@@ -8,7 +8,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from hexalign.design.cell import position_problem
+from hexalign.problem import position_problem
 from hexalign.synthesis.hinf import closed_loop
 from hexalign.synthesis.plant import mixed_sensitivity_plant
 from hexalign.synthesis.structured import StructuredError, bounded_real_certificate, hinfstruct, pid_controller

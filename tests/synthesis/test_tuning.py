@@ -18,7 +18,10 @@ from hexalign.synthesis.tuning import (TUNED_GAIN_RTOL, TUNED_SUPPRESSION_ATOL, 
 from hexalign import campaign
 from hexalign.verify.campaign import disturbance_draw, run_specs, simulate_runs
 from hexalign.verify.metrics import mean_abs_internal, suppression
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
+from hexalign.verify.model import loop_model
+from hexalign.synthesis.certificate import cell_loop_parts
 
 TUNED = Path(__file__).resolve().parents[2] / "design" / "specs" / "ms17_657_tuned.toml"
 
@@ -44,7 +47,7 @@ def test_surrogate_matches_the_nonlinear_loop_seed_by_seed(design, controller, l
     dq = _draws(design, seeds)
     predicted = np.array([surrogate_suppression(loops[j], (gains.mass[j], gains.damping[j], gains.stiffness[j]),
                                                 dq[:, :, j]) for j in range(6)]).T          # (seeds, 6)
-    records = {r.label: r for r in simulate_runs(build_cell(chosen).loop_model(controller),
+    records = {r.label: r for r in simulate_runs(loop_model(build_cell(chosen), controller),
                                                  run_specs(build_plan(chosen), [1], seeds), workers=2)}
     simulated = np.array([suppression(mean_abs_internal(records[f"c1/adm/s{s}"]),
                                       mean_abs_internal(records[f"c1/none/s{s}"])) for s in range(seeds)])
@@ -62,7 +65,7 @@ def test_search_improves_every_axis_within_the_margin_and_is_certified(design, c
                                     0.05, freqs)
         assert radius < 1 and peak <= 2.0 + 1e-9
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    assert certify(build_cell(design).loop_parts(controller, home, gains=res.gains), 0.05).certified
+    assert certify(cell_loop_parts(build_cell(design), controller, home, gains=res.gains), 0.05).certified
 
 
 def test_search_reproduces_the_shipped_tuned_design_by_its_properties(design, loops):
@@ -110,7 +113,7 @@ def test_axis_loops_are_the_certificate_loop_at_home(design, controller, loops, 
 
     _, home = workpiece.platform_poses(workpiece.home_pose)
     g = build_cell(load_design(TUNED)).gains
-    parts = build_cell(design).loop_parts(controller, home, gains=g, delay=delay)
+    parts = cell_loop_parts(build_cell(design), controller, home, gains=g, delay=delay)
     full = np.sort_complex(np.linalg.eigvals(compensation_loop(parts)))
     axes = np.sort_complex(np.concatenate([np.linalg.eigvals(_closed_loop(
         loops[j], (g.mass[j], g.damping[j], g.stiffness[j]), delay)[0]) for j in range(6)]))
@@ -123,7 +126,7 @@ def test_shipped_tuned_design_tolerates_its_delay(design, controller, workpiece)
 
     tuned = load_design(TUNED)
     _, home = workpiece.platform_poses(workpiece.home_pose)
-    found, _ = max_certified_delay(build_cell(tuned).loop_parts(controller, home), 0.05, limit=5)
+    found, _ = max_certified_delay(cell_loop_parts(build_cell(tuned), controller, home), 0.05, limit=5)
     assert found == 5
 
 

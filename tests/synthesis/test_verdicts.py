@@ -13,11 +13,12 @@ import pytest
 import hexalign.synthesis.certificate as certificate
 from hexalign.cli import main
 from hexalign.synthesis.certificate import certify, compensation_loop, max_certified_delay, max_stable_delay
+from hexalign.synthesis.certificate import cell_loop_parts
 
 
 @pytest.fixture(scope="module")
 def parts(cell, controller):
-    return cell.loop_parts(controller)
+    return cell_loop_parts(cell, controller)
 
 
 def _failing_solver(mats, rho):

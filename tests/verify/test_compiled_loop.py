@@ -8,23 +8,25 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.verify import plants
 from hexalign.verify.campaign import run_specs
-from hexalign.verify.faults import SensorFault
+from hexalign.verify.faults import LegJam, SensorFault
 from hexalign.verify.loop import LoopError, simulate
+from hexalign.verify.model import loop_model
 
 
 @pytest.fixture(scope="module")
 def model(design, controller):
-    return build_cell(design).loop_model(controller)
+    return loop_model(build_cell(design), controller)
 
 
-def _same(compiled, reference):
+def _same(compiled, reference, pose_atol=1e-12):
     for a, b in zip(compiled, reference):
         assert a.label == b.label
-        np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(a.secondary_pose, b.secondary_pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=pose_atol)
+        np.testing.assert_allclose(a.secondary_pose, b.secondary_pose, rtol=0, atol=pose_atol)
         np.testing.assert_allclose(a.leg_error, b.leg_error, rtol=0, atol=1e-12)
         np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=1e-12)
         scale = np.abs(b.internal_force).max()
@@ -79,12 +81,43 @@ def test_a_protective_stop_is_left_to_the_reference(model, design):
 
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
     specs = run_specs(build_plan(design), [6], 1)
-    faulty = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 1.0, 0.1),))
-    with pytest.raises(LoopError, match="engine 'compiled' does not cover these runs: injected faults"):
+    overlapping = (SensorFault("force_sensor_dropout", 1.0, 0.1), SensorFault("force_sensor_stuck", 1.05, 0.1))
+    faulty = dataclasses.replace(model, faults=overlapping)
+    with pytest.raises(LoopError, match="engine 'compiled' does not cover these runs: sensor faults whose windows overlap"):
         simulate(faulty, specs, engine="compiled")
     with pytest.raises(LoopError, match="multibody-pinocchio plant has no compiled step"):   # no chain there
         simulate(model, specs, "multibody-pinocchio", engine="compiled")
     # auto: the numpy loop runs them, and each record says why
-    assert simulate(faulty, specs)[0].info["engine_reason"].startswith("injected faults")
+    assert simulate(faulty, specs)[0].info["engine_reason"].startswith("sensor faults whose windows overlap")
     with pytest.raises(LoopError, match="engine must be one of"):
         simulate(model, specs, engine="jit")
+
+
+@pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
+def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, design, fidelity):
+    """The channel's dropout and stuck reading (the monitor holds the compensation, its detections
+    reported) and a jammed drive (in the run without admittance: the run with it trips the protective
+    stop and goes back to the reference) in the compiled map, against the numpy loop."""
+    specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:1200], asynchrony=s.asynchrony[:1200])
+             for s in run_specs(build_plan(design), [6], 1)]
+    faults = (SensorFault("force_sensor_dropout", 0.3, 0.05), SensorFault("force_sensor_stuck", 0.45, 0.2),
+              LegJam(0.7, "secondary", 3, 0.2))
+    faulty = dataclasses.replace(model, faults=faults)
+    compiled = simulate(faulty, specs, fidelity)
+    reference = simulate(faulty, specs, fidelity, engine="numpy")
+    assert [r.info["engine"] for r in compiled] == ["numpy", "compiled"]      # the jam trips the run with admittance
+    assert compiled[0].info["protective_stop"] is not None
+    # the jam drives FK far from its warm start: both FKs stop within their 1e-12 m leg-length tolerance,
+    # which a pose resolves to ~1e-11 (cond(J) ~ 10)
+    _same(compiled, reference, pose_atol=1e-11)
+    # without the jam both run compiled; the detections are the reference's, and the faults matter
+    sensor_only = dataclasses.replace(model, faults=faults[:2])
+    compiled = simulate(sensor_only, specs, fidelity)
+    reference = simulate(sensor_only, specs, fidelity, engine="numpy")
+    assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
+    _same(compiled, reference)
+    assert [e["detected"] for e in compiled[0].info["faults_detected"]] == [
+        "non-finite reading (dropout)", "frozen reading (5 equal samples)"]
+    assert compiled[0].info["faults_injected"] == reference[0].info["faults_injected"] != []
+    clean = simulate(model, specs[:1], fidelity)[0]
+    assert np.abs(clean.compensation - compiled[0].compensation).max() > 1e-7

@@ -7,11 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.models.kinematics import forward_kinematics, inverse_kinematics
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.endstops import EndStopLog, hold_at_stops
 from hexalign.verify.loop import simulate
+from hexalign.verify.model import loop_model
 
 
 def test_hold_at_stops_clips_and_removes_the_outward_rate():
@@ -51,7 +53,7 @@ def _planned_secondary_extension(model, spec):
 def overrunning(design, controller):
     """Condition 1 without admittance, seed 0, the asynchrony tripled, cut to 1.2 s: the
     secondary's command goes well below the retracted end."""
-    model = dataclasses.replace(build_cell(design).loop_model(controller), stroke_overrun="end-stop")
+    model = dataclasses.replace(loop_model(build_cell(design), controller), stroke_overrun="end-stop")
     spec = run_specs(build_plan(design), [1], 1, admittance=(False,))[0]
     spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:1201], asynchrony=3 * spec.asynchrony[:1201])
     return model, spec

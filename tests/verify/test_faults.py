@@ -8,16 +8,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.verify.campaign import RunSummary, run_specs
 from hexalign.verify.faults import FROZEN_SAMPLES, MOTION_RESOLUTION, ChannelMonitor, SensorFault
 from hexalign.verify.loop import simulate
 from hexalign.verify.metrics import final_pose_error, mean_abs_internal, suppression
+from hexalign.verify.model import loop_model
 
 
 @pytest.mark.parametrize("kind", ["force_sensor_dropout", "force_sensor_stuck"])
 def test_a_100_ms_fault_at_1_5_s_is_caught_and_the_cell_stays_in_spec(design, controller, kind):
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     faulty = dataclasses.replace(model, faults=(SensorFault(kind, 1.5, 0.1),))
     with_adm, without = simulate(faulty, run_specs(build_plan(design), [6], 1))
     events = with_adm.info["faults_detected"]
@@ -51,7 +53,7 @@ def test_the_monitor_does_not_call_a_cell_at_rest_frozen():
 
 
 def test_a_reading_stuck_from_the_start_is_caught_once_the_cell_moves(design, controller):
-    model = dataclasses.replace(build_cell(design).loop_model(controller),
+    model = dataclasses.replace(loop_model(build_cell(design), controller),
                                 faults=(SensorFault("force_sensor_stuck", 0.0, 0.2),))
     spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
     spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:400], asynchrony=spec.asynchrony[:400])
@@ -64,7 +66,7 @@ def test_a_reading_stuck_from_the_start_is_caught_once_the_cell_moves(design, co
 
 def _settled_run(design, controller, engine, faults=()):
     """Condition 1 without asynchrony or drift, with admittance: the cell comes to rest before 3.5 s."""
-    model = dataclasses.replace(build_cell(design).loop_model(controller), faults=faults)
+    model = dataclasses.replace(loop_model(build_cell(design), controller), faults=faults)
     spec = run_specs(build_plan(design), [1], 1, admittance=(True,))[0]
     spec = dataclasses.replace(spec, asynchrony=0 * spec.asynchrony, drift=None)
     (run,) = simulate(model, [spec], engine=engine)
@@ -86,7 +88,7 @@ def test_a_settled_cell_with_a_constant_reading_raises_no_alarm(design, controll
 
 
 def test_a_run_driven_by_the_leg_observer_does_not_read_the_faulty_bushing(design, controller):
-    model = dataclasses.replace(build_cell(design).loop_model(controller),
+    model = dataclasses.replace(loop_model(build_cell(design), controller),
                                 faults=(SensorFault("force_sensor_dropout", 0.1, 0.05),))
     n = 300
     spec = dataclasses.replace(run_specs(build_plan(design), [6], 1)[0], drift=None)
@@ -105,7 +107,7 @@ def test_a_delayed_channel_filling_its_line_is_not_called_frozen(design, control
     from hexalign.models.sensors import SensorSpec
 
     delay = 6
-    model = dataclasses.replace(build_cell(design).loop_model(controller), bushing_sensor=SensorSpec(0, float("inf"), delay))
+    model = dataclasses.replace(loop_model(build_cell(design), controller), bushing_sensor=SensorSpec(0, float("inf"), delay))
     spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
     spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:400], asynchrony=spec.asynchrony[:400])
     (run,) = simulate(model, [spec], engine=engine)

@@ -14,14 +14,16 @@ from hexalign.verify.campaign import CampaignError, run_specs, simulate_runs
 from hexalign.verify.disturbance import asynchrony, drift_schedule
 from hexalign.verify.loop import LoopError, simulate
 from hexalign.verify.metrics import final_leg_error, final_pose_error, mean_abs_internal
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
+from hexalign.verify.model import loop_model
 
 TABLE4_WITHOUT = np.array([1.7568e4, 1.7599e5, 1.7488e5, 4.2555e3, 3.5933e3, 3.8073e3])
 
 
 @pytest.fixture(scope="module")
 def model(design, controller):
-    return build_cell(design).loop_model(controller)
+    return loop_model(build_cell(design), controller)
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +110,7 @@ def test_admittance_compensates_and_primary_is_untouched(headline):
 
 
 def test_stroke_overrun_stops_with_time_and_leg(design, controller):
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     model = dataclasses.replace(model, stroke_overrun="stop")
     specs = run_specs(build_plan(design), [1], 1, admittance=(False,))
     big = dataclasses.replace(specs[0], asynchrony=specs[0].asynchrony * 20)

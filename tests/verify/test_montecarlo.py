@@ -12,13 +12,15 @@ import pytest
 
 from hexalign.cli import main
 from hexalign.verify.montecarlo import read_store, run_monte_carlo
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
+from hexalign.verify.model import loop_model
 
 
 @pytest.fixture(scope="module")
 def reference(design, controller, tmp_path_factory):
     store = tmp_path_factory.mktemp("mc_ref")
-    out = run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], processes=1,
+    out = run_monte_carlo(build_plan(design), loop_model(build_cell(design), controller), 3, store, conditions=[6], processes=1,
                           design=design)
     return store, out
 
@@ -55,7 +57,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
 def test_dask_local_cluster_matches_local(tmp_path, design, controller, reference):
     pytest.importorskip("dask.distributed")
     store = tmp_path / "dask"
-    run_monte_carlo(build_plan(design), build_cell(design).loop_model(controller), 3, store, conditions=[6], workers=2,
+    run_monte_carlo(build_plan(design), loop_model(build_cell(design), controller), 3, store, conditions=[6], workers=2,
                     design=design)
     assert read_store(store) == read_store(reference[0])
 
@@ -73,7 +75,7 @@ def test_bad_requests(tmp_path, capsys):
 
 def test_resume_skips_finished_seeds_and_never_rewrites_them(tmp_path, design, controller, reference):
     store = tmp_path / "resume"
-    plan, model = build_plan(design), build_cell(design).loop_model(controller)
+    plan, model = build_plan(design), loop_model(build_cell(design), controller)
     # two seeds finished by an earlier run (copied from the reference store with its manifest, byte for byte)
     store.mkdir()
     for name in ("manifest.json", "seed000000_c06.json", "seed000001_c06.json"):

@@ -21,6 +21,8 @@ from hexalign.verify.loop import _plans, compiled_covers, simulate
 from hexalign.verify.model import RunSpec
 from hexalign.verify.plants import relative_pose
 from hexalign.verify.trajectory import rest_to_rest
+from hexalign.verify.model import loop_model
+from hexalign.synthesis.certificate import cell_loop_parts
 
 OFF_HOME = np.array([2e-3, -1e-3, 6e-3, np.deg2rad(0.2), np.deg2rad(-0.1), np.deg2rad(0.2)])
 """A workpiece pose offset from home (m, rad) inside every leg's stroke window."""
@@ -84,7 +86,7 @@ def test_the_cell_carries_each_platforms_own_legs(both, controller):
     cell = build_cell(design)
     np.testing.assert_allclose(cell.geometry.fixed_points, fixed1, atol=1e-12)
     np.testing.assert_allclose(cell.secondary_geometry.moving_points, moving2, atol=1e-12)
-    model = cell.loop_model(controller)
+    model = loop_model(cell, controller)
     for built, (fixed, moving) in zip(model.geometries, ((fixed1, moving1), (fixed2, moving2))):
         np.testing.assert_allclose(built.fixed_points, fixed, atol=1e-12)
         np.testing.assert_allclose(built.moving_points, moving, atol=1e-12)
@@ -98,7 +100,7 @@ def test_the_plans_use_each_platforms_legs(both, controller):
     the secondary's planned poses are FK of its own legs at the asynchronous pose (a round trip)."""
     design, (fixed1, moving1), (fixed2, moving2) = both
     cell = build_cell(design)
-    model = cell.loop_model(controller)
+    model = loop_model(cell, controller)
     wp = cell.workpiece
     n = 200
     path = rest_to_rest(wp.home_pose, wp.home_pose + OFF_HOME, 0.1, (n - 1) * 1e-3, 1e-3).position
@@ -138,7 +140,7 @@ def test_at_rest_the_calibrated_cell_keeps_the_bushing_relaxed(calibrated, contr
     the symmetric layout would leave hundreds of newtons in it."""
     design, fixed, moving = calibrated
     cell = build_cell(design)
-    model = cell.loop_model(controller)
+    model = loop_model(cell, controller)
     wp = cell.workpiece
     run, target = _held_off_home(cell, admittance=False)
     if fidelity != "multibody-pinocchio":
@@ -165,7 +167,7 @@ def test_the_rigid_drive_certificate_uses_the_secondarys_legs(calibrated, contro
     design, fixed, moving = calibrated
     cell = build_cell(design)
     pose = cell.workpiece.platform_poses(cell.workpiece.home_pose + OFF_HOME)[1]
-    parts = cell.loop_parts(controller, pose)
+    parts = cell_loop_parts(cell, controller, pose)
     np.testing.assert_allclose(parts.leg_jacobian, _jacobian(fixed, moving, pose), atol=1e-6)
     assert np.abs(pose_jacobian(stewart_geometry(design), pose) - parts.leg_jacobian).max() > 1e-3
 
@@ -198,7 +200,7 @@ def test_the_leg_force_observer_uses_each_platforms_legs(calibrated, controller)
     design, _, _ = calibrated
     cell = build_cell(design)
     run, _ = _held_off_home(cell, force_source="legs")
-    record = simulate(cell.loop_model(controller), [run], engine="numpy")[0]
+    record = simulate(loop_model(cell, controller), [run], engine="numpy")[0]
     assert record.info["force_source"] == "legs"
     error = record.internal_force_estimate[-100:] - record.internal_force[-100:]
     assert np.abs(error[:, :3]).max() < 0.01
@@ -208,14 +210,14 @@ def test_the_compiled_observation_matches_the_numpy_one_in_motion(both, controll
     """Both platforms calibrated, condition 6 through its acceleration (with asynchrony and
     admittance): the plant's compiled observation (poses, bushing wrench from the twists) is its
     numpy reference's, each with each platform's own legs."""
-    from hexalign.design.cell import build_plan
+    from hexalign.plan import build_plan
     from hexalign.verify.campaign import run_specs
 
     design = both[0]
     n = 500
     runs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:n], asynchrony=s.asynchrony[:n], drift=None)
             for s in run_specs(build_plan(design), [6], 1)]
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     compiled = simulate(model, runs, engine="numpy")
     monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
     reference = simulate(model, runs, engine="numpy")
@@ -236,7 +238,7 @@ def test_the_reduced_plants_feedforward_is_pinocchios_per_platform(both, control
     p1, p2 = cell.workpiece.platform_poses(cell.workpiece.home_pose + OFF_HOME)
     primary, secondary = (StewartDynamics(g, cell.masses) for g in cell.geometries)
     expected = static_actuator_forces(primary, cell.workpiece, p1, p2, 100.0, secondary=secondary)
-    ours = static_servo_forces(cell.loop_model(controller), p1[None], p2[None], np.array([100.0]))[0]
+    ours = static_servo_forces(loop_model(cell, controller), p1[None], p2[None], np.array([100.0]))[0]
     np.testing.assert_allclose(ours, expected, rtol=1e-9, atol=1e-9)
     symmetric = StewartDynamics(stewart_geometry(both[0]), cell.masses).inverse_dynamics(p2)[0]
     assert np.abs(symmetric - expected[6:]).max() > 1e-3          # N: the check can tell the legs apart
@@ -254,7 +256,7 @@ def test_the_pinocchio_plants_feedforward_is_each_platforms(both, controller):
     primary, secondary = (StewartDynamics(g, cell.masses) for g in cell.geometries)
     expected = static_actuator_forces(primary, cell.workpiece, p1, p2, 100.0, secondary=secondary)
     path = np.tile(cell.workpiece.home_pose + OFF_HOME, (2, 1))
-    plant = MultibodyPlant(cell.loop_model(controller), [RunSpec("ff", path, np.zeros((2, 6)), load_mass=100.0)],
+    plant = MultibodyPlant(loop_model(cell, controller), [RunSpec("ff", path, np.zeros((2, 6)), load_mass=100.0)],
                            p1[None], p2[None])
     np.testing.assert_allclose(plant.feedforward[0], expected, rtol=1e-9, atol=1e-9)
     symmetric = StewartDynamics(stewart_geometry(both[0]), cell.masses).inverse_dynamics(p2)[0]
@@ -269,7 +271,7 @@ def test_the_rigid_drive_legs_forces_in_motion_are_each_platforms(both, controll
 
     design, _, (fixed2, moving2) = both
     cell = build_cell(design)
-    model = cell.loop_model(controller)
+    model = loop_model(cell, controller)
     wp = cell.workpiece
     p1, p2 = wp.platform_poses(wp.home_pose + OFF_HOME)
     run = RunSpec("moving", np.tile(wp.home_pose, (2, 1)), np.zeros((2, 6)))

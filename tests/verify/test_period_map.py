@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from hexalign.certification import MultibodyCell
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.design.spec import SensorsSpec
 from hexalign.models.sensors import SensorSpec
 from hexalign.modes import mode_twin
@@ -23,6 +24,8 @@ from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import simulate
 from hexalign.verify.period import MultibodyLoopMatrix
 from hexalign.verify.wire import WiringError, wire
+from hexalign.verify.model import loop_model
+from hexalign.synthesis.certificate import cell_loop_parts
 
 OFF_HOME = np.array([0.01, -0.02, 0.03, 0.02, -0.01, 0.03])      # m, rad: a pose away from home
 
@@ -86,7 +89,7 @@ def _short(specs, n=800):
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
 def test_the_compiled_map_runs_shared_impedance_with_the_prediction_as_the_reference(design, controller, fidelity):
     shared = mode_twin(design, "shared", "wrench-prediction")
-    model = dataclasses.replace(build_cell(shared).loop_model(controller), bushing_sensor=SensorSpec(delay_samples=3))
+    model = dataclasses.replace(loop_model(build_cell(shared), controller), bushing_sensor=SensorSpec(delay_samples=3))
     specs = _short(run_specs(build_plan(shared), [6], 1))
     compiled = simulate(model, specs, fidelity, engine="compiled")
     reference = simulate(model, specs, fidelity, engine="numpy")
@@ -130,13 +133,13 @@ def test_the_rigid_drive_map_is_the_secondary_loop_beside_the_primary_leg_loops(
     from hexalign.synthesis.multibody_certificate import SampledLoopFamily
     from hexalign.verify.period import RigidLoopMatrix
 
-    model = cell.loop_model(controller)
+    model = loop_model(cell, controller)
     p1, p2 = cell.home_poses
     family = SampledLoopFamily(cell.gains, cell.period, RigidLoopMatrix(cell, tuple(model.controller), model.cylinder,
                                                                         p1, p2), delay=delay)
     wired = np.linalg.eigvals(family.matrix())
     leg = sampled_loop(ControllerBank.of(controller, 1), CylinderBank.of(model.cylinder, 1), BushingBlock.axis(0, 0)).a
-    expected = np.concatenate([np.linalg.eigvals(compensation_loop(cell.loop_parts(controller, delay=delay))),
+    expected = np.concatenate([np.linalg.eigvals(compensation_loop(cell_loop_parts(cell, controller, delay=delay))),
                                np.tile(np.linalg.eigvals(leg), 6)])
     assert wired.size == expected.size
     gap = np.abs(wired[:, None] - expected[None, :])

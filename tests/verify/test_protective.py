@@ -8,12 +8,14 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.models.kinematics import inverse_kinematics
 from hexalign.verify.campaign import RunSummary, run_specs
 from hexalign.verify.faults import LegJam, jammed_drives
 from hexalign.verify.loop import simulate
 from hexalign.verify.protective import PathClock, at_path_time
+from hexalign.verify.model import loop_model
 
 LIMIT = 8.0e4
 
@@ -46,7 +48,7 @@ def test_an_invalid_reading_or_an_unwatched_run_never_trips():
 def jam_runs(design, controller):
     """Condition 6 with admittance, cut to 2.0 s, secondary leg 3 jammed at 1.5 s: with the
     design's protective stop, and with the function off."""
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     assert model.internal_force_limit == LIMIT
     spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
     spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:2001], asynchrony=spec.asynchrony[:2001])

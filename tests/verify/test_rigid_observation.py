@@ -8,10 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.verify import plants
 from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import LoopError, simulate
+from hexalign.verify.model import loop_model
 
 
 @pytest.fixture(scope="module")
@@ -23,7 +25,7 @@ def short_runs(design):
 
 
 def test_compiled_observation_matches_the_numpy_reference(design, controller, short_runs, monkeypatch):
-    model = dataclasses.replace(build_cell(design).loop_model(controller), clearance=0.05e-3)  # clearance on
+    model = dataclasses.replace(loop_model(build_cell(design), controller), clearance=0.05e-3)  # clearance on
     # both on the numpy loop, whose plant observes by the compiled function or by numpy
     compiled = simulate(model, short_runs, engine="numpy")
     monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
@@ -40,7 +42,7 @@ def test_compiled_observation_matches_the_numpy_reference(design, controller, sh
 def test_an_fk_failure_falls_back_and_names_the_run(design, controller, short_runs):
     """A leg length no pose can reach: the compiled Newton misses the tolerance, the numpy reference
     redoes the period and the loop stops with its reason."""
-    model = build_cell(design).loop_model(controller)
+    model = loop_model(build_cell(design), controller)
     step = np.zeros((short_runs[0].workpiece_path.shape[0], 12))
     step[100:, 2] = 2.0                                 # +2 m on primary leg 3: no pose has that
     bad = dataclasses.replace(short_runs[1], leg_step=step)

@@ -20,6 +20,7 @@ from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import RunSpec, simulate
 from hexalign.verify.metrics import mean_abs_internal, suppression
 from hexalign.verify.plants import relative_pose
+from hexalign.verify.model import loop_model
 
 
 def test_the_primary_bushing_map_is_the_derivative_of_the_bushing_pose(workpiece):
@@ -53,7 +54,7 @@ def test_the_primary_yields_its_stiffness_share_of_a_held_mismatch(cell, control
     n = 2501
     path = np.tile(workpiece.home_pose, (n, 1))
     mismatch = np.tile([0.0, 1e-3, 0.0, 0.0, 0.0, 0.0], (n, 1))
-    rec, = simulate(shared.loop_model(controller), [RunSpec("held", path, mismatch, load_mass=693.5706)])
+    rec, = simulate(loop_model(shared, controller), [RunSpec("held", path, mismatch, load_mass=693.5706)])
     q2 = rec.compensation[-1, 1]
     w = rec.workpiece_pose[-1, 1] - path[-1, 1]       # at home the primary's yield moves the workpiece 1:1
     assert abs(q2) > 1e-4                               # the secondary took its part of the 1 mm (against it)
@@ -76,7 +77,7 @@ def test_the_prediction_holds_a_delay_the_bare_loop_cannot(shared_design, contro
     delayed = SensorSpec(delay_samples=DELAY)
     records = {}
     for predicted in (True, False):
-        model = dataclasses.replace(build_cell(shared_design).loop_model(controller), bushing_sensor=delayed,
+        model = dataclasses.replace(loop_model(build_cell(shared_design), controller), bushing_sensor=delayed,
                                     wrench_prediction=predicted)
         records[predicted] = simulate(model, specs)
     with_, none = records[True]
@@ -99,7 +100,7 @@ def test_a_fixed_horizon_holds_a_delay_it_does_not_know(shared_design, controlle
     parts, _ = mb.parts("medium", mb.cell.workpiece.home_pose, "at home")
     parts = dataclasses.replace(parts, delay=delay, prediction_horizon=horizon)
     assert certify_multibody(parts, 0.0, grid=1, steps=0).certified
-    model = dataclasses.replace(build_cell(shared_design).loop_model(controller), prediction_horizon=horizon,
+    model = dataclasses.replace(loop_model(build_cell(shared_design), controller), prediction_horizon=horizon,
                                 bushing_sensor=SensorSpec(delay_samples=delay))
     adm, none = simulate(model, run_specs(plan, [6], 1))
     assert adm.info["protective_stop"] is None
@@ -133,7 +134,7 @@ def test_the_linearised_shared_loop_predicts_the_nonlinear_multibody_loop(shared
     path, legs = np.tile(home, (n, 1)), np.zeros((n, 12))
     legs[5:, 8] = 1e-6
     mass = mb.masses["light"]
-    model = dataclasses.replace(mb.cell, multibody_substeps=8).loop_model(controller)
+    model = loop_model(dataclasses.replace(mb.cell, multibody_substeps=8), controller)
     step, rest = simulate(model, [RunSpec("step", path, np.zeros((n, 6)), True, mass, leg_step=legs),
                                   RunSpec("rest", path, np.zeros((n, 6)), True, mass)], "multibody")
     assert step.info["engine"] == "compiled"            # the period map the certificate linearises, run
@@ -186,11 +187,11 @@ def test_the_primary_admittance_follows_the_drift_schedule(shared_design, contro
     drifted = dataclasses.replace(spec, drift=DriftSchedule(np.array([0]), factors[None]))
     scaled_cell = dataclasses.replace(cell, gains=cell.gains.scaled(*factors),
                                       primary_gains=cell.primary_gains.scaled(*factors))
-    a, = simulate(cell.loop_model(controller), [drifted])
-    b, = simulate(scaled_cell.loop_model(controller), [dataclasses.replace(spec, drift=None)])
+    a, = simulate(loop_model(cell, controller), [drifted])
+    b, = simulate(loop_model(scaled_cell, controller), [dataclasses.replace(spec, drift=None)])
     np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=1e-12)
     np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=1e-9, atol=1e-6)
     # and the primary's drift matters: without it (the secondary's blocks alone scaled) the workpiece differs
     half = dataclasses.replace(cell, gains=cell.gains.scaled(*factors))
-    c, = simulate(half.loop_model(controller), [dataclasses.replace(spec, drift=None)])
+    c, = simulate(loop_model(half, controller), [dataclasses.replace(spec, drift=None)])
     assert np.abs(c.workpiece_pose - a.workpiece_pose).max() > 1e-7

@@ -11,10 +11,12 @@ import shutil
 import pytest
 
 from hexalign.cli import main
-from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.cell import build_cell
+from hexalign.plan import build_plan
 from hexalign.design.spec import BASELINE
 from hexalign.verify.montecarlo import read_store, run_monte_carlo
 from hexalign.verify.store import StoreError, StoreMismatch
+from hexalign.verify.model import loop_model
 
 STIFFNESS = "stiffness_translation_N_per_mm = [3.5e4, 3.5e4, 3.5e4]"
 
@@ -110,7 +112,7 @@ def test_another_controller_or_a_foreign_record_is_refused(design, controller, s
     """Library use: the model passed in is part of the key (its controller's matrices)."""
     store = tmp_path / "mc"
     shutil.copytree(store_a, store)
-    plan, model = build_plan(design), build_cell(design).loop_model(controller)
+    plan, model = build_plan(design), loop_model(build_cell(design), controller)
     retuned = dataclasses.replace(model, controller=tuple(m * 1.01 for m in model.controller))
     with pytest.raises(StoreMismatch, match="the loop model"):
         run_monte_carlo(plan, retuned, 1, store, conditions=[6], design=design)

@@ -4,12 +4,13 @@ the certificates linearise."""
 
 from .admittance import Admittance, admittance_coefficients, coefficients_of_gains
 from .base import Block, LinearBlock, Linearisation
-from .channel import BushingDeviation, EventFlags, ForceChannel, GeneralisedForce, SyncedWrench, WrenchPrediction
+from .channel import (BushingDeviation, ChannelMonitorBlock, FaultInjection, ForceChannel, GeneralisedForce,
+                      SyncedWrench, WrenchPrediction)
 from .control import LegCommands, PositionControllers
 from .observer import LinearObserverBlock
 from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
 
 __all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
-           "Linearisation", "BushingDeviation", "EventFlags", "ForceChannel", "GeneralisedForce", "SyncedWrench",
+           "Linearisation", "BushingDeviation", "ChannelMonitorBlock", "FaultInjection", "ForceChannel", "GeneralisedForce", "SyncedWrench",
            "WrenchPrediction", "LegCommands", "PositionControllers", "LinearObserverBlock", "MultibodyPlantBlock",
            "RigidDrivePlantBlock", "SampledPlantBlock"]

@@ -40,12 +40,14 @@ def coefficients_of_gains(gains: AdmittanceGains, period: float) -> np.ndarray:
 class Admittance(Block):
     """Six decoupled discrete admittance axes, state ``x`` = [position (6); rate (6)].
 
-    Inputs: the driving ``force`` (6), the block's ``coefficients`` (36, :func:`admittance_coefficients`)
-    and ``on`` (1: the run has admittance; 0: its output is zero). Outputs: ``position`` (6, times
-    ``on``) and ``rate`` (6). ``sign`` -1 drives it by the reaction (the primary's in shared impedance).
+    Inputs: the driving ``force`` (6), the block's ``coefficients`` (36, :func:`admittance_coefficients`),
+    ``on`` (1: the run has admittance; 0: its output is zero) and ``adapting`` (1; 0: the compensation is
+    held, its position kept and its rate zeroed, as while the reading is refused). Outputs: ``position``
+    (6, times ``on``) and ``rate`` (6). ``sign`` -1 drives it by the reaction (the primary's in shared
+    impedance).
     """
 
-    inputs = (("force", 6), ("coefficients", 36), ("on", 1))
+    inputs = (("force", 6), ("coefficients", 36), ("on", 1), ("adapting", 1))
     outputs = (("position", 6), ("rate", 6))
     states = (("x", 12),)
     feedthrough = frozenset({"on"})
@@ -59,5 +61,6 @@ class Admittance(Block):
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         axes = ca.reshape(u["coefficients"], 6, 6)      # row: a_pp, a_pv, a_vp, a_vv, b_p, b_v; column: axis
         pos, vel, force = x["x"][:6], x["x"][6:], self.sign * u["force"]
-        return {"x": ca.vertcat(axes[0, :].T * pos + axes[1, :].T * vel + axes[4, :].T * force,
-                                axes[2, :].T * pos + axes[3, :].T * vel + axes[5, :].T * force)}
+        stepped = ca.vertcat(axes[0, :].T * pos + axes[1, :].T * vel + axes[4, :].T * force,
+                             axes[2, :].T * pos + axes[3, :].T * vel + axes[5, :].T * force)
+        return {"x": ca.if_else(u["adapting"], stepped, ca.vertcat(pos, 0 * vel))}

@@ -16,7 +16,7 @@ from .base import Block
 from .control import bushing_map_sym
 
 __all__ = ["ForceChannel", "SyncedWrench", "BushingDeviation", "GeneralisedForce", "WrenchPrediction",
-           "EventFlags"]
+           "FaultInjection", "ChannelMonitorBlock"]
 
 
 class ForceChannel(Block):
@@ -117,35 +117,65 @@ class GeneralisedForce(Block):
         return {"force": ca.mtimes(bushing_map_sym(u["p2"]).T, u["wrench"])}
 
 
-class EventFlags(Block):
-    """What the event-driven parts of the reference loop would do this period, as flags: ``frozen``
-    (the fault monitor of :mod:`verify.faults` would judge the reading frozen) and ``trip`` (the
-    protective stop of :mod:`verify.protective` would trip). State: the last reading (6), the last
-    command (12) and the count of repeated readings while moving (1; it starts at ``-delay``: the
-    channel's fill repeats its first sample, which the reference does not judge)."""
+class FaultInjection(Block):
+    """The injected faults of the bushing channel (:mod:`verify.faults`): inputs the ``reading`` (6),
+    ``dropout`` (1: the reading is NaN) and ``stuck`` (1: the index + 1 of the active stuck fault, 0:
+    none); output ``injected`` (6). State: the value a stuck fault holds (6), latched at its first
+    active sample, and which fault latched it (1)."""
 
-    name = "events"
-    inputs = (("reading", 6), ("cmd", 12), ("rate", 6), ("on", 1), ("first", 1), ("drive", 6))
-    outputs = (("frozen", 1), ("trip", 1))
-    states = (("last", 6), ("cmd_last", 12), ("repeats", 1))
+    name = "faults"
+    inputs = (("reading", 6), ("dropout", 1), ("stuck", 1))
+    outputs = (("injected", 6),)
+    states = (("held", 6), ("held_id", 1))
     feedthrough = frozenset(n for n, _ in inputs)
 
-    def __init__(self, delay: int, period: float, limit: float | None) -> None:
-        self.delay, self.period = int(delay), float(period)
-        self.limit = np.inf if limit is None else float(limit)
-
-    def _repeats(self, x: dict[str, Any], u: dict[str, Any]) -> tuple[Any, Any]:
-        first, on = u["first"], u["on"]
-        moving = (1 - first) * ca.fmax(ca.mmax(ca.fabs(u["cmd"] - x["cmd_last"])) > MOTION_RESOLUTION,
-                                       on * (ca.mmax(ca.fabs(u["rate"])) * self.period > MOTION_RESOLUTION))
-        same = (1 - first) * (ca.mmax(ca.fabs(u["reading"] - x["last"])) == 0)
-        repeats = ca.if_else(first, -float(self.delay), ca.if_else(same * moving, x["repeats"] + 1, 0))
-        return moving, repeats
+    def _held(self, x: dict[str, Any], u: dict[str, Any]) -> Any:
+        return ca.if_else(u["stuck"] == x["held_id"], x["held"], u["reading"])
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
-        moving, repeats = self._repeats(x, u)
-        return {"frozen": moving * (repeats >= FROZEN_SAMPLES - 1),
-                "trip": u["on"] * (ca.norm_2(u["drive"][:3]) > self.limit), "_repeats": repeats}
+        stuck = ca.if_else(u["stuck"] > 0, self._held(x, u), u["reading"])
+        return {"injected": ca.if_else(u["dropout"], ca.DM.nan(6, 1), stuck)}
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
-        return {"last": u["reading"], "cmd_last": u["cmd"], "repeats": y["_repeats"]}
+        latch = u["stuck"] > 0
+        return {"held": ca.if_else(latch, self._held(x, u), x["held"]),
+                "held_id": ca.if_else(latch, u["stuck"], x["held_id"])}
+
+
+class ChannelMonitorBlock(Block):
+    """The fault monitor of :class:`verify.faults.ChannelMonitor`, which is not told what was injected:
+    a reading is invalid when it is not finite, or when it has repeated bit for bit for
+    ``FROZEN_SAMPLES`` samples while the cell moves (judged only once the channel's delay line has
+    filled: ``judged``). Outputs: ``valid`` (1), ``finite`` (1), the reading the admittances may use
+    ``masked`` (6: zero while invalid) and ``trip`` (1: a valid reading's force above the protective
+    stop's limit, with admittance). State: the last reading (6), whether there is one (1), the last
+    command (12) and the count of repeats (1)."""
+
+    name = "monitor"
+    inputs = (("reading", 6), ("cmd", 12), ("rate", 6), ("on", 1), ("judged", 1), ("sync", 6))
+    outputs = (("valid", 1), ("finite", 1), ("masked", 6), ("trip", 1))
+    states = (("last", 6), ("started", 1), ("cmd_last", 12), ("repeats", 1))
+    feedthrough = frozenset(n for n, _ in inputs)
+
+    def __init__(self, period: float, limit: float | None) -> None:
+        self.period = float(period)
+        self.limit = np.inf if limit is None else float(limit)
+
+    def _judge(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
+        reading = u["reading"]
+        # |x| < inf is false for NaN and inf alike (x == x would be simplified away symbolically)
+        finite = ca.mmin(ca.fabs(reading) < np.inf)
+        moving = u["judged"] * ca.fmax(ca.mmax(ca.fabs(u["cmd"] - x["cmd_last"])) > MOTION_RESOLUTION,
+                                       u["on"] * (ca.mmax(ca.fabs(u["rate"])) * self.period > MOTION_RESOLUTION))
+        same = x["started"] * finite * (1 - ca.mmax(reading != x["last"]))
+        repeats = ca.if_else(same * moving, x["repeats"] + 1, 0)
+        valid = finite * (1 - moving * (repeats >= FROZEN_SAMPLES - 1))
+        masked = ca.if_else(valid, reading, ca.DM.zeros(6, 1))
+        trip = u["on"] * valid * (ca.norm_2(masked[:3] - u["sync"][:3]) > self.limit)
+        return {"valid": valid, "finite": finite, "masked": masked, "trip": trip, "_repeats": repeats}
+
+    def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
+        return self._judge(x, u)
+
+    def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
+        return {"last": u["reading"], "started": ca.DM.ones(1), "cmd_last": u["cmd"], "repeats": y["_repeats"]}

@@ -5,13 +5,15 @@ The time-domain observer (:class:`models.observer.LegForceObserver`) runs in the
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
-from ...models.observer import LinearObserver
 from .base import Block, Linearisation
+
+if TYPE_CHECKING:
+    from ...models.observer import LinearObserver
 
 __all__ = ["LinearObserverBlock"]
 

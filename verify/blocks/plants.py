@@ -34,11 +34,12 @@ and the checks of its pose solution (FK residual, m; assembly mode kept, 1 or 0)
 
 class RigidDrivePlantBlock(Block):
     """The rigid-drive plant (module docstring). States: the cylinders ``xg`` (24: [l, l'] per leg),
-    the previous poses ``guess`` (12, FK's warm start), the carried masses ``mass`` (2, kg)."""
+    the previous poses ``guess`` (12, FK's warm start), the carried masses ``mass`` (2, kg). Inputs: the
+    servo commands ``u``, the output disturbance ``leg_step`` and ``free`` (12: 0 for a jammed drive)."""
 
     name = "plant"
     states = (("xg", 24), ("guess", 12), ("mass", 2))
-    inputs = (("u", 12), ("leg_step", 12))
+    inputs = (("u", 12), ("leg_step", 12), ("free", 12))
     outputs = PLANT_OUTPUTS
     post = (("held", 12),)
     feedthrough = frozenset({"leg_step"})
@@ -64,8 +65,12 @@ class RigidDrivePlantBlock(Block):
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         g = self.geometry
-        xg_next = ca.mtimes(ca.DM(self.cyl_a), ca.reshape(x["xg"], 2, 12)) + ca.mtimes(ca.DM(self.cyl_b), u["u"].T)
-        position, speed = xg_next[0, :], xg_next[1, :]      # the hard stops (verify.endstops.hold_at_stops)
+        before = ca.reshape(x["xg"], 2, 12)
+        xg_next = ca.mtimes(ca.DM(self.cyl_a), before) + ca.mtimes(ca.DM(self.cyl_b), u["u"].T)
+        free = u["free"].T                                  # a jammed drive (free 0) stays where it is
+        position = ca.if_else(free, xg_next[0, :], before[0, :])
+        speed = ca.if_else(free, xg_next[1, :], ca.DM.zeros(1, 12))
+        # the hard stops (verify.endstops.hold_at_stops)
         below, above = position < g.stroke_min, position > g.stroke_max
         speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
         xg_next = ca.vertcat(ca.fmin(ca.fmax(position, g.stroke_min), g.stroke_max), speed)
@@ -81,7 +86,7 @@ class MultibodyPlantBlock(Block):
 
     name = "plant"
     states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1))
-    inputs = (("u", 12), ("leg_step", 12))
+    inputs = (("u", 12), ("leg_step", 12), ("free", 12))
     outputs = PLANT_OUTPUTS
     post = (("held", 12),)
     symbols = ca.MX
@@ -103,7 +108,7 @@ class MultibodyPlantBlock(Block):
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         g = self.geometry
-        nxt, motor, held, *_ = self.functions[0](x["x"], x["motor"], u["u"], ca.MX.ones(12), g.stroke_min,
+        nxt, motor, held, *_ = self.functions[0](x["x"], x["motor"], u["u"], u["free"], g.stroke_min,
                                                     g.stroke_max, x["ff"], x["load"])
         return {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "held": held}
 
