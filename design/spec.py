@@ -19,6 +19,7 @@ import numpy as np
 from .fingerprint import design_sha256
 from .schema import DesignError, Field, NamedTables, Table, TableArray, _Context, read_table
 from ..models.errors import KinematicsError
+from ..models.fidelities import DESIGN_DEFAULTS
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorError, SensorSpec
 from ..models.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
@@ -145,7 +146,7 @@ SCHEMA = Table((
         F("control_period", "s", bound="positive"),
         F("duration", "s", bound="positive"),
         F("motion_time", "s", bound="positive"),
-        F("fidelity", kind="str", choices=("rigid-drive", "multibody")),
+        F("fidelity", kind="str", choices=DESIGN_DEFAULTS),
         F("stroke_overrun", kind="str", choices=("end-stop", "stop", "record")),
         F("seeds", kind="int", bound="positive"),
         F("multibody_substeps", kind="int", bound="positive"),

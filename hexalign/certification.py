@@ -30,6 +30,7 @@ from .synthesis.certificate import (Certificate, combined_verdict, certify as ce
                                     blend_from_home)
 from .models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces
 from .models.errors import HexalignError
+from .models.fidelities import CERTIFIED
 from .models.kinematics import inverse_kinematics, pose_jacobian
 from .models.linear_assembly import LinearisationError, body_energy_shares, linearise_assembly
 from .models.observer import linearise_observer
@@ -65,7 +66,9 @@ COVERS = {
                   "stroke end stops, U-joint clearance, sensor noise, and motions large enough to leave the "
                   "linearisation"),
 }
-FIDELITIES = tuple(COVERS)
+FIDELITIES = CERTIFIED
+if set(COVERS) != set(CERTIFIED):
+    raise ImportError(f"internal: the certificates cover {sorted(COVERS)}, the registry says {sorted(CERTIFIED)}")
 
 
 class CertificationError(HexalignError):

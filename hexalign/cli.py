@@ -14,6 +14,8 @@ from typing import Any, Sequence
 
 from pathlib import Path
 
+from .models.fidelities import CERTIFIED, SIMULATED
+
 # Only what parsing needs is imported here: `hexalign --help` must not load CasADi, Pinocchio or
 # cvxpy. Each command imports its stack when it runs.
 
@@ -100,7 +102,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--drift", type=float, default=None,
                    help="drift delta of M, D, K (default: the design's [disturbances.drift] fraction)")
     p.add_argument("--along", type=int, default=5, help="poses per target trajectory (default 5)")
-    p.add_argument("--fidelity", choices=("multibody", "rigid-drive"), default="multibody",
+    p.add_argument("--fidelity", choices=CERTIFIED, default="multibody",
                    help="plant the certificates cover: the linearised multibody cell at every load (default) "
                         "or the secondary's loop with rigid legs")
     p.add_argument("--delay-limit", type=int, default=40,
@@ -110,7 +112,7 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="one condition of Table 5 in the primary-secondary loop")
     _add_design(p, positional=True)
     p.add_argument("--condition", type=int, required=True, help="condition id of Table 5 (1-9)")
-    p.add_argument("--fidelity", choices=("rigid-drive", "multibody", "multibody-pinocchio"), default=None,
+    p.add_argument("--fidelity", choices=SIMULATED, default=None,
                    help="plant (default: the design's); multibody-pinocchio is the Pinocchio assembly the "
                         "multibody plant is tested against, about 20x slower")
     p.add_argument("--no-admittance", action="store_true", help="only the run without admittance")
@@ -122,7 +124,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--conditions", default=None, help="comma-separated ids (default: all)")
     p.add_argument("--seeds", type=int, default=None, help="disturbance draws (default: the design's)")
     p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
-    p.add_argument("--fidelity", choices=("rigid-drive", "multibody", "multibody-pinocchio"), default=None)
+    p.add_argument("--fidelity", choices=SIMULATED, default=None)
     p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
                    help="Monte-Carlo: N seeds, statistics, resumable store in --out")
     p.add_argument("--workers", type=int, default=None, help="Monte-Carlo on a Dask LocalCluster of K workers")

@@ -17,13 +17,14 @@ from .position import discrete_controller
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
 from .verify.files import WRENCH_AXES, JsonResult, keyed
+from .models.fidelities import SIMULATED
 from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
 from .verify.model import loop_model
 
 __all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
 
-FIDELITIES = ("rigid-drive", "multibody", "multibody-pinocchio")
+FIDELITIES = SIMULATED
 """Plants a run can be simulated on: ``multibody`` in pose coordinates (compiled), and the Pinocchio
 assembly it is tested against, ``multibody-pinocchio`` (the reference; about 20x slower)."""
 

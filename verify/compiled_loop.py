@@ -44,6 +44,7 @@ from ..models.symbolic_kinematics import FK_TOLERANCE
 from .blocks import ChannelMonitorBlock, MultibodyPlantBlock, RigidDrivePlantBlock, coefficients_of_gains
 from .faults import FROZEN_SAMPLES, SensorFault, fault_entry, jammed_drives
 from .period import LoopDefinition, loop_map
+from .blocks.base import Block
 from .wire import PeriodMap
 from .reduced_plant import static_servo_forces
 
@@ -57,7 +58,8 @@ _CHUNK = 16
 """Runs whose inputs are built and chained together (bounds the input arrays to ~35 MB)."""
 
 FIDELITIES = ("rigid-drive", "multibody")
-"""The plants the chain has (``multibody`` in pose coordinates; the Pinocchio assembly has none)."""
+"""The plants the period map has a block for (``multibody`` in pose coordinates; the Pinocchio assembly
+has none): the keys of ``_PLANT_BLOCKS``, names of :data:`models.fidelities.SIMULATED`."""
 
 
 def compiled_eligible(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive") -> bool:
@@ -134,7 +136,7 @@ def chain_key(model: LoopModel, fidelity: str) -> str:
     :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the key by construction."""
     fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model) if f.name not in INPUT_FIELDS}
     # a user's blocks: their parameters (fields) and the code of their classes
-    sources = [inspect.getsource(type(b)) for b in model.drive_blocks]
+    sources = [inspect.getsource(type(b)) for b in model.drive_blocks if isinstance(b, Block)]
     return fingerprint("chain", fidelity, fields, sources)
 
 
