@@ -229,7 +229,13 @@ class MultibodyLoopMatrix:
         return period_map.pack(values, period_map.input_layout, period_map.input_size)
 
     def __call__(self, parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
-        period_map = self.period_map(parts)
+        # one map per parts (a certificate asks the same parts for every gain set of its drift box)
+        cached = self.__dict__.setdefault("_maps", {})
+        if id(parts) not in cached or cached[id(parts)][0] is not parts:
+            if len(cached) > 8:
+                cached.clear()
+            cached[id(parts)] = (parts, self.period_map(parts))
+        period_map = cached[id(parts)][1]
         inputs = self.operating_inputs(parts, gains, period_map)
         return period_map.linearise(np.zeros(period_map.state_size), inputs)
 

@@ -62,6 +62,7 @@ class PeriodMap:
     layout: dict[str, slice]
     input_layout: dict[str, slice]
     _by_name: dict[str, Block] = field(repr=False, default_factory=dict)
+    _slices: dict[str, slice] = field(repr=False, default_factory=dict)
 
     @property
     def state_size(self) -> int:
@@ -76,8 +77,10 @@ class PeriodMap:
 
     def block_slice(self, name: str) -> slice:
         """Where all of block ``name``'s states sit."""
-        parts = [s for k, s in self.layout.items() if k.split(".", 1)[0] == name]
-        return slice(parts[0].start, parts[-1].stop) if parts else slice(0, 0)
+        if name not in self._slices:
+            parts = [s for k, s in self.layout.items() if k.split(".", 1)[0] == name]
+            self._slices[name] = slice(parts[0].start, parts[-1].stop) if parts else slice(0, 0)
+        return self._slices[name]
 
     def _evaluate(self, state: Any, inputs: Any) -> tuple[dict[str, dict[str, Any]], Any]:
         """All blocks' outputs (by block, port) and the next state, symbolically."""

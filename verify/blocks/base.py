@@ -138,9 +138,17 @@ class Block:
         return memo[key]
 
     def evaluate(self, x: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
-        """The outputs (by name, numbers) at the states ``x`` and inputs ``u`` (flat)."""
-        values = self._output_function.call([ca.DM(np.asarray(x, float)), ca.DM(np.asarray(u, float))])
-        return {n: np.asarray(v.full()).ravel() for (n, _), v in zip(self.outputs, values)}
+        """The outputs (by name, numbers) at the states ``x`` and inputs ``u`` (flat); the last few
+        operating points are remembered, as :meth:`linearise`'s."""
+        x, u = np.asarray(x, float), np.asarray(u, float)
+        key = b"e" + x.tobytes() + b"|" + u.tobytes()
+        memo = self.__dict__.setdefault("_memo", {})
+        if key not in memo:
+            values = self._output_function.call([ca.DM(x), ca.DM(u)])
+            memo[key] = {n: np.asarray(v.full()).ravel() for (n, _), v in zip(self.outputs, values)}
+            while len(memo) > _MEMO:
+                memo.pop(next(iter(memo)))
+        return memo[key]
 
     @cached_property
     def _output_function(self) -> ca.Function:
