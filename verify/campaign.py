@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -185,6 +186,8 @@ class RunSummary(JsonResult):
     protective_stop: dict[str, Any] | None = None      # when and why the run stopped (verify.protective)
     internal_force_peak: float = 0.0                   # N, the largest |F_in| force magnitude of the run
     internal_force_limit: float | None = None          # N, the protective stop's trip level
+    engine: str = ""                                   # the engine that ran it (verify.loop.ENGINES)
+    engine_reason: str = ""                            # why the numpy loop ran it ("" when the map did)
 
     @classmethod
     def of(cls, record: RunRecord, admittance: bool) -> "RunSummary":
@@ -194,7 +197,8 @@ class RunSummary(JsonResult):
                    tuple(record.info.get("faults_detected", ())), tuple(record.info.get("faults_injected", ())),
                    tuple(record.info.get("end_stops", ())),
                    record.info.get("protective_stop"), float(record.info.get("internal_force_peak_N", 0.0)),
-                   record.info.get("internal_force_limit_N"))
+                   record.info.get("internal_force_limit_N"), str(record.info.get("engine", "")),
+                   str(record.info.get("engine_reason", "")))
 
     def _payload(self) -> dict[str, Any]:
         return {"label": self.label, "admittance": self.admittance,
@@ -206,7 +210,8 @@ class RunSummary(JsonResult):
                 "faults_injected": list(self.faults_injected), "faults_detected": list(self.faults_detected),
                 "end_stops": list(self.end_stops),
                 "protective_stop": self.protective_stop, "internal_force_peak_N": self.internal_force_peak,
-                "internal_force_limit_N": self.internal_force_limit}
+                "internal_force_limit_N": self.internal_force_limit, "engine": self.engine,
+                "engine_reason": self.engine_reason}
 
 
 @dataclass(frozen=True)
@@ -239,6 +244,7 @@ class ConditionSummary(JsonResult):
     sim_wall: float
     stroke_events: int
     end_stops: dict[str, dict[str, Any]] = field(default_factory=dict)   # per mode, :func:`end_stop_summary`
+    engines: dict[str, int] = field(default_factory=dict)  # runs per engine that ran them (verify.loop.ENGINES)
 
     @property
     def accepted(self) -> bool:
@@ -263,7 +269,7 @@ class ConditionSummary(JsonResult):
             "internal_force_mean_abs_without_N_Nm": wrench(self.internal_force_without),
             "acceptance": self.acceptance.to_dict(),
             "duration_s": self.duration, "sim_wall_s": self.sim_wall, "stroke_events": self.stroke_events,
-            "end_stops": self.end_stops,
+            "end_stops": self.end_stops, "engines": self.engines,
         }
 
 
@@ -307,7 +313,8 @@ def summarize_condition(plan: CampaignPlan, records: list[RunRecord], condition_
         None if sup is None else np.mean(sup, axis=0), sup_worst, acc, float(first[0].time[-1]),
         float(max(r.wall_time for r in first)),
         int(sum(r.info["stroke_events"] for mode in runs.values() for r in mode if r is not None)),
-        {mode: end_stop_summary(found) for mode, found in runs.items() if complete[mode]})
+        {mode: end_stop_summary(found) for mode, found in runs.items() if complete[mode]},
+        dict(Counter(str(r.info.get("engine", "")) for mode in runs.values() for r in mode if r is not None)))
 
 
 def condition_table(plan: CampaignPlan, records: list[RunRecord], condition_ids: list[int], seeds: int,
