@@ -115,6 +115,10 @@ def _parser() -> argparse.ArgumentParser:
                         "multibody plant is tested against, about 20x slower")
     p.add_argument("--no-admittance", action="store_true", help="only the run without admittance")
     p.add_argument("--seed", type=int, default=0, help="disturbance draw (added to the design's seeds)")
+    p.add_argument("--trace", default=None, metavar="FILE",
+                   help="write the runs' time series, a row per control sample (.csv or .parquet, by the extension)")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="draw the internal force with and without admittance and the leg commands (PNG)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("campaign", help="the nine conditions, with and without admittance, over seeds")
@@ -130,6 +134,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/montecarlo", help="Monte-Carlo store folder (default out/montecarlo)")
     p.add_argument("--overwrite", action="store_true",
                    help="Monte-Carlo: clear the store's records in --out (of any design) and start again")
+    p.add_argument("--trace", default=None, metavar="FILE",
+                   help="write every run's time series (.csv or .parquet, by the extension; not with --monte-carlo)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("regress", help="compare a reduced run's key numbers with a stored baseline")
@@ -359,9 +365,21 @@ def _cmd_simulate(args: argparse.Namespace, design: Any) -> int:
     import numpy as np  # noqa: PLC0415
 
     from .simulation import simulate  # noqa: PLC0415
+    from .traces import check_trace_path, plot_traces  # noqa: PLC0415
 
+    if args.trace is not None:        # refused before anything runs
+        check_trace_path(args.trace)
+    if args.plot is not None:
+        check_trace_path(args.plot, "--plot", {".png": "png"})
     res = simulate(design, args.condition, fidelity=args.fidelity, admittance=not args.no_admittance,
                    seed=args.seed)
+    written = []
+    if args.trace is not None:
+        written.append(f"trace {res.traces.write(args.trace)} "
+                       f"({res.traces.rows} rows, {len(res.traces.runs)} runs)")
+    if args.plot is not None:
+        title = f"{design.name}: condition {args.condition} ({res.fidelity}, seed {args.seed})"
+        written.append(f"figure {plot_traces(res.traces, args.plot, title)}")
     lines = [f"condition {args.condition} ({res.fidelity}, seed {args.seed})"]
     for run in res.runs:
         lines.append(f"  {'with' if run.admittance else 'without'} admittance: final error "
@@ -377,6 +395,7 @@ def _cmd_simulate(args: argparse.Namespace, design: Any) -> int:
                      f"{_fmt(res.observer_tracking_error_band * 100, 2)} %)")
     if res.condition.suppression is not None:
         lines.append(f"  suppression %: {_fmt(res.condition.suppression * 100, 1)}")
+    lines += [f"  wrote {w}" for w in written]
     _emit(res, args.json, lines)
     return 0
 
@@ -405,6 +424,9 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
         raise CampaignError("give --workers (a local Dask cluster) or --scheduler (an existing one), not both")
     if args.workers is not None and args.workers < 1:
         raise CampaignError(f"--workers must be >= 1, got {args.workers}")
+    if args.trace is not None and args.monte_carlo is not None:
+        raise CampaignError("--trace writes a campaign's runs; a Monte-Carlo study keeps its records in its store "
+                            "(--out), not as traces: drop one of them")
     if args.monte_carlo is not None:
         from .design.cell import build_cell, build_plan  # noqa: PLC0415
         from .outputs import prepare_output_dir  # noqa: PLC0415
@@ -426,8 +448,10 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
         _emit(out, args.json, lines)
         return 0
     out = campaign(design, ids, args.seeds, args.fidelity, workers=args.processes,
-                   progress=None if args.json else stderr_progress)
+                   progress=None if args.json else stderr_progress, trace=args.trace)
     lines = [f"{out.runs} runs ({out.fidelity}, {out.seeds} seeds) in {out.wall:.1f} s"]
+    if args.trace is not None:
+        lines.append(f"  wrote trace {args.trace} ({out.runs} runs)")
     lines += _condition_lines(out.conditions)
     _emit(out, args.json, lines)
     return 0

@@ -4,7 +4,8 @@ of the nine (``hexalign.campaign``), both described by the same
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import control as ct
@@ -13,13 +14,14 @@ import numpy as np
 from .design.cell import build_cell, build_plan
 from .design.spec import Design
 from .position import discrete_controller
+from .traces import TraceWriter, Traces, build_traces, check_trace_path, trace_columns
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
 from .verify.files import WRENCH_AXES, JsonResult, keyed
 from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
 
-__all__ = ["SimulationResult", "simulate", "campaign", "FIDELITIES"]
+__all__ = ["SimulationResult", "simulate", "campaign", "write_traces", "trace_metadata", "FIDELITIES"]
 
 FIDELITIES = ("rigid-drive", "multibody", "multibody-pinocchio")
 """Plants a run can be simulated on: ``multibody`` in pose coordinates (compiled), and the Pinocchio
@@ -44,6 +46,10 @@ class SimulationResult(JsonResult):
     observer_tracking_error, observer_tracking_error_band : ndarray (6,) or None
         RMS error of the leg-force observer's F_in against the bushing's, raw and below 10 Hz
         (fraction), when the design's force source is the legs.
+    traces : Traces or None
+        The runs' time series as a table, a row per control sample per run, in the file units the
+        column names say (:mod:`hexalign.traces`; README "Traces"); not in the JSON. Written by
+        :meth:`to_parquet` and :meth:`to_csv`.
     """
 
     SCHEMA = "hexalign.simulation/1"
@@ -54,6 +60,20 @@ class SimulationResult(JsonResult):
     records: tuple[RunRecord, ...]
     observer_tracking_error: np.ndarray | None = None
     observer_tracking_error_band: np.ndarray | None = None
+    traces: Traces | None = field(default=None, compare=False, repr=False)
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write :attr:`traces` as Parquet (pyarrow; the schema in the file's metadata), atomically."""
+        return self._traces().to_parquet(path)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :attr:`traces` as CSV (the schema in a first comment line), atomically."""
+        return self._traces().to_csv(path)
+
+    def _traces(self) -> Traces:
+        if self.traces is None:
+            raise CampaignError("this result has no traces (it was not made by hexalign.simulate)")
+        return self.traces
 
     def _payload(self) -> dict[str, Any]:
         out: dict[str, Any] = {"fidelity": self.fidelity, "seed": self.seed, "condition": self.condition.to_dict(),
@@ -109,13 +129,26 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
         raw = tracking_error(legs[0].internal_force_estimate, legs[0].internal_force, model.period)
         band = tracking_error(legs[0].internal_force_estimate, legs[0].internal_force, model.period, band=10.0)
     runs = tuple(RunSummary.of(r, mode) for r, mode in zip(records, modes))
-    return SimulationResult(summary, fidelity, seed, runs, tuple(records), raw, band)
+    traces = build_traces(model, records, specs, trace_metadata(design, fidelity, f"condition {cond.id}, seed {seed}"))
+    return SimulationResult(summary, fidelity, seed, runs, tuple(records), raw, band, traces)
+
+
+def trace_metadata(design: Design, fidelity: str, what: str) -> dict[str, str]:
+    """What a trace file records of where it came from: the design (name, source, sha256 of the file
+    and of its contents), the fidelity and what was run."""
+    return {"design": design.name, "design_source": str(design.source), "design_file_sha256": design.sha256,
+            "design_sha256": design.design_sha256, "fidelity": fidelity, "runs": what}
 
 
 def campaign(design: Design, conditions: list[int] | None = None, seeds: int | None = None,
              fidelity: str | None = None, workers: int = 2, controller: ct.StateSpace | None = None,
-             progress: Callable[[str], None] | None = None) -> CampaignSummary:
+             progress: Callable[[str], None] | None = None, trace: str | Path | None = None) -> CampaignSummary:
     """The working conditions (default: all), with and without admittance, over ``seeds`` draws.
+
+    Parameters
+    ----------
+    trace : str or Path, optional
+        Also write every run's time series there (``.parquet`` or ``.csv``; :func:`write_traces`).
 
     Returns
     -------
@@ -124,5 +157,44 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
     """
     if workers < 1:
         raise CampaignError(f"workers must be >= 1, got {workers}")
+    if trace is not None:
+        check_trace_path(trace)
     model = build_cell(design).loop_model(discrete_controller(design, controller))
-    return run_campaign(model, build_plan(design), conditions, seeds, workers, fidelity, progress=progress)
+    plan = build_plan(design)
+
+    def write(records: list[RunRecord], specs: list) -> None:
+        write_traces(trace, model, records, specs,
+                     trace_metadata(design, records[0].info.get("fidelity", ""), f"campaign, {len(records)} runs"))
+
+    return run_campaign(model, plan, conditions, seeds, workers, fidelity, progress=progress,
+                        records_to=write if trace is not None else None)
+
+
+def write_traces(path: str | Path, model: Any, records: list[RunRecord], specs: list, metadata: dict[str, str],
+                 runs_per_chunk: int = 8) -> Path:
+    """Write the traces of many runs to ``path`` (Parquet or CSV by its extension), ``runs_per_chunk``
+    runs at a time (a Parquet row group each): the table of all runs is never held at once.
+
+    Parameters
+    ----------
+    path : str or Path
+    model : LoopModel
+        The runs' model.
+    records, specs : list of RunRecord, RunSpec
+    metadata : dict
+        See :func:`trace_metadata`.
+
+    Returns
+    -------
+    Path
+        Written atomically: the whole file or nothing.
+    """
+    estimate = any(r.internal_force_estimate is not None for r in records)
+    with TraceWriter(path, metadata, estimate=estimate) as writer:
+        for i in range(0, len(records), runs_per_chunk):
+            chunk = build_traces(model, records[i:i + runs_per_chunk], specs)
+            if estimate and "F_in_estimate_Fx_N" not in chunk.columns:
+                chunk.columns.update({n: np.full(chunk.rows, np.nan) for n, _, _ in trace_columns(True)
+                                      if n not in chunk.columns})
+            writer.write(chunk)
+    return Path(path)

@@ -351,8 +351,12 @@ class CampaignSummary(JsonResult):
 
 def run_campaign(model: LoopModel, plan: CampaignPlan, condition_ids: list[int] | None = None,
                  seeds: int | None = None, workers: int = 2, fidelity: str | None = None, seed_offset: int = 0,
-                 progress: Callable[[str], None] | None = None) -> CampaignSummary:
+                 progress: Callable[[str], None] | None = None,
+                 records_to: Callable[[list[RunRecord], list[RunSpec]], None] | None = None) -> CampaignSummary:
     """Run the nine-condition study (or a subset) of ``plan`` on ``model`` and return the tables.
+
+    ``records_to``, when given, is handed the runs' records and specs (in the same order) before the
+    tables are made (``hexalign campaign --trace`` writes them).
 
     Raises
     ------
@@ -370,8 +374,11 @@ def run_campaign(model: LoopModel, plan: CampaignPlan, condition_ids: list[int] 
     if fidelity not in PLANTS:
         raise CampaignError(f"fidelity must be one of {', '.join(repr(k) for k in PLANTS)}, got {fidelity!r}")
     start = time.perf_counter()
-    records = simulate_runs(model, run_specs(plan, ids, seeds, seed_offset=seed_offset), workers, progress, fidelity)
+    specs = run_specs(plan, ids, seeds, seed_offset=seed_offset)
+    records = simulate_runs(model, specs, workers, progress, fidelity)
     wall = time.perf_counter() - start
+    if records_to is not None:
+        records_to(records, specs)
     return CampaignSummary(fidelity, seeds, len(records), wall, condition_table(plan, records, ids, seeds, seed_offset))
 
 

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
-__all__ = ["atomic_write_text", "to_json", "JsonResult", "keyed", "POSE_AXES", "WRENCH_AXES"]
+__all__ = ["atomic_write_text", "atomic_target", "to_json", "JsonResult", "keyed", "POSE_AXES", "WRENCH_AXES"]
 
 
 def to_json(data: Any) -> str:
@@ -56,6 +57,28 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+@contextlib.contextmanager
+def atomic_target(path: str | Path) -> Iterator[Path]:
+    """A temporary path in ``path``'s folder to write to; renamed to ``path`` when the block ends
+    without an exception, removed when it raises (``path`` is then untouched).
+
+    For writers that want a file name (pyarrow, matplotlib, a streamed CSV): what they leave is
+    either the whole file at ``path`` or nothing.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 class JsonResult:
