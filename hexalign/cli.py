@@ -89,6 +89,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the candidate poses (default 0)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("identify", help="the cylinder of eq. (16) fitted to a measured command/response log")
+    _add_design(p, positional=True)
+    p.add_argument("--measurements", required=True, metavar="STEP.csv",
+                   help="one row per sample: t_s, leg (1-6), command_mm, response_mm")
+    p.add_argument("--out", default=None, metavar="IDENTIFIED.toml",
+                   help="the design file to write with the identified cylinder")
+    p.add_argument("--leg", type=int, default=None, metavar="N",
+                   help="fit and write only leg N's cylinder (default: pooled over the log's legs)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("synthesize", help="H-infinity position controller of a design (LMI + Riccati)")
     _add_design(p, positional=True)
     p.add_argument("--method", choices=("lmi", "riccati"), default="lmi")
@@ -119,6 +129,18 @@ def _parser() -> argparse.ArgumentParser:
                    help="write the runs' time series, a row per control sample (.csv or .parquet, by the extension)")
     p.add_argument("--plot", default=None, metavar="FILE.png",
                    help="draw the internal force with and without admittance and the leg commands (PNG)")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
+    p = sub.add_parser("replay", help="a logged run's leg commands drive the model: measured against simulated")
+    _add_design(p, positional=True)
+    p.add_argument("--log", required=True, metavar="RUN.csv",
+                   help="a run in the trace schema (.csv or .parquet): t_s, the leg commands, measured lengths/wrench")
+    p.add_argument("--fidelity", choices=("rigid-drive", "multibody", "multibody-pinocchio"), default=None,
+                   help="plant (default: the design's)")
+    p.add_argument("--condition", type=int, default=None, metavar="N",
+                   help="the condition whose load the run carried (default: from the run labels c<N>/...)")
+    p.add_argument("--run", default=None, metavar="LABEL", help="replay only this run of the log")
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="measured against simulated (PNG)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("campaign", help="the nine conditions, with and without admittance, over seeds")
@@ -630,6 +652,58 @@ def _cmd_calibrate(args: argparse.Namespace, design: Any) -> int:
     return 0
 
 
+def _cmd_identify(args: argparse.Namespace, design: Any) -> int:
+    import numpy as np  # noqa: PLC0415
+
+    from .identify import identify_design  # noqa: PLC0415
+
+    res = identify_design(design, args.measurements, args.out, args.leg)
+    fit, before = res.fit, res.design_cylinder
+    units = {"a1": "1/s", "a2": "1/s^2", "b0": "1/s^2"}
+    wn, zeta = np.sqrt(fit.a2 / fit.a0), fit.a1 / (2 * np.sqrt(fit.a2 * fit.a0))
+    lines = [f"identified the cylinder from {args.measurements}: leg(s) {', '.join(map(str, fit.legs))}, "
+             f"{fit.samples} samples, {fit.iterations} Levenberg-Marquardt iterations (a0 kept at the design's "
+             f"{fit.a0:g}: G's scale)",
+             *(f"  {k} = {fit.coefficient(k):.6g} +- {fit.interval[k]:.3g} {units[k]} (95 %; design "
+               f"{before[k]:.6g}, {fit.coefficient(k) / before[k] - 1:+.1%})" for k in units),
+             f"  natural frequency {wn:.1f} rad/s, damping {zeta:.3f}, static gain {fit.b0 / fit.a2:.4f}",
+             "  leg  NRMSE %  residual lag-1  Ljung-Box p" + ("   own fit a1, a2, b0" if res.per_leg else "")]
+    own = {f.legs[0]: f for f in res.per_leg}
+    for g in fit.legs:
+        extra = ""
+        if g in own:
+            f = own[g]
+            extra = "   " + ", ".join(f"{f.coefficient(k):.6g} +- {f.interval[k]:.2g}" for k in units)
+        lines.append(f"  {g:>3}  {fit.nrmse[g] * 100:7.3f}  {fit.autocorrelation_lag1[g]:+14.3f}  "
+                     f"{fit.ljung_box_p[g]:11.3g}{extra}")
+    lines += [f"  warning: {w}" for w in res.warnings]
+    lines.append(f"wrote {res.written}" if res.written else "no design written (give --out IDENTIFIED.toml)")
+    _emit(res, args.json, lines)
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace, design: Any) -> int:
+    from .replay import LENGTH_COLUMNS, WRENCH_COLUMNS, replay  # noqa: PLC0415
+
+    res = replay(design, args.log, args.fidelity, args.condition, args.run, plot=args.plot)
+    lines = [f"replayed {len(res.runs)} run(s) of {args.log} on the {res.fidelity} model of '{design.name}' "
+             "(logged commands -> position loops -> plant)"]
+    for run in res.runs:
+        ch = run["channels"]
+        lines.append(f"  run {run['label']} ({run['samples']} samples, load {run['load_kg']:g} kg): channel NRMSE %, "
+                     "largest error")
+        for c in (c for c in (*LENGTH_COLUMNS, *WRENCH_COLUMNS) if c in ch):
+            unit = {"N": "N", "Nm": "N m"}.get(c.rsplit("_", 1)[1], "mm")
+            lines.append(f"    {c:<28} {ch[c]['nrmse'] * 100:10.3g} %  {ch[c]['max_error']:10.3g} {unit}")
+    lines.append(f"  worst NRMSE: leg lengths {res.worst(LENGTH_COLUMNS) * 100:.3g} %, bushing wrench "
+                 f"{res.worst(WRENCH_COLUMNS) * 100:.3g} %")
+    lines += [f"  warning: {w}" for w in res.warnings]
+    if args.plot:
+        lines.append(f"  wrote {args.plot}")
+    _emit(res, args.json, lines)
+    return 0
+
+
 def _calibration_note(design: Any) -> str:
     platforms = " and ".join(sorted(design.calibration))
     both = len(design.calibration) == 2
@@ -638,8 +712,9 @@ def _calibration_note(design: Any) -> str:
             f"{'each' if both else 'it'} with its own legs{rest}")
 
 
-_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "synthesize": _cmd_synthesize,
-             "certify": _cmd_certify, "simulate": _cmd_simulate, "campaign": _cmd_campaign,
+_COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "identify": _cmd_identify,
+             "synthesize": _cmd_synthesize,
+             "certify": _cmd_certify, "simulate": _cmd_simulate, "replay": _cmd_replay, "campaign": _cmd_campaign,
              "regress": _cmd_regress, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
 
 
