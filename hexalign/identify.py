@@ -527,8 +527,8 @@ def identify_design(design: Design, measurements: str | Path, out: str | Path | 
     for g, p in fit.ljung_box_p.items():
         if p < 0.01:
             warnings.append(f"leg {g}: the residuals are correlated (Ljung-Box p = {p:.2g}, lag-1 "
-                                f"{f.autocorrelation_lag1[g]:+.2f}): dynamics the second-order model misses, or "
-                                "coloured noise")
+                            f"{fit.autocorrelation_lag1[g]:+.2f}): dynamics the second-order model misses, or "
+                            "coloured noise")
     text = None
     if out is not None:
         text = _with_cylinder(Path(str(design.source)).read_text(), fit, Path(measurements).name)

@@ -154,12 +154,10 @@ def replay(design: Design, log: str | Path, fidelity: str | None = None, conditi
         if run not in labels:
             raise ReplayError(f"replay: --run {run!r}: the log has the runs {labels}")
         labels = [run]
-    cell = build_cell(design)
-    model = cell.loop_model(discrete_controller(design, controller))
-    period = model.period
-    plan = build_plan(design)
-    home = np.concatenate([g.home_lengths for g in model.geometries])
-    p1_home, p2_home = model.workpiece.platform_poses(plan.workpiece_home)
+    cell, plan = build_cell(design), build_plan(design)
+    period = plan.period
+    home = np.concatenate([g.home_lengths for g in cell.geometries])
+    p1_home, p2_home = cell.workpiece.platform_poses(plan.workpiece_home)
     runs, simulated, warnings = [], {}, []
     specs, commands = {}, {}
     for label in labels:
@@ -180,6 +178,7 @@ def replay(design: Design, log: str | Path, fidelity: str | None = None, conditi
             if np.max(np.abs(first - home[have])) > 1e-6:
                 warnings.append(f"run {label!r}: its first measured lengths are up to "
                                 f"{np.max(np.abs(first - home[have])) * 1e3:.4g} mm from home; the model starts at home")
+    model = cell.loop_model(discrete_controller(design, controller))     # the log is usable: synthesise
     by_length: dict[int, list[str]] = {}
     for label in labels:                  # runs of one length advance together
         by_length.setdefault(commands[label].shape[0], []).append(label)

@@ -373,18 +373,16 @@ class TraceWriter:
                               else pa.array(np.asarray(values, dtype=bool if kind == "bool" else np.float64)))
             self._handle.write_table(pa.Table.from_arrays(arrays, schema=self._schema))
         else:
-            text = []
-            floats = np.column_stack([np.asarray(traces.columns[n], dtype=float) for n, k, _ in self.spec
-                                      if k == "float"])
-            flags = np.column_stack([np.asarray(traces.columns[n], dtype=bool) for n, k, _ in self.spec
-                                     if k == "bool"]).astype(int)
-            kinds = [k for _, k, _ in self.spec]
-            labels = traces.columns["run"]
-            for i in range(traces.rows):
-                f, b = iter(floats[i].tolist()), iter(flags[i].tolist())
-                text.append(",".join(labels[i] if k == "str" else (str(next(b)) if k == "bool" else repr(next(f)))
-                                     for k in kinds))
-            self._handle.write("\n".join(text) + "\n")
+            cells = []              # each column as text: floats by repr (the shortest exact decimal)
+            for name, kind, _ in self.spec:
+                values = traces.columns[name]
+                if kind == "str":
+                    cells.append([str(v) for v in values])
+                elif kind == "bool":
+                    cells.append(np.where(np.asarray(values, dtype=bool), "1", "0").tolist())
+                else:
+                    cells.append(list(map(repr, np.asarray(values, dtype=float).tolist())))
+            self._handle.write("".join(",".join(row) + "\n" for row in zip(*cells)))
         self.rows += traces.rows
 
     def __exit__(self, kind: Any, exc: Any, tb: Any) -> bool:
