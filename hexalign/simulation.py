@@ -190,9 +190,10 @@ def write_traces(path: str | Path, model: Any, records: list[RunRecord], specs: 
         Written atomically: the whole file or nothing.
     """
     estimate = any(r.internal_force_estimate is not None for r in records)
+    plans: dict[bytes, Any] = {}           # the planned poses of each distinct path, computed once
     with TraceWriter(path, metadata, estimate=estimate) as writer:
         for i in range(0, len(records), runs_per_chunk):
-            chunk = build_traces(model, records[i:i + runs_per_chunk], specs)
+            chunk = build_traces(model, records[i:i + runs_per_chunk], specs, plans=plans)
             if estimate and "F_in_estimate_Fx_N" not in chunk.columns:
                 chunk.columns.update({n: np.full(chunk.rows, np.nan) for n, _, _ in trace_columns(True)
                                       if n not in chunk.columns})

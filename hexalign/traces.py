@@ -33,6 +33,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from .models.errors import HexalignError
+from .models.geometry import rotation_zyx
 from .models.kinematics import inverse_kinematics
 from .verify.disturbance import clearance_offset
 from .verify.files import atomic_target
@@ -126,7 +127,8 @@ def _intervals(t: np.ndarray, spans: Iterable[tuple[float, float | None]]) -> np
     return out
 
 
-def run_columns(model: LoopModel, record: RunRecord, spec: RunSpec) -> dict[str, np.ndarray]:
+def run_columns(model: LoopModel, record: RunRecord, spec: RunSpec,
+                plans: dict[bytes, tuple[np.ndarray, np.ndarray]] | None = None) -> dict[str, np.ndarray]:
     """The trace columns of one run (see the module docstring for what is derived and how).
 
     Parameters
@@ -137,6 +139,9 @@ def run_columns(model: LoopModel, record: RunRecord, spec: RunSpec) -> dict[str,
         Its record (N samples).
     spec : RunSpec
         Its spec (asynchrony (N, 6), leg step (N, 12) or None).
+    plans : dict, optional
+        A cache of the platforms' planned poses per workpiece path, shared by the runs of one call
+        (the runs of a condition share its path).
 
     Returns
     -------
@@ -148,9 +153,19 @@ def run_columns(model: LoopModel, record: RunRecord, spec: RunSpec) -> dict[str,
         raise TraceError(f"run '{record.label}': its record has no secondary pose (an engine that does not fill it)")
     (g1, g2), wp = model.geometries, model.workpiece
     n = record.time.size
-    p1 = wp.platform_poses(record.workpiece_pose)[0]
+    # the primary's {P} carries the welded workpiece's primary attachment frame (aligned with the
+    # workpiece): what WorkpieceGeometry.platform_poses gives, for the primary only
+    rot = rotation_zyx(record.workpiece_pose[:, 3:])
+    p1 = np.concatenate([record.workpiece_pose[:, :3] + rot @ wp.primary_attachment - wp.primary_base,
+                         record.workpiece_pose[:, 3:]], axis=1)
     p2 = record.secondary_pose
-    p1_plan, p2_sync = wp.platform_poses(record.workpiece_target)
+    key = record.workpiece_target.tobytes()
+    if plans is None or key not in plans:
+        planned = wp.platform_poses(record.workpiece_target)
+        if plans is None:
+            plans = {}
+        plans[key] = planned
+    p1_plan, p2_sync = plans[key]
     p2_plan = p2_sync + spec.asynchrony
     home = np.concatenate([g1.home_lengths, g2.home_lengths])
     ext = np.concatenate([inverse_kinematics(g1, p1), inverse_kinematics(g2, p2)], axis=1) - home
@@ -348,7 +363,11 @@ class TraceWriter:
                     "hexalign.columns": json.dumps([{"name": n, "type": k, "meaning": m} for n, k, m in self.spec]),
                     **{f"hexalign.{k}": str(v) for k, v in self.metadata.items()}}
             self._schema = pa.schema([(n, types[k]) for n, k, _ in self.spec], metadata=meta)
-            self._handle = pq.ParquetWriter(str(tmp), self._schema, compression=self.compression)
+            # dictionary encoding for the labels only (a float column of distinct values would be tried
+            # and dropped, at 2.5x the write's time); floats byte-stream split (zstd then packs them ~20 % better)
+            self._handle = pq.ParquetWriter(str(tmp), self._schema, compression=self.compression,
+                                            use_dictionary=["run"],
+                                            use_byte_stream_split=[n for n, k, _ in self.spec if k == "float"])
         else:
             self._handle = open(tmp, "w", encoding="utf-8", newline="")
             meta = "; ".join(f"{k} {v}" for k, v in self.metadata.items())
@@ -403,7 +422,8 @@ class TraceWriter:
 
 
 def build_traces(model: LoopModel, records: Sequence[RunRecord], specs: Sequence[RunSpec],
-                 metadata: dict[str, str] | None = None) -> Traces:
+                 metadata: dict[str, str] | None = None,
+                 plans: dict[bytes, tuple[np.ndarray, np.ndarray]] | None = None) -> Traces:
     """The traces of runs, rows of each run in the order given.
 
     Parameters
@@ -413,9 +433,12 @@ def build_traces(model: LoopModel, records: Sequence[RunRecord], specs: Sequence
         The runs and their specs, matched by label.
     metadata : dict, optional
         Design name and sha256, fidelity, ... for the file.
+    plans : dict, optional
+        The planned poses' cache of :func:`run_columns`, to share between calls.
     """
     by_label = {s.label: s for s in specs}
-    parts = [run_columns(model, r, by_label[r.label]) for r in records]
+    plans = {} if plans is None else plans
+    parts = [run_columns(model, r, by_label[r.label], plans) for r in records]
     estimate = any("F_in_estimate_Fx_N" in p for p in parts)
     names = [n for n, _, _ in trace_columns(estimate)]
     for p in parts:           # runs without an observer: NaN in its columns

@@ -83,6 +83,15 @@ def test_simulate_trace_csv_agrees_with_its_json_the_plan_and_the_end_stop_log(t
                                    ("x_mm", "y_mm", "z_mm", "phi_deg", "theta_deg", "psi_deg")])
         commands = np.column_stack([column(f"primary_leg_command_mm_{i}", mine) for i in range(1, 7)])
         np.testing.assert_allclose(commands, _leg_lengths(build_cell(design).geometry, planned), atol=1e-8, rtol=0)
+        # the measured lengths are the actual poses' legs, less the U-joints' clearance (at most twice the
+        # radial clearance per leg)
+        slack = 2 * design.disturbances.clearance.radial_clearance * 1e3 + 1e-9
+        for platform, geometry in zip(("primary", "secondary"), build_cell(design).geometries):
+            actual = np.column_stack([column(f"{platform}_{a}", mine) for a in
+                                      ("x_mm", "y_mm", "z_mm", "phi_deg", "theta_deg", "psi_deg")])
+            measured = np.column_stack([column(f"{platform}_leg_length_mm_{i}", mine) for i in range(1, 7)])
+            gap = np.abs(_leg_lengths(geometry, actual) - measured)
+            assert gap.max() <= slack and gap.max() > 0.1 * slack
         # every end-stop touch of the run's log is flagged, over its span, period by period
         flagged = {(p, i): column(f"{p}_end_stop_{i}", mine) == 1 for p in ("primary", "secondary")
                    for i in range(1, 7)}
