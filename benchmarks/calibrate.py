@@ -9,11 +9,7 @@ Run: ``.venv/bin/python benchmarks/calibrate.py [--seed 1] [--no-record]``
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,14 +18,7 @@ from hexalign import load_design
 from hexalign.calibration import predicted_readings, write_poses
 from hexalign.design.spec import stewart_geometry
 from hexalign.models.calibration import LegParameters, predict_readings
-from record import machine, record
-
-
-def _cli(*args: str) -> tuple[float, dict]:
-    start = time.perf_counter()
-    out = subprocess.run([sys.executable, "-m", "hexalign.cli", *args, "--json"], capture_output=True, text=True,
-                         check=True)
-    return time.perf_counter() - start, json.loads(out.stdout)
+from record import cli_json as _cli, machine, record
 
 
 def main() -> None:

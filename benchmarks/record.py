@@ -31,6 +31,18 @@ def median_time(fn, repeats: int):
     return statistics.median(times), out
 
 
+def cli_json(*args: str) -> tuple[float, dict]:
+    """Run ``hexalign <args> --json`` as a user does (a fresh process): its wall time (s) and its JSON."""
+    import json
+    import subprocess
+    import time
+
+    start = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "hexalign.cli", *args, "--json"], capture_output=True, text=True,
+                         check=True)
+    return time.perf_counter() - start, json.loads(out.stdout)
+
+
 def record(section: str, body: str) -> None:
     """Replace (or append) the section ``section`` of BENCHMARKS.md with ``body``."""
     begin, end = f"<!-- {section}:begin -->", f"<!-- {section}:end -->"

@@ -14,8 +14,6 @@ Run: ``.venv/bin/python benchmarks/traces.py [--repeats 3] [--no-record]``
 from __future__ import annotations
 
 import argparse
-import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -23,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from record import machine, record
+from record import cli_json as _cli, machine, record
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "app"))
 
@@ -42,13 +40,6 @@ def _reset_peak() -> bool:
         return True
     except OSError:
         return False
-
-
-def _cli(*args: str) -> tuple[float, dict]:
-    start = time.perf_counter()
-    out = subprocess.run([sys.executable, "-m", "hexalign.cli", *args, "--json"], capture_output=True, text=True,
-                         check=True)
-    return time.perf_counter() - start, json.loads(out.stdout)
 
 
 def main() -> None:

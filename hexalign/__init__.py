@@ -12,6 +12,9 @@ with ``.to_json()``)::
     camp = hexalign.campaign(design, seeds=2)        # .conditions, .accepted
     tuned = hexalign.tune(design, out_path="tuned.toml")
     rep = hexalign.reproduce(design, "out")          # results.json, report.md/.html, figures
+    run.traces, run.to_parquet("run.parquet")        # the runs' time series as columns, as a file
+    fit = hexalign.identify(design, "steps.csv", out="identified.toml")   # eq. (16) from a measured log
+    check = hexalign.replay(design, "run.parquet")   # logged commands drive the model: per-channel misfit
 
 Importing ``hexalign`` is cheap: each name loads its stack (CasADi, Pinocchio, cvxpy) on first use.
 """
@@ -31,7 +34,8 @@ from typing import Any
 
 __all__ = ["load_design", "synthesize", "certify", "stability_map", "simulate", "campaign", "tune", "reproduce",
            "Design", "SynthesisResult", "CertificationResult", "StabilityMap", "SimulationResult", "CampaignSummary",
-           "ConditionSummary", "RunSummary", "TuneResult", "ReproduceResult", "HexalignError"]
+           "ConditionSummary", "RunSummary", "TuneResult", "ReproduceResult", "HexalignError",
+           "identify", "replay", "read_trace", "Traces", "IdentifyResult", "ReplayResult"]
 
 # public name -> module that defines it (relative to this package)
 _WHERE = {
@@ -44,6 +48,9 @@ _WHERE = {
     "tune": ".tuning", "TuneResult": ".tuning",
     "reproduce": ".pipeline", "ReproduceResult": ".results",
     "HexalignError": ".models.errors",
+    "identify": ".identification", "IdentifyResult": ".identification",
+    "replay": ".replay_log", "ReplayResult": ".replay_log",
+    "read_trace": ".traces", "Traces": ".traces",
 }
 
 

@@ -655,9 +655,9 @@ def _cmd_calibrate(args: argparse.Namespace, design: Any) -> int:
 def _cmd_identify(args: argparse.Namespace, design: Any) -> int:
     import numpy as np  # noqa: PLC0415
 
-    from .identify import identify_design  # noqa: PLC0415
+    from .identification import identify  # noqa: PLC0415
 
-    res = identify_design(design, args.measurements, args.out, args.leg)
+    res = identify(design, args.measurements, args.out, args.leg)
     fit, before = res.fit, res.design_cylinder
     units = {"a1": "1/s", "a2": "1/s^2", "b0": "1/s^2"}
     wn, zeta = np.sqrt(fit.a2 / fit.a0), fit.a1 / (2 * np.sqrt(fit.a2 * fit.a0))
@@ -683,7 +683,7 @@ def _cmd_identify(args: argparse.Namespace, design: Any) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace, design: Any) -> int:
-    from .replay import LENGTH_COLUMNS, WRENCH_COLUMNS, replay  # noqa: PLC0415
+    from .replay_log import LENGTH_COLUMNS, WRENCH_COLUMNS, replay  # noqa: PLC0415
 
     res = replay(design, args.log, args.fidelity, args.condition, args.run, plot=args.plot)
     lines = [f"replayed {len(res.runs)} run(s) of {args.log} on the {res.fidelity} model of '{design.name}' "

@@ -41,7 +41,7 @@ from .verify.model import LoopModel, RunSpec
 from .verify.record import RunRecord
 
 __all__ = ["TRACE_SCHEMA", "TRACE_FORMATS", "TraceError", "Traces", "TraceWriter", "trace_columns", "run_columns",
-           "build_traces", "read_trace", "check_trace_path", "plot_traces", "END_STOP_TOLERANCE"]
+           "build_traces", "read_trace", "check_trace_path", "plot_traces", "save_png", "END_STOP_TOLERANCE"]
 
 TRACE_SCHEMA = "hexalign.trace/1"
 TRACE_FORMATS = {".csv": "csv", ".parquet": "parquet"}
@@ -577,6 +577,19 @@ def plot_traces(traces: Traces, path: str | Path, title: str = "") -> Path:
         ax.legend(fontsize=7, ncol=4)
     if title:
         fig.suptitle(title, fontsize=10)
+    return save_png(fig, path)
+
+
+def save_png(fig: Any, path: str | Path) -> Path:
+    """Write a matplotlib figure as PNG to ``path`` atomically and close it.
+
+    Raises
+    ------
+    TraceError
+        The file cannot be written (naming ``--plot`` and the path); nothing is left behind.
+    """
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
     try:
         with atomic_target(path) as tmp:
             fig.savefig(tmp, format="png", dpi=100)

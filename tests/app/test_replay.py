@@ -15,7 +15,7 @@ import pytest
 
 import hexalign
 from hexalign.cli import main
-from hexalign.replay import LENGTH_COLUMNS, WRENCH_COLUMNS, replay
+from hexalign.replay_log import LENGTH_COLUMNS, WRENCH_COLUMNS, replay
 
 
 def test_replay_reproduces_a_trace_the_project_wrote(tmp_path, capsys, design, controller):

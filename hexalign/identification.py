@@ -47,7 +47,7 @@ from .models.errors import HexalignError
 from .verify.files import JsonResult, atomic_write_text
 
 __all__ = ["COLUMNS", "MIN_SAMPLES", "LegLog", "CylinderFit", "IdentifyResult", "read_step_log", "fit_cylinder",
-           "identify_design", "step_samples"]
+           "identify", "step_samples"]
 
 COLUMNS = ("t_s", "leg", "command_mm", "response_mm")
 MIN_SAMPLES = 50
@@ -487,7 +487,7 @@ def _with_cylinder(text: str, fit: CylinderFit, source: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def identify_design(design: Design, measurements: str | Path, out: str | Path | None = None,
+def identify(design: Design, measurements: str | Path, out: str | Path | None = None,
                     leg: int | None = None) -> IdentifyResult:
     """Identify the cylinder from ``measurements`` (module docstring) and write ``out``: the design
     with the identified cylinder (loaded back first; nothing written on any error).

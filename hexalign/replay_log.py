@@ -35,9 +35,9 @@ from .design.spec import Design
 from .models.errors import HexalignError
 from .position import discrete_controller
 from .synthesis.compensation import ControllerBank
-from .traces import Traces, check_trace_path, read_trace
+from .traces import Traces, check_trace_path, read_trace, save_png
 from .verify.fidelities import PLANTS
-from .verify.files import JsonResult, atomic_target
+from .verify.files import JsonResult
 from .verify.model import RunSpec
 
 __all__ = ["COMMAND_COLUMNS", "LENGTH_COLUMNS", "WRENCH_COLUMNS", "ReplayError", "ReplayResult", "replay"]
@@ -259,10 +259,4 @@ def _plot(measured: dict[str, np.ndarray], simulated: Traces, path: str | Path, 
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=3)
     fig.suptitle(title, fontsize=10)
-    try:
-        with atomic_target(path) as tmp:
-            fig.savefig(tmp, format="png", dpi=100)
-    except OSError as exc:
-        raise ReplayError(f"--plot {path}: could not write it ({exc.strerror or exc})") from None
-    finally:
-        plt.close(fig)
+    save_png(fig, path)
