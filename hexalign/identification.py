@@ -12,8 +12,9 @@ has three free numbers (scaling a0, a1, a2 and b0 together changes nothing), so 
 design's value and a1, a2, b0 are fitted. The response at the samples is the exact zero-order-hold
 recursion ``x_(k+1) = Ad x_k + Bd du_k`` with ``[Ad Bd; 0 1] = expm([A B; 0 0] T)`` (a scaled and
 squared Taylor series, smooth in the parameters through every damping regime), written in CasADi;
-the least-squares problem ``min 0.5 ||y_model - y||^2`` is solved by IPOPT with CasADi's exact
-derivatives, from the design's cylinder.
+the least-squares problem ``min 0.5 ||y_model - y||^2`` is solved by Levenberg-Marquardt on the
+residual and its exact Jacobian, both CasADi functions (as the kinematic calibration's Gauss-Newton,
+:mod:`hexalign.models.calibration`), from the design's cylinder.
 
 The report (:class:`IdentifyResult`) gives, pooled over the legs and per leg: the coefficients with
 their 95 % confidence intervals from the Jacobian at the optimum (``s^2 (J^T J)^-1``, Student's t),
@@ -305,7 +306,7 @@ def fit_cylinder(logs: list[LegLog], reference: Any, max_iter: int = 200) -> Cyl
     reference : ActuatorSpec-like
         ``a0, a1, a2, b0``: the start (the design's cylinder) and the parameters' scale.
     max_iter : int
-        IPOPT iterations.
+        Levenberg-Marquardt iterations.
 
     Raises
     ------

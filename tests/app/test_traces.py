@@ -167,3 +167,30 @@ def test_campaign_trace_writes_every_run_and_is_refused_with_monte_carlo(tmp_pat
                                camp.condition(2).internal_force_with, rtol=1e-9)
     assert main(["campaign", "--monte-carlo", "4", "--trace", str(tmp_path / "x.csv")]) == 2
     assert "--trace" in capsys.readouterr().err and not (tmp_path / "x.csv").exists()
+
+
+def test_fault_and_stop_flags_mark_where_the_cell_behaves_so(tmp_path, design, controller):
+    """A jammed secondary leg 3 from 1.5 s and a 0.1 s bushing dropout from 0.5 s: the flags are where the
+    columns show them, by the physics, not by the flags' own source: the jammed leg's measured length does
+    not move, the admittance's compensation is held while the reading is invalid, and the commands stand
+    still once the protective stop has brought the platforms to rest."""
+    faults = ('\n[[faults]]\nkind = "leg_jam"\nstart_s = 1.5\nplatform = "secondary"\nleg = 3\n'
+              '\n[[faults]]\nkind = "force_sensor_dropout"\nstart_s = 0.5\nduration_s = 0.1\n')
+    path = tmp_path / "faulty.toml"
+    path.write_text(open(design.source).read() + faults)
+    res = hexalign.simulate(hexalign.load_design(path), 6, fidelity="rigid-drive", controller=controller)
+    run = res.traces.run("c6/adm/s0")
+    t, period = run["t_s"], design.simulation.control_period
+    injected = ((t >= 0.5 - 1e-9) & (t < 0.6 - 1e-9)) | (t >= 1.5 - 1e-9)
+    np.testing.assert_array_equal(run["fault_injected"], injected)
+    jammed = run["secondary_leg_length_mm_3"][t >= 1.5 + period - 1e-9]
+    assert np.ptp(jammed) < 1e-9 and np.ptp(run["secondary_leg_length_mm_4"][t >= 1.5]) > 1e-3
+    held = run["fault_detected"]
+    assert held.sum() == 100 and t[held].min() == pytest.approx(0.5)
+    for axis in ("x_mm", "y_mm", "z_mm", "phi_deg", "theta_deg", "psi_deg"):
+        assert np.ptp(run[f"q_c_{axis}"][held]) == 0
+    stop = res.runs[0].protective_stop
+    assert np.all(run["protective_stop"] == (t >= stop["tripped_at_s"] - 1e-9))
+    resting = t >= stop["at_rest_at_s"] - 1e-9
+    commands = np.column_stack([run[f"primary_leg_command_mm_{i}"] for i in range(1, 7)])
+    assert np.ptp(commands[resting], axis=0).max() < 1e-9 < np.ptp(commands[~resting], axis=0).min()
