@@ -159,12 +159,10 @@ def run_columns(model: LoopModel, record: RunRecord, spec: RunSpec,
     p1 = np.concatenate([record.workpiece_pose[:, :3] + rot @ wp.primary_attachment - wp.primary_base,
                          record.workpiece_pose[:, 3:]], axis=1)
     p2 = record.secondary_pose
+    plans = {} if plans is None else plans
     key = record.workpiece_target.tobytes()
-    if plans is None or key not in plans:
-        planned = wp.platform_poses(record.workpiece_target)
-        if plans is None:
-            plans = {}
-        plans[key] = planned
+    if key not in plans:
+        plans[key] = wp.platform_poses(record.workpiece_target)
     p1_plan, p2_sync = plans[key]
     p2_plan = p2_sync + spec.asynchrony
     home = np.concatenate([g1.home_lengths, g2.home_lengths])
@@ -268,7 +266,8 @@ class Traces:
         return self.write(path)
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write as CSV, the schema in a first comment line; floats to 17 significant digits (exact)."""
+        """Write as CSV, the schema in a first comment line; each float as the shortest decimal that reads
+        back to the same double (exact)."""
         _require_extension(path, ".csv")
         return self.write(path)
 
@@ -386,7 +385,7 @@ class TraceWriter:
             import pyarrow as pa  # noqa: PLC0415
 
             arrays = []
-            for (name, kind, _), typ in zip(self.spec, self._schema.types):
+            for name, kind, _ in self.spec:
                 values = traces.columns[name]
                 arrays.append(pa.array(values.tolist()).dictionary_encode() if kind == "str"
                               else pa.array(np.asarray(values, dtype=bool if kind == "bool" else np.float64)))
@@ -405,19 +404,26 @@ class TraceWriter:
         self.rows += traces.rows
 
     def __exit__(self, kind: Any, exc: Any, tb: Any) -> bool:
-        """Close and rename (or remove the temporary file on an error); an OS error (a full disk)
-        becomes a :class:`TraceError` naming the file."""
+        """Close, then rename the whole file into place, or, on an error in the block or in the close
+        (a full disk's last flush), remove the temporary file; an OS error becomes a
+        :class:`TraceError` naming the file."""
+        failure = exc
         try:
-            try:
-                self._handle.close()
-            finally:
-                self._target.__exit__(kind, exc, tb)
+            self._handle.close()
+        except Exception as err:  # noqa: BLE001 (whatever the close raised, the file is not whole)
+            failure = failure if failure is not None else err
+        try:
+            if failure is None:
+                self._target.__exit__(None, None, None)          # the rename
+                return False
+            self._target.__exit__(type(failure), failure, failure.__traceback__)   # removes the temporary
         except OSError as err:
-            raise TraceError(f"trace {self.path}: could not write it ({err.strerror or err}); nothing was "
+            failure = err
+        if isinstance(failure, OSError):
+            raise TraceError(f"trace {self.path}: could not write it ({failure.strerror or failure}); nothing was "
                              "written") from None
-        if isinstance(exc, OSError):
-            raise TraceError(f"trace {self.path}: could not write it ({exc.strerror or exc}); nothing was "
-                             "written") from None
+        if failure is not exc:
+            raise failure
         return False
 
 

@@ -44,19 +44,10 @@ def to_json(data: Any) -> str:
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results are ordinary files
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+    with atomic_target(path) as tmp:
+        with open(tmp, "w", encoding="utf-8") as handle:
             handle.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return Path(path)
 
 
 @contextlib.contextmanager
@@ -64,15 +55,15 @@ def atomic_target(path: str | Path) -> Iterator[Path]:
     """A temporary path in ``path``'s folder to write to; renamed to ``path`` when the block ends
     without an exception, removed when it raises (``path`` is then untouched).
 
-    For writers that want a file name (pyarrow, matplotlib, a streamed CSV): what they leave is
-    either the whole file at ``path`` or nothing.
+    For writers that want a file name (pyarrow, matplotlib, a streamed CSV) and for
+    :func:`atomic_write_text`: what they leave is either the whole file at ``path`` or nothing.
     """
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results are ordinary files
     try:
         yield Path(tmp)
         os.replace(tmp, path)

@@ -118,6 +118,7 @@ def test_parquet_of_the_api_holds_the_records_and_its_schema(tmp_path, design, c
     rec = res.records[0]
     assert table.num_rows == rec.time.size == res.traces.rows
     np.testing.assert_array_equal(np.column_stack([table.column(c).to_numpy() for c in F_IN]), rec.internal_force)
+    np.testing.assert_array_equal(res.traces.stack(F_IN, rec.label), rec.internal_force)
     f_sync = np.column_stack([table.column(f"F_sync_{w}_{'N' if w[0] == 'F' else 'Nm'}").to_numpy() for w in WRENCH])
     mea = np.column_stack([table.column(f"bushing_{w}_{'N' if w[0] == 'F' else 'Nm'}").to_numpy() for w in WRENCH])
     np.testing.assert_allclose(mea - f_sync, rec.internal_force, rtol=0, atol=1e-9 * np.abs(mea).max())
