@@ -5,6 +5,7 @@ drift schedule switches them period by period without a new map)."""
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import casadi as ca
@@ -32,8 +33,15 @@ def admittance_coefficients(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def coefficients_of_gains(gains: AdmittanceGains, period: float) -> np.ndarray:
-    """:func:`admittance_coefficients` of the gains' block at ``period`` s."""
-    block = AdmittanceBlock.from_gains(gains, period)
+    """:func:`admittance_coefficients` of the gains' block at ``period`` s (a copy; the discretisation of
+    each distinct gain set is remembered: a certificate asks the same drift vertices at every pose)."""
+    return _coefficients(np.concatenate([gains.mass, gains.damping, gains.stiffness]).tobytes(), float(period)).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _coefficients(gains: bytes, period: float) -> np.ndarray:
+    mass, damping, stiffness = np.frombuffer(gains).reshape(3, 6)
+    block = AdmittanceBlock.discretise(mass, damping, stiffness, period)
     return admittance_coefficients(block.a, block.b)
 
 
