@@ -178,7 +178,10 @@ class StructuredResult:
     controller : control.StateSpace
         ``u = K y`` (discrete with the plant's ``dt``).
     parameters : dict
-        The tuned parameters (PID: ``kp``, ``ki``, ``kd``, ``tau``; order k: the realization).
+        The tuned parameters, which rebuild ``controller``: PID: ``kp``, ``ki``, ``kd``, ``tau``
+        (:func:`pid_controller`, with the plant's ``dt`` when discrete); order k: the continuous
+        realization's entries ``theta_0 ...``, A (k x k), B (k x nmeas), C (ncon x k), D (ncon x nmeas),
+        each row by row (its bilinear transform at ``dt`` when discrete).
     gamma : float
         The achieved closed-loop H-infinity norm (:func:`synthesis.norms.hinf_norm`: ab13dd checked by the
         Hamiltonian test; a dense frequency sweep agrees).
@@ -322,11 +325,15 @@ def hinfstruct(P: ct.StateSpace, nmeas: int, ncon: int, structure: str = "pid", 
     else:
         size = order * order + order * nmeas + ncon * order + ncon * nmeas
 
-        def build(theta):
+        def realization(theta):
+            # the search's coordinates are A / w0 and B / w0 (a start at -I is A = -w0 I, in the plant's band)
             t = theta.copy()
             t[:order * order] *= w0
             t[order * order:order * order + order * nmeas] *= w0
-            return _order_matrices(t, order, nmeas, ncon, dt)
+            return t
+
+        def build(theta):
+            return _order_matrices(realization(theta), order, nmeas, ncon, dt)
         # a start from the full-order controller reduced to the order by balanced truncation, then random ones
         guesses = [np.concatenate([-np.eye(order).ravel(), rng.normal(0, 1, size - order * order)])
                    for _ in range(starts)]
@@ -389,5 +396,5 @@ def hinfstruct(P: ct.StateSpace, nmeas: int, ncon: int, structure: str = "pid", 
         kp, ki, kd, tau = np.exp(best_theta)
         params = {"kp": float(kp), "ki": float(ki * w0), "kd": float(kd / w0), "tau": float(tau / w0)}
     else:
-        params = {f"theta_{i}": float(v) for i, v in enumerate(best_theta)}
+        params = {f"theta_{i}": float(v) for i, v in enumerate(realization(best_theta))}
     return StructuredResult(K, params, gamma, lower, certificate, sweep, len(guesses))

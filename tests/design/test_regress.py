@@ -71,3 +71,30 @@ def test_a_re_tune_is_judged_by_the_tuning_tolerance():
     moved = compare(base, {**re_tuned, "admittance_gain/mass/theta": 24090.8 * (1 + 2 * TUNED_GAIN_RTOL)})
     assert [m.name for m in moved] == ["admittance_gain/mass/theta"]
     assert moved[0].tolerance == pytest.approx(TUNED_GAIN_RTOL * 24090.8, rel=1e-12)
+
+
+def test_a_sign_flip_is_a_move():
+    """A signed key number whose sign flips (a final error -0.0217 -> +0.0217 mm) moved by twice its
+    size: every stored number larger than half its tolerance, negated, is reported as moved, by
+    fresh - baseline; the smaller ones and the unflipped ones are not (expected set from the
+    baseline's own values and the tolerances, not from compare)."""
+    from hexalign.regress import TOLERANCES
+
+    base = json.loads(STORED.read_text())["values"]
+    assert any(v < 0 for v in base.values())
+    flipped = {k: -v for k, v in base.items()}
+    rel = {"gamma", "admittance_gain"}
+
+    def tol(name, value):
+        family = name.split("/")[0]
+        return TOLERANCES[family] * abs(value) if family in rel else TOLERANCES[family]
+
+    expected = sorted(k for k, v in base.items() if 2 * abs(v) > tol(k, v))
+    assert "final_error_mm/c6/z" in expected and len(expected) > 100
+    moved = compare(base, flipped)
+    assert [m.name for m in moved] == expected
+    for m in moved:
+        assert m.fresh - m.baseline == pytest.approx(-2 * base[m.name], rel=1e-12)
+    # one flip alone, of the headline's z error (Table 3): moved, and nothing else
+    one = {**base, "final_error_mm/c6/z": -base["final_error_mm/c6/z"]}
+    assert [m.name for m in compare(base, one)] == ["final_error_mm/c6/z"]

@@ -53,10 +53,29 @@ def test_a_pid_on_the_paper_problem_is_certified_and_beats_nelder_mead(problem, 
         bounded_real_certificate(cl, pid.gamma * (1 - 1e-3))          # below the norm it cannot hold
 
 
+def _same_response(rebuilt, delivered, points):
+    """The largest relative difference of two SISO controllers' responses at the points (s or z)."""
+    return max(abs(complex(np.squeeze(rebuilt(p))) - complex(np.squeeze(delivered(p))))
+               / abs(complex(np.squeeze(delivered(p)))) for p in points)
+
+
+def test_the_reported_pid_parameters_rebuild_the_delivered_controller(pid):
+    """The round trip: pid_controller of the reported kp, ki, kd, tau is the controller hinfstruct
+    delivers, at frequencies across the band (a parameter missing the search's scaling to the plant's
+    band, ki reported as ki / w0, is off by orders of magnitude)."""
+    rebuilt = pid_controller(**pid.parameters)
+    assert set(pid.parameters) == {"kp", "ki", "kd", "tau"}
+    assert _same_response(rebuilt, pid.controller, 1j * np.logspace(-2, 5, 40)) < 1e-9
+
+
 def test_a_discrete_pid_at_the_control_rate(problem):
     sampled = ct.c2d(problem, 1e-3, method="zoh")
     res = hinfstruct(sampled, 1, 1, "pid")
     assert res.controller.dt == 1e-3 and res.certificate.holds
+    # its parameters rebuild it (Tustin at the period), up to the Nyquist frequency
+    rebuilt = pid_controller(**res.parameters, dt=1e-3)
+    assert _same_response(rebuilt, res.controller, np.exp(1j * np.logspace(-2, np.log10(np.pi / 1e-3), 40)
+                                                          * 1e-3)) < 1e-9
     assert res.lower_bound == pytest.approx(3.341, abs=1e-3) and res.lower_bound <= res.gamma < 1.02 * res.lower_bound
     cl = closed_loop(sampled, res.controller)
     assert np.abs(np.linalg.eigvals(np.asarray(cl.A))).max() < 1
@@ -66,6 +85,11 @@ def test_a_free_second_order_controller_is_no_worse_than_the_pid(problem, pid):
     res = hinfstruct(problem, 1, 1, "order", order=2)
     assert res.controller.nstates == 2 and res.certificate.holds
     assert res.lower_bound <= res.gamma <= pid.gamma * (1 + 1e-9)
+    # its parameters are the realization, A, B, C, D row by row: they rebuild the controller
+    theta = np.array([res.parameters[f"theta_{i}"] for i in range(len(res.parameters))])
+    assert theta.size == 4 + 2 + 2 + 1
+    rebuilt = ct.ss(theta[:4].reshape(2, 2), theta[4:6].reshape(2, 1), theta[6:8].reshape(1, 2), theta[8:].reshape(1, 1))
+    assert _same_response(rebuilt, res.controller, 1j * np.logspace(-2, 5, 40)) < 1e-9
 
 
 def test_bad_arguments(problem):
