@@ -120,6 +120,25 @@ def test_calibrate_cli_writes_a_design_that_ik_uses(geometry, tmp_path, capsys):
     assert "already has [calibration.primary]" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("platform", ["primary", "secondary"])
+def test_every_suggested_pose_is_inside_the_stroke_window(tmp_path, capsys, platform):
+    """The round trip a user makes: `calibrate --suggest 50` writes a plan, and `ik` of every planned
+    pose (from the CSV, as the tracker would be driven) keeps all six legs inside the stroke window,
+    with the planner's 2 mm margin (suggest_poses), to the CSV's rounding."""
+    plan_file = tmp_path / "plan.csv"
+    assert main(["calibrate", "--platform", platform, "--suggest", "50", "--poses-out", str(plan_file)]) == 0
+    capsys.readouterr()
+    plan = np.loadtxt(plan_file, delimiter=",", skiprows=1)
+    assert plan.shape == (50, 6)
+    margins = []
+    for row in plan:
+        assert main(["ik", *(f"{v:.9f}" for v in row), "--platform", platform, "--json"]) == 0
+        ik = json.loads(capsys.readouterr().out)
+        assert ik["within_stroke"], (row, ik["extension_mm"])
+        margins.append(ik["min_stroke_margin_mm"])
+    assert min(margins) >= 2.0 - 1e-6
+
+
 @pytest.mark.parametrize("mutate, message", [
     (lambda rows: [r[:-1] for r in rows], "missing column(s) psi_deg"),
     (lambda rows: [rows[0], *rows[1:3], rows[3][:2] + ["nan"] + rows[3][3:], *rows[4:]], "row 4, column L3_mm"),
