@@ -201,6 +201,14 @@ def test_cli_certifies_the_multibody_cell_by_default(capsys):
     assert data["covers"].startswith("multibody") and "end stops" in data["covers"]
     assert [v["load"] for v in data["loads"]] == ["light", "medium", "heavy"] and data["certified"]
     assert 0 <= data["max_delay_samples"] <= data["stable_delay_samples"]
+    # the reported rate is the worst load's, recomputed from the per-load verdicts: the slowest decay
+    # (largest rho) is the only rate proven for every load; so are the nominal and robust certificates shown
+    rates = [v["robust"]["decay_rate"] for v in data["loads"]]
+    assert max(rates) > min(rates)                    # the loads differ, so the best is not the worst
+    worst = data["loads"][int(np.argmax(rates))]
+    # a selection, not a recomputation: the very number, so compared exactly
+    assert data["decay_rate"] == max(rates) == data["robust"]["decay_rate"]
+    assert data["robust"] == worst["robust"] and data["nominal"] == worst["nominal"]
 
 
 def test_scaled_recheck_accepts_wide_lyapunov_functions_and_refuses_rounding():
