@@ -8,7 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
+from hexalign import load_design
 from hexalign.design.cell import build_cell, build_plan
+from hexalign.design.spec import BASELINE
 from hexalign.models.kinematics import inverse_kinematics
 from hexalign.verify.campaign import RunSummary, run_specs
 from hexalign.verify.faults import LegJam, jammed_drives
@@ -91,3 +93,40 @@ def test_the_platforms_rest_on_their_paths_and_the_jammed_drive_is_still(jam_run
     legs = inverse_kinematics(geometry, stopped.secondary_pose[k_jam + 1:])[:, 2]
     assert np.ptp(legs) < 1e-6
     assert jammed_drives((LegJam(1.5, "secondary", 3),), 1.4) is None
+
+
+def test_the_designs_stop_time_is_the_time_to_rest(controller, tmp_path):
+    """A design file with a non-default ``[simulation] protective_stop_time_s`` (0.05 s; the shipped
+    designs keep the default 0.02 s) and the jam as a ``[[faults]]`` table (a 1.2 s run, the motion in
+    1 s, secondary leg 3 jammed at 0.5 s): the run comes to rest 50 ms after its trip, at the path
+    time the clock's 50-period ramp reaches (from the file's number, not the model's), with a larger
+    force peak than the default's faster stop gives."""
+    text = BASELINE.read_text()
+    short = {"protective_stop_time_s = 0.02": "protective_stop_time_s = STOP", "duration_s = 4.0": "duration_s = 1.2",
+             "motion_time_s = 3.0": "motion_time_s = 1.0", "time_s = 2.0": "time_s = 1.0"}
+    for old, new in short.items():
+        assert text.count(old) == 1, old
+        text = text.replace(old, new)
+    jam = '\n[[faults]]\nkind = "leg_jam"\nstart_s = 0.5\nplatform = "secondary"\nleg = 3\n'
+    peaks, stops = {}, {}
+    for stop_time in (0.02, 0.05):
+        path = tmp_path / f"stop_{stop_time}.toml"
+        path.write_text(text.replace("= STOP", f"= {stop_time}") + jam)
+        design = load_design(path)
+        spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
+        record = simulate(build_cell(design).loop_model(controller), [spec])[0]
+        stops[stop_time], peaks[stop_time] = record.info["protective_stop"], record.info["internal_force_peak_N"]
+    stop = stops[0.05]
+    assert stop is not None and 0.5 < stop["tripped_at_s"] < 0.6
+    assert stop["tripped_at_s"] == pytest.approx(stops[0.02]["tripped_at_s"])    # the same trip
+    assert stop["at_rest_at_s"] - stop["tripped_at_s"] == pytest.approx(0.05)
+    assert stops[0.02]["at_rest_at_s"] - stops[0.02]["tripped_at_s"] == pytest.approx(0.02)
+    # the platforms rest on their paths where the 50-period ramp leaves the path clock
+    period = 1e-3
+    k_trip = round(stop["tripped_at_s"] / period)
+    tau_rest = k_trip + 1 + (round(0.05 / period) - 1) / 2
+    planned = at_path_time(spec.workpiece_path[:, None, :], np.array([tau_rest]))[0]
+    speed = np.abs(np.diff(spec.workpiece_path[:, :3], axis=0))[k_trip].max()
+    assert np.abs(record.workpiece_pose[-1, :3] - planned[:3]).max() < 0.25 * speed
+    # the slower stop lets the jam squeeze the part longer
+    assert peaks[0.05] > peaks[0.02]
