@@ -4,6 +4,7 @@ differences and the multibody certificate."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -194,3 +195,30 @@ def test_the_primary_admittance_follows_the_drift_schedule(shared_design, contro
     half = dataclasses.replace(cell, gains=cell.gains.scaled(*factors))
     c, = simulate(half.loop_model(controller), [dataclasses.replace(spec, drift=None)])
     assert np.abs(c.workpiece_pose - a.workpiece_pose).max() > 1e-7
+
+
+def test_the_certificates_drift_vertices_scale_both_gain_sets(shared_design, controller):
+    """Second method for the robust multibody certificate in shared mode: at each of the 8 drift
+    vertices the loop it proves (the secondary's M, D, K scaled by the vertex factors, the primary's
+    following) is the nominal loop of a design whose ``[admittance]`` and ``[admittance.shared]``
+    gains are both scaled by those factors by hand; the certificate's vertex spectral radii are
+    those loops' (a primary drifted the other way moves them at the 4th decimal)."""
+    drift = shared_design.disturbances.drift.fraction
+    mb = MultibodyCell(shared_design, controller, None)
+    home = mb.cell.workpiece.home_pose
+    parts, _ = mb.parts("medium", home, "at home")
+    cert = certify_multibody(parts, drift, grid=1, steps=0)
+    ad = shared_design.admittance
+    by_hand = []
+    for f in itertools.product((1 - drift, 1 + drift), repeat=3):
+        scaled = dataclasses.replace(shared_design, admittance=dataclasses.replace(
+            ad, mass=ad.mass * f[0], damping=ad.damping * f[1], stiffness=ad.stiffness * f[2],
+            primary=tuple(g * x for g, x in zip(ad.primary, f))))
+        cell = MultibodyCell(scaled, controller, None)
+        assert cell.cell.primary_gains.stiffness[0] == pytest.approx(mb.cell.primary_gains.stiffness[0] * f[2])
+        hand = multibody_loop(cell.parts("medium", home, "at home")[0])
+        proved = multibody_loop(parts, parts.gains.scaled(*f))
+        np.testing.assert_allclose(proved, hand, rtol=0, atol=1e-12 * np.abs(hand).max())
+        by_hand.append(spectral_radius(hand))
+    np.testing.assert_allclose(sorted(cert.vertex_spectral_radii), sorted(by_hand), rtol=1e-9)
+    assert max(by_hand) - min(by_hand) > 1e-4          # the vertices differ: the comparison can tell
