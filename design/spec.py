@@ -805,16 +805,20 @@ def _check_targets(d: Design) -> None:
                 f"{d.source}: [workpiece] at home the {label} attachment frame is at "
                 f"{np.round(pose[:3] * 1e3, 4).tolist()} mm in its base frame, not at the platform's "
                 f"home {np.round(geometry.home_pose[:3] * 1e3, 4).tolist()} mm; make "
-                "home_centre_mm, the attachments and [placement] agree")
+                "home_centre_mm, the attachments, [placement] and [platform] home_height_mm agree")
     legs = {label: platform_geometry(d, label)[0] for label in ("primary", "secondary")}   # each its own legs
     for target in d.targets.values():
         for label, pose in zip(("primary", "secondary"), workpiece.platform_poses(target.pose)):
             try:
                 require_within_stroke(legs[label], inverse_kinematics(legs[label], pose),
                                       what=f"{label} platform at the target")
-                require_well_conditioned(legs[label], pose, d.platform.max_jacobian_condition)
             except KinematicsError as exc:
                 raise DesignError(f"{d.source}: [targets.{target.name}] {exc}") from None
+            try:
+                require_well_conditioned(legs[label], pose, d.platform.max_jacobian_condition)
+            except KinematicsError as exc:
+                raise DesignError(f"{d.source}: [targets.{target.name}] {exc} ([platform] max_jacobian_condition = "
+                                  f"{d.platform.max_jacobian_condition:g})") from None
 
 
 def load_design(path: str | Path | None = None) -> Design:
