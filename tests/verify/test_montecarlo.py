@@ -35,6 +35,40 @@ def test_statistics_cover_every_metric(reference):
     assert fx["worst"] <= fx["p5"]  # worst suppression is the minimum
 
 
+def test_the_statistics_are_those_of_the_stored_records(reference):
+    """The round trip of every reported aggregate: mean, worst, 5th and 95th percentile recomputed
+    from the per-seed records in the store (the worst final error the signed value of the largest
+    magnitude, the worst suppression the least, the worst force the largest), and each record's
+    suppression from its own mean forces."""
+    store, out = reference
+    rows = sorted((r for r in read_store(store) if r["condition"] == 6), key=lambda r: r["seed"])
+    assert [r["seed"] for r in rows] == [0, 1, 2]
+    stats = out["conditions"][0]
+    for stored, shown, names, pick in (
+            ("suppression_percent", "suppression_percent", ("Fx", "Fy", "Fz", "Mx", "My", "Mz"), "least"),
+            ("final_error_mm", "final_position_error_mm", ("x", "y", "z"), "signed"),
+            ("final_error_deg", "final_orientation_error_deg", ("phi", "theta", "psi"), "signed"),
+            ("internal_force_mean_abs_with", "internal_force_mean_abs_with_N_Nm", ("Fx", "Fy", "Fz", "Mx", "My", "Mz"),
+             "largest")):
+        for i, name in enumerate(names):
+            values = [r[stored][i] for r in rows]
+            worst = {"least": min(values), "largest": max(values), "signed": max(values, key=abs)}[pick]
+            got = stats[shown][name]
+            assert got["worst"] == worst, (shown, name)                 # a value of one seed: exact
+            assert got["mean"] == pytest.approx(sum(values) / 3, rel=1e-12, abs=1e-15)
+            lo, hi = sorted(values)[:2], sorted(values)[1:]             # linear interpolation, 3 samples
+            assert got["p5"] == pytest.approx(lo[0] + 0.1 * (lo[1] - lo[0]), rel=1e-12, abs=1e-15)
+            assert got["p95"] == pytest.approx(hi[0] + 0.9 * (hi[1] - hi[0]), rel=1e-12, abs=1e-15)
+    # a negative worst error among them: an unsigned worst (its magnitude) would be seen
+    assert any(v["worst"] < 0 for key in ("final_position_error_mm", "final_orientation_error_deg")
+               for v in stats[key].values())
+    legs = [r["leg_error_final_max_mm"] for r in rows]
+    assert stats["leg_error_final_max_mm"]["worst"] == max(legs)
+    for r in rows:
+        with_, without = (r[f"internal_force_mean_abs_{k}"] for k in ("with", "without"))
+        assert r["suppression_percent"] == pytest.approx([100 * (1 - a / b) for a, b in zip(with_, without)], rel=1e-12)
+
+
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, reference):
     store = tmp_path / "store"
     cmd = [sys.executable, "-m", "hexalign.cli", "campaign", "--monte-carlo", "3", "--conditions", "6",
