@@ -1,14 +1,19 @@
 """Mutation check: plant known bugs one at a time in the key modules and run the tests that must catch each.
 
-Run on demand: ``.venv/bin/python benchmarks/mutation.py [--only NAME]``. Each mutant replaces one
-exact piece of source text (the run refuses to start when a target file has uncommitted changes, and
-puts every file back, byte for byte, whatever happens), runs its tests with pytest, and counts as
-killed when they fail. The kill rate goes to BENCHMARKS.md.
+Run on demand: ``.venv/bin/python benchmarks/mutation.py [--only NAME[,NAME...]]``. Each mutant
+replaces one exact piece of source text (the run refuses to start when a target file has uncommitted
+changes, and puts every file back, byte for byte, whatever happens), runs its tests with pytest under
+the suite's own options (those of ``make test`` in the Makefile, with ``-x``), and counts as killed
+when pytest reports a failure: exit code 1, or 2 (interrupted, as ``-x`` and pytest-xdist may end a
+run) with a failed test in its report; a collection or usage error alone is not a kill. The kill rate
+of the whole list goes to BENCHMARKS.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
+import shlex
 import subprocess
 import sys
 import time
@@ -222,7 +227,80 @@ MUTANTS = (
            "_platform_configuration(self.model, ids, self.geometry, np.asarray(pose, dtype=float), q)",
            ("tests/verify/test_per_platform_geometry.py", "-k", "multibody_certificate_uses"),
            "the Pinocchio assembly places the secondary's legs by the primary's geometry"),
+    # issue 29: bugs of the newest code that passed the whole suite, and the general defences' own
+    Mutant("regress-unsigned", "hexalign/regress.py",
+           "or abs(f - b) > tol:", "or abs(abs(f) - abs(b)) > tol:",
+           ("tests/design/test_regress.py", "-k", "sign_flip"),
+           "regress compares magnitudes: a final error whose sign flips has not moved"),
+    Mutant("pid-parameters-unscaled", "synthesis/structured.py",
+           'params = {"kp": float(kp), "ki": float(ki * w0), "kd": float(kd / w0), "tau": float(tau / w0)}',
+           'params = {"kp": float(kp), "ki": float(ki), "kd": float(kd), "tau": float(tau)}',
+           ("tests/synthesis/test_structured.py", "-k", "rebuild or discrete_pid"),
+           "hinfstruct reports the PID's parameters without the scaling the delivered controller has"),
+    Mutant("order-parameters-unscaled", "synthesis/structured.py",
+           'params = {f"theta_{i}": float(v) for i, v in enumerate(realization(best_theta))}',
+           'params = {f"theta_{i}": float(v) for i, v in enumerate(best_theta)}',
+           ("tests/synthesis/test_structured.py", "-k", "free_second_order"),
+           "hinfstruct reports an order-k controller's search coordinates, not its realization"),
+    Mutant("suggest-margin-sign", "models/calibration.py",
+           "(ext > geometry.stroke_min + margin) & (ext < geometry.stroke_max - margin)",
+           "(ext > geometry.stroke_min - margin) & (ext < geometry.stroke_max + margin)",
+           ("tests/app/test_calibrate.py", "-k", "suggested_pose"),
+           "calibrate --suggest keeps candidate poses up to the margin outside the stroke window"),
+    Mutant("stop-time-ignored", "design/cell.py",
+           "design.simulation.stop_time, primary_gains(design),", "0.02, primary_gains(design),",
+           ("tests/verify/test_protective.py", "tests/design/test_key_liveness.py", "-k", "stop_time or key_is_live"),
+           "[simulation] protective_stop_time_s is never read (always 0.02 s)"),
+    Mutant("noise-seed-ignored", "design/cell.py",
+           "ad.leg_force_noise_fraction, ad.leg_force_noise_seed,", "ad.leg_force_noise_fraction, 29,",
+           ("tests/design/test_key_liveness.py", "-k", "key_is_live"),
+           "[admittance] leg_force_noise_seed is never read (the shipped value always)"),
+    Mutant("certify-best-load", "hexalign/certification.py",
+           "worst = refused[0] if refused else max(loads, key=lambda v: v.robust.decay_rate or 0.0)",
+           "worst = refused[0] if refused else min(loads, key=lambda v: v.robust.decay_rate or 0.0)",
+           ("tests/synthesis/test_multibody_certificate.py", "-k", "cli_certifies"),
+           "certify reports the best load's decay rate, not the worst's"),
+    Mutant("primary-drift-inverted", "synthesis/multibody_certificate.py",
+           "    return AdmittanceGains(other.mass * ratio(drifted.mass, reference.mass),\n"
+           "                           other.damping * ratio(drifted.damping, reference.damping),\n"
+           "                           other.stiffness * ratio(drifted.stiffness, reference.stiffness))",
+           "    return AdmittanceGains(other.mass * ratio(reference.mass, drifted.mass),\n"
+           "                           other.damping * ratio(reference.damping, drifted.damping),\n"
+           "                           other.stiffness * ratio(reference.stiffness, drifted.stiffness))",
+           ("tests/verify/test_shared_impedance.py", "-k", "drift_vertices"),
+           "the multibody certificate drifts the primary's gains the other way at each robust vertex"),
+    Mutant("chain-drops-prediction", "verify/compiled_loop.py",
+           "and not model.shared and not predicted", "and not model.shared",
+           ("tests/verify/test_engines.py", "-k", "prediction"),
+           "a wrench prediction on a delayed channel runs compiled, the prediction dropped"),
+    Mutant("chain-drops-faults", "verify/compiled_loop.py",
+           "model.stroke_overrun == END_STOP and not model.faults", "model.stroke_overrun == END_STOP",
+           ("tests/verify/test_engines.py", "-k", "dropout or jammed"),
+           "a run with faults runs compiled, the faults never injected"),
+    Mutant("suppression-judged-unsigned", "verify/metrics.py",
+           "np.asarray(suppression_rate) >= spec.suppression", "np.abs(suppression_rate) >= spec.suppression",
+           ("tests/verify/test_acceptance.py",),
+           "an admittance that makes the force worse (a negative suppression) passes Table 1"),
+    Mutant("monte-carlo-worst-unsigned", "verify/montecarlo.py",
+           "else values[np.argmax(np.abs(values), axis=0), np.arange(values.shape[1])])",
+           "else np.abs(values).max(axis=0))",
+           ("tests/verify/test_montecarlo.py", "-k", "stored_records"),
+           "the Monte-Carlo worst final error loses its sign"),
 )
+
+def suite_options() -> list[str]:
+    """pytest's options of ``make test`` (the Makefile's ``test`` recipe), so that a mutant's tests run
+    as the suite runs them."""
+    recipe = re.search(r"^test:.*\n\t\$\(BIN\)/python -m pytest (.*)$", (ROOT / "Makefile").read_text(), re.M)
+    if recipe is None:
+        raise SystemExit("the Makefile has no `test` recipe running `$(BIN)/python -m pytest ...`")
+    return shlex.split(recipe.group(1))
+
+
+def killed(returncode: int, output: str) -> bool:
+    """Whether a pytest run caught the mutant: exit code 1 (tests failed), or 2 (interrupted: ``-x``,
+    pytest-xdist stopping its workers) when its report counts a failed test."""
+    return returncode == 1 or (returncode == 2 and re.search(r"\b\d+ failed\b", output) is not None)
 
 
 def _clean(path: Path) -> bool:
@@ -240,21 +318,24 @@ def run(mutant: Mutant) -> tuple[bool, float, str]:
     start = time.perf_counter()
     try:
         path.write_text(text.replace(mutant.old, mutant.new))
-        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *mutant.tests],
-                              cwd=ROOT, capture_output=True, text=True)
+        proc = subprocess.run([sys.executable, "-m", "pytest", *suite_options(), "-x", "-p", "no:cacheprovider",
+                               *mutant.tests], cwd=ROOT, capture_output=True, text=True)
     finally:
         path.write_bytes(original)
     last = (proc.stdout.strip().splitlines() or [""])[-1]
-    # killed = a test failed (pytest exit code 1); a collection or usage error (2, 4) is not a kill
-    return proc.returncode == 1, time.perf_counter() - start, last
+    return killed(proc.returncode, proc.stdout + proc.stderr), time.perf_counter() - start, last
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", default=None, help="run one mutant by name")
+    parser.add_argument("--only", default=None, help="run these mutants (names, comma-separated)")
     parser.add_argument("--no-record", action="store_true")
     args = parser.parse_args()
-    chosen = [m for m in MUTANTS if args.only in (None, m.name)]
+    names = None if args.only is None else args.only.split(",")
+    unknown = sorted(set(names or ()) - {m.name for m in MUTANTS})
+    if unknown:
+        raise SystemExit(f"no mutant named {', '.join(unknown)}")
+    chosen = [m for m in MUTANTS if names is None or m.name in names]
     dirty = [m.path for m in chosen if not _clean(ROOT / m.path)]
     if dirty:
         raise SystemExit(f"uncommitted changes in {sorted(set(dirty))}: commit or stash them first")
@@ -267,7 +348,8 @@ def main() -> None:
     body = f"""## Mutation check (benchmarks/mutation.py)
 
 `.venv/bin/python benchmarks/mutation.py` — {machine()}. Each mutant is planted alone and its tests run
-(`-x`); the file is restored afterwards.
+with the suite's options and `-x` (`pytest {" ".join(suite_options())} -x`); the file is restored
+afterwards. Killed: pytest reported a failed test (exit code 1, or 2 with a failure).
 
 | mutant | file | the bug | verdict | time |
 |---|---|---|---|---|
