@@ -7,12 +7,17 @@ from pathlib import Path
 
 import pytest
 
-# the compiled-code cache of the suite: .cache/hexalign at the repository's root (gitignored), never
+# the compiled-code cache of the suite: .cache/hexalign at the repository's root (gitignored), or the
+# folder $HEXALIGN_TEST_CACHE_DIR names (a temporary one, to run the suite from a cold cache); never
 # ~/.cache/hexalign. Set when this file is imported, before any test compiles: every pytest-xdist
 # worker imports it and computes the same folder (and inherits it from the controller), and the
-# folder survives between runs, so the suite does not recompile its libraries every time.
-TEST_CACHE_DIR = Path(__file__).resolve().parents[1] / ".cache" / "hexalign"
+# repository's folder survives between runs, so the suite does not recompile its libraries every time.
+REPO_CACHE = Path(__file__).resolve().parents[1] / ".cache"
+TEST_CACHE_DIR = Path(os.environ.get("HEXALIGN_TEST_CACHE_DIR") or REPO_CACHE / "hexalign")
 os.environ["HEXALIGN_CACHE_DIR"] = str(TEST_CACHE_DIR)
+# matplotlib's configuration and font cache (the report's figures) stay in the repository too, not in
+# ~/.config/matplotlib and ~/.cache/matplotlib
+os.environ.setdefault("MPLCONFIGDIR", str(REPO_CACHE / "matplotlib"))
 from hypothesis import settings
 
 from hexalign import load_design

@@ -126,9 +126,11 @@ def test_library_name_follows_the_source_the_compiler_and_its_flags(monkeypatch)
 
 
 def test_the_suite_compiles_into_the_repository_cache():
-    """tests/conftest.py points the cache at .cache/hexalign in the repository (every xdist worker)."""
-    assert os.environ["HEXALIGN_CACHE_DIR"] == str(REPO / ".cache" / "hexalign")
-    assert batched._cache_dir() == REPO / ".cache" / "hexalign" / "casadi"
+    """tests/conftest.py points the cache at .cache/hexalign in the repository (every xdist worker), or
+    at the folder $HEXALIGN_TEST_CACHE_DIR names; never at the user's ~/.cache/hexalign."""
+    folder = Path(os.environ.get("HEXALIGN_TEST_CACHE_DIR") or REPO / ".cache" / "hexalign")
+    assert os.environ["HEXALIGN_CACHE_DIR"] == str(folder)
+    assert batched._cache_dir() == folder / "casadi"
     assert batched._cache_dir() != Path.home() / ".cache" / "hexalign" / "casadi"
 
 
