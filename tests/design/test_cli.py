@@ -80,9 +80,13 @@ def test_report_renders_in_headless_chromium(reproduced, tmp_path):
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
              "--disable-background-networking", "--disable-component-update", "--disable-sync",
              f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000"]
+    # its crash reports and dconf settings go to the test's folder, not the user's ~/.config and ~/.cache
+    home = tmp_path / "home"
+    env = {**os.environ, "HOME": str(home), "XDG_CONFIG_HOME": str(home / ".config"),
+           "XDG_CACHE_HOME": str(home / ".cache")}
     url = (reproduced / "report.html").resolve().as_uri()
     dom = subprocess.run([browser, *flags, "--window-size=1280,800", "--dump-dom", url], capture_output=True,
-                         text=True, timeout=120).stdout
+                         text=True, timeout=120, env=env).stdout
     assert 'data-images-rendered="9"' in dom
     md = (reproduced / "report.md").read_text()
     assert dom.count("<table>") == sum(bool(re.match(r"\|:?-{3}", line)) for line in md.splitlines())
@@ -99,7 +103,7 @@ def test_report_renders_in_headless_chromium(reproduced, tmp_path):
     assert "does not cover" in summary and "were measured on this design" in summary
     shot = tmp_path / "shot.png"
     subprocess.run([browser, *flags, f"--screenshot={shot}", "--window-size=1280,800", url],
-                   capture_output=True, timeout=120)
+                   capture_output=True, timeout=120, env=env)
     assert shot.exists() and shot.stat().st_size > 20_000
 
 

@@ -1,7 +1,8 @@
-"""Every key the design schema accepts is live: perturbed alone in a copy of the paper's design file, it
-changes the output of the command that uses it; or its perturbation is refused with a message that
-names it; or it is listed below as informational, with the reason, and then changes none of those
-outputs.
+"""Every key the design schema accepts is live: perturbed in a copy of the paper's design file (alone,
+or with the keys the file ties to it), it changes the output of the command that uses it; or its
+perturbation is refused with a message that names it; or it is listed below as informational, with
+the reason, and then changes none of those outputs (but the reference's provenance line, which
+shows the design's fingerprint).
 
 The outputs are the cheapest ones that read the key: the model objects the design layer hands the
 lower layers (:func:`design.cell.build_cell`, :func:`design.cell.build_plan`,
