@@ -215,3 +215,27 @@ def test_singular_plant_with_feedthrough_regularised_certificate_agrees():
     res = hinf_synthesis(P, 1, 1, method="lmi")
     assert res.singular and res.stable
     assert res.gamma_opt <= res.scaling["gamma_central_controller"] <= res.gamma_opt * 1.01
+
+
+def test_an_estimate_above_the_optimum_is_descended_from(paper, monkeypatch):
+    """The LMI route alone (SLICOT not consulted, as on a problem it cannot take: no outside estimate,
+    no central controller's norm capping the search) when every gamma minimisation returns 1 % above
+    its optimum: the ladder's first step is then already verified, and the steps below the estimate
+    find the optimum again, within 1e-5 of the Riccati route's gamma (a route that stopped at the
+    estimate would report 1 % more)."""
+    from hexalign.synthesis import hinf
+
+    G, W1, W2, W3 = paper
+    g_ric = optimal_gamma(mixed_sensitivity_plant(G, W1, W2, W3), 1, 1, "riccati")
+    estimate = hinf._ga_estimate
+
+    def high(p):
+        g, r, s = estimate(p)
+        return (None if g is None else 1.01 * g), r, s
+
+    monkeypatch.setattr(hinf, "_ga_estimate", high)
+    monkeypatch.setattr(hinf, "_riccati_estimate", lambda *args: None)
+    alone = mixed_sensitivity(G, W1, W2, W3, relaxation=1e-5)
+    assert alone.scaling["gamma_estimate"] > 1.005 * g_ric              # the estimate was above, as set up
+    assert alone.scaling["gamma_central_controller"] is None             # nothing capped the search
+    assert alone.scaling["gamma_lmi"] == pytest.approx(g_ric, rel=1e-5)
