@@ -37,8 +37,9 @@ TOLERANCES = {"time": LENGTH, "workpiece_pose": LENGTH, "workpiece_target": LENG
               "leg_force": SERVO}
 NOT_COMPARED = {"label", "wall_time", "info"}
 """``info`` is compared key by key below; the wall time differs by design."""
-INFO_NOT_COMPARED = {"engine", "batch"}
-"""Which engine ran a record and with how many runs at once (a run the chain hands back is redone alone)."""
+INFO_NOT_COMPARED = {"engine", "engine_reason", "batch"}
+"""Which engine ran a record, why the numpy loop did, and with how many runs at once (a run the chain
+hands back is redone alone)."""
 
 
 def assert_same_records(auto: list[RunRecord], reference: list[RunRecord]) -> None:
@@ -55,7 +56,7 @@ def assert_same_records(auto: list[RunRecord], reference: list[RunRecord]) -> No
             if y is not None:
                 scale = float(np.abs(y).max()) if np.size(y) else 0.0
                 np.testing.assert_allclose(x, y, rtol=0, atol=atol + rtol_of_peak * scale, err_msg=f"{b.label} {name}")
-        assert set(a.info) == set(b.info)
+        assert set(a.info) - INFO_NOT_COMPARED == set(b.info) - INFO_NOT_COMPARED
         for key in set(b.info) - INFO_NOT_COMPARED:
             if key == "internal_force_peak_N":
                 assert a.info[key] == pytest.approx(b.info[key], rel=1e-10), key
