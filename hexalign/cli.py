@@ -137,8 +137,7 @@ def _parser() -> argparse.ArgumentParser:
     _add_design(p, positional=True)
     p.add_argument("--log", required=True, metavar="RUN.csv",
                    help="a run in the trace schema (.csv or .parquet): t_s, the leg commands, measured lengths/wrench")
-    p.add_argument("--fidelity", choices=("rigid-drive", "multibody", "multibody-pinocchio"), default=None,
-                   help="plant (default: the design's)")
+    p.add_argument("--fidelity", choices=SIMULATED, default=None, help="plant (default: the design's)")
     p.add_argument("--condition", type=int, default=None, metavar="N",
                    help="the condition whose load the run carried (default: from the run labels c<N>/...)")
     p.add_argument("--run", default=None, metavar="LABEL", help="replay only this run of the log")

@@ -68,8 +68,6 @@ class LoopDefinition:
         The linearised leg-force observer when it drives (certificate only; 36 channels).
     extra_delay : int
         Samples of delay after the channel (the delay-margin search's).
-    limit : bool
-        Whether the commands are limited to the stroke window.
     drive_blocks : tuple of Block
         A user's blocks between the (predicted) drive and the admittances, in order: each has an input
         ``wrench`` (6) and an output ``wrench`` (6), N and N m in the bushing frame (e.g. a force
@@ -85,7 +83,6 @@ class LoopDefinition:
     horizon: int | None = None
     observer: LinearObserver | None = None
     extra_delay: int = 0
-    limit: bool = True
     drive_blocks: tuple[Block, ...] = ()
 
     @property
@@ -135,8 +132,8 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     horizon = d.prediction_horizon
     blocks.append(_shared_block(fingerprint("prediction", d.prediction, horizon),
                                 lambda: WrenchPrediction(d.prediction, horizon)))
-    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment, d.limit),
-                                lambda: LegCommands(d.primary, d.secondary, d.attachment, d.limit)))
+    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment),
+                                lambda: LegCommands(d.primary, d.secondary, d.attachment)))
     blocks += list(d.drive_blocks)
     blocks += [_shared_block("synced", SyncedWrench),
                _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),
@@ -220,12 +217,18 @@ class MultibodyLoopMatrix:
                          period_map: PeriodMap) -> np.ndarray:
         """The map's inputs at the operating point: the plans at the poses, no disturbance, the
         admittance on with ``gains`` (default the parts'; the primary's scaled by the same factors)."""
-        gains = gains or parts.gains
+        return self._operating(period_map, parts.gains, gains, parts.period,
+                               None if parts.primary is None else parts.primary.gains)
+
+    def _operating(self, period_map: PeriodMap, nominal: AdmittanceGains, gains: AdmittanceGains | None,
+                   period: float, primary: AdmittanceGains | None) -> np.ndarray:
+        """The operating inputs with the secondary's ``gains`` (default ``nominal``) and, shared, the
+        ``primary`` gains scaled by the factors that turn ``nominal`` into ``gains``."""
+        gains = gains or nominal
         values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
-                  "coefficients": coefficients_of_gains(gains, parts.period), "on": np.ones(1), "adapting": np.ones(1)}
-        if parts.primary is not None:
-            values["primary_coefficients"] = coefficients_of_gains(drifted_gains(parts.gains, gains,
-                                                                                 parts.primary.gains), parts.period)
+                  "coefficients": coefficients_of_gains(gains, period), "on": np.ones(1), "adapting": np.ones(1)}
+        if primary is not None:
+            values["primary_coefficients"] = coefficients_of_gains(drifted_gains(nominal, gains, primary), period)
         return period_map.pack(values, period_map.input_layout, period_map.input_size)
 
     def __call__(self, parts: MultibodyLoopParts, gains: AdmittanceGains | None = None) -> np.ndarray:
@@ -279,10 +282,4 @@ class RigidLoopMatrix(MultibodyLoopMatrix):
         return loop_map(self.plant, definition)
 
     def operating_inputs(self, family: Any, gains: AdmittanceGains | None, period_map: PeriodMap) -> np.ndarray:
-        gains = gains or family.gains
-        values = {"l1_plan": self.extensions[:6], "p1_plan": self.p1, "p2_plan": self.p2,
-                  "coefficients": coefficients_of_gains(gains, family.period), "on": np.ones(1), "adapting": np.ones(1)}
-        if self.primary_gains is not None:
-            values["primary_coefficients"] = coefficients_of_gains(drifted_gains(family.gains, gains,
-                                                                                 self.primary_gains), family.period)
-        return period_map.pack(values, period_map.input_layout, period_map.input_size)
+        return self._operating(period_map, family.gains, gains, family.period, self.primary_gains)

@@ -23,8 +23,6 @@ class ForceChannel(Block):
     """A line of ``delay`` samples of ``channels`` signals: the reading is the signal ``delay`` periods
     ago (newest first in the state; at the first sample, ``first`` = 1, the line is filled with it)."""
 
-    inputs_names = ("signal", "first")
-
     def __init__(self, delay: int, channels: int = 6, name: str = "channel") -> None:
         if delay < 0:
             raise ValueError(f"a channel's delay must be >= 0 samples, got {delay}")

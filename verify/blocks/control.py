@@ -44,9 +44,8 @@ class LegCommands(Block):
     name = "commands"
     outputs = (("cmd_raw", 12), ("cmd", 12))
 
-    def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, attachment: np.ndarray | None,
-                 limit: bool = True) -> None:
-        self.primary, self.secondary, self.limit = primary, secondary, limit
+    def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, attachment: np.ndarray | None) -> None:
+        self.primary, self.secondary = primary, secondary
         self.attachment = None if attachment is None else np.asarray(attachment, float)
         shared = self.attachment is not None
         self.inputs = (("l1_plan", 6), ("p1_plan", 6), ("p2_plan", 6), ("q_c", 6)) + ((("w", 6),) if shared else ())
@@ -61,7 +60,7 @@ class LegCommands(Block):
             l1 = lengths(g1, u["p1_plan"] - ca.solve(t1, u["w"])) - ca.DM(g1.home_lengths)
         l2 = lengths(g2, u["p2_plan"] + u["q_c"]) - ca.DM(g2.home_lengths)
         raw = ca.vertcat(l1, l2)
-        cmd = ca.fmin(ca.fmax(raw, g2.stroke_min), g2.stroke_max) if self.limit else raw
+        cmd = ca.fmin(ca.fmax(raw, g2.stroke_min), g2.stroke_max)
         return {"cmd_raw": raw, "cmd": cmd}
 
 
