@@ -59,7 +59,7 @@ from ..models.batched import CompilerUnavailable
 from .fidelities import PLANTS
 from .plants import LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
 
-__all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "Plant", "RigidDrivePlant",
+__all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "run_plans", "Plant", "RigidDrivePlant",
            "MultibodyPlant"]
 
 
@@ -270,6 +270,11 @@ def _plans(model: LoopModel, runs: list[RunSpec]) -> dict[str, np.ndarray]:
     l1_cmd, f_sync, p2_cmd_plan = l1_u[:, path_of], f_sync_u[:, path_of], p2_cmd_u[:, draw_of]
     return {"l1_cmd": l1_cmd, "p2_cmd_plan": p2_cmd_plan, "f_sync": f_sync, "p1": p1_plan[0], "p2": p2_plan[0],
             "p1_plan": p1_plan, "time": time}
+
+
+run_plans = _plans
+"""The plans of runs (:func:`_plans`), as every engine starts from them; public for what is built on
+the same plans outside the loop (the exported controller's tables, :mod:`hexalign.export`)."""
 
 
 def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) -> list[RunRecord]:

@@ -158,8 +158,8 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     for b in d.drive_blocks:
         c[f"{b.name}.wrench"], drive = drive, f"{b.name}.wrench"
     c["force.wrench"] = drive
-    for name in ("leg_step", "free"):
-        if name in plant_inputs:
+    for name in plant_inputs:                # the plant's other inputs (disturbances, jams, what is measured)
+        if name != "u":
             c[f"plant.{name}"] = f"in.{name}"
     adapting = "in.adapting" if monitor is None else "monitor.valid"
     c["admittance.adapting"] = adapting

@@ -7,10 +7,11 @@ from .base import Block, LinearBlock, Linearisation
 from .channel import (BushingDeviation, ChannelMonitorBlock, FaultInjection, ForceChannel, GeneralisedForce,
                       SyncedWrench, WrenchPrediction)
 from .control import LegCommands, PositionControllers
+from .measured import MeasuredPlantBlock
 from .observer import LinearObserverBlock
 from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
 
 __all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
            "Linearisation", "BushingDeviation", "ChannelMonitorBlock", "FaultInjection", "ForceChannel", "GeneralisedForce", "SyncedWrench",
-           "WrenchPrediction", "LegCommands", "PositionControllers", "LinearObserverBlock", "MultibodyPlantBlock",
+           "WrenchPrediction", "LegCommands", "PositionControllers", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
            "RigidDrivePlantBlock", "SampledPlantBlock"]
