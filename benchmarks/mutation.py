@@ -300,6 +300,20 @@ MUTANTS = (
            "else np.abs(values).max(axis=0))",
            ("tests/verify/test_montecarlo.py", "-k", "stored_records"),
            "the Monte-Carlo worst final error loses its sign"),
+    Mutant("export-drops-asynchrony", "hexalign/export/csource.py",
+           "t->p2_plan[row + i] + t->asynchrony[arow + i]", "t->p2_plan[row + i]",
+           ("tests/app/test_export.py", "-k", "connected_fmus or c_library"),
+           "the controller FMU leaves the seed's asynchrony out of the secondary's plan"),
+    Mutant("export-pose-without-fk", "verify/blocks/measured.py",
+           'return {"actual": u["lengths"] - home, "f_mea": u["wrench"], "p2": p2,',
+           'return {"actual": u["lengths"] - home, "f_mea": u["wrench"], "p2": x["guess"],',
+           ("tests/app/test_export.py", "-k", "connected_fmus"),
+           "the exported controller takes the last sample's pose for the secondary's instead of solving its legs"),
+    Mutant("export-plant-poses-in-rad", "hexalign/export/csource.py",
+           "value[i] = h->shown[18 + j] * ((j % 6) < 3 ? 1e3 : HX_DEG);",
+           "value[i] = h->shown[18 + j] * ((j % 6) < 3 ? 1e3 : 1.0);",
+           ("tests/app/test_export.py", "-k", "connected_fmus"),
+           "the plant FMU shows the platforms' angles in radians under names that say degrees"),
 )
 
 def suite_options() -> list[str]:

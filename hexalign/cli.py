@@ -182,6 +182,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--processes", type=int, default=2, help="local processes of the validation (default 2)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("export", help="the certified controller (FMU, C99, JSON) and the multibody plant (FMU), "
+                       "generated from the period map; exit code 1 when the binaries could not be built")
+    _add_design(p, positional=True)
+    p.add_argument("--out", required=True, help="output folder (files of the same names are replaced)")
+    p.add_argument("--what", default="controller,plant", help="controller, plant or both (default both)")
+    p.add_argument("--format", default="fmu,c,json", help="the controller's formats: fmu, c, json (default all)")
+    p.add_argument("--conditions", default=None, help="conditions the FMUs may select, e.g. 1,6 (default all)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="disturbance draws the FMUs may select, 0 .. N-1 (default: the design's seeds)")
+    p.add_argument("--uncertified", action="store_true",
+                   help="export a design whose certificate does not hold, every artifact marked so")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("reproduce", help="run the pipeline on a design and write the report")
     _add_design(p, positional=True)
     p.add_argument("--out", default="out", help="output folder (default: out/)")
@@ -707,6 +720,30 @@ def _cmd_replay(args: argparse.Namespace, design: Any) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace, design: Any) -> int:
+    from .export import ExportError, export  # noqa: PLC0415
+
+    try:
+        conditions = None if args.conditions is None else [int(c) for c in args.conditions.split(",") if c.strip()]
+    except ValueError:
+        raise ExportError(f"--conditions: give condition ids separated by commas, e.g. 1,6; got {args.conditions!r}") from None
+    if args.seeds is not None and args.seeds < 1:
+        raise ExportError(f"--seeds: give a number of draws >= 1, got {args.seeds}")
+    res = export(design, args.out, args.what.split(","), args.format.split(","), args.uncertified, conditions,
+                 None if args.seeds is None else list(range(args.seeds)))
+    cert = res.certificate
+    lines = [f"{'UNCERTIFIED' if not res.certified else 'certified'} controller of '{design.name}' "
+             f"({cert['verdict']} on the {cert['fidelity']} plant, decay rate {cert['decay_rate'] or 0:.6f}, delay margin "
+             f"{cert['delay_margin_samples']} samples), conditions {', '.join(map(str, res.conditions))}, "
+             f"seeds 0..{max(res.seeds)}"]
+    lines += [f"  wrote {res.out}/{name}" for name in res.files]
+    lines += [f"  note: {n}" for n in res.notes]
+    if not res.built:
+        lines.append(f"  the binaries were not built ({res.not_built}): the FMUs hold their sources only")
+    _emit(res, args.json, lines)
+    return 0 if res.built else 1
+
+
 def _calibration_note(design: Any) -> str:
     platforms = " and ".join(sorted(design.calibration))
     both = len(design.calibration) == 2
@@ -718,7 +755,7 @@ def _calibration_note(design: Any) -> str:
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "identify": _cmd_identify,
              "synthesize": _cmd_synthesize,
              "certify": _cmd_certify, "simulate": _cmd_simulate, "replay": _cmd_replay, "campaign": _cmd_campaign,
-             "regress": _cmd_regress, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
+             "regress": _cmd_regress, "tune": _cmd_tune, "reproduce": _cmd_reproduce, "export": _cmd_export}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,7 +25,9 @@ __all__ = ["validate_design"]
 
 
 def validate_design(design: Design) -> dict[str, Any]:
-    """Run the checks above; return what they found (gamma, the identified cylinder) for the report.
+    """Run the checks above; return what they found (gamma, the identified cylinder, and the
+    :class:`hexalign.position.SynthesisResult` under ``synthesis``, so that a caller need not synthesize
+    again).
 
     Raises
     ------
@@ -48,4 +50,4 @@ def validate_design(design: Design) -> dict[str, Any]:
                           f"re-identified from its simulated step: {exc}") from None
     return {"gamma": float(synthesis.hinf.gamma_opt), "cross_check_gamma": None if synthesis.cross_check is None
             else float(synthesis.cross_check.gamma_opt),
-            "identified_cylinder": identification["identified"]}
+            "identified_cylinder": identification["identified"], "synthesis": synthesis}

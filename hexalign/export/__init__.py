@@ -110,16 +110,35 @@ def _identifier(design: Design) -> str:
     return name if name[0].isalpha() else f"d_{name}"
 
 
+_CERTIFICATES: dict[str, Any] = {}
+"""The certificates this process computed, by design and controller: exporting a design again (other
+formats, what or folder) does not certify it again."""
+
+
+def _certificate(design: Design, controller: Any, certify: Any) -> Any:
+    """The multibody certificate of ``design`` with ``controller`` and its delay margin, as ``hexalign
+    certify`` gives it (computed once per process for the same design contents and controller)."""
+    from ..models.fingerprint import fingerprint  # noqa: PLC0415
+
+    key = fingerprint("export-certificate", design.design_sha256,
+                      [np.asarray(m, float) for m in (controller.A, controller.B, controller.C, controller.D)],
+                      float(controller.dt))
+    if key not in _CERTIFICATES:
+        _CERTIFICATES[key] = certify(design, controller, delay=True)
+    return _CERTIFICATES[key]
+
+
 def _certificate_summary(result: Any) -> dict[str, Any]:
     return {"verdict": result.verdict, "certified": bool(result.certified), "fidelity": result.fidelity,
-            "decay_rate": float(result.decay_rate), "delay_margin_samples": result.max_delay_samples,
+            "decay_rate": None if result.decay_rate is None else float(result.decay_rate), "delay_margin_samples": result.max_delay_samples,
             "drift": result.drift, "reason": result.reason, "covers": result.covers}
 
 
 def _certificate_text(cert: dict[str, Any], design: Design, marked: bool) -> str:
     head = "UNCERTIFIED (exported with --uncertified): " if marked else ""
-    margin = cert["delay_margin_samples"]
-    return (f"{head}certificate: {cert['verdict']} on the {cert['fidelity']} plant, decay rate {cert['decay_rate']:.6f}, "
+    margin, rate = cert["delay_margin_samples"], cert["decay_rate"]
+    return (f"{head}certificate: {cert['verdict']} on the {cert['fidelity']} plant, decay rate "
+            f"{'none' if rate is None else format(rate, '.6f')}, "
             f"drift +-{cert['drift']:g}, delay margin {margin if margin is not None else 'not searched'} samples"
             f"{' (' + cert['reason'] + ')' if cert['reason'] else ''}\n"
             f"design '{design.name}', design_sha256 {design.design_sha256}, file sha256 {design.sha256}\n"
@@ -305,16 +324,15 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
     from ..certification import certify  # noqa: PLC0415
     from ..design.cell import build_cell  # noqa: PLC0415
     from ..plan import build_plan  # noqa: PLC0415
-    from ..position import discrete_controller  # noqa: PLC0415
     from ..validation import validate_design  # noqa: PLC0415
     from ..verify.model import loop_model  # noqa: PLC0415
     from . import csource, fmu  # noqa: PLC0415
     from .controller import CONTROLLER_OUTPUTS, controller_function, controller_map, controller_tables  # noqa: PLC0415
     from .plant import plant_functions  # noqa: PLC0415
 
-    validate_design(design)
-    ctrl = discrete_controller(design, controller)
-    cert_result = certificate if certificate is not None else certify(design, ctrl)
+    found = validate_design(design)
+    ctrl = controller if controller is not None else found["synthesis"].discrete
+    cert_result = certificate if certificate is not None else _certificate(design, ctrl, certify)
     cert = _certificate_summary(cert_result)
     if not cert["certified"] and not uncertified:
         raise ExportError(f"{design.source}: the {cert['fidelity']} certificate does not hold ({cert['verdict']}"
@@ -340,8 +358,11 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
     home = np.concatenate([model.geometry.home_lengths, model.secondary_geometry.home_lengths])
     prefix = _identifier(design)
     made: list[Path] = []
-    built, not_built = True, ""
-    headers = fmu.fmi2_headers() if "fmu" in formats else []
+    fmus: list[tuple[Path, str]] = []
+    try:
+        headers = fmu.fmi2_headers() if "fmu" in formats else []
+    except fmu.BuildFailed as exc:
+        raise ExportError(f"--format fmu: {exc}; reinstall hexalign (make), or export --format c,json") from None
     guid_base = f"{design.design_sha256}:{__version__}:{cert['verdict']}"
 
     if "controller" in what:
@@ -381,18 +402,15 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
                 identifier, prefix, __version__, text.replace("\n", " | "), guid, model.period, model.shared,
                 conditions[0], seeds[0]))
             _write_tables(folder / "resources" / "hx_tables.bin", tables, home)
-            annotation = {"certified": str(not marked).lower(), **{k: ("" if v is None else v) for k, v in cert.items()
-                                                                  if k != "covers"},
+            annotation = {**{k: ("" if v is None else v) for k, v in cert.items() if k != "covers"},
+                          "certified": str(not marked).lower(),
                           "design_sha256": design.design_sha256, "conditions": " ".join(map(str, conditions)),
                           "seeds": " ".join(map(str, seeds))}
             (folder / "modelDescription.xml").write_text(fmu.model_description(
                 identifier, guid, ("UNCERTIFIED. " if marked else "") + f"hexalign controller of '{design.name}': "
                 + text.replace("\n", "; "), __version__, model.period, plan.duration,
                 controller_variables(model), True, annotation))
-            built, not_built = _build(folder, identifier, built, not_built)
-            path = staging / f"{identifier}.fmu"
-            fmu.zip_fmu(folder, path)
-            made.append(path)
+            fmus.append((folder, identifier))
 
     if "plant" in what:
         shown, step, _ = plant_functions(model)
@@ -417,7 +435,10 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
             identifier, guid, f"hexalign multibody plant of '{design.name}' (both platforms, cylinders, screws, "
             "the welded workpiece, the bushing)", __version__, model.period, plan.duration, plant_variables(), False,
             annotation))
-        built, not_built = _build(folder, identifier, built, not_built)
+        fmus.append((folder, identifier))
+
+    built, not_built = _build(fmus)
+    for folder, identifier in fmus:
         path = staging / f"{identifier}.fmu"
         fmu.zip_fmu(folder, path)
         made.append(path)
@@ -429,17 +450,19 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
                         tuple(conditions), tuple(seeds), tuple(notes))
 
 
-def _build(folder: Path, identifier: str, built: bool, not_built: str) -> tuple[bool, str]:
-    """The FMU's binary for this platform from its sources (a failure is reported, not raised)."""
+def _build(fmus: list[tuple[Path, str]]) -> tuple[bool, str]:
+    """Each FMU's binary for this platform from its sources, built at once (a failure is reported, not
+    raised: the FMU keeps its sources); (all built, why not)."""
     from . import fmu  # noqa: PLC0415
 
-    sources = sorted(p for p in (folder / "sources").glob("*.c"))
-    target = folder / "binaries" / fmu.platform_folder() / f"{identifier}{fmu.shared_suffix()}"
-    target.parent.mkdir(parents=True)
-    try:
-        fmu.compile_library(sources, folder / "sources", target)
-    except fmu.BuildFailed as exc:
-        shutil.rmtree(folder / "binaries")
-        return False, not_built or str(exc)
-    return built, not_built
-
+    jobs = []
+    for folder, identifier in fmus:
+        target = folder / "binaries" / fmu.platform_folder() / f"{identifier}{fmu.shared_suffix()}"
+        target.parent.mkdir(parents=True)
+        jobs.append((sorted((folder / "sources").glob("*.c")), folder / "sources", target))
+    why = fmu.compile_libraries(jobs)
+    for (folder, _), reason in zip(fmus, why):
+        if reason:
+            shutil.rmtree(folder / "binaries")
+    failed = [w for w in why if w]
+    return not failed, failed[0] if failed else ""

@@ -122,6 +122,18 @@ class ControllerTables:
             out["primary_coefficients"] = self.primary_coefficients[s, block]
         return out
 
+    def run_inputs(self, pmap: PeriodMap, condition: int, seed: int, measured: np.ndarray, admittance: bool = True,
+                   drift: bool = True) -> np.ndarray:
+        """The map's whole input vector (N, inputs) of a recorded run: the planner's side as
+        :meth:`inputs` builds it and ``measured`` (N, 18: the twelve leg lengths in mm and the bushing
+        wrench in N and N m, as the FMUs name them) at every sample."""
+        out = np.empty((measured.shape[0], pmap.input_size))
+        for k, row in enumerate(np.asarray(measured, float)):
+            values = self.inputs(pmap, condition, seed, k, admittance, drift)
+            values["lengths"], values["wrench"] = row[:12] * 1e-3, row[12:]
+            out[k] = pmap.pack(values, pmap.input_layout, pmap.input_size)
+        return out
+
 
 def controller_tables(design: Design, model: LoopModel, conditions: list[int], seeds: list[int],
                       plan: CampaignPlan | None = None) -> ControllerTables:

@@ -3,6 +3,7 @@ archive (``modelDescription.xml``, ``sources/``, ``binaries/<platform>/``, ``res
 
 from __future__ import annotations
 
+import hashlib
 import os
 import platform
 import shutil
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-__all__ = ["Variable", "model_description", "platform_folder", "compile_library", "fmi2_headers", "zip_fmu",
+__all__ = ["Variable", "model_description", "platform_folder", "fmi2_headers", "zip_fmu", "compile_libraries",
            "BuildFailed"]
 
 
@@ -111,18 +112,42 @@ def fmi2_headers() -> list[Path]:
     return headers
 
 
-def compile_library(sources: list[Path], include: Path, target: Path, shared: bool = True,
-                    extra: tuple[str, ...] = ()) -> None:
-    """Compile ``sources`` with ``$CC`` (default ``cc``) into ``target`` (a shared library, or with
-    ``shared=False`` an executable); raises :class:`BuildFailed` with the compiler's message."""
+def _cache_folder() -> Path:
+    """Where built FMU binaries are kept by the hash of their sources (``$HEXALIGN_CACHE_DIR/export``)."""
+    root = os.environ.get("HEXALIGN_CACHE_DIR") or Path.home() / ".cache" / "hexalign"
+    return Path(root) / "export"
+
+
+def compile_libraries(jobs: list[tuple[list[Path], Path, Path]]) -> list[str]:
+    """Compile each job ``(sources, include folder, target shared library)`` with ``$CC`` (default
+    ``cc``), all at once; a binary built before from the same sources, compiler and flags is taken from
+    the cache instead. Returns, per job, "" or why it failed (no compiler, the compiler's message)."""
     compiler = os.environ.get("CC", "cc")
     if shutil.which(compiler) is None:
-        raise BuildFailed(f"no C compiler: {compiler!r} is not on PATH (set CC)")
-    flags = ["-O2", "-std=c99", "-fPIC"] + (["-shared"] if shared else [])
-    cmd = [compiler, *flags, f"-I{include}", *map(str, sources), "-o", str(target), "-lm", *extra]
-    done = subprocess.run(cmd, capture_output=True, text=True)
-    if done.returncode != 0:
-        raise BuildFailed(f"{' '.join(cmd[:3])} ... failed: {done.stderr.strip()[-2000:]}")
+        return [f"no C compiler: {compiler!r} is not on PATH (set CC)"] * len(jobs)
+    flags = ["-O2", "-std=c99", "-fPIC", "-shared"]
+    running, why = [], [""] * len(jobs)
+    for i, (sources, include, target) in enumerate(jobs):
+        digest = hashlib.sha256("\0".join([compiler, *flags]).encode())
+        for path in sorted(sources) + sorted(include.glob("*.h")):
+            digest.update(path.name.encode() + b"\0" + path.read_bytes())
+        cached = _cache_folder() / f"{digest.hexdigest()[:32]}{target.suffix}"
+        if cached.is_file():
+            shutil.copy(cached, target)
+            continue
+        cmd = [compiler, *flags, f"-I{include}", *map(str, sources), "-o", str(target), "-lm"]
+        running.append((i, cmd, cached, subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
+    for i, cmd, cached, proc in running:
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            why[i] = f"{' '.join(cmd[:3])} ... failed: {err.strip()[-2000:]}"
+            continue
+        target = jobs[i][2]
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        part = cached.with_suffix(cached.suffix + f".{os.getpid()}.part")
+        shutil.copy(target, part)
+        part.replace(cached)                 # atomic: a concurrent export sees the whole file or none
+    return why
 
 
 def zip_fmu(folder: Path, target: Path) -> None:

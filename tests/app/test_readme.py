@@ -322,6 +322,7 @@ RUN_ELSEWHERE: dict[str, tuple[str, str, str]] = {
                  "main"),
     "replay": ("tests/app/test_replay.py", "test_replay_reproduces_a_trace_the_project_wrote", "main"),
     "reproduce": ("tests/design/test_cli.py", "test_reproduce_writes_report", "main"),
+    "export": ("tests/app/test_export.py", "exported", "main"),
     # the command end to end is not run by the suite (only its refusals, tests/design/test_cli.py); its search
     # with the command's defaults is, and so is the whole of it inside reproduce
     "tune": ("tests/synthesis/test_tuning.py", "test_search_reproduces_the_shipped_tuned_design_by_its_properties",
