@@ -48,7 +48,8 @@ from .blocks.base import Block
 from .wire import PeriodMap
 from .reduced_plant import static_servo_forces
 
-__all__ = ["compiled_eligible", "compiled_refusal", "simulate_compiled", "chain_key", "period_map", "INPUT_FIELDS"]
+__all__ = ["compiled_eligible", "compiled_refusal", "simulate_compiled", "chain_key", "period_map", "INPUT_FIELDS",
+           "multibody_initial_state"]
 
 _CACHE: dict[str, ChainedFunction] = {}
 _CACHE_LOCK = threading.Lock()
@@ -216,6 +217,15 @@ def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[di
     return events
 
 
+def multibody_initial_state(model: LoopModel, p1: np.ndarray, p2: np.ndarray, load_mass: np.ndarray) -> dict[str, np.ndarray]:
+    """The multibody plant block's states at the start of runs (``"plant.<state>"`` -> (R, size); states
+    not named start at zero): at rest at the start poses ``p1``, ``p2`` (R, 6), motor sides at zero, the
+    servos' static feedforward for the workpiece's ``load_mass`` (R,) kg."""
+    nr = p1.shape[0]
+    return {"plant.x": np.concatenate([p1, p2, np.zeros((nr, 12))], axis=1),
+            "plant.ff": static_servo_forces(model, p1, p2, load_mass), "plant.load": np.asarray(load_mass, float)[:, None]}
+
+
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
                       threads: int = 1, started: float | None = None,
                       fidelity: str = "rigid-drive", machine: str = "compiled") -> tuple[list[Any], list[int]]:
@@ -256,10 +266,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     if fidelity == "rigid-drive":        # cylinders at rest, the plan's start poses, the carried masses
         masses = np.array([[r.load_mass + model.platform_mass, model.platform_mass] for r in runs])
         plant0 = {"plant.guess": np.concatenate([plan["p1"], plan["p2"]], axis=1), "plant.mass": masses}
-    else:                                # at rest at the start poses, motor sides at zero, the static feedforward
-        load = np.array([[r.load_mass] for r in runs])
-        plant0 = {"plant.x": np.concatenate([plan["p1"], plan["p2"], np.zeros((nr, 12))], axis=1),
-                  "plant.ff": static_servo_forces(model, plan["p1"], plan["p2"], load[:, 0]), "plant.load": load}
+    else:
+        plant0 = multibody_initial_state(model, plan["p1"], plan["p2"], np.array([r.load_mass for r in runs]))
     # what the faults do at each sample (the same for every run: the design's [[faults]])
     time = np.arange(n) * model.period
     dropout, stuck, free = np.zeros(n), np.zeros(n), np.ones((n, 12))

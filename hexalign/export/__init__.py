@@ -145,8 +145,9 @@ def _certificate_text(cert: dict[str, Any], design: Design, marked: bool) -> str
             f"covers: {cert['covers']}")
 
 
-def controller_variables(model: Any) -> list:
-    """The controller FMU's variables (README "Export"), in value-reference order."""
+def controller_variables(model: Any, condition: int, seed: int) -> list:
+    """The controller FMU's variables (README "Export"), in value-reference order; ``condition`` and
+    ``seed`` the parameters' start values (the first exported)."""
     from .fmu import Variable  # noqa: PLC0415
 
     home = np.concatenate([model.geometry.home_lengths, model.secondary_geometry.home_lengths]) * 1e3
@@ -172,13 +173,14 @@ def controller_variables(model: Any) -> list:
             Variable("verify_drift", "Boolean", 2, "parameter", "switch the admittance gains on the drift schedule "
                      "of the seed, as hexalign simulate does (off on a machine)", False),
             Variable("admittance", "Boolean", 3, "parameter", "the secondary complies (off: position control only)", True),
-            Variable("condition", "Integer", 0, "parameter", "the planned motion of this working condition", 6),
-            Variable("seed", "Integer", 1, "parameter", "the disturbance draw (the asynchrony and drift of the plan)", 0)]
+            Variable("condition", "Integer", 0, "parameter", "the planned motion of this working condition", condition),
+            Variable("seed", "Integer", 1, "parameter", "the disturbance draw (the asynchrony and drift of the plan)", seed)]
     return out
 
 
-def plant_variables() -> list:
-    """The plant FMU's variables (README "Export"), in value-reference order."""
+def plant_variables(condition: int, seed: int) -> list:
+    """The plant FMU's variables (README "Export"), in value-reference order (``condition``, ``seed``: the
+    parameters' start values)."""
     from .fmu import Variable  # noqa: PLC0415
 
     out, ref = [], 1
@@ -198,8 +200,9 @@ def plant_variables() -> list:
         for axis, unit in zip(("x", "y", "z", "phi", "theta", "psi"), ("mm", "mm", "mm", "deg", "deg", "deg")):
             out.append(Variable(f"{side}_{axis}_{unit}", "Real", ref, "output", f"the {side} platform's pose"))
             ref += 1
-    out += [Variable("condition", "Integer", 0, "parameter", "the load and start pose of this working condition", 6),
-            Variable("seed", "Integer", 1, "parameter", "the disturbance draw (none acts on the plant in simulate)", 0)]
+    out += [Variable("condition", "Integer", 0, "parameter", "the load and start pose of this working condition",
+                     condition),
+            Variable("seed", "Integer", 1, "parameter", "the disturbance draw (none acts on the plant in simulate)", seed)]
     return out
 
 
@@ -207,13 +210,13 @@ def _write_tables(path: Path, tables: Any, home: np.ndarray) -> None:
     """The tables file the FMUs read (``hx_tables.c``): magic, 8 int32, ids, seeds, float64 arrays."""
     t = tables
     head = np.array([t.samples, len(t.conditions), len(t.seeds), t.switch_steps.shape[1], t.delay_samples,
-                     int(np.any(t.primary_coefficients)), 0, 0], dtype="<i4")
+                     int(np.any(t.primary_coefficients)), t.plant_state0.shape[1], 0], dtype="<i4")
     with open(path, "wb") as f:
         f.write(b"HXTAB01\0")
         f.write(head.tobytes())
         f.write(np.asarray(t.conditions, "<i4").tobytes())
         f.write(np.asarray(t.seeds, "<i4").tobytes())
-        for a in (t.l1_plan, t.p1_plan, t.p2_plan, t.sync, t.p1_start, t.p2_start, t.load_mass, t.servo_feedforward,
+        for a in (t.l1_plan, t.p1_plan, t.p2_plan, t.sync, t.p1_start, t.p2_start, t.load_mass, t.plant_state0,
                   t.asynchrony, t.switch_steps, t.coefficients, t.primary_coefficients, t.free, home):
             f.write(np.ascontiguousarray(a, dtype="<f8").tobytes())
 
@@ -399,8 +402,7 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
             for h in headers:
                 shutil.copy(h, folder / "sources" / h.name)
             (folder / "sources" / f"{identifier}_fmi2.c").write_text(csource.controller_fmu_source(
-                identifier, prefix, __version__, text.replace("\n", " | "), guid, model.period, model.shared,
-                conditions[0], seeds[0]))
+                identifier, prefix, __version__, text.replace("\n", " | "), guid, model.period, model.shared))
             _write_tables(folder / "resources" / "hx_tables.bin", tables, home)
             annotation = {**{k: ("" if v is None else v) for k, v in cert.items() if k != "covers"},
                           "certified": str(not marked).lower(),
@@ -409,7 +411,7 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
             (folder / "modelDescription.xml").write_text(fmu.model_description(
                 identifier, guid, ("UNCERTIFIED. " if marked else "") + f"hexalign controller of '{design.name}': "
                 + text.replace("\n", "; "), __version__, model.period, plan.duration,
-                controller_variables(model), True, annotation))
+                controller_variables(model, conditions[0], seeds[0]), True, annotation))
             fmus.append((folder, identifier))
 
     if "plant" in what:
@@ -427,13 +429,14 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
         for h in headers:
             shutil.copy(h, folder / "sources" / h.name)
         (folder / "sources" / f"{identifier}_fmi2.c").write_text(csource.plant_fmu_source(
-            identifier, design.name, __version__, guid, model.period, sizes, conditions[0], seeds[0]))
+            identifier, design.name, __version__, guid, model.period, sizes, tables.plant_state0.shape[1]))
         _write_tables(folder / "resources" / "hx_tables.bin", tables, home)
         annotation = {"design_sha256": design.design_sha256, "fidelity": "multibody",
                       "substeps": str(model.substeps), "conditions": " ".join(map(str, conditions))}
         (folder / "modelDescription.xml").write_text(fmu.model_description(
             identifier, guid, f"hexalign multibody plant of '{design.name}' (both platforms, cylinders, screws, "
-            "the welded workpiece, the bushing)", __version__, model.period, plan.duration, plant_variables(), False,
+            "the welded workpiece, the bushing)", __version__, model.period, plan.duration,
+            plant_variables(conditions[0], seeds[0]), False,
             annotation))
         fmus.append((folder, identifier))
 

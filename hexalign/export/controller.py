@@ -22,13 +22,12 @@ import casadi as ca
 import numpy as np
 
 from ..plan import build_plan
-from ..verify.blocks import ChannelMonitorBlock, MeasuredPlantBlock, coefficients_of_gains
+from ..verify.blocks import ChannelMonitorBlock, MeasuredPlantBlock, MultibodyPlantBlock, coefficients_of_gains
 from ..verify.campaign import CampaignPlan, run_specs
-from ..verify.compiled_loop import definition
+from ..verify.compiled_loop import definition, multibody_initial_state
 from ..verify.loop import run_plans
 from ..verify.model import LoopModel
 from ..verify.period import loop_map
-from ..verify.reduced_plant import static_servo_forces
 from ..verify.wire import PeriodMap
 from ..design.spec import Design
 
@@ -73,8 +72,9 @@ class ControllerTables:
         The start poses.
     load_mass : ndarray (C,)
         The workpiece's mass, kg.
-    servo_feedforward : ndarray (C, 12)
-        The servos' static load feedforward at the start poses, N (the multibody plant's initial state).
+    plant_state0 : ndarray (C, n)
+        The multibody plant block's states at the start (:func:`verify.compiled_loop.multibody_initial_state`,
+        laid out as the block's states).
     asynchrony : ndarray (S, N, 6)
         Per seed: what the simulation adds to the secondary's planned pose.
     switch_steps : ndarray (S, G) of int
@@ -98,7 +98,7 @@ class ControllerTables:
     p1_start: np.ndarray
     p2_start: np.ndarray
     load_mass: np.ndarray
-    servo_feedforward: np.ndarray
+    plant_state0: np.ndarray
     asynchrony: np.ndarray
     switch_steps: np.ndarray
     coefficients: np.ndarray
@@ -140,7 +140,8 @@ def controller_tables(design: Design, model: LoopModel, conditions: list[int], s
     """The tables of ``conditions`` and ``seeds`` (module docstring), from the same plans and draws
     :func:`hexalign.simulate` runs (:func:`verify.campaign.run_specs`, :func:`verify.loop.run_plans`)."""
     plan = plan or build_plan(design)
-    per: dict[str, list[np.ndarray]] = {k: [] for k in ("l1", "p1", "p2", "sync", "p1s", "p2s", "mass", "ff")}
+    per: dict[str, list[np.ndarray]] = {k: [] for k in ("l1", "p1", "p2", "sync", "p1s", "p2s", "mass", "x0")}
+    plant = MultibodyPlantBlock(model)
     for cid in conditions:
         runs = run_specs(plan, [cid], 1, admittance=(True,), seed_offset=seeds[0])
         p = run_plans(model, runs)
@@ -152,7 +153,13 @@ def controller_tables(design: Design, model: LoopModel, conditions: list[int], s
         per["p1s"].append(p["p1"][0])
         per["p2s"].append(p["p2"][0])
         per["mass"].append(runs[0].load_mass)
-        per["ff"].append(static_servo_forces(model, p["p1"][:1], p["p2"][:1], np.array([runs[0].load_mass]))[0])
+        start = multibody_initial_state(model, p["p1"][:1], p["p2"][:1], np.array([runs[0].load_mass]))
+        x0, at = np.zeros(plant.state_size), 0
+        for name, size in plant.states:
+            if f"plant.{name}" in start:
+                x0[at:at + size] = start[f"plant.{name}"][0]
+            at += size
+        per["x0"].append(x0)
     asynchrony, steps, coefficients, primary = [], [], [], []
     for s in seeds:
         run = run_specs(plan, [conditions[0]], 1, admittance=(True,), seed_offset=s)[0]
@@ -171,6 +178,6 @@ def controller_tables(design: Design, model: LoopModel, conditions: list[int], s
             free[k, jammed] = 0.0
     return ControllerTables(n, tuple(conditions), tuple(seeds), np.array(per["l1"]), np.array(per["p1"]),
                             np.array(per["p2"]), np.array(per["sync"]), np.array(per["p1s"]),
-                            np.array(per["p2s"]), np.array(per["mass"], float), np.array(per["ff"]),
+                            np.array(per["p2s"]), np.array(per["mass"], float), np.array(per["x0"]),
                             np.array(asynchrony), np.array(steps), np.array(coefficients), np.array(primary),
                             int(model.bushing_sensor.delay_samples), free)

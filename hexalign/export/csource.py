@@ -172,7 +172,7 @@ int hx_tables_load(hx_tables *t, const char *resource_location, char *why, size_
         return 0;
     }
     t->samples = head[0]; t->conditions = head[1]; t->seeds = head[2]; t->segments = head[3];
-    t->delay_samples = head[4]; t->shared = head[5];
+    t->delay_samples = head[4]; t->shared = head[5]; t->plant_states = head[6];
     t->condition_ids = (int *) malloc((size_t) t->conditions * sizeof(int));
     t->seed_values = (int *) malloc((size_t) t->seeds * sizeof(int));
     if (!t->condition_ids || !t->seed_values
@@ -187,7 +187,7 @@ int hx_tables_load(hx_tables *t, const char *resource_location, char *why, size_
         int ok = read_doubles(f, &t->l1_plan, c * n * 6) && read_doubles(f, &t->p1_plan, c * n * 6)
             && read_doubles(f, &t->p2_plan, c * n * 6) && read_doubles(f, &t->sync, c * n * 6)
             && read_doubles(f, &t->p1_start, c * 6) && read_doubles(f, &t->p2_start, c * 6)
-            && read_doubles(f, &t->load_mass, c) && read_doubles(f, &t->servo_feedforward, c * 12)
+            && read_doubles(f, &t->load_mass, c) && read_doubles(f, &t->plant_state0, c * (long) t->plant_states)
             && read_doubles(f, &t->asynchrony, s * n * 6) && read_doubles(f, &t->switch_steps, s * g)
             && read_doubles(f, &t->coefficients, s * (g + 1) * 36)
             && read_doubles(f, &t->primary_coefficients, s * (g + 1) * 36)
@@ -200,7 +200,7 @@ int hx_tables_load(hx_tables *t, const char *resource_location, char *why, size_
 
 void hx_tables_free(hx_tables *t) {
     double **arrays[] = {&t->l1_plan, &t->p1_plan, &t->p2_plan, &t->sync, &t->p1_start, &t->p2_start,
-                         &t->load_mass, &t->servo_feedforward, &t->asynchrony, &t->switch_steps,
+                         &t->load_mass, &t->plant_state0, &t->asynchrony, &t->switch_steps,
                          &t->coefficients, &t->primary_coefficients, &t->free, &t->home_lengths};
     size_t i;
     for (i = 0; i < sizeof(arrays) / sizeof(arrays[0]); ++i) { free(*arrays[i]); *arrays[i] = NULL; }
@@ -235,12 +235,12 @@ _TABLES_H = """\
 #include <stddef.h>
 
 typedef struct {
-    int samples, conditions, seeds, segments, delay_samples, shared;
+    int samples, conditions, seeds, segments, delay_samples, shared, plant_states;
     int *condition_ids, *seed_values;
     double *l1_plan, *p1_plan, *p2_plan, *sync;      /* (conditions, samples, 6) */
     double *p1_start, *p2_start;                     /* (conditions, 6) */
     double *load_mass;                               /* (conditions,) kg */
-    double *servo_feedforward;                       /* (conditions, 12) N */
+    double *plant_state0;                            /* (conditions, plant_states): the plant's start */
     double *asynchrony;                              /* (seeds, samples, 6) */
     double *switch_steps;                            /* (seeds, segments) */
     double *coefficients, *primary_coefficients;     /* (seeds, segments + 1, 36) */
@@ -427,7 +427,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     (void) visible; (void) logging;
     h = hx_new(name, type, guid, resources, functions, HX_GUID);
     if (!h) return NULL;
-    h->condition = ${default_condition}; h->seed = ${default_seed};
+    h->condition = h->tables.condition_ids[0]; h->seed = h->tables.seed_values[0];   /* the first exported */
     h->verify_drift = fmi2False; h->admittance = fmi2True;
     return h;
 }
@@ -570,6 +570,7 @@ _PLANT_FMU = Template("""\
 
 #define HX_GUID "${guid}"
 #define HX_DEG (180.0 / 3.14159265358979323846)
+#define HX_PLANT_STATES ${plant_states}
 
 ${instance}
 ${common}
@@ -579,7 +580,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     (void) visible; (void) logging;
     h = hx_new(name, type, guid, resources, functions, HX_GUID);
     if (!h) return NULL;
-    h->condition = ${default_condition}; h->seed = ${default_seed};
+    h->condition = h->tables.condition_ids[0]; h->seed = h->tables.seed_values[0];   /* the first exported */
     return h;
 }
 
@@ -600,13 +601,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     hx_instance *h = (hx_instance *) c;
     const hx_tables *t = &h->tables;
     int i;
-    memset(h->x, 0, sizeof(h->x));
-    for (i = 0; i < 6; ++i) {                 /* at rest at the start poses, motor sides at zero */
-        h->x[i] = t->p1_start[h->ci * 6 + i];
-        h->x[6 + i] = t->p2_start[h->ci * 6 + i];
-    }
-    for (i = 0; i < 12; ++i) h->x[48 + i] = t->servo_feedforward[h->ci * 12 + i];
-    h->x[60] = t->load_mass[h->ci];
+    if (t->plant_states != HX_PLANT_STATES) { hx_log(h, fmi2Error, "hx_tables.bin is of another plant"); return fmi2Error; }
+    memcpy(h->x, t->plant_state0 + (long) h->ci * HX_PLANT_STATES, sizeof(h->x));
     for (i = 0; i < 12; ++i) h->command[i] = t->home_lengths[i] * 1e3;
     h->k = 0;
     hx_show(h);
@@ -713,7 +709,7 @@ def tables_source() -> tuple[str, str]:
 
 
 def controller_fmu_source(model_identifier: str, prefix: str, version: str, certificate: str, guid: str,
-                          period: float, shared: bool, default_condition: int, default_seed: int) -> str:
+                          period: float, shared: bool) -> str:
     """The controller FMU's wrapper (:data:`_CONTROLLER_FMU`)."""
     fields = (f"    {prefix}_controller controller;\n    double in[HX_NIN];\n    double reading[18];\n"
               "    int dirty;\n    fmi2Boolean verify_drift, admittance;")
@@ -722,16 +718,16 @@ def controller_fmu_source(model_identifier: str, prefix: str, version: str, cert
     return _CONTROLLER_FMU.substitute(
         model_identifier=model_identifier, prefix=prefix, version=version, certificate_lines=_lines(certificate),
         guid=guid, instance=_INSTANCE.substitute(fields=fields), common=_FMI_COMMON, period_s=repr(period),
-        primary_fill=primary, default_condition=default_condition, default_seed=default_seed)
+        primary_fill=primary)
 
 
 def plant_fmu_source(model_identifier: str, design: str, version: str, guid: str, period: float,
-                     sizes: dict[str, int], default_condition: int, default_seed: int) -> str:
+                     sizes: dict[str, int], plant_states: int) -> str:
     """The plant FMU's wrapper (:data:`_PLANT_FMU`); ``sizes`` the larger of the plant functions' work sizes."""
-    fields = (f"    double x[61], next[61], u[12], command[12], shown[30];\n"
+    fields = ("    double x[HX_PLANT_STATES], next[HX_PLANT_STATES], u[12], command[12], shown[30];\n"
               f"    const double *arg[{sizes['arg']}];\n    double *res[{sizes['res']}];\n"
               f"    long long int iw[{sizes['iw']}];\n    double w[{sizes['w']}];")
     return _PLANT_FMU.substitute(
         model_identifier=model_identifier, design=design, version=version, guid=guid,
         instance=_INSTANCE.substitute(fields=fields), common=_FMI_COMMON, period_s=repr(period),
-        default_condition=default_condition, default_seed=default_seed)
+        plant_states=plant_states)

@@ -12,6 +12,7 @@ import sys
 import zipfile
 from pathlib import Path
 
+import fmpy  # noqa: F401  (a dependency: the FMI master these tests use)
 import numpy as np
 import pytest
 
@@ -21,11 +22,10 @@ from hexalign.cli import main
 from hexalign.design.spec import load_design
 from hexalign.export import ExportError, export
 from hexalign.export.controller import CONTROLLER_OUTPUTS, controller_function, controller_map, controller_tables
-from hexalign.export.cosimulate import COMMANDS, INTERNAL_FORCE, MEASURED, POSES, cosimulate
+from hexalign.export.cosimulate import MEASURED, POSES, cosimulate
 from hexalign.design.cell import build_cell
 from hexalign.verify.model import loop_model
 
-fmpy = pytest.importorskip("fmpy")
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 CONDITIONS, SEEDS = [6, 3], [0, 1]
 
