@@ -8,6 +8,7 @@ N*m). Nothing below this module sees mm or degrees.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import tomllib
 from dataclasses import dataclass, field
@@ -33,7 +34,8 @@ ADMITTANCE_MODES = ("primary-secondary", "shared")
 DELAY_COMPENSATIONS = ("none", "wrench-prediction")
 
 __all__ = ["POSITION_ROUTES", "ADMITTANCE_MODES", "DELAY_COMPENSATIONS", "Design", "DesignError", "load_design", "BASELINE", "PlatformSpec", "Condition", "ReferenceSpec",
-           "SensorsSpec", "CalibrationSpec", "platform_geometry"]
+           "SensorsSpec", "CalibrationSpec", "platform_geometry",
+           "read_design_file", "design_from_parsed"]
 
 BASELINE = Path(__file__).resolve().parent / "specs" / "ms17_657.toml"
 
@@ -845,3 +847,37 @@ def load_design(path: str | Path | None = None) -> Design:
     raw = _parse(path)
     sha256 = raw.pop("__sha256__")
     return _build(path, raw, sha256)
+
+
+def read_design_file(path: str | Path | None = None) -> tuple[Path, dict[str, Any], str]:
+    """The parsed TOML of a design file (None: the baseline), unvalidated, with its path and the SHA-256
+    of its bytes: what :func:`design_from_parsed` builds a design (or a variant of it) from.
+
+    Raises
+    ------
+    DesignError
+        The file cannot be read or is not TOML.
+    """
+    path = BASELINE if path is None else Path(path)
+    raw = _parse(path)
+    return path, raw, raw.pop("__sha256__")
+
+
+def design_from_parsed(parsed: dict[str, Any], source: str | Path, sha256: str) -> Design:
+    """Validate and build a :class:`Design` from a parsed design file (a copy of ``parsed`` is read).
+
+    Parameters
+    ----------
+    parsed : dict
+        The file as ``tomllib`` parses it (:func:`read_design_file`), possibly with keys changed.
+    source : str or Path
+        The file named in error messages.
+    sha256 : str
+        What :attr:`Design.sha256` holds.
+
+    Raises
+    ------
+    DesignError
+        As :func:`load_design`.
+    """
+    return _build(Path(source), copy.deepcopy(parsed), sha256)

@@ -25,7 +25,7 @@ import numpy as np
 from .files import atomic_write_text, to_json
 from ..models.errors import HexalignError
 from .campaign import CampaignPlan, run_specs
-from .pools import process_pool
+from .scheduling import run_tasks
 from .store import RECORD_GLOB, check_records, open_store, record_path, store_key
 from .loop import LoopModel, simulate
 from .metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
@@ -69,10 +69,6 @@ def read_store(store: str | Path) -> list[dict[str, Any]]:
 def _write(store: Path, records: list[dict[str, Any]]) -> None:
     for rec in records:
         atomic_write_text(record_path(store, rec["seed"], rec["condition"]), to_json(rec))
-
-
-def _local_task(args):
-    return seed_task(*args)
 
 
 def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str | Path,
@@ -121,47 +117,16 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
     if progress:
         progress(f"{seeds - len(todo)}/{seeds} seeds already in {store}")
     finished = seeds - len(todo)
-    if todo and (workers or scheduler):
-        try:
-            from dask.distributed import Client, LocalCluster, as_completed  # noqa: PLC0415
-        except ImportError:
-            raise MonteCarloError("Dask is not installed: pip install 'hexalign[cluster]'") from None
-        cluster = None
-        try:
-            if scheduler:
-                try:
-                    client = Client(scheduler, timeout="5s")
-                except (OSError, TimeoutError) as exc:
-                    raise MonteCarloError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc}); "
-                                          "check the address or start one") from None
-            else:
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
-                client = Client(cluster)
-            with client:
-                futures = [client.submit(seed_task, plan, model, conditions, s, key.key, pure=False) for s in todo]
-                for future in as_completed(futures):
-                    _write(store, future.result())
-                    finished += 1
-                    if progress:
-                        progress(f"{finished}/{seeds} seeds")
-        finally:
-            if cluster is not None:
-                cluster.close()
-    elif todo:
-        if processes <= 1:
-            for s in todo:
-                _write(store, seed_task(plan, model, conditions, s, key.key))
-                finished += 1
-                if progress:
-                    progress(f"{finished}/{seeds} seeds")
-        else:
-            with process_pool(processes) as pool:
-                for records in pool.map(_local_task, [(plan, model, conditions, s, key.key) for s in todo]):
-                    _write(store, records)
-                    finished += 1
-                    if progress:
-                        progress(f"{finished}/{seeds} seeds")
+
+    def write(records: list[dict[str, Any]]) -> None:
+        nonlocal finished
+        _write(store, records)
+        finished += 1
+        if progress:
+            progress(f"{finished}/{seeds} seeds")
+
+    run_tasks(seed_task, [(plan, model, conditions, s, key.key) for s in todo], write, processes, workers,
+              scheduler, MonteCarloError)
     records = [r for r in read_store(store) if r["seed"] < seeds and r["condition"] in conditions]
     return {"schema": "hexalign.montecarlo/1", "seeds": seeds, "records": len(records), "store": str(store),
             "design": key.manifest()["design"], "key": key.key, "conditions": statistics(records, conditions)}

@@ -18,14 +18,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from ..models.errors import HexalignError
 from ..models.fingerprint import fingerprint
 from .files import atomic_write_text, to_json
 
-__all__ = ["StoreError", "StoreMismatch", "StoreKey", "store_key", "open_store", "check_records", "record_path",
-           "MANIFEST", "RECORD_GLOB"]
+__all__ = ["StoreError", "StoreMismatch", "StoreKey", "StoreKind", "MONTE_CARLO", "store_key", "open_store",
+           "check_records", "record_path", "MANIFEST", "RECORD_GLOB"]
 
 MANIFEST = "manifest.json"
 RECORD_GLOB = "seed*_c*.json"
@@ -40,6 +40,23 @@ class StoreError(HexalignError):
 
 class StoreMismatch(StoreError):
     """A store whose records belong to another design or other options than the run's."""
+
+
+@dataclass(frozen=True)
+class StoreKind:
+    """What kind of records a store holds: its name in messages, its records' file pattern, its
+    manifest's schema, and what the key's ``model`` and ``plan`` fingerprints stand for."""
+
+    name: str
+    record_glob: str
+    manifest_schema: str
+    model_label: str
+    plan_label: str
+
+
+MONTE_CARLO = StoreKind("Monte-Carlo", RECORD_GLOB, MANIFEST_SCHEMA, "the loop model (controller, plant, gains)",
+                        "the campaign plan (timing, disturbances, conditions)")
+"""The Monte-Carlo campaign's store (:mod:`verify.montecarlo`)."""
 
 
 @dataclass(frozen=True)
@@ -65,10 +82,11 @@ class StoreKey:
     plan: str
     options: dict[str, Any]
     design_source: str | None = None
+    kind: StoreKind = MONTE_CARLO
 
     def manifest(self) -> dict[str, Any]:
         """The manifest's content (JSON-ready)."""
-        return {"schema": MANIFEST_SCHEMA, "key": self.key,
+        return {"schema": self.kind.manifest_schema, "key": self.key,
                 "design": {"name": self.design_name, "sha256": self.design_sha256, "source": self.design_source},
                 "model_sha256": self.model, "plan_sha256": self.plan, "options": self.options}
 
@@ -96,35 +114,34 @@ def record_path(store: Path, seed: int, condition: int) -> Path:
     return store / f"seed{seed:06d}_c{condition:02d}.json"
 
 
-def _owned(store: Path) -> list[Path]:
+def _owned(store: Path, kind: StoreKind) -> list[Path]:
     """The files of ``store`` that the store writes: its manifest, its records and their temporary files."""
-    patterns = (MANIFEST, RECORD_GLOB, f".{MANIFEST}.*.tmp", f".{RECORD_GLOB}.*.tmp")
+    patterns = (MANIFEST, kind.record_glob, f".{MANIFEST}.*.tmp", f".{kind.record_glob}.*.tmp")
     return sorted({p for pattern in patterns for p in store.glob(pattern) if p.is_file()})
 
 
-def _read_manifest(path: Path) -> dict[str, Any]:
+def _read_manifest(path: Path, kind: StoreKind) -> dict[str, Any]:
     try:
         data = json.loads(path.read_text())
         if not isinstance(data, dict) or "key" not in data:
             raise ValueError("no key")
     except (OSError, ValueError) as exc:
-        raise StoreError(f"{path}: not a readable Monte-Carlo store manifest ({exc}); {_WAY_OUT}") from None
+        raise StoreError(f"{path}: not a readable {kind.name} store manifest ({exc}); {_WAY_OUT}") from None
     return data
 
 
 def _mismatch(store: Path, stored: dict[str, Any], current: StoreKey) -> str:
     design = stored.get("design") or {}
     theirs = StoreKey(stored["key"], design.get("name"), design.get("sha256"), stored.get("model_sha256", ""),
-                      stored.get("plan_sha256", ""), stored.get("options") or {}, design.get("source"))
+                      stored.get("plan_sha256", ""), stored.get("options") or {}, design.get("source"), current.kind)
     if (theirs.design_name, theirs.design_sha256) != (current.design_name, current.design_sha256):
         what = f"not to this run's {current.describe()}"
     else:
-        differ = [label for label, a, b in (("the loop model (controller, plant, gains)", theirs.model, current.model),
-                                            ("the campaign plan (timing, disturbances, conditions)",
-                                             theirs.plan, current.plan),
+        differ = [label for label, a, b in ((current.kind.model_label, theirs.model, current.model),
+                                            (current.kind.plan_label, theirs.plan, current.plan),
                                             ("the options", theirs.options, current.options)) if a != b]
         what = f"made with other settings than this run's ({', '.join(differ) or 'the key'} differ)"
-    return (f"--out {store}: its Monte-Carlo records belong to {theirs.describe()}, {what}; "
+    return (f"--out {store}: its {current.kind.name} records belong to {theirs.describe()}, {what}; "
             f"these records are not this run's results: {_WAY_OUT}")
 
 
@@ -145,25 +162,27 @@ def open_store(store: str | Path, key: StoreKey, overwrite: bool = False) -> Pat
     store = Path(store)
     store.mkdir(parents=True, exist_ok=True)
     if overwrite:
-        for path in _owned(store):
+        for path in _owned(store, key.kind):
             path.unlink(missing_ok=True)
     manifest = store / MANIFEST
-    records = sorted(store.glob(RECORD_GLOB))
+    records = sorted(store.glob(key.kind.record_glob))
     if manifest.exists():
-        stored = _read_manifest(manifest)
+        stored = _read_manifest(manifest, key.kind)
         if stored["key"] != key.key:
             raise StoreMismatch(_mismatch(store, stored, key))
         return store
     if records:
-        raise StoreError(f"--out {store}: {len(records)} Monte-Carlo records but no {MANIFEST} (a store written "
+        raise StoreError(f"--out {store}: {len(records)} {key.kind.name} records but no {MANIFEST} (a store written "
                          "by an older hexalign, or a partial copy): which design made them is unknown, so they "
                          f"cannot be resumed as this run's {key.describe()}; {_WAY_OUT}")
     atomic_write_text(manifest, to_json(key.manifest()))
     return store
 
 
-def check_records(store: Path, records: list[dict[str, Any]], key: StoreKey) -> None:
-    """Refuse a store whose manifest matches but some of whose records carry another key.
+def check_records(store: Path, records: list[dict[str, Any]], key: StoreKey,
+                  name: Callable[[dict[str, Any]], str] | None = None) -> None:
+    """Refuse a store whose manifest matches but some of whose records carry another key; ``name`` gives a
+    record's file name (default: a Monte-Carlo record's, :func:`record_path`).
 
     Raises
     ------
@@ -172,7 +191,7 @@ def check_records(store: Path, records: list[dict[str, Any]], key: StoreKey) -> 
     """
     for rec in records:
         if rec.get("key") != key.key:
-            name = record_path(store, rec["seed"], rec["condition"]).name
-            raise StoreMismatch(f"--out {store}: record {name} carries another key than the store's manifest "
+            file = name(rec) if name else record_path(store, rec["seed"], rec["condition"]).name
+            raise StoreMismatch(f"--out {store}: record {file} carries another key than the store's manifest "
                                 f"(copied in from another store?): these records are not all this run's "
                                 f"{key.describe()}; {_WAY_OUT}")
