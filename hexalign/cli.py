@@ -161,6 +161,30 @@ def _parser() -> argparse.ArgumentParser:
                    help="write every run's time series (.csv or .parquet, by the extension; not with --monte-carlo)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
+    p = sub.add_parser("sweep", help="a design sweep: check, certificate and campaign of every variant, on Dask")
+    _add_design(p, positional=True)
+    p.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+                   help="a design-file key path and its values, file units (e.g. bushing.stiffness_translation_N_per_mm"
+                        "=2e4,3.5e4; [i] one element, 0-based); repeat for more keys; with --lhs KEY=LOW,HIGH")
+    p.add_argument("--lhs", type=int, default=None, metavar="N", help="N points of a Latin hypercube instead of the grid")
+    p.add_argument("--seed", type=int, default=0, help="seed of the Latin hypercube (default 0)")
+    p.add_argument("--seeds", type=int, default=1, help="disturbance draws of each variant's campaign (default 1)")
+    p.add_argument("--conditions", default=None, help="comma-separated condition ids of the campaign (default: all)")
+    p.add_argument("--fidelity", choices=SIMULATED, default=None, help="the campaign's plant (default: the design's)")
+    p.add_argument("--certificate", choices=CERTIFIED, default="multibody",
+                   help="the plant the certificate covers (default multibody)")
+    p.add_argument("--along", type=int, default=2, help="certificate poses per target motion (default 2)")
+    p.add_argument("--delay-limit", type=int, default=20,
+                   help="most samples of the delay-margin search (default 20; 0 skips it)")
+    p.add_argument("--engine", choices=("auto", "compiled", "casadi", "numpy"), default="auto",
+                   help="the campaign's loop engine (default auto: compiled per variant; casadi: no compile, "
+                        "quicker for a few runs per variant)")
+    p.add_argument("--workers", type=int, default=2, help="workers of the Dask LocalCluster (default 2)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS instead")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder of the records, the table and report.html")
+    p.add_argument("--overwrite", action="store_true", help="clear the sweep's records in --out and start again")
+    p.add_argument("--json", action="store_true", help="print JSON")
+
     p = sub.add_parser("regress", help="compare a reduced run's key numbers with a stored baseline")
     _add_design(p, positional=True)
     p.add_argument("--baseline", required=True, help="baseline JSON (e.g. tests/baselines/ms17_657.json)")
@@ -482,6 +506,30 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace, design: Any) -> int:
+    from .sweep import sweep  # noqa: PLC0415
+
+    started = time.perf_counter()
+
+    def progress(message: str) -> None:
+        print(f"[{time.perf_counter() - started:6.1f} s] {message}", file=sys.stderr, flush=True)
+
+    res = sweep(args.design, args.vary, args.out, args.lhs, args.seed, args.seeds,
+                _parse_ids(args.conditions, "--conditions"), args.fidelity, args.certificate, args.along,
+                args.delay_limit, args.engine, args.workers, args.scheduler, args.overwrite, progress)
+    rows = res.table()
+    lines = [f"{len(rows)} variants ({res.sampling}), {res.computed} computed now, "
+             f"{sum(bool(r['certified']) for r in rows)} certified, {sum(r['status'] != 'ok' for r in rows)} refused"]
+    for r in rows:
+        keys = ", ".join(f"{k}={r[k]}" for k in res.key_names)
+        lines.append(f"  {keys}: " + (f"refused by {r['refused_by']}: {r['reason']}" if r["status"] != "ok" else
+                                      f"{r['verdict']}, delay margin {r['delay_margin_samples']}, worst suppression "
+                                      f"{r['suppression_worst_min_percent']:.2f} %" + (" (Pareto)" if r["pareto"] else "")))
+    lines.append("wrote " + ", ".join(str(f) for f in res.files))
+    _emit(res, args.json, lines)
+    return 0
+
+
 def _cmd_regress(args: argparse.Namespace, design: Any) -> int:
     from .models.errors import HexalignError  # noqa: PLC0415
     from .regress import compare, key_numbers, load_baseline, write_baseline  # noqa: PLC0415
@@ -717,7 +765,7 @@ def _calibration_note(design: Any) -> str:
 
 _COMMANDS = {"check": _cmd_check, "ik": _cmd_ik, "fk": _cmd_fk, "calibrate": _cmd_calibrate, "identify": _cmd_identify,
              "synthesize": _cmd_synthesize,
-             "certify": _cmd_certify, "simulate": _cmd_simulate, "replay": _cmd_replay, "campaign": _cmd_campaign,
+             "certify": _cmd_certify, "simulate": _cmd_simulate, "replay": _cmd_replay, "campaign": _cmd_campaign, "sweep": _cmd_sweep,
              "regress": _cmd_regress, "tune": _cmd_tune, "reproduce": _cmd_reproduce}
 
 

@@ -21,7 +21,7 @@ from typing import Any
 from .design.spec import Design, DesignError
 from .models.errors import HexalignError
 
-__all__ = ["validate_design"]
+__all__ = ["validate_design", "validated_synthesis"]
 
 
 def validate_design(design: Design) -> dict[str, Any]:
@@ -31,6 +31,18 @@ def validate_design(design: Design) -> dict[str, Any]:
     ------
     DesignError
         Naming ``design.source``, the section and what failed.
+    """
+    return validated_synthesis(design)[0]
+
+
+def validated_synthesis(design: Design) -> tuple[dict[str, Any], Any]:
+    """:func:`validate_design`'s findings and the position controller's synthesis it made
+    (:class:`hexalign.position.SynthesisResult`), for a caller that goes on with the controller.
+
+    Raises
+    ------
+    DesignError
+        As :func:`validate_design`.
     """
     from .pipeline import actuator_identification  # noqa: PLC0415
     from .position import synthesize  # noqa: PLC0415
@@ -48,4 +60,4 @@ def validate_design(design: Design) -> dict[str, Any]:
                           f"re-identified from its simulated step: {exc}") from None
     return {"gamma": float(synthesis.hinf.gamma_opt), "cross_check_gamma": None if synthesis.cross_check is None
             else float(synthesis.cross_check.gamma_opt),
-            "identified_cylinder": identification["identified"]}
+            "identified_cylinder": identification["identified"]}, synthesis

@@ -139,10 +139,16 @@ def _simulate_chunk(args: tuple[LoopModel, list[RunSpec], str]) -> list[RunRecor
 
 def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
                   progress: Callable[[str], None] | None = None,
-                  fidelity: str = "rigid-drive") -> list[RunRecord]:
+                  fidelity: str = "rigid-drive", engine: str = "auto") -> list[RunRecord]:
     """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept. Runs the
     compiled chain covers stay in this process, on ``workers`` threads (the chain runs in C
-    without the GIL; a process pool would only add its start-up and the records' pickling)."""
+    without the GIL; a process pool would only add its start-up and the records' pickling). An
+    ``engine`` other than ``auto`` (:data:`verify.loop.ENGINES`) runs every spec on it in this process."""
+    if engine != "auto":
+        out = simulate(model, specs, fidelity, engine=engine)
+        if progress:
+            progress(f"{len(specs)}/{len(specs)} runs")
+        return out
     if compiled_covers(model, specs, fidelity):
         out = simulate(model, specs, fidelity, threads=workers)
         if progress:
@@ -359,11 +365,12 @@ class CampaignSummary(JsonResult):
 def run_campaign(model: LoopModel, plan: CampaignPlan, condition_ids: list[int] | None = None,
                  seeds: int | None = None, workers: int = 2, fidelity: str | None = None, seed_offset: int = 0,
                  progress: Callable[[str], None] | None = None,
-                 records_to: Callable[[list[RunRecord], list[RunSpec]], None] | None = None) -> CampaignSummary:
+                 records_to: Callable[[list[RunRecord], list[RunSpec]], None] | None = None,
+                 engine: str = "auto") -> CampaignSummary:
     """Run the nine-condition study (or a subset) of ``plan`` on ``model`` and return the tables.
 
     ``records_to``, when given, is handed the runs' records and specs (in the same order) before the
-    tables are made (``hexalign campaign --trace`` writes them).
+    tables are made (``hexalign campaign --trace`` writes them). ``engine``: see :func:`simulate_runs`.
 
     Raises
     ------
@@ -382,7 +389,7 @@ def run_campaign(model: LoopModel, plan: CampaignPlan, condition_ids: list[int] 
         raise CampaignError(f"fidelity must be one of {', '.join(repr(k) for k in PLANTS)}, got {fidelity!r}")
     start = time.perf_counter()
     specs = run_specs(plan, ids, seeds, seed_offset=seed_offset)
-    records = simulate_runs(model, specs, workers, progress, fidelity)
+    records = simulate_runs(model, specs, workers, progress, fidelity, engine)
     wall = time.perf_counter() - start
     if records_to is not None:
         records_to(records, specs)
