@@ -19,17 +19,37 @@ import pyarrow.parquet as pq
 import pytest
 
 from hexalign.cli import main
-from hexalign.design.spec import read_design_file
+from hexalign.design.spec import BASELINE, load_design, read_design_file
 from hexalign.design.variants import VaryError, parse_values, resolve_key, variant_design
 from hexalign.sweep import SYNTHESIS_INPUTS, _synthesis_key, pareto_front
 from hexalign.verify.sweep import Axis, grid, latin_hypercube
 
 STIFFNESS = "bushing.stiffness_translation_N_per_mm"
 MASS = "loads.medium.mass_kg"
-# condition 6 carries the medium load; the cheap options: one condition, one seed, the rigid-drive plant
-# in CasADi's VM (no compile per variant), the certificate at home and one sample per motion, delay search to 2
+# the cheap options: one condition, one seed, the rigid-drive plant in CasADi's VM (no compile per variant),
+# the certificate at home and one sample per motion, delay search to 2
 CHEAP = ["--conditions", "6", "--seeds", "1", "--fidelity", "rigid-drive", "--engine", "casadi", "--along", "1",
          "--delay-limit", "2"]
+
+
+def small_design(path: Path) -> Path:
+    """The paper's design reduced to its condition 6 (the medium load to the extensive target), the only
+    load and target left (the certificate covers every load and target of a design), and runs of 1 s
+    (0.5 s of motion, the leg step at 0.8 s) instead of 4 s: the cheap design of the sweeps below."""
+    blocks: list[list[str]] = [[]]
+    for line in BASELINE.read_text().splitlines():
+        if line.startswith("["):
+            blocks.append([])
+        blocks[-1].append(line)
+    drop = ("[loads.light]", "[loads.heavy]", "[targets.short]", "[targets.medium]", "[reference", "[[reference")
+    kept = [b for b in blocks if not (b and (b[0].startswith(drop) or
+                                             (b[0].startswith("[[conditions]]") and "id = 6" not in "\n".join(b))))]
+    text = "\n".join(line for b in kept for line in b) + "\n"
+    text = text.replace("\nduration_s = 4.0", "\nduration_s = 1.0").replace("\nmotion_time_s = 3.0", "\nmotion_time_s = 0.5").replace("\ntime_s = 2.0", "\ntime_s = 0.8")
+    path.write_text(text)
+    d = load_design(path)
+    assert [c.id for c in d.conditions] == [6] and list(d.loads) == ["medium"] and d.simulation.duration == 1.0
+    return path
 VARY = ["--vary", f"{STIFFNESS}=2e4,3.5e4,5e4", "--vary", f"{MASS}=500,693.5706,900"]
 
 
@@ -106,8 +126,13 @@ def test_pareto_front_by_hand():
 
 # --------------------------------------------------------------------------- the 3 x 3 sweep
 
-def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "hexalign.cli", "sweep", *VARY, *CHEAP, *args]
+@pytest.fixture(scope="module")
+def small(tmp_path_factory) -> Path:
+    return small_design(tmp_path_factory.mktemp("design") / "small.toml")
+
+
+def _cli(design: Path, *args: str) -> list[str]:
+    return [sys.executable, "-m", "hexalign.cli", "sweep", str(design), *VARY, *CHEAP, *args]
 
 
 def _env() -> dict[str, str]:
@@ -134,9 +159,9 @@ def _same_table(a: dict[str, dict], b: dict[str, dict]) -> None:
 
 
 @pytest.fixture(scope="module")
-def local_sweep(tmp_path_factory):
+def local_sweep(tmp_path_factory, small):
     out = tmp_path_factory.mktemp("sweep") / "local"
-    run = subprocess.run(_cli("--workers", "2", "--out", str(out), "--json"), capture_output=True, text=True,
+    run = subprocess.run(_cli(small, "--workers", "2", "--out", str(out), "--json"), capture_output=True, text=True,
                          env=_env(), timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
     return out, json.loads(run.stdout)
@@ -179,7 +204,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep, tmp_path):
+def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep, small, tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     procs = []
@@ -192,7 +217,7 @@ def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep
                                            "1", "--nworkers", "1", "--no-dashboard"], start_new_session=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env()))
         out = tmp_path / "external"
-        run = subprocess.run(_cli("--scheduler", address, "--out", str(out), "--json"), capture_output=True,
+        run = subprocess.run(_cli(small, "--scheduler", address, "--out", str(out), "--json"), capture_output=True,
                              text=True, env=_env(), timeout=600)
         assert run.returncode == 0, run.stderr[-3000:]
         assert json.loads(run.stdout)["computed"] == 9
@@ -209,15 +234,15 @@ def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep
                 p.wait()
 
 
-def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, tmp_path):
+def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, small, tmp_path):
     out = tmp_path / "killed"
-    cmd = _cli("--workers", "2", "--out", str(out), "--json")
+    cmd = _cli(small, "--workers", "2", "--out", str(out), "--json")
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env=_env())
     try:
         deadline = time.monotonic() + 300
-        while len(list(out.glob("variant_*.json"))) < 2 and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.2)
+        while not list(out.glob("variant_*.json")) and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.05)
         assert proc.poll() is None, "the sweep finished before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)                      # the command and its Dask workers
         proc.wait()
@@ -227,7 +252,7 @@ def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, tmp_path):
             proc.wait()
     finished = {p.name: (p.stat().st_mtime_ns, json.loads(p.read_text())["finished_unix_s"])
                 for p in out.glob("variant_*.json")}
-    assert 2 <= len(finished) < 9
+    assert 1 <= len(finished) < 9
     assert not (out / "sweep.parquet").exists()
     run = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
