@@ -10,6 +10,7 @@ with ``.to_json()``)::
     smap = hexalign.stability_map(design)            # the multibody certificate over screw stiffness x load
     run = hexalign.simulate(design, condition=6)     # .condition (ConditionSummary), .records
     camp = hexalign.campaign(design, seeds=2)        # .conditions, .accepted
+    sw = hexalign.sweep(None, ["loads.heavy.mass_kg=1200,1400"], "out/sweep")   # .rows, .table(), report.html
     tuned = hexalign.tune(design, out_path="tuned.toml")
     rep = hexalign.reproduce(design, "out")          # results.json, report.md/.html, figures
     run.traces, run.to_parquet("run.parquet")        # the runs' time series as columns, as a file
@@ -35,7 +36,7 @@ from typing import Any
 __all__ = ["load_design", "synthesize", "certify", "stability_map", "simulate", "campaign", "tune", "reproduce",
            "Design", "SynthesisResult", "CertificationResult", "StabilityMap", "SimulationResult", "CampaignSummary",
            "ConditionSummary", "RunSummary", "TuneResult", "ReproduceResult", "HexalignError",
-           "identify", "replay", "read_trace", "Traces", "IdentifyResult", "ReplayResult"]
+           "identify", "replay", "read_trace", "Traces", "IdentifyResult", "ReplayResult", "sweep", "SweepResult"]
 
 # public name -> module that defines it (relative to this package)
 _WHERE = {
@@ -51,6 +52,7 @@ _WHERE = {
     "identify": ".identification", "IdentifyResult": ".identification",
     "replay": ".replay_log", "ReplayResult": ".replay_log",
     "read_trace": ".traces", "Traces": ".traces",
+    "sweep": ".sweep", "SweepResult": ".sweep",
 }
 
 

@@ -163,7 +163,7 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="a design sweep: check, certificate and campaign of every variant, on Dask")
     _add_design(p, positional=True)
-    p.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+    p.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
                    help="a design-file key path and its values, file units (e.g. bushing.stiffness_translation_N_per_mm"
                         "=2e4,3.5e4; [i] one element, 0-based); repeat for more keys; with --lhs KEY=LOW,HIGH")
     p.add_argument("--lhs", type=int, default=None, metavar="N", help="N points of a Latin hypercube instead of the grid")
