@@ -119,9 +119,10 @@ def test_latin_hypercube_uses_every_stratum_once_and_its_seed():
 
 
 def test_pareto_front_by_hand():
-    # maximise both columns: (3, 1) and (1, 3) and (2, 2) are not dominated; (1, 1) by all, (2, 1) by (3, 1)
-    values = np.array([[3, 1], [1, 3], [2, 2], [1, 1], [2, 1], [np.nan, 9]])
-    assert pareto_front(values).tolist() == [True, True, True, False, False, False]
+    # maximise both columns: (3, 1), (1, 3) and (2, 2) (twice: neither is better than the other) are not
+    # dominated; (1, 1) is by all, (2, 1) by (3, 1); a row with a NaN is on no front
+    values = np.array([[3, 1], [1, 3], [2, 2], [2, 2], [1, 1], [2, 1], [np.nan, 9]])
+    assert pareto_front(values).tolist() == [True, True, True, True, False, False, False]
 
 
 # --------------------------------------------------------------------------- the 3 x 3 sweep
