@@ -130,11 +130,11 @@ def pareto_figure(rows: list[dict[str, Any]]) -> bytes:
         ax.set_xlabel("delay margin: not searched (--delay-limit 0)")
     else:
         ax.set_xlabel("certified delay margin (extra samples of wrench delay)")
-    certified = np.array([bool(r.get("certified")) for r in ok])
+    certified = np.array([bool(r.get("certified")) for r in ok], dtype=bool)
     sc = ax.scatter(delay[certified], sup[certified], c=err[certified], cmap="plasma", s=60, edgecolors="k",
                     label="certified")
     ax.scatter(delay[~certified], sup[~certified], facecolors="none", edgecolors="gray", s=60, label="not certified")
-    front = np.array([bool(r.get("pareto")) for r in ok])
+    front = np.array([bool(r.get("pareto")) for r in ok], dtype=bool)
     if front.any():
         order = np.argsort(delay[front])
         ax.plot(delay[front][order], sup[front][order], "k--", lw=1.0, label="Pareto front")

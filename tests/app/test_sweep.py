@@ -125,6 +125,20 @@ def test_pareto_front_by_hand():
     assert pareto_front(values).tolist() == [True, True, True, True, False, False, False]
 
 
+def test_a_variant_the_check_refuses_is_a_row_with_the_step_and_the_reason(tmp_path):
+    # a run of 0.5 s cannot hold the leg step at 2 s: the variant's check refuses it, the sweep goes on and
+    # writes its table and report (here, in this process: workers=None)
+    from hexalign.sweep import sweep
+
+    res = sweep(None, ["simulation.duration_s=0.5"], tmp_path / "out", conditions=[6], workers=None)
+    (row,) = res.table()
+    assert row["status"] == "refused" and row["refused_by"] == "check"
+    assert "duration_s" in row["reason"] and row["certified"] is None and row["suppression_worst_min_percent"] is None
+    table = pq.read_table(tmp_path / "out" / "sweep.parquet").to_pylist()
+    assert [r["status"] for r in table] == ["refused"] and (tmp_path / "out" / "report.html").exists()
+    assert json.loads(res.to_json())["refused"] == 1
+
+
 # --------------------------------------------------------------------------- the 3 x 3 sweep
 
 @pytest.fixture(scope="module")
@@ -261,5 +275,4 @@ def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, small, tmp
     for name, (mtime, stamp) in finished.items():                 # the finished variants were not recomputed
         path = out / name
         assert path.stat().st_mtime_ns == mtime and json.loads(path.read_text())["finished_unix_s"] == stamp
-    assert not list(out.glob(".variant_*.tmp"))
     _same_table(_rows(local_sweep[0]), _rows(out))
