@@ -291,7 +291,8 @@ def sweep(design_path: str | Path | None, vary: Sequence[str], out: str | Path, 
         (seconds), worth it for long campaigns; ``casadi`` runs the same map in CasADi's virtual machine
         without compiling, quicker for a few runs per variant.
     workers : int, optional
-        Dask ``LocalCluster`` workers (default 2); ignored with ``scheduler``.
+        Dask ``LocalCluster`` workers (default 2); ignored with ``scheduler``; None (and no ``scheduler``):
+        every variant in this process, one after the other.
     scheduler : str, optional
         A running Dask scheduler's address.
     overwrite : bool
@@ -343,17 +344,9 @@ def sweep(design_path: str | Path | None, vary: Sequence[str], out: str | Path, 
     camp = {"conditions": conditions, "seeds": seeds, "fidelity": fidelity, "engine": engine}
     options = {**steps, **camp}
     key = sweep_key(base.name, sha, str(source), steps, camp)
-    computed = 0
-
-    def counted(message: str) -> None:
-        nonlocal computed
-        computed += "variants (" in message
-        if progress:
-            progress(message)
-
-    records = run_sweep(variant_task, variants, lambda v, _k: (raw, str(source), sha, v, options), out, key,
+    records, computed = run_sweep(variant_task, variants, lambda v, _k: (raw, str(source), sha, v, options), out, key,
                         workers=None if scheduler else workers, scheduler=scheduler, overwrite=overwrite,
-                        progress=counted)
+                        progress=progress)
     rows = _with_front([SweepRow(r["variant"], r["overrides"], r) for r in records])
     keys = tuple({"key": a.key, "values": list(a.values)} for a in axes)
     result = SweepResult({"name": base.name, "source": str(source), "sha256": sha}, keys,

@@ -124,8 +124,10 @@ def read_records(store: str | Path) -> dict[str, dict[str, Any]]:
 def run_sweep(task: Callable[..., dict[str, Any]], variants: Sequence[dict[str, Any]],
               args: Callable[[dict[str, Any], str], tuple[Any, ...]], store: str | Path, key: StoreKey,
               workers: int | None = None, scheduler: str | None = None, processes: int = 1,
-              overwrite: bool = False, progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
-    """Run (or resume) the variants' tasks into ``store``; return their records in the variants' order.
+              overwrite: bool = False,
+              progress: Callable[[str], None] | None = None) -> tuple[list[dict[str, Any]], int]:
+    """Run (or resume) the variants' tasks into ``store``; return their records in the variants' order and
+    how many of them this call computed (the others were in the store).
 
     Parameters
     ----------
@@ -170,7 +172,7 @@ def run_sweep(task: Callable[..., dict[str, Any]], variants: Sequence[dict[str, 
     jobs = [(task, vid, v, key.key, args(v, key.key)) for vid, v in todo]
     run_tasks(_stamped, jobs, write, processes, workers, scheduler, SweepError)
     records = read_records(store)
-    return [records[vid] for vid in ids]
+    return [records[vid] for vid in ids], len(todo)
 
 
 def _stamped(task: Callable[..., dict[str, Any]], vid: str, overrides: dict[str, Any], key: str,
