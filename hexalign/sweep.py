@@ -153,18 +153,22 @@ OBJECTIVES = (("suppression_worst_min_percent", +1), ("delay_margin_samples", +1
 """The Pareto front's objectives (column, +1 to maximise, -1 to minimise)."""
 
 
-def pareto_front(values: np.ndarray) -> np.ndarray:
+def pareto_front(values: np.ndarray, rtol: float = 1e-6) -> np.ndarray:
     """Which rows of ``values`` (n, k), every column to be maximised, no other row dominates (bool (n,)).
 
-    A row dominates another when it is at least as good in every column and better in one; rows with
-    a NaN are on no front.
+    A row dominates another when it is at least as good in every column and better in one, "better"
+    meaning by more than ``rtol`` times the column's largest magnitude: numbers from iterative solvers
+    that differ in their last bits are ties, not a ranking. Rows with a NaN are on no front.
     """
     values = np.asarray(values, dtype=float)
     ok = ~np.isnan(values).any(axis=1)
     front = ok.copy()
+    if not ok.any():
+        return front
+    others = values[ok]
+    tol = rtol * np.max(np.abs(others), axis=0)
     for i in np.flatnonzero(ok):
-        others = values[ok]
-        dominated = np.any(np.all(others >= values[i], axis=1) & np.any(others > values[i], axis=1))
+        dominated = np.any(np.all(others >= values[i] - tol, axis=1) & np.any(others > values[i] + tol, axis=1))
         front[i] = not dominated
     return front
 

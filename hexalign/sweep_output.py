@@ -117,7 +117,7 @@ def heat_map_figure(rows: list[dict[str, Any]], keys: list[str], sampling: str) 
 
 def pareto_figure(rows: list[dict[str, Any]]) -> bytes:
     """Worst-seed suppression against the delay margin, coloured by the worst final position error; the
-    Pareto front joined, certified variants filled, others hollow."""
+    Pareto front ringed and joined, certified variants filled, others hollow."""
     from .report.figures import _png, plt  # noqa: PLC0415
 
     fig, ax = plt.subplots(figsize=(6.8, 4.4), layout="constrained")
@@ -137,9 +137,12 @@ def pareto_figure(rows: list[dict[str, Any]]) -> bytes:
     front = np.array([bool(r.get("pareto")) for r in ok], dtype=bool)
     if front.any():
         order = np.argsort(delay[front])
-        ax.plot(delay[front][order], sup[front][order], "k--", lw=1.0, label="Pareto front")
+        ax.plot(delay[front][order], sup[front][order], "o--", color="C3", mfc="none", ms=13, mew=1.8, lw=1.0,
+                label="Pareto front")
     if certified.any():
-        fig.colorbar(sc, ax=ax, label="worst final position error (mm)")
+        bar = fig.colorbar(sc, ax=ax, label="worst final position error (mm)")
+        bar.formatter.set_useOffset(False)
+        bar.update_ticks()
     ax.set_ylabel("worst-seed suppression, least cell (%)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)

@@ -123,6 +123,8 @@ def test_pareto_front_by_hand():
     # dominated; (1, 1) is by all, (2, 1) by (3, 1); a row with a NaN is on no front
     values = np.array([[3, 1], [1, 3], [2, 2], [2, 2], [1, 1], [2, 1], [np.nan, 9]])
     assert pareto_front(values).tolist() == [True, True, True, True, False, False, False]
+    # a difference in the last bits is a tie: both rows stay on the front
+    assert pareto_front(np.array([[1.0, 2.0], [1.0 + 1e-13, 2.0]])).tolist() == [True, True]
 
 
 def test_a_variant_the_check_refuses_is_a_row_with_the_step_and_the_reason(tmp_path):
@@ -201,16 +203,22 @@ def test_the_local_sweep_writes_its_table_and_report(local_sweep):
     # a stiffer bushing moves the internal force: the sweep is not the same run nine times
     peaks = {r[STIFFNESS]: r["internal_force_peak_N"] for r in rows.values()}
     assert len({round(v, 6) for v in peaks.values()}) == 3
-    # the Pareto column is the front of its own rows (by the definition, not by the code's flag)
+    # the Pareto column is the front of its own rows, by the definition written out here (better: by more
+    # than 1e-6 of the column's largest value; last bits are ties)
     ok = [r for r in rows.values() if r["status"] == "ok"]
+    cols = {"suppression_worst_min_percent": 1, "delay_margin_samples": 1, "final_position_error_worst_mm": -1}
+    tol = {c: 1e-6 * max(abs(r[c]) for r in ok) for c in cols}
+
+    def better(o, r, c):
+        return cols[c] * (o[c] - r[c]) > tol[c]
+
+    def no_worse(o, r, c):
+        return cols[c] * (o[c] - r[c]) >= -tol[c]
+
     for r in ok:
-        dominated = any(o["suppression_worst_min_percent"] >= r["suppression_worst_min_percent"]
-                        and o["delay_margin_samples"] >= r["delay_margin_samples"]
-                        and o["final_position_error_worst_mm"] <= r["final_position_error_worst_mm"]
-                        and (o["suppression_worst_min_percent"] > r["suppression_worst_min_percent"]
-                             or o["delay_margin_samples"] > r["delay_margin_samples"]
-                             or o["final_position_error_worst_mm"] < r["final_position_error_worst_mm"]) for o in ok)
+        dominated = any(all(no_worse(o, r, c) for c in cols) and any(better(o, r, c) for c in cols) for o in ok)
         assert r["pareto"] == (not dominated)
+    assert any(r["pareto"] for r in ok)
 
 
 def _free_port() -> int:
