@@ -37,12 +37,12 @@ from .design.spec import Design, load_design, read_design_file
 from .design.variants import KeyPath, VaryError, parse_values, resolve_key, variant_design
 from .models.errors import HexalignError
 from .models.fingerprint import fingerprint
+from .sweep_output import TABLE_SCHEMA, write_outputs
 from .verify.files import JsonResult, WRENCH_AXES
 
 __all__ = ["SweepResult", "SweepRow", "sweep", "variant_task", "parse_vary", "SYNTHESIS_INPUTS", "TABLE_SCHEMA",
            "pareto_front"]
 
-TABLE_SCHEMA = "hexalign.sweep-table/1"
 STEPS = ("check", "certificate", "campaign")
 SYNTHESIS_INPUTS = ("actuator", "weights", "position_route", "simulation.control_period", "disturbances.step",
                     "acceptance.leg_length")
@@ -355,8 +355,6 @@ def sweep(design_path: str | Path | None, vary: Sequence[str], out: str | Path, 
     keys = tuple({"key": a.key, "values": list(a.values)} for a in axes)
     result = SweepResult({"name": base.name, "source": str(source), "sha256": sha}, keys,
                          "lhs" if lhs is not None else "grid", tuple(rows), computed, (), 0.0, options)
-    from .sweep_output import write_outputs  # noqa: PLC0415
-
     files = write_outputs(result, out)
     return SweepResult(result.design, keys, result.sampling, result.rows, computed, tuple(files),
                        time.perf_counter() - started, options)

@@ -26,7 +26,9 @@ import numpy as np
 
 from .verify.files import atomic_target, atomic_write_text
 
-__all__ = ["write_outputs", "write_table", "heat_map_figure", "pareto_figure"]
+__all__ = ["TABLE_SCHEMA", "write_outputs", "write_table", "heat_map_figure", "pareto_figure"]
+
+TABLE_SCHEMA = "hexalign.sweep-table/1"
 
 
 def _cell(value: Any) -> str:
@@ -43,8 +45,6 @@ def write_table(result: Any, out: Path) -> list[Path]:
     """``sweep.parquet`` and ``sweep.csv`` of ``result`` (a :class:`hexalign.sweep.SweepResult`) in ``out``."""
     import pyarrow as pa  # noqa: PLC0415
     import pyarrow.parquet as pq  # noqa: PLC0415
-
-    from .sweep import TABLE_SCHEMA  # noqa: PLC0415
 
     rows = result.table()
     columns = list(rows[0]) if rows else ["variant"]
