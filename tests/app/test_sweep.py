@@ -141,6 +141,18 @@ def test_a_variant_the_check_refuses_is_a_row_with_the_step_and_the_reason(tmp_p
     assert json.loads(res.to_json())["refused"] == 1
 
 
+def test_a_latin_hypercube_sweep_samples_each_third_of_the_range_once(tmp_path):
+    # three runs too short for the leg step (refused by the check, so nothing heavy runs): one in each third
+    from hexalign.sweep import sweep
+
+    res = sweep(None, ["simulation.duration_s=0.5,0.9"], tmp_path / "out", lhs=3, seed=1, conditions=[6],
+                workers=None)
+    durations = sorted(r["simulation.duration_s"] for r in res.table())
+    assert res.sampling == "lhs" and len(durations) == 3
+    assert [int((d - 0.5) / (0.4 / 3)) for d in durations] == [0, 1, 2]
+    assert all(r["refused_by"] == "check" for r in res.table()) and (tmp_path / "out" / "report.html").exists()
+
+
 # --------------------------------------------------------------------------- the 3 x 3 sweep
 
 @pytest.fixture(scope="module")
