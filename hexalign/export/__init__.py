@@ -327,14 +327,14 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
     from ..certification import certify  # noqa: PLC0415
     from ..design.cell import build_cell  # noqa: PLC0415
     from ..plan import build_plan  # noqa: PLC0415
-    from ..validation import validate_design  # noqa: PLC0415
+    from ..validation import validated_synthesis  # noqa: PLC0415
     from ..verify.model import loop_model  # noqa: PLC0415
     from . import csource, fmu  # noqa: PLC0415
     from .controller import CONTROLLER_OUTPUTS, controller_function, controller_map, controller_tables  # noqa: PLC0415
     from .plant import plant_functions  # noqa: PLC0415
 
-    found = validate_design(design)
-    ctrl = controller if controller is not None else found["synthesis"].discrete
+    _, synthesis = validated_synthesis(design)
+    ctrl = controller if controller is not None else synthesis.discrete
     cert_result = certificate if certificate is not None else _certificate(design, ctrl, certify)
     cert = _certificate_summary(cert_result)
     if not cert["certified"] and not uncertified:
