@@ -35,6 +35,7 @@ from .models.kinematics import inverse_kinematics, pose_jacobian
 from .models.linear_assembly import LinearisationError, body_energy_shares, linearise_assembly
 from .models.observer import linearise_observer
 from .models.sensors import SensorSpec
+from .synthesis.realisation import canonical_controller
 from .synthesis.compensation import PrimaryCompliance, bushing_map, primary_bushing_map
 from .synthesis.multibody_certificate import (MultibodyLoopParts, SampledLoopFamily, certify_multibody,
                                              max_multibody_delay)
@@ -340,7 +341,7 @@ class MultibodyCell:
         self.drive_blocks = tuple(drive_blocks)
         # each platform alone (its own geometry), for the drives' static feedforward
         self.single, self.second = (StewartDynamics(g, self.cell.masses) for g in self.cell.geometries)
-        self.controller = controller
+        self.controller = canonical_controller(controller)     # certificates independent of its coordinates
         self.assemblies: dict[str, DualAssembly] = {}
         self.masses = loads_used(design)
         self.legs_source, self.sensor = _driving_sensor(design)
@@ -392,7 +393,7 @@ class RigidDriveCell:
     def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None,
                  drive_blocks: tuple = ()) -> None:
         self.cell = build_cell(design, gains)
-        self.model = loop_model(self.cell, controller)
+        self.model = loop_model(self.cell, canonical_controller(controller))
         self.masses = loads_used(design)
         self.drive_blocks = tuple(drive_blocks)
         self._families: dict[bytes, SampledLoopFamily] = {}

@@ -55,6 +55,7 @@ from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.actuator import cylinder_physical_discrete
 from ..models.kinematics import pose_jacobian
 from ..models.sensors import SensorError
+from .realisation import canonical_controller
 from .sdp import lyapunov_lmi, solve_clarabel
 from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
@@ -111,10 +112,12 @@ def loop_parts(geometry: StewartGeometry, actuator: Any, bushing_stiffness: np.n
 
     ``geometry``: the secondary platform's (its leg Jacobian; the loop is the secondary's alone);
     ``actuator``: the cylinder of eq. (16) (``a0 .. b0``), sampled here by ZOH at ``period`` s;
-    ``controller``: the discrete per-leg controller; ``delay``: extra samples of wrench delay.
+    ``controller``: the discrete per-leg controller, taken in its canonical realisation
+    (:func:`synthesis.realisation.canonical_controller`: the certificates do not depend on its state
+    coordinates); ``delay``: extra samples of wrench delay.
     """
     return LoopParts(
-        gains=gains, period=period, controller=ct.ss(controller),
+        gains=gains, period=period, controller=canonical_controller(controller),
         cylinder=cylinder_physical_discrete(actuator, period),
         leg_jacobian=pose_jacobian(geometry, secondary_pose), bushing_map=bushing_map(secondary_pose),
         bushing_stiffness=np.asarray(bushing_stiffness), bushing_damping=np.asarray(bushing_damping), delay=delay)
