@@ -408,25 +408,32 @@ def _certify_block(mats: list[np.ndarray], worst: float,
 
     tried: list[str] = []
 
+    def checked(p: np.ndarray | None, rho: float, what: str) -> np.ndarray | None:
+        nonlocal reason
+        pmin, margins = lyapunov_margins(mats_t, p, rho)
+        if pmin > 0 and max(margins) < 0:
+            return p
+        tried.append(f"{what} at rho = {rho:.9f} solved but the numpy re-check failed "
+                     f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
+        reason = "; ".join(tried)
+        return None
+
     def attempt(rho: float) -> np.ndarray | None:
         nonlocal reason
-        status, p = _lyapunov_lmi(mats_t, rho)
-        if (status != cp.OPTIMAL or p is None) and len(mats_t) == 1:
+        if len(mats_t) == 1:
             # one loop (no drift): its Lyapunov function needs no solver, the Stein equation of A / rho
-            # gives it (A^T P A - rho^2 P = -rho^2 I); a solver status is then no reason to refuse
-            tried.append(f"LMI at rho = {rho:.9f}: solver status {status!r}, then the Stein equation")
+            # gives it (A^T P A - rho^2 P = -rho^2 I), re-checked like the LMI's; the LMI only when it fails
             status, p = _stein(mats_t[0], rho)
+            if status == cp.OPTIMAL and p is not None and checked(p, rho, "Stein equation") is not None:
+                return p
+            if status != cp.OPTIMAL:
+                tried.append(f"Stein equation at rho = {rho:.9f}: {status}")
+        status, p = _lyapunov_lmi(mats_t, rho)
         if status != cp.OPTIMAL or p is None:
             tried.append(f"LMI at rho = {rho:.9f}: solver status {status!r}")
             reason = "; ".join(tried)
             return None
-        pmin, margins = lyapunov_margins(mats_t, p, rho)
-        if pmin <= 0 or max(margins) >= 0:
-            tried.append(f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
-                         f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
-            reason = "; ".join(tried)
-            return None
-        return p
+        return checked(p, rho, "LMI")
 
     lo = worst
     for rho in (1 - 0.5 * (1 - worst), 1 - 0.1 * (1 - worst), 1.0):
