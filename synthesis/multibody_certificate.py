@@ -304,22 +304,31 @@ def _balancing(a: np.ndarray) -> np.ndarray:
     return scale
 
 
-def _coordinates(a: np.ndarray, radius: float) -> np.ndarray:
+def _coordinates(a: np.ndarray, radius: float, rounds: int = 3) -> np.ndarray:
     """Diagonal scales (n,), powers of two, of the coordinates the Lyapunov functions are sought in.
 
     First the balancing of A (:func:`_balancing`); then, since the Stein solution with Q = I in
     those coordinates still spans ten decades when fast and slow states mix (sensor filters,
     forces in N beside extensions in um), each state is rescaled by the square root of that P's
     diagonal (rounded to a power of two, so still exact): the next Stein solution is then
-    conditioned to ~1e4 instead of ~1e11.
+    conditioned to ~1e4 instead of ~1e11. The rescaling is repeated (at most ``rounds`` times) until
+    the diagonal is within a factor of two of one: the observer-driven loop near its delay margin
+    (222 states) needs a second round, after which the P of the re-check spans 1e7 instead of 5e8
+    (docs/readings.md §36).
     """
     scale = _balancing(a)
-    a_t = a * scale[None, :] / scale[:, None]
-    p = _stein(a_t / (1 - 0.5 * (1 - radius)), np.eye(a.shape[0])) if radius < 1 else None
-    if p is None or not np.all(np.diag(p) > 0):
+    if radius >= 1:
         return scale
-    d = 2.0 ** np.round(0.5 * np.log2(np.diag(p)))
-    return scale / d
+    for _ in range(rounds):
+        a_t = a * scale[None, :] / scale[:, None]
+        p = _stein(a_t / (1 - 0.5 * (1 - radius)), np.eye(a.shape[0]))
+        if p is None or not np.all(np.diag(p) > 0):
+            return scale
+        d = 2.0 ** np.round(0.5 * np.log2(np.diag(p)))
+        if np.all(d == 1):
+            return scale
+        scale = scale / d
+    return scale
 
 
 def _stein(a: np.ndarray, q: np.ndarray, doublings: int = 64) -> np.ndarray | None:
