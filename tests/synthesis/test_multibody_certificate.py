@@ -51,7 +51,7 @@ def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at
     # the step enters the measured extensions, i.e. the leg errors, like -C_l x
     a = multibody_loop(parts)
     ad, bd = parts.plant_discrete
-    _, bk, _, dk = ControllerBank.of(controller, 12).matrices
+    _, bk, _, dk = ControllerBank.of(parts.controller, 12).matrices      # in the loop matrix's coordinates
     b_step = np.zeros((a.shape[0], 12))
     npl, nkk = ad.shape[0], bk.shape[0]
     b_step[:npl], b_step[npl:npl + nkk] = -bd @ dk, -bk
