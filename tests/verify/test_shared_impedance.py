@@ -142,7 +142,7 @@ def test_the_linearised_shared_loop_predicts_the_nonlinear_multibody_loop(shared
     nonlinear = step.compensation - rest.compensation
     a = parts.matrix()
     ad, bd = parts.plant_discrete
-    _, bk, _, dk = ControllerBank.of(controller, 12).matrices
+    _, bk, _, dk = ControllerBank.of(parts.controller, 12).matrices   # the loop matrix's coordinates
     npl, nkk = ad.shape[0], bk.shape[0]
     b_step = np.zeros((a.shape[0], 12))
     b_step[:npl], b_step[npl:npl + nkk] = -bd @ dk, -bk      # the step enters the measured extensions
