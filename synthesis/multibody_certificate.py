@@ -304,17 +304,17 @@ def _balancing(a: np.ndarray) -> np.ndarray:
     return scale
 
 
-def _coordinates(a: np.ndarray, radius: float, rounds: int = 3) -> np.ndarray:
+def _coordinates(a: np.ndarray, radius: float, rounds: int = 1) -> np.ndarray:
     """Diagonal scales (n,), powers of two, of the coordinates the Lyapunov functions are sought in.
 
     First the balancing of A (:func:`_balancing`); then, since the Stein solution with Q = I in
     those coordinates still spans ten decades when fast and slow states mix (sensor filters,
     forces in N beside extensions in um), each state is rescaled by the square root of that P's
     diagonal (rounded to a power of two, so still exact): the next Stein solution is then
-    conditioned to ~1e4 instead of ~1e11. The rescaling is repeated (at most ``rounds`` times) until
-    the diagonal is within a factor of two of one: the observer-driven loop near its delay margin
+    conditioned to ~1e4 instead of ~1e11. The rescaling is repeated (at most ``rounds`` times, or until
+    the diagonal is within a factor of two of one): the observer-driven loop near its delay margin
     (222 states) needs a second round, after which the P of the re-check spans 1e7 instead of 5e8
-    (docs/readings.md §36).
+    (docs/readings.md §36); :func:`certify_multibody` asks for more rounds only when one fails.
     """
     scale = _balancing(a)
     if radius >= 1:
@@ -426,6 +426,29 @@ def _common_rate(mats: list[np.ndarray], p: np.ndarray) -> tuple[float, list[flo
     return (rho, [worst]) if pmin > 0 and worst < 0 else None
 
 
+def _vertex_proofs(in_t: list[np.ndarray], radii: list[float],
+                   steps: int) -> tuple[list[float], list[int], list[float], list[float], int | None]:
+    """Each gain set's Lyapunov proof in the given coordinates, the slowest first (bisected); another one
+    proven at that rate already does not change the certificate's rate (the largest of them), so it is
+    bisected only when it fails there. Returns the rates, the gain sets' indices in that order, the
+    margins, the min eigenvalues of P, and the index of the first gain set with no proof (None: all)."""
+    rates: list[float] = []
+    order: list[int] = []
+    margins: list[float] = []
+    pmins: list[float] = []
+    for i in np.argsort(radii)[::-1]:
+        found = _attempt(in_t[i], max(rates)) if rates else None
+        found = found or _tightest_rate(in_t[i], radii[i], steps)
+        if found is None:
+            return rates, order, margins, pmins, int(i)
+        rho, _, m, pmin = found
+        rates.append(rho)
+        order.append(int(i))
+        margins += m
+        pmins.append(pmin)
+    return rates, order, margins, pmins, None
+
+
 def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
                       describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
                       steps: int = 14) -> Certificate:
@@ -469,26 +492,19 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
         where = f"; {describe(vec[:parts.plant_states])}" if describe is not None else ""
         return verdict(False, f"gain set (M, D, K factors) {factors[worst]} is unstable: "
                               f"{mode_text(z, parts.period)}{where}", status="unstable")
-    rates, order, margins, pmins = [], [], [], []
-    # one set of coordinates (the nominal loop's balancing, exact) for every gain set
-    scale = _coordinates(mats[0], float(radii[0]))
-    in_t = [a * scale[None, :] / scale[:, None] for a in mats]
-    # the slowest gain set first, bisected; another one proven at that rate already does not change the
-    # certificate's rate (the largest of them), so it is bisected only when it fails there
-    for i in np.argsort(radii)[::-1]:
-        f, a, a_t, r = factors[i], mats[i], in_t[i], radii[i]
-        found = _attempt(a_t, max(rates)) if rates else None
-        found = found or _tightest_rate(a_t, r, steps)
-        if found is None:
-            z, _ = slowest_mode(a)
-            return verdict(False, f"gain set {f}: no Lyapunov function passes the numpy re-check below rate 1 "
-                                  f"although the spectral radius is {r:.9f} (a numerical limit: {mode_text(z, parts.period)})",
-                           status="recheck_failed")
-        rho, p, m, pmin = found
-        rates.append(rho)
-        order.append(int(i))
-        margins += m
-        pmins.append(pmin)
+    # one set of coordinates (the nominal loop's balancing, exact) for every gain set: one round of the
+    # Stein rescaling, and only when a gain set fails in them, the rescaling repeated until it settles
+    for rounds in (1, 3):
+        scale = _coordinates(mats[0], float(radii[0]), rounds)
+        in_t = [a * scale[None, :] / scale[:, None] for a in mats]
+        rates, order, margins, pmins, failed = _vertex_proofs(in_t, radii, steps)
+        if failed is None:
+            break
+    if failed is not None:
+        z, _ = slowest_mode(mats[failed])
+        return verdict(False, f"gain set {factors[failed]}: no Lyapunov function passes the numpy re-check below "
+                              f"rate 1 although the spectral radius is {radii[failed]:.9f} (a numerical limit: "
+                              f"{mode_text(z, parts.period)})", status="recheck_failed")
     # per gain set (in the order of ``factors``): the rate it is proven at
     vertex_rates = [rates[order.index(i)] for i in range(len(factors))]
     extra: dict[str, Any] = {"states": int(mats[0].shape[0]), "spectral_radius": float(max(radii)),
