@@ -33,7 +33,10 @@ reported decay rate is bisected toward it (``steps``), not the first rung of the
 passes (which was (1 + rho) / 2). The LMIs are posed in coordinates
 where the nominal loop is in real Schur form with a diagonal balancing, P is
 normalised (I <= P), and the margin is measured relative to ||P|| ||A||^2 against a tolerance
-scaled to the rounding of the re-check itself (:func:`recheck_tolerance`).
+scaled to the rounding of the re-check itself (:func:`recheck_tolerance`). The position controller
+enters in its canonical realisation (:func:`synthesis.realisation.canonical_controller`), so verdict
+and rate do not depend on its state coordinates; a single loop (no drift) takes the Stein equation's
+P first and poses the LMI only when that P fails the re-check (docs/readings.md §36).
 """
 
 from __future__ import annotations
@@ -399,8 +402,8 @@ def _stein(a: np.ndarray, rho: float) -> tuple[str, np.ndarray | None]:
 def _certify_block(mats: list[np.ndarray], worst: float,
                    steps: int = 0) -> tuple[float | None, np.ndarray | None, str]:
     """Common P for one block of all vertex matrices: the first decay rate of a ladder that the LMI
-    and its re-check pass, then ``steps`` bisections toward the worst spectral radius (the tightest
-    rate the LMI proves, to (1 - worst) / 2^steps)."""
+    (for one matrix: the Stein equation, then the LMI) and its re-check pass, then ``steps`` bisections
+    toward the worst spectral radius (the tightest rate proven, to (1 - worst) / 2^steps)."""
     t = _balancing(mats[0])
     ti = np.linalg.inv(t)
     mats_t = [ti @ a @ t for a in mats]
