@@ -72,8 +72,13 @@ def canonical_controller(controller: ct.StateSpace) -> ct.StateSpace:
     mats = [np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D)]
     if not all(np.all(np.isfinite(m)) for m in mats):
         raise RealisationError("canonical_controller: the controller's matrices are not finite")
-    modal, _ = ct.modal_form(sys)
-    a, b, c, d = (np.asarray(m, dtype=float) for m in (modal.A, modal.B, modal.C, modal.D))
+    try:
+        modal, _ = ct.modal_form(sys)
+        a, b, c, d = (np.asarray(m, dtype=float) for m in (modal.A, modal.B, modal.C, modal.D))
+    except (np.linalg.LinAlgError, ValueError):
+        a, b, c, d = mats                     # a defective A has no modal form: the balancing alone
+    if not all(np.all(np.isfinite(m)) for m in (a, b, c)):
+        a, b, c, d = mats
     transform = _balanced(a, b, c, sys.isdtime(strict=True))
     if transform is not None:
         t, ti = transform

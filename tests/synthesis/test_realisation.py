@@ -93,6 +93,22 @@ def test_the_canonical_realisation_is_one_realisation_of_the_same_controller(con
             assert np.allclose(m, ref, rtol=0, atol=1e-8 * max(1.0, np.abs(ref).max()))
 
 
+def test_a_hidden_mode_is_kept_not_truncated(controller):
+    """A controller with an unobservable unstable mode added (z = 1.2): its canonical realisation keeps
+    the order and the mode (the certificates must still see it), and the transfer function."""
+    n = controller.nstates
+    a = np.block([[np.asarray(controller.A), np.zeros((n, 1))], [np.zeros((1, n)), np.array([[1.2]])]])
+    b = np.vstack([np.asarray(controller.B), [[1.0]]])
+    c = np.hstack([np.asarray(controller.C), [[0.0]]])
+    padded = ct.ss(a, b, c, controller.D, controller.dt)
+    other = canonical_controller(padded)
+    assert other.nstates == n + 1
+    poles = np.sort_complex(np.linalg.eigvals(np.asarray(other.A)))
+    assert np.allclose(poles, np.sort_complex(np.linalg.eigvals(a)), rtol=0, atol=1e-9)
+    z = np.exp(1j * np.logspace(-3, 0, 9))
+    assert np.abs(_response(other, z) - _response(controller, z)).max() < 1e-9 * np.abs(_response(controller, z)).max()
+
+
 def _verdicts(cell, k):
     parts = cell_loop_parts(cell, k)
     return {"nominal": certify(parts, 0.0, steps=10), "robust": certify(parts, 0.05, steps=10)}
