@@ -33,7 +33,10 @@ reported decay rate is bisected toward it (``steps``), not the first rung of the
 passes (which was (1 + rho) / 2). The LMIs are posed in coordinates
 where the nominal loop is in real Schur form with a diagonal balancing, P is
 normalised (I <= P), and the margin is measured relative to ||P|| ||A||^2 against a tolerance
-scaled to the rounding of the re-check itself (:func:`recheck_tolerance`).
+scaled to the rounding of the re-check itself (:func:`recheck_tolerance`). The position controller
+enters in its canonical realisation (:func:`synthesis.realisation.canonical_controller`), so verdict
+and rate do not depend on its state coordinates; a single loop (no drift) takes the Stein equation's
+P first and poses the LMI only when that P fails the re-check (docs/readings.md §36).
 """
 
 from __future__ import annotations
@@ -55,6 +58,7 @@ from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.actuator import cylinder_physical_discrete
 from ..models.kinematics import pose_jacobian
 from ..models.sensors import SensorError
+from .realisation import canonical_controller
 from .sdp import lyapunov_lmi, solve_clarabel
 from .admittance import AdmittanceGains, admittance_ss
 from .compensation import (AdmittanceBlock, BushingBlock, ControllerBank, CylinderBank, WrenchDelay,
@@ -111,10 +115,12 @@ def loop_parts(geometry: StewartGeometry, actuator: Any, bushing_stiffness: np.n
 
     ``geometry``: the secondary platform's (its leg Jacobian; the loop is the secondary's alone);
     ``actuator``: the cylinder of eq. (16) (``a0 .. b0``), sampled here by ZOH at ``period`` s;
-    ``controller``: the discrete per-leg controller; ``delay``: extra samples of wrench delay.
+    ``controller``: the discrete per-leg controller, taken in its canonical realisation
+    (:func:`synthesis.realisation.canonical_controller`: the certificates do not depend on its state
+    coordinates); ``delay``: extra samples of wrench delay.
     """
     return LoopParts(
-        gains=gains, period=period, controller=ct.ss(controller),
+        gains=gains, period=period, controller=canonical_controller(controller),
         cylinder=cylinder_physical_discrete(actuator, period),
         leg_jacobian=pose_jacobian(geometry, secondary_pose), bushing_map=bushing_map(secondary_pose),
         bushing_stiffness=np.asarray(bushing_stiffness), bushing_damping=np.asarray(bushing_damping), delay=delay)
@@ -396,8 +402,8 @@ def _stein(a: np.ndarray, rho: float) -> tuple[str, np.ndarray | None]:
 def _certify_block(mats: list[np.ndarray], worst: float,
                    steps: int = 0) -> tuple[float | None, np.ndarray | None, str]:
     """Common P for one block of all vertex matrices: the first decay rate of a ladder that the LMI
-    and its re-check pass, then ``steps`` bisections toward the worst spectral radius (the tightest
-    rate the LMI proves, to (1 - worst) / 2^steps)."""
+    (for one matrix: the Stein equation, then the LMI) and its re-check pass, then ``steps`` bisections
+    toward the worst spectral radius (the tightest rate proven, to (1 - worst) / 2^steps)."""
     t = _balancing(mats[0])
     ti = np.linalg.inv(t)
     mats_t = [ti @ a @ t for a in mats]
@@ -405,25 +411,32 @@ def _certify_block(mats: list[np.ndarray], worst: float,
 
     tried: list[str] = []
 
+    def checked(p: np.ndarray | None, rho: float, what: str) -> np.ndarray | None:
+        nonlocal reason
+        pmin, margins = lyapunov_margins(mats_t, p, rho)
+        if pmin > 0 and max(margins) < 0:
+            return p
+        tried.append(f"{what} at rho = {rho:.9f} solved but the numpy re-check failed "
+                     f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
+        reason = "; ".join(tried)
+        return None
+
     def attempt(rho: float) -> np.ndarray | None:
         nonlocal reason
-        status, p = _lyapunov_lmi(mats_t, rho)
-        if (status != cp.OPTIMAL or p is None) and len(mats_t) == 1:
+        if len(mats_t) == 1:
             # one loop (no drift): its Lyapunov function needs no solver, the Stein equation of A / rho
-            # gives it (A^T P A - rho^2 P = -rho^2 I); a solver status is then no reason to refuse
-            tried.append(f"LMI at rho = {rho:.9f}: solver status {status!r}, then the Stein equation")
+            # gives it (A^T P A - rho^2 P = -rho^2 I), re-checked like the LMI's; the LMI only when it fails
             status, p = _stein(mats_t[0], rho)
+            if status == cp.OPTIMAL and p is not None and checked(p, rho, "Stein equation") is not None:
+                return p
+            if status != cp.OPTIMAL:
+                tried.append(f"Stein equation at rho = {rho:.9f}: {status}")
+        status, p = _lyapunov_lmi(mats_t, rho)
         if status != cp.OPTIMAL or p is None:
             tried.append(f"LMI at rho = {rho:.9f}: solver status {status!r}")
             reason = "; ".join(tried)
             return None
-        pmin, margins = lyapunov_margins(mats_t, p, rho)
-        if pmin <= 0 or max(margins) >= 0:
-            tried.append(f"LMI at rho = {rho:.9f} solved but the numpy re-check failed "
-                         f"(min eig P {pmin:.3g}, worst vertex margin {max(margins):.3g})")
-            reason = "; ".join(tried)
-            return None
-        return p
+        return checked(p, rho, "LMI")
 
     lo = worst
     for rho in (1 - 0.5 * (1 - worst), 1 - 0.1 * (1 - worst), 1.0):
