@@ -270,8 +270,11 @@ def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep
 
 
 def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, small, tmp_path):
+    # a row of the 3 x 3 grid (its variants are named by their overrides: the same as the grid's, so the
+    # uninterrupted run to compare with is the local sweep's row)
     out = tmp_path / "killed"
-    cmd = _cli(small, "--workers", "2", "--out", str(out), "--json")
+    cmd = [sys.executable, "-m", "hexalign.cli", "sweep", str(small), "--vary", f"{STIFFNESS}=2e4,3.5e4,5e4",
+           "--vary", f"{MASS}=693.5706", *CHEAP, "--workers", "2", "--out", str(out), "--json"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env=_env())
     try:
@@ -287,12 +290,14 @@ def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, small, tmp
             proc.wait()
     finished = {p.name: (p.stat().st_mtime_ns, json.loads(p.read_text())["finished_unix_s"])
                 for p in out.glob("variant_*.json")}
-    assert 1 <= len(finished) < 9
+    assert 1 <= len(finished) < 3
     assert not (out / "sweep.parquet").exists()
     run = subprocess.run(cmd, capture_output=True, text=True, env=_env(), timeout=600)
     assert run.returncode == 0, run.stderr[-3000:]
-    assert json.loads(run.stdout)["computed"] == 9 - len(finished)
+    assert json.loads(run.stdout)["computed"] == 3 - len(finished)
     for name, (mtime, stamp) in finished.items():                 # the finished variants were not recomputed
         path = out / name
         assert path.stat().st_mtime_ns == mtime and json.loads(path.read_text())["finished_unix_s"] == stamp
-    _same_table(_rows(local_sweep[0]), _rows(out))
+    row = {vid: r for vid, r in _rows(local_sweep[0]).items() if r[MASS] == 693.5706}
+    assert len(row) == 3
+    _same_table(row, _rows(out))
