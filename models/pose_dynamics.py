@@ -36,7 +36,8 @@ from .dynamics import STANDARD_GRAVITY, Masses
 from .geometry import StewartGeometry, WorkpieceGeometry
 from .symbolic_kinematics import euler_rate, rotation, rotation_vector
 
-__all__ = ["PlatformInverseDynamics", "AssemblyStepper", "LEG_RADIUS", "PLATFORM_THICKNESS"]
+__all__ = ["PlatformInverseDynamics", "AssemblyStepper", "OPERATOR_SIZE", "REFRESH_TOLERANCE", "LEG_RADIUS",
+           "PLATFORM_THICKNESS"]
 
 LEG_RADIUS = 0.02
 """Radius (m) of the cylinder and rod bodies (as in :func:`models.dynamics._rod_inertia`)."""
@@ -180,48 +181,65 @@ class PlatformInverseDynamics:
         return self._id(*args)[0]
 
 
+OPERATOR_SIZE = 1 + 12 + 24 * 24 + 24 * 24 + 24 * 12
+"""Length of the stored step operator of :class:`AssemblyStepper` per run: a valid flag, the pose
+it was computed at (12) and the step's matrices P (24x24), Q (24x24) and R (24x12), column-major."""
+
+REFRESH_TOLERANCE = 2e-4
+"""How far (m, rad; largest coordinate of the 12 poses) the poses may move from where the step
+operator was computed before it is computed again (docs/readings.md §35)."""
+
+
 class AssemblyStepper:
     """Both platforms, the welded workpiece, the bushing and the servos in pose coordinates:
     12 coordinates ``q = (q1, q2)`` (each platform's {P} in its {B}), compiled and batched over runs.
 
-    One step is the scheme of :func:`models.dynamics.implicit_step` on the reduced equations: with
-    ``F(q, v, a) = M(q) a + (inertial and gravity terms) - Q(q, v)`` and a0 its root,
+    One step of length h is an exponential integrator (exponential Euler with a stored Jacobian):
+    with y = (q, v), the motor sides m and the servo command u held,
 
-        (M + h theta F_v + (h theta)^2 F_q) dv = h M a0 - h^2 theta F_q v + h theta Q_m dm,
-        v+ = v + dv,  q+ = q + h (v + theta dv),
+        y' = f(y, m),  f = (v, a0),  a0 the root of  M(q) a + (inertial and gravity terms) = Q(q, v, m),
+        y+ = y + P f(y, m) + Q m + R u,
 
-    ``dm`` the motor sides' change over the step (the servo force of the step's end). F_q and F_v
-    are the stiff parts, exact at the step's start: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l``
-    and the bushing ``J_t^T K J_delta``, ``J_t^T D J_t`` (J_t the relative twist's Jacobian). The
-    rest of the Jacobian (inertia, Coriolis, gravity, the leg forces' geometric stiffness) is slow
-    next to 1/h and left explicit: a W-method, whose error from the left-out part is
-    ``h^2/2 (J - W) f`` per step. Theta = 1/2 keeps the stiff modes' true growth rate
-    (docs/readings.md §19).
+    where, for the linear part L = [[0, I], [-M^-1 F_q, -M^-1 F_v]] (F_q, F_v the stiff parts of the
+    equations' Jacobian: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l`` and the bushing
+    ``J_t^T K J_delta``, ``J_t^T D J_t``) and the motor sides' exact dynamics G(s) (``A_m``, ``B_m``),
+    the blocks of ``exp(h [[L, L_m, 0], [0, A_m, B_m], [0, 0, 0]])`` (E_yy, E_ym, E_yu) give
+    ``P = L^-1 (E_yy - I) = h phi1(h L)``, ``Q = E_ym - P L_m`` and ``R = E_yu``. The step is exact
+    for the linearisation about the point where L was taken (every mode, whatever its frequency),
+    holds every equilibrium exactly (f = 0 there), and the rest of the Jacobian (inertia, Coriolis,
+    gravity, the leg forces' geometric stiffness; slow next to 1/h) is explicit. The operator
+    (P, Q, R; :data:`OPERATOR_SIZE` numbers a run) is computed inside the generated step when the
+    poses have moved by more than ``refresh_tolerance`` from where it was last computed (or it was
+    never computed: a zero operator state), and carried as state (docs/readings.md §35). A drive that
+    is jammed or held on an end stop in a step has its motor side frozen over that step.
 
     State layout per run: ``x`` (24,) = (q1, q2, v1, v2); motor sides (24,) = 12 legs x
     (position, rate), primary legs first; the servo's load feedforward (12,), N; the workpiece
-    mass (1,), kg.
+    mass (1,), kg; the operator (:data:`OPERATOR_SIZE`,).
 
     ``geometry`` is the primary's, ``secondary_geometry`` the secondary's (default: the primary's).
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, actuator: Any,
                  bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float, substeps: int,
-                 theta: float = 0.5, gravity: float = STANDARD_GRAVITY, backend: str | None = None,
-                 secondary_geometry: StewartGeometry | None = None) -> None:
+                 refresh_tolerance: float = REFRESH_TOLERANCE, gravity: float = STANDARD_GRAVITY,
+                 backend: str | None = None, secondary_geometry: StewartGeometry | None = None) -> None:
         from .actuator import cylinder_physical_discrete  # noqa: PLC0415
 
         stiff, damp = float(actuator.servo_stiffness), float(actuator.servo_damping)
         step = period / substeps
         cylinder = cylinder_physical_discrete(actuator, step)
         motor_a, motor_b = np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float)[:, 0]
+        continuous = (np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]]),
+                      np.array([0.0, actuator.b0 / actuator.a0]))
         second = geometry if secondary_geometry is None else secondary_geometry
-        key = fingerprint("asm", geometry, second, workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
-                          np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta, gravity, backend)
+        key = fingerprint("asm-exp", geometry, second, workpiece, masses, stiff, damp,
+                          np.asarray(bushing_stiffness, float), np.asarray(bushing_damping, float), step, substeps,
+                          motor_a, motor_b, continuous, refresh_tolerance, gravity, backend)
         if key not in _CACHE:
             _CACHE[key] = self._build((geometry, second), workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
-                                      np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta,
-                                      gravity, backend)
+                                      np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, continuous,
+                                      refresh_tolerance, gravity, backend)
         self._period, self._outputs = _CACHE[key]
         self.substeps = substeps
 
@@ -232,8 +250,10 @@ class AssemblyStepper:
         return self._period.fn, self._outputs.fn
 
     @staticmethod
-    def _build(geometries, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, theta, gravity,
-               backend):
+    def _build(geometries, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, continuous,
+               tolerance, gravity, backend):
+        from .matrix_exponential import expm_mx, squarings_for  # noqa: PLC0415
+
         x = ca.SX.sym("x", 24)
         motor, command, free = ca.SX.sym("m", 24), ca.SX.sym("u", 12), ca.SX.sym("free", 12)
         low, high = ca.SX.sym("low"), ca.SX.sym("high")
@@ -278,40 +298,81 @@ class AssemblyStepper:
         rate = ca.mtimes(leg_jacobian, v)
         servo = stiff * (motor[0::2] - ext) + damp * (motor[1::2] - rate) + feedforward
         applied = q_bushing + ca.mtimes(leg_jacobian.T, servo)
-        # W: the stiff parts of dF/dq and dF/dv (servo screws and bushing), exact at the step's start
+        mass_matrix = _mass_matrix(bodies, q, v)
+        derivative = ca.vertcat(v, ca.solve(mass_matrix, applied - bias))          # f(y, m) = (v, a0)
+        # the stiff linear part: the servo screws and the bushing, and the screws' pull of the motor sides
         servo_metric = ca.mtimes(leg_jacobian.T, leg_jacobian)
         twist_jacobian = ca.jacobian(twist, v)
         f_q = stiff * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(k_b)), ca.jacobian(delta, q)))
         f_v = damp * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(d_b)), twist_jacobian))
-        dmotor = motor_next - motor
-        rhs = (h * (applied - bias) - h**2 * theta * ca.mtimes(f_q, v)
-               + h * theta * ca.mtimes(leg_jacobian.T, stiff * dmotor[0::2] + damp * dmotor[1::2]))
-        lhs = _mass_matrix(bodies, q, v) + h * theta * f_v + (h * theta) ** 2 * f_q
-        dv = ca.solve(lhs, rhs)
-        x_next = ca.vertcat(q + h * (v + theta * dv), v + dv)
-        step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load],
+        solved = ca.solve(mass_matrix, ca.horzcat(f_q, f_v, leg_jacobian.T))
+        linear = ca.vertcat(ca.horzcat(ca.SX.zeros(12, 12), ca.SX.eye(12), ca.SX.zeros(12, 12)),
+                            ca.horzcat(-solved[:, :24], solved[:, 24:]))          # [L, L_f] (24, 36)
+        parts = ca.Function("hx_assembly_linear_part", [x, load], [linear], {"cse": True})
+        p_sym, q_sym, r_sym = ca.SX.sym("P", 24, 24), ca.SX.sym("Q", 24, 24), ca.SX.sym("R", 24, 12)
+        moving = free * (1 - held)                      # jammed or stopped drives: motor side frozen this step
+        pair = ca.reshape(ca.horzcat(moving, moving).T, 24, 1)
+        x_next = x + ca.mtimes(p_sym, derivative) + ca.mtimes(q_sym, pair * motor) + ca.mtimes(r_sym, moving * command)
+        step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load,
+                                                   p_sym, q_sym, r_sym],
                            [x_next, motor_next, held], {"cse": True})
         workpiece_pose = ca.vertcat(centre, q1[3:])
         outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
                               [ext, rate, wrench, workpiece_pose, servo], {"cse": True})
-        # one control period: the substeps as calls of one generated step (MX), the signals between
+        # the operator: the exponential of the augmented matrix (24 mechanical states, 24 motor sides,
+        # 12 held commands), balanced (rates scaled by a speed c) with the squarings fixed here from the
+        # lightest assembly at home (no workpiece: its highest frequencies) and one to spare
+        a_m, b_m = continuous
+        screw = np.zeros((12, 24))
+        screw[np.arange(12), 2 * np.arange(12)], screw[np.arange(12), 2 * np.arange(12) + 1] = stiff, damp
+        motor_matrix, motor_input = np.kron(np.eye(12), a_m), np.kron(np.eye(12), b_m[:, None])
+        home = np.concatenate([geometries[0].home_pose, geometries[1].home_pose, np.zeros(12)])
+        lin0 = np.array(parts(home, 0.0))
+        speed = float(np.sqrt(np.abs(np.linalg.eigvals(-lin0[12:, :12])).max()))
+        balance = np.concatenate([np.ones(12), np.full(12, 1 / speed), np.tile([1.0, 1 / speed], 12), np.ones(12)])
+
+        def augmented(lin):
+            top = ca.horzcat(lin[:, :24], ca.mtimes(lin[:, 24:], ca.DM(screw)), ca.DM.zeros(24, 12))
+            return h * ca.vertcat(top, ca.horzcat(ca.DM.zeros(24, 24), ca.DM(motor_matrix), ca.DM(motor_input)),
+                                  ca.DM.zeros(12, 60))
+
+        aug0 = np.array(ca.DM(augmented(ca.DM(lin0))))
+        squarings = squarings_for(np.abs(aug0 * np.outer(balance, 1 / balance)).sum(axis=0).max())
+        xm, loadm = ca.MX.sym("x", 24), ca.MX.sym("load", 1)
+        lin = parts(xm, loadm)
+        expo = expm_mx(augmented(lin), squarings, balance)
+        # P = L^-1 (E_yy - I), solved in the balanced coordinates (D L D^-1) and transformed back
+        scaled = lin[:, :24] * ca.DM(np.outer(balance[:24], 1 / balance[:24]))
+        p_op = ca.solve(scaled, (expo[:24, :24] - ca.DM.eye(24)) * ca.DM(np.outer(balance[:24], 1 / balance[:24])), "qr")
+        p_op = p_op * ca.DM(np.outer(1 / balance[:24], balance[:24]))
+        q_op = expo[:24, 24:48] - ca.mtimes(p_op, ca.mtimes(lin[:, 24:], ca.DM(screw)))
+        operator = ca.vertcat(ca.DM.ones(1), xm[:12], ca.vec(p_op), ca.vec(q_op), ca.vec(expo[:24, 48:]))
+        refresh = ca.Function("hx_assembly_operator", [xm, loadm], [operator])
+        # one control period: the operator refreshed if the poses moved, the substeps as calls of one step
         inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
-                                                ("high", 1), ("ff", 12), ("load", 1))]
-        state, drive, _, _, _, _, ff, mass = inputs
+                                                ("high", 1), ("ff", 12), ("load", 1), ("op", OPERATOR_SIZE))]
+        state, drive, _, _, _, _, ff, mass, op = inputs
+        stale = ca.logic_or(op[0] < 0.5, ca.mmax(ca.fabs(state[:12] - op[1:13])) > tolerance)
+        op = ca.if_else(stale, refresh(state, mass), op, True)
+        at = 13
+        p_mat = ca.reshape(op[at:at + 576], 24, 24)
+        q_mat = ca.reshape(op[at + 576:at + 1152], 24, 24)
+        r_mat = ca.reshape(op[at + 1152:], 24, 12)
         held_any, interior = ca.MX.zeros(12), []
         for j in range(substeps):
-            state, drive, held_j = step(state, drive, *inputs[2:])
+            state, drive, held_j = step(state, drive, *inputs[2:8], p_mat, q_mat, r_mat)
             held_any = ca.fmax(held_any, held_j)
             if j < substeps - 1:
                 e, r, w, _, f = outputs(state, drive, ff, mass)
                 interior.append(ca.vertcat(w, f, e, r))
         end = outputs(state, drive, ff, mass)
         period = ca.Function("hx_assembly_period", inputs,
-                             [state, drive, held_any, ca.vertcat(*interior) if interior else ca.MX.zeros(1), *end])
+                             [state, drive, held_any, ca.vertcat(*interior) if interior else ca.MX.zeros(1), *end, op])
         return BatchedFunction.build([period, outputs], backend)
 
     def advance(self, x: np.ndarray, motor: np.ndarray, command: np.ndarray, free: np.ndarray, low: np.ndarray,
-                high: np.ndarray, feedforward: np.ndarray, load: np.ndarray) -> tuple[np.ndarray, ...]:
+                high: np.ndarray, feedforward: np.ndarray, load: np.ndarray,
+                operator: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """One control period for R runs (one compiled call).
 
         Parameters
@@ -325,6 +386,8 @@ class AssemblyStepper:
             End stops of the motor sides, m (-inf, inf: none).
         feedforward : ndarray (R, 12)
         load : ndarray (R, 1)
+        operator : ndarray (R, OPERATOR_SIZE), optional
+            The step operator the last call returned (default: none yet, computed here).
 
         Returns
         -------
@@ -337,8 +400,12 @@ class AssemblyStepper:
             and rates (12 each).
         ext, rate, wrench, workpiece_pose, servo : ndarray
             :meth:`outputs` at the period's end.
+        operator : ndarray (R, OPERATOR_SIZE)
+            The step operator this period used: pass it to the next call.
         """
-        return self._period(x, motor, command, free, low, high, feedforward, load)
+        if operator is None:
+            operator = np.zeros((np.atleast_2d(x).shape[0], OPERATOR_SIZE))
+        return self._period(x, motor, command, free, low, high, feedforward, load, operator)
 
     def outputs(self, x: np.ndarray, motor: np.ndarray, feedforward: np.ndarray,
                 load: np.ndarray) -> tuple[np.ndarray, ...]:
