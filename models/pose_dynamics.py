@@ -240,7 +240,7 @@ class AssemblyStepper:
             _CACHE[key] = self._build((geometry, second), workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
                                       np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, continuous,
                                       refresh_tolerance, gravity, backend)
-        self._period, self._outputs = _CACHE[key]
+        self._period, self._outputs, self._rate = _CACHE[key]
         self.substeps = substeps
 
     @property
@@ -248,6 +248,12 @@ class AssemblyStepper:
         """The period and outputs functions themselves (CasADi), for a caller that composes them
         (the compiled loop of verify.compiled_loop): the arguments of :meth:`advance` and :meth:`outputs`."""
         return self._period.fn, self._outputs.fn
+
+    @property
+    def rate(self) -> ca.Function:
+        """The continuous equations the step integrates (CasADi, not compiled): (x (24), motor sides
+        (24), feedforward (12), load (1)) -> x' (24) = (v, a0); for a fine-step reference integration."""
+        return self._rate
 
     @staticmethod
     def _build(geometries, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, continuous,
@@ -368,7 +374,8 @@ class AssemblyStepper:
         end = outputs(state, drive, ff, mass)
         period = ca.Function("hx_assembly_period", inputs,
                              [state, drive, held_any, ca.vertcat(*interior) if interior else ca.MX.zeros(1), *end, op])
-        return BatchedFunction.build([period, outputs], backend)
+        rate_fn = ca.Function("hx_assembly_rate", [x, motor, feedforward, load], [derivative])
+        return (*BatchedFunction.build([period, outputs], backend), rate_fn)
 
     def advance(self, x: np.ndarray, motor: np.ndarray, command: np.ndarray, free: np.ndarray, low: np.ndarray,
                 high: np.ndarray, feedforward: np.ndarray, load: np.ndarray,

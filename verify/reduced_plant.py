@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..models.dynamics import STANDARD_GRAVITY
-from ..models.pose_dynamics import AssemblyStepper, PlatformInverseDynamics
+from ..models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper, PlatformInverseDynamics
 from .endstops import END_STOP
 from .model import LoopModel, RunSpec
 from .plants import LoopError
@@ -38,7 +38,8 @@ def static_servo_forces(model: LoopModel, p1: np.ndarray, p2: np.ndarray, load_m
 class ReducedMultibodyPlant:
     """Both platforms, the welded workpiece, the bushing and the servos of R runs in pose
     coordinates; the motor sides follow G(s) exactly per substep (as in the Pinocchio plant),
-    ``substeps`` linearly implicit trapezoidal steps per control period."""
+    ``substeps`` exponential steps per control period (:class:`models.pose_dynamics.AssemblyStepper`,
+    its step operator carried per run)."""
 
     def __init__(self, model: LoopModel, runs: list[RunSpec], p1: np.ndarray, p2: np.ndarray) -> None:
         if model.actuator is None or model.masses is None:
@@ -52,6 +53,7 @@ class ReducedMultibodyPlant:
         self.load = np.array([[r.load_mass] for r in runs], dtype=float)
         self.x = np.concatenate([p1, p2, np.zeros((self.nr, 12))], axis=1)
         self.motor = np.zeros((self.nr, 24))
+        self.operator = np.zeros((self.nr, OPERATOR_SIZE))      # none yet: computed in the first period
         self.feedforward = static_servo_forces(model, p1, p2, self.load[:, 0])
         g = model.geometry          # one stroke window for both platforms (LoopModel)
         self._stops = (np.full((self.nr, 1), g.stroke_min), np.full((self.nr, 1), g.stroke_max)) \
@@ -95,8 +97,8 @@ class ReducedMultibodyPlant:
         free = np.ones((self.nr, 12))
         if jammed is not None:
             free[:, jammed] = 0.0
-        self.x, self.motor, held, interior, *now = self.stepper.advance(
-            self.x, self.motor, u, free, *self._stops, self.feedforward, self.load)
+        self.x, self.motor, held, interior, *now, self.operator = self.stepper.advance(
+            self.x, self.motor, u, free, *self._stops, self.feedforward, self.load, self.operator)
         self._held = held > 0.5
         self._now = tuple(now)
         if self.record_interior:

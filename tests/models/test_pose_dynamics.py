@@ -86,7 +86,7 @@ def test_stepper_follows_pinocchio_free_response(cell):
     for _ in range(100):                     # compared at every period, through the transient
         for _ in range(sub):
             q, v, _ = implicit_step(asm, q, v, cell.actuator, motor, ff, cell.period / sub, motor)
-        x, m_out, _, _, ext, _, wrench, _, _ = stepper.advance(x, motor.reshape(1, 24), np.zeros((1, 12)), free,
+        x, m_out, _, _, ext, _, wrench, _, _, _ = stepper.advance(x, motor.reshape(1, 24), np.zeros((1, 12)), free,
                                                                 -inf, inf, ff[None], np.array([[load]]))
         np.testing.assert_array_equal(m_out[0], motor.reshape(24))
         pin_wrench = asm.bushing(q, v)[0]

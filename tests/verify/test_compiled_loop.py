@@ -22,7 +22,7 @@ def model(design, controller):
     return loop_model(build_cell(design), controller)
 
 
-def _same(compiled, reference, pose_atol=1e-12):
+def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10):
     for a, b in zip(compiled, reference):
         assert a.label == b.label
         np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=pose_atol)
@@ -30,8 +30,8 @@ def _same(compiled, reference, pose_atol=1e-12):
         np.testing.assert_allclose(a.leg_error, b.leg_error, rtol=0, atol=1e-12)
         np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=1e-12)
         scale = np.abs(b.internal_force).max()
-        np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=1e-10 * scale)
-        np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=force_rtol * scale)
+        np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=force_rtol * scale)
         # the servo forces are k (motor - leg) with k = 1e10 N/m: a 1e-16 m round-off of the leg is 1e-6 N
         np.testing.assert_allclose(a.leg_force, b.leg_force, rtol=0, atol=1e-8 + 1e-9 * np.abs(b.leg_force).max())
         for key in ("stroke_events", "end_stops", "faults_detected", "protective_stop"):
@@ -53,7 +53,9 @@ def test_condition_1_with_end_stops_and_drift(model, design, fidelity, monkeypat
     assert [r.info["fidelity"] for r in compiled] == [fidelity] * 2
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]     # no event sent it back
     assert compiled[1].info["stroke_events"] > 100            # the stops are exercised
-    _same(compiled, reference)
+    # multibody: the step operator (a 60 x 60 matrix exponential, refreshed as the poses move) is computed
+    # by two differently generated programs; over 4 s on the stops its round-off reaches ~2e-10 of the peak
+    _same(compiled, reference, force_rtol=1e-9 if fidelity == "multibody" else 1e-10)
 
 
 def test_a_delayed_bushing_channel(model, design):

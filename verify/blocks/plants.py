@@ -19,7 +19,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ...models.pose_dynamics import AssemblyStepper
+from ...models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper
 from ..rigid_observation import observation_function
 from .base import Block, LinearBlock
 
@@ -81,11 +81,12 @@ class RigidDrivePlantBlock(Block):
 class MultibodyPlantBlock(Block):
     """The multibody plant in pose coordinates (module docstring). States as
     :class:`models.pose_dynamics.AssemblyStepper`'s: ``x`` (24: q1, q2, v1, v2), the motor sides
-    ``motor`` (24), the servo's load feedforward ``ff`` (12, N), the workpiece mass ``load`` (1, kg).
+    ``motor`` (24), the servo's load feedforward ``ff`` (12, N), the workpiece mass ``load`` (1, kg),
+    the step operator ``op`` (zero at the start: computed in the first period).
     MX: the substeps stay calls of one generated step."""
 
     name = "plant"
-    states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1))
+    states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1), ("op", OPERATOR_SIZE))
     inputs = (("u", 12), ("leg_step", 12), ("free", 12))
     outputs = PLANT_OUTPUTS
     post = (("held", 12),)
@@ -108,9 +109,9 @@ class MultibodyPlantBlock(Block):
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         g = self.geometry
-        nxt, motor, held, *_ = self.functions[0](x["x"], x["motor"], u["u"], u["free"], g.stroke_min,
-                                                    g.stroke_max, x["ff"], x["load"])
-        return {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "held": held}
+        nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], g.stroke_min,
+                                                    g.stroke_max, x["ff"], x["load"], x["op"])
+        return {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held}
 
 
 class SampledPlantBlock(LinearBlock):
