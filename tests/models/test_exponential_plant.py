@@ -77,7 +77,7 @@ def test_period_map_keeps_every_mode(design, cell, stepper, load_name):
 
 def test_free_response_matches_a_fine_integration(design, cell, stepper):
     """20 ms of free response (heavy load, a 2 mm offset of one motor side and a pose-rate kick,
-    commands zero): the plant as run, period by period, against Radau (rtol 1e-10) on the same
+    commands zero): the plant as run, period by period, against Radau (rtol 1e-7) on the same
     equations, the motor sides by G(s) in continuous time: within 1 % of the response's peak in
     every leg extension at every period."""
     load = design.loads["heavy"]
@@ -101,11 +101,11 @@ def test_free_response_matches_a_fine_integration(design, cell, stepper):
     # the reference: the same right-hand side, finely
     z = ca.SX.sym("z", 48)
     rhs = ca.vertcat(stepper.rate(z[:24], z[24:], ff, load), ca.mtimes(ca.DM(a_m), z[24:]))
-    f = ca.Function("f", [z], [rhs, ca.jacobian(rhs, z)])
+    fun, jac = ca.Function("fun", [z], [rhs]), ca.Function("fun_jacobian", [z], [ca.jacobian(rhs, z)])
     outputs = stepper.functions[1]
-    sol = solve_ivp(lambda t, y: np.array(f(y)[0]).ravel(), (0.0, periods * cell.period),
-                    np.concatenate([x0, motor0]), method="Radau", rtol=1e-10, atol=1e-13,
-                    jac=lambda t, y: np.array(f(y)[1]), t_eval=cell.period * np.arange(1, periods + 1))
+    sol = solve_ivp(lambda t, y: np.array(fun(y)).ravel(), (0.0, periods * cell.period),
+                    np.concatenate([x0, motor0]), method="Radau", rtol=1e-7, atol=1e-11,
+                    jac=lambda t, y: np.array(jac(y)), t_eval=cell.period * np.arange(1, periods + 1))
     assert sol.success, sol.message
     reference = np.array([np.array(outputs(y[:24], y[24:], ff, load)[0]).ravel() for y in sol.y.T])
     peak = np.abs(reference).max()

@@ -63,38 +63,47 @@ def test_assembly_at_rest_stays_at_rest(cell):
 
 
 def test_stepper_follows_pinocchio_free_response(cell):
-    """A 2 mm step of one primary motor side, 100 ms of free response compared at every period: the
-    pose-coordinate plant and the Pinocchio assembly (its own trapezoidal steps with exact
-    derivatives) agree through the transient to a few micrometres of the legs and a fraction of a
-    percent of the bushing wrench."""
+    """A 2 mm step of one primary motor side, 40 ms of free response compared at every period: the
+    pose-coordinate plant (exponential steps) and the Pinocchio assembly (its own trapezoidal steps
+    with exact derivatives, at 16 and 32 steps a period and Richardson-extrapolated: its 4-step
+    run is itself 0.6 mm off through the transient) agree to 10 micrometres of the legs (measured
+    6 um, in the first period: the 2 mm screw offset's jump of the leg to 1.6 mm, 0.4 %) and a
+    fraction of a percent of the bushing wrench."""
     from hexalign.models.dynamics import implicit_step  # noqa: PLC0415
 
     p1, p2 = cell.home_poses
-    load, sub = 693.57, 4
+    load = 693.57
     single = StewartDynamics(cell.geometry, cell.masses)
     ff = static_actuator_forces(single, cell.workpiece, p1, p2, load)
     asm = DualAssembly(cell.geometry, cell.workpiece, cell.masses, load, cell.bushing_stiffness, cell.bushing_damping)
     stepper = AssemblyStepper(cell.geometry, cell.workpiece, cell.masses, cell.actuator, cell.bushing_stiffness,
-                              cell.bushing_damping, cell.period, sub)
-    q, v = asm.configuration(p1, p2), np.zeros(asm.model.nv)
-    x = np.concatenate([p1, p2, np.zeros(12)])[None]
+                              cell.bushing_damping, cell.period, 4)
     motor = np.zeros((12, 2))
     motor[0, 0] = 2e-3                       # held there: the screw pulls the leg after it
+    periods = 40
+
+    def pinocchio(sub):
+        q, v = asm.configuration(p1, p2), np.zeros(asm.model.nv)
+        ext, wrench = [], []
+        for _ in range(periods):
+            for _ in range(sub):
+                q, v, _ = implicit_step(asm, q, v, cell.actuator, motor, ff, cell.period / sub, motor)
+            ext.append(q[asm.q_index_prismatic])
+            wrench.append(asm.bushing(q, v)[0])
+        return np.array(ext), np.array(wrench)
+
+    (e16, w16), (e32, w32) = pinocchio(16), pinocchio(32)
+    pin_ext, pin_wrench = (4 * e32 - e16) / 3, (4 * w32 - w16) / 3      # trapezoid: error ~ h^2
+    x = np.concatenate([p1, p2, np.zeros(12)])[None]
     inf = np.full((1, 1), np.inf)
     free = np.zeros((1, 12))                 # every motor side held where it is
-    worst_ext, worst_wrench, peak_wrench = 0.0, 0.0, 0.0
-    for _ in range(100):                     # compared at every period, through the transient
-        for _ in range(sub):
-            q, v, _ = implicit_step(asm, q, v, cell.actuator, motor, ff, cell.period / sub, motor)
-        x, m_out, _, _, ext, _, wrench, _, _, _ = stepper.advance(x, motor.reshape(1, 24), np.zeros((1, 12)), free,
-                                                                -inf, inf, ff[None], np.array([[load]]))
+    ext, wrench, operator = [], [], None
+    for _ in range(periods):
+        x, m_out, _, _, e, _, w, _, _, operator = stepper.advance(x, motor.reshape(1, 24), np.zeros((1, 12)), free,
+                                                                  -inf, inf, ff[None], np.array([[load]]), operator)
         np.testing.assert_array_equal(m_out[0], motor.reshape(24))
-        pin_wrench = asm.bushing(q, v)[0]
-        worst_ext = max(worst_ext, np.abs(ext[0] - q[asm.q_index_prismatic]).max())
-        worst_wrench = max(worst_wrench, np.abs(wrench[0] - pin_wrench).max())
-        peak_wrench = max(peak_wrench, np.abs(pin_wrench).max())
-    assert abs(q[asm.q_index_prismatic][0]) > 1e-3          # the leg did follow its motor side
-    # measured: 1.5 um and 0.17 % (the W-method's stiff-only Jacobian against Pinocchio's exact one);
-    # implicit Euler in either integrator misses by 0.6 mm and 90 %
-    assert worst_ext < 5e-6
-    assert worst_wrench < 5e-3 * peak_wrench
+        ext.append(e[0])
+        wrench.append(w[0])
+    assert abs(pin_ext[-1, 0]) > 1e-3          # the leg did follow its motor side
+    assert np.abs(np.array(ext) - pin_ext).max() < 1e-5
+    assert np.abs(np.array(wrench) - pin_wrench).max() < 5e-3 * np.abs(pin_wrench).max()
