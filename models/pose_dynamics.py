@@ -181,9 +181,10 @@ class PlatformInverseDynamics:
         return self._id(*args)[0]
 
 
-OPERATOR_SIZE = 1 + 12 + 24 * 24 + 24 * 24 + 24 * 12
+OPERATOR_SIZE = 1 + 12 + 24 * 12 + 24 * 12 + 24 * 24 + 24 * 12
 """Length of the stored step operator of :class:`AssemblyStepper` per run: a valid flag, the pose
-it was computed at (12) and the step's matrices P (24x24), Q (24x24) and R (24x12), column-major."""
+it was computed at (12) and the step's matrices P_q (24x12), P_v M^-1 (24x12), Q (24x24) and
+R (24x12), column-major."""
 
 REFRESH_TOLERANCE = 2e-4
 """How far (m, rad; largest coordinate of the 12 poses) the poses may move from where the step
@@ -197,8 +198,8 @@ class AssemblyStepper:
     One step of length h is an exponential integrator (exponential Euler with a stored Jacobian):
     with y = (q, v), the motor sides m and the servo command u held,
 
-        y' = f(y, m),  f = (v, a0),  a0 the root of  M(q) a + (inertial and gravity terms) = Q(q, v, m),
-        y+ = y + P f(y, m) + Q m + R u,
+        y' = f(y, m),  f = (v, a0),  a0 the root of  M(q) a + c(q, v) = Q(q, v, m)  (c: inertial, gravity),
+        y+ = y + P f(y, m) + Q m + R u  =  y + P_q v + (P_v M^-1)(Q - c) + Q m + R u,
 
     where, for the linear part L = [[0, I], [-M^-1 F_q, -M^-1 F_v]] (F_q, F_v the stiff parts of the
     equations' Jacobian: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l`` and the bushing
@@ -210,7 +211,8 @@ class AssemblyStepper:
     gravity, the leg forces' geometric stiffness; slow next to 1/h) is explicit. The operator
     (P, Q, R; :data:`OPERATOR_SIZE` numbers a run) is computed inside the generated step when the
     poses have moved by more than ``refresh_tolerance`` from where it was last computed (or it was
-    never computed: a zero operator state), and carried as state (docs/readings.md §35). A drive that
+    never computed: a zero operator state), and carried as state, with M^-1 of the same pose (so the
+    step itself needs no mass matrix; docs/readings.md §35). A drive that
     is jammed or held on an end stop in a step has its motor side frozen over that step.
 
     State layout per run: ``x`` (24,) = (q1, q2, v1, v2); motor sides (24,) = 12 legs x
@@ -311,16 +313,28 @@ class AssemblyStepper:
         twist_jacobian = ca.jacobian(twist, v)
         f_q = stiff * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(k_b)), ca.jacobian(delta, q)))
         f_v = damp * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(d_b)), twist_jacobian))
-        solved = ca.solve(mass_matrix, ca.horzcat(f_q, f_v, leg_jacobian.T))
-        linear = ca.vertcat(ca.horzcat(ca.SX.zeros(12, 12), ca.SX.eye(12), ca.SX.zeros(12, 12)),
-                            ca.horzcat(-solved[:, :24], solved[:, 24:]))          # [L, L_f] (24, 36)
-        parts = ca.Function("hx_assembly_linear_part", [x, load], [linear], {"cse": True})
-        p_sym, q_sym, r_sym = ca.SX.sym("P", 24, 24), ca.SX.sym("Q", 24, 24), ca.SX.sym("R", 24, 12)
+        # M and [F_q, F_v, J_l^T] as expressions; M^-1 of them by a numeric solve (MX) in the refresh:
+        # a symbolic 12 x 12 solve of 36 columns would be most of the generated code
+        pieces = ca.Function("hx_assembly_stiff_part", [x, load], [mass_matrix, ca.horzcat(f_q, f_v, leg_jacobian.T)],
+                             {"cse": True})
+
+        def parts(state, mass):
+            """[L, L_f] (24, 36) and M^-1 (12, 12) at ``state``."""
+            matrix, columns = pieces(state, mass)
+            columns = ca.horzcat(columns, ca.DM.eye(12))
+            solved = ca.solve(matrix, columns, "qr") if isinstance(matrix, ca.MX) else ca.solve(matrix, columns)
+            return ca.vertcat(ca.horzcat(ca.DM.zeros(12, 12), ca.DM.eye(12), ca.DM.zeros(12, 12)),
+                              ca.horzcat(-solved[:, :24], solved[:, 24:36])), solved[:, 36:]
+        # the step: P f = P_q v + (P_v M^-1)(Q - c) with M from where the operator was taken (it moves with
+        # the poses as slowly as the stiff part does), so the step itself needs no mass matrix
+        pq_sym, pr_sym = ca.SX.sym("Pq", 24, 12), ca.SX.sym("Pr", 24, 12)
+        q_sym, r_sym = ca.SX.sym("Q", 24, 24), ca.SX.sym("R", 24, 12)
         moving = free * (1 - held)                      # jammed or stopped drives: motor side frozen this step
         pair = ca.reshape(ca.horzcat(moving, moving).T, 24, 1)
-        x_next = x + ca.mtimes(p_sym, derivative) + ca.mtimes(q_sym, pair * motor) + ca.mtimes(r_sym, moving * command)
+        x_next = (x + ca.mtimes(pq_sym, v) + ca.mtimes(pr_sym, applied - bias) + ca.mtimes(q_sym, pair * motor)
+                  + ca.mtimes(r_sym, moving * command))
         step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load,
-                                                   p_sym, q_sym, r_sym],
+                                                   pq_sym, pr_sym, q_sym, r_sym],
                            [x_next, motor_next, held], {"cse": True})
         workpiece_pose = ca.vertcat(centre, q1[3:])
         outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
@@ -333,7 +347,7 @@ class AssemblyStepper:
         screw[np.arange(12), 2 * np.arange(12)], screw[np.arange(12), 2 * np.arange(12) + 1] = stiff, damp
         motor_matrix, motor_input = np.kron(np.eye(12), a_m), np.kron(np.eye(12), b_m[:, None])
         home = np.concatenate([geometries[0].home_pose, geometries[1].home_pose, np.zeros(12)])
-        lin0 = np.array(parts(home, 0.0))
+        lin0 = np.array(parts(ca.DM(home), ca.DM(0.0))[0])
         speed = float(np.sqrt(np.abs(np.linalg.eigvals(-lin0[12:, :12])).max()))
         balance = np.concatenate([np.ones(12), np.full(12, 1 / speed), np.tile([1.0, 1 / speed], 12), np.ones(12)])
 
@@ -345,14 +359,15 @@ class AssemblyStepper:
         aug0 = np.array(ca.DM(augmented(ca.DM(lin0))))
         squarings = squarings_for(np.abs(aug0 * np.outer(balance, 1 / balance)).sum(axis=0).max())
         xm, loadm = ca.MX.sym("x", 24), ca.MX.sym("load", 1)
-        lin = parts(xm, loadm)
+        lin, inverse_mass = parts(xm, loadm)
         expo = expm_mx(augmented(lin), squarings, balance)
         # P = L^-1 (E_yy - I), solved in the balanced coordinates (D L D^-1) and transformed back
         scaled = lin[:, :24] * ca.DM(np.outer(balance[:24], 1 / balance[:24]))
         p_op = ca.solve(scaled, (expo[:24, :24] - ca.DM.eye(24)) * ca.DM(np.outer(balance[:24], 1 / balance[:24])), "qr")
         p_op = p_op * ca.DM(np.outer(1 / balance[:24], balance[:24]))
         q_op = expo[:24, 24:48] - ca.mtimes(p_op, ca.mtimes(lin[:, 24:], ca.DM(screw)))
-        operator = ca.vertcat(ca.DM.ones(1), xm[:12], ca.vec(p_op), ca.vec(q_op), ca.vec(expo[:24, 48:]))
+        operator = ca.vertcat(ca.DM.ones(1), xm[:12], ca.vec(p_op[:, :12]), ca.vec(ca.mtimes(p_op[:, 12:], inverse_mass)),
+                              ca.vec(q_op), ca.vec(expo[:24, 48:]))
         refresh = ca.Function("hx_assembly_operator", [xm, loadm], [operator])
         # one control period: the operator refreshed if the poses moved, the substeps as calls of one step
         inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
@@ -361,12 +376,12 @@ class AssemblyStepper:
         stale = ca.logic_or(op[0] < 0.5, ca.mmax(ca.fabs(state[:12] - op[1:13])) > tolerance)
         op = ca.if_else(stale, refresh(state, mass), op, True)
         at = 13
-        p_mat = ca.reshape(op[at:at + 576], 24, 24)
+        pq_mat, pr_mat = ca.reshape(op[at:at + 288], 24, 12), ca.reshape(op[at + 288:at + 576], 24, 12)
         q_mat = ca.reshape(op[at + 576:at + 1152], 24, 24)
         r_mat = ca.reshape(op[at + 1152:], 24, 12)
         held_any, interior = ca.MX.zeros(12), []
         for j in range(substeps):
-            state, drive, held_j = step(state, drive, *inputs[2:8], p_mat, q_mat, r_mat)
+            state, drive, held_j = step(state, drive, *inputs[2:8], pq_mat, pr_mat, q_mat, r_mat)
             held_any = ca.fmax(held_any, held_j)
             if j < substeps - 1:
                 e, r, w, _, f = outputs(state, drive, ff, mass)
