@@ -209,7 +209,8 @@ class AssemblyStepper:
     for the linearisation about the point where L was taken (every mode, whatever its frequency),
     holds every equilibrium exactly (f = 0 there), and the rest of the Jacobian (inertia, Coriolis,
     gravity, the leg forces' geometric stiffness; slow next to 1/h) is explicit. The operator
-    (P, Q, R; :data:`OPERATOR_SIZE` numbers a run) is computed inside the generated step when the
+    (P, Q, R; :data:`OPERATOR_SIZE` numbers a run; e^(hL) by Padé, the motor coupling by a Sylvester
+    equation) is computed inside the generated step when the
     poses have moved by more than ``refresh_tolerance`` from where it was last computed (or it was
     never computed: a zero operator state), and carried as state, with M^-1 of the same pose (so the
     step itself needs no mass matrix; docs/readings.md §35). A drive that
@@ -339,35 +340,46 @@ class AssemblyStepper:
         workpiece_pose = ca.vertcat(centre, q1[3:])
         outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
                               [ext, rate, wrench, workpiece_pose, servo], {"cse": True})
-        # the operator: the exponential of the augmented matrix (24 mechanical states, 24 motor sides,
-        # 12 held commands), balanced (rates scaled by a speed c) with the squarings fixed here from the
-        # lightest assembly at home (no workpiece: its highest frequencies) and one to spare
+        # the operator, the blocks of exp(h [[L, C, 0], [0, A, B], [0, 0, 0]]) (C = L_f times the screws):
+        # E_yy = exp(h L) by Pade (24 x 24), the coupling X = [X_m, X_u] from F e^F = e^F F, which for
+        # F = [[L, G], [0, N]] reads L X - X N = e^L G - G e^N (a Sylvester equation; L and N share no
+        # eigenvalue): e^N = [[e^(hA), B_d], [0, I]] is the motor sides' own ZOH (motor_a, motor_b), so
+        #   hL X_m - X_m hA = E_yy hC - hC e^(hA)   (48 x 48: A is the same 2 x 2 block on every leg),
+        #   X_u = (hL)^-1 (X_m hB - hC B_d).
+        # All of it balanced (rates scaled by the highest natural frequency c), the squarings fixed here
+        # from the lightest assembly at home (no workpiece: its highest frequencies) with one to spare.
         a_m, b_m = continuous
         screw = np.zeros((12, 24))
         screw[np.arange(12), 2 * np.arange(12)], screw[np.arange(12), 2 * np.arange(12) + 1] = stiff, damp
-        motor_matrix, motor_input = np.kron(np.eye(12), a_m), np.kron(np.eye(12), b_m[:, None])
         home = np.concatenate([geometries[0].home_pose, geometries[1].home_pose, np.zeros(12)])
         lin0 = np.array(parts(ca.DM(home), ca.DM(0.0))[0])
         speed = float(np.sqrt(np.abs(np.linalg.eigvals(-lin0[12:, :12])).max()))
-        balance = np.concatenate([np.ones(12), np.full(12, 1 / speed), np.tile([1.0, 1 / speed], 12), np.ones(12)])
-
-        def augmented(lin):
-            top = ca.horzcat(lin[:, :24], ca.mtimes(lin[:, 24:], ca.DM(screw)), ca.DM.zeros(24, 12))
-            return h * ca.vertcat(top, ca.horzcat(ca.DM.zeros(24, 24), ca.DM(motor_matrix), ca.DM(motor_input)),
-                                  ca.DM.zeros(12, 60))
-
-        aug0 = np.array(ca.DM(augmented(ca.DM(lin0))))
-        squarings = squarings_for(np.abs(aug0 * np.outer(balance, 1 / balance)).sum(axis=0).max())
+        d_y, d_leg = np.concatenate([np.ones(12), np.full(12, 1 / speed)]), np.array([1.0, 1 / speed])
+        d_m = np.tile(d_leg, 12)
+        yy, ym = np.outer(d_y, 1 / d_y), np.outer(d_y, 1 / d_m)
+        squarings = squarings_for(np.abs(h * lin0[:, :24] * yy).sum(axis=0).max())
+        a_leg = h * a_m * np.outer(d_leg, 1 / d_leg)                       # balanced h A, one leg
+        motor_exp = np.kron(np.eye(12), motor_a * np.outer(d_leg, 1 / d_leg))
+        b_h, b_d = np.kron(np.eye(12), (h * b_m * d_leg)[:, None]), np.kron(np.eye(12), (motor_b * d_leg)[:, None])
+        interleave = np.zeros((24, 24))
+        interleave[np.arange(12), 2 * np.arange(12)], interleave[12 + np.arange(12), 2 * np.arange(12) + 1] = 1.0, 1.0
         xm, loadm = ca.MX.sym("x", 24), ca.MX.sym("load", 1)
         lin, inverse_mass = parts(xm, loadm)
-        expo = expm_mx(augmented(lin), squarings, balance)
-        # P = L^-1 (E_yy - I), solved in the balanced coordinates (D L D^-1) and transformed back
-        scaled = lin[:, :24] * ca.DM(np.outer(balance[:24], 1 / balance[:24]))
-        p_op = ca.solve(scaled, (expo[:24, :24] - ca.DM.eye(24)) * ca.DM(np.outer(balance[:24], 1 / balance[:24])), "qr")
-        p_op = p_op * ca.DM(np.outer(1 / balance[:24], balance[:24]))
-        q_op = expo[:24, 24:48] - ca.mtimes(p_op, ca.mtimes(lin[:, 24:], ca.DM(screw)))
+        coupling = ca.mtimes(lin[:, 24:], ca.DM(screw))                       # C (24, 24), unbalanced
+        l_b, c_b = h * lin[:, :24] * ca.DM(yy), h * coupling * ca.DM(ym)
+        e_yy = expm_mx(l_b, squarings)
+        eye = ca.DM.eye(24)
+        rhs = ca.mtimes(e_yy, c_b) - ca.mtimes(c_b, ca.DM(motor_exp))
+        sylvester = ca.vertcat(ca.horzcat(l_b - a_leg[0, 0] * eye, -a_leg[1, 0] * eye),
+                               ca.horzcat(-a_leg[0, 1] * eye, l_b - a_leg[1, 1] * eye))
+        z = ca.solve(sylvester, ca.vertcat(rhs[:, 0::2], rhs[:, 1::2]), "qr")
+        x_m = ca.mtimes(ca.horzcat(z[:24, :], z[24:, :]), ca.DM(interleave))
+        solved = ca.solve(l_b, ca.horzcat(e_yy - eye, ca.mtimes(x_m, ca.DM(b_h)) - ca.mtimes(c_b, ca.DM(b_d))), "qr")
+        p_op = h * solved[:, :24] * ca.DM(np.outer(1 / d_y, d_y))          # P = L^-1 (e^(hL) - I), unbalanced
+        q_op = x_m * ca.DM(np.outer(1 / d_y, d_m)) - ca.mtimes(p_op, coupling)
+        r_op = solved[:, 24:] * ca.DM(np.outer(1 / d_y, np.ones(12)))
         operator = ca.vertcat(ca.DM.ones(1), xm[:12], ca.vec(p_op[:, :12]), ca.vec(ca.mtimes(p_op[:, 12:], inverse_mass)),
-                              ca.vec(q_op), ca.vec(expo[:24, 48:]))
+                              ca.vec(q_op), ca.vec(r_op))
         refresh = ca.Function("hx_assembly_operator", [xm, loadm], [operator])
         # one control period: the operator refreshed if the poses moved, the substeps as calls of one step
         inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
