@@ -186,7 +186,7 @@ OPERATOR_SIZE = 1 + 12 + 24 * 12 + 24 * 12 + 24 * 24 + 24 * 12
 it was computed at (12) and the step's matrices P_q (24x12), P_v M^-1 (24x12), Q (24x24) and
 R (24x12), column-major."""
 
-REFRESH_TOLERANCE = 2e-4
+REFRESH_TOLERANCE = 5e-4
 """How far (m, rad; largest coordinate of the 12 poses) the poses may move from where the step
 operator was computed before it is computed again (docs/readings.md §35)."""
 
