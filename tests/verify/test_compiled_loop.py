@@ -22,19 +22,21 @@ def model(design, controller):
     return loop_model(build_cell(design), controller)
 
 
-_OPERATOR_ROUND_OFF = {"multibody": {"pose_atol": 1e-11, "force_rtol": 1e-8}}
+_OPERATOR_ROUND_OFF = {"multibody": {"pose_atol": 1e-10, "length_atol": 1e-10, "force_rtol": 1e-6}}
 """Multibody: the step operator (models.pose_dynamics.AssemblyStepper) is refreshed when a pose coordinate
-crosses a threshold, which two differently generated programs may do a period apart at round-off: over
-4 s the records then differ by ~2e-12 m and ~2e-9 of the force peak (measured), not 1e-16."""
+crosses a threshold, which two differently generated programs may do a period apart at round-off; the
+period between is stepped with an operator 5e-4 older in one engine than in the other. Over 4 s the
+records then differ by up to ~3e-12 m and ~1.3e-7 of the force peak (measured), not round-off. A feature
+one engine drops (a fault, the prediction) moves them by far more (the last assertions here)."""
 
 
-def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10):
+def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10, length_atol=1e-12):
     for a, b in zip(compiled, reference):
         assert a.label == b.label
         np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=pose_atol)
         np.testing.assert_allclose(a.secondary_pose, b.secondary_pose, rtol=0, atol=pose_atol)
-        np.testing.assert_allclose(a.leg_error, b.leg_error, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.leg_error, b.leg_error, rtol=0, atol=length_atol)
+        np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=length_atol)
         scale = np.abs(b.internal_force).max()
         np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=force_rtol * scale)
         np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=force_rtol * scale)

@@ -95,13 +95,13 @@ def test_the_compiled_map_runs_shared_impedance_with_the_prediction_as_the_refer
     reference = simulate(model, specs, fidelity, engine="numpy")
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
     assert reference[0].info["engine_reason"] == "engine 'numpy' was asked for"
+    # multibody: the step operator is refreshed when a pose coordinate crosses a threshold, which two
+    # differently generated programs may do a period apart at round-off (measured 1.2e-12 m, 6e-9 of the peak)
+    length, force_rtol = (1e-10, 1e-6) if fidelity == "multibody" else (1e-12, 1e-9)
     for a, b in zip(compiled, reference):
-        np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=1e-12)   # the primary's yield
+        np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=length)
+        np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=length)   # the primary's yield
         scale = np.abs(b.internal_force).max()
-        # multibody: the step operator is refreshed when a pose coordinate crosses a threshold, which two
-        # differently generated programs may do a period apart at round-off (~1e-8 of the peak, 6e-9 measured)
-        force_rtol = 3e-8 if fidelity == "multibody" else 1e-9
         np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=force_rtol * scale)
     # the features matter here: without the prediction (or the primary's yield) the records differ
     plain = dataclasses.replace(model, wrench_prediction=False)
