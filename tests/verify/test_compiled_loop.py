@@ -22,15 +22,17 @@ def model(design, controller):
     return loop_model(build_cell(design), controller)
 
 
-_OPERATOR_ROUND_OFF = {"multibody": {"pose_atol": 1e-10, "length_atol": 1e-10, "force_rtol": 1e-6}}
+_OPERATOR_ROUND_OFF = {"multibody": {"pose_atol": 1e-10, "length_atol": 1e-10, "force_rtol": 1e-6,
+                                     "leg_force_rtol": 1e-6}}
 """Multibody: the step operator (models.pose_dynamics.AssemblyStepper) is refreshed when a pose coordinate
 crosses a threshold, which two differently generated programs may do a period apart at round-off; the
 period between is stepped with an operator 5e-4 older in one engine than in the other. Over 4 s the
-records then differ by up to ~3e-12 m and ~1.3e-7 of the force peak (measured), not round-off. A feature
+records then differ by up to ~3e-12 m, ~1.3e-7 of the internal-force peak and ~1.5e-8 of the servo
+forces' (measured), not round-off. A feature
 one engine drops (a fault, the prediction) moves them by far more (the last assertions here)."""
 
 
-def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10, length_atol=1e-12):
+def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10, length_atol=1e-12, leg_force_rtol=1e-9):
     for a, b in zip(compiled, reference):
         assert a.label == b.label
         np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=pose_atol)
@@ -41,10 +43,11 @@ def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10, length_atol=1e
         np.testing.assert_allclose(a.internal_force, b.internal_force, rtol=0, atol=force_rtol * scale)
         np.testing.assert_allclose(a.bushing_wrench, b.bushing_wrench, rtol=0, atol=force_rtol * scale)
         # the servo forces are k (motor - leg) with k = 1e10 N/m: a 1e-16 m round-off of the leg is 1e-6 N
-        np.testing.assert_allclose(a.leg_force, b.leg_force, rtol=0, atol=1e-8 + 1e-9 * np.abs(b.leg_force).max())
+        np.testing.assert_allclose(a.leg_force, b.leg_force, rtol=0,
+                                   atol=1e-8 + leg_force_rtol * np.abs(b.leg_force).max())
         for key in ("stroke_events", "end_stops", "faults_detected", "protective_stop"):
             assert a.info[key] == b.info[key], key
-        assert a.info["internal_force_peak_N"] == pytest.approx(b.info["internal_force_peak_N"], rel=1e-10)
+        assert a.info["internal_force_peak_N"] == pytest.approx(b.info["internal_force_peak_N"], rel=force_rtol)
 
 
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
