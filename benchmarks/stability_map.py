@@ -92,7 +92,7 @@ def main() -> None:
         "",
         f"Certificates: nominal multibody certificate at home and the three target poses per load "
         f"({smap.poses_per_point} poses), all {len(smap.points)} points in {t_map:.1f} s. Time domain: the "
-        "load's extensive condition, 4 s, with admittance (seed 0), trapezoidal multibody steps (4 per period).",
+        "load's extensive condition, 4 s, with admittance (seed 0), exponential multibody steps (4 per period).",
         "",
         *rows,
         "",

@@ -17,9 +17,9 @@ the record and for the clearance model. Many runs advance together: every array 
 axis and each FK call solves all platforms of all runs at once. ``multibody``: both platforms with
 their legs' bodies, the welded workpiece, the bushing and the servos as force sources, in pose
 coordinates (:mod:`verify.reduced_plant`, docs/readings.md §24); ``multibody-pinocchio``: the same
-assembly as a Pinocchio tree (models.dynamics.DualAssembly), the reference it is tested against. Both
-are integrated by linearly implicit trapezoidal steps (the servo screws and the bushing are the stiff
-parts; docs/readings.md §19). With screws softer than the design's, the cantilevered workpiece rocks on the primary's
+assembly as a Pinocchio tree (models.dynamics.DualAssembly), the reference it is tested against. The
+first is integrated by exponential steps of its stiff linear part (the servo screws and the bushing;
+docs/readings.md §35), the second by linearly implicit trapezoidal steps (§19). With screws softer than the design's, the cantilevered workpiece rocks on the primary's
 screws and the closed loop diverges; ``hexalign certify`` (the multibody certificate) tells where.
 
 Safety and faults (docs/readings.md §3, §21, §22): with ``stroke_overrun = "end-stop"`` every command
