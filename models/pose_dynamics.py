@@ -36,7 +36,8 @@ from .dynamics import STANDARD_GRAVITY, Masses
 from .geometry import StewartGeometry, WorkpieceGeometry
 from .symbolic_kinematics import euler_rate, rotation, rotation_vector
 
-__all__ = ["PlatformInverseDynamics", "AssemblyStepper", "LEG_RADIUS", "PLATFORM_THICKNESS"]
+__all__ = ["PlatformInverseDynamics", "AssemblyStepper", "OPERATOR_SIZE", "REFRESH_TOLERANCE", "LEG_RADIUS",
+           "PLATFORM_THICKNESS"]
 
 LEG_RADIUS = 0.02
 """Radius (m) of the cylinder and rod bodies (as in :func:`models.dynamics._rod_inertia`)."""
@@ -180,49 +181,69 @@ class PlatformInverseDynamics:
         return self._id(*args)[0]
 
 
+OPERATOR_SIZE = 1 + 12 + 24 * 12 + 24 * 12 + 24 * 24 + 24 * 12
+"""Length of the stored step operator of :class:`AssemblyStepper` per run: a valid flag, the pose
+it was computed at (12) and the step's matrices P_q (24x12), P_v M^-1 (24x12), Q (24x24) and
+R (24x12), column-major."""
+
+REFRESH_TOLERANCE = 5e-4
+"""How far (m, rad; largest coordinate of the 12 poses) the poses may move from where the step
+operator was computed before it is computed again (docs/readings.md §35)."""
+
+
 class AssemblyStepper:
     """Both platforms, the welded workpiece, the bushing and the servos in pose coordinates:
     12 coordinates ``q = (q1, q2)`` (each platform's {P} in its {B}), compiled and batched over runs.
 
-    One step is the scheme of :func:`models.dynamics.implicit_step` on the reduced equations: with
-    ``F(q, v, a) = M(q) a + (inertial and gravity terms) - Q(q, v)`` and a0 its root,
+    One step of length h is an exponential integrator (exponential Euler with a stored Jacobian):
+    with y = (q, v), the motor sides m and the servo command u held,
 
-        (M + h theta F_v + (h theta)^2 F_q) dv = h M a0 - h^2 theta F_q v + h theta Q_m dm,
-        v+ = v + dv,  q+ = q + h (v + theta dv),
+        y' = f(y, m),  f = (v, a0),  a0 the root of  M(q) a + c(q, v) = Q(q, v, m)  (c: inertial, gravity),
+        y+ = y + P f(y, m) + Q m + R u  =  y + P_q v + (P_v M^-1)(Q - c) + Q m + R u,
 
-    ``dm`` the motor sides' change over the step (the servo force of the step's end). F_q and F_v
-    are the stiff parts, exact at the step's start: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l``
-    and the bushing ``J_t^T K J_delta``, ``J_t^T D J_t`` (J_t the relative twist's Jacobian). The
-    rest of the Jacobian (inertia, Coriolis, gravity, the leg forces' geometric stiffness) is slow
-    next to 1/h and left explicit: a W-method, whose error from the left-out part is
-    ``h^2/2 (J - W) f`` per step. Theta = 1/2 keeps the stiff modes' true growth rate
-    (docs/readings.md §19).
+    where, for the linear part L = [[0, I], [-M^-1 F_q, -M^-1 F_v]] (F_q, F_v the stiff parts of the
+    equations' Jacobian: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l`` and the bushing
+    ``J_t^T K J_delta``, ``J_t^T D J_t``) and the motor sides' exact dynamics G(s) (``A_m``, ``B_m``),
+    the blocks of ``exp(h [[L, L_m, 0], [0, A_m, B_m], [0, 0, 0]])`` (E_yy, E_ym, E_yu) give
+    ``P = L^-1 (E_yy - I) = h phi1(h L)``, ``Q = E_ym - P L_m`` and ``R = E_yu``. The step is exact
+    for the linearisation about the point where L was taken (every mode, whatever its frequency),
+    holds every equilibrium exactly (f = 0 there), and the rest of the Jacobian (inertia, Coriolis,
+    gravity, the leg forces' geometric stiffness; slow next to 1/h) is explicit. The operator
+    (P, Q, R; :data:`OPERATOR_SIZE` numbers a run; e^(hL) by Padé, the motor coupling by a Sylvester
+    equation) is computed inside the generated step when the
+    poses have moved by more than ``refresh_tolerance`` from where it was last computed (or it was
+    never computed: a zero operator state), and carried as state, with M^-1 of the same pose (so the
+    step itself needs no mass matrix; docs/readings.md §35). A drive that
+    is jammed or held on an end stop in a step has its motor side frozen over that step.
 
     State layout per run: ``x`` (24,) = (q1, q2, v1, v2); motor sides (24,) = 12 legs x
     (position, rate), primary legs first; the servo's load feedforward (12,), N; the workpiece
-    mass (1,), kg.
+    mass (1,), kg; the operator (:data:`OPERATOR_SIZE`,).
 
     ``geometry`` is the primary's, ``secondary_geometry`` the secondary's (default: the primary's).
     """
 
     def __init__(self, geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, actuator: Any,
                  bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float, substeps: int,
-                 theta: float = 0.5, gravity: float = STANDARD_GRAVITY, backend: str | None = None,
-                 secondary_geometry: StewartGeometry | None = None) -> None:
+                 refresh_tolerance: float = REFRESH_TOLERANCE, gravity: float = STANDARD_GRAVITY,
+                 backend: str | None = None, secondary_geometry: StewartGeometry | None = None) -> None:
         from .actuator import cylinder_physical_discrete  # noqa: PLC0415
 
         stiff, damp = float(actuator.servo_stiffness), float(actuator.servo_damping)
         step = period / substeps
         cylinder = cylinder_physical_discrete(actuator, step)
         motor_a, motor_b = np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float)[:, 0]
+        continuous = (np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]]),
+                      np.array([0.0, actuator.b0 / actuator.a0]))
         second = geometry if secondary_geometry is None else secondary_geometry
-        key = fingerprint("asm", geometry, second, workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
-                          np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta, gravity, backend)
+        key = fingerprint("asm-exp", geometry, second, workpiece, masses, stiff, damp,
+                          np.asarray(bushing_stiffness, float), np.asarray(bushing_damping, float), step, substeps,
+                          motor_a, motor_b, continuous, refresh_tolerance, gravity, backend)
         if key not in _CACHE:
             _CACHE[key] = self._build((geometry, second), workpiece, masses, stiff, damp, np.asarray(bushing_stiffness, float),
-                                      np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, theta,
-                                      gravity, backend)
-        self._period, self._outputs = _CACHE[key]
+                                      np.asarray(bushing_damping, float), step, substeps, motor_a, motor_b, continuous,
+                                      refresh_tolerance, gravity, backend)
+        self._period, self._outputs, self._rate = _CACHE[key]
         self.substeps = substeps
 
     @property
@@ -231,9 +252,17 @@ class AssemblyStepper:
         (the compiled loop of verify.compiled_loop): the arguments of :meth:`advance` and :meth:`outputs`."""
         return self._period.fn, self._outputs.fn
 
+    @property
+    def rate(self) -> ca.Function:
+        """The continuous equations the step integrates (CasADi, not compiled): (x (24), motor sides
+        (24), feedforward (12), load (1)) -> x' (24) = (v, a0); for a fine-step reference integration."""
+        return self._rate
+
     @staticmethod
-    def _build(geometries, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, theta, gravity,
-               backend):
+    def _build(geometries, workpiece, masses, stiff, damp, k_b, d_b, h, substeps, motor_a, motor_b, continuous,
+               tolerance, gravity, backend):
+        from .matrix_exponential import expm_mx, squarings_for  # noqa: PLC0415
+
         x = ca.SX.sym("x", 24)
         motor, command, free = ca.SX.sym("m", 24), ca.SX.sym("u", 12), ca.SX.sym("free", 12)
         low, high = ca.SX.sym("low"), ca.SX.sym("high")
@@ -278,40 +307,106 @@ class AssemblyStepper:
         rate = ca.mtimes(leg_jacobian, v)
         servo = stiff * (motor[0::2] - ext) + damp * (motor[1::2] - rate) + feedforward
         applied = q_bushing + ca.mtimes(leg_jacobian.T, servo)
-        # W: the stiff parts of dF/dq and dF/dv (servo screws and bushing), exact at the step's start
+        mass_matrix = _mass_matrix(bodies, q, v)
+        derivative = ca.vertcat(v, ca.solve(mass_matrix, applied - bias))          # f(y, m) = (v, a0)
+        # the stiff linear part: the servo screws and the bushing, and the screws' pull of the motor sides
         servo_metric = ca.mtimes(leg_jacobian.T, leg_jacobian)
         twist_jacobian = ca.jacobian(twist, v)
         f_q = stiff * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(k_b)), ca.jacobian(delta, q)))
         f_v = damp * servo_metric + ca.mtimes(twist_jacobian.T, ca.mtimes(ca.diag(ca.DM(d_b)), twist_jacobian))
-        dmotor = motor_next - motor
-        rhs = (h * (applied - bias) - h**2 * theta * ca.mtimes(f_q, v)
-               + h * theta * ca.mtimes(leg_jacobian.T, stiff * dmotor[0::2] + damp * dmotor[1::2]))
-        lhs = _mass_matrix(bodies, q, v) + h * theta * f_v + (h * theta) ** 2 * f_q
-        dv = ca.solve(lhs, rhs)
-        x_next = ca.vertcat(q + h * (v + theta * dv), v + dv)
-        step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load],
+        # M and [F_q, F_v, J_l^T] as expressions; M^-1 of them by a numeric solve (MX) in the refresh:
+        # a symbolic 12 x 12 solve of 36 columns would be most of the generated code
+        pieces = ca.Function("hx_assembly_stiff_part", [x, load], [mass_matrix, ca.horzcat(f_q, f_v, leg_jacobian.T)],
+                             {"cse": True})
+
+        def parts(state, mass):
+            """[L, L_f] (24, 36) and M^-1 (12, 12) at ``state``."""
+            matrix, columns = pieces(state, mass)
+            columns = ca.horzcat(columns, ca.DM.eye(12))
+            solved = ca.solve(matrix, columns, "qr") if isinstance(matrix, ca.MX) else ca.solve(matrix, columns)
+            return ca.vertcat(ca.horzcat(ca.DM.zeros(12, 12), ca.DM.eye(12), ca.DM.zeros(12, 12)),
+                              ca.horzcat(-solved[:, :24], solved[:, 24:36])), solved[:, 36:]
+        # the step: P f = P_q v + (P_v M^-1)(Q - c) with M from where the operator was taken (it moves with
+        # the poses as slowly as the stiff part does), so the step itself needs no mass matrix
+        pq_sym, pr_sym = ca.SX.sym("Pq", 24, 12), ca.SX.sym("Pr", 24, 12)
+        q_sym, r_sym = ca.SX.sym("Q", 24, 24), ca.SX.sym("R", 24, 12)
+        moving = free * (1 - held)                      # jammed or stopped drives: motor side frozen this step
+        pair = ca.reshape(ca.horzcat(moving, moving).T, 24, 1)
+        x_next = (x + ca.mtimes(pq_sym, v) + ca.mtimes(pr_sym, applied - bias) + ca.mtimes(q_sym, pair * motor)
+                  + ca.mtimes(r_sym, moving * command))
+        step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load,
+                                                   pq_sym, pr_sym, q_sym, r_sym],
                            [x_next, motor_next, held], {"cse": True})
         workpiece_pose = ca.vertcat(centre, q1[3:])
         outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
                               [ext, rate, wrench, workpiece_pose, servo], {"cse": True})
-        # one control period: the substeps as calls of one generated step (MX), the signals between
+        # the operator, the blocks of exp(h [[L, C, 0], [0, A, B], [0, 0, 0]]) (C = L_f times the screws):
+        # E_yy = exp(h L) by Pade (24 x 24), the coupling X = [X_m, X_u] from F e^F = e^F F, which for
+        # F = [[L, G], [0, N]] reads L X - X N = e^L G - G e^N (a Sylvester equation; L and N share no
+        # eigenvalue): e^N = [[e^(hA), B_d], [0, I]] is the motor sides' own ZOH (motor_a, motor_b), so
+        #   hL X_m - X_m hA = E_yy hC - hC e^(hA)   (48 x 48: A is the same 2 x 2 block on every leg),
+        #   X_u = (hL)^-1 (X_m hB - hC B_d).
+        # All of it balanced (rates scaled by the highest natural frequency c), the squarings fixed here
+        # from the lightest assembly at home (no workpiece: its highest frequencies) with one to spare.
+        a_m, b_m = continuous
+        screw = np.zeros((12, 24))
+        screw[np.arange(12), 2 * np.arange(12)], screw[np.arange(12), 2 * np.arange(12) + 1] = stiff, damp
+        home = np.concatenate([geometries[0].home_pose, geometries[1].home_pose, np.zeros(12)])
+        lin0 = np.array(parts(ca.DM(home), ca.DM(0.0))[0])
+        speed = float(np.sqrt(np.abs(np.linalg.eigvals(-lin0[12:, :12])).max()))
+        d_y, d_leg = np.concatenate([np.ones(12), np.full(12, 1 / speed)]), np.array([1.0, 1 / speed])
+        d_m = np.tile(d_leg, 12)
+        yy, ym = np.outer(d_y, 1 / d_y), np.outer(d_y, 1 / d_m)
+        squarings = squarings_for(np.abs(h * lin0[:, :24] * yy).sum(axis=0).max())
+        a_leg = h * a_m * np.outer(d_leg, 1 / d_leg)                       # balanced h A, one leg
+        motor_exp = np.kron(np.eye(12), motor_a * np.outer(d_leg, 1 / d_leg))
+        b_h, b_d = np.kron(np.eye(12), (h * b_m * d_leg)[:, None]), np.kron(np.eye(12), (motor_b * d_leg)[:, None])
+        interleave = np.zeros((24, 24))
+        interleave[np.arange(12), 2 * np.arange(12)], interleave[12 + np.arange(12), 2 * np.arange(12) + 1] = 1.0, 1.0
+        xm, loadm = ca.MX.sym("x", 24), ca.MX.sym("load", 1)
+        lin, inverse_mass = parts(xm, loadm)
+        coupling = ca.mtimes(lin[:, 24:], ca.DM(screw))                       # C (24, 24), unbalanced
+        l_b, c_b = h * lin[:, :24] * ca.DM(yy), h * coupling * ca.DM(ym)
+        e_yy = expm_mx(l_b, squarings)
+        eye = ca.DM.eye(24)
+        rhs = ca.mtimes(e_yy, c_b) - ca.mtimes(c_b, ca.DM(motor_exp))
+        sylvester = ca.vertcat(ca.horzcat(l_b - a_leg[0, 0] * eye, -a_leg[1, 0] * eye),
+                               ca.horzcat(-a_leg[0, 1] * eye, l_b - a_leg[1, 1] * eye))
+        z = ca.solve(sylvester, ca.vertcat(rhs[:, 0::2], rhs[:, 1::2]), "qr")
+        x_m = ca.mtimes(ca.horzcat(z[:24, :], z[24:, :]), ca.DM(interleave))
+        solved = ca.solve(l_b, ca.horzcat(e_yy - eye, ca.mtimes(x_m, ca.DM(b_h)) - ca.mtimes(c_b, ca.DM(b_d))), "qr")
+        p_op = h * solved[:, :24] * ca.DM(np.outer(1 / d_y, d_y))          # P = L^-1 (e^(hL) - I), unbalanced
+        q_op = x_m * ca.DM(np.outer(1 / d_y, d_m)) - ca.mtimes(p_op, coupling)
+        r_op = solved[:, 24:] * ca.DM(np.outer(1 / d_y, np.ones(12)))
+        operator = ca.vertcat(ca.DM.ones(1), xm[:12], ca.vec(p_op[:, :12]), ca.vec(ca.mtimes(p_op[:, 12:], inverse_mass)),
+                              ca.vec(q_op), ca.vec(r_op))
+        refresh = ca.Function("hx_assembly_operator", [xm, loadm], [operator])
+        # one control period: the operator refreshed if the poses moved, the substeps as calls of one step
         inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
-                                                ("high", 1), ("ff", 12), ("load", 1))]
-        state, drive, _, _, _, _, ff, mass = inputs
+                                                ("high", 1), ("ff", 12), ("load", 1), ("op", OPERATOR_SIZE))]
+        state, drive, _, _, _, _, ff, mass, op = inputs
+        stale = ca.logic_or(op[0] < 0.5, ca.mmax(ca.fabs(state[:12] - op[1:13])) > tolerance)
+        op = ca.if_else(stale, refresh(state, mass), op, True)
+        at = 13
+        pq_mat, pr_mat = ca.reshape(op[at:at + 288], 24, 12), ca.reshape(op[at + 288:at + 576], 24, 12)
+        q_mat = ca.reshape(op[at + 576:at + 1152], 24, 24)
+        r_mat = ca.reshape(op[at + 1152:], 24, 12)
         held_any, interior = ca.MX.zeros(12), []
         for j in range(substeps):
-            state, drive, held_j = step(state, drive, *inputs[2:])
+            state, drive, held_j = step(state, drive, *inputs[2:8], pq_mat, pr_mat, q_mat, r_mat)
             held_any = ca.fmax(held_any, held_j)
             if j < substeps - 1:
                 e, r, w, _, f = outputs(state, drive, ff, mass)
                 interior.append(ca.vertcat(w, f, e, r))
         end = outputs(state, drive, ff, mass)
         period = ca.Function("hx_assembly_period", inputs,
-                             [state, drive, held_any, ca.vertcat(*interior) if interior else ca.MX.zeros(1), *end])
-        return BatchedFunction.build([period, outputs], backend)
+                             [state, drive, held_any, ca.vertcat(*interior) if interior else ca.MX.zeros(1), *end, op])
+        rate_fn = ca.Function("hx_assembly_rate", [x, motor, feedforward, load], [derivative])
+        return (*BatchedFunction.build([period, outputs], backend), rate_fn)
 
     def advance(self, x: np.ndarray, motor: np.ndarray, command: np.ndarray, free: np.ndarray, low: np.ndarray,
-                high: np.ndarray, feedforward: np.ndarray, load: np.ndarray) -> tuple[np.ndarray, ...]:
+                high: np.ndarray, feedforward: np.ndarray, load: np.ndarray,
+                operator: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """One control period for R runs (one compiled call).
 
         Parameters
@@ -325,6 +420,8 @@ class AssemblyStepper:
             End stops of the motor sides, m (-inf, inf: none).
         feedforward : ndarray (R, 12)
         load : ndarray (R, 1)
+        operator : ndarray (R, OPERATOR_SIZE), optional
+            The step operator the last call returned (default: none yet, computed here).
 
         Returns
         -------
@@ -337,8 +434,12 @@ class AssemblyStepper:
             and rates (12 each).
         ext, rate, wrench, workpiece_pose, servo : ndarray
             :meth:`outputs` at the period's end.
+        operator : ndarray (R, OPERATOR_SIZE)
+            The step operator this period used: pass it to the next call.
         """
-        return self._period(x, motor, command, free, low, high, feedforward, load)
+        if operator is None:
+            operator = np.zeros((np.atleast_2d(x).shape[0], OPERATOR_SIZE))
+        return self._period(x, motor, command, free, low, high, feedforward, load, operator)
 
     def outputs(self, x: np.ndarray, motor: np.ndarray, feedforward: np.ndarray,
                 load: np.ndarray) -> tuple[np.ndarray, ...]:
