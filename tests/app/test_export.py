@@ -81,10 +81,18 @@ def test_fmpy_validates_both_fmus(exported):
         assert validate_fmu(str(out / name)) == [], name
 
 
+# Two programs of the same blocks agree on the multibody plant to these fractions of each signal's range
+# (the controller in the FMU solves the secondary's pose from its legs; the simulation reads the plant's):
+# 3e-11 with the trapezoidal step, and since the exponential step (issue 34, docs/readings.md §35) lengths
+# and poses to 2.3e-9 and the wrench to 1.2e-7 of range (measured, conditions 6 and 3, seeds 0 and 1), as
+# the engines agree with each other (tests/verify/test_compiled_loop.py).
+LENGTH_POSE_FRACTION, FORCE_FRACTION = 1e-8, 1e-6
+
+
 def test_the_connected_fmus_are_simulate_on_the_multibody_plant(design, runs):
-    """Leg lengths, wrench and both poses within 1e-9 of each signal's range at every sample, two
-    conditions and two seeds, against hexalign simulate (whose records are another engine's run of the
-    same blocks, and whose secondary pose is the plant's, not forward kinematics of its legs)."""
+    """Leg lengths, wrench and both poses within a small fraction of each signal's range at every sample,
+    two conditions and two seeds, against hexalign simulate (whose records are another engine's run of the
+    same blocks)."""
     for (cond, seed), co in runs.items():
         sim = hexalign.simulate(design, cond, fidelity="multibody", seed=seed)
         rows = sim.traces.columns["run"] == f"c{cond}/adm/s{seed}"
@@ -92,9 +100,10 @@ def test_the_connected_fmus_are_simulate_on_the_multibody_plant(design, runs):
             for j, name in enumerate(names):
                 want = sim.traces.columns[name][rows]
                 span = max(np.ptp(want), 1e-12 * max(np.abs(want).max(), 1.0))
-                assert np.max(np.abs(got[:, j] - want)) <= 1e-9 * span, (cond, seed, name)
+                fraction = FORCE_FRACTION if name.startswith("bushing_") else LENGTH_POSE_FRACTION
+                assert np.max(np.abs(got[:, j] - want)) <= fraction * span, (cond, seed, name)
         f_in = sim.records[0].internal_force
-        assert np.max(np.abs(co.internal_force - f_in)) <= 1e-9 * np.ptp(f_in, axis=0).max()
+        assert np.max(np.abs(co.internal_force - f_in)) <= FORCE_FRACTION * np.ptp(f_in, axis=0).max()
         assert not co.fault_detected.any() and not co.protective_stop.any()
 
 
@@ -209,5 +218,5 @@ def test_the_cosimulation_example_runs_as_a_user_runs_it(tmp_path, exported):
                           timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     worst = [float(w.split()[1]) for w in done.stdout.splitlines()[0].split(": ", 1)[1].split(", ")]
-    assert len(worst) == 6 and max(worst) <= 1e-9
+    assert len(worst) == 6 and max(worst) <= FORCE_FRACTION
     assert (tmp_path / "fin.png").stat().st_size > 10_000 and not list(tmp_path.glob("*.part.png"))
