@@ -319,11 +319,18 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
     records, redo = [None] * nr, []
+    # the reference loop trips on the reading predicted over the channel's delay (docs/readings.md §38), which
+    # the chain does not model: a guarded run with a delayed channel whose true force passes the limit is redone
+    delay = np.array([(model.leg_sensor if run.force_source == "legs" else model.bushing_sensor).delay_samples
+                      for run in runs])
+    watched_delayed = (np.array([run.admittance for run in runs]) & (delay > 0)
+                       & (model.internal_force_limit is not None))
     injected = [fault_entry(f) for f in model.faults]
     for r, run in enumerate(runs):
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
               and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
-              and not np.any(out["trip"][r] > 0.5))
+              and not np.any(out["trip"][r] > 0.5)
+              and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit)))
         if not ok:
             redo.append(r)
             continue

@@ -55,6 +55,7 @@ from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jamm
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
+from .follow import FollowPrimary
 from ..models.batched import CompilerUnavailable
 from .fidelities import PLANTS
 from .plants import LoopError, MultibodyPlant, Plant, RigidDrivePlant, relative_pose
@@ -77,6 +78,19 @@ def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t
         if policy == "stop":
             raise LoopError(message)
         events[r].append(message)
+
+
+def _followed(follow: FollowPrimary, which: np.ndarray, cmd: np.ndarray, ext: np.ndarray, f_sync: np.ndarray,
+              secondary: StewartGeometry, t: float, labels: list[str]) -> np.ndarray:
+    """The commands (R, 12), m, with the secondary's of the runs ``which`` (R,) bool replaced by the legs
+    that follow the primary's measured extensions ``ext[:, :6]`` (:class:`verify.follow.FollowPrimary`)."""
+    runs = np.flatnonzero(which)
+    if runs.size == 0:
+        return cmd
+    cmd = cmd.copy()
+    target = follow.secondary_pose(runs, ext[runs, :6], f_sync[runs], t, labels)
+    cmd[runs, 6:] = inverse_kinematics(secondary, target) - secondary.home_lengths
+    return cmd
 
 
 def _follow_drift(model: LoopModel, runs: list[RunSpec], step: int, admittance: AdmittanceBank,
@@ -324,11 +338,15 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     # the protective stop guards the cell as operated, with admittance (the runs without are the
     # paper's reference of what the asynchrony alone would do)
     clock = PathClock(nr, model.period, model.internal_force_limit, model.protective_stop_time, use_adm)
+    # after a trip the secondary follows the primary's measured pose (docs/readings.md §38); the trip
+    # judges the reading predicted over its channel's delay (what was commanded since it was taken)
+    follow = FollowPrimary(g, wp, model.bushing_stiffness, plans["p1"])
+    stop_prediction = _WrenchPrediction(model.bushing_stiffness, delays, n) if np.any(delays > 0) else None
     peak = np.zeros(nr)
     for k in range(n):
         t = time[k]
         _follow_drift(model, runs, k, admittance, factors_now, primary)
-        q_c = np.where(use_adm[:, None], xa[:, :6], 0.0)
+        q_c = np.where((use_adm & ~clock.stopping)[:, None], xa[:, :6], 0.0)   # dropped once stopping
         if np.any(clock.stopping):    # the plans at each run's path time (k itself while none stops)
             l1_now, p2_now, sync_now, p1_now = (at_path_time(a, clock.tau) for a in (l1_cmd, p2_cmd_plan, f_sync,
                                                                                        p1_plan))
@@ -342,6 +360,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         cmd = np.concatenate([l1_now, l2_cmd], axis=1)                         # (R, 12)
         actual, rate = plant.legs()
         ext = actual + leg_step[k]                                             # measured extensions
+        cmd = _followed(follow, clock.stopping, cmd, ext, sync_now, g2, t, labels)
         if end_stops is not None:       # the drives' software limit; the plant has the hard stops
             cmd = end_stops.limit(t, cmd)
         else:
@@ -374,10 +393,17 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
                 raise LoopError(f"run '{labels[r]}' at t = {t:.3f} s: {exc}") from exc
             drive[r] = est.bushing_wrench - sync_now[r]
             rec_est[k, r], rec_res[k, r] = drive[r], est.resultant
-        clock.judge(k, drive, valid)                                           # trips the protective stop
         t2 = bushing_map(p2)
+        z_now = np.einsum("rij,rj->ri", t2, q_c) - (yield_w if primary is not None else 0.0)
+        was_stopping = clock.stopping.copy()
+        clock.judge(k, drive if stop_prediction is None else stop_prediction.correct(k, drive, z_now), valid)
+        if np.any(clock.stopping & ~was_stopping):      # the runs tripped now follow from this sample on
+            cmd = _followed(follow, clock.stopping & ~was_stopping, cmd, ext, sync_now, g2, t, labels)
+            if end_stops is not None:
+                cmd = end_stops.limit(t, cmd)
+            else:
+                _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
         if prediction is not None:
-            z_now = np.einsum("rij,rj->ri", t2, q_c) - (yield_w if primary is not None else 0.0)
             drive = prediction.correct(k, drive, z_now)
         gen_force = np.einsum("rji,rj->ri", t2, drive)
         # controllers, then the plant over one period, then the admittance with this sample's wrench

@@ -62,7 +62,7 @@ class PathClock:
             self.stops[r] = {"tripped_at_s": k * self.period, "reason":
                              f"internal force |F_in| {magnitude[r]:.4g} N above the limit {self.limit:.4g} N",
                              "path_time_s": float(self.tau[r] * self.period), "at_rest_at_s": None,
-                             "reaction": "both platforms stopped on their paths"}
+                             "reaction": "the primary stopped on its path, the secondary following its measured pose"}
         self.stopping |= trip
 
     def advance(self, k: int) -> None:
