@@ -35,12 +35,15 @@ def _fault_rows(design, model, specs) -> list[str]:
     cases += [(f"leg_jam secondary {leg}", "rigid-drive", (LegJam(1.5, "secondary", leg),), limit) for leg in range(1, 7)]
     cases += [("leg_jam secondary 3", "multibody", (LegJam(1.5, "secondary", 3),), limit),
               ("leg_jam secondary 3, no protective stop", "rigid-drive", (LegJam(1.5, "secondary", 3),), None),
-              ("leg_jam primary 3", "rigid-drive", (LegJam(1.5, "primary", 3),), limit)]
+              ("leg_jam primary 3", "rigid-drive", (LegJam(1.5, "primary", 3),), limit),
+              ("leg_jam primary 3", "multibody", (LegJam(1.5, "primary", 3),), limit)]
+    delayed = {"bushing_sensor": dataclasses.replace(model.bushing_sensor, delay_samples=30), "wrench_prediction": False}
+    cases += [("none; bushing delay 30 samples, no prediction (unstable by itself)", "rigid-drive", (), limit, delayed)]
     rows = ["| fault at 1.5 s | plant | detected | protective stop (trip -> rest, s) | peak abs(F_in) (N; x limit) | "
             "lowest suppression (%) | final pose error max (mm / deg) | non-finite values |",
             "|---|---|---|---|---|---|---|---|"]
-    for name, fidelity, faults, lim in cases:
-        faulty = dataclasses.replace(model, faults=faults, internal_force_limit=lim)
+    for name, fidelity, faults, lim, *changes in cases:
+        faulty = dataclasses.replace(model, faults=faults, internal_force_limit=lim, **(changes[0] if changes else {}))
         try:
             with_adm, without = simulate(faulty, specs, fidelity)
         except LoopError as exc:
