@@ -25,9 +25,10 @@ screws and the closed loop diverges; ``hexalign certify`` (the multibody certifi
 Safety and faults (docs/readings.md §3, §21, §22): with ``stroke_overrun = "end-stop"`` every command
 is limited to the stroke window and the plants hold a drive that reaches an end on its stop
 (:mod:`verify.endstops`); injected faults of the bushing channel are caught by a monitor that is not
-told (:mod:`verify.faults`); a jammed cylinder is answered by the protective stop, which brings both
-platforms to rest on their paths when the internal force read passes the design's limit
-(:mod:`verify.protective`).
+told (:mod:`verify.faults`); a jammed cylinder is answered by the protective stop, which brings the
+primary to rest on its path when the internal force read (predicted over the channel's delay) passes
+the design's limit, the secondary following the primary's measured pose (:mod:`verify.protective`,
+:mod:`verify.follow`, docs/readings.md §38).
 
 The loop acts on extensions (docs/readings.md §7): G maps commanded to actual extension. The linear
 blocks are those of :mod:`synthesis.compensation`, the ones the certificate wires: the loop

@@ -6,8 +6,9 @@ asynchrony, F_sync) at a path time :class:`PathClock` keeps per run, in samples.
 sample index. When a run's internal-force reading (what the admittance reads, minus F_sync: the
 controller's own knowledge, not the simulation's truth) has a force magnitude above the limit, its
 clock's rate ramps linearly from 1 to 0 over ``stop_time`` s: the commands decelerate along the
-planned path, both platforms together, and hold where it ends (a category-2 stop: drives stay
-powered, the admittance keeps relieving the part). The run goes on to its end at rest.
+planned path and hold where it ends (a category-2 stop: drives stay powered). From the trip on the
+secondary no longer reads its plan: it follows the primary's measured pose (:mod:`verify.follow`,
+docs/readings.md §38). The run goes on to its end at rest.
 """
 
 from __future__ import annotations
