@@ -89,11 +89,12 @@ def test_a_healthy_run_does_not_trip(setting):
 
 
 def test_a_trip_in_a_healthy_loop_is_safe(setting):
-    """A limit below the healthy run's own force (2e4 N; its peak is ~3.4e4 N) trips a loop with nothing wrong:
-    the reaction itself must not squeeze the part, and the platforms come to rest."""
+    """A limit below the healthy run's own force (2e4 N; its peak is ~3.4e4 N) trips a loop with nothing wrong
+    (near 2 s; the run is cut at 2.3 s): the reaction itself must not squeeze the part, and the platforms come
+    to rest."""
     model, spec = setting
     limit = 2.0e4
-    record = simulate(dataclasses.replace(model, internal_force_limit=limit), [spec])[0]
+    record = simulate(dataclasses.replace(model, internal_force_limit=limit), [_cut(spec, 2300)])[0]
     stop = record.info["protective_stop"]
     assert stop is not None and stop["at_rest_at_s"] is not None
     assert _magnitude(record).max() <= 1.5 * limit
