@@ -318,7 +318,7 @@ RUN_ELSEWHERE: dict[str, tuple[str, str, str]] = {
     "campaign": ("tests/app/test_result_schemas.py", "test_simulate_and_campaign_json_describe_a_condition_alike",
                  "main"),
     "regress": ("tests/design/test_regress.py", "test_paper_design_matches_its_baseline", "main"),
-    "sweep": ("tests/app/test_sweep.py", "test_sigkill_mid_sweep_then_the_same_command_resumes", "_cli"),
+    "sweep": ("tests/app/test_sweep.py", "local_sweep", "_cli"),
     "identify": ("tests/app/test_identify.py", "test_identify_recovers_a_machine_20_to_50_percent_off_the_design",
                  "main"),
     "replay": ("tests/app/test_replay.py", "test_replay_reproduces_a_trace_the_project_wrote", "main"),
