@@ -36,6 +36,8 @@ __all__ = ["export", "ExportResult", "ExportError", "WHAT", "FORMATS", "controll
 WHAT = ("controller", "plant")
 FORMATS = ("fmu", "c", "json")
 CONTROLLER_SCHEMA = "hexalign.controller/1"
+_WRENCH_UNITS = tuple(zip(("Fx", "Fy", "Fz", "Mx", "My", "Mz"), ("N", "N", "N", "Nm", "Nm", "Nm")))
+"""The wrench's components and units as the FMUs' variable names carry them."""
 
 
 class ExportError(HexalignError):
@@ -157,7 +159,7 @@ def controller_variables(model: Any, condition: int, seed: int) -> list:
             out.append(Variable(f"{side}_leg_length_mm_{i + 1}", "Real", ref, "input",
                                 f"measured length of the {side}'s leg {i + 1}", float(home[offset + i])))
             ref += 1
-    for axis, unit in zip(("Fx", "Fy", "Fz", "Mx", "My", "Mz"), ("N", "N", "N", "Nm", "Nm", "Nm")):
+    for axis, unit in _WRENCH_UNITS:
         out.append(Variable(f"bushing_{axis}_{unit}", "Real", ref, "input", "bushing wrench read (bushing frame)", 0.0))
         ref += 1
     for side in ("primary", "secondary"):
@@ -165,7 +167,7 @@ def controller_variables(model: Any, condition: int, seed: int) -> list:
             out.append(Variable(f"{side}_leg_command_mm_{i + 1}", "Real", ref, "output",
                                 f"servo command of the {side}'s leg {i + 1} (as a length)"))
             ref += 1
-    for axis, unit in zip(("Fx", "Fy", "Fz", "Mx", "My", "Mz"), ("N", "N", "N", "Nm", "Nm", "Nm")):
+    for axis, unit in _WRENCH_UNITS:
         out.append(Variable(f"internal_force_{axis}_{unit}", "Real", ref, "output", "F_in = F_mea - F_sync"))
         ref += 1
     out += [Variable("fault_detected", "Boolean", 0, "output", "the channel's reading is refused (dropout or frozen)"),
@@ -193,7 +195,7 @@ def plant_variables(condition: int, seed: int) -> list:
         for i in range(6):
             out.append(Variable(f"{side}_leg_length_mm_{i + 1}", "Real", ref, "output", f"length of the {side}'s leg {i + 1}"))
             ref += 1
-    for axis, unit in zip(("Fx", "Fy", "Fz", "Mx", "My", "Mz"), ("N", "N", "N", "Nm", "Nm", "Nm")):
+    for axis, unit in _WRENCH_UNITS:
         out.append(Variable(f"bushing_{axis}_{unit}", "Real", ref, "output", "bushing wrench (bushing frame)"))
         ref += 1
     for side in ("primary", "secondary"):
@@ -390,20 +392,11 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
             made.append(path)
         if "fmu" in formats:
             identifier = f"{prefix}_controller"
-            guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, guid_base + ":controller")) + "}"
-            folder = staging / identifier
-            (folder / "sources").mkdir(parents=True)
-            (folder / "resources").mkdir()
+            folder, guid = _fmu_folder(staging, identifier, guid_base, headers, tables, home)
             for p in src.iterdir():
                 shutil.copy(p, folder / "sources" / p.name)
-            th, tc = csource.tables_source()
-            (folder / "sources" / "hx_tables.h").write_text(th)
-            (folder / "sources" / "hx_tables.c").write_text(tc)
-            for h in headers:
-                shutil.copy(h, folder / "sources" / h.name)
             (folder / "sources" / f"{identifier}_fmi2.c").write_text(csource.controller_fmu_source(
                 identifier, prefix, __version__, text.replace("\n", " | "), guid, model.period, model.shared))
-            _write_tables(folder / "resources" / "hx_tables.bin", tables, home)
             annotation = {**{k: ("" if v is None else v) for k, v in cert.items() if k != "covers"},
                           "certified": str(not marked).lower(),
                           "design_sha256": design.design_sha256, "conditions": " ".join(map(str, conditions)),
@@ -417,20 +410,11 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
     if "plant" in what:
         shown, step, _ = plant_functions(model)
         identifier = f"{prefix}_plant"
-        guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, guid_base + ":plant")) + "}"
-        folder = staging / identifier
-        (folder / "sources").mkdir(parents=True)
-        (folder / "resources").mkdir()
+        folder, guid = _fmu_folder(staging, identifier, guid_base, headers, tables, home)
         csource.generate_function([shown, step], folder / "sources", "hx_plant_map.c")
         sizes = {k: max(csource.work_sizes(shown)[k], csource.work_sizes(step)[k]) for k in ("arg", "res", "iw", "w")}
-        th, tc = csource.tables_source()
-        (folder / "sources" / "hx_tables.h").write_text(th)
-        (folder / "sources" / "hx_tables.c").write_text(tc)
-        for h in headers:
-            shutil.copy(h, folder / "sources" / h.name)
         (folder / "sources" / f"{identifier}_fmi2.c").write_text(csource.plant_fmu_source(
             identifier, design.name, __version__, guid, model.period, sizes, tables.plant_state0.shape[1]))
-        _write_tables(folder / "resources" / "hx_tables.bin", tables, home)
         annotation = {"design_sha256": design.design_sha256, "fidelity": "multibody",
                       "substeps": str(model.substeps), "conditions": " ".join(map(str, conditions))}
         (folder / "modelDescription.xml").write_text(fmu.model_description(
@@ -451,6 +435,25 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
         p.replace(out / p.name)
     return ExportResult(str(out), tuple(p.name for p in made), not marked, cert, built, not_built,
                         tuple(conditions), tuple(seeds), tuple(notes))
+
+
+def _fmu_folder(staging: Path, identifier: str, guid_base: str, headers: list[Path], tables: Any,
+                home: np.ndarray) -> tuple[Path, str]:
+    """The folder of FMU ``identifier`` in ``staging`` with what every exported FMU holds (the FMI 2.0
+    headers and the tables' reader in ``sources/``, the tables in ``resources/``), and its GUID (a
+    UUID of the design, the version, the verdict and the identifier)."""
+    from . import csource  # noqa: PLC0415
+
+    folder = staging / identifier
+    (folder / "sources").mkdir(parents=True)
+    (folder / "resources").mkdir()
+    th, tc = csource.tables_source()
+    (folder / "sources" / "hx_tables.h").write_text(th)
+    (folder / "sources" / "hx_tables.c").write_text(tc)
+    for h in headers:
+        shutil.copy(h, folder / "sources" / h.name)
+    _write_tables(folder / "resources" / "hx_tables.bin", tables, home)
+    return folder, "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"{guid_base}:{identifier}")) + "}"
 
 
 def _build(fmus: list[tuple[Path, str]]) -> tuple[bool, str]:

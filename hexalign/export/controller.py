@@ -25,6 +25,7 @@ from ..plan import build_plan
 from ..verify.blocks import ChannelMonitorBlock, MeasuredPlantBlock, MultibodyPlantBlock, coefficients_of_gains
 from ..verify.campaign import CampaignPlan, run_specs
 from ..verify.compiled_loop import definition, multibody_initial_state
+from ..verify.faults import jammed_drives
 from ..verify.loop import run_plans
 from ..verify.model import LoopModel
 from ..verify.period import loop_map
@@ -171,7 +172,6 @@ def controller_tables(design: Design, model: LoopModel, conditions: list[int], s
                         if model.primary_gains is not None else np.zeros(36) for f in factors])
     n = plan.time.size
     free = np.ones((n, 12))
-    from ..verify.faults import jammed_drives  # noqa: PLC0415
     for k, t in enumerate(plan.time):
         jammed = jammed_drives(model.faults, t)
         if jammed is not None:

@@ -365,6 +365,27 @@ static fmi2Status hx_select(hx_instance *h) {
     return fmi2OK;
 }
 
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    hx_instance *h = (hx_instance *) c;
+    if (hx_select(h) != fmi2OK) return fmi2Error;
+    h->initialised = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    hx_instance *h = (hx_instance *) c;
+    h->initialised = 0; h->k = 0; h->time = 0.0;
+    return fmi2OK;
+}
+
+static fmi2Status hx_check_step(hx_instance *h, fmi2Real h_step) {
+    char why[120];
+    if (fabs(h_step - HX_PERIOD) <= 1e-9 * HX_PERIOD) return fmi2OK;
+    snprintf(why, sizeof(why), "the communication step must be the control period, %.17g s", HX_PERIOD);
+    hx_log(h, fmi2Error, why);
+    return fmi2Error;
+}
+
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
     hx_instance *h = (hx_instance *) c;
     size_t i;
@@ -418,6 +439,7 @@ _CONTROLLER_FMU = Template("""\
 #include "${prefix}_controller.h"
 
 #define HX_GUID "${guid}"
+#define HX_PERIOD ${period_s}
 
 ${instance}
 ${common}
@@ -463,13 +485,6 @@ static fmi2Status hx_evaluate(hx_instance *h) {
     return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    hx_instance *h = (hx_instance *) c;
-    if (hx_select(h) != fmi2OK) return fmi2Error;
-    h->initialised = 1;
-    return fmi2OK;
-}
-
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     hx_instance *h = (hx_instance *) c;
     int i;
@@ -477,12 +492,6 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     for (i = 0; i < 12; ++i) h->reading[i] = h->tables.home_lengths[i] * 1e3;
     h->k = 0;
     h->dirty = 1;
-    return fmi2OK;
-}
-
-fmi2Status fmi2Reset(fmi2Component c) {
-    hx_instance *h = (hx_instance *) c;
-    h->initialised = 0; h->k = 0; h->time = 0.0;
     return fmi2OK;
 }
 
@@ -541,10 +550,7 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h_step, fmi2Boolean no_prior) {
     hx_instance *h = (hx_instance *) c;
     (void) t; (void) no_prior;
-    if (fabs(h_step - ${period_s}) > 1e-9 * ${period_s}) {
-        hx_log(h, fmi2Error, "the communication step must be the control period, ${period_s} s");
-        return fmi2Error;
-    }
+    if (hx_check_step(h, h_step) != fmi2OK) return fmi2Error;
     if (hx_evaluate(h) != fmi2OK) return fmi2Error;
     ${prefix}_commit(&h->controller);
     h->k += 1;
@@ -569,6 +575,7 @@ _PLANT_FMU = Template("""\
 #include "hx_plant_map.h"
 
 #define HX_GUID "${guid}"
+#define HX_PERIOD ${period_s}
 #define HX_DEG (180.0 / 3.14159265358979323846)
 #define HX_PLANT_STATES ${plant_states}
 
@@ -590,13 +597,6 @@ static void hx_show(hx_instance *h) {
     hx_plant_output(h->arg, h->res, h->iw, h->w, 0);
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    hx_instance *h = (hx_instance *) c;
-    if (hx_select(h) != fmi2OK) return fmi2Error;
-    h->initialised = 1;
-    return fmi2OK;
-}
-
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     hx_instance *h = (hx_instance *) c;
     const hx_tables *t = &h->tables;
@@ -606,12 +606,6 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     for (i = 0; i < 12; ++i) h->command[i] = t->home_lengths[i] * 1e3;
     h->k = 0;
     hx_show(h);
-    return fmi2OK;
-}
-
-fmi2Status fmi2Reset(fmi2Component c) {
-    hx_instance *h = (hx_instance *) c;
-    h->initialised = 0; h->k = 0; h->time = 0.0;
     return fmi2OK;
 }
 
@@ -655,10 +649,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h_step, fmi2Boolean 
     long kk = h->k < tb->samples ? h->k : tb->samples - 1;
     int i;
     (void) t; (void) no_prior;
-    if (fabs(h_step - ${period_s}) > 1e-9 * ${period_s}) {
-        hx_log(h, fmi2Error, "the communication step must be the control period, ${period_s} s");
-        return fmi2Error;
-    }
+    if (hx_check_step(h, h_step) != fmi2OK) return fmi2Error;
     for (i = 0; i < 12; ++i) h->u[i] = h->command[i] * 1e-3 - tb->home_lengths[i];
     h->arg[0] = h->x;
     h->arg[1] = h->u;

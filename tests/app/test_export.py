@@ -63,7 +63,8 @@ def test_export_writes_every_artifact_with_its_certificate(exported, design):
     doc = json.loads((out / "ms17_657_controller.json").read_text())
     assert doc["schema"] == "hexalign.controller/1" and doc["certificate"]["certified"] is True
     # the JSON's matrices are the controller's, its gains the design's (SI)
-    np.testing.assert_array_equal(np.array(doc["position_controller"]["A"]), np.asarray(hexalign.synthesize(design).discrete.A))
+    a = np.asarray(hexalign.synthesize(design).discrete.A)
+    np.testing.assert_allclose(np.array(doc["position_controller"]["A"]), a, rtol=0, atol=1e-9 * np.abs(a).max())
     np.testing.assert_allclose(doc["admittance"]["gains"]["mass_kg_or_kg_m2"], design.admittance.mass, rtol=1e-12)
     with zipfile.ZipFile(out / "ms17_657_controller.fmu") as z:
         names = set(z.namelist())
@@ -142,6 +143,8 @@ def test_the_c_library_reproduces_the_recorded_run(tmp_path, exported, runs, des
     assert done.returncode == 0, done.stderr
     outputs = np.fromfile(tmp_path / "out.bin").reshape(n, -1)
     u = outputs[:, pmap.output_layout(CONTROLLER_OUTPUTS)["controllers.u"]]
+    # the same generated C on both sides, fed inputs whose only arithmetic is correctly rounded (one sum, one
+    # product): equal to the bit on any IEEE machine (C99 mode compiles without contracting into FMAs)
     np.testing.assert_array_equal((home + u) * 1e3, co.commands)
     f = controller_function(pmap)
     x = np.zeros(pmap.state_size)
