@@ -181,10 +181,10 @@ class PlatformInverseDynamics:
         return self._id(*args)[0]
 
 
-OPERATOR_SIZE = 1 + 12 + 24 * 12 + 24 * 12 + 24 * 24 + 24 * 12
+OPERATOR_SIZE = 1 + 12 + 24 * 12 + 24 * 12 + 24 * 24
 """Length of the stored step operator of :class:`AssemblyStepper` per run: a valid flag, the pose
-it was computed at (12) and the step's matrices P_q (24x12), P_v M^-1 (24x12), Q (24x24) and
-R (24x12), column-major."""
+it was computed at (12) and the step's matrices P_q (24x12), P_v M^-1 (24x12) and Q (24x24),
+column-major."""
 
 REFRESH_TOLERANCE = 5e-4
 """How far (m, rad; largest coordinate of the 12 poses) the poses may move from where the step
@@ -199,17 +199,20 @@ class AssemblyStepper:
     with y = (q, v), the motor sides m and the servo command u held,
 
         y' = f(y, m),  f = (v, a0),  a0 the root of  M(q) a + c(q, v) = Q(q, v, m)  (c: inertial, gravity),
-        y+ = y + P f(y, m) + Q m + R u  =  y + P_q v + (P_v M^-1)(Q - c) + Q m + R u,
+        y+ = y + P f(y, m) + Q (m - m*(u))  =  y + P_q v + (P_v M^-1)(Q - c) + Q (m - m*(u)),
 
     where, for the linear part L = [[0, I], [-M^-1 F_q, -M^-1 F_v]] (F_q, F_v the stiff parts of the
     equations' Jacobian: the servo screws ``k J_l^T J_l``, ``d J_l^T J_l`` and the bushing
     ``J_t^T K J_delta``, ``J_t^T D J_t``) and the motor sides' exact dynamics G(s) (``A_m``, ``B_m``),
     the blocks of ``exp(h [[L, L_m, 0], [0, A_m, B_m], [0, 0, 0]])`` (E_yy, E_ym, E_yu) give
-    ``P = L^-1 (E_yy - I) = h phi1(h L)``, ``Q = E_ym - P L_m`` and ``R = E_yu``. The step is exact
+    ``P = L^-1 (E_yy - I) = h phi1(h L)`` and ``Q = E_ym - P L_m``; ``m*(u)`` is the motor sides' rest
+    point for the held command (``A_m m* + B_m u = 0``), where ``Q m* + E_yu u = 0`` exactly, so the
+    command's block E_yu is not needed and Q multiplies only the motor sides' offset from rest (not
+    their whole travel, which would scale Q's round-off by the legs' stroke). The step is exact
     for the linearisation about the point where L was taken (every mode, whatever its frequency),
     holds every equilibrium exactly (f = 0 there), and the rest of the Jacobian (inertia, Coriolis,
     gravity, the leg forces' geometric stiffness; slow next to 1/h) is explicit. The operator
-    (P, Q, R; :data:`OPERATOR_SIZE` numbers a run; e^(hL) by Padé, the motor coupling by a Sylvester
+    (P, Q; :data:`OPERATOR_SIZE` numbers a run; e^(hL) by Padé, the motor coupling by a Sylvester
     equation) is computed inside the generated step when the
     poses have moved by more than ``refresh_tolerance`` from where it was last computed (or it was
     never computed: a zero operator state), and carried as state, with M^-1 of the same pose (so the
@@ -328,14 +331,19 @@ class AssemblyStepper:
                               ca.horzcat(-solved[:, :24], solved[:, 24:36])), solved[:, 36:]
         # the step: P f = P_q v + (P_v M^-1)(Q - c) with M from where the operator was taken (it moves with
         # the poses as slowly as the stiff part does), so the step itself needs no mass matrix
+        # The motor sides enter as their offset from the rest point of the held command, m - m*(u) with
+        # A m* + B u = 0: Q m* + R u = 0 exactly (a motor side at rest there moves nothing but through
+        # P f), so R = E_yu is not needed, and Q (|Q| ~ 1e3 per m) no longer multiplies the legs' whole
+        # travel, whose product with Q's round-off cancelled against R u in the old Q m + R u
         pq_sym, pr_sym = ca.SX.sym("Pq", 24, 12), ca.SX.sym("Pr", 24, 12)
-        q_sym, r_sym = ca.SX.sym("Q", 24, 24), ca.SX.sym("R", 24, 12)
+        q_sym = ca.SX.sym("Q", 24, 24)
         moving = free * (1 - held)                      # jammed or stopped drives: motor side frozen this step
         pair = ca.reshape(ca.horzcat(moving, moving).T, 24, 1)
-        x_next = (x + ca.mtimes(pq_sym, v) + ca.mtimes(pr_sym, applied - bias) + ca.mtimes(q_sym, pair * motor)
-                  + ca.mtimes(r_sym, moving * command))
+        rest = -np.linalg.solve(continuous[0], continuous[1])                # m* per unit command (2,)
+        offset = motor - ca.reshape(ca.horzcat(rest[0] * command, rest[1] * command).T, 24, 1)
+        x_next = x + ca.mtimes(pq_sym, v) + ca.mtimes(pr_sym, applied - bias) + ca.mtimes(q_sym, pair * offset)
         step = ca.Function("hx_assembly_substep", [x, motor, command, free, low, high, feedforward, load,
-                                                   pq_sym, pr_sym, q_sym, r_sym],
+                                                   pq_sym, pr_sym, q_sym],
                            [x_next, motor_next, held], {"cse": True})
         workpiece_pose = ca.vertcat(centre, q1[3:])
         outputs = ca.Function("hx_assembly_outputs", [x, motor, feedforward, load],
@@ -345,10 +353,10 @@ class AssemblyStepper:
         # F = [[L, G], [0, N]] reads L X - X N = e^L G - G e^N (a Sylvester equation; L and N share no
         # eigenvalue): e^N = [[e^(hA), B_d], [0, I]] is the motor sides' own ZOH (motor_a, motor_b), so
         #   hL X_m - X_m hA = E_yy hC - hC e^(hA)   (48 x 48: A is the same 2 x 2 block on every leg),
-        #   X_u = (hL)^-1 (X_m hB - hC B_d).
+        # (X_u, the command's column, is not needed: the step takes the motor sides' offset from rest).
         # All of it balanced (rates scaled by the highest natural frequency c), the squarings fixed here
         # from the lightest assembly at home (no workpiece: its highest frequencies) with one to spare.
-        a_m, b_m = continuous
+        a_m = continuous[0]
         screw = np.zeros((12, 24))
         screw[np.arange(12), 2 * np.arange(12)], screw[np.arange(12), 2 * np.arange(12) + 1] = stiff, damp
         home = np.concatenate([geometries[0].home_pose, geometries[1].home_pose, np.zeros(12)])
@@ -360,7 +368,6 @@ class AssemblyStepper:
         squarings = squarings_for(np.abs(h * lin0[:, :24] * yy).sum(axis=0).max())
         a_leg = h * a_m * np.outer(d_leg, 1 / d_leg)                       # balanced h A, one leg
         motor_exp = np.kron(np.eye(12), motor_a * np.outer(d_leg, 1 / d_leg))
-        b_h, b_d = np.kron(np.eye(12), (h * b_m * d_leg)[:, None]), np.kron(np.eye(12), (motor_b * d_leg)[:, None])
         interleave = np.zeros((24, 24))
         interleave[np.arange(12), 2 * np.arange(12)], interleave[12 + np.arange(12), 2 * np.arange(12) + 1] = 1.0, 1.0
         xm, loadm = ca.MX.sym("x", 24), ca.MX.sym("load", 1)
@@ -374,12 +381,11 @@ class AssemblyStepper:
                                ca.horzcat(-a_leg[0, 1] * eye, l_b - a_leg[1, 1] * eye))
         z = ca.solve(sylvester, ca.vertcat(rhs[:, 0::2], rhs[:, 1::2]), "qr")
         x_m = ca.mtimes(ca.horzcat(z[:24, :], z[24:, :]), ca.DM(interleave))
-        solved = ca.solve(l_b, ca.horzcat(e_yy - eye, ca.mtimes(x_m, ca.DM(b_h)) - ca.mtimes(c_b, ca.DM(b_d))), "qr")
-        p_op = h * solved[:, :24] * ca.DM(np.outer(1 / d_y, d_y))          # P = L^-1 (e^(hL) - I), unbalanced
+        solved = ca.solve(l_b, e_yy - eye, "qr")
+        p_op = h * solved * ca.DM(np.outer(1 / d_y, d_y))                  # P = L^-1 (e^(hL) - I), unbalanced
         q_op = x_m * ca.DM(np.outer(1 / d_y, d_m)) - ca.mtimes(p_op, coupling)
-        r_op = solved[:, 24:] * ca.DM(np.outer(1 / d_y, np.ones(12)))
         operator = ca.vertcat(ca.DM.ones(1), xm[:12], ca.vec(p_op[:, :12]), ca.vec(ca.mtimes(p_op[:, 12:], inverse_mass)),
-                              ca.vec(q_op), ca.vec(r_op))
+                              ca.vec(q_op))
         refresh = ca.Function("hx_assembly_operator", [xm, loadm], [operator])
         # one control period: the operator refreshed if the poses moved, the substeps as calls of one step
         inputs = [ca.MX.sym(n, k) for n, k in (("x", 24), ("m", 24), ("u", 12), ("free", 12), ("low", 1),
@@ -389,11 +395,10 @@ class AssemblyStepper:
         op = ca.if_else(stale, refresh(state, mass), op, True)
         at = 13
         pq_mat, pr_mat = ca.reshape(op[at:at + 288], 24, 12), ca.reshape(op[at + 288:at + 576], 24, 12)
-        q_mat = ca.reshape(op[at + 576:at + 1152], 24, 24)
-        r_mat = ca.reshape(op[at + 1152:], 24, 12)
+        q_mat = ca.reshape(op[at + 576:], 24, 24)
         held_any, interior = ca.MX.zeros(12), []
         for j in range(substeps):
-            state, drive, held_j = step(state, drive, *inputs[2:8], pq_mat, pr_mat, q_mat, r_mat)
+            state, drive, held_j = step(state, drive, *inputs[2:8], pq_mat, pr_mat, q_mat)
             held_any = ca.fmax(held_any, held_j)
             if j < substeps - 1:
                 e, r, w, _, f = outputs(state, drive, ff, mass)

@@ -83,11 +83,9 @@ def test_fmpy_validates_both_fmus(exported):
 
 
 # Two programs of the same blocks agree on the multibody plant to these fractions of each signal's range
-# (the controller in the FMU solves the secondary's pose from its legs; the simulation reads the plant's):
-# 3e-11 with the trapezoidal step, and since the exponential step (issue 34, docs/readings.md §35) lengths
-# and poses to 2.3e-9 and the wrench to 1.2e-7 of range (measured, conditions 6 and 3, seeds 0 and 1), as
-# the engines agree with each other (tests/verify/test_compiled_loop.py).
-LENGTH_POSE_FRACTION, FORCE_FRACTION = 1e-8, 1e-6
+# (the controller in the FMU solves the secondary's pose from its legs; the simulation reads the plant's),
+# as the engines agree with each other (tests/verify/test_compiled_loop.py). The issue's bar is 1e-9.
+LENGTH_POSE_FRACTION, FORCE_FRACTION = 1e-9, 1e-9
 
 
 def test_the_connected_fmus_are_simulate_on_the_multibody_plant(design, runs):

@@ -22,16 +22,6 @@ def model(design, controller):
     return loop_model(build_cell(design), controller)
 
 
-_OPERATOR_ROUND_OFF = {"multibody": {"pose_atol": 1e-10, "length_atol": 1e-10, "force_rtol": 1e-6,
-                                     "leg_force_rtol": 1e-6}}
-"""Multibody: the step operator (models.pose_dynamics.AssemblyStepper) is refreshed when a pose coordinate
-crosses a threshold, which two differently generated programs may do a period apart at round-off; the
-period between is stepped with an operator 5e-4 older in one engine than in the other. Over 4 s the
-records then differ by up to ~3e-12 m, ~1.3e-7 of the internal-force peak and ~1.5e-8 of the servo
-forces' (measured), not round-off. A feature
-one engine drops (a fault, the prediction) moves them by far more (the last assertions here)."""
-
-
 def _same(compiled, reference, pose_atol=1e-12, force_rtol=1e-10, length_atol=1e-12, leg_force_rtol=1e-9):
     for a, b in zip(compiled, reference):
         assert a.label == b.label
@@ -64,7 +54,7 @@ def test_condition_1_with_end_stops_and_drift(model, design, fidelity, monkeypat
     assert [r.info["fidelity"] for r in compiled] == [fidelity] * 2
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]     # no event sent it back
     assert compiled[1].info["stroke_events"] > 100            # the stops are exercised
-    _same(compiled, reference, **_OPERATOR_ROUND_OFF.get(fidelity, {}))
+    _same(compiled, reference)
 
 
 def test_a_delayed_bushing_channel(model, design):
@@ -120,13 +110,13 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     assert compiled[0].info["protective_stop"] is not None
     # the jam drives FK far from its warm start: both FKs stop within their 1e-12 m leg-length tolerance,
     # which a pose resolves to ~1e-11 (cond(J) ~ 10)
-    _same(compiled, reference, **{"pose_atol": 1e-11, **_OPERATOR_ROUND_OFF.get(fidelity, {})})
+    _same(compiled, reference, pose_atol=1e-11)
     # without the jam both run compiled; the detections are the reference's, and the faults matter
     sensor_only = dataclasses.replace(model, faults=faults[:2])
     compiled = simulate(sensor_only, specs, fidelity)
     reference = simulate(sensor_only, specs, fidelity, engine="numpy")
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
-    _same(compiled, reference, **_OPERATOR_ROUND_OFF.get(fidelity, {}))
+    _same(compiled, reference)
     assert [e["detected"] for e in compiled[0].info["faults_detected"]] == [
         "non-finite reading (dropout)", "frozen reading (5 equal samples)"]
     assert compiled[0].info["faults_injected"] == reference[0].info["faults_injected"] != []

@@ -95,9 +95,7 @@ def test_the_compiled_map_runs_shared_impedance_with_the_prediction_as_the_refer
     reference = simulate(model, specs, fidelity, engine="numpy")
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
     assert reference[0].info["engine_reason"] == "engine 'numpy' was asked for"
-    # multibody: the step operator is refreshed when a pose coordinate crosses a threshold, which two
-    # differently generated programs may do a period apart at round-off (measured 1.2e-12 m, 6e-9 of the peak)
-    length, force_rtol = (1e-10, 1e-6) if fidelity == "multibody" else (1e-12, 1e-9)
+    length, force_rtol = 1e-12, 1e-9
     for a, b in zip(compiled, reference):
         np.testing.assert_allclose(a.compensation, b.compensation, rtol=0, atol=length)
         np.testing.assert_allclose(a.workpiece_pose, b.workpiece_pose, rtol=0, atol=length)   # the primary's yield
