@@ -491,12 +491,12 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
         from .design.cell import build_cell  # noqa: PLC0415
         from .plan import build_plan  # noqa: PLC0415
         from .outputs import prepare_output_dir  # noqa: PLC0415
-        from .position import synthesize  # noqa: PLC0415
+        from .position import discrete_controller  # noqa: PLC0415
         from .verify.model import loop_model  # noqa: PLC0415
         from .verify.montecarlo import run_monte_carlo  # noqa: PLC0415
 
         prepare_output_dir(args.out)
-        model = loop_model(build_cell(design), synthesize(design).discrete)
+        model = loop_model(build_cell(design), discrete_controller(design))
         out = run_monte_carlo(build_plan(design), model, args.monte_carlo, args.out, ids, args.processes,
                               args.workers, args.scheduler, None if args.json else stderr_progress,
                               design=design, overwrite=args.overwrite)

@@ -14,6 +14,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
+from . import controller_cache
 from .problem import position_problem
 from .design.spec import Design
 from .synthesis.hinf import HinfError, HinfResult, closed_loop, hinf_norm, mixed_sensitivity
@@ -111,9 +112,36 @@ class SynthesisResult(JsonResult):
 
 
 def discrete_controller(design: Design, controller: ct.StateSpace | None = None) -> ct.StateSpace:
-    """``controller`` when given, else the design's synthesized discrete controller (the steps that take
-    an optional controller share this)."""
-    return controller if controller is not None else synthesize(design).discrete
+    """``controller`` when given, else the design's discrete controller by the LMI method on the design's
+    route: from the cache of synthesised controllers (:mod:`hexalign.controller_cache`, re-checked on
+    reading) when it holds this problem's, else synthesised (the delivered route only: no cross-check
+    and no comparison of routes, which :func:`synthesize` adds) and kept there. It is the controller
+    ``synthesize(design).discrete`` delivers.
+
+    Raises
+    ------
+    HinfError, WeightError
+        When the weights or the synthesis fail (the message says why).
+    """
+    if controller is not None:
+        return controller
+    G, W1, W2, W3 = position_problem(design)
+    period = design.simulation.control_period
+    key = controller_cache.cache_key(G, W1, W2, W3, period, design.position_route, "lmi")
+    cached = controller_cache.load(key, G, W1, W2, W3)
+    if cached is not None:
+        return cached
+    sampling = {"dt": period} if design.position_route == "at-control-rate" else {}
+    sampled = discretize(mixed_sensitivity(G, W1, W2, W3, method="lmi", **sampling), period, G)
+    _keep(key, sampled.controller, G, W1, W2, W3)
+    return sampled.controller
+
+
+def _keep(key: str, controller: ct.StateSpace, G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None) -> None:
+    """Store a delivered discrete controller with the norm its re-check will ask for."""
+    norm = controller_cache.sampled_norm(G, W1, W2, W3, controller)
+    if np.isfinite(norm):
+        controller_cache.store(key, controller, norm)
 
 
 def synthesize(design: Design, method: str = "lmi") -> SynthesisResult:
@@ -150,6 +178,8 @@ def synthesize(design: Design, method: str = "lmi") -> SynthesisResult:
     except HinfError as exc:
         cross, cross_error = None, str(exc)
     sampled = discretize(result, period, G)
+    _keep(controller_cache.cache_key(G, W1, W2, W3, period, design.position_route, method), sampled.controller,
+          G, W1, W2, W3)
     recovery, final = output_step_recovery(sampled, G, design.disturbances.step.size,
                                            design.acceptance.leg_length)
     # the other route, for the side-by-side on the sampled problem (the delivered one is done above)
