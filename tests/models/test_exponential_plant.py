@@ -17,7 +17,7 @@ from scipy.optimize import linear_sum_assignment
 
 from hexalign.models.dynamics import DualAssembly, StewartDynamics, static_actuator_forces
 from hexalign.models.linear_assembly import linearise_assembly
-from hexalign.models.pose_dynamics import AssemblyStepper
+from hexalign.models.pose_dynamics import REFRESH_TOLERANCE, AssemblyStepper
 
 NYQUIST = 500.0  # Hz: the control period's (1 ms)
 
@@ -28,33 +28,35 @@ def stepper(cell):
                            cell.bushing_damping, cell.period, cell.multibody_substeps)
 
 
-def _period_jacobian(stepper, load, ff, x0):
-    """d(x, motor)+ / d(x, motor) (48, 48) of one period at x0, the operator computed there."""
+def _period_jacobian(stepper, load, ff, x0, operator_at=None):
+    """d(x, motor)+ / d(x, motor) (48, 48) of one period at rest at x0 (24,): the motor sides on the legs'
+    extensions there and the commands holding them; the operator computed at ``operator_at`` (24,;
+    default x0)."""
     inf = np.full((1, 1), np.inf)
-    *_, operator = stepper.advance(x0[None, :24], np.zeros((1, 24)), np.zeros((1, 12)), np.ones((1, 12)), -inf, inf,
+    ext = np.asarray(stepper.outputs(x0[None], np.zeros((1, 24)), ff[None], np.array([[load]]))[0])[0]
+    motor = np.zeros(24)
+    motor[0::2] = ext                                   # G(0) = 1: the command a motor side rests at
+    at = x0 if operator_at is None else operator_at
+    *_, operator = stepper.advance(at[None], np.zeros((1, 24)), np.zeros((1, 12)), np.ones((1, 12)), -inf, inf,
                                    ff[None], np.array([[load]]))
     z = ca.MX.sym("z", 48)
-    out = stepper.functions[0](z[:24], z[24:], ca.DM.zeros(12), ca.DM.ones(12), -ca.inf, ca.inf, ff, load,
-                               operator[0])
+    out = stepper.functions[0](z[:24], z[24:], ca.DM(ext), ca.DM.ones(12), -ca.inf, ca.inf, ff, load, operator[0])
     jac = ca.Function("period_jacobian", [z], [ca.jacobian(ca.vertcat(out[0], out[1]), z)])
-    return np.array(jac(x0))
+    return np.array(jac(np.concatenate([x0, motor])))
 
 
-@pytest.mark.parametrize("load_name", ["light", "medium", "heavy"])
-def test_period_map_keeps_every_mode(design, cell, stepper, load_name):
+def _modes_are_kept(design, cell, stepper, load_name, p1, p2, operator_at=None):
     """The one-period map's equivalent continuous poles (log(lambda) / T, on the branch nearest the
-    true pole) against the continuous linearisation at home: every mode below the control Nyquist
-    within 0.5 % in frequency and 5 % in damping ratio, none above it less damped than 0.8x its
-    true damping ratio (no artificial ringing). The trapezoidal substeps this replaced (4 a
-    period) fail it: 376 Hz 2.8 % low, the kHz modes' damping ratio down to 0.1x."""
+    true pole) at rest at the poses p1, p2 against the continuous linearisation there: every mode below
+    the control Nyquist within 0.5 % in frequency and 5 % in damping ratio, none above it less damped
+    than 0.8x its true damping ratio (no artificial ringing)."""
     load = design.loads[load_name]
-    p1, p2 = cell.home_poses
     single = StewartDynamics(cell.geometry, cell.masses)
     asm = DualAssembly(cell.geometry, cell.workpiece, cell.masses, load, cell.bushing_stiffness,
                        cell.bushing_damping)
     true = np.linalg.eigvals(linearise_assembly(asm, single, cell.actuator, p1, p2, load).a)
     ff = static_actuator_forces(single, cell.workpiece, p1, p2, load)
-    lam = np.linalg.eigvals(_period_jacobian(stepper, load, ff, np.concatenate([p1, p2, np.zeros(36)])))
+    lam = np.linalg.eigvals(_period_jacobian(stepper, load, ff, np.concatenate([p1, p2, np.zeros(12)]), operator_at))
     period = cell.period
     rows, cols = linear_sum_assignment(np.abs(np.exp(true * period)[:, None] - lam[None, :]))
     s, lam = true[rows], lam[cols]
@@ -73,6 +75,37 @@ def test_period_map_keeps_every_mode(design, cell, stepper, load_name):
     assert np.all(got_damping[above] >= 0.8 * damping[above])
     # the modes too fast to measure decay within the period at least as fast as 0.8x the true rate
     assert np.all(np.abs(lam[~measurable]) <= np.maximum(np.abs(np.exp(0.8 * s[~measurable] * period)), 1e-6))
+
+
+@pytest.mark.parametrize("load_name", ["light", "medium", "heavy"])
+def test_period_map_keeps_every_mode(design, cell, stepper, load_name):
+    """At home, every load (:func:`_modes_are_kept`). The trapezoidal substeps this replaced (4 a
+    period) fail it: 376 Hz 2.8 % low, the kHz modes' damping ratio down to 0.1x."""
+    _modes_are_kept(design, cell, stepper, load_name, *cell.home_poses)
+
+
+# a pose of the part away from home: 20 mm, -15 mm, 10 mm and 2, -1.5, 3 degrees
+_AWAY = np.array([0.02, -0.015, 0.01, np.radians(2.0), np.radians(-1.5), np.radians(3.0)])
+
+
+def test_period_map_keeps_every_mode_away_from_home(design, cell, stepper):
+    """The same bar with the part moved away from home (both platforms tilted and shifted, the legs
+    extended, the motor sides resting on them): the step is exact for the linearisation wherever its
+    operator was taken, not only at home."""
+    p1, p2 = cell.workpiece.platform_poses(cell.workpiece.home_pose + _AWAY)
+    _modes_are_kept(design, cell, stepper, "heavy", p1, p2)
+
+
+def test_an_operator_stale_by_the_refresh_tolerance_keeps_the_bar(design, cell, stepper):
+    """The operator is taken again only when a pose coordinate has moved more than
+    ``REFRESH_TOLERANCE``: taken that far away (every one of the 12 coordinates off by it, along a
+    random sign pattern), the modes at the pose still meet the bar."""
+    p1, p2 = cell.workpiece.platform_poses(cell.workpiece.home_pose + _AWAY)
+    x0 = np.concatenate([p1, p2, np.zeros(12)])
+    signs = np.random.default_rng(7).choice([-1.0, 1.0], 12)
+    stale = x0.copy()
+    stale[:12] += 0.999 * REFRESH_TOLERANCE * signs
+    _modes_are_kept(design, cell, stepper, "heavy", p1, p2, operator_at=stale)
 
 
 def test_free_response_matches_a_fine_integration(design, cell, stepper):
