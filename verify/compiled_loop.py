@@ -79,8 +79,6 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
     sensor_faults = sorted((f for f in model.faults if isinstance(f, SensorFault)), key=lambda f: f.start)
     if any(b.start < a.start + a.duration for a, b in zip(sensor_faults, sensor_faults[1:])):
         return "sensor faults whose windows overlap (the chain injects one at a time)"
-    if model.bushing_sensor.filter_order:
-        return "a filtered bushing channel (the filter runs in the numpy loop)"
     if any(r.force_source != "bushing" and r.admittance for r in runs):
         return "the leg-force observer drives the admittance (it runs in the numpy loop)"
     return ""

@@ -337,6 +337,18 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
 
     _, synthesis = validated_synthesis(design)
     ctrl = controller if controller is not None else synthesis.discrete
+    model = loop_model(build_cell(design), ctrl)
+    from ..verify.compiled_loop import compiled_refusal  # noqa: PLC0415
+    from ..verify.campaign import run_specs  # noqa: PLC0415
+
+    plan = build_plan(design)
+    refusal = compiled_refusal(model, run_specs(plan, conditions[:1], 1, admittance=(True,)), "multibody")
+    if not refusal and model.bushing_sensor.filter_order:
+        refusal = ("a filtered bushing channel: the plant FMU shows the bushing wrench itself, not the sensor's "
+                   "filtered reading")
+    if refusal:
+        raise ExportError(f"{design.source}: the period map does not cover this design yet ({refusal}), so "
+                          "there is no exported controller that is the simulated one")
     cert_result = certificate if certificate is not None else _certificate(design, ctrl, certify)
     cert = _certificate_summary(cert_result)
     if not cert["certified"] and not uncertified:
@@ -345,16 +357,7 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
                           "anyway, marked as such, with --uncertified")
     marked = not cert["certified"]
     text = _certificate_text(cert, design, marked)
-    model = loop_model(build_cell(design), ctrl)
     notes = []
-    from ..verify.compiled_loop import compiled_refusal  # noqa: PLC0415
-    from ..verify.campaign import run_specs  # noqa: PLC0415
-
-    plan = build_plan(design)
-    refusal = compiled_refusal(model, run_specs(plan, conditions[:1], 1, admittance=(True,)), "multibody")
-    if refusal:
-        raise ExportError(f"{design.source}: the period map does not cover this design yet ({refusal}), so "
-                          "there is no exported controller that is the simulated one")
     if any(type(f).__name__ != "LegJam" for f in model.faults):
         notes.append("the design's sensor faults are not injected by the plant FMU (its jams are)")
     notes.append("the protective stop's trip is an output (protective_stop); bringing the platforms to rest on their "

@@ -142,7 +142,7 @@ def controller_tables(design: Design, model: LoopModel, conditions: list[int], s
     :func:`hexalign.simulate` runs (:func:`verify.campaign.run_specs`, :func:`verify.loop.run_plans`)."""
     plan = plan or build_plan(design)
     per: dict[str, list[np.ndarray]] = {k: [] for k in ("l1", "p1", "p2", "sync", "p1s", "p2s", "mass", "x0")}
-    plant = MultibodyPlantBlock(model)
+    plant = MultibodyPlantBlock(model, sensor_filter=False)     # the plant FMU's states (plant.py)
     for cid in conditions:
         runs = run_specs(plan, [cid], 1, admittance=(True,), seed_offset=seeds[0])
         p = run_plans(model, runs)

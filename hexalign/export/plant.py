@@ -22,7 +22,7 @@ def plant_functions(model: LoopModel) -> tuple[ca.Function, ca.Function, Multibo
     """``hx_plant_output(x) -> shown`` (:data:`PLANT_SHOWN` stacked, at the state ``x``) and
     ``hx_plant_step(x, u, free) -> x+`` (the period under the servo commands ``u`` (12, m) with the
     drives ``free`` (12: 0 jammed)), and the block; ``x`` the block's states stacked."""
-    block = MultibodyPlantBlock(model)
+    block = MultibodyPlantBlock(model, sensor_filter=False)     # the wrench itself: a sensor's filter is the machine's
     x, u, free = ca.MX.sym("x", block.state_size), ca.MX.sym("u", 12), ca.MX.sym("free", 12)
     xs = split(x, block.states)
     y = block.output(xs, {})

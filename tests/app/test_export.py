@@ -221,3 +221,15 @@ def test_the_cosimulation_example_runs_as_a_user_runs_it(tmp_path, exported):
     worst = [float(w.split()[1]) for w in done.stdout.splitlines()[0].split(": ", 1)[1].split(", ")]
     assert len(worst) == 6 and max(worst) <= FORCE_FRACTION
     assert (tmp_path / "fin.png").stat().st_size > 10_000 and not list(tmp_path.glob("*.part.png"))
+
+
+def test_a_filtered_bushing_channel_is_refused_before_the_certificate(tmp_path, capsys, design):
+    """The map runs a filtered channel, but the plant FMU shows the wrench itself: such a design is
+    refused (exit 2, saying so), nothing written."""
+    text = Path(design.source).read_text()
+    assert text.count("filter_order = 0 ") == 1            # the bushing's channel
+    variant = tmp_path / "filtered.toml"
+    variant.write_text(text.replace("filter_order = 0 ", "filter_corner_Hz = 250.0\nfilter_order = 2 "))
+    assert main(["export", str(variant), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "filtered bushing channel" in err and "Traceback" not in err and not (tmp_path / "out").exists()

@@ -20,16 +20,74 @@ import casadi as ca
 import numpy as np
 
 from ...models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper
+from ...models.sensors import SensorSpec, analog_filter
 from ..rigid_observation import observation_function
 from .base import Block, LinearBlock
 
-__all__ = ["RigidDrivePlantBlock", "MultibodyPlantBlock", "SampledPlantBlock", "PLANT_OUTPUTS"]
+__all__ = ["RigidDrivePlantBlock", "MultibodyPlantBlock", "SampledPlantBlock", "SensorFilter", "PLANT_OUTPUTS"]
 
 PLANT_OUTPUTS = (("actual", 12), ("rate", 12), ("p2", 6), ("workpiece", 6), ("f_mea", 6), ("force", 12),
                  ("residual", 2), ("same_mode", 2))
 """What a time-domain plant block shows: extensions (m) and rates (m/s) of the 12 drives, the
 secondary's pose and the workpiece pose (m, rad), the bushing wrench (N, N m), the legs' forces (N),
 and the checks of its pose solution (FK residual, m; assembly mode kept, 1 or 0)."""
+
+
+class SensorFilter:
+    """The bushing sensor's analog filter (:func:`models.sensors.analog_filter`, one per wrench
+    channel) as part of a time-domain plant block: fed the wrench at every boundary of the plant's
+    substeps, first-order hold between them (as :class:`models.sensors.SensorChannels` in the numpy
+    loop). Its state is the filter's ``(order, 6)`` states *before* the sample's own value is fed, so
+    that the reading at a sample is ``C x + D w`` of the wrench there; at the first sample it starts in
+    steady state at that wrench.
+
+    Parameters
+    ----------
+    spec : SensorSpec
+        The bushing channel (``filter_order`` > 0).
+    substep : float
+        s between two fed values (the period over the values fed per period).
+    """
+
+    def __init__(self, spec: SensorSpec, substep: float) -> None:
+        from scipy.signal import cont2discrete  # noqa: PLC0415
+
+        a, b, c = analog_filter(spec)
+        self.order = a.shape[0]
+        ad, bd, cd, dd, _ = cont2discrete((a, b, c, np.zeros((1, 1))), substep, method="foh")
+        self.ad, self.bd, self.cd, self.dd = ad, bd[:, 0], cd[0], float(dd[0, 0])
+        self.unit = np.linalg.solve(np.eye(self.order) - ad, self.bd)     # steady state per unit input
+        self.size = 6 * self.order
+
+    def _start(self, state: Any, first: Any, wrench: Any) -> Any:
+        x = ca.reshape(state, self.order, 6)
+        return ca.if_else(first, ca.mtimes(ca.DM(self.unit), wrench.T), x)
+
+    def reading(self, state: Any, first: Any, wrench: Any) -> Any:
+        """The filter's output (6,) at the sample whose wrench is ``wrench``."""
+        x = self._start(state, first, wrench)
+        return ca.mtimes(ca.DM(self.cd).T, x).T + self.dd * wrench
+
+    def advance(self, state: Any, first: Any, wrench: Any, interior: list[Any]) -> Any:
+        """The state at the next sample: the sample's ``wrench`` fed, then the period's ``interior``
+        boundary values (each (6,), in order) but the next sample's."""
+        x = self._start(state, first, wrench)
+        for value in [wrench, *interior]:
+            x = ca.mtimes(ca.DM(self.ad), x) + ca.mtimes(ca.DM(self.bd), value.T)
+        return ca.reshape(x, self.size, 1)
+
+
+def _with_filter(block: Block, spec: SensorSpec | None, substep: float) -> SensorFilter | None:
+    """Give ``block`` the bushing sensor's filter when ``spec`` has one: a state ``filter``, an input
+    ``first`` and an output ``signal`` (the reading the force channel takes, before its delay)."""
+    if spec is None or not spec.filter_order:
+        return None
+    filt = SensorFilter(spec, substep)
+    block.states = type(block).states + (("filter", filt.size),)
+    block.inputs = type(block).inputs + (("first", 1),)
+    block.outputs = type(block).outputs + (("signal", 6),)
+    block.feedthrough = type(block).feedthrough | {"first"}
+    return filt
 
 
 class RigidDrivePlantBlock(Block):
@@ -44,9 +102,11 @@ class RigidDrivePlantBlock(Block):
     post = (("held", 12),)
     feedthrough = frozenset({"leg_step"})
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: Any, sensor_filter: bool = True) -> None:
         self.model, self.geometry = model, model.geometry
         self.cyl_a, self.cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
+        # rigid drives feed the sensor's filter once a period (no substeps inside it)
+        self.filter = _with_filter(self, model.bushing_sensor if sensor_filter else None, model.period)
 
     @cached_property
     def observation(self) -> ca.Function:
@@ -60,8 +120,11 @@ class RigidDrivePlantBlock(Block):
         actual, rate = xg[0, :].T, xg[1, :].T
         poses, residual, same_mode, workpiece, f_mea, force = self.observation(x["guess"], actual + u["leg_step"],
                                                                                rate, x["mass"])
-        return {"actual": actual, "rate": rate, "p2": poses[6:], "workpiece": workpiece, "f_mea": f_mea,
-                "force": force, "residual": residual, "same_mode": same_mode, "_poses": poses}
+        out = {"actual": actual, "rate": rate, "p2": poses[6:], "workpiece": workpiece, "f_mea": f_mea,
+               "force": force, "residual": residual, "same_mode": same_mode, "_poses": poses}
+        if self.filter is not None:
+            out["signal"] = self.filter.reading(x["filter"], u["first"], f_mea)
+        return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         g = self.geometry
@@ -74,8 +137,11 @@ class RigidDrivePlantBlock(Block):
         below, above = position < g.stroke_min, position > g.stroke_max
         speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
         xg_next = ca.vertcat(ca.fmin(ca.fmax(position, g.stroke_min), g.stroke_max), speed)
-        return {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"],
-                "held": ca.fmax(below, above).T}
+        out = {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"],
+               "held": ca.fmax(below, above).T}
+        if self.filter is not None:
+            out["filter"] = self.filter.advance(x["filter"], u["first"], y["f_mea"], [])
+        return out
 
 
 class MultibodyPlantBlock(Block):
@@ -92,8 +158,10 @@ class MultibodyPlantBlock(Block):
     post = (("held", 12),)
     symbols = ca.MX
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: Any, sensor_filter: bool = True) -> None:
         self.model, self.geometry = model, model.geometry
+        # fed at every substep boundary, as the numpy loop feeds it
+        self.filter = _with_filter(self, model.bushing_sensor if sensor_filter else None, model.period / model.substeps)
 
     @cached_property
     def functions(self) -> tuple[ca.Function, ca.Function]:
@@ -104,14 +172,21 @@ class MultibodyPlantBlock(Block):
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         ext, rate, wrench, workpiece, servo = self.functions[1](x["x"], x["motor"], x["ff"], x["load"])
-        return {"actual": ext, "rate": rate, "p2": x["x"][6:12], "workpiece": workpiece, "f_mea": wrench,
-                "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2)}
+        out = {"actual": ext, "rate": rate, "p2": x["x"][6:12], "workpiece": workpiece, "f_mea": wrench,
+               "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2)}
+        if self.filter is not None:
+            out["signal"] = self.filter.reading(x["filter"], u["first"], wrench)
+        return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         g = self.geometry
         nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], g.stroke_min,
                                                     g.stroke_max, x["ff"], x["load"], x["op"])
-        return {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held}
+        out = {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held}
+        if self.filter is not None:       # the wrench at the period's inner substep boundaries: 42 numbers each
+            inner = [rest[0][42 * j:42 * j + 6] for j in range(self.model.substeps - 1)]
+            out["filter"] = self.filter.advance(x["filter"], u["first"], y["f_mea"], inner)
+        return out
 
 
 class SampledPlantBlock(LinearBlock):
