@@ -37,7 +37,7 @@ import numpy as np
 
 from ..models.batched import ChainedFunction
 from ..models.fingerprint import fingerprint
-from .endstops import END_STOP, EndStopLog
+from .endstops import END_STOP, EndStopLog, stroke_message
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from ..models.symbolic_kinematics import FK_TOLERANCE
@@ -74,8 +74,6 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
         return f"the {fidelity} plant has no compiled step"
     if fidelity == "multibody" and (model.actuator is None or model.masses is None):
         return "the loop model has no servo or masses for the multibody plant"
-    if model.stroke_overrun != END_STOP:
-        return f"stroke_overrun = {model.stroke_overrun!r} (the chain models 'end-stop')"
     sensor_faults = sorted((f for f in model.faults if isinstance(f, SensorFault)), key=lambda f: f.start)
     if any(b.start < a.start + a.duration for a, b in zip(sensor_faults, sensor_faults[1:])):
         return "sensor faults whose windows overlap (the chain injects one at a time)"
@@ -85,7 +83,7 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
 
 
 _EXPOSED = ["plant.workpiece", "controllers.err", "plant.f_mea", "synced.f_in", "admittance.position", "plant.force",
-            "plant.p2", "commands.cmd_raw", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
+            "plant.p2", "commands.cmd_raw", "commands.cmd", "plant.actual", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
             "monitor.finite", "monitor.trip"]
 """The chain's outputs per period, as ``block.port`` of the period map."""
 
@@ -98,7 +96,8 @@ def definition(model: LoopModel) -> LoopDefinition:
                           model.bushing_sensor.delay_samples,
                           model.workpiece.bushing_attachment if model.shared else None,
                           np.asarray(model.bushing_stiffness, float) if model.wrench_prediction else None,
-                          model.prediction_horizon, drive_blocks=tuple(model.drive_blocks))
+                          model.prediction_horizon, drive_blocks=tuple(model.drive_blocks),
+                          stroke_limit=model.stroke_overrun == END_STOP)
 
 
 _MAPS: dict[str, PeriodMap] = {}
@@ -224,6 +223,23 @@ def multibody_initial_state(model: LoopModel, p1: np.ndarray, p2: np.ndarray, lo
             "plant.ff": static_servo_forces(model, p1, p2, load_mass), "plant.load": np.asarray(load_mass, float)[:, None]}
 
 
+def _stroke_events(geometry: Any, cmd: np.ndarray, ext: np.ndarray, time: np.ndarray, label: str) -> tuple[int, str]:
+    """Under ``stroke_overrun = "record"``: how many leg-samples of one run's commands ``cmd`` and measured
+    extensions ``ext`` (N, 12), m, lie outside the stroke window, and the reference loop's message for the
+    first of them (:func:`verify.endstops.stroke_message`; at a sample the commands are judged before the
+    extensions, legs in order), "" when none."""
+    outside = [(v < geometry.stroke_min) | (v > geometry.stroke_max) for v in (cmd, ext)]
+    count = int(outside[0].sum() + outside[1].sum())
+    if not count:
+        return 0, ""
+    k = int(np.flatnonzero(outside[0].any(axis=1) | outside[1].any(axis=1))[0])
+    which = 0 if outside[0][k].any() else 1
+    leg = int(np.flatnonzero(outside[which][k])[0])
+    value = (cmd, ext)[which][k, leg]
+    return count, stroke_message(geometry, label, float(time[k]), ("the commanded extension", "the extension")[which],
+                                 leg, float(value))
+
+
 def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray],
                       threads: int = 1, started: float | None = None,
                       fidelity: str = "rigid-drive", machine: str = "compiled") -> tuple[list[Any], list[int]]:
@@ -329,17 +345,23 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
               and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
               and not np.any(out["trip"][r] > 0.5)
               and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit)))
-        if not ok:
+        strokes = _stroke_events(g, out["cmd"][r], out["actual"][r] + (0.0 if run.leg_step is None else run.leg_step),
+                                 time, run.label) if model.stroke_overrun != END_STOP else (0, "")
+        # stroke_overrun = "stop": a run that leaves the window is the reference's to stop (its error names
+        # the first leg out, as the reference, which then sees only such runs, finds it)
+        if not ok or (model.stroke_overrun == "stop" and strokes[0]):
             redo.append(r)
             continue
         log = EndStopLog(1, g.stroke_min, g.stroke_max)
-        log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
+        if model.stroke_overrun == END_STOP:
+            log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
         f_in = out["f_in"][r]
         records[r] = RunRecord(                # copies: a kept record does not hold the whole batch
             run.label, time, out["workpiece"][r].copy(), run.workpiece_path, out["err"][r].copy(),
             out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
-            {"batch": nr, "fidelity": fidelity, "engine": machine, "stroke_events": log.periods(0),
-             "first_stroke_event": "", "end_stops": log.entries(0), "force_source": "bushing",
+            {"batch": nr, "fidelity": fidelity, "engine": machine,
+             "stroke_events": log.periods(0) if model.stroke_overrun == END_STOP else strokes[0],
+             "first_stroke_event": strokes[1], "end_stops": log.entries(0), "force_source": "bushing",
              "faults_injected": injected,
              "faults_detected": _detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period),
              "protective_stop": None,

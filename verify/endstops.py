@@ -17,10 +17,11 @@ for how many periods, and how far beyond the window the loop asked for.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["END_STOP", "hold_at_stops", "EndStopLog"]
+__all__ = ["END_STOP", "hold_at_stops", "stroke_message", "EndStopLog"]
 
 END_STOP = "end-stop"
 """The ``stroke_overrun`` policy under which the stroke window is a physical limit."""
@@ -46,6 +47,15 @@ def hold_at_stops(state: np.ndarray, low: float, high: float) -> tuple[np.ndarra
     out[..., 0] = np.clip(ext, low, high)
     out[..., 1] = np.where(below, np.maximum(rate, 0.0), np.where(above, np.minimum(rate, 0.0), rate))
     return out, held
+
+
+def stroke_message(geometry: Any, label: str, t: float, what: str, leg: int, value: float) -> str:
+    """The report of a leg (0-11; primary first) whose ``what`` (a command or a measured extension) is
+    ``value`` m, outside the stroke window, at ``t`` s of run ``label``."""
+    platform = "primary" if leg < 6 else "secondary"
+    return (f"run '{label}' at t = {t:.3f} s: {what} of the {platform} leg {leg % 6 + 1} "
+            f"is {value * 1e3:.3f} mm, outside the stroke window "
+            f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm")
 
 
 @dataclass
@@ -74,9 +84,13 @@ class EndStopLog:
         touch.periods += 1
         touch.beyond = max(touch.beyond, beyond)
 
-    def limit(self, t: float, command: np.ndarray) -> np.ndarray:
-        """The commands (R, 12), m, limited to the window; the legs limited are noted at time ``t`` s."""
+    def limit(self, t: float, command: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The commands (R, 12), m, limited to the window; the legs limited are noted at time ``t`` s.
+        With ``rows`` (R,) bool, only those runs' commands are limited and noted (the others returned
+        as they are: a second look at one sample must not count their touches twice)."""
         limited = np.clip(command, self.low, self.high)
+        if rows is not None:
+            limited = np.where(np.asarray(rows, bool)[:, None], limited, command)
         for r, leg in np.argwhere(limited != command):
             below = command[r, leg] < self.low
             self._note(int(r), int(leg), "retracted" if below else "extended", t,

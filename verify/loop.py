@@ -51,7 +51,7 @@ from ..models.kinematics import forward_kinematics, inverse_kinematics
 from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
-from .endstops import END_STOP, EndStopLog
+from .endstops import END_STOP, EndStopLog, stroke_message
 from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
 from .model import LoopModel, RunSpec
 from .record import RunRecord
@@ -66,16 +66,16 @@ __all__ = ["LoopError", "LoopModel", "RunSpec", "RunRecord", "simulate", "run_pl
 
 
 def _check_stroke(geometry: StewartGeometry, extension: np.ndarray, what: str, t: float,
-                  labels: list[str], policy: str, events: list[list[str]]) -> None:
-    """Stop (policy ``stop``) or note in ``events[run]`` (``record``) legs outside the window."""
+                  labels: list[str], policy: str, events: list[list[str]], rows: np.ndarray | None = None) -> None:
+    """Stop (policy ``stop``) or note in ``events[run]`` (``record``) legs outside the window; with
+    ``rows`` (R,) bool, of those runs only."""
     bad = (extension < geometry.stroke_min) | (extension > geometry.stroke_max)
+    if rows is not None:
+        bad &= np.asarray(rows, bool)[:, None]
     if not np.any(bad):
         return
     for r, leg in np.argwhere(bad):
-        platform = "primary" if leg < 6 else "secondary"
-        message = (f"run '{labels[r]}' at t = {t:.3f} s: {what} of the {platform} leg {leg % 6 + 1} "
-                   f"is {extension[r, leg] * 1e3:.3f} mm, outside the stroke window "
-                   f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm")
+        message = stroke_message(geometry, labels[r], t, what, int(leg), float(extension[r, leg]))
         if policy == "stop":
             raise LoopError(message)
         events[r].append(message)
@@ -398,12 +398,13 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         z_now = np.einsum("rij,rj->ri", t2, q_c) - (yield_w if primary is not None else 0.0)
         was_stopping = clock.stopping.copy()
         clock.judge(k, drive if stop_prediction is None else stop_prediction.correct(k, drive, z_now), valid)
-        if np.any(clock.stopping & ~was_stopping):      # the runs tripped now follow from this sample on
-            cmd = _followed(follow, clock.stopping & ~was_stopping, cmd, ext, sync_now, g2, t, labels)
+        tripped = clock.stopping & ~was_stopping
+        if np.any(tripped):      # the runs tripped now follow from this sample on; their commands looked at again
+            cmd = _followed(follow, tripped, cmd, ext, sync_now, g2, t, labels)
             if end_stops is not None:
-                cmd = end_stops.limit(t, cmd)
+                cmd = end_stops.limit(t, cmd, tripped)
             else:
-                _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events)
+                _check_stroke(g, cmd, "the commanded extension", t, labels, model.stroke_overrun, events, tripped)
         if prediction is not None:
             drive = prediction.correct(k, drive, z_now)
         gen_force = np.einsum("rji,rj->ri", t2, drive)

@@ -68,6 +68,9 @@ class LoopDefinition:
         The linearised leg-force observer when it drives (certificate only; 36 channels).
     extra_delay : int
         Samples of delay after the channel (the delay-margin search's).
+    stroke_limit : bool
+        The legs' commands limited to the stroke window (the drives' software limit, ``stroke_overrun
+        = "end-stop"``).
     drive_blocks : tuple of Block
         A user's blocks between the (predicted) drive and the admittances, in order: each has an input
         ``wrench`` (6) and an output ``wrench`` (6), N and N m in the bushing frame (e.g. a force
@@ -84,6 +87,7 @@ class LoopDefinition:
     observer: LinearObserver | None = None
     extra_delay: int = 0
     drive_blocks: tuple[Block, ...] = ()
+    stroke_limit: bool = True
 
     @property
     def shared(self) -> bool:
@@ -132,8 +136,8 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     horizon = d.prediction_horizon
     blocks.append(_shared_block(fingerprint("prediction", d.prediction, horizon),
                                 lambda: WrenchPrediction(d.prediction, horizon)))
-    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment),
-                                lambda: LegCommands(d.primary, d.secondary, d.attachment)))
+    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment, d.stroke_limit),
+                                lambda: LegCommands(d.primary, d.secondary, d.attachment, d.stroke_limit)))
     blocks += list(d.drive_blocks)
     blocks += [_shared_block("synced", SyncedWrench),
                _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),

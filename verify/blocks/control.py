@@ -38,14 +38,16 @@ class LegCommands(Block):
     Inputs: the primary's planned commands ``l1_plan`` (6) and pose ``p1_plan`` (6), the secondary's
     planned pose ``p2_plan`` (6), the compensation ``q_c`` (6) and, in shared impedance, the primary's
     yield ``w`` (6) on the bushing's axes (its pose moves by ``-T_1^-1 w``). Outputs: ``cmd_raw`` (12)
-    and ``cmd`` (12), the latter limited to the stroke window (the drives' software limit).
+    and ``cmd`` (12), the latter limited to the stroke window (the drives' software limit; with
+    ``limit`` False, ``stroke_overrun`` other than ``end-stop``, the command itself).
     """
 
     name = "commands"
     outputs = (("cmd_raw", 12), ("cmd", 12))
 
-    def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, attachment: np.ndarray | None) -> None:
-        self.primary, self.secondary = primary, secondary
+    def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, attachment: np.ndarray | None,
+                 limit: bool = True) -> None:
+        self.primary, self.secondary, self.limit = primary, secondary, limit
         self.attachment = None if attachment is None else np.asarray(attachment, float)
         shared = self.attachment is not None
         self.inputs = (("l1_plan", 6), ("p1_plan", 6), ("p2_plan", 6), ("q_c", 6)) + ((("w", 6),) if shared else ())
@@ -60,7 +62,7 @@ class LegCommands(Block):
             l1 = lengths(g1, u["p1_plan"] - ca.solve(t1, u["w"])) - ca.DM(g1.home_lengths)
         l2 = lengths(g2, u["p2_plan"] + u["q_c"]) - ca.DM(g2.home_lengths)
         raw = ca.vertcat(l1, l2)
-        cmd = ca.fmin(ca.fmax(raw, g2.stroke_min), g2.stroke_max)
+        cmd = ca.fmin(ca.fmax(raw, g2.stroke_min), g2.stroke_max) if self.limit else raw
         return {"cmd_raw": raw, "cmd": cmd}
 
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from ...models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper
 from ...models.sensors import SensorSpec, analog_filter
+from ..endstops import END_STOP
 from ..rigid_observation import observation_function
 from .base import Block, LinearBlock
 
@@ -31,6 +32,14 @@ PLANT_OUTPUTS = (("actual", 12), ("rate", 12), ("p2", 6), ("workpiece", 6), ("f_
 """What a time-domain plant block shows: extensions (m) and rates (m/s) of the 12 drives, the
 secondary's pose and the workpiece pose (m, rad), the bushing wrench (N, N m), the legs' forces (N),
 and the checks of its pose solution (FK residual, m; assembly mode kept, 1 or 0)."""
+
+
+def _stops(model: Any) -> tuple[float, float]:
+    """The drives' hard stops, m: the stroke window under ``stroke_overrun = "end-stop"``, else none
+    (the ``stop`` and ``record`` policies watch the window, the plant does not hold it)."""
+    if model.stroke_overrun == END_STOP:
+        return model.geometry.stroke_min, model.geometry.stroke_max
+    return -np.inf, np.inf
 
 
 class SensorFilter:
@@ -127,16 +136,16 @@ class RigidDrivePlantBlock(Block):
         return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
-        g = self.geometry
         before = ca.reshape(x["xg"], 2, 12)
         xg_next = ca.mtimes(ca.DM(self.cyl_a), before) + ca.mtimes(ca.DM(self.cyl_b), u["u"].T)
         free = u["free"].T                                  # a jammed drive (free 0) stays where it is
         position = ca.if_else(free, xg_next[0, :], before[0, :])
         speed = ca.if_else(free, xg_next[1, :], ca.DM.zeros(1, 12))
-        # the hard stops (verify.endstops.hold_at_stops)
-        below, above = position < g.stroke_min, position > g.stroke_max
+        # the hard stops (verify.endstops.hold_at_stops), where the stroke window is a physical limit
+        low, high = _stops(self.model)
+        below, above = position < low, position > high
         speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
-        xg_next = ca.vertcat(ca.fmin(ca.fmax(position, g.stroke_min), g.stroke_max), speed)
+        xg_next = ca.vertcat(ca.fmin(ca.fmax(position, low), high), speed)
         out = {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"],
                "held": ca.fmax(below, above).T}
         if self.filter is not None:
@@ -179,9 +188,9 @@ class MultibodyPlantBlock(Block):
         return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
-        g = self.geometry
-        nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], g.stroke_min,
-                                                    g.stroke_max, x["ff"], x["load"], x["op"])
+        low, high = _stops(self.model)
+        nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], low, high,
+                                                    x["ff"], x["load"], x["op"])
         out = {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held}
         if self.filter is not None:       # the wrench at the period's inner substep boundaries: 42 numbers each
             inner = [rest[0][42 * j:42 * j + 6] for j in range(self.model.substeps - 1)]
