@@ -46,9 +46,9 @@ def main() -> None:
     rows = ["| mode | delay compensation | certified / stable (samples) | first failure | wall s |", "|---|---|---|---|---|"]
     for mode, comp in combos:
         dm = delay_margin(mode_twin(design, mode, comp), controller, args.limit, workers=2)
-        bound = " (limit)" if dm["certified_samples"] >= args.limit else ""
-        rows.append(f"| {mode} | {comp} | {dm['certified_samples']}{bound} / {dm['stable_samples']} | "
-                    f"{dm['first_failure'][:90] or '-'} | {dm['wall_s']:.1f} |")
+        bound = " (limit)" if dm.at_limit else ""
+        rows.append(f"| {mode} | {comp} | {dm.certified_samples}{bound} / {dm.stable_samples} | "
+                    f"{dm.first_failure[:90] or '-'} | {dm.wall_s:.1f} |")
         print(rows[-1], flush=True)
 
     # how far the predicted loops stay stable (spectral radius only, heavy load, every 5 samples)
@@ -113,13 +113,13 @@ def main() -> None:
     start = time.perf_counter()
     md = mode_study(design, controller, workers=2)
     study_wall = time.perf_counter() - start
-    ps, sh, acc = md["primary-secondary"], md["shared"], md["acceptance"]
+    ps, sh, acc = md.primary_secondary, md.shared, md.acceptance
     study = ["| mode | delay compensation | certified | delay margin (samples) | lowest worst-seed suppression (%) | "
              "worst final position error (mm) |", "|---|---|---|---|---|---|"]
     for e in (ps, sh):
-        study.append(f"| {e['mode']} | {e['delay_compensation']} | {e['certified']} | "
-                     f"{e['delay_margin']['certified_samples']} / {e['delay_margin']['stable_samples']} | "
-                     f"{e['suppression_worst_min_percent']:.2f} | {e['final_position_error_worst_mm']:.4f} |")
+        study.append(f"| {e.mode} | {e.delay_compensation} | {e.certified} | "
+                     f"{e.delay_margin.certified_samples} / {e.delay_margin.stable_samples} | "
+                     f"{e.suppression_worst_min_percent:.2f} | {e.final_position_error_worst_mm:.4f} |")
     body = f"""## Admittance modes (benchmarks/modes.py)
 
 `.venv/bin/python benchmarks/modes.py --limit {args.limit} --reach {args.reach} --delay {args.delay}` on {machine()}.
@@ -148,9 +148,9 @@ The report's comparison (`hexalign.modes.mode_study`, 8 seeds, both twins run; {
 
 {chr(10).join(study)}
 
-Margin ratio {'at least ' if acc['shared_at_limit'] else ''}{acc['margin_ratio']:.2f}, {acc['cells_below_primary_secondary']} of 54
-cells with lower worst-seed suppression in shared; acceptance met: {acc['met']}. Shared without the
-prediction: {md['shared_without_prediction']['delay_margin']['certified_samples']} samples.
+Margin ratio {'at least ' if acc.shared_at_limit else ''}{acc.margin_ratio:.2f}, {acc.cells_below_primary_secondary} of 54
+cells with lower worst-seed suppression in shared; acceptance met: {acc.met}. Shared without the
+prediction: {md.shared_without_prediction.certified_samples} samples.
 """
     record("modes", body)
     print(body)

@@ -45,7 +45,7 @@ from .verify.pools import process_pool
 from .verify.model import loop_model
 from .synthesis.certificate import cell_loop_parts
 
-__all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "CertificationError", "COVERS",
+__all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "DelayMargin", "CertificationError", "COVERS",
            "FIDELITIES"]
 
 # what the certificates model, said in every verdict
@@ -427,8 +427,42 @@ def _load_delay_margin(args: tuple[Any, ...]) -> tuple[int, int, Certificate | N
     return max_multibody_delay(mb.parts(load, mb.cell.workpiece.home_pose, "at home")[0], 0.0, limit=limit)
 
 
+@dataclass(frozen=True)
+class DelayMargin:
+    """The multibody delay margin of a design (:func:`delay_margin`).
+
+    Attributes
+    ----------
+    certified_samples : int
+        The most extra samples of wrench delay certified at every delay up to it (``limit`` when the
+        search ended there: then a lower bound).
+    stable_samples : int
+        The stable boundary it is measured against (the loop's eigenvalues), samples.
+    limit : int
+        Where the search stopped, samples.
+    first_failure : str
+        The first failing certificate's reason ("" when none failed).
+    wall_s : float
+        s the search took.
+    """
+
+    certified_samples: int
+    stable_samples: int
+    limit: int
+    first_failure: str
+    wall_s: float
+
+    @property
+    def at_limit(self) -> bool:
+        """The search ended at its limit: ``certified_samples`` is a lower bound."""
+        return self.certified_samples >= self.limit
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
 def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit: int = 40,
-                 workers: int = 1) -> dict[str, Any]:
+                 workers: int = 1) -> DelayMargin:
     """The multibody delay margin of ``design`` alone (no other certificate): the most extra samples of
     wrench delay certified at every delay up to it, at home, nominal gains, every load of the design
     (the least of them), with the stable boundary it is measured against; the loads on ``workers``
@@ -437,9 +471,7 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
 
     Returns
     -------
-    dict
-        ``certified_samples``, ``stable_samples`` (int; ``limit`` when the search ended there),
-        ``limit``, ``first_failure`` (the first failing certificate's reason, or ""), ``wall_s``.
+    DelayMargin
     """
     if limit < 0:
         raise CertificationError(f"delay_margin: limit must be >= 0, got {limit}")
@@ -453,8 +485,8 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
     else:
         margins = [_load_delay_margin(job) for job in jobs]
     failing = next((m[2].reason for m in sorted(margins, key=lambda m: m[0]) if m[2] is not None), "")
-    return {"certified_samples": min(m[0] for m in margins), "stable_samples": min(m[1] for m in margins),
-            "limit": limit, "first_failure": failing, "wall_s": time.perf_counter() - start}
+    return DelayMargin(int(min(m[0] for m in margins)), int(min(m[1] for m in margins)), limit, failing,
+                       time.perf_counter() - start)
 
 
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,

@@ -621,16 +621,16 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
     print("  robust delay margin (rigid-drive): " + ", ".join(
         f"{k} {v['robust_samples']} samples certified, {v['stable_samples']} stable" for k, v in r.delay.items()
         if isinstance(v, dict)))
-    md = r.modes or {}
-    if md.get("available"):
-        ps, sh, acc = md["primary-secondary"], md["shared"], md["acceptance"]
-        verdict = {True: "met", False: "NOT met", None: "not judged"}[acc["met"]]
+    md = r.modes
+    if md is not None and md.available:
+        ps, sh, acc = md.primary_secondary, md.shared, md.acceptance
+        verdict = {True: "met", False: "NOT met", None: "not judged"}[acc.met]
         print(f"  admittance modes (multibody delay margin, samples): primary-secondary "
-              f"{ps['delay_margin']['certified_samples']}, shared with the wrench prediction "
-              f"{sh['delay_margin']['certified_samples']}{' (search limit)' if acc['shared_at_limit'] else ''}, "
-              f"shared without it {md['shared_without_prediction']['delay_margin']['certified_samples']}; lowest "
-              f"worst-seed suppression {ps['suppression_worst_min_percent']:.2f} / {sh['suppression_worst_min_percent']:.2f} %; "
-              f"shared worst final position error {sh['final_position_error_worst_mm']:.4f} mm; acceptance {verdict}")
+              f"{ps.delay_margin.certified_samples}, shared with the wrench prediction "
+              f"{sh.delay_margin.certified_samples}{' (search limit)' if acc.shared_at_limit else ''}, "
+              f"shared without it {md.shared_without_prediction.certified_samples}; lowest "
+              f"worst-seed suppression {ps.suppression_worst_min_percent:.2f} / {sh.suppression_worst_min_percent:.2f} %; "
+              f"shared worst final position error {sh.final_position_error_worst_mm:.4f} mm; acceptance {verdict}")
     if args.strict and (misses or not cert.certified):
         return 1
     return 0

@@ -18,16 +18,17 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
-from .certification import certify, delay_margin
+from .certification import DelayMargin, certify, delay_margin
 from .design.spec import Design
 from .simulation import campaign as run_campaign
 from .verify.campaign import CampaignSummary
 
-__all__ = ["MODE_TWINS", "mode_twin", "mode_study", "comparison_verdict"]
+__all__ = ["MODE_TWINS", "mode_twin", "mode_study", "comparison_verdict", "ModeStudy", "TwinStudy", "ModeComparison"]
 
 MODE_TWINS = {"primary-secondary": ("primary-secondary", "none"), "shared": ("shared", "wrench-prediction")}
 """Twin name -> ([admittance] mode, delay_compensation)."""
@@ -39,21 +40,151 @@ def mode_twin(design: Design, mode: str, compensation: str) -> Design:
                                                                       delay_compensation=compensation))
 
 
-def _campaign_entry(summary: CampaignSummary) -> dict[str, Any]:
-    """Worst-seed suppression (conditions, 6) in %, the worst final pose error (mm, deg) and the verdicts."""
+@dataclass(frozen=True)
+class TwinStudy:
+    """One twin of the comparison: its campaign's worst seeds, its certificate and its delay margin.
+
+    Attributes
+    ----------
+    mode, delay_compensation : str
+        The twin's ``[admittance]`` mode and delay compensation.
+    conditions : list of int
+    suppression_worst_percent : list of list of float
+        Worst-seed suppression (conditions, 6: Fx Fy Fz Mx My Mz), %.
+    suppression_worst_min_percent : float
+    final_position_error_worst_mm, final_orientation_error_worst_deg : float
+    conditions_accepted : int
+        Conditions within Table 1 in their worst seed.
+    accepted : bool
+    runs : int
+    wall_s : float
+        s of its campaign.
+    certified : bool
+        Its multibody certificate holds.
+    certificate_reason : str
+    decay_rate : float
+    delay_margin : DelayMargin or None
+        None until the margins are searched.
+    """
+
+    mode: str
+    delay_compensation: str
+    conditions: list[int]
+    suppression_worst_percent: list[list[float]]
+    suppression_worst_min_percent: float
+    final_position_error_worst_mm: float
+    final_orientation_error_worst_deg: float
+    conditions_accepted: int
+    accepted: bool
+    runs: int
+    wall_s: float
+    certified: bool
+    certificate_reason: str
+    decay_rate: float
+    delay_margin: DelayMargin | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out["delay_margin"] = None if self.delay_margin is None else self.delay_margin.to_dict()
+        return out
+
+
+@dataclass(frozen=True)
+class ModeComparison:
+    """The acceptance of the comparison (:func:`comparison_verdict`).
+
+    Attributes
+    ----------
+    margin_ratio : float or None
+        Shared over primary-secondary certified delay margin (None without a positive primary-secondary one).
+    shared_search_limit : int
+    shared_at_limit, primary_secondary_at_limit : bool
+        The search ended at its limit (the margin is a lower bound).
+    suppression_min_shared_percent, suppression_min_primary_secondary_percent : float
+    cells_below_primary_secondary : int
+    met : bool or None
+        None when it cannot be judged.
+    shared_within_table1 : bool or None
+        The shared twin's worst seeds within Table 1 in every condition (None: not asked).
+    """
+
+    margin_ratio: float | None
+    shared_search_limit: int
+    shared_at_limit: bool
+    primary_secondary_at_limit: bool
+    suppression_min_shared_percent: float
+    suppression_min_primary_secondary_percent: float
+    cells_below_primary_secondary: int
+    met: bool | None
+    shared_within_table1: bool | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        if self.shared_within_table1 is None:
+            del out["shared_within_table1"]
+        return out
+
+
+@dataclass(frozen=True)
+class ModeStudy:
+    """The two admittance modes of a design side by side (:func:`mode_study`).
+
+    Attributes
+    ----------
+    available : bool
+        False when the design has no ``[admittance.shared]`` (``reason`` says so; nothing else is set).
+    reason : str
+    seeds : int
+    fidelity : str
+    prediction_horizon_samples : int or None
+    primary_secondary, shared : TwinStudy
+    shared_without_prediction, primary_secondary_with_prediction : DelayMargin
+        The shared mode's margin without the prediction, the primary-secondary one with it.
+    acceptance : ModeComparison
+    wall_s : float
+    """
+
+    available: bool
+    reason: str = ""
+    seeds: int = 0
+    fidelity: str = ""
+    prediction_horizon_samples: int | None = None
+    primary_secondary: TwinStudy | None = None
+    shared: TwinStudy | None = None
+    shared_without_prediction: DelayMargin | None = None
+    primary_secondary_with_prediction: DelayMargin | None = None
+    acceptance: ModeComparison | None = None
+    wall_s: float = 0.0
+
+    def twin(self, name: str) -> TwinStudy:
+        """The twin named as in :data:`MODE_TWINS` (``primary-secondary`` or ``shared``)."""
+        return {"primary-secondary": self.primary_secondary, "shared": self.shared}[name]
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of the comparison (``reproduce``'s ``admittance_modes``)."""
+        if not self.available:
+            return {"available": False, "reason": self.reason}
+        return {"available": True, "seeds": self.seeds, "fidelity": self.fidelity,
+                "prediction_horizon_samples": self.prediction_horizon_samples,
+                "primary-secondary": self.primary_secondary.to_dict(), "shared": self.shared.to_dict(),
+                "shared_without_prediction": {"delay_margin": self.shared_without_prediction.to_dict()},
+                "primary_secondary_with_prediction": {"delay_margin": self.primary_secondary_with_prediction.to_dict()},
+                "acceptance": self.acceptance.to_dict(), "wall_s": self.wall_s}
+
+
+def _twin_study(mode: str, compensation: str, summary: CampaignSummary, cert: Any) -> TwinStudy:
+    """Worst-seed suppression (conditions, 6) in %, the worst final pose error (mm, deg), the verdicts and
+    the certificate of one twin."""
     worst = summary.suppression_cells(worst=True) * 100
     pose = np.array([c.final_error_worst for c in summary.conditions])
-    return {"conditions": [c.id for c in summary.conditions],
-            "suppression_worst_percent": worst.tolist(),
-            "suppression_worst_min_percent": float(worst.min()),
-            "final_position_error_worst_mm": float(np.abs(pose[:, :3]).max() * 1e3),
-            "final_orientation_error_worst_deg": float(np.rad2deg(np.abs(pose[:, 3:]).max())),
-            "conditions_accepted": sum(c.accepted for c in summary.conditions),
-            "accepted": summary.accepted, "runs": summary.runs, "wall_s": summary.wall}
+    return TwinStudy(mode, compensation, [c.id for c in summary.conditions], worst.tolist(), float(worst.min()),
+                     float(np.abs(pose[:, :3]).max() * 1e3), float(np.rad2deg(np.abs(pose[:, 3:]).max())),
+                     sum(c.accepted for c in summary.conditions), summary.accepted, summary.runs, summary.wall,
+                     cert.certified, cert.reason, cert.decay_rate)
 
 
 def comparison_verdict(ps_margin: int, ps_limit: int, shared_margin: int, shared_limit: int,
-                       ps_suppression: Any, shared_suppression: Any, certified: bool) -> dict[str, Any]:
+                       ps_suppression: Any, shared_suppression: Any, certified: bool) -> ModeComparison:
     """The acceptance of the comparison: the shared mode's certified delay margin at least twice the
     primary-secondary one, at equal or better worst-seed suppression, both twins certified.
 
@@ -70,7 +201,7 @@ def comparison_verdict(ps_margin: int, ps_limit: int, shared_margin: int, shared
 
     Returns
     -------
-    dict
+    ModeComparison
         ``margin_ratio`` (None without a positive primary-secondary margin), ``shared_at_limit`` (the ratio
         is then a lower bound), ``primary_secondary_at_limit``, the lowest suppressions, the cells lower in
         shared, and ``met``: True or False, or None when it cannot be judged (the primary-secondary margin is
@@ -81,17 +212,14 @@ def comparison_verdict(ps_margin: int, ps_limit: int, shared_margin: int, shared
     met = None
     if judged:
         met = bool(certified and shared_margin >= 2 * ps_margin and sh_sup.min() >= ps_sup.min())
-    return {"margin_ratio": shared_margin / ps_margin if ps_margin > 0 else None,
-            "shared_search_limit": shared_limit, "shared_at_limit": shared_margin >= shared_limit,
-            "primary_secondary_at_limit": ps_margin >= ps_limit,
-            "suppression_min_shared_percent": float(sh_sup.min()),
-            "suppression_min_primary_secondary_percent": float(ps_sup.min()),
-            "cells_below_primary_secondary": int(np.sum(sh_sup < ps_sup)), "met": met}
+    return ModeComparison(shared_margin / ps_margin if ps_margin > 0 else None, shared_limit,
+                          shared_margin >= shared_limit, ps_margin >= ps_limit, float(sh_sup.min()),
+                          float(ps_sup.min()), int(np.sum(sh_sup < ps_sup)), met)
 
 
 def mode_study(design: Design, controller: Any, seeds: int | None = None, workers: int = 2,
                base: tuple[CampaignSummary, Any] | None = None, along: int = 3, delay_limit: int = 40,
-               say: Callable[[str], None] = lambda _m: None) -> dict[str, Any]:
+               say: Callable[[str], None] = lambda _m: None) -> ModeStudy:
     """Compare the two admittance modes of ``design`` (needs ``[admittance.shared]``).
 
     Parameters
@@ -114,22 +242,18 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
 
     Returns
     -------
-    dict
-        ``available`` False with a ``reason`` when the design has no ``[admittance.shared]``; else one
-        entry per twin (campaign metrics, certificate, delay margin), the shared mode's margin without
-        the prediction (``shared_without_prediction``), the primary-secondary one with it
-        (``primary_secondary_with_prediction``), and the ``acceptance`` verdict of the comparison
+    ModeStudy
+        ``available`` False with a ``reason`` when the design has no ``[admittance.shared]``; else each
+        twin (campaign metrics, certificate, delay margin), the shared mode's margin without the
+        prediction, the primary-secondary one with it, and the ``acceptance`` verdict of the comparison
         (:func:`comparison_verdict`, with ``shared_within_table1``).
     """
     if design.admittance.primary is None:
-        return {"available": False,
-                "reason": f"{design.source} has no [admittance.shared] table (the primary's gains), so there is no "
-                          "shared twin to compare"}
+        return ModeStudy(False, f"{design.source} has no [admittance.shared] table (the primary's gains), so there "
+                                "is no shared twin to compare")
     start = time.perf_counter()
-    out: dict[str, Any] = {"available": True, "seeds": seeds or design.simulation.seeds,
-                           "fidelity": design.simulation.fidelity,
-                           "prediction_horizon_samples": design.admittance.prediction_horizon}
     own = (design.admittance.mode, design.admittance.delay_compensation)
+    twins: dict[str, TwinStudy] = {}
     for name, (mode, compensation) in MODE_TWINS.items():
         twin = mode_twin(design, mode, compensation)
         if base is not None and own == (mode, compensation):
@@ -139,23 +263,19 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
             summary = run_campaign(twin, seeds=seeds, workers=workers, controller=controller)
             say(f"  modes: multibody certificates, {name}")
             cert = certify(twin, controller, along=along, max_drift=False)
-        out[name] = {"mode": mode, "delay_compensation": compensation, **_campaign_entry(summary),
-                     "certified": cert.certified, "certificate_reason": cert.reason,
-                     "decay_rate": cert.decay_rate}
+        twins[name] = _twin_study(mode, compensation, summary, cert)
     say("  modes: delay margins on the multibody linearisation")
-    ps = delay_margin(mode_twin(design, *MODE_TWINS["primary-secondary"]), controller, delay_limit, workers)
-    limit = max(2 * ps["certified_samples"], 1)
-    out["primary-secondary"]["delay_margin"] = ps
-    out["shared"]["delay_margin"] = delay_margin(mode_twin(design, *MODE_TWINS["shared"]), controller, limit, workers)
-    out["shared_without_prediction"] = {"delay_margin": delay_margin(mode_twin(design, "shared", "none"),
-                                                                     controller, delay_limit, workers)}
+    ps_margin = delay_margin(mode_twin(design, *MODE_TWINS["primary-secondary"]), controller, delay_limit, workers)
+    limit = max(2 * ps_margin.certified_samples, 1)
+    ps = dataclasses.replace(twins["primary-secondary"], delay_margin=ps_margin)
+    sh = dataclasses.replace(twins["shared"], delay_margin=delay_margin(mode_twin(design, *MODE_TWINS["shared"]),
+                                                                        controller, limit, workers))
+    bare = delay_margin(mode_twin(design, "shared", "none"), controller, delay_limit, workers)
     say("  modes: the prediction alone, on the primary-secondary mode")
-    out["primary_secondary_with_prediction"] = {"delay_margin": delay_margin(
-        mode_twin(design, "primary-secondary", "wrench-prediction"), controller, limit, workers)}
-    sh, pm = out["shared"], out["primary-secondary"]
-    out["acceptance"] = comparison_verdict(
-        pm["delay_margin"]["certified_samples"], delay_limit, sh["delay_margin"]["certified_samples"], limit,
-        pm["suppression_worst_percent"], sh["suppression_worst_percent"], pm["certified"] and sh["certified"])
-    out["acceptance"]["shared_within_table1"] = sh["accepted"]
-    out["wall_s"] = time.perf_counter() - start
-    return out
+    alone = delay_margin(mode_twin(design, "primary-secondary", "wrench-prediction"), controller, limit, workers)
+    acceptance = dataclasses.replace(comparison_verdict(
+        ps_margin.certified_samples, delay_limit, sh.delay_margin.certified_samples, limit,
+        ps.suppression_worst_percent, sh.suppression_worst_percent, ps.certified and sh.certified),
+        shared_within_table1=sh.accepted)
+    return ModeStudy(True, "", seeds or design.simulation.seeds, design.simulation.fidelity,
+                     design.admittance.prediction_horizon, ps, sh, bare, alone, acceptance, time.perf_counter() - start)

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from .certification import CertificationResult
+from .modes import ModeStudy
 from .stability import StabilityMap
 from .position import SynthesisResult
 from .tuning import TuneResult
@@ -43,7 +44,7 @@ class ReproduceResult(JsonResult):
     stability_map: StabilityMap | None = None
     structured: dict[str, Any] | None = None
     multibody_campaign: CampaignSummary | None = None
-    modes: dict[str, Any] | None = None
+    modes: ModeStudy | None = None
 
     @property
     def accepted(self) -> bool:
@@ -61,5 +62,6 @@ class ReproduceResult(JsonResult):
                 "campaign": self.campaign.to_dict(),
                 "campaign_multibody": self.multibody_campaign.to_dict() if self.multibody_campaign else None,
                 "extensions": {"observer": self.observer, "tuning": self.tuning.to_dict(), "delay": self.delay,
-                               "structured_pid": self.structured, "admittance_modes": self.modes},
+                               "structured_pid": self.structured,
+                               "admittance_modes": self.modes.to_dict() if self.modes is not None else None},
                 "figure_runs": self.figure_runs, "wall_s": self.wall}

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..certification import CertificationResult
 from ..design.spec import Design
+from ..modes import ModeStudy
 from ..results import ReproduceResult
 from ..stability import StabilityMap
 from ..synthesis.tuning import AXES
@@ -382,17 +383,17 @@ def _delay(design: Design, dl: dict[str, Any]) -> list[str]:
                     "less delay; `hexalign tune --min-delay-samples` sets the delay it must keep.", ""]
 
 
-def _modes(design: Design, md: dict[str, Any] | None) -> list[str]:
+def _modes(design: Design, md: ModeStudy | None) -> list[str]:
     """Primary-secondary and shared impedance side by side (docs/readings.md §29)."""
     lines = ["### Admittance modes: primary-secondary and shared impedance", ""]
-    if not md or not md.get("available"):
-        return lines + [(md or {}).get("reason", "Not run."), ""]
+    if md is None or not md.available:
+        return lines + [md.reason if md is not None else "Not run.", ""]
     period_ms = design.simulation.control_period * 1e3
-    ids = md["primary-secondary"]["conditions"]
+    ids = md.primary_secondary.conditions
     lines += [f"The paper's mode (the secondary complies) beside shared impedance (both platforms comply, the "
               f"primary stiffer on the bushing's axes, and the admittances read the wrench predicted over the "
-              f"channel's delay). Each: the {len(ids)} conditions over {md['seeds']} seeds on the "
-              f"{md['fidelity']} plant, the multibody certificates (every load, nominal and robust at home, nominal "
+              f"channel's delay). Each: the {len(ids)} conditions over {md.seeds} seeds on the "
+              f"{md.fidelity} plant, the multibody certificates (every load, nominal and robust at home, nominal "
               f"along the motions), and the multibody delay margin at home (extra samples of {period_ms:g} ms "
               "certified at every delay up to it, every load).", "",
               "| mode | delay compensation | certified (multibody) | delay margin certified / stable (samples) | "
@@ -400,49 +401,49 @@ def _modes(design: Design, md: dict[str, Any] | None) -> list[str]:
               "worst final orientation error (deg) |",
               "|---|---|---|---|---|---|---|---|"]
     for name in ("primary-secondary", "shared"):
-        e = md[name]
-        dm = e["delay_margin"]
-        bound = " (search limit)" if dm["certified_samples"] >= dm["limit"] else ""
-        lines.append(f"| {name} | {e['delay_compensation']} | {'yes' if e['certified'] else 'NO: ' + e['certificate_reason']} | "
-                     f"{dm['certified_samples']}{bound} / {dm['stable_samples']} | {e['suppression_worst_min_percent']:.2f} | "
-                     f"{e['conditions_accepted']} of {len(ids)} | {e['final_position_error_worst_mm']:.4f} | "
-                     f"{e['final_orientation_error_worst_deg']:.4f} |")
-    bare = md["shared_without_prediction"]["delay_margin"]
-    horizon = md.get("prediction_horizon_samples")
+        e = md.twin(name)
+        dm = e.delay_margin
+        bound = " (search limit)" if dm.at_limit else ""
+        lines.append(f"| {name} | {e.delay_compensation} | {'yes' if e.certified else 'NO: ' + e.certificate_reason} | "
+                     f"{dm.certified_samples}{bound} / {dm.stable_samples} | {e.suppression_worst_min_percent:.2f} | "
+                     f"{e.conditions_accepted} of {len(ids)} | {e.final_position_error_worst_mm:.4f} | "
+                     f"{e.final_orientation_error_worst_deg:.4f} |")
+    bare = md.shared_without_prediction
+    horizon = md.prediction_horizon_samples
     lines += ["", ("The prediction's horizon follows the delay: it is taken to know the channel's delay, and the "
                    "margin is the longest known delay it is certified for." if horizon is None else
                    f"The prediction's horizon is fixed at {horizon} samples: the margin is the longest delay, known to "
                    "it or not, it is certified for at every delay up to it.")]
-    acc = md["acceptance"]
+    acc = md.acceptance
     lines += ["", "Worst-seed suppression per condition (%, Fx Fy Fz Mx My Mz), primary-secondary / shared:", "",
               "| condition | primary-secondary | shared |", "|---|---|---|"]
     for i, cid in enumerate(ids):
-        row = [" ".join(f"{v:.2f}" for v in md[name]["suppression_worst_percent"][i])
+        row = [" ".join(f"{v:.2f}" for v in md.twin(name).suppression_worst_percent[i])
                for name in ("primary-secondary", "shared")]
         lines.append(f"| {cid} | {row[0]} | {row[1]} |")
-    alone = md["primary_secondary_with_prediction"]["delay_margin"]
-    ps_margin = md["primary-secondary"]["delay_margin"]["certified_samples"]
-    shared_margin = md["shared"]["delay_margin"]["certified_samples"]
-    if acc["margin_ratio"] is None:
+    alone = md.primary_secondary_with_prediction
+    ps_margin = md.primary_secondary.delay_margin.certified_samples
+    shared_margin = md.shared.delay_margin.certified_samples
+    if acc.margin_ratio is None:
         ratio = "not defined (the primary-secondary margin is 0)"
     else:
-        ratio = f"at least {acc['margin_ratio']:.2f}" if acc["shared_at_limit"] else f"{acc['margin_ratio']:.2f}"
+        ratio = f"at least {acc.margin_ratio:.2f}" if acc.shared_at_limit else f"{acc.margin_ratio:.2f}"
     verdict = {True: "met", False: "NOT met",
                None: "not judged: the primary-secondary margin is 0 or its search stopped at its limit, so it is "
-                     "unmeasured (raise --delay-limit)"}[acc["met"]]
-    sharing = ("lowers" if bare["certified_samples"] < ps_margin else
-               "raises" if bare["certified_samples"] > ps_margin else "does not change")
+                     "unmeasured (raise --delay-limit)"}[acc.met]
+    sharing = ("lowers" if bare.certified_samples < ps_margin else
+               "raises" if bare.certified_samples > ps_margin else "does not change")
     lines += ["", f"Delay margin ratio shared / primary-secondary: {ratio}; the lowest worst-seed suppression "
-              f"{acc['suppression_min_shared_percent']:.2f} % against {acc['suppression_min_primary_secondary_percent']:.2f} %"
-              f" ({acc['cells_below_primary_secondary']} of {6 * len(ids)} cells lower in shared). Acceptance "
+              f"{acc.suppression_min_shared_percent:.2f} % against {acc.suppression_min_primary_secondary_percent:.2f} %"
+              f" ({acc.cells_below_primary_secondary} of {6 * len(ids)} cells lower in shared). Acceptance "
               f"(twice the margin at equal or better worst-seed suppression, both certified): {verdict}. The shared "
-              f"twin is {'within' if acc['shared_within_table1'] else 'outside'} Table 1 in every condition's worst "
-              f"seed{'' if acc['shared_within_table1'] else ' (see its final pose errors)'}.", "",
+              f"twin is {'within' if acc.shared_within_table1 else 'outside'} Table 1 in every condition's worst "
+              f"seed{'' if acc.shared_within_table1 else ' (see its final pose errors)'}.", "",
               f"Where the margin comes from: shared impedance without the prediction is certified to "
-              f"{bare['certified_samples']} samples (stable to {bare['stable_samples']}), so the sharing alone "
+              f"{bare.certified_samples} samples (stable to {bare.stable_samples}), so the sharing alone "
               f"{sharing} the margin ({ps_margin} primary-secondary); the prediction on the primary-secondary mode "
-              f"alone is certified to {alone['certified_samples']}"
-              f"{' (its search limit)' if alone['certified_samples'] >= alone['limit'] else ''} against the shared "
+              f"alone is certified to {alone.certified_samples}"
+              f"{' (its search limit)' if alone.at_limit else ''} against the shared "
               f"mode's {shared_margin}. The suppression columns are at the design's own channel delay "
               f"({design.sensors.bushing.delay_samples} samples), where a prediction whose horizon follows the delay "
               "has nothing to predict. What the sharing costs: the primary yields its share of the mismatch, which "

@@ -116,11 +116,10 @@ def _cert_row(cert: CertificationResult, delay: str) -> str:
 def _delays(r: ReproduceResult) -> dict[str, str]:
     """The delay margins per plant (extra samples of wrench delay), from the studies that ran."""
     out = {}
-    modes = (r.modes or {}).get("primary-secondary") if (r.modes or {}).get("available") else None
-    if modes:
-        dm = modes["delay_margin"]
-        limit = " (search limit)" if dm["certified_samples"] >= dm["limit"] else ""
-        out["multibody"] = f"{dm['certified_samples']}{limit} certified, {dm['stable_samples']} stable (nominal)"
+    if r.modes is not None and r.modes.available:
+        dm = r.modes.primary_secondary.delay_margin
+        limit = " (search limit)" if dm.at_limit else ""
+        out["multibody"] = f"{dm.certified_samples}{limit} certified, {dm.stable_samples} stable (nominal)"
     elif r.certification.max_delay_samples is not None:
         out["multibody"] = f"{r.certification.max_delay_samples} certified (nominal)"
     if "design" in r.delay:

@@ -94,5 +94,5 @@ def test_a_user_cell_has_one_delay_margin(tmp_path, capsys):
     printed = json.loads(capsys.readouterr().out)
     assert code == (0 if printed["certified"] else 1)
     margin = delay_margin(user, limit=limit)
-    assert printed["max_delay_samples"] == margin["certified_samples"]
-    assert printed["stable_delay_samples"] == margin["stable_samples"] >= margin["certified_samples"]
+    assert printed["max_delay_samples"] == margin.certified_samples
+    assert printed["stable_delay_samples"] == margin.stable_samples >= margin.certified_samples

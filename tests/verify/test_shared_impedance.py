@@ -172,9 +172,9 @@ def test_the_comparison_verdict(ps, ps_limit, shared, shared_limit, shift, certi
     shared_sup = ps_sup + 0.2
     shared_sup[3, 2] = 88.0 + shift
     verdict = comparison_verdict(ps, ps_limit, shared, shared_limit, ps_sup, shared_sup, certified)
-    assert verdict["met"] is met
-    assert verdict["margin_ratio"] == (None if ps == 0 else shared / ps)
-    assert verdict["cells_below_primary_secondary"] == (1 if shift < 0 else 0)
+    assert verdict.met is met
+    assert verdict.margin_ratio == (None if ps == 0 else shared / ps)
+    assert verdict.cells_below_primary_secondary == (1 if shift < 0 else 0)
 
 
 def test_the_primary_admittance_follows_the_drift_schedule(shared_design, controller, plan):
