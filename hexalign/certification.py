@@ -39,6 +39,8 @@ from .synthesis.realisation import canonical_controller
 from .synthesis.compensation import PrimaryCompliance, bushing_map, primary_bushing_map
 from .synthesis.multibody_certificate import (MultibodyLoopParts, SampledLoopFamily, certify_multibody,
                                              max_multibody_delay)
+from .synthesis.switching import SwitchingRate
+from .verify.disturbance import drift_rate
 from .verify.files import POSE_AXES, JsonResult, keyed
 from .verify.period import MultibodyLoopMatrix, RigidLoopMatrix
 from .verify.pools import process_pool
@@ -457,6 +459,13 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
             "limit": limit, "first_failure": failing, "wall_s": time.perf_counter() - start}
 
 
+def switching_rate(design: Design, drift: float) -> SwitchingRate:
+    """How the design's drift schedule switches the gains (:func:`verify.disturbance.drift_rate`) over a run
+    of the design's duration, with jumps of up to the box's width at ``drift``."""
+    sim = design.simulation
+    return drift_rate(int(round(sim.duration / sim.control_period)) + 1, design.disturbances.drift.segments, drift)
+
+
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
                        delay_limit: int | None, gains: AdmittanceGains | None,
                        mb: "MultibodyCell | RigidDriveCell | None" = None) -> CertificationResult:
@@ -464,12 +473,13 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
     ``mb`` (default: the multibody cell)."""
     mb = mb or MultibodyCell(design, controller, gains)
     wp = mb.cell.workpiece
+    rate = switching_rate(design, drift)
     loads, home_parts = [], []
     for load in mb.masses:
         parts, describe = mb.parts(load, wp.home_pose, "at home")
         home_parts.append(parts)
         loads.append(LoadVerdict(load, mb.masses[load], certify_multibody(parts, 0.0, describe=describe),
-                                 certify_multibody(parts, drift, describe=describe)))
+                                 certify_multibody(parts, drift, describe=describe, switching=rate)))
     verdicts: list[PoseVerdict] = []
     failed_at = ""
     for name, target in design.targets.items():

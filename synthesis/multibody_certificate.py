@@ -20,9 +20,11 @@ Lyapunov equations: for each gain set, P solves the Stein equation of ``A / rho`
 doubling), with rho bisected down to the tightest rate whose numpy re-check passes (eigenvalues of
 P and of ``A^T P A - rho^2 P`` after a diagonal congruence, against bounds of their rounding:
 :func:`synthesis.certificate.scaled_lyapunov_check`). Robust to
-drift: every vertex of the M, D, K box certified with its own P (frozen gains); the nominal P is
-tried as a common one for all vertices (then stable under arbitrary switching) and the claim says
-whether it passed; the interior of the box is checked by spectral radius on a grid (evidence).
+drift: every vertex of the M, D, K box certified with its own P (frozen gains); switching between
+gain sets (:mod:`synthesis.switching`) over the vertices and a grid inside the box, each gain set
+with its own proof: a common quadratic Lyapunov function where the nominal loop's serves them all,
+otherwise an average dwell time from the frozen gain sets' Lyapunov functions, against the rate the
+drift schedule switches at (docs/readings.md §40).
 Coordinates: the nominal loop's diagonal balancing in powers of two, which is exact, so a
 certificate in them is one of the loop itself. A refusal is never a false statement of stability;
 a refusal of a stable loop (a numerical limit) says so.
@@ -46,6 +48,7 @@ from .admittance import AdmittanceGains
 from ..models.gains import drifted_gains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, PrimaryCompliance, WrenchDelay
+from .switching import SwitchingRate, certify_switching
 
 __all__ = ["MultibodyLoopParts", "SampledLoopFamily", "multibody_loop", "drifted_gains", "certify_multibody", "max_multibody_delay",
            "zoh", "slowest_mode", "mode_text"]
@@ -411,19 +414,10 @@ def _tightest_rate(a: np.ndarray, radius: float,
     return best
 
 
-def _common_rate(mats: list[np.ndarray], p: np.ndarray) -> tuple[float, list[float]] | None:
-    """The rate one P proves for every matrix (max_v ||L^T A_v L^-T||, P = L L^T), re-checked; None
-    when it is not below 1."""
-    try:
-        low = np.linalg.cholesky(p)
-    except np.linalg.LinAlgError:
-        return None
-    rate = max(float(np.linalg.norm(sla.solve_triangular(low, a.T @ low, lower=True).T, 2)) for a in mats)
-    if rate >= 1:
-        return None
-    rho = min(1.0, rate * (1 + 1e-9))
+def _passes(mats: list[np.ndarray], p: np.ndarray, rho: float) -> bool:
+    """Whether P proves decay at ``rho`` for every matrix (:func:`synthesis.certificate.scaled_lyapunov_check`)."""
     pmin, worst = scaled_lyapunov_check(mats, p, rho)
-    return (rho, [worst]) if pmin > 0 and worst < 0 else None
+    return bool(pmin > 0 and worst < 0)
 
 
 def _vertex_proofs(in_t: list[np.ndarray], radii: list[float],
@@ -451,14 +445,15 @@ def _vertex_proofs(in_t: list[np.ndarray], radii: list[float],
 
 def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
                       describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
-                      steps: int = 14) -> Certificate:
+                      steps: int = 14, switching: SwitchingRate | None = None) -> Certificate:
     """Certify the sampled multibody loop at the nominal gains (``drift=0``) or at every M, D, K
     drift vertex.
 
     Each gain set gets its own Lyapunov function (Stein equation of ``A / rho``, rho bisected to
-    the tightest rate the numpy re-check passes). With drift, the nominal loop's P is also tried
-    as a common one for every vertex (stability under arbitrary switching, claimed only when found),
-    and the spectral radius is checked on a ``grid``^3 set of gains inside the box (evidence).
+    the tightest rate the numpy re-check passes). With drift and ``grid`` > 1, the spectral radius is
+    checked on a ``grid``^3 set of gains over the box and the switching between those gain sets is
+    proven (:func:`synthesis.switching.certify_switching`): a common quadratic Lyapunov function, or an
+    average dwell time against ``switching``; the claim says which, at what rate.
 
     Parameters
     ----------
@@ -471,6 +466,10 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
         Points per parameter of the interior spectral-radius check (robust only; 1 skips it).
     steps : int
         Bisection steps of the decay rate (0: the first rate that passes, for a yes/no answer).
+    switching : SwitchingRate, optional
+        How the drift switches the gains (the design's schedule): then the certificate holds only when
+        the switching is proven at that rate. None: the switching claim is stated (against arbitrary
+        switching) but the frozen gain sets' proofs alone decide.
     """
     start = time.perf_counter()
     factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift)
@@ -510,25 +509,29 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
     extra: dict[str, Any] = {"states": int(mats[0].shape[0]), "spectral_radius": float(max(radii)),
                              "vertex_rates": vertex_rates, "balancing_range": float(scale.max() / scale.min())}
     text, checked = claim, 0
-    if drift > 0:
-        loose = _lyapunov(in_t[0], 1 - 0.05 * (1 - radii[0]))
-        common = None if loose is None else _common_rate(in_t, loose)
-        extra["switching"] = common is not None
-        if common is not None:
-            text += f"; one of them serves all 8 (rate {common[0]:.6f}): stable under arbitrary switching"
-        else:
-            text += ("; no common Lyapunov function was found from the nominal loop's, so switching between "
-                     "the gain sets is not covered here")
-        if grid > 1:
-            levels = np.linspace(1 - drift, 1 + drift, grid)
-            inner = [spectral_radius(parts.matrix(parts.gains.scaled(*g)))
-                     for g in itertools.product(levels, repeat=3)]
-            checked = len(inner)
-            extra["grid_spectral_radius"] = float(max(inner))
-            text += f"; spectral radius below 1 at {checked} gain sets inside the box (checked, not proven)"
-            if max(inner) >= 1:
-                return verdict(False, f"a gain set inside the drift box is unstable (spectral radius "
-                                      f"{max(inner):.9f})", status="unstable", checked=checked, extra=extra, text=text)
+    if drift > 0 and grid > 1:
+        levels = np.linspace(1 - drift, 1 + drift, grid)
+        grid_factors = list(itertools.product(levels, repeat=3))
+        grid_factors += [] if grid % 2 else [(1.0, 1.0, 1.0)]       # the schedule starts at the nominal gains
+        inner = [parts.matrix(parts.gains.scaled(*g)) for g in grid_factors]
+        inner_radii = [spectral_radius(a) for a in inner]
+        checked = len(inner)
+        extra["grid_spectral_radius"] = float(max(inner_radii))
+        if max(inner_radii) >= 1:
+            text += f"; a gain set inside the box is unstable (checked at {checked})"
+            return verdict(False, f"a gain set inside the drift box is unstable (spectral radius "
+                                  f"{max(inner_radii):.9f})", status="unstable", checked=checked, extra=extra, text=text)
+        # the switching proof over every vertex and the grid's interior gain sets, each with its own proof
+        # (or one common to all), in the nominal loop's coordinates
+        nominal = min(range(checked), key=lambda i: sum(abs(f - 1) for f in grid_factors[i]))
+        switched = certify_switching([a * scale[None, :] / scale[:, None] for a in inner], grid_factors, nominal,
+                                     float(max(inner_radii)), switching or SwitchingRate(2 * drift), _lyapunov,
+                                     _passes)
+        extra["switching"] = switched
+        text += f"; {switched['text']}; the {checked} gain sets of a {grid}-point grid over the box (vertices included)"
+        if switching is not None and not switched["certified"]:
+            return verdict(False, switched["text"], max(rates), margins, min(pmins), "switching_not_proven", checked,
+                           extra, text)
     return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text)
 
 

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-__all__ = ["asynchrony", "clearance_offset", "leg_step", "DriftSchedule", "drift_schedule"]
+from ..synthesis.switching import SwitchingRate
+
+__all__ = ["asynchrony", "clearance_offset", "leg_step", "DriftSchedule", "drift_schedule", "drift_rate"]
 
 
 def asynchrony(mean_abs: np.ndarray, knot_interval: float, noise_fraction: float, time: np.ndarray,
@@ -72,11 +74,28 @@ class DriftSchedule:
         return np.ones(3) if i < 0 else self.factors[i]
 
 
+def _edges(n_steps: int, segments: int) -> np.ndarray:
+    """The segments' first samples (segments + 1,), the last one ``n_steps``."""
+    return np.linspace(0, n_steps, segments + 1)
+
+
 def drift_schedule(n_steps: int, segments: int, fraction: float, seed: int) -> DriftSchedule:
     """Random jump instants, one per segment, and uniform factors in [1 - fraction, 1 + fraction]."""
     rng = np.random.default_rng(seed)
-    edges = np.linspace(0, n_steps, segments + 1)
+    edges = _edges(n_steps, segments)
     steps = np.array([rng.integers(int(edges[i]), max(int(edges[i]) + 1, int(edges[i + 1])))
                       for i in range(segments)])
     factors = 1.0 + rng.uniform(-fraction, fraction, (segments, 3))
     return DriftSchedule(steps, factors)
+
+
+def drift_rate(n_steps: int, segments: int, fraction: float) -> SwitchingRate:
+    """How fast :func:`drift_schedule` switches the gains, for every seed.
+
+    A jump goes anywhere in the box, so a factor changes by up to ``2 fraction`` in one sample. The jumps
+    fall one in each segment: a window of k samples meets at most ``k / L + 2`` segments (L the shortest
+    segment, samples), hence at most ``2 + k / L`` jumps (two jumps can be one sample apart, at the edge
+    between their segments): an average dwell time of L samples with N0 = 2.
+    """
+    shortest = int(np.min(np.diff(_edges(n_steps, segments).astype(int))))
+    return SwitchingRate(2 * fraction, float(max(shortest, 1)), 2)

@@ -1,0 +1,170 @@
+"""Stability of a sampled loop while the drift switches its gains (docs/readings.md §40).
+
+The drift schedule of the simulation (:func:`verify.disturbance.drift_schedule`) holds the M, D, K
+factors and makes them jump, once per segment, to a new point anywhere in the box: the largest change
+per sample is the box's whole width, so a parameter-dependent Lyapunov function for *slowly* varying
+gains has nothing to work with; what the schedule does bound is how often it jumps. Two proofs, tried
+in this order, from Lyapunov functions of the frozen loops (each re-checked by the caller's numpy check):
+
+- **common quadratic**: one P with ``A_i^T P A_i < rho^2 P`` for every gain set: stable under arbitrary
+  switching (any rate, any dwell);
+- **average dwell time** (Hespanha and Morse 1999, in discrete time): each gain set i with its own
+  ``P_i`` (``A_i^T P_i A_i < rho^2 P_i``) and ``mu = max_(i != j) lambda_max(P_j, P_i)`` (the most one
+  function can exceed another). A schedule with at most ``N0 + k / tau_a`` jumps in any k samples keeps
+  ``V_(sigma_k)(x_k) <= mu^N0 (mu^(1/tau_a) rho^2)^k V_(sigma_0)(x_0)``: exponentially stable at the rate
+  ``rho mu^(1 / (2 tau_a))`` when ``tau_a > ln mu / (-2 ln rho)``.
+
+The functions here take the matrices and the Lyapunov functions' solver from the caller (the multibody
+certificate's Stein equations) and return the claim with its numbers, never a claim the numbers do not
+carry.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+import scipy.linalg as sla
+
+__all__ = ["SwitchingRate", "common_rate", "mode_change", "certify_switching"]
+
+
+@dataclass(frozen=True)
+class SwitchingRate:
+    """How the drift moves the gains.
+
+    Attributes
+    ----------
+    largest_step : float
+        The largest change of an M, D or K factor from one sample to the next (a fraction of the
+        nominal; ``2 delta`` for a schedule that jumps across the box).
+    dwell : float or None
+        Average dwell time tau_a, samples: at most ``chatter + k / dwell`` jumps in any k samples.
+        None: arbitrary switching (a jump at every sample).
+    chatter : int
+        N0, the jumps a window may have beyond ``k / dwell``.
+    """
+
+    largest_step: float
+    dwell: float | None = None
+    chatter: int = 0
+
+    def describe(self) -> str:
+        """The rate in words, e.g. ``at most 2 + k/400 jumps in any k samples, each up to 0.1``."""
+        if self.dwell is None:
+            return f"a jump at any sample (arbitrary switching), each up to {self.largest_step:g} of a factor"
+        return (f"at most {self.chatter} + k/{self.dwell:g} jumps in any k samples (average dwell "
+                f"{self.dwell:g} samples), each up to {self.largest_step:g} of a factor per sample")
+
+
+def common_rate(mats: list[np.ndarray], p: np.ndarray) -> float:
+    """The decay rate one P proves for every matrix: ``max_i ||L^T A_i L^-T||_2`` with ``P = L L^T``
+    (inf when P is not positive definite). Below 1: a common quadratic Lyapunov function (the caller
+    re-checks it)."""
+    try:
+        low = np.linalg.cholesky((p + p.T) / 2)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    return max(float(np.linalg.norm(sla.solve_triangular(low, a.T @ low, lower=True).T, 2)) for a in mats)
+
+
+def mode_change(ps: list[np.ndarray]) -> float:
+    """mu = max over ordered pairs i != j of ``lambda_max(P_j, P_i)`` = max_x x^T P_j x / x^T P_i x.
+
+    Each generalised eigenvalue is computed by ``scipy.linalg.eigh`` (Cholesky of P_i, backward stable)
+    and raised by a bound of its rounding, ``100 n eps cond(P_i)`` relative, so the mu returned is not
+    below the true one (mu only ever makes the dwell needed longer).
+    """
+    n = ps[0].shape[0]
+    eps = np.finfo(float).eps
+    mu = 1.0
+    for i, pi in enumerate(ps):
+        eig_i = np.linalg.eigvalsh(pi)
+        slack = 1 + 100 * n * eps * eig_i.max() / eig_i.min()
+        for j, pj in enumerate(ps):
+            if i != j:
+                mu = max(mu, float(sla.eigh(pj, pi, eigvals_only=True)[-1]) * slack)
+    return mu
+
+
+def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, float]], nominal: int,
+                      radius: float, rate: SwitchingRate,
+                      lyapunov: Callable[[np.ndarray, float], np.ndarray | None],
+                      check: Callable[[list[np.ndarray], np.ndarray, float], bool]) -> dict[str, Any]:
+    """The switching claim for the loop at the gain sets ``factors`` (every vertex of the drift box and the
+    interior points the caller chose), switched at ``rate``.
+
+    Parameters
+    ----------
+    mats : list of ndarray (n, n)
+        The loop's matrix at each gain set, in the coordinates of the proof.
+    factors : list of (float, float, float)
+        The gain sets' M, D, K factors (reported).
+    nominal : int
+        Index of the nominal gain set (its Lyapunov function is the first candidate for a common one).
+    radius : float
+        The largest spectral radius of ``mats`` (< 1).
+    rate : SwitchingRate
+    lyapunov : callable
+        ``lyapunov(A, rho) -> P`` with ``A^T P A < rho^2 P`` (or None).
+    check : callable
+        ``check(mats, P, rho) -> bool``: the numpy re-check that P proves rate rho for every matrix.
+
+    Returns
+    -------
+    dict
+        ``certified``, ``kind`` (``common quadratic``, ``average dwell time`` or ``none``), ``text`` (the claim
+        or the reason, with its numbers), ``decay_rate`` (per sample under the switching, or None),
+        ``mode_rate`` (rho of the frozen gain sets' functions), ``mu``, ``required_dwell_samples``,
+        ``dwell_samples``, ``chatter``, ``largest_step``, ``common_rate`` (the best rate a common candidate
+        reached), ``gain_sets``.
+    """
+    out: dict[str, Any] = {"certified": False, "kind": "none", "decay_rate": None, "mode_rate": None, "mu": None,
+                           "required_dwell_samples": None, "dwell_samples": rate.dwell, "chatter": rate.chatter,
+                           "largest_step": rate.largest_step, "common_rate": None,
+                           "gain_sets": [list(map(float, f)) for f in factors]}
+    best: dict[str, Any] | None = None
+    for gap in (0.05, 0.25, 0.5):
+        rho = 1 - gap * (1 - radius)
+        p0 = lyapunov(mats[nominal], rho)
+        if p0 is not None:
+            common = common_rate(mats, p0)
+            out["common_rate"] = common if out["common_rate"] is None else min(out["common_rate"], common)
+            proven = min(1.0, common * (1 + 1e-9))
+            if common < 1 and check(mats, p0, proven):
+                out.update(certified=True, kind="common quadratic", decay_rate=proven,
+                           text=(f"switching: a common quadratic Lyapunov function for all {len(mats)} gain sets "
+                                 f"(rate {proven:.6f} per sample): stable under arbitrary switching, at any rate"))
+                return out
+        ps = [lyapunov(a, rho) for a in mats]
+        if any(p is None or not check([a], p, rho) for a, p in zip(mats, ps)):
+            continue
+        mu = mode_change(ps)
+        need = float(np.log(mu) / (-2 * np.log(rho)))
+        effective = None if rate.dwell is None or rate.dwell <= need else float(rho * mu ** (1 / (2 * rate.dwell)))
+        trial = {"mode_rate": rho, "mu": mu, "required_dwell_samples": need, "decay_rate": effective}
+        if best is None or (effective or 2.0) < (best["decay_rate"] or 2.0) or (
+                effective is None and best["decay_rate"] is None and need < best["required_dwell_samples"]):
+            best = trial
+    common = out["common_rate"]
+    no_common = ("no common quadratic Lyapunov function was found (the nominal loop's gives "
+                 + (f"rate {common:.3f} at best" if common is not None else "none") + ")")
+    if best is None:
+        out["text"] = (f"switching: not proven: {no_common}, and the frozen gain sets' Lyapunov functions did not "
+                       "pass the re-check at a common rate")
+        return out
+    out.update(best)
+    dwell = (f"each of the {len(mats)} gain sets has its own (rate {best['mode_rate']:.6f}), and none exceeds "
+             f"another by more than mu = {best['mu']:.4g}, so an average dwell of "
+             f"{best['required_dwell_samples']:.1f} samples suffices")
+    if best["decay_rate"] is None:
+        out["text"] = (f"switching: not proven at the schedule's rate ({rate.describe()}): {no_common}; {dwell}, "
+                       "which the schedule does not keep")
+        return out
+    out.update(certified=True, kind="average dwell time",
+               text=(f"switching: stable under the drift schedule's switching ({rate.describe()}) at rate "
+                     f"{best['decay_rate']:.6f} per sample (average dwell time: {no_common}; {dwell}; the schedule "
+                     f"dwells {rate.dwell:g}), with at most mu^(N0/2) = {best['mu'] ** (rate.chatter / 2):.3g} of "
+                     "transient growth from the jumps"))
+    return out
