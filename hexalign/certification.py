@@ -48,7 +48,7 @@ from .verify.model import loop_model
 from .synthesis.certificate import cell_loop_parts
 
 __all__ = ["CertificationResult", "PoseVerdict", "LoadVerdict", "certify", "delay_margin", "CertificationError", "COVERS",
-           "FIDELITIES"]
+           "FIDELITIES", "switching_summary", "switching_rate"]
 
 # what the certificates model, said in every verdict
 WIRED_RIGID_COVERS = ("rigid-drive: the cell's loop as the period map wires it, linearised at each pose, both "
@@ -80,7 +80,9 @@ class CertificationError(HexalignError):
 
 @dataclass(frozen=True)
 class PoseVerdict:
-    """The robust certificate at one pose along a target motion (pose in m and rad)."""
+    """The certificate at one pose along a target motion (pose in m and rad); on the multibody route the
+    nominal one, and with drift the switching of the drifting gains (``switching``: the
+    :func:`synthesis.switching.certify_switching` result)."""
 
     target: str
     sample: int
@@ -90,12 +92,14 @@ class PoseVerdict:
     reason: str
     load: str | None = None
     verdict: str = ""
+    switching: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"target": self.target, "sample": self.sample, "load": self.load, "verdict": self.verdict,
                 "secondary_position_mm": keyed(POSE_AXES[:3], self.secondary_pose[:3], 1e3),
                 "secondary_orientation_deg": keyed(POSE_AXES[3:], np.rad2deg(self.secondary_pose[3:])),
-                "certified": self.certified, "decay_rate": self.decay_rate, "reason": self.reason}
+                "certified": self.certified, "decay_rate": self.decay_rate, "reason": self.reason,
+                "switching": self.switching}
 
 
 @dataclass(frozen=True)
@@ -459,6 +463,30 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
             "limit": limit, "first_failure": failing, "wall_s": time.perf_counter() - start}
 
 
+def switching_summary(result: CertificationResult) -> str:
+    """One sentence on the switching of the drifting gains: per load its kind and rate and the schedule's
+    rate it holds for, or why not; and along the motions ("" without the multibody route's loads)."""
+    found = [(v.load, v.robust.extra.get("switching")) for v in result.loads]
+    if not found:
+        return ""
+    if all(sw is None for _, sw in found):
+        return "Switching of the drifting gains: not examined (no drift)."
+    rate = next(sw for _, sw in found if sw is not None)
+    schedule = (f"at most {rate['chatter']} + k/{rate['dwell_samples']:g} jumps in any k samples"
+                if rate["dwell_samples"] is not None else "a jump at any sample")
+    per_load = "; ".join(
+        f"load {load}: " + ("not examined" if sw is None else
+                            f"{sw['kind']}, decay rate {sw['decay_rate']:.6f} per sample" if sw["certified"] else
+                            f"not proven ({sw['text'].removeprefix('switching: not proven ')})")
+        for load, sw in found)
+    along = [a.switching for a in result.along_motion if a.switching is not None]
+    kinds = sorted({sw["kind"] for sw in along if sw["certified"]})
+    motion = (f"; along the motions {sum(sw['certified'] for sw in along)}/{len(result.along_motion)} poses "
+              f"({', '.join(kinds) or 'none proven'})" if result.along_motion else "")
+    return (f"Switching of the drifting gains (±{result.drift:g}, the drift schedule's rate: {schedule}, each jump up "
+            f"to {rate['largest_step']:g} of a factor in one sample): {per_load}{motion}.")
+
+
 def switching_rate(design: Design, drift: float) -> SwitchingRate:
     """How the design's drift schedule switches the gains (:func:`verify.disturbance.drift_rate`) over a run
     of the design's duration, with jumps of up to the box's width at ``drift``."""
@@ -487,9 +515,14 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
             for k, pose in enumerate(blend_from_home(wp, target.pose, along)):
                 parts, describe = mb.parts(load, pose, f"along the motion to '{name}', sample {k}")
                 cert = certify_multibody(parts, 0.0, describe=describe, steps=6)
+                switched = None
+                if drift > 0 and cert.certified:     # the drifting gains' switching at this pose
+                    robust = certify_multibody(parts, drift, describe=describe, steps=0, switching=rate)
+                    switched = robust.extra.get("switching")
+                    cert = cert if robust.certified else robust
                 p2 = wp.platform_poses(pose)[1]
                 verdicts.append(PoseVerdict(name, k, p2, cert.certified, cert.decay_rate, cert.reason, load,
-                                            cert.verdict))
+                                            cert.verdict, switching=switched))
                 if not cert.certified and not failed_at:
                     failed_at = f"along the motion to '{name}', sample {k}, load '{load}': {cert.reason}"
     refused = [v for v in loads if not v.certified]

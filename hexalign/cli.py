@@ -378,7 +378,7 @@ def _cmd_synthesize(args: argparse.Namespace, design: Any) -> int:
 
 
 def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
-    from .certification import certify  # noqa: PLC0415
+    from .certification import certify, switching_summary  # noqa: PLC0415
 
     out = certify(design, drift=args.drift, along=args.along, delay=args.delay_limit > 0, fidelity=args.fidelity,
                   delay_limit=max(args.delay_limit, 0))
@@ -394,8 +394,11 @@ def _cmd_certify(args: argparse.Namespace, design: Any) -> int:
         lines += [verdict_line(c, f"load {load.load} ({load.mass:g} kg) ") for c in (load.nominal, load.robust)]
     lines += [verdict_line(c) for c in ((out.passivity,) if out.loads else (out.nominal, out.robust, out.passivity))]
     ok = sum(a.certified for a in out.along_motion)
-    where = "nominal gains" if out.loads else f"drift {out.drift:g}"
+    where = ("nominal gains" + (", and the drift's switching" if out.drift > 0 else "")) if out.loads else \
+        f"drift {out.drift:g}"
     lines.append(f"  along the motion: {ok}/{len(out.along_motion)} poses certified ({where})")
+    switching = switching_summary(out)
+    lines += [f"  {switching}"] if switching else []
     lines.append(f"  largest certified drift: {out.max_drift:.3f}")
     if out.max_delay_samples is not None:
         stable = (f"; the loop is stable up to {out.stable_delay_samples}" if out.stable_delay_samples is not None

@@ -78,13 +78,15 @@ def mode_change(ps: list[np.ndarray]) -> float:
     """
     n = ps[0].shape[0]
     eps = np.finfo(float).eps
+    stack = np.array(ps)
     mu = 1.0
     for i, pi in enumerate(ps):
         eig_i = np.linalg.eigvalsh(pi)
         slack = 1 + 100 * n * eps * eig_i.max() / eig_i.min()
-        for j, pj in enumerate(ps):
-            if i != j:
-                mu = max(mu, float(sla.eigh(pj, pi, eigvals_only=True)[-1]) * slack)
+        w = sla.solve_triangular(np.linalg.cholesky(pi), np.eye(n), lower=True)     # L_i^-1
+        others = np.delete(stack, i, axis=0)
+        pencil = w @ others @ w.T                                                    # L_i^-1 P_j L_i^-T
+        mu = max(mu, float(np.linalg.eigvalsh((pencil + pencil.transpose(0, 2, 1)) / 2)[:, -1].max()) * slack)
     return mu
 
 
@@ -124,29 +126,32 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
                            "required_dwell_samples": None, "dwell_samples": rate.dwell, "chatter": rate.chatter,
                            "largest_step": rate.largest_step, "common_rate": None,
                            "gain_sets": [list(map(float, f)) for f in factors]}
-    best: dict[str, Any] | None = None
-    for gap in (0.05, 0.25, 0.5):
+    for gap in (0.05, 0.25, 0.5):           # a common function: the looser the rate, the likelier
         rho = 1 - gap * (1 - radius)
         p0 = lyapunov(mats[nominal], rho)
-        if p0 is not None:
-            common = common_rate(mats, p0)
-            out["common_rate"] = common if out["common_rate"] is None else min(out["common_rate"], common)
-            proven = min(1.0, common * (1 + 1e-9))
-            if common < 1 and check(mats, p0, proven):
-                out.update(certified=True, kind="common quadratic", decay_rate=proven,
-                           text=(f"switching: a common quadratic Lyapunov function for all {len(mats)} gain sets "
-                                 f"(rate {proven:.6f} per sample): stable under arbitrary switching, at any rate"))
-                return out
+        if p0 is None:
+            continue
+        common = common_rate(mats, p0)
+        out["common_rate"] = common if out["common_rate"] is None else min(out["common_rate"], common)
+        proven = min(1.0, common * (1 + 1e-9))
+        if common < 1 and check(mats, p0, proven):
+            out.update(certified=True, kind="common quadratic", decay_rate=proven,
+                       text=(f"switching: a common quadratic Lyapunov function for all {len(mats)} gain sets "
+                             f"(rate {proven:.6f} per sample): stable under arbitrary switching, at any rate"))
+            return out
+    best: dict[str, Any] | None = None
+    for gap in (0.5, 0.25, 0.05):           # a dwell time: tighter rates keep the functions closer (smaller mu)
+        rho = 1 - gap * (1 - radius)
         ps = [lyapunov(a, rho) for a in mats]
         if any(p is None or not check([a], p, rho) for a, p in zip(mats, ps)):
             continue
         mu = mode_change(ps)
         need = float(np.log(mu) / (-2 * np.log(rho)))
         effective = None if rate.dwell is None or rate.dwell <= need else float(rho * mu ** (1 / (2 * rate.dwell)))
-        trial = {"mode_rate": rho, "mu": mu, "required_dwell_samples": need, "decay_rate": effective}
-        if best is None or (effective or 2.0) < (best["decay_rate"] or 2.0) or (
-                effective is None and best["decay_rate"] is None and need < best["required_dwell_samples"]):
-            best = trial
+        if best is None or need < best["required_dwell_samples"]:
+            best = {"mode_rate": rho, "mu": mu, "required_dwell_samples": need, "decay_rate": effective}
+        if effective is not None:
+            break
     common = out["common_rate"]
     no_common = ("no common quadratic Lyapunov function was found (the nominal loop's gives "
                  + (f"rate {common:.3f} at best" if common is not None else "none") + ")")

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..certification import CertificationResult
+from ..certification import CertificationResult, switching_summary
 from ..design.spec import Design
 from ..results import ReproduceResult
 from ..stability import StabilityMap
@@ -74,9 +74,10 @@ def _certificate_table(cert: CertificationResult) -> list[str]:
         delay = f" Delay margin: {cert.max_delay_samples} extra samples of wrench delay (nominal gains)" + (
             f", the loop being stable up to {cert.stable_delay_samples}." if cert.stable_delay_samples is not None
             else ".")
+    switching = switching_summary(cert)
     return lines + ["", f"Along the motion: {ok}/{len(cert.along_motion)} poses certified "
                     f"({'nominal gains' if cert.loads else f'drift {cert.drift:g}'}). Largest drift certified at "
-                    f"home: {cert.max_drift:.3f}.{delay}", ""]
+                    f"home: {cert.max_drift:.3f}.{delay}", ""] + ([switching, ""] if switching else [])
 
 
 def _certificates(cert: CertificationResult, rigid: CertificationResult | None,
