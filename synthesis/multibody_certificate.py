@@ -524,7 +524,7 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
         # the switching proof over every vertex and the grid's interior gain sets, each with its own proof
         # (or one common to all), in the nominal loop's coordinates
         nominal = min(range(checked), key=lambda i: sum(abs(f - 1) for f in grid_factors[i]))
-        switched = certify_switching([a * scale[None, :] / scale[:, None] for a in inner], grid_factors, nominal,
+        switched, _ = certify_switching([a * scale[None, :] / scale[:, None] for a in inner], grid_factors, nominal,
                                      float(max(inner_radii)), switching or SwitchingRate(2 * drift), _lyapunov,
                                      _passes)
         extra["switching"] = switched

@@ -86,14 +86,15 @@ def mode_change(ps: list[np.ndarray]) -> float:
         w = sla.solve_triangular(np.linalg.cholesky(pi), np.eye(n), lower=True)     # L_i^-1
         others = np.delete(stack, i, axis=0)
         pencil = w @ others @ w.T                                                    # L_i^-1 P_j L_i^-T
-        mu = max(mu, float(np.linalg.eigvalsh((pencil + pencil.transpose(0, 2, 1)) / 2)[:, -1].max()) * slack)
+        mu = max(mu, float(np.linalg.eigvalsh((pencil + pencil.transpose(0, 2, 1)) / 2)[:, -1].max() * slack))
     return mu
 
 
 def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, float]], nominal: int,
                       radius: float, rate: SwitchingRate,
                       lyapunov: Callable[[np.ndarray, float], np.ndarray | None],
-                      check: Callable[[list[np.ndarray], np.ndarray, float], bool]) -> dict[str, Any]:
+                      check: Callable[[list[np.ndarray], np.ndarray, float], bool]
+                      ) -> tuple[dict[str, Any], list[np.ndarray]]:
     """The switching claim for the loop at the gain sets ``factors`` (every vertex of the drift box and the
     interior points the caller chose), switched at ``rate``.
 
@@ -115,12 +116,15 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
 
     Returns
     -------
-    dict
+    claim : dict
         ``certified``, ``kind`` (``common quadratic``, ``average dwell time`` or ``none``), ``text`` (the claim
         or the reason, with its numbers), ``decay_rate`` (per sample under the switching, or None),
         ``mode_rate`` (rho of the frozen gain sets' functions), ``mu``, ``required_dwell_samples``,
         ``dwell_samples``, ``chatter``, ``largest_step``, ``common_rate`` (the best rate a common candidate
         reached), ``gain_sets``.
+    lyapunov_functions : list of ndarray (n, n)
+        What the claim rests on, in the coordinates of ``mats``: the common P, or each gain set's P_i in
+        the order of ``mats`` (for an independent re-check); empty when nothing is claimed.
     """
     out: dict[str, Any] = {"certified": False, "kind": "none", "decay_rate": None, "mode_rate": None, "mu": None,
                            "required_dwell_samples": None, "dwell_samples": rate.dwell, "chatter": rate.chatter,
@@ -138,7 +142,7 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
             out.update(certified=True, kind="common quadratic", decay_rate=proven,
                        text=(f"switching: a common quadratic Lyapunov function for all {len(mats)} gain sets "
                              f"(rate {proven:.6f} per sample): stable under arbitrary switching, at any rate"))
-            return out
+            return out, [p0]
     best: dict[str, Any] | None = None
     for gap in (0.5, 0.25, 0.05):           # a dwell time: tighter rates keep the functions closer (smaller mu)
         rho = 1 - gap * (1 - radius)
@@ -150,6 +154,7 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
         effective = None if rate.dwell is None or rate.dwell <= need else float(rho * mu ** (1 / (2 * rate.dwell)))
         if best is None or need < best["required_dwell_samples"]:
             best = {"mode_rate": rho, "mu": mu, "required_dwell_samples": need, "decay_rate": effective}
+            functions = ps
         if effective is not None:
             break
     common = out["common_rate"]
@@ -158,7 +163,7 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
     if best is None:
         out["text"] = (f"switching: not proven: {no_common}, and the frozen gain sets' Lyapunov functions did not "
                        "pass the re-check at a common rate")
-        return out
+        return out, []
     out.update(best)
     dwell = (f"each of the {len(mats)} gain sets has its own (rate {best['mode_rate']:.6f}), and none exceeds "
              f"another by more than mu = {best['mu']:.4g}, so an average dwell of "
@@ -166,10 +171,10 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
     if best["decay_rate"] is None:
         out["text"] = (f"switching: not proven at the schedule's rate ({rate.describe()}): {no_common}; {dwell}, "
                        "which the schedule does not keep")
-        return out
+        return out, []
     out.update(certified=True, kind="average dwell time",
                text=(f"switching: stable under the drift schedule's switching ({rate.describe()}) at rate "
                      f"{best['decay_rate']:.6f} per sample (average dwell time: {no_common}; {dwell}; the schedule "
                      f"dwells {rate.dwell:g}), with at most mu^(N0/2) = {best['mu'] ** (rate.chatter / 2):.3g} of "
                      "transient growth from the jumps"))
-    return out
+    return out, functions
