@@ -482,9 +482,11 @@ def switching_summary(result: CertificationResult) -> str:
     along = [a.switching for a in result.along_motion if a.switching is not None]
     kinds = sorted({sw["kind"] for sw in along if sw["certified"]})
     motion = (f"; along the motions {sum(sw['certified'] for sw in along)}/{len(result.along_motion)} poses "
-              f"({', '.join(kinds) or 'none proven'})" if result.along_motion else "")
+              f"({', '.join(kinds) or 'none proven'}, among the box's vertices and the nominal gains)"
+              if result.along_motion else "")
     return (f"Switching of the drifting gains (±{result.drift:g}, the drift schedule's rate: {schedule}, each jump up "
-            f"to {rate['largest_step']:g} of a factor in one sample): {per_load}{motion}.")
+            f"to {rate['largest_step']:g} of a factor in one sample; at home among the {len(rate['gain_sets'])} gain "
+            f"sets of a grid over the box): {per_load}{motion}.")
 
 
 def switching_rate(design: Design, drift: float) -> SwitchingRate:
@@ -516,8 +518,9 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
                 parts, describe = mb.parts(load, pose, f"along the motion to '{name}', sample {k}")
                 cert = certify_multibody(parts, 0.0, describe=describe, steps=6)
                 switched = None
-                if drift > 0 and cert.certified:     # the drifting gains' switching at this pose
-                    robust = certify_multibody(parts, drift, describe=describe, steps=0, switching=rate)
+                if drift > 0 and cert.certified:     # the drifting gains' switching at this pose: among the
+                    # vertices and the nominal gains (grid 2: a third of the home proof's 27 gain sets' time)
+                    robust = certify_multibody(parts, drift, describe=describe, grid=2, steps=0, switching=rate)
                     switched = robust.extra.get("switching")
                     cert = cert if robust.certified else robust
                 p2 = wp.platform_poses(pose)[1]

@@ -528,7 +528,11 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
                                      float(max(inner_radii)), switching or SwitchingRate(2 * drift), _lyapunov,
                                      _passes)
         extra["switching"] = switched
-        text += f"; {switched['text']}; the {checked} gain sets of a {grid}-point grid over the box (vertices included)"
+        where = (f"the {len(grid_factors)} gain sets of a {grid}-point grid over the box (vertices and nominal included)"
+                 if grid % 2 else "the box's 8 vertices and the nominal gains" if grid == 2 else
+                 f"the {len(grid_factors)} gain sets of a {grid}-point grid over the box and the nominal gains")
+        text += (f"; {switched['text']}; the gain sets switched among: {where} (a jump to a gain set between "
+                 "them is not in the proof)")
         if switching is not None and not switched["certified"]:
             return verdict(False, switched["text"], max(rates), margins, min(pmins), "switching_not_proven", checked,
                            extra, text)
