@@ -210,6 +210,13 @@ def test_cli_certifies_the_multibody_cell_by_default(capsys):
     # a selection, not a recomputation: the very number, so compared exactly
     assert data["decay_rate"] == max(rates) == data["robust"]["decay_rate"]
     assert data["robust"] == worst["robust"] and data["nominal"] == worst["nominal"]
+    # the switching of the drifting gains, per load and at every pose along the motions: its kind and its rate
+    # against the design's drift schedule (one jump per 400-sample segment, 10 segments over the 4001 samples)
+    for v in data["loads"]:
+        sw = v["robust"]["extra"]["switching"]
+        assert sw["certified"] and sw["kind"] in ("common quadratic", "average dwell time")
+        assert sw["dwell_samples"] == 400 and sw["largest_step"] == 0.1 and v["robust"]["decay_rate"] < sw["decay_rate"] < 1
+    assert all(a["switching"]["certified"] for a in data["along_motion"])
 
 
 def test_scaled_recheck_accepts_wide_lyapunov_functions_and_refuses_rounding():

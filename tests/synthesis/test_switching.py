@@ -3,6 +3,7 @@ worst switching found at the certified rate, and the proof's Lyapunov functions 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -142,3 +143,28 @@ def test_the_multibody_switching_certificate_covers_the_box_and_holds_in_the_tim
     for x0 in (slow, rng.normal(size=mats[0].shape[0])):
         growth = _worst_switching(mats, 400, 6, x0)
         assert np.log(growth[-1]) / 2400 <= np.log(sw["decay_rate"])
+
+
+def test_the_report_states_the_switching_proof_per_load_or_why_not():
+    """The report's sentence on switching: each load's kind and rate, or the refusal with its numbers."""
+    from hexalign.certification import CertificationResult, LoadVerdict
+    from hexalign.report.markdown import _certificate_table
+    from hexalign.synthesis.certificate import Certificate
+
+    def robust(switching):
+        return Certificate("robust", True, "claim", "", 0.05, 0.986, [0.98], [], None, 27, None, "lyapunov", 0.0,
+                           {"switching": switching})
+
+    proven = {"certified": True, "kind": "average dwell time", "decay_rate": 0.994333, "dwell_samples": 400.0,
+              "chatter": 2, "largest_step": 0.1, "gain_sets": [[1.0, 1.0, 1.0]] * 27,
+              "text": "switching: stable under ..."}
+    refused = dict(proven, certified=False, kind="none", decay_rate=None,
+                   text="switching: not proven at the schedule's rate (...): an average dwell of 969.7 samples suffices")
+    nominal = dataclasses.replace(robust(None), kind="nominal")
+    result = CertificationResult(True, 0.986, "", 0.05, 0.7, None, nominal, robust(proven), nominal, (), "multibody",
+                                 "multibody", (LoadVerdict("light", 346.8, nominal, robust(proven)),
+                                               LoadVerdict("heavy", 1387.1, nominal, robust(refused))))
+    text = "\n".join(_certificate_table(result))
+    assert "at most 2 + k/400 jumps in any k samples" in text and "each jump up to 0.1" in text
+    assert "load light: average dwell time, decay rate 0.994333 per sample" in text
+    assert "load heavy: not proven (at the schedule's rate" in text and "969.7 samples" in text
