@@ -445,7 +445,8 @@ def _vertex_proofs(in_t: list[np.ndarray], radii: list[float],
 
 def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
                       describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
-                      steps: int = 14, switching: SwitchingRate | None = None) -> Certificate:
+                      steps: int = 14, switching: SwitchingRate | None = None,
+                      require_switching: bool = False) -> Certificate:
     """Certify the sampled multibody loop at the nominal gains (``drift=0``) or at every M, D, K
     drift vertex.
 
@@ -467,9 +468,12 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
     steps : int
         Bisection steps of the decay rate (0: the first rate that passes, for a yes/no answer).
     switching : SwitchingRate, optional
-        How the drift switches the gains (the design's schedule): then the certificate holds only when
-        the switching is proven at that rate. None: the switching claim is stated (against arbitrary
-        switching) but the frozen gain sets' proofs alone decide.
+        How the drift switches the gains (the design's schedule); None: arbitrary switching (a jump at
+        every sample, across the box). The claim and ``extra["switching"]`` state the switching proof at
+        that rate, or why there is none.
+    require_switching : bool
+        The certificate holds only when the switching is proven (else "not proven"). False: the frozen
+        gain sets' proofs decide, and the switching proof is stated beside them.
     """
     start = time.perf_counter()
     factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift)
@@ -533,7 +537,7 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
                  f"the {len(grid_factors)} gain sets of a {grid}-point grid over the box and the nominal gains")
         text += (f"; {switched['text']}; the gain sets switched among: {where} (a jump to a gain set between "
                  "them is not in the proof)")
-        if switching is not None and not switched["certified"]:
+        if require_switching and not switched["certified"]:
             return verdict(False, switched["text"], max(rates), margins, min(pmins), "switching_not_proven", checked,
                            extra, text)
     return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text)

@@ -73,9 +73,13 @@ def test_fast_resonant_switching_is_refused_and_grows(resonant):
     """At one jump per 25 samples (a quarter of the 10 Hz period) switching among the +-30 % gain sets
     pumps the oscillator up (time domain): no certificate may claim it; the refusal states the dwell
     the proof would need."""
-    cert = certify_multibody(resonant, 0.3, switching=SwitchingRate(0.6, 25, 2))
+    rate = SwitchingRate(0.6, 25, 2)
+    cert = certify_multibody(resonant, 0.3, switching=rate, require_switching=True)
     assert all(r < 1 for r in cert.vertex_spectral_radii)                  # every frozen gain set is stable
     assert not cert.certified and cert.verdict == "not proven" and "switching: not proven" in cert.reason
+    # not required: the frozen gain sets decide, and the claim says the switching is not proven
+    frozen = certify_multibody(resonant, 0.3, switching=rate)
+    assert frozen.certified and "switching: not proven" in frozen.claim and not frozen.extra["switching"]["certified"]
     sw = cert.extra["switching"]
     assert sw["kind"] == "none" and sw["required_dwell_samples"] > 25 and "25" in cert.reason
     mats = [_oscillator(resonant, resonant.gains.scaled(*f)) for f in _box(0.3)]
@@ -86,7 +90,7 @@ def test_fast_resonant_switching_is_refused_and_grows(resonant):
 def test_slow_switching_is_certified_and_the_worst_switching_found_decays_at_the_stated_rate(resonant):
     """One jump per 2000 samples: certified by an average dwell time, at a rate the greedy worst switching
     (over the box's 27 gain sets, from several initial states) never beats."""
-    cert = certify_multibody(resonant, 0.3, switching=SwitchingRate(0.6, 2000, 2))
+    cert = certify_multibody(resonant, 0.3, switching=SwitchingRate(0.6, 2000, 2), require_switching=True)
     sw = cert.extra["switching"]
     assert cert.certified and sw["kind"] == "average dwell time" and sw["required_dwell_samples"] < 2000
     mats = [_oscillator(resonant, resonant.gains.scaled(*f)) for f in _box(0.3)]
@@ -123,7 +127,7 @@ def test_the_multibody_switching_certificate_covers_the_box_and_holds_in_the_tim
     as fast as stated."""
     rate = switching_rate(design, 0.05)
     assert rate.dwell == 400 and rate.largest_step == pytest.approx(0.1)
-    cert = certify_multibody(home_loop, 0.05, steps=0, switching=rate)
+    cert = certify_multibody(home_loop, 0.05, steps=0, switching=rate, require_switching=True)
     sw = cert.extra["switching"]
     assert cert.certified and sw["certified"] and sw["kind"] in ("common quadratic", "average dwell time")
     covered = {tuple(np.round(f, 12)) for f in sw["gain_sets"]}
