@@ -477,7 +477,7 @@ def switching_summary(result: CertificationResult) -> str:
     per_load = "; ".join(
         f"load {load}: " + ("not examined" if sw is None else
                             f"{sw['kind']}, decay rate {sw['decay_rate']:.6f} per sample" if sw["certified"] else
-                            f"not proven ({sw['text'].removeprefix('switching: not proven ')})")
+                            f"NOT proven ({sw['text'].removeprefix('switching: not proven ')})")
         for load, sw in found)
     along = [a.switching for a in result.along_motion if a.switching is not None]
     kinds = sorted({sw["kind"] for sw in along if sw["certified"]})

@@ -171,4 +171,4 @@ def test_the_report_states_the_switching_proof_per_load_or_why_not():
     text = "\n".join(_certificate_table(result))
     assert "at most 2 + k/400 jumps in any k samples" in text and "each jump up to 0.1" in text
     assert "load light: average dwell time, decay rate 0.994333 per sample" in text
-    assert "load heavy: not proven (at the schedule's rate" in text and "969.7 samples" in text
+    assert "load heavy: NOT proven (at the schedule's rate" in text and "969.7 samples" in text
