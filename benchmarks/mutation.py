@@ -376,6 +376,27 @@ MUTANTS = (
            "value[i] = h->shown[18 + j] * ((j % 6) < 3 ? 1e3 : 1.0);",
            ("tests/app/test_export.py", "-k", "connected_fmus"),
            "the plant FMU shows the platforms' angles in radians under names that say degrees"),
+    Mutant("switching-rate-ignored", "synthesis/switching.py",
+           "effective = None if rate.dwell is None or rate.dwell <= need else",
+           "effective = None if rate.dwell is None else",
+           ("tests/synthesis/test_switching.py", "-k", "resonant_switching_is_refused"),
+           "the switching certificate claims a dwell-time proof whatever dwell the schedule keeps"),
+    Mutant("switching-vertex-dropped", "synthesis/multibody_certificate.py",
+           "grid_factors = list(itertools.product(levels, repeat=3))\n",
+           "grid_factors = list(itertools.product(levels, repeat=3))[:-1]\n",
+           ("tests/synthesis/test_switching.py", "-k", "multibody_switching"),
+           "the switching proof leaves the drift box's last vertex out"),
+    Mutant("switching-mu-least-eigenvalue", "synthesis/switching.py",
+           "(pencil + pencil.transpose(0, 2, 1)) / 2)[:, -1].max()",
+           "(pencil + pencil.transpose(0, 2, 1)) / 2)[:, 0].max()",
+           ("tests/synthesis/test_switching.py", "-k", "multibody_switching"),
+           "mu, the most one gain set's Lyapunov function exceeds another's, is taken from the pencils' "
+           "least eigenvalues"),
+    Mutant("switching-schedule-no-chatter", "verify/disturbance.py",
+           "return SwitchingRate(2 * fraction, float(max(shortest, 1)), 2)",
+           "return SwitchingRate(2 * fraction, float(max(shortest, 1)), 1)",
+           ("tests/synthesis/test_switching.py", "-k", "average_dwell"),
+           "the drift schedule's rate forgets that two jumps can sit one sample apart at a segment edge"),
 )
 
 def suite_options() -> list[str]:
