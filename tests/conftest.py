@@ -62,3 +62,13 @@ def plan(design):
     from hexalign.plan import build_plan  # noqa: PLC0415
 
     return build_plan(design)
+
+
+@pytest.fixture(scope="session")
+def campaign_condition6(design, controller):
+    """The paper's design's condition 6, one seed, in one process, with the session's controller: the
+    campaign the report's tests read (computed once per worker; a result is frozen, tests replace, never
+    mutate)."""
+    import hexalign  # noqa: PLC0415
+
+    return hexalign.campaign(design, conditions=[6], seeds=1, workers=1, controller=controller)

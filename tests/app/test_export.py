@@ -90,12 +90,12 @@ def test_fmpy_validates_both_fmus(exported):
 LENGTH_POSE_FRACTION, FORCE_FRACTION = 1e-8, 1e-6
 
 
-def test_the_connected_fmus_are_simulate_on_the_multibody_plant(design, runs):
+def test_the_connected_fmus_are_simulate_on_the_multibody_plant(design, controller, runs):
     """Leg lengths, wrench and both poses within a small fraction of each signal's range at every sample,
     two conditions and two seeds, against hexalign simulate (whose records are another engine's run of the
-    same blocks)."""
+    same blocks; the session's controller is the design's, synthesized once)."""
     for (cond, seed), co in runs.items():
-        sim = hexalign.simulate(design, cond, fidelity="multibody", seed=seed)
+        sim = hexalign.simulate(design, cond, fidelity="multibody", seed=seed, controller=controller)
         rows = sim.traces.columns["run"] == f"c{cond}/adm/s{seed}"
         for names, got in ((MEASURED, co.measured), (POSES, co.poses)):
             for j, name in enumerate(names):

@@ -30,10 +30,10 @@ def test_reference_section_is_read_in_si(design):
     assert sum(int((row < design.acceptance.suppression).sum()) for row in ref.suppression.values()) == 4
 
 
-def test_report_shows_a_reference_only_when_declared(design, tmp_path):
+def test_report_shows_a_reference_only_when_declared(design, tmp_path, campaign_condition6):
     own = hexalign.load_design(_without_reference(tmp_path))
     assert own.reference is None
-    camp = hexalign.campaign(design, conditions=[6], seeds=1, workers=1)
+    camp = campaign_condition6
     with_ref, without = "\n".join(_campaign(design, camp)), "\n".join(_campaign(own, camp))
     assert "Reference (Yu et al." in with_ref and "| 3 | 77.1 ✗ |" in with_ref
     assert "Reference" not in without and "Yu et al" not in without

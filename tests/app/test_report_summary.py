@@ -77,12 +77,12 @@ def test_fingerprint_ignores_comments_labels_and_reference_but_not_a_value(tmp_p
     assert f"this design's differ (design_sha256 `{changed.design_sha256}`)" in said
 
 
-def test_report_says_the_reference_was_measured_on_another_design(design, tmp_path):
+def test_report_says_the_reference_was_measured_on_another_design(design, tmp_path, campaign_condition6):
     stiffer = tmp_path / "stiffer.toml"
     stiffer.write_text(BASE_TEXT.replace("stiffness_translation_N_per_mm = [3.5e4, 3.5e4, 3.5e4]",
                                          "stiffness_translation_N_per_mm = [4.0e4, 3.5e4, 3.5e4]"))
     changed = hexalign.load_design(stiffer)
-    camp = hexalign.campaign(design, conditions=[6], seeds=1, workers=1)
+    camp = campaign_condition6
     near = "\n".join(_campaign(changed, camp))
     # beside the reference numbers, before them
     assert near.index("measured on another design") < near.index("Reference (Yu et al.")
@@ -94,8 +94,8 @@ def test_report_says_the_reference_was_measured_on_another_design(design, tmp_pa
     assert "**certified**" in summary and "does not cover" in summary and "stroke end stops" in summary
 
 
-def test_summary_lists_table1_per_condition_and_plant(design):
-    camp = hexalign.campaign(design, conditions=[6], seeds=1, workers=1)
+def test_summary_lists_table1_per_condition_and_plant(design, campaign_condition6):
+    camp = campaign_condition6
     failing = dataclasses.replace(camp.conditions[0], acceptance=dataclasses.replace(
         camp.conditions[0].acceptance, suppression=np.array([True, False, True, True, True, True]),
         orientation=np.array([True, True, False])))

@@ -160,8 +160,21 @@ def small(tmp_path_factory) -> Path:
     return small_design(tmp_path_factory.mktemp("design") / "small.toml")
 
 
-def _cli(design: Path, *args: str) -> list[str]:
-    return [sys.executable, "-m", "hexalign.cli", "sweep", str(design), *VARY, *CHEAP, *args]
+def _cli(design: Path, *args: str, vary: list[str] = VARY) -> list[str]:
+    return [sys.executable, "-m", "hexalign.cli", "sweep", str(design), *vary, *CHEAP, *args]
+
+
+# a row of the 3 x 3 grid (its variants are named by their overrides: the same as the grid's, so the
+# uninterrupted run to compare with is the local sweep's row): three variants on two workers are enough to
+# spread work over both and to be killed between the first finished variant and the last
+ROW_MASS = 693.5706
+ROW = ["--vary", f"{STIFFNESS}=2e4,3.5e4,5e4", "--vary", f"{MASS}={ROW_MASS}"]
+
+
+def _local_row(local_sweep) -> dict[str, dict]:
+    row = {vid: r for vid, r in _rows(local_sweep[0]).items() if r[MASS] == ROW_MASS}
+    assert len(row) == 3
+    return row
 
 
 def _env() -> dict[str, str]:
@@ -240,6 +253,8 @@ def _free_port() -> int:
 
 
 def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep, small, tmp_path):
+    """A row of the grid on a scheduler and two workers started apart from the command: the same rows as
+    the LocalCluster's (what the external scheduler changes is where the variants run, not how many)."""
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     procs = []
@@ -252,11 +267,11 @@ def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep
                                            "1", "--nworkers", "1", "--no-dashboard"], start_new_session=True,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env()))
         out = tmp_path / "external"
-        run = subprocess.run(_cli(small, "--scheduler", address, "--out", str(out), "--json"), capture_output=True,
-                             text=True, env=_env(), timeout=600)
+        run = subprocess.run(_cli(small, "--scheduler", address, "--out", str(out), "--json", vary=ROW),
+                             capture_output=True, text=True, env=_env(), timeout=600)
         assert run.returncode == 0, run.stderr[-3000:]
-        assert json.loads(run.stdout)["computed"] == 9
-        _same_table(_rows(local_sweep[0]), _rows(out))
+        assert json.loads(run.stdout)["computed"] == 3
+        _same_table(_local_row(local_sweep), _rows(out))
     finally:
         for p in procs:
             if p.poll() is None:
@@ -270,11 +285,8 @@ def test_an_external_scheduler_with_two_workers_gives_the_same_table(local_sweep
 
 
 def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, small, tmp_path):
-    # a row of the 3 x 3 grid (its variants are named by their overrides: the same as the grid's, so the
-    # uninterrupted run to compare with is the local sweep's row)
     out = tmp_path / "killed"
-    cmd = [sys.executable, "-m", "hexalign.cli", "sweep", str(small), "--vary", f"{STIFFNESS}=2e4,3.5e4,5e4",
-           "--vary", f"{MASS}=693.5706", *CHEAP, "--workers", "2", "--out", str(out), "--json"]
+    cmd = _cli(small, "--workers", "2", "--out", str(out), "--json", vary=ROW)
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             env=_env())
     try:
@@ -298,6 +310,4 @@ def test_sigkill_mid_sweep_then_the_same_command_resumes(local_sweep, small, tmp
     for name, (mtime, stamp) in finished.items():                 # the finished variants were not recomputed
         path = out / name
         assert path.stat().st_mtime_ns == mtime and json.loads(path.read_text())["finished_unix_s"] == stamp
-    row = {vid: r for vid, r in _rows(local_sweep[0]).items() if r[MASS] == 693.5706}
-    assert len(row) == 3
-    _same_table(row, _rows(out))
+    _same_table(_local_row(local_sweep), _rows(out))

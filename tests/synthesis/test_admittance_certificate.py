@@ -56,11 +56,22 @@ def test_admittance_rejects_bad_gains():
         AdmittanceGains(np.ones(5), ones, ones)
 
 
-def _pc_loop(parts, gains, delay=0):
+def _pc_loop(parts, gains, delay=0, cell=None):
     """The same loop interconnected with python-control blocks (independent of compensation_loop);
-    ``delay`` samples of z^-d on the wrench path."""
+    ``delay`` samples of z^-d on the wrench path; ``cell``: :func:`_pc_cell` of ``parts`` when already
+    built (it does not depend on the gains)."""
     adm = admittance_discrete(gains, parts.period)
     adm_q = ct.ss(adm.A, adm.B, np.asarray(adm.C)[:6], np.zeros((6, 6)), parts.period)
+    back = ct.ss([], [], [], np.eye(6), parts.period)
+    if delay:
+        back = ct.append(*([ct.ss(ct.tf([1.0], [1.0] + [0.0] * delay, parts.period))] * 6))
+    cell = _pc_cell(parts) if cell is None else cell
+    closed = ct.feedback(cell * adm_q, back, sign=+1)
+    return np.asarray(closed.A)
+
+
+def _pc_cell(parts):
+    """The gain-free part of :func:`_pc_loop`: the admittance's pose offset -> legs -> bushing wrench."""
     leg_open = ct.ss(parts.cylinder) * ct.ss(parts.controller)  # e -> [l, l']
     leg = ct.feedback(leg_open, ct.ss([], [], [], [[1.0, 0.0]], parts.period))  # l_c -> [l, l']
     legs = ct.append(*([leg] * 6))  # inputs l_c (6), outputs [l1, l1', l2, l2', ...]
@@ -70,12 +81,7 @@ def _pc_loop(parts, gains, delay=0):
     t = parts.bushing_map
     wrench = -(t.T @ np.diag(parts.bushing_stiffness) @ t @ np.linalg.inv(jq) @ sel_l
                + t.T @ np.diag(parts.bushing_damping) @ t @ np.linalg.inv(jq) @ sel_v)
-    forward = ct.ss([], [], [], wrench, parts.period) * legs * ct.ss([], [], [], jq, parts.period) * adm_q
-    back = ct.ss([], [], [], np.eye(6), parts.period)
-    if delay:
-        back = ct.append(*([ct.ss(ct.tf([1.0], [1.0] + [0.0] * delay, parts.period))] * 6))
-    closed = ct.feedback(forward, back, sign=+1)
-    return np.asarray(closed.A)
+    return ct.ss([], [], [], wrench, parts.period) * legs * ct.ss([], [], [], jq, parts.period)
 
 
 @pytest.mark.parametrize("factors", [(1, 1, 1), (1, 1e-3, 1), (2.0, 0.5, 3.0)])
@@ -109,6 +115,7 @@ def test_damping_cut_1000x_is_not_certified(home_parts):
 def test_no_false_certificates(home_parts):
     rng = np.random.default_rng(20261215)
     base = home_parts.gains
+    cell = _pc_cell(home_parts)                         # the draws change the gains only
     stable = unstable = 0
     for _ in range(200):
         # spread chosen so that about half the draws are unstable (low damping, high mass)
@@ -121,7 +128,7 @@ def test_no_false_certificates(home_parts):
             # every vertex loop, built independently with python-control, is stable
             vertices = [gains.scaled(*f) for f in np.array(np.meshgrid([0.95, 1.05], [0.95, 1.05],
                                                                        [0.95, 1.05])).T.reshape(-1, 3)]
-            assert max(spectral_radius(_pc_loop(parts, g)) for g in vertices) < 1
+            assert max(spectral_radius(_pc_loop(parts, g, cell=cell)) for g in vertices) < 1
             stable += 1
         else:
             unstable += max(cert.vertex_spectral_radii) >= 1
@@ -162,8 +169,10 @@ def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):
 
     from hexalign.synthesis.certificate import max_certified_delay
 
+    cell = _pc_cell(home_parts)
+
     def radius(d):
-        return np.abs(np.linalg.eigvals(_pc_loop(home_parts, home_parts.gains, delay=d))).max()
+        return np.abs(np.linalg.eigvals(_pc_loop(home_parts, home_parts.gains, delay=d, cell=cell))).max()
 
     boundary = next(d for d in range(40) if radius(d + 1) >= 1)
     assert boundary == 20 and radius(20) < 1 <= radius(21)       # stable up to 20 samples, not at 21
@@ -179,7 +188,7 @@ def test_delay_margin_is_certified_near_the_stability_boundary(home_parts):
     # the certified matrix at 19 is the python-control loop: same eigenvalues
     delayed = dataclasses.replace(home_parts, delay=19)
     mine = np.sort(np.abs(np.linalg.eigvals(compensation_loop(delayed))))
-    theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(delayed, delayed.gains, delay=19))))
+    theirs = np.sort(np.abs(np.linalg.eigvals(_pc_loop(delayed, delayed.gains, delay=19, cell=cell))))
     np.testing.assert_allclose(mine, theirs, atol=1e-7)
     # the search's contract (every delay up to the answer) on a short range
     assert max_certified_delay(home_parts, 0.0, limit=3) == (3, None)
