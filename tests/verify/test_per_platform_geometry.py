@@ -309,14 +309,22 @@ def test_shared_impedance_certificate_uses_the_primarys_legs(both, controller):
     np.testing.assert_allclose(parts.leg_jacobian, _jacobian(fixed2, moving2, p2), atol=1e-6)
 
 
-def test_check_reports_each_platforms_own_legs(both, capsys):
+def test_check_reports_each_platforms_own_legs(both, capsys, monkeypatch):
     """``hexalign check`` (the kinematic study) gives each platform's leg lengths on its own legs, and
-    says the design is calibrated (no warning of a symmetric layout)."""
+    says the design is calibrated (no warning of a symmetric layout). The study checked is the one the
+    command computed (kept as it returns it, not computed a second time)."""
+    import hexalign.pipeline
     from hexalign.cli import main
-    from hexalign.pipeline import kinematic_study
 
     design, (fixed1, moving1), (fixed2, moving2) = both
-    study = kinematic_study(design)
+    studies = []
+    real_study = hexalign.pipeline.kinematic_study
+    monkeypatch.setattr(hexalign.pipeline, "kinematic_study", lambda d: studies.append(real_study(d)) or studies[-1])
+    assert main(["check", str(design.source)]) == 0
+    out = capsys.readouterr()
+    assert "calibrates the primary and secondary" in out.out and "its own legs" in out.out
+    assert "warning" not in out.err
+    (study,) = studies
     for name, target in design.targets.items():
         p1, p2 = build_cell(design).workpiece.platform_poses(target.pose)
         entry = study["targets"][name]
@@ -325,10 +333,6 @@ def test_check_reports_each_platforms_own_legs(both, capsys):
         np.testing.assert_allclose(np.array(entry["secondary"]["leg_lengths_mm"]) * 1e-3,
                                    _lengths(fixed2, moving2, p2), atol=1e-12)
         assert entry["secondary"]["tracking"]["newton"]["failures"] == 0
-    assert main(["check", str(design.source)]) == 0
-    out = capsys.readouterr()
-    assert "calibrates the primary and secondary" in out.out and "its own legs" in out.out
-    assert "warning" not in out.err
 
 
 def test_the_linearised_observer_maps_the_secondarys_forces_by_its_own_legs(both, controller):
