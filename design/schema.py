@@ -26,6 +26,7 @@ UNITS: dict[str, float] = {
     "rad": 1.0,
     "kg": 1.0,
     "s": 1.0,
+    "mm_per_s": 1e-3,
     "per_s": 1.0,
     "per_s2": 1.0,
     "N": 1.0,

@@ -23,7 +23,7 @@ from ..models.errors import KinematicsError
 from ..models.fidelities import DESIGN_DEFAULTS
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
 from ..models.sensors import SensorError, SensorSpec
-from ..models.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
+from ..models.faults import FAULT_KINDS, LEG_CHANNEL_FAULT_KINDS, SENSOR_FAULT_KINDS, LegChannelFault, LegJam, SensorFault
 from ..models.kinematics import inverse_kinematics, require_well_conditioned, require_within_stroke
 
 # the position controller's synthesis routes; the first is the default
@@ -118,17 +118,25 @@ SCHEMA = Table((
         F("preload_force", "N", kind="vec"),
         F("preload_torque", "N_mm", kind="vec"),
     ))),
-    # force channels with their dynamics (optional; a missing channel is ideal: no filter, no delay)
+    # force channels with their dynamics (optional; a missing channel is ideal: no filter, no delay) and
+    # their white Gaussian noise (optional, std; drawn from the run's seed, docs/readings.md §39): the
+    # bushing's forces (noise_N) and moments (noise_N_mm), the legs' axial forces (noise_N) and
+    # extension readings (noise_mm)
     ("sensors", Table(tuple(
         (channel, Table((F("filter_order", kind="int", bound="nonneg"),
                          F("filter_corner", "Hz", bound="positive", required=False),
-                         F("delay_samples", kind="int", bound="nonneg")), required=False))
-        for channel in ("bushing", "legs")), required=False)),
-    # faults injected into every run (optional): the bushing channel drops out or sticks, a cylinder jams
+                         F("delay_samples", kind="int", bound="nonneg"),
+                         F("noise", "N", bound="nonneg", required=False),
+                         # a stem of its own (values are keyed by stem); in the key's unit, turned to SI below
+                         F(f"noise_{second}", bound="nonneg", required=False)), required=False))
+        for channel, second in (("bushing", "N_mm"), ("legs", "mm"))), required=False)),
+    # faults injected into every run (optional): the bushing channel drops out or sticks, a leg's
+    # length or force channel drops out, sticks or drifts, a cylinder jams
     ("faults", TableArray(Table((F("kind", kind="str", choices=FAULT_KINDS), F("start", "s", bound="nonneg"),
                                  F("duration", "s", bound="positive", required=False),
                                  F("platform", kind="str", choices=("primary", "secondary"), required=False),
-                                 F("leg", kind="int", bound="positive", required=False))), required=False)),
+                                 F("leg", kind="int", bound="positive", required=False),
+                                 F("rate", "mm_per_s", required=False))), required=False)),
     ("disturbances", Table((
         ("asynchrony", Table((
             F("seed", kind="int", bound="nonneg"),
@@ -575,9 +583,19 @@ def _calibration(path: Path, raw: dict[str, Any] | None) -> dict[str, Calibratio
     return out
 
 
-def _fault(path: Path, i: int, f: dict[str, Any]) -> SensorFault | LegJam:
+def _fault(path: Path, i: int, f: dict[str, Any]) -> SensorFault | LegChannelFault | LegJam:
     """One ``[[faults]]`` table: the keys its kind needs, and none it does not."""
     where = f"{path}: [faults#{i + 1}]"
+    drift = f["kind"] == "leg_length_drift"
+    if drift and f["rate"] is None:
+        raise DesignError(f"{where} rate_mm_per_s is missing: a leg_length_drift ramps the reading's bias at "
+                          "rate_mm_per_s (signed, != 0)")
+    if drift and f["rate"] == 0:
+        raise DesignError(f"{where} rate_mm_per_s must be != 0 for a leg_length_drift, got 0; give the bias "
+                          "ramp's rate (mm/s, signed)")
+    if not drift and f["rate"] is not None:
+        raise DesignError(f"{where} rate_mm_per_s does not apply to a {f['kind']} fault (only to "
+                          "leg_length_drift); remove it")
     if f["kind"] in SENSOR_FAULT_KINDS:
         if f["duration"] is None:
             raise DesignError(f"{where} duration_s is missing: a {f['kind']} fault lasts duration_s seconds")
@@ -588,10 +606,14 @@ def _fault(path: Path, i: int, f: dict[str, Any]) -> SensorFault | LegJam:
         return SensorFault(f["kind"], f["start"], f["duration"])
     missing = [k for k in ("platform", "leg") if f[k] is None]
     if missing:
-        raise DesignError(f"{where} {missing[0]} is missing: a leg_jam fault names the platform "
+        raise DesignError(f"{where} {missing[0]} is missing: a {f['kind']} fault names the platform "
                           "(\"primary\" or \"secondary\") and the leg (1-6)")
     if not 1 <= f["leg"] <= 6:
         raise DesignError(f"{where} leg must be 1-6, got {f['leg']}")
+    duration = f["duration"] if f["duration"] is not None else float("inf")
+    if f["kind"] in LEG_CHANNEL_FAULT_KINDS:
+        return LegChannelFault(f["kind"], f["start"], f["platform"], f["leg"], duration,
+                               f["rate"] if drift else 0.0)
     return LegJam(f["start"], f["platform"], f["leg"], f["duration"] if f["duration"] is not None else float("inf"))
 
 
@@ -603,8 +625,10 @@ def _sensors(path: Path, raw: dict[str, Any] | None) -> SensorsSpec:
             continue
         try:
             corner = table["filter_corner"]
+            second = table["noise_N_mm" if name == "bushing" else "noise_mm"]
             channels[name] = SensorSpec(table["filter_order"], float("inf") if corner is None else corner,
-                                        table["delay_samples"])
+                                        table["delay_samples"], table["noise"] or 0.0,
+                                        1e-3 * (second or 0.0))
         except SensorError as exc:
             raise DesignError(f"{path}: [sensors.{name}] {exc}; fix the key") from None
     return SensorsSpec(**channels)

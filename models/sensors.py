@@ -44,11 +44,18 @@ class SensorSpec:
         Its -3 dB corner, Hz (unused for order 0).
     delay_samples : int
         Whole control periods between the sample and its use.
+    noise : float
+        Standard deviation of the white Gaussian noise on each force reading, N (the bushing's
+        forces, the legs' axial forces); 0: none.
+    second_noise : float
+        Of the channel's other readings: the bushing's moments, N m; the legs' extensions, m.
     """
 
     filter_order: int = 0
     corner: float = float("inf")
     delay_samples: int = 0
+    noise: float = 0.0
+    second_noise: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 <= self.filter_order <= MAX_ORDER:
@@ -58,6 +65,14 @@ class SensorSpec:
                               f"(filter_corner_Hz), got {self.corner}")
         if self.delay_samples < 0:
             raise SensorError(f"delay_samples must be >= 0, got {self.delay_samples}")
+        for name, value in (("noise", self.noise), ("second_noise", self.second_noise)):
+            if not (np.isfinite(value) and value >= 0):
+                raise SensorError(f"{name} must be a finite standard deviation >= 0, got {value}")
+
+    @property
+    def noisy(self) -> bool:
+        """Whether any reading of the channel carries noise."""
+        return self.noise > 0 or self.second_noise > 0
 
     @property
     def ideal(self) -> bool:

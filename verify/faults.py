@@ -26,9 +26,10 @@ import dataclasses
 
 import numpy as np
 
-from ..models.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegJam, SensorFault
+from ..models.faults import FAULT_KINDS, SENSOR_FAULT_KINDS, LegChannelFault, LegJam, SensorFault
 
 __all__ = ["FAULT_KINDS", "SENSOR_FAULT_KINDS", "FROZEN_SAMPLES", "MOTION_RESOLUTION", "SensorFault", "LegJam",
+           "LegChannelFault",
            "jammed_drives", "inject", "ChannelMonitor", "fault_entry"]
 
 FROZEN_SAMPLES = 5
@@ -37,9 +38,9 @@ FROZEN_SAMPLES = 5
 MOTION_RESOLUTION = 1e-9
 
 
-def fault_entry(fault: SensorFault | LegJam) -> dict[str, object]:
+def fault_entry(fault: SensorFault | LegChannelFault | LegJam) -> dict[str, object]:
     """An injected fault as JSON-safe data (times in s; a permanent fault's duration None)."""
-    units = {"start": "start_s", "duration": "duration_s"}
+    units = {"start": "start_s", "duration": "duration_s", "rate": "rate_m_per_s"}
     entry = {units.get(k, k): v for k, v in dataclasses.asdict(fault).items()}
     if entry.get("duration_s") == float("inf"):
         entry["duration_s"] = None

@@ -53,6 +53,8 @@ from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
 from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
+from .leg_faults import ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
+from ..models.faults import LegChannelFault
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
@@ -189,7 +191,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_refusal, simulate_compiled  # noqa: PLC0415 (it builds on this module)
 
-    refusal = compiled_refusal(model, runs, fidelity)
+    refusal = compiled_refusal(model, runs, fidelity) or channel_refusal(model, runs)
     if engine in ("compiled", "casadi") and refusal:
         raise LoopError(f"engine {engine!r} does not cover these runs: {refusal}; use engine 'auto' or 'numpy'")
     own_blocks = [b.name for b in model.drive_blocks]
@@ -228,6 +230,18 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     return records
 
 
+def channel_refusal(model: LoopModel, runs: list[RunSpec]) -> str:
+    """Why the period map does not cover the runs' sensor channels ("" when it does): noise, faults of
+    the legs' channels and a run's own faults run in the numpy loop (:mod:`verify.leg_faults`)."""
+    if model.bushing_sensor.noisy or model.leg_sensor.noisy:
+        return "sensor noise (it is drawn in the numpy loop)"
+    if any(isinstance(f, LegChannelFault) for f in model.faults):
+        return "faults of the legs' channels (their monitor runs in the numpy loop)"
+    if any(r.faults for r in runs):
+        return "runs with faults of their own (a fault campaign's scenarios run in the numpy loop)"
+    return ""
+
+
 def _noted(records: list[RunRecord], reason: str) -> list[RunRecord]:
     """The records with ``info["engine_reason"]``: why the numpy loop ran them."""
     for rec in records:
@@ -241,7 +255,7 @@ def compiled_covers(model: LoopModel, runs: list[RunSpec], fidelity: str) -> boo
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_eligible  # noqa: PLC0415 (it builds on this module)
 
-    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity)
+    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity) and not channel_refusal(model, runs)
 
 
 def _distinct(arrays: list[np.ndarray]) -> list[int]:
@@ -335,6 +349,19 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     events: list[list[str]] = [[] for _ in runs]
     end_stops = EndStopLog(nr, g.stroke_min, g.stroke_max) if model.stroke_overrun == END_STOP else None
     monitor, stuck_values = ChannelMonitor(nr, model.period), {}
+    # the sensor channels' own faults (each run's: the design's and its own), noise and monitors
+    run_faults = [tuple(model.faults) + tuple(run.faults) for run in runs]
+    own_faults = [tuple(run.faults) for run in runs]
+    own_stuck: dict = {}
+    seeds = [run.sensor_seed for run in runs]
+    bushing_noise = ChannelNoise(seeds, np.repeat([model.bushing_sensor.noise, model.bushing_sensor.second_noise], 3), 0)
+    length_noise = ChannelNoise(seeds, np.full(12, model.leg_sensor.second_noise), 1)
+    force_noise = ChannelNoise(seeds, np.full(12, model.leg_sensor.noise), 2)
+    lengths = LegLengthMonitor(nr, model.period, model.cylinder, model.leg_sensor.second_noise, fidelity, use_adm)
+    forces = LegForceMonitor(nr, model.period, legs_runs)
+    length_held: dict = {}
+    force_held: dict = {}
+    leg_cmd_before = None
     reads_bushing = ~np.isin(np.arange(nr), legs_runs)       # the observer-driven runs do not read it
     # the protective stop guards the cell as operated, with admittance (the runs without are the
     # paper's reference of what the asynchrony alone would do)
@@ -360,8 +387,15 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         l2_cmd = inverse_kinematics(g2, p2_now + q_c) - g2.home_lengths
         cmd = np.concatenate([l1_now, l2_cmd], axis=1)                         # (R, 12)
         actual, rate = plant.legs()
-        ext = actual + leg_step[k]                                             # measured extensions
-        cmd = _followed(follow, clock.stopping, cmd, ext, sync_now, g2, t, labels)
+        ext = actual + leg_step[k]                                             # the extensions
+        # what the legs' length channels read (noise, faults) and what the controllers read: the
+        # reading, or the cylinder model's prediction where the monitor refuses it (verify.leg_faults)
+        ext_read = inject_legs(run_faults, "length", t, length_noise.add(ext), length_held)
+        moving_leg = moving_legs(cmd, leg_cmd_before)
+        leg_cmd_before = cmd
+        ext_seen = lengths.update(k, ext_read, moving_leg, ~plant.held_at_stops())
+        ext_follow = np.where(np.isfinite(ext_read), ext_read, ext_seen)      # the follower's
+        cmd = _followed(follow, clock.stopping, cmd, ext_follow, sync_now, g2, t, labels)
         if end_stops is not None:       # the drives' software limit; the plant has the hard stops
             cmd = end_stops.limit(t, cmd)
         else:
@@ -375,7 +409,8 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         bushing_reading, leg_reading = channels.read(k, f_mea, leg_signals)
         f_in = f_mea - sync_now                                                # the true internal force
         peak = np.maximum(peak, np.linalg.norm(f_in[:, :3], axis=1))
-        reading = inject(model.faults, t, bushing_reading, stuck_values)
+        reading = inject_bushing(own_faults, t, inject(model.faults, t, bushing_noise.add(bushing_reading),
+                                                       stuck_values), own_stuck)
         # the cell moves when its commands change or its compensation is moving (judged frozen only then);
         # while the channel's delay line fills, its readings repeat the first sample: not judged either
         moving = (np.any(np.abs(cmd - cmd_before) > MOTION_RESOLUTION, axis=1)
@@ -384,16 +419,22 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         cmd_before = cmd
         valid = monitor.update(k, reading, reads_bushing, moving)              # faults caught, not known
         drive = np.where(valid[:, None], reading, 0.0) - sync_now             # what the admittance reads
+        if legs_runs:
+            measured = np.stack([leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
+                                 for i, r in enumerate(legs_runs)])
+            measured = inject_legs(run_faults, "force", t, force_noise.add(measured, legs_runs), force_held, legs_runs)
+            forces_valid = forces.update(k, measured, moving_leg[legs_runs])
         for i, r in enumerate(legs_runs):
-            measured = leg_reading[i, :12] * (1.0 + runs[r].sensor_noise * noise[r].standard_normal(12))
             seen_ext = leg_reading[i, 12:24] + leg_step[k, r]
             seen_rate = leg_reading[i, 24:]
             try:
-                est = observers[r].update(seen_ext, seen_rate, measured)
+                est = observers[r].update(seen_ext, seen_rate, measured[i])
             except ObserverError as exc:
                 raise LoopError(f"run '{labels[r]}' at t = {t:.3f} s: {exc}") from exc
             drive[r] = est.bushing_wrench - sync_now[r]
             rec_est[k, r], rec_res[k, r] = drive[r], est.resultant
+            if not forces_valid[i]:       # the admittance reads the bushing while a leg's force is refused
+                drive[r] = (reading[r] if np.all(np.isfinite(reading[r])) else 0.0) - sync_now[r]
         t2 = bushing_map(p2)
         z_now = np.einsum("rij,rj->ri", t2, q_c) - (yield_w if primary is not None else 0.0)
         was_stopping = clock.stopping.copy()
@@ -409,8 +450,9 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         gen_force = np.einsum("rji,rj->ri", t2, drive)
         # controllers, then the plant over one period, then the admittance with this sample's wrench
         err = cmd - ext
-        u, xk = controllers.step(xk, err)
+        u, xk = controllers.step(xk, cmd - ext_seen)
         plant.advance(u, jammed_drives(model.faults, t))
+        lengths.advance(u)
         clock.advance(k)
         if end_stops is not None:
             end_stops.held(t, plant.held_at_stops(), cmd)
@@ -434,8 +476,9 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
                        "first_stroke_event": events[r][0] if events[r] else "",
                        "end_stops": end_stops.entries(r) if end_stops is not None else [],
                        "force_source": run.force_source if r in observers else "bushing",
-                       "faults_injected": [fault_entry(f) for f in model.faults],
-                       "faults_detected": monitor.events[r],
+                       "faults_injected": [fault_entry(f) for f in run_faults[r]],
+                       "faults_detected": monitor.events[r] + lengths.events[r] + forces.events.get(r, []),
+                       "leg_length_departure_max_m": float(lengths.largest_departure[r]),
                        "protective_stop": clock.stops[r], "internal_force_peak_N": float(peak[r]),
                        "internal_force_limit_N": model.internal_force_limit},
                       rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None,

@@ -14,6 +14,7 @@ from ..models.gains import AdmittanceGains
 from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
 from ..models.sensors import SensorSpec
 from .disturbance import DriftSchedule
+from ..models.faults import LegChannelFault
 from .faults import LegJam, SensorFault
 
 __all__ = ["LoopModel", "RunSpec", "TwoPlatforms", "loop_model"]
@@ -44,7 +45,7 @@ class LoopModel(TwoPlatforms):
     substeps: int = 4         # plant steps per control period (multibody only)
     bushing_sensor: SensorSpec = SensorSpec()   # the bushing's force/torque channel
     leg_sensor: SensorSpec = SensorSpec()       # the legs' axial force channels (observer input)
-    faults: tuple[SensorFault | LegJam, ...] = ()   # injected faults: the bushing channel, jammed cylinders
+    faults: tuple[SensorFault | LegChannelFault | LegJam, ...] = ()   # injected into every run (verify.faults)
     internal_force_limit: float | None = None   # N: the protective stop's trip level (None: no protective stop)
     protective_stop_time: float = 0.02          # s from the trip to rest on the path
     primary_gains: AdmittanceGains | None = None   # shared impedance: the primary's, on the bushing axes
@@ -95,7 +96,10 @@ class RunSpec:
     secondary 6-11); ``drift`` the admittance gain schedule (None: no drift).
     ``force_source``: what drives the admittance, the bushing reading (``"bushing"``) or the
     leg-force observer (``"legs"``, :mod:`models.observer`) fed with the 12 axial forces, each
-    with Gaussian noise of ``sensor_noise`` times its reading drawn from ``sensor_seed``.
+    with Gaussian noise of ``sensor_noise`` times its reading drawn from ``sensor_seed`` (which also
+    seeds the channels' noise of the model's sensors). ``faults``: faults of the sensor channels
+    injected into this run only (:class:`SensorFault`, :class:`LegChannelFault`; a fault campaign's
+    scenario), beside the model's, which every run has.
     """
 
     label: str
@@ -108,6 +112,12 @@ class RunSpec:
     force_source: str = "bushing"
     sensor_noise: float = 0.0
     sensor_seed: int = 0
+    faults: tuple[SensorFault | LegChannelFault, ...] = ()
+
+    def __post_init__(self) -> None:
+        if any(not isinstance(f, (SensorFault, LegChannelFault)) for f in self.faults):
+            raise ValueError(f"run '{self.label}': a run's own faults are of the sensor channels (SensorFault, "
+                             "LegChannelFault); a jammed cylinder is the model's (LoopModel.faults)")
 
 
 def loop_model(cell: Any, controller: Any) -> LoopModel:
