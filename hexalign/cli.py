@@ -159,6 +159,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="Monte-Carlo: clear the store's records in --out (of any design) and start again")
     p.add_argument("--trace", default=None, metavar="FILE",
                    help="write every run's time series (.csv or .parquet, by the extension; not with --monte-carlo)")
+    p.add_argument("--faults", default=None, metavar="random:N",
+                   help="a fault campaign: N scenarios (a sensor channel's fault, its start, duration, condition, "
+                        "seed) drawn from --seed, and the survival table per kind")
+    p.add_argument("--seed", type=int, default=None,
+                   help="--faults: the scenarios' seed (default: the design's asynchrony seed)")
     p.add_argument("--json", action="store_true", help="print JSON")
 
     p = sub.add_parser("sweep", help="a design sweep: check, certificate and campaign of every variant, on Dask")
@@ -487,6 +492,24 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
     if args.trace is not None and args.monte_carlo is not None:
         raise CampaignError("--trace writes a campaign's runs; a Monte-Carlo study keeps its records in its store "
                             "(--out), not as traces: drop one of them")
+    if args.seed is not None and args.faults is None:
+        raise CampaignError("--seed goes with --faults random:N (the scenarios' seed)")
+    if args.faults is not None:
+        from .simulation import fault_campaign  # noqa: PLC0415
+        from .verify.fault_campaign import parse_faults_option  # noqa: PLC0415
+
+        count = parse_faults_option(args.faults)
+        clash = [name for name, given in (("--monte-carlo", args.monte_carlo is not None), ("--trace", args.trace),
+                                          ("--conditions", args.conditions), ("--seeds", args.seeds is not None))
+                 if given]
+        if clash:
+            raise CampaignError(f"--faults draws its own conditions and seeds and writes no traces: drop {clash[0]}")
+        if args.seed is not None and args.seed < 0:
+            raise CampaignError(f"--seed must be >= 0, got {args.seed}")
+        result = fault_campaign(design, count, args.seed, args.fidelity, workers=args.processes,
+                                progress=None if args.json else stderr_progress)
+        _emit(result, args.json, result.lines())
+        return 0
     if args.monte_carlo is not None:
         from .design.cell import build_cell  # noqa: PLC0415
         from .plan import build_plan  # noqa: PLC0415

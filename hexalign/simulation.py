@@ -24,7 +24,7 @@ from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
 from .verify.model import loop_model
 
-__all__ = ["SimulationResult", "simulate", "campaign", "write_traces", "trace_metadata", "FIDELITIES"]
+__all__ = ["SimulationResult", "simulate", "campaign", "fault_campaign", "write_traces", "trace_metadata", "FIDELITIES"]
 
 FIDELITIES = SIMULATED
 """Plants a run can be simulated on: ``multibody`` in pose coordinates (compiled), and the Pinocchio
@@ -171,6 +171,29 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
 
     return run_campaign(model, plan, conditions, seeds, workers, fidelity, progress=progress,
                         records_to=write if trace is not None else None)
+
+
+def fault_campaign(design: Design, count: int, seed: int | None = None, fidelity: str | None = None,
+                   workers: int = 2, controller: ct.StateSpace | None = None,
+                   progress: Callable[[str], None] | None = None) -> Any:
+    """``count`` random fault scenarios (:func:`verify.fault_campaign.run_fault_campaign`) of the design,
+    drawn from ``seed`` (default: the design's asynchrony seed), on ``fidelity`` (default the design's).
+
+    Returns
+    -------
+    verify.fault_campaign.FaultCampaign
+        The survival table per kind and every scenario's outcome.
+    """
+    from .verify.fault_campaign import run_fault_campaign  # noqa: PLC0415
+
+    if workers < 1:
+        raise CampaignError(f"workers must be >= 1, got {workers}")
+    if fidelity is not None and fidelity not in SIMULATED:
+        raise CampaignError(f"fidelity must be one of {', '.join(repr(k) for k in SIMULATED)}, got {fidelity!r}")
+    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    plan = build_plan(design)
+    return run_fault_campaign(model, plan, count, plan.asynchrony.seed if seed is None else seed, fidelity, workers,
+                              progress)
 
 
 def write_traces(path: str | Path, model: Any, records: list[RunRecord], specs: list, metadata: dict[str, str],

@@ -15,7 +15,8 @@ loop commanded: a reading is invalid when it is not finite, when it has repeated
 the cylinder model's prediction (G(z) driven by the controller's own outputs, anchored to the reading
 every :data:`ANCHOR_SAMPLES` samples) by more than the monitor's threshold: the plant's floor
 (:data:`RESIDUAL_FLOOR`: what its legs depart from G(z) by themselves) plus :data:`NOISE_SIGMAS`
-standard deviations of the difference of two noisy readings. The departure is judged in the runs with
+standard deviations of the difference of two noisy readings; a reading refused for departing is readmitted
+after :data:`ANCHOR_SAMPLES` samples back within it. The departure is judged in the runs with
 admittance (the cell as operated, which the protective stop guards too): without, the internal force
 reaches several times the trip level and the multibody plant's legs depart from G(z) by 0.5 mm. While a reading is invalid the leg's controller
 reads the model's prediction instead (held from the last good reading and moved on by the commands
@@ -194,6 +195,8 @@ class LegLengthMonitor:
         self._anchor: np.ndarray | None = None       # (R, 12, 2) G(z) from the last anchoring
         self._age = 0
         self.largest_departure = np.zeros(runs)      # m, per run: of the valid readings from the prediction
+        self._suspect = np.zeros((runs, 12), dtype=bool)
+        self._calm = np.zeros((runs, 12), dtype=int)
 
     @property
     def events(self) -> list[list[dict[str, object]]]:
@@ -211,10 +214,15 @@ class LegLengthMonitor:
         frozen = self._frozen.update(reading, moving)
         departure = np.where(judged & finite, np.abs(reading - self._anchor[..., 0]), 0.0)
         departed = departure > self.threshold
-        invalid = judged & (~finite | frozen | departed)
+        # a reading refused for departing is readmitted after ANCHOR_SAMPLES samples within the threshold
+        # (else a drift would re-anchor the prediction and slip its bias in, a threshold at a time)
+        self._suspect |= judged & departed
+        self._calm = np.where(self._suspect & finite & ~frozen & ~departed, self._calm + 1, 0)
+        self._suspect &= self._calm < ANCHOR_SAMPLES
+        invalid = judged & (~finite | frozen | departed | self._suspect)
         why = np.where(~finite, "non-finite (dropout)",
                        np.where(frozen, f"frozen ({FROZEN_SAMPLES} equal samples while it moves)",
-                                "departs from the cylinder model's prediction (drift)"))
+                                "departs from the cylinder model's prediction"))
         self._log.record(k, invalid, why)
         self.largest_departure = np.maximum(self.largest_departure, np.where(invalid, 0.0, departure).max(axis=1))
         # a valid reading that changed re-anchors the prediction's extension (a repeat of a frozen one
