@@ -171,6 +171,16 @@ def test_faults_are_read_and_a_bad_kind_is_refused(tmp_path, capsys):
     ('kind = "leg_jam"\nstart_s = 1.5\nplatform = "left"\nleg = 2\n', "platform must be one of"),
     ('kind = "force_sensor_stuck"\nstart_s = 1.5\n', "duration_s is missing"),
     ('kind = "force_sensor_stuck"\nstart_s = 1.5\nduration_s = 0.1\nleg = 2\n', "leg does not apply"),
+    ('kind = "leg_length_drift"\nstart_s = 1.5\nplatform = "primary"\nleg = 2\n', "rate_mm_per_s is missing"),
+    ('kind = "leg_length_drift"\nstart_s = 1.5\nplatform = "primary"\nleg = 2\nrate_mm_per_s = 0.0\n',
+     "rate_mm_per_s must be != 0"),
+    ('kind = "leg_length_stuck"\nstart_s = 1.5\nplatform = "primary"\nleg = 2\nrate_mm_per_s = 1.0\n',
+     "rate_mm_per_s does not apply"),
+    ('kind = "leg_force_dropout"\nstart_s = 1.5\nleg = 2\n', "platform is missing"),
+    ('kind = "leg_length_dropout"\nstart_s = 1.5\nplatform = "secondary"\nleg = 0\n', "leg must be > 0"),
+    ('kind = "leg_length_dropout"\nstart_s = 1.5\nplatform = "secondary"\nleg = 9\n', "leg must be 1-6"),
+    ('kind = "leg_length_drift"\nstart_s = 1.5\nplatform = "primary"\nleg = 2\nrate_mm_s = 1.0\n',
+     "rate_mm_s is not a known key"),
 ])
 def test_a_fault_table_needs_the_keys_of_its_kind(tmp_path, capsys, body, message):
     path = tmp_path / "faulty.toml"
@@ -178,6 +188,37 @@ def test_a_fault_table_needs_the_keys_of_its_kind(tmp_path, capsys, body, messag
     assert main(["check", str(path)]) == 2
     err = capsys.readouterr().err
     assert str(path) in err and message in err and "Traceback" not in err, err
+
+
+@pytest.mark.parametrize("section, line, message", [
+    ("sensors.bushing", "noise_N = -1.0", "[sensors.bushing] noise_N must be >= 0"),
+    ("sensors.legs", "noise_mm = -0.001", "[sensors.legs] noise_mm must be >= 0"),
+    ("sensors.legs", 'noise_N = "loud"', "[sensors.legs] noise_N must be a number"),
+    ("sensors.bushing", "noise_mm = 0.001", "[sensors.bushing] noise_mm is in the wrong unit"),
+    ("sensors.legs", "noise = 0.001", "[sensors.legs] noise has no unit"),
+])
+def test_a_bad_sensor_noise_is_refused_naming_the_key(tmp_path, capsys, section, line, message):
+    path = tmp_path / "noisy.toml"
+    path.write_text(BASE_TEXT.replace(f"\n[{section}]", f"\n[{section}]\n{line}", 1))
+    assert main(["check", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert str(path) in err and message in err and "Traceback" not in err, err
+
+
+def test_leg_channel_faults_and_noise_are_read_in_si(tmp_path):
+    path = tmp_path / "legs.toml"
+    text = BASE_TEXT.replace("\n[sensors.legs]", "\n[sensors.legs]\nnoise_N = 20.0\nnoise_mm = 0.002", 1)
+    text = text.replace("\n[sensors.bushing]", "\n[sensors.bushing]\nnoise_N = 50.0\nnoise_N_mm = 3000.0", 1)
+    path.write_text(text + '\n[[faults]]\nkind = "leg_length_drift"\nstart_s = 1.5\nplatform = "primary"\n'
+                    'leg = 4\nrate_mm_per_s = -2.0\n\n[[faults]]\nkind = "leg_force_stuck"\nstart_s = 1.0\n'
+                    'duration_s = 0.2\nplatform = "secondary"\nleg = 1\n')
+    design = load_design(path)
+    drift, stuck = design.faults
+    assert (drift.kind, drift.platform, drift.leg, drift.drive, drift.rate, drift.duration) == (
+        "leg_length_drift", "primary", 4, 3, pytest.approx(-2e-3), float("inf"))
+    assert (stuck.channel, stuck.mode, stuck.drive, stuck.duration) == ("force", "stuck", 6, 0.2)
+    assert (design.sensors.legs.noise, design.sensors.legs.second_noise) == (20.0, pytest.approx(2e-6))
+    assert (design.sensors.bushing.noise, design.sensors.bushing.second_noise) == (50.0, pytest.approx(3.0))
 
 
 def test_a_leg_jam_is_read(tmp_path):
