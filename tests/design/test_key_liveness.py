@@ -197,6 +197,8 @@ VALUES = {
     "reference.suppression#.condition": 2,
     "reference.suppression#.suppression_percent": [90.0] * 6,
     "faults#.duration_s": 0.5,
+    "sensors.bushing.noise_N": 10.0, "sensors.bushing.noise_N_mm": 1000.0,
+    "sensors.legs.noise_N": 10.0, "sensors.legs.noise_mm": 0.001,
     "admittance.prediction_horizon_samples": 2,
 }
 
@@ -229,6 +231,11 @@ def _dropout(raw):
     raw["faults"] = [{"kind": "force_sensor_dropout", "start_s": 1.0, "duration_s": 0.1}]
 
 
+def _drift(raw):
+    raw["faults"] = [{"kind": "leg_length_drift", "start_s": 1.5, "platform": "secondary", "leg": 3,
+                      "rate_mm_per_s": 1.0}]
+
+
 def _calibrated(raw, platform):
     from hexalign.design.spec import stewart_geometry  # noqa: PLC0415
 
@@ -252,7 +259,7 @@ def _one_suppression_row(raw):
 
 # the design a key is perturbed in, where the paper's file does not have it or it does nothing there
 HOSTS = {
-    "faults#.": _jam, "faults#.kind": _dropout,
+    "faults#.": _jam, "faults#.kind": _dropout, "faults#.rate_mm_per_s": _drift,
     "calibration.primary.": lambda raw: _calibrated(raw, "primary"),
     "calibration.secondary.": lambda raw: _calibrated(raw, "secondary"),
     "sensors.bushing.": _filtered_bushing,
