@@ -247,3 +247,35 @@ def test_synthesize_literal_w3_is_a_clear_error(tmp_path, capsys):
 def test_tune_bad_arguments(argv, needle, capsys):
     assert main(argv) == 2
     assert needle in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["campaign", "--faults", "random:0"], "--faults takes random:N with N >= 1"),
+    (["campaign", "--faults", "all"], "--faults takes random:N"),
+    (["campaign", "--seed", "3"], "--seed goes with --faults"),
+    (["campaign", "--faults", "random:2", "--trace", "x.csv"], "drop --trace"),
+    (["campaign", "--faults", "random:2", "--conditions", "1"], "drop --conditions"),
+    (["campaign", "--faults", "random:2", "--seed", "-1"], "--seed must be >= 0"),
+])
+def test_fault_campaign_bad_arguments(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+
+
+def test_fault_campaign_json_reports_the_survival_table(tmp_path, capsys):
+    """One scenario of a 1 s run, as a user runs it: the JSON names its schema, the fault and its outcome."""
+    from hexalign.design.spec import BASELINE  # noqa: PLC0415
+
+    text = BASELINE.read_text().replace("duration_s = 4.0", "duration_s = 1.0").replace("motion_time_s = 3.0",
+                                                                                       "motion_time_s = 0.9")
+    text = text.replace("time_s = 2.0", "time_s = 0.5")          # the step disturbance, inside the run
+    path = tmp_path / "short.toml"
+    path.write_text(text)
+    assert main(["campaign", str(path), "--faults", "random:1", "--seed", "1", "--processes", "1", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    (row,) = data["kinds"]
+    (scenario,) = data["scenarios"]
+    assert data["schema"] == "hexalign.fault_campaign/1" and data["fidelity"] == "rigid-drive" and data["seed"] == 1
+    assert row["kind"] == scenario["fault"]["kind"] and row["runs"] == 1
+    assert row["detected"] == int(scenario["detected"]) and scenario["fault"]["start_s"] > 0
