@@ -50,7 +50,6 @@ def _nominal_noisy(design, model, processes: int) -> tuple[list[str], float]:
     alarms = sum(len(r.info["faults_detected"]) for r in kept)
     trips = sum(r.info["protective_stop"] is not None for r in kept if r.label.split("/")[1] == "adm")
     peak = max(r.info["internal_force_peak_N"] for r in kept if r.label.split("/")[1] == "adm")
-    departure = max(r.info["leg_length_departure_max_m"] for r in kept if r.label.split("/")[1] == "adm")
     row = (f"| {len(kept)} nominal runs (9 conditions x with/without admittance x {design.simulation.seeds} seeds), "
            f"rigid-drive, noise on every channel | {alarms} | {trips} | {peak / model.internal_force_limit:.2f} | "
            f"{departure * 1e6:.2f} um (threshold "
@@ -109,8 +108,8 @@ def main() -> None:
         *sections,
         *(["### The nominal study with noise on", "",
            "| runs | detections (false alarms) | protective stops (with admittance) | peak abs(F_in) / trip, max "
-           "(with admittance) | length departure from G(z), max (with admittance) | wall |",
-           "|---|---|---|---|---|---|", *nominal] if nominal else []),
+           "(with admittance) | wall |",
+           "|---|---|---|---|---|", *nominal] if nominal else []),
     ])
     print(body)
     if not args.no_record:

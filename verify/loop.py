@@ -52,7 +52,7 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
-from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
+from .faults import MOTION_RESOLUTION, ChannelMonitor, LegJam, fault_entry, inject, jammed_drives
 from .leg_faults import ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
 from ..models.faults import LegChannelFault
 from .model import LoopModel, RunSpec
@@ -232,11 +232,16 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
 def channel_refusal(model: LoopModel, runs: list[RunSpec]) -> str:
     """Why the period map does not cover the runs' sensor channels ("" when it does): noise, faults of
-    the legs' channels and a run's own faults run in the numpy loop (:mod:`verify.leg_faults`)."""
+    the legs' channels, a jammed cylinder and a run's own faults run in the numpy loop, which has the
+    legs' monitors (:mod:`verify.leg_faults`)."""
     if model.bushing_sensor.noisy or model.leg_sensor.noisy:
         return "sensor noise (it is drawn in the numpy loop)"
     if any(isinstance(f, LegChannelFault) for f in model.faults):
         return "faults of the legs' channels (their monitor runs in the numpy loop)"
+    if any(isinstance(f, LegJam) for f in model.faults):
+        # a jammed drive reads exactly like a stuck length reading: the legs' length monitor refuses it
+        # and the controller reads the cylinder model, which the chain does not model
+        return "a jammed cylinder (the legs' length monitor, which sees it, runs in the numpy loop)"
     if any(r.faults for r in runs):
         return "runs with faults of their own (a fault campaign's scenarios run in the numpy loop)"
     return ""
@@ -361,7 +366,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     forces = LegForceMonitor(nr, model.period, legs_runs)
     length_held: dict = {}
     force_held: dict = {}
-    leg_cmd_before = None
+    sent: list = [None, None]       # the commands sent in the last two periods (R, 12), newest first
     reads_bushing = ~np.isin(np.arange(nr), legs_runs)       # the observer-driven runs do not read it
     # the protective stop guards the cell as operated, with admittance (the runs without are the
     # paper's reference of what the asynchrony alone would do)
@@ -391,8 +396,8 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         # what the legs' length channels read (noise, faults) and what the controllers read: the
         # reading, or the cylinder model's prediction where the monitor refuses it (verify.leg_faults)
         ext_read = inject_legs(run_faults, "length", t, length_noise.add(ext), length_held)
-        moving_leg = moving_legs(cmd, leg_cmd_before)
-        leg_cmd_before = cmd
+        # a leg moves when the (limited) command sent in the last period changed: what drove this reading
+        moving_leg = moving_legs(*sent) if sent[1] is not None else np.zeros((nr, 12), bool)
         ext_seen = lengths.update(k, ext_read, moving_leg, ~plant.held_at_stops())
         ext_follow = np.where(np.isfinite(ext_read), ext_read, ext_seen)      # the follower's
         cmd = _followed(follow, clock.stopping, cmd, ext_follow, sync_now, g2, t, labels)
@@ -451,6 +456,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         # controllers, then the plant over one period, then the admittance with this sample's wrench
         err = cmd - ext
         u, xk = controllers.step(xk, cmd - ext_seen)
+        sent = [cmd, sent[0]]
         plant.advance(u, jammed_drives(model.faults, t))
         lengths.advance(u)
         clock.advance(k)
@@ -478,7 +484,6 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
                        "force_source": run.force_source if r in observers else "bushing",
                        "faults_injected": [fault_entry(f) for f in run_faults[r]],
                        "faults_detected": monitor.events[r] + lengths.events[r] + forces.events.get(r, []),
-                       "leg_length_departure_max_m": float(lengths.largest_departure[r]),
                        "protective_stop": clock.stops[r], "internal_force_peak_N": float(peak[r]),
                        "internal_force_limit_N": model.internal_force_limit},
                       rec_est[:, r] if r in observers else None, rec_res[:, r] if r in observers else None,

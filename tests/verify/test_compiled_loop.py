@@ -107,8 +107,8 @@ def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
 def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, design, fidelity):
     """The channel's dropout and stuck reading (the monitor holds the compensation, its detections
-    reported) and a jammed drive (in the run without admittance: the run with it trips the protective
-    stop and goes back to the reference) in the compiled map, against the numpy loop."""
+    reported) in the compiled map, against the numpy loop. A jammed drive goes to the numpy loop: it
+    reads like a stuck length reading, which the legs' length monitor there refuses (docs/readings.md §39)."""
     specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:1200], asynchrony=s.asynchrony[:1200])
              for s in run_specs(build_plan(design), [6], 1)]
     faults = (SensorFault("force_sensor_dropout", 0.3, 0.05), SensorFault("force_sensor_stuck", 0.45, 0.2),
@@ -116,8 +116,8 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     faulty = dataclasses.replace(model, faults=faults)
     compiled = simulate(faulty, specs, fidelity)
     reference = simulate(faulty, specs, fidelity, engine="numpy")
-    assert [r.info["engine"] for r in compiled] == ["numpy", "compiled"]      # the jam trips the run with admittance
-    assert compiled[0].info["protective_stop"] is not None
+    assert [r.info["engine"] for r in compiled] == ["numpy", "numpy"]
+    assert compiled[0].info["protective_stop"] is not None                   # the jam trips the run with admittance
     # the jam drives FK far from its warm start: both FKs stop within their 1e-12 m leg-length tolerance,
     # which a pose resolves to ~1e-11 (cond(J) ~ 10)
     _same(compiled, reference, **{"pose_atol": 1e-11, **_OPERATOR_ROUND_OFF.get(fidelity, {})})
