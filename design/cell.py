@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..models.dynamics import Masses
-from ..models.faults import LegJam, SensorFault
+from ..models.faults import LegChannelFault, LegJam, SensorFault
 from ..models.gains import AdmittanceGains
 from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
 from .spec import ActuatorSpec, Design, SensorsSpec, platform_geometry, stewart_geometry, workpiece_geometry
@@ -64,7 +64,7 @@ class Cell(TwoPlatforms):
         The bushing's and the legs' force channels (filter and delay).
     source : str
         The design file the cell was built from (for messages).
-    faults : tuple of SensorFault and LegJam
+    faults : tuple of SensorFault, LegChannelFault and LegJam
         Faults injected into every simulated run (``[[faults]]``).
     internal_force_limit : float or None
         N: an internal force magnitude above it trips the protective stop (None: no protective stop).
@@ -101,7 +101,7 @@ class Cell(TwoPlatforms):
     multibody_substeps: int
     sensors: SensorsSpec = SensorsSpec()
     source: str = ""
-    faults: tuple[SensorFault | LegJam, ...] = ()
+    faults: tuple[SensorFault | LegChannelFault | LegJam, ...] = ()
     internal_force_limit: float | None = None
     protective_stop_time: float = 0.02
     primary_gains: AdmittanceGains | None = None

@@ -25,7 +25,8 @@ screws and the closed loop diverges; ``hexalign certify`` (the multibody certifi
 Safety and faults (docs/readings.md §3, §21, §22): with ``stroke_overrun = "end-stop"`` every command
 is limited to the stroke window and the plants hold a drive that reaches an end on its stop
 (:mod:`verify.endstops`); injected faults of the bushing channel are caught by a monitor that is not
-told (:mod:`verify.faults`); a jammed cylinder is answered by the protective stop, which brings the
+told (:mod:`verify.faults`), and so are those of the legs' length and force channels, whose readings
+carry the sensors' noise (:mod:`verify.leg_faults`, docs/readings.md §39); a jammed cylinder is answered by the protective stop, which brings the
 primary to rest on its path when the internal force read (predicted over the channel's delay) passes
 the design's limit, the secondary following the primary's measured pose (:mod:`verify.protective`,
 :mod:`verify.follow`, docs/readings.md §38).

@@ -66,7 +66,7 @@ class LoopModel(TwoPlatforms):
               gains: AdmittanceGains, bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float,
               masses: Masses, clearance: float, stroke_overrun: str = "stop", substeps: int = 4,
               bushing_sensor: SensorSpec = SensorSpec(), leg_sensor: SensorSpec = SensorSpec(),
-              faults: tuple[SensorFault | LegJam, ...] = (), internal_force_limit: float | None = None,
+              faults: tuple[SensorFault | LegChannelFault | LegJam, ...] = (), internal_force_limit: float | None = None,
               protective_stop_time: float = 0.02, primary_gains: AdmittanceGains | None = None,
               wrench_prediction: bool = False, prediction_horizon: int | None = None,
               secondary_geometry: StewartGeometry | None = None) -> "LoopModel":
