@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 import warnings
 
@@ -87,7 +88,8 @@ def main() -> None:
     for fidelity, count in (("rigid-drive", args.rigid), ("multibody", args.multibody)):
         if count < 1:
             continue
-        result = run_fault_campaign(model, plan, count, seed, fidelity, args.processes)
+        result = run_fault_campaign(model, plan, count, seed, fidelity, args.processes,
+                                    lambda m, f=fidelity: print(f"  {f}: {m}", file=sys.stderr, flush=True))
         sections += [f"### random:{count}, {fidelity} ({result.wall:.0f} s, {args.processes} processes): "
                      f"{'survived' if result.survived else 'NOT survived'}", "", *_table(result), ""]
         print("\n".join(sections[-len(result.rows) - 4:]), flush=True)
