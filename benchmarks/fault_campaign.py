@@ -39,6 +39,20 @@ def _table(result) -> list[str]:
     return rows
 
 
+def _misses(result) -> list[str]:
+    """The scenarios not detected, or with a false alarm or a peak above 1.5x the trip level, one a line."""
+    out = []
+    for o in result.scenarios:
+        f = o["fault"]
+        if o["detected"] and not o["false_alarms"] and (o["peak_over_limit"] or 0.0) <= 1.5:
+            continue
+        rate = f" at {f['rate_m_per_s'] * 1e3:+.3g} mm/s" if f.get("rate_m_per_s") else ""
+        out.append(f"- {f['kind']}{rate} from {f['start_s']:.3f} s for {f['duration_s']:.3f} s, condition "
+                   f"{o['condition']}, draw {o['seed']}: detected {o['detected']}, false alarms {o['false_alarms']}, "
+                   f"peak {o['peak_over_limit']:.2f}x the trip level")
+    return out or ["Every scenario detected, no false alarm, no peak above 1.5x the trip level."]
+
+
 def _nominal_noisy(design, model, processes: int) -> tuple[list[str], float]:
     from hexalign.plan import build_plan  # noqa: PLC0415
     from hexalign.verify.campaign import run_campaign  # noqa: PLC0415
@@ -53,8 +67,7 @@ def _nominal_noisy(design, model, processes: int) -> tuple[list[str], float]:
     peak = max(r.info["internal_force_peak_N"] for r in kept if r.label.split("/")[1] == "adm")
     row = (f"| {len(kept)} nominal runs (9 conditions x with/without admittance x {design.simulation.seeds} seeds), "
            f"rigid-drive, noise on every channel | {alarms} | {trips} | {peak / model.internal_force_limit:.2f} | "
-           f"{departure * 1e6:.2f} um (threshold "
-           f"{_threshold(NOISE['legs'][1], 'rigid-drive') * 1e6:.2f} um) | {wall:.0f} s |")
+           f"{wall:.0f} s |")
     return [row], wall
 
 
@@ -91,7 +104,8 @@ def main() -> None:
         result = run_fault_campaign(model, plan, count, seed, fidelity, args.processes,
                                     lambda m, f=fidelity: print(f"  {f}: {m}", file=sys.stderr, flush=True))
         sections += [f"### random:{count}, {fidelity} ({result.wall:.0f} s, {args.processes} processes): "
-                     f"{'survived' if result.survived else 'NOT survived'}", "", *_table(result), ""]
+                     f"{'survived' if result.survived else 'NOT survived'}", "", *_table(result), "",
+                     *_misses(result), ""]
         print("\n".join(sections[-len(result.rows) - 4:]), flush=True)
     nominal = []
     if not args.no_nominal:

@@ -33,9 +33,12 @@ from ..models.faults import LegChannelFault, SensorFault
 from ..synthesis.compensation import CylinderBank
 from .faults import FROZEN_SAMPLES, MOTION_RESOLUTION
 
-__all__ = ["ANCHOR_SAMPLES", "RESIDUAL_FLOOR", "NOISE_SIGMAS", "ChannelNoise", "inject_legs", "LegLengthMonitor",
+__all__ = ["BLIND_LIMIT", "ANCHOR_SAMPLES", "RESIDUAL_FLOOR", "NOISE_SIGMAS", "ChannelNoise", "inject_legs", "LegLengthMonitor",
            "LegForceMonitor", "residual_threshold"]
 
+BLIND_LIMIT = 0.1
+"""s: the longest a run with admittance goes on with its driving force reading refused (the
+compensation held, the protective stop blind to the force); longer, and the protective stop trips."""
 ANCHOR_SAMPLES = 100
 """Samples between two re-anchorings of the length monitor's model prediction to the reading (100 ms
 at 1 kHz): a drift is caught once the bias it adds over this span passes the threshold."""

@@ -54,7 +54,7 @@ from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
 from .faults import MOTION_RESOLUTION, ChannelMonitor, LegJam, fault_entry, inject, jammed_drives
-from .leg_faults import ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
+from .leg_faults import BLIND_LIMIT, ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
 from ..models.faults import LegChannelFault
 from .model import LoopModel, RunSpec
 from .record import RunRecord
@@ -368,6 +368,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     length_held: dict = {}
     force_held: dict = {}
     sent: list = [None, None]       # the commands sent in the last two periods (R, 12), newest first
+    blind = np.zeros(nr, dtype=int)  # samples each run's driving force reading has been refused for
     reads_bushing = ~np.isin(np.arange(nr), legs_runs)       # the observer-driven runs do not read it
     # the protective stop guards the cell as operated, with admittance (the runs without are the
     # paper's reference of what the asynchrony alone would do)
@@ -445,6 +446,13 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         z_now = np.einsum("rij,rj->ri", t2, q_c) - (yield_w if primary is not None else 0.0)
         was_stopping = clock.stopping.copy()
         clock.judge(k, drive if stop_prediction is None else stop_prediction.correct(k, drive, z_now), valid)
+        # a run whose driving force reading has been refused for longer than BLIND_LIMIT stops: the
+        # compensation is held and the stop cannot see the force it carries (docs/readings.md §39)
+        seen = np.where(reads_bushing, valid, True)
+        if legs_runs:
+            seen[legs_runs] = forces_valid | np.all(np.isfinite(reading[legs_runs]), axis=1)
+        blind = np.where(seen, 0, blind + 1)
+        clock.blind(k, blind * model.period > BLIND_LIMIT + 1e-9, blind * model.period)
         if np.any(clock.stopping & ~was_stopping):      # the runs tripped now follow from this sample on
             cmd = _followed(follow, clock.stopping & ~was_stopping, cmd, ext, sync_now, g2, t, labels)
             if end_stops is not None:

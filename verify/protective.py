@@ -58,10 +58,21 @@ class PathClock:
         if self.limit is None:
             return
         magnitude = np.linalg.norm(internal_force[:, :3], axis=1)
-        trip = self.watched & valid & ~self.stopping & (magnitude > self.limit)
+        self._trip(k, valid & (magnitude > self.limit),
+                   lambda r: f"internal force |F_in| {magnitude[r]:.4g} N above the limit {self.limit:.4g} N")
+
+    def blind(self, k: int, runs: np.ndarray, seconds: np.ndarray) -> None:
+        """Trip the ``runs`` (R,) bool whose force reading has been refused for ``seconds`` (R,) s: the
+        stop cannot see the force they carry (docs/readings.md §39)."""
+        if self.limit is None:
+            return
+        self._trip(k, runs, lambda r: f"the force reading refused for {seconds[r] * 1e3:.0f} ms: the internal "
+                                      "force is not seen")
+
+    def _trip(self, k: int, which: np.ndarray, reason) -> None:
+        trip = self.watched & ~self.stopping & which
         for r in np.flatnonzero(trip):
-            self.stops[r] = {"tripped_at_s": k * self.period, "reason":
-                             f"internal force |F_in| {magnitude[r]:.4g} N above the limit {self.limit:.4g} N",
+            self.stops[r] = {"tripped_at_s": k * self.period, "reason": reason(r),
                              "path_time_s": float(self.tau[r] * self.period), "at_rest_at_s": None,
                              "reaction": "the primary stopped on its path, the secondary following its measured pose"}
         self.stopping |= trip
