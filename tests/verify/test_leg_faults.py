@@ -124,3 +124,21 @@ def test_the_random_campaign_draws_from_its_seed_and_judges_every_scenario(desig
     data = result.to_dict()
     assert data["schema"] == "hexalign.fault_campaign/1" and data["survived"] is result.survived
     assert any(line.split()[0] == result.rows[0]["kind"] for line in result.lines()[2:])
+
+
+def test_a_run_blind_to_its_force_for_more_than_the_limit_stops(short):
+    """A bushing dropout of 300 ms: the compensation is held and the stop cannot see the force, so after
+    BLIND_LIMIT the run trips the protective stop; one of BLIND_LIMIT exactly goes on (docs/readings.md §39)."""
+    from hexalign.models.faults import SensorFault  # noqa: PLC0415
+    from hexalign.verify.leg_faults import BLIND_LIMIT  # noqa: PLC0415
+
+    model, spec = short
+    start = 0.1
+    long_, limit_ = (dataclasses.replace(spec, label=f"{d}", faults=(SensorFault("force_sensor_dropout", start, d),))
+                     for d in (0.3, BLIND_LIMIT))
+    stopped, going = simulate(model, [long_, limit_])
+    stop = stopped.info["protective_stop"]
+    # refused from sample 100 (0.1 s) on: the 101st refused sample, at 0.2 s, is more than BLIND_LIMIT
+    assert stop["tripped_at_s"] == pytest.approx(start + BLIND_LIMIT) and "refused for 101 ms" in stop["reason"]
+    assert stopped.info["internal_force_peak_N"] < model.internal_force_limit
+    assert going.info["protective_stop"] is None
