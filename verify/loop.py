@@ -53,7 +53,7 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog
-from .faults import MOTION_RESOLUTION, ChannelMonitor, LegJam, fault_entry, inject, jammed_drives
+from .faults import MOTION_RESOLUTION, ChannelMonitor, LegJam, SensorFault, fault_entry, inject, jammed_drives
 from .leg_faults import BLIND_LIMIT, ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
 from ..models.faults import LegChannelFault
 from .model import LoopModel, RunSpec
@@ -239,6 +239,9 @@ def channel_refusal(model: LoopModel, runs: list[RunSpec]) -> str:
         return "sensor noise (it is drawn in the numpy loop)"
     if any(isinstance(f, LegChannelFault) for f in model.faults):
         return "faults of the legs' channels (their monitor runs in the numpy loop)"
+    if any(isinstance(f, SensorFault) and f.duration > BLIND_LIMIT for f in model.faults):
+        return (f"a bushing fault longer than {BLIND_LIMIT * 1e3:g} ms (the stop of a run blind to its force runs in "
+                "the numpy loop)")
     if any(isinstance(f, LegJam) for f in model.faults):
         # a jammed drive reads exactly like a stuck length reading: the legs' length monitor refuses it
         # and the controller reads the cylinder model, which the chain does not model

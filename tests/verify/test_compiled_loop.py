@@ -111,7 +111,8 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     reads like a stuck length reading, which the legs' length monitor there refuses (docs/readings.md §39)."""
     specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:1200], asynchrony=s.asynchrony[:1200])
              for s in run_specs(build_plan(design), [6], 1)]
-    faults = (SensorFault("force_sensor_dropout", 0.3, 0.05), SensorFault("force_sensor_stuck", 0.45, 0.2),
+    # (each within verify.leg_faults.BLIND_LIMIT: a longer one stops the run, in the numpy loop)
+    faults = (SensorFault("force_sensor_dropout", 0.3, 0.05), SensorFault("force_sensor_stuck", 0.45, 0.1),
               LegJam(0.7, "secondary", 3, 0.2))
     faulty = dataclasses.replace(model, faults=faults)
     compiled = simulate(faulty, specs, fidelity)

@@ -54,14 +54,14 @@ def test_the_monitor_does_not_call_a_cell_at_rest_frozen():
 
 def test_a_reading_stuck_from_the_start_is_caught_once_the_cell_moves(design, controller):
     model = dataclasses.replace(loop_model(build_cell(design), controller),
-                                faults=(SensorFault("force_sensor_stuck", 0.0, 0.2),))
+                                faults=(SensorFault("force_sensor_stuck", 0.0, 0.1),))
     spec = run_specs(build_plan(design), [6], 1, admittance=(True,))[0]
     spec = dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:400], asynchrony=spec.asynchrony[:400])
     (run,) = simulate(model, [spec])
     (event,) = run.info["faults_detected"]
     # the plan moves from the first sample on; the stuck value is seen FROZEN_SAMPLES times by sample 4
     assert event["detected_at_s"] == pytest.approx((FROZEN_SAMPLES - 1) * model.period)
-    assert event["cleared_at_s"] == pytest.approx(0.2)
+    assert event["cleared_at_s"] == pytest.approx(0.1)         # within BLIND_LIMIT: no stop
 
 
 def _settled_run(design, controller, engine, faults=()):
