@@ -186,10 +186,16 @@ def test_fault_and_stop_flags_mark_where_the_cell_behaves_so(tmp_path, design, c
     np.testing.assert_array_equal(run["fault_injected"], injected)
     jammed = run["secondary_leg_length_mm_3"][t >= 1.5 + period - 1e-9]
     assert np.ptp(jammed) < 1e-9 and np.ptp(run["secondary_leg_length_mm_4"][t >= 1.5]) > 1e-3
-    held = run["fault_detected"]
+    detected = run["fault_detected"]
+    # the dropout: the bushing reading refused for its 100 samples, the compensation held meanwhile
+    held = detected & (t < 1.5 - 1e-9)
     assert held.sum() == 100 and t[held].min() == pytest.approx(0.5)
     for axis in ("x_mm", "y_mm", "z_mm", "phi_deg", "theta_deg", "psi_deg"):
         assert np.ptp(run[f"q_c_{axis}"][held]) == 0
+    # the jam: the leg's length reading stands still while its command moves, refused within 10 ms and from
+    # then on (docs/readings.md §39: a jammed drive reads as a stuck length reading)
+    jam = detected & (t >= 1.5 - 1e-9)
+    assert t[jam].min() <= 1.5 + 0.010 and np.all(jam[t >= t[jam].min() - 1e-9])
     stop = res.runs[0].protective_stop
     assert np.all(run["protective_stop"] == (t >= stop["tripped_at_s"] - 1e-9))
     resting = t >= stop["at_rest_at_s"] - 1e-9

@@ -117,7 +117,9 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     compiled = simulate(sensor_only, specs, fidelity)
     reference = simulate(sensor_only, specs, fidelity, engine="numpy")
     assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
-    _same(compiled, reference)
+    # multibody: the bushing's damping reads the twist, which the stiff servo screws (1e10 N/m) leave with
+    # round-off of ~1e-11 m/s between two programs: 1e-9 of the force peak (8.6e-10 measured), as test_period_map
+    _same(compiled, reference, force_rtol=1e-9 if fidelity == "multibody" else 1e-10)
     assert [e["detected"] for e in compiled[0].info["faults_detected"]] == [
         "non-finite reading (dropout)", "frozen reading (5 equal samples)"]
     assert compiled[0].info["faults_injected"] == reference[0].info["faults_injected"] != []
