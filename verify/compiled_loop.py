@@ -83,9 +83,18 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
 
 
 _EXPOSED = ["plant.workpiece", "controllers.err", "plant.f_mea", "synced.f_in", "admittance.position", "plant.force",
-            "plant.p2", "commands.cmd_raw", "commands.cmd", "plant.actual", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
+            "plant.p2", "commands.cmd_raw", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
             "monitor.finite", "monitor.trip"]
 """The chain's outputs per period, as ``block.port`` of the period map."""
+
+_STROKE_EXPOSED = ["commands.cmd", "plant.actual"]
+"""Exposed too under the ``stop`` and ``record`` stroke policies: the commands and extensions their
+events are judged on (24 numbers a period and run: 110 MB over the 144-run campaign, so not otherwise)."""
+
+
+def _exposed(model: LoopModel) -> list[str]:
+    """The chain's outputs for ``model`` (:data:`_EXPOSED`, with :data:`_STROKE_EXPOSED` where its policy needs them)."""
+    return _EXPOSED + (_STROKE_EXPOSED if model.stroke_overrun != END_STOP else [])
 
 _PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": MultibodyPlantBlock}
 
@@ -118,7 +127,7 @@ def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
     """One period of one run on ``fidelity``: (state, inputs of the period) -> (state, outputs of the
     period). SX (inlined) on rigid drives, MX on multibody (its substeps stay calls of one generated step)."""
     sym = ca.SX if fidelity == "rigid-drive" else ca.MX
-    return period_map(model, fidelity).function(f"hx_loop_period_{fidelity.replace('-', '_')}", _EXPOSED,
+    return period_map(model, fidelity).function(f"hx_loop_period_{fidelity.replace('-', '_')}", _exposed(model),
                                                 _CSE if sym is ca.SX else {}, sym)
 
 
@@ -329,7 +338,7 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     else:
         for lo in starts:
             chunk(lo)
-    out = {name.split(".", 1)[1]: flat[..., where] for name, where in pmap.output_layout(_EXPOSED).items()}
+    out = {name.split(".", 1)[1]: flat[..., where] for name, where in pmap.output_layout(_exposed(model)).items()}
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
     records, redo = [None] * nr, []
