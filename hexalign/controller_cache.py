@@ -103,15 +103,15 @@ def store(key: str, controller: ct.StateSpace, norm: float) -> None:
                **{name: np.asarray(getattr(controller, name), float).tolist() for name in "ABCD"}}
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=folder, prefix=f".{key[:16]}.", suffix=".part",
-                                         delete=False) as handle:
-            json.dump(payload, handle)
-        os.replace(handle.name, folder / f"{key}.json")
+        descriptor, part = tempfile.mkstemp(dir=folder, prefix=f".{key[:16]}.", suffix=".part")
     except OSError:
-        try:
-            os.unlink(handle.name)  # type: ignore[possibly-undefined]
-        except (OSError, NameError):
-            pass
+        return
+    try:
+        with os.fdopen(descriptor, "w") as handle:
+            json.dump(payload, handle)
+        os.replace(part, folder / f"{key}.json")
+    except OSError:
+        Path(part).unlink(missing_ok=True)
 
 
 def load(key: str, G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None) -> ct.StateSpace | None:

@@ -23,7 +23,7 @@ import scipy.signal as sig
 
 from .errors import HexalignError
 
-__all__ = ["SensorError", "SensorSpec", "analog_filter", "filter_bank", "SensorChannels"]
+__all__ = ["SensorError", "SensorSpec", "analog_filter", "filter_bank", "sampled_filter", "SensorChannels"]
 
 MAX_ORDER = 8
 
@@ -116,6 +116,15 @@ def filter_bank(spec: SensorSpec, channels: int) -> tuple[np.ndarray, np.ndarray
     return np.kron(eye, a), np.kron(eye, b), np.kron(eye, c)
 
 
+def sampled_filter(spec: SensorSpec, substep: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
+    """:func:`analog_filter` fed values ``substep`` s apart with a first-order hold (one channel):
+    ``out = cd x + dd y``, ``x+ = Ad x + bd y``. Returns Ad (n, n), bd (n,), cd (n,), dd and the steady
+    state per unit input (n,), ``(I - Ad)^-1 bd`` (the output is the input at DC). n = ``filter_order`` > 0."""
+    a, b, c = analog_filter(spec)
+    ad, bd, cd, dd, _ = sig.cont2discrete((a, b, c, np.zeros((1, 1))), substep, method="foh")
+    return ad, bd[:, 0], cd[0], float(dd[0, 0]), np.linalg.solve(np.eye(a.shape[0]) - ad, bd[:, 0])
+
+
 class SensorChannels:
     """R runs x m channels of one sensor kind, for the simulation.
 
@@ -135,13 +144,9 @@ class SensorChannels:
         self.spec = spec
         rest = np.asarray(rest, dtype=float)
         self.shape = rest.shape
-        a, b, c = analog_filter(spec)
-        self.order = a.shape[0]
+        self.order = spec.filter_order
         if self.order:
-            ad, bd, cd, dd, _ = sig.cont2discrete((a, b, c, np.zeros((1, 1))), substep, method="foh")
-            self._ad, self._bd, self._cd, self._dd = ad, bd[:, 0], cd[0], float(dd[0, 0])
-            # steady state: x = (I - Ad)^-1 Bd y (output C x + D y = y at DC)
-            x_unit = np.linalg.solve(np.eye(self.order) - ad, self._bd)
+            self._ad, self._bd, self._cd, self._dd, x_unit = sampled_filter(spec, substep)
             self._x = rest[..., None] * x_unit
         self._output = rest.copy()
         self._line: deque[np.ndarray] = deque([rest.copy() for _ in range(spec.delay_samples)])

@@ -215,7 +215,7 @@ def test_cli_certifies_the_multibody_cell_by_default(capsys):
     for v in data["loads"]:
         sw = v["robust"]["extra"]["switching"]
         assert sw["certified"] and sw["kind"] in ("common quadratic", "average dwell time")
-        assert sw["dwell_samples"] == 400 and sw["largest_step"] == 0.1 and v["robust"]["decay_rate"] < sw["decay_rate"] < 1
+        assert sw["dwell_samples"] == 400 and sw["largest_step"] == pytest.approx(0.1, rel=1e-12) and v["robust"]["decay_rate"] < sw["decay_rate"] < 1
     assert all(a["switching"]["certified"] for a in data["along_motion"])
 
 

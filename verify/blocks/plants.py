@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ...models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper
-from ...models.sensors import SensorSpec, analog_filter
+from ...models.sensors import SensorSpec, sampled_filter
 from ..endstops import END_STOP
 from ..rigid_observation import observation_function
 from .base import Block, LinearBlock
@@ -59,13 +59,8 @@ class SensorFilter:
     """
 
     def __init__(self, spec: SensorSpec, substep: float) -> None:
-        from scipy.signal import cont2discrete  # noqa: PLC0415
-
-        a, b, c = analog_filter(spec)
-        self.order = a.shape[0]
-        ad, bd, cd, dd, _ = cont2discrete((a, b, c, np.zeros((1, 1))), substep, method="foh")
-        self.ad, self.bd, self.cd, self.dd = ad, bd[:, 0], cd[0], float(dd[0, 0])
-        self.unit = np.linalg.solve(np.eye(self.order) - ad, self.bd)     # steady state per unit input
+        self.order = spec.filter_order
+        self.ad, self.bd, self.cd, self.dd, self.unit = sampled_filter(spec, substep)
         self.size = 6 * self.order
 
     def _start(self, state: Any, first: Any, wrench: Any) -> Any:
