@@ -420,6 +420,10 @@ MUTANTS = (
            "return SwitchingRate(2 * fraction, float(max(shortest, 1)), 1)",
            ("tests/synthesis/test_switching.py", "-k", "average_dwell"),
            "the drift schedule's rate forgets that two jumps can sit one sample apart at a segment edge"),
+    Mutant("follower-unsmoothed", "verify/follow.py",
+           "small = np.clip(departure, -FAST_DEPARTURE, FAST_DEPARTURE)", "small = 0.0 * departure",
+           ("tests/verify/test_stop_reaction.py",),
+           "the stop's follower takes every micrometre of the primary's measured legs (rang at 77 Hz on multibody)"),
 )
 
 def suite_options() -> list[str]:

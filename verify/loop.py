@@ -378,7 +378,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     clock = PathClock(nr, model.period, model.internal_force_limit, model.protective_stop_time, use_adm)
     # after a trip the secondary follows the primary's measured pose (docs/readings.md §38); the trip
     # judges the reading predicted over its channel's delay (what was commanded since it was taken)
-    follow = FollowPrimary(g, wp, model.bushing_stiffness, plans["p1"])
+    follow = FollowPrimary(g, wp, model.bushing_stiffness, plans["p1"], model.cylinder, model.period)
     stop_prediction = _WrenchPrediction(model.bushing_stiffness, delays, n) if np.any(delays > 0) else None
     peak = np.zeros(nr)
     for k in range(n):
@@ -458,6 +458,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         clock.blind(k, blind * model.period > BLIND_LIMIT + 1e-9, blind * model.period)
         tripped = clock.stopping & ~was_stopping
         if np.any(tripped):      # the runs tripped now follow from this sample on; their commands looked at again
+            follow.extensions.begin(tripped, lengths.estimate[tripped, :6])
             cmd = _followed(follow, tripped, cmd, ext, sync_now, g2, t, labels)
             if end_stops is not None:
                 cmd = end_stops.limit(t, cmd, tripped)
@@ -472,6 +473,7 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
         sent = [cmd, sent[0]]
         plant.advance(u, jammed_drives(model.faults, t))
         lengths.advance(u)
+        follow.extensions.advance(u)
         clock.advance(k)
         if end_stops is not None:
             end_stops.held(t, plant.held_at_stops(), cmd)

@@ -99,3 +99,23 @@ def test_a_trip_in_a_healthy_loop_is_safe(setting):
     assert stop is not None and stop["at_rest_at_s"] is not None
     assert _magnitude(record).max() <= 1.5 * limit
     assert np.abs(np.diff(record.workpiece_pose[-100:], axis=0)).max() < 1e-9
+
+
+def test_the_multibody_follower_comes_to_rest(setting, design):
+    """Condition 8 on the multibody plant, the bushing reading lost at 0.974 s for 312 ms: the stop trips
+    after 100 ms blind. Following every micrometre of the primary's compliant legs closed a loop through
+    them that rang at 77 Hz: 0.86-0.97x the trip level in every 0.5 s window after the trip, and the length
+    monitor refused primary legs 5 and 6 again and again. At rest the part carries its planned load only:
+    from 0.5 s after the trip the internal force stays below 5 % of the trip level (a resting part's is
+    about 0.2 %), and no length reading is refused."""
+    from hexalign.verify.faults import SensorFault  # noqa: PLC0415
+
+    model, _ = setting
+    spec = _cut(run_specs(build_plan(design), [8], 1, admittance=(True,))[0], 2100)
+    blind = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 0.974, 0.312),))
+    record = simulate(blind, [spec], "multibody")[0]
+    stop = record.info["protective_stop"]
+    assert stop is not None and 1.07 < stop["tripped_at_s"] < 1.08
+    k_trip = round(stop["tripped_at_s"] / model.period)
+    assert _magnitude(record)[k_trip + 500:].max() < 0.05 * TRIP_N
+    assert not [d for d in record.info["faults_detected"] if d.get("channel") == "leg_length"]
