@@ -169,10 +169,12 @@ class MultibodyPlantBlock(Block):
 
     @cached_property
     def functions(self) -> tuple[ca.Function, ca.Function]:
-        """The assembly's period and outputs functions (built when the step is first written)."""
+        """The assembly's period and outputs functions (built when the step is first written). Only their
+        expressions are wanted, which the chain's own library compiles: the stepper is asked for the CasADi
+        VM, so that a library of the stepper alone is not compiled beside it (7 s of a C compiler)."""
         m = self.model
         return AssemblyStepper(m.geometry, m.workpiece, m.masses, m.actuator, m.bushing_stiffness, m.bushing_damping,
-                               m.period, m.substeps, secondary_geometry=m.secondary_geometry).functions
+                               m.period, m.substeps, backend="vm", secondary_geometry=m.secondary_geometry).functions
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         ext, rate, wrench, workpiece, servo = self.functions[1](x["x"], x["motor"], x["ff"], x["load"])
