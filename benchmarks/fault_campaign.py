@@ -28,13 +28,15 @@ def _noisy(model):
 
 
 def _table(result) -> list[str]:
-    rows = ["| kind | runs | detected | dropouts within 10 ms | detection latency max (ms) | peak abs(F_in) / trip, max | "
-            "false alarms | non-finite | ended by an error |", "|---|---|---|---|---|---|---|---|---|"]
+    rows = ["| kind | runs | detected | not seeable (drift below the threshold) | dropouts within 10 ms | "
+            "detection latency max (ms) | peak abs(F_in) / trip, max | false alarms | non-finite | ended by an error |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for r in result.rows:
         lat = "-" if r["detection_latency_max_s"] is None else f"{r['detection_latency_max_s'] * 1e3:.0f}"
         ratio = "-" if r["peak_over_limit_max"] is None else f"{r['peak_over_limit_max']:.2f}"
         within = "-" if r["detected_within_10_ms"] is None else f"{r['detected_within_10_ms']}/{r['runs']}"
-        rows.append(f"| {r['kind']} | {r['runs']} | {r['detected']} | {within} | {lat} | {ratio} | {r['false_alarms']} "
+        rows.append(f"| {r['kind']} | {r['runs']} | {r['detected']} | {r['below_threshold']} | {within} | {lat} | {ratio} "
+                    f"| {r['false_alarms']} "
                     f"| {r['non_finite']} | {r['ended']} |")
     return rows
 
@@ -49,7 +51,8 @@ def _misses(result) -> list[str]:
         rate = f" at {f['rate_m_per_s'] * 1e3:+.3g} mm/s" if f.get("rate_m_per_s") else ""
         out.append(f"- {f['kind']}{rate} from {f['start_s']:.3f} s for {f['duration_s']:.3f} s, condition "
                    f"{o['condition']}, draw {o['seed']}: detected {o['detected']}, false alarms {o['false_alarms']}, "
-                   f"peak {o['peak_over_limit']:.2f}x the trip level")
+                   f"peak {o['peak_over_limit']:.2f}x the trip level"
+                   + (" (its whole bias below the monitor's threshold: not seeable)" if o["below_threshold"] else ""))
     return out or ["Every scenario detected, no false alarm, no peak above 1.5x the trip level."]
 
 

@@ -24,6 +24,7 @@ from ..models.errors import HexalignError
 from ..models.faults import CHANNEL_FAULT_KINDS, LegChannelFault, SensorFault
 from .campaign import CampaignError, CampaignPlan, run_specs, simulate_runs
 from .faults import fault_entry
+from .leg_faults import residual_threshold
 from .files import JsonResult
 from .loop import LoopError, LoopModel, RunRecord, RunSpec
 
@@ -105,11 +106,22 @@ def _matches(event: dict[str, Any], fault: SensorFault | LegChannelFault) -> boo
             and event.get("leg") == fault.leg)
 
 
-def judge(scenario: Scenario, record: RunRecord | None, error: str = "") -> dict[str, Any]:
+def below_threshold(fault: SensorFault | LegChannelFault, threshold: float) -> bool:
+    """Whether ``fault`` cannot be seen by the length monitor at all: a drift whose whole bias (rate times
+    duration) stays below the monitor's ``threshold`` m (:func:`verify.leg_faults.residual_threshold`), so
+    that the readings never depart from the model by more than a healthy leg's (its harm is bounded by the
+    threshold too)."""
+    return (isinstance(fault, LegChannelFault) and fault.kind == "leg_length_drift"
+            and abs(fault.rate) * fault.duration < threshold)
+
+
+def judge(scenario: Scenario, record: RunRecord | None, error: str = "", threshold: float = 0.0) -> dict[str, Any]:
     """One scenario's outcome (JSON-safe, SI): detected, latency (s), false alarms (detections of another
-    channel or before the start), peak |F_in| and its ratio to the trip level, non-finite values."""
+    channel or before the start), peak |F_in| and its ratio to the trip level, non-finite values, and
+    whether the fault is below the length monitor's ``threshold`` m (:func:`below_threshold`)."""
     fault = scenario.fault
-    entry = {"fault": fault_entry(fault), "condition": scenario.condition, "seed": scenario.seed}
+    entry = {"fault": fault_entry(fault), "condition": scenario.condition, "seed": scenario.seed,
+             "below_threshold": below_threshold(fault, threshold)}
     if record is None:
         return entry | {"ended": error, "detected": False, "latency_s": None, "false_alarms": 0,
                         "internal_force_peak_N": None, "peak_over_limit": None, "non_finite": True}
@@ -131,6 +143,7 @@ def _kind_row(kind: str, outcomes: list[dict[str, Any]]) -> dict[str, Any]:
     ratios = [o["peak_over_limit"] for o in outcomes if o["peak_over_limit"] is not None]
     dropout = kind.endswith("dropout")
     return {"kind": kind, "runs": len(outcomes), "detected": sum(o["detected"] for o in outcomes),
+            "below_threshold": sum(o["below_threshold"] and not o["detected"] for o in outcomes),
             "detected_within_10_ms": sum(o["latency_s"] is not None and o["latency_s"] <= DETECTION_WINDOW + 1e-9
                                          for o in outcomes) if dropout else None,
             "detection_latency_max_s": max(latencies, default=None),
@@ -153,9 +166,10 @@ class FaultCampaign(JsonResult):
 
     @property
     def survived(self) -> bool:
-        """No non-finite value, no run ended by an error, every fault detected, no false alarm, no peak
-        above 1.5x the trip level, every dropout caught within :data:`DETECTION_WINDOW`."""
-        return all(r["non_finite"] == 0 and r["ended"] == 0 and r["detected"] == r["runs"]
+        """No non-finite value, no run ended by an error, every fault detected (but a drift whose whole
+        bias stays below the monitor's threshold, :func:`below_threshold`: no monitor can see it), no false
+        alarm, no peak above 1.5x the trip level, every dropout caught within :data:`DETECTION_WINDOW`."""
+        return all(r["non_finite"] == 0 and r["ended"] == 0 and r["detected"] + r["below_threshold"] == r["runs"]
                    and r["false_alarms"] == 0 and (r["peak_over_limit_max"] or 0.0) <= 1.5
                    and r["detected_within_10_ms"] in (None, r["runs"]) for r in self.rows)
 
@@ -167,13 +181,14 @@ class FaultCampaign(JsonResult):
         """The survival table as text (ms, x the trip level)."""
         out = [f"fault campaign: {len(self.scenarios)} scenarios ({self.fidelity}, seed {self.seed}) in "
                f"{self.wall:.1f} s: {'survived' if self.survived else 'NOT survived'}",
-               f"  {'kind':<22} {'runs':>4} {'detected':>8} {'<=10ms':>6} {'latency max ms':>14} "
+               f"  {'kind':<22} {'runs':>4} {'detected':>8} {'unseeable':>9} {'<=10ms':>6} {'latency max ms':>14} "
                f"{'peak/trip max':>13} {'false alarms':>12} {'non-finite':>10} {'ended':>5}"]
         for r in self.rows:
             lat = "-" if r["detection_latency_max_s"] is None else f"{r['detection_latency_max_s'] * 1e3:.0f}"
             ratio = "-" if r["peak_over_limit_max"] is None else f"{r['peak_over_limit_max']:.2f}"
             within = "-" if r["detected_within_10_ms"] is None else str(r["detected_within_10_ms"])
-            out.append(f"  {r['kind']:<22} {r['runs']:>4} {r['detected']:>8} {within:>6} {lat:>14} {ratio:>13} "
+            out.append(f"  {r['kind']:<22} {r['runs']:>4} {r['detected']:>8} {r['below_threshold']:>9} {within:>6} "
+                       f"{lat:>14} {ratio:>13} "
                        f"{r['false_alarms']:>12} {r['non_finite']:>10} {r['ended']:>5}")
         return out
 
@@ -191,6 +206,7 @@ def run_fault_campaign(model: LoopModel, plan: CampaignPlan, count: int, seed: i
     if count < 1:
         raise CampaignError(f"--faults random:N needs N >= 1, got {count}")
     fidelity = fidelity or plan.fidelity
+    threshold = residual_threshold(model.leg_sensor.second_noise, fidelity)
     started = time.perf_counter()
     scenarios = draw_scenarios(plan, count, seed)
     specs = scenario_specs(plan, scenarios)
@@ -199,14 +215,14 @@ def run_fault_campaign(model: LoopModel, plan: CampaignPlan, count: int, seed: i
         chunk, drawn = specs[i:i + CHUNK], scenarios[i:i + CHUNK]
         try:
             records = simulate_runs(model, chunk, workers, None, fidelity)
-            outcomes += [judge(sc, rec) for sc, rec in zip(drawn, records)]
+            outcomes += [judge(sc, rec, threshold=threshold) for sc, rec in zip(drawn, records)]
         except (LoopError, HexalignError):       # one run ended the batch: each on its own, to name it
             for sc, spec in zip(drawn, chunk):
                 try:
                     (rec,) = simulate_runs(model, [spec], 1, None, fidelity)
-                    outcomes.append(judge(sc, rec))
+                    outcomes.append(judge(sc, rec, threshold=threshold))
                 except (LoopError, HexalignError) as exc:
-                    outcomes.append(judge(sc, None, str(exc)))
+                    outcomes.append(judge(sc, None, str(exc), threshold))
         if progress:
             progress(f"{len(outcomes)}/{len(specs)} fault scenarios")
     rows = tuple(_kind_row(kind, [o for o in outcomes if o["fault"]["kind"] == kind])

@@ -142,3 +142,21 @@ def test_a_run_blind_to_its_force_for_more_than_the_limit_stops(short):
     assert stop["tripped_at_s"] == pytest.approx(start + BLIND_LIMIT) and "refused for 101 ms" in stop["reason"]
     assert stopped.info["internal_force_peak_N"] < model.internal_force_limit
     assert going.info["protective_stop"] is None
+
+
+def test_a_drift_below_the_threshold_is_not_seeable_and_the_campaign_says_so(short):
+    """A drift whose whole bias (rate x duration) stays below the length monitor's threshold never departs
+    from the model by more than a healthy leg may: the loop does not see it (run here: no detection), and
+    the campaign counts it as not seeable rather than missed. Twice the bias at the same rate is seen."""
+    from hexalign.verify.fault_campaign import Scenario, below_threshold, judge  # noqa: PLC0415
+
+    model, spec = _noisy(short[0]), short[1]
+    threshold = residual_threshold(model.leg_sensor.second_noise)
+    rate = 2e-3                                                  # m/s
+    faint = LegChannelFault("leg_length_drift", START, "primary", 2, 0.5 * threshold / rate, rate)
+    seen = LegChannelFault("leg_length_drift", START, "primary", 2, 4.0 * threshold / rate, rate)
+    assert below_threshold(faint, threshold) and not below_threshold(seen, threshold)
+    for fault, visible in ((faint, False), (seen, True)):
+        record = simulate(model, [dataclasses.replace(spec, faults=(fault,))])[0]
+        outcome = judge(Scenario(fault, 6, 0), record, threshold=threshold)
+        assert outcome["detected"] is visible and outcome["below_threshold"] is not visible
