@@ -42,12 +42,12 @@ compensation held, the protective stop blind to the force); longer, and the prot
 ANCHOR_SAMPLES = 100
 """Samples between two re-anchorings of the length monitor's model prediction to the reading (100 ms
 at 1 kHz): a drift is caught once the bias it adds over this span passes the threshold."""
-RESIDUAL_FLOOR = {"rigid-drive": 2e-6, "multibody": 6e-5, "multibody-pinocchio": 6e-5}
+RESIDUAL_FLOOR = {"rigid-drive": 2e-6, "multibody": 1e-4, "multibody-pinocchio": 1e-4}
 """m, per plant: the least departure of a leg's reading from G(z)'s prediction over
 :data:`ANCHOR_SAMPLES` that the monitor calls a fault without noise. The rigid-drive plant's legs are
 G(z) (departure 0 to the last bit); the multibody plant's screws, servos and loads make its legs depart
-by up to 20 um in the runs with admittance of the design (3x that here; BENCHMARKS.md, "What the cell
-survives")."""
+by up to 20 um in the runs with admittance of the design, and by up to 69 um when the internal force
+nears the trip level (a blind run, docs/readings.md §39): the floor covers that, up to the trip level."""
 NOISE_SIGMAS = 7.0
 """Standard deviations of the difference of two noisy readings added to the threshold: at 7 a
 Gaussian difference passes it with probability 3e-12 per leg and sample (about 1e-4 false alarms over
