@@ -518,7 +518,8 @@ def switching_summary(result: CertificationResult) -> str:
               if result.along_motion else "")
     return (f"Switching of the drifting gains (±{result.drift:g}, the drift schedule's rate: {schedule}, each jump up "
             f"to {rate['largest_step']:g} of a factor in one sample; at home among the {len(rate['gain_sets'])} gain "
-            f"sets of a grid over the box): {per_load}{motion}.")
+            f"sets of a grid over the box; a jump to gains between the grid's points is not covered): "
+            f"{per_load}{motion}.")
 
 
 def switching_rate(design: Design, drift: float) -> SwitchingRate:
