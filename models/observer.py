@@ -38,7 +38,7 @@ from .pose_dynamics import PlatformInverseDynamics
 from .symbolic_kinematics import FK_TOLERANCE, lengths, rotation, twist_jacobian, warm_newton
 
 __all__ = ["ObserverError", "LegForceObserver", "ObserverEstimate", "LinearObserver", "load_wrench_from_forces",
-           "linearise_observer"]
+           "linearise_observer", "observer_function"]
 
 
 class ObserverError(HexalignError):
@@ -177,13 +177,24 @@ class LegForceObserver:
 
 def _update_function(geometries: tuple[StewartGeometry, StewartGeometry], workpiece: WorkpieceGeometry,
                      masses: Masses, period: float) -> BatchedFunction:
-    """:meth:`LegForceObserver.update` as one compiled function of the primary's and the secondary's
+    """:func:`observer_function` compiled (batched over samples), built once per set of arguments."""
+    key = fingerprint(geometries, workpiece, masses, period)     # every argument, every field
+    if key not in _UPDATE_CACHE:
+        _UPDATE_CACHE[key] = BatchedFunction.build([observer_function(geometries, workpiece, masses, period)])[0]
+    return _UPDATE_CACHE[key]
+
+
+def observer_function(geometries: tuple[StewartGeometry, StewartGeometry], workpiece: WorkpieceGeometry,
+                      masses: Masses, period: float) -> ca.Function:
+    """:meth:`LegForceObserver.update` as one CasADi (SX) function of the primary's and the secondary's
     ``geometries``: (previous poses, extensions, rates, forces, previous pose rates (12 each), whether
     there is a previous sample (1)) -> (poses (12), FK residuals (2), same assembly modes (2), pose
-    rates (12), F_mea (6), resultant (6))."""
+    rates (12), F_mea (6), resultant (6)). The expressions of the observer, written once: compiled for
+    :class:`LegForceObserver`, called inside the period map by
+    :class:`verify.blocks.observer.LegForceObserverBlock`."""
     key = fingerprint(geometries, workpiece, masses, period)     # every argument, every field
-    if key in _UPDATE_CACHE:
-        return _UPDATE_CACHE[key]
+    if key in _FUNCTION_CACHE:
+        return _FUNCTION_CACHE[key]
     guess, ext, rates, forces, last = (ca.SX.sym(n, 12) for n in ("guess", "ext", "rate", "force", "last"))
     has_last = ca.SX.sym("has_last")
     q_sym = ca.SX.sym("q", 6)
@@ -216,11 +227,12 @@ def _update_function(geometries: tuple[StewartGeometry, StewartGeometry], workpi
     fn = ca.Function("hx_observer_update", [guess, ext, rates, forces, last, has_last],
                      [ca.vertcat(*poses), ca.vertcat(*residual), ca.vertcat(*same_mode), ca.vertcat(*pose_rate),
                       f_mea, resultant], {"cse": True})
-    _UPDATE_CACHE[key] = BatchedFunction.build([fn])[0]
-    return _UPDATE_CACHE[key]
+    _FUNCTION_CACHE[key] = fn
+    return fn
 
 
 _UPDATE_CACHE: dict[str, BatchedFunction] = {}
+_FUNCTION_CACHE: dict[str, ca.Function] = {}
 
 
 @dataclass(frozen=True)

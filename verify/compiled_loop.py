@@ -10,15 +10,19 @@ reference this one is tested against (tests/verify/test_compiled_loop.py).
 
 What it covers, and what it leaves to the reference (:func:`compiled_refusal` says why). A run takes
 this path when its model and spec have nothing the chain does not model: the rigid-drive or multibody
-plant, the bushing as the force source, a bushing channel without a filter (a delay is modelled),
-``stroke_overrun = "end-stop"``; both admittance modes, the wrench prediction, the channel's injected
-faults (one at a time) with the monitor that holds the compensation, and jammed drives. Each
+plant, the bushing or the leg-force observer as the force source (the observer-driven runs of a batch
+through a map of their own: the legs' channel with its filter and delay, the observer, the runs'
+multiplicative force noise drawn outside it as an input sequence), filtered and delayed channels,
+every stroke policy; both admittance modes, the wrench prediction, the channel's injected faults (one
+at a time) with the monitor that holds the compensation, and jammed drives. Each
 platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
 so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, or whose protective stop
 would have tripped (it moves the plans' time, which the chain takes as inputs), is run again by
-the reference loop (which stops, reports or reacts as it always does). So every record is the one the
-reference would have made, to round-off.
+the reference loop (which stops, reports or reacts as it always does); so is an observer-driven run
+whose observer's FK missed or whose force reading the legs' monitor would have refused (the reference
+then drives the admittance from the bushing). So every record is the one the reference would have
+made, to round-off.
 """
 
 from __future__ import annotations
@@ -41,7 +45,8 @@ from .endstops import END_STOP, EndStopLog, stroke_message
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from ..models.symbolic_kinematics import FK_TOLERANCE
-from .blocks import ChannelMonitorBlock, MultibodyPlantBlock, RigidDrivePlantBlock, coefficients_of_gains
+from .blocks import (ChannelMonitorBlock, LegForceObserverBlock, MultibodyPlantBlock, RigidDrivePlantBlock,
+                     coefficients_of_gains)
 from .faults import FROZEN_SAMPLES, SensorFault, fault_entry, jammed_drives
 from .period import LoopDefinition, loop_map
 from .blocks.base import Block
@@ -77,9 +82,12 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
     sensor_faults = sorted((f for f in model.faults if isinstance(f, SensorFault)), key=lambda f: f.start)
     if any(b.start < a.start + a.duration for a, b in zip(sensor_faults, sensor_faults[1:])):
         return "sensor faults whose windows overlap (the chain injects one at a time)"
-    if any(r.force_source != "bushing" and r.admittance for r in runs):
-        return "the leg-force observer drives the admittance (it runs in the numpy loop)"
     return ""
+
+
+def observed(run: RunSpec) -> bool:
+    """Whether the leg-force observer drives ``run``'s admittance (as the reference loop decides it)."""
+    return run.force_source == "legs" and run.admittance
 
 
 _EXPOSED = ["plant.workpiece", "controllers.err", "plant.f_mea", "synced.f_in", "admittance.position", "plant.force",
@@ -92,43 +100,54 @@ _STROKE_EXPOSED = ["commands.cmd", "plant.actual"]
 events are judged on (24 numbers a period and run: 110 MB over the 144-run campaign, so not otherwise)."""
 
 
-def _exposed(model: LoopModel) -> list[str]:
-    """The chain's outputs for ``model`` (:data:`_EXPOSED`, with :data:`_STROKE_EXPOSED` where its policy needs them)."""
-    return _EXPOSED + (_STROKE_EXPOSED if model.stroke_overrun != END_STOP else [])
+_OBSERVER_EXPOSED = ["observer.wrench", "observer.resultant", "observer.residual", "observer.same_mode",
+                     "observer.refused", "deviation.z"]
+"""Exposed too by the chain of the observer-driven runs: the estimate and the resultant (the records'),
+the observer's checks, and the bushing deviation z (the protective stop's prediction over the delay)."""
+
+
+def _exposed(model: LoopModel, legs: bool = False) -> list[str]:
+    """The chain's outputs for ``model`` (:data:`_EXPOSED`, with :data:`_STROKE_EXPOSED` where its policy needs
+    them, and :data:`_OBSERVER_EXPOSED` for the observer-driven runs' chain)."""
+    return (_EXPOSED + (_STROKE_EXPOSED if model.stroke_overrun != END_STOP else [])
+            + (_OBSERVER_EXPOSED if legs else []))
 
 _PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": MultibodyPlantBlock}
 
 
-def definition(model: LoopModel) -> LoopDefinition:
-    """The loop's wiring of ``model`` (:class:`verify.period.LoopDefinition`), the bushing channel driving."""
+def definition(model: LoopModel, legs: bool = False) -> LoopDefinition:
+    """The loop's wiring of ``model`` (:class:`verify.period.LoopDefinition`), the bushing channel driving,
+    or with ``legs`` the legs' channel through the leg-force observer (:class:`verify.blocks.LegForceObserverBlock`)."""
+    g1, g2 = model.geometries
+    observer = LegForceObserverBlock(g1, g2, model.workpiece, model.masses, model.period) if legs else None
     return LoopDefinition(model.geometry, model.secondary_geometry, tuple(model.controller),
-                          model.bushing_sensor.delay_samples,
+                          (model.leg_sensor if legs else model.bushing_sensor).delay_samples,
                           model.workpiece.bushing_attachment if model.shared else None,
                           np.asarray(model.bushing_stiffness, float) if model.wrench_prediction else None,
-                          model.prediction_horizon, drive_blocks=tuple(model.drive_blocks),
+                          model.prediction_horizon, observer, drive_blocks=tuple(model.drive_blocks),
                           stroke_limit=model.stroke_overrun == END_STOP)
 
 
 _MAPS: dict[str, PeriodMap] = {}
 
 
-def period_map(model: LoopModel, fidelity: str) -> PeriodMap:
+def period_map(model: LoopModel, fidelity: str, legs: bool = False) -> PeriodMap:
     """The period map the chain runs on ``fidelity``: :func:`verify.period.loop_map` around the
     plant's block, with the event flags (one per :func:`chain_key`; the plant's functions are built
-    only when the step is written)."""
-    key = chain_key(model, fidelity)
+    only when the step is written); with ``legs``, of the runs the leg-force observer drives."""
+    key = chain_key(model, fidelity, legs)
     if key not in _MAPS:
         monitor = ChannelMonitorBlock(model.period, model.internal_force_limit)
-        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model), definition(model), monitor)
+        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model, legs=legs), definition(model, legs), monitor)
     return _MAPS[key]
 
 
-def _period_function(model: LoopModel, fidelity: str) -> ca.Function:
+def _period_function(model: LoopModel, fidelity: str, legs: bool = False) -> ca.Function:
     """One period of one run on ``fidelity``: (state, inputs of the period) -> (state, outputs of the
     period). SX (inlined) on rigid drives, MX on multibody (its substeps stay calls of one generated step)."""
     sym = ca.SX if fidelity == "rigid-drive" else ca.MX
-    return period_map(model, fidelity).function(f"hx_loop_period_{fidelity.replace('-', '_')}", _exposed(model),
-                                                _CSE if sym is ca.SX else {}, sym)
+    name = f"hx_loop_period_{fidelity.replace('-', '_')}{'_legs' if legs else ''}"
+    return period_map(model, fidelity, legs).function(name, _exposed(model, legs), _CSE if sym is ca.SX else {}, sym)
 
 
 INPUT_FIELDS = frozenset({"gains", "faults"})
@@ -137,14 +156,15 @@ drift schedule are built from ``gains`` for every run; the faults' effect at eac
 inputs): the only fields left out of its key."""
 
 
-def chain_key(model: LoopModel, fidelity: str) -> str:
-    """The key of ``model``'s chain on ``fidelity``: a fingerprint of every field of the model
-    (:func:`models.fingerprint.fingerprint`, recursively through its dataclasses) but
-    :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the key by construction."""
+def chain_key(model: LoopModel, fidelity: str, legs: bool = False) -> str:
+    """The key of ``model``'s chain on ``fidelity`` (with ``legs``: of the observer-driven runs): a
+    fingerprint of every field of the model (:func:`models.fingerprint.fingerprint`, recursively
+    through its dataclasses) but :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the
+    key by construction."""
     fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model) if f.name not in INPUT_FIELDS}
     # a user's blocks: their parameters (fields) and the code of their classes
     sources = [inspect.getsource(type(b)) for b in model.drive_blocks if isinstance(b, Block)]
-    return fingerprint("chain", fidelity, fields, sources)
+    return fingerprint("chain", fidelity, fields, sources, *(("legs",) if legs else ()))
 
 
 class VirtualMachineChain:
@@ -173,38 +193,39 @@ class VirtualMachineChain:
 _VM_CACHE: dict[str, VirtualMachineChain] = {}
 
 
-def _vm_chain(model: LoopModel, fidelity: str) -> VirtualMachineChain:
+def _vm_chain(model: LoopModel, fidelity: str, legs: bool = False) -> VirtualMachineChain:
     """The period map of ``model`` on ``fidelity`` in CasADi's virtual machine, built once per key."""
-    key = chain_key(model, fidelity)
+    key = chain_key(model, fidelity, legs)
     with _CACHE_LOCK:
         if key not in _VM_CACHE:
-            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity))
+            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity, legs))
         return _VM_CACHE[key]
 
 
-def _chain(model: LoopModel, fidelity: str) -> ChainedFunction:
+def _chain(model: LoopModel, fidelity: str, legs: bool = False) -> ChainedFunction:
     """The compiled chain of ``model`` on ``fidelity``, built once per :func:`chain_key`."""
-    key = chain_key(model, fidelity)
+    key = chain_key(model, fidelity, legs)
     with _CACHE_LOCK:                        # one build per key, whichever thread asks first
         if key not in _CACHE:
-            _CACHE[key] = _build_chain(model, fidelity, key)
+            _CACHE[key] = _build_chain(model, fidelity, key, legs)
         return _CACHE[key]
 
 
-def _build_chain(model: LoopModel, fidelity: str, key: str) -> ChainedFunction:
+def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False) -> ChainedFunction:
     """The chain looked up on disk by ``key`` and the source of the code that writes it, else built."""
     # the step is fixed by these parameters and by the code that writes it
-    from ..models import actuator as actuator_model, dynamics, geometry, pose_dynamics  # noqa: PLC0415
-    from ..models import symbolic_kinematics  # noqa: PLC0415
+    from ..models import actuator as actuator_model, dynamics, geometry, observer, pose_dynamics  # noqa: PLC0415
+    from ..models import sensors, symbolic_kinematics  # noqa: PLC0415
     from ..synthesis import admittance, compensation  # noqa: PLC0415
     from . import faults, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
     from .blocks import admittance as admittance_block, base, channel, control, plants  # noqa: PLC0415
+    from .blocks import observer as observer_block  # noqa: PLC0415
 
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
-               admittance_block, admittance, compensation)
+               admittance_block, admittance, compensation, observer, observer_block, sensors)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
-    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity))
+    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs))
 
 
 def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[dict[str, Any]]:
@@ -260,11 +281,48 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     others) and the indices of the runs the reference loop must redo. The records' wall time counts
     from ``started`` (a ``time.perf_counter()``; default: now), so that it can include the planning.
     ``machine``: ``compiled`` (generated C) or ``casadi`` (the same map in CasADi's virtual machine).
+    The runs the leg-force observer drives go through their own map (:func:`period_map` with ``legs``).
     """
     start = _time.perf_counter() if started is None else started
+    records: list[Any] = [None] * len(runs)
+    redo: list[int] = []
+    for legs in (False, True):
+        which = [r for r, run in enumerate(runs) if observed(run) == legs]
+        if not which:
+            continue
+        part = {k: (v if k == "time" else v[which] if k in ("p1", "p2") else v[:, which]) for k, v in plan.items()}
+        got, again = _simulate_group(model, [runs[r] for r in which], part, threads, start, fidelity, machine, legs,
+                                     len(runs))
+        for i, r in enumerate(which):
+            records[r] = got[i]
+        redo += [which[i] for i in again]
+    return records, sorted(redo)
+
+
+def _observer_noise(run: RunSpec, n: int) -> np.ndarray:
+    """The factors (N, 12) ``1 + sigma n`` of an observer-driven run's force readings, drawn as the
+    reference loop draws them: from ``np.random.default_rng(run.sensor_seed)``, 12 a period, in order."""
+    return 1.0 + run.sensor_noise * np.random.default_rng(run.sensor_seed).standard_normal((n, 12))
+
+
+def _stop_would_trip(model: LoopModel, estimate: np.ndarray, z: np.ndarray, delay: int) -> bool:
+    """Whether the reference's protective stop trips an observer-driven run on its drive ``estimate``
+    (N, 6: estimate - F_sync) predicted over the legs' channel ``delay`` (samples) by the bushing
+    deviation ``z`` (N, 6) the compensation commanded (docs/readings.md §38; z = 0 before the first sample)."""
+    if model.internal_force_limit is None:
+        return False
+    before = np.concatenate([np.zeros((delay, 6)), z])[:z.shape[0]]
+    judged = estimate - np.asarray(model.bushing_stiffness, float) * (z - before)
+    return bool(np.any(np.linalg.norm(judged[:, :3], axis=1) > model.internal_force_limit))
+
+
+def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray], threads: int, start: float,
+                    fidelity: str, machine: str, legs: bool, batch: int) -> tuple[list[Any], list[int]]:
+    """:func:`simulate_compiled` of runs that share a map (all driven by the bushing, or all by the
+    observer: ``legs``); ``batch`` the size of the whole batch (the records' ``info``)."""
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
-    chain = _chain(model, fidelity) if machine == "compiled" else _vm_chain(model, fidelity)
-    pmap = period_map(model, fidelity)        # its layout only (the step itself is the cached chain)
+    chain = _chain(model, fidelity, legs) if machine == "compiled" else _vm_chain(model, fidelity, legs)
+    pmap = period_map(model, fidelity, legs)  # its layout only (the step itself is the cached chain)
     blocks: dict[tuple, np.ndarray] = {}
 
     def coefficients(gains: Any, f: np.ndarray) -> np.ndarray:
@@ -289,6 +347,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     if fidelity == "rigid-drive":        # cylinders at rest, the plan's start poses, the carried masses
         masses = np.array([[r.load_mass + model.platform_mass, model.platform_mass] for r in runs])
         plant0 = {"plant.guess": np.concatenate([plan["p1"], plan["p2"]], axis=1), "plant.mass": masses}
+        if legs:                         # the true leg forces' load
+            plant0["plant.load"] = np.array([[r.load_mass] for r in runs])
     else:
         plant0 = multibody_initial_state(model, plan["p1"], plan["p2"], np.array([r.load_mass for r in runs]))
     # what the faults do at each sample (the same for every run: the design's [[faults]])
@@ -302,6 +362,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         if jammed is not None:
             free[k, jammed] = 0.0
     judged = (np.arange(n) > model.bushing_sensor.delay_samples).astype(float)
+    if legs:        # the observer-driven runs do not read the bushing: its faults and its monitor are not theirs
+        dropout, stuck, judged = np.zeros(n), np.zeros(n), np.zeros(n)
     state0 = np.zeros((nr, chain.state_size))
     for name, value in plant0.items():
         state0[:, pmap.layout[name]] = value
@@ -329,6 +391,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
             seq[i, :, at["coefficients"]] = table[which]
             if primary is not None:
                 seq[i, :, at["primary_coefficients"]] = primary[which]
+            if legs:
+                seq[i, :, at["noise"]] = _observer_noise(run, n)
         flat[lo:hi], final[lo:hi] = chain(state0[lo:hi], seq)
 
     starts = range(0, nr, size)
@@ -338,7 +402,12 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
     else:
         for lo in starts:
             chunk(lo)
-    out = {name.split(".", 1)[1]: flat[..., where] for name, where in pmap.output_layout(_exposed(model)).items()}
+    out = {name: flat[..., where] for name, where in pmap.output_layout(_exposed(model, legs)).items()}
+    if legs:        # the observer's own checks beside the plant's
+        estimate = out.pop("observer.wrench") - plan["f_sync"].transpose(1, 0, 2)    # as the reference records it
+        for check in ("residual", "same_mode"):
+            out[f"plant.{check}"] = np.concatenate([out[f"plant.{check}"], out.pop(f"observer.{check}")], axis=2)
+    out = {name.split(".", 1)[1]: value for name, value in out.items()}
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
     records, redo = [None] * nr, []
@@ -353,7 +422,9 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
               and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
               and not np.any(out["trip"][r] > 0.5)
-              and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit)))
+              and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit))
+              and not (legs and (np.any(out["refused"][r] > 0.5)
+                                 or _stop_would_trip(model, estimate[r], out["z"][r], int(delay[r])))))
         strokes = _stroke_events(g, out["cmd"][r], out["actual"][r] + (0.0 if run.leg_step is None else run.leg_step),
                                  time, run.label) if model.stroke_overrun != END_STOP else (0, "")
         # stroke_overrun = "stop": a run that leaves the window is the reference's to stop (its error names
@@ -368,13 +439,14 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         records[r] = RunRecord(                # copies: a kept record does not hold the whole batch
             run.label, time, out["workpiece"][r].copy(), run.workpiece_path, out["err"][r].copy(),
             out["f_mea"][r].copy(), f_in.copy(), out["q_c"][r].copy(), out["force"][r].copy(), wall,
-            {"batch": nr, "fidelity": fidelity, "engine": machine,
+            {"batch": batch, "fidelity": fidelity, "engine": machine,
              "stroke_events": log.periods(0) if model.stroke_overrun == END_STOP else strokes[0],
-             "first_stroke_event": strokes[1], "end_stops": log.entries(0), "force_source": "bushing",
+             "first_stroke_event": strokes[1], "end_stops": log.entries(0),
+             "force_source": "legs" if legs else "bushing",
              "faults_injected": injected,
              "faults_detected": _detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period),
              "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},
-            None, None, out["p2"][r].copy())
+            estimate[r].copy() if legs else None, out["resultant"][r].copy() if legs else None, out["p2"][r].copy())
     return records, redo

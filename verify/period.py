@@ -64,8 +64,11 @@ class LoopDefinition:
         The wrench prediction's bushing stiffness (None: no prediction).
     horizon : int or None
         The prediction's horizon, samples (None: the channel's delay plus ``extra_delay``).
-    observer : LinearObserver or None
-        The linearised leg-force observer when it drives (certificate only; 36 channels).
+    observer : LinearObserver or Block or None
+        The leg-force observer when it drives (the channel then carries the legs' 36 signals): linearised
+        (the certificates') or the time-domain block (:class:`verify.blocks.LegForceObserverBlock`, the
+        engines'; its inputs other than ``reading`` are the map's inputs of those names, ``cmd`` the
+        commands).
     extra_delay : int
         Samples of delay after the channel (the delay-margin search's).
     stroke_limit : bool
@@ -84,7 +87,7 @@ class LoopDefinition:
     attachment: np.ndarray | None = None
     prediction: np.ndarray | None = None
     horizon: int | None = None
-    observer: LinearObserver | None = None
+    observer: LinearObserver | Block | None = None
     extra_delay: int = 0
     drive_blocks: tuple[Block, ...] = ()
     stroke_limit: bool = True
@@ -128,8 +131,9 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
                            _shared_block("admittance", Admittance),
                            _shared_block(f"channel/{d.channel_delay}/{36 if legs else 6}",
                                          lambda: ForceChannel(d.channel_delay, 36 if legs else 6))]
+    observer = d.observer if isinstance(d.observer, Block) or not legs else LinearObserverBlock(d.observer)
     if legs:
-        blocks.append(LinearObserverBlock(d.observer))
+        blocks.append(observer)
     blocks.append(_shared_block(f"extra/{d.extra_delay}", lambda: ForceChannel(d.extra_delay, 6, "extra")))
     if d.shared:
         blocks.append(_shared_block("primary", lambda: Admittance("primary", -1.0)))
@@ -169,6 +173,9 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     c["admittance.adapting"] = adapting
     if legs:
         c["observer.reading"] = "channel.reading"
+        for name, _ in observer.inputs:      # a time-domain observer's other inputs (noise, leg step, first)
+            if name != "reading":
+                c[f"observer.{name}"] = "commands.cmd" if name == "cmd" else f"in.{name}"
     if d.shared:
         c.update({"primary.force": drive, "primary.coefficients": "in.primary_coefficients",
                   "primary.on": "in.on", "primary.adapting": adapting, "commands.w": "primary.position",

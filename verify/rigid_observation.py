@@ -20,10 +20,13 @@ import numpy as np
 from ..models.batched import BatchedFunction
 from ..models.dynamics import STANDARD_GRAVITY
 from ..models.fingerprint import fingerprint
+from ..models.dynamics import Masses
 from ..models.geometry import StewartGeometry, WorkpieceGeometry
-from ..models.symbolic_kinematics import FK_TOLERANCE, rotation, rotation_vector, twist_jacobian, warm_newton
+from ..models.pose_dynamics import PlatformInverseDynamics
+from ..models.symbolic_kinematics import (FK_TOLERANCE, euler_rate, lengths, rotation, rotation_vector, twist_jacobian,
+                                          warm_newton)
 
-__all__ = ["RigidObservation", "observation_function", "FK_TOLERANCE"]
+__all__ = ["RigidObservation", "observation_function", "leg_forces_function", "FK_TOLERANCE"]
 
 _CACHE: dict[str, BatchedFunction] = {}
 
@@ -91,3 +94,58 @@ def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry
     return ca.Function("hx_rigid_observe", [guess, ext, rate, mass],
                        [ca.vertcat(p1, p2), ca.vertcat(*residual), ca.vertcat(*same_mode),
                         ca.vertcat(centre, p1[3:]), wrench, force], {"cse": True})
+
+
+def _along(matrix: ca.Function, q: ca.SX, rate: ca.SX) -> ca.SX:
+    """``(d/dt matrix(q)) rate`` for q moving at ``rate``: sum_k d matrix / d q_k rate_k, times ``rate``."""
+    x, v = ca.SX.sym("x", q.shape[0]), ca.SX.sym("v", q.shape[0])
+    term = ca.Function("along", [x, v], [ca.mtimes(ca.jacobian(ca.mtimes(matrix(x), v), x), v)])
+    return term(q, rate)
+
+
+def leg_forces_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, masses: Masses, period: float,
+                        secondary_geometry: StewartGeometry | None = None) -> ca.Function:
+    """The rigid-drive plant's axial leg forces of one run as a CasADi (SX) function, what its legs' force
+    sensors read (the symbolic form of :meth:`verify.plants.RigidDrivePlant.axial_forces`, its reference):
+    (poses (12: p1, p2), leg rates (12), m/s, the leg rates a period before (12), F_mea (6: the bushing's
+    wrench on the secondary, bushing axes), the workpiece's mass (1), kg) -> forces (12), N.
+
+    Each platform with its legs is moved as the cylinders move it, the accelerations the period means
+    ``(v_k - v_(k-1)) / T`` (a sensor channel that averages over the period); the secondary is loaded by
+    F_mea, the primary by the welded workpiece (its weight and inertia) and the bushing's reaction.
+    """
+    geometries = (geometry, geometry if secondary_geometry is None else secondary_geometry)
+    q1, q2 = ca.SX.sym("q1", 6), ca.SX.sym("q2", 6)
+    rate, before, f_mea, load = ca.SX.sym("rate", 12), ca.SX.sym("before", 12), ca.SX.sym("f", 6), ca.SX.sym("m")
+    leg_acc = (rate - before) / period
+    q_rate, q_acc = [], []
+    for i, (g, q) in enumerate(zip(geometries, (q1, q2))):
+        x = ca.SX.sym("x", 6)
+        dl_dq = ca.Function("dl_dq", [x], [ca.jacobian(lengths(g, x), x)])
+        jp = dl_dq(q)
+        qd = ca.solve(jp, rate[6 * i:6 * i + 6])
+        q_rate.append(qd)
+        q_acc.append(ca.solve(jp, leg_acc[6 * i:6 * i + 6] - _along(dl_dq, q, qd)))
+    rot = rotation(q1[3:])                    # the workpiece's axes (and the attachment frames') are the primary's
+    centre = ca.DM(workpiece.primary_base) + q1[:3] - ca.mtimes(rot, ca.DM(workpiece.primary_attachment))
+    on_secondary = ca.vertcat(ca.mtimes(rot, f_mea[:3]), ca.mtimes(rot, f_mea[3:]))    # world axes
+    a = ca.SX.sym("a", 3)
+    e_fn = ca.Function("euler_rate", [a], [euler_rate(a)])
+    omega = ca.mtimes(euler_rate(q1[3:]), q_rate[0][3:])
+    alpha = ca.mtimes(euler_rate(q1[3:]), q_acc[0][3:]) + _along(e_fn, q1[3:], q_rate[0][3:])
+    o1 = ca.DM(workpiece.primary_base) + q1[:3]
+    o2 = ca.DM(workpiece.secondary_base) + q2[:3]
+    arm = centre - o1
+    acc_c = q_acc[0][:3] + ca.cross(alpha, arm) + ca.cross(omega, ca.cross(omega, arm))
+    sx, sy, sz = (float(v) for v in workpiece.size)
+    inertia = ca.mtimes(ca.mtimes(rot, ca.diag(load / 12 * ca.DM([sy**2 + sz**2, sx**2 + sz**2, sx**2 + sy**2]))),
+                        rot.T)
+    # the bushing's reaction on the workpiece about its centre, and what the primary must apply to it
+    reaction = ca.vertcat(-on_secondary[:3], -on_secondary[3:] + ca.cross(o2 - centre, -on_secondary[:3]))
+    by_primary = ca.vertcat(load * (acc_c - ca.DM([0.0, 0.0, -STANDARD_GRAVITY])) - reaction[:3],
+                            ca.mtimes(inertia, alpha) + ca.cross(omega, ca.mtimes(inertia, omega)) - reaction[3:])
+    on_primary = -ca.vertcat(by_primary[:3], by_primary[3:] + ca.cross(centre - o1, by_primary[:3]))
+    forces = [PlatformInverseDynamics(g, masses)._id.fn(q, qd, qdd, w)
+              for g, q, qd, qdd, w in zip(geometries, (q1, q2), q_rate, q_acc, (on_primary, on_secondary))]
+    return ca.Function("hx_rigid_leg_forces", [ca.vertcat(q1, q2), rate, before, f_mea, load], [ca.vertcat(*forces)],
+                       {"cse": True})

@@ -8,10 +8,10 @@ from .channel import (BushingDeviation, ChannelMonitorBlock, FaultInjection, For
                       SyncedWrench, WrenchPrediction)
 from .control import LegCommands, PositionControllers
 from .measured import MeasuredPlantBlock
-from .observer import LinearObserverBlock
+from .observer import LegForceObserverBlock, LinearObserverBlock
 from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
 
 __all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
            "Linearisation", "BushingDeviation", "ChannelMonitorBlock", "FaultInjection", "ForceChannel", "GeneralisedForce", "SyncedWrench",
-           "WrenchPrediction", "LegCommands", "PositionControllers", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
+           "WrenchPrediction", "LegCommands", "PositionControllers", "LegForceObserverBlock", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
            "RigidDrivePlantBlock", "SampledPlantBlock"]

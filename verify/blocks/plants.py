@@ -22,10 +22,11 @@ import numpy as np
 from ...models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper
 from ...models.sensors import SensorSpec, sampled_filter
 from ..endstops import END_STOP
-from ..rigid_observation import observation_function
+from ..rigid_observation import leg_forces_function, observation_function
 from .base import Block, LinearBlock
 
-__all__ = ["RigidDrivePlantBlock", "MultibodyPlantBlock", "SampledPlantBlock", "SensorFilter", "PLANT_OUTPUTS"]
+__all__ = ["RigidDrivePlantBlock", "MultibodyPlantBlock", "SampledPlantBlock", "SensorFilter", "PLANT_OUTPUTS",
+           "LEG_SIGNALS"]
 
 PLANT_OUTPUTS = (("actual", 12), ("rate", 12), ("p2", 6), ("workpiece", 6), ("f_mea", 6), ("force", 12),
                  ("residual", 2), ("same_mode", 2))
@@ -43,61 +44,80 @@ def _stops(model: Any) -> tuple[float, float]:
 
 
 class SensorFilter:
-    """The bushing sensor's analog filter (:func:`models.sensors.analog_filter`, one per wrench
-    channel) as part of a time-domain plant block: fed the wrench at every boundary of the plant's
-    substeps, first-order hold between them (as :class:`models.sensors.SensorChannels` in the numpy
-    loop). Its state is the filter's ``(order, 6)`` states *before* the sample's own value is fed, so
-    that the reading at a sample is ``C x + D w`` of the wrench there; at the first sample it starts in
-    steady state at that wrench.
+    """A sensor's analog filter (:func:`models.sensors.analog_filter`, one per channel: the bushing's 6
+    wrench channels, or the legs' 36 forces, extensions and rates) as part of a time-domain plant block:
+    fed the signal at every boundary of the plant's substeps, first-order hold between them (as
+    :class:`models.sensors.SensorChannels` in the numpy loop). Its state is the filter's
+    ``(order, channels)`` states *before* the sample's own value is fed, so that the reading at a sample
+    is ``C x + D w`` of the signal there; at the first sample it starts in steady state at that signal.
 
     Parameters
     ----------
     spec : SensorSpec
-        The bushing channel (``filter_order`` > 0).
+        The channel (``filter_order`` > 0).
     substep : float
         s between two fed values (the period over the values fed per period).
+    channels : int
+        How many signals it filters.
     """
 
-    def __init__(self, spec: SensorSpec, substep: float) -> None:
-        self.order = spec.filter_order
+    def __init__(self, spec: SensorSpec, substep: float, channels: int = 6) -> None:
+        self.order, self.channels = spec.filter_order, int(channels)
         self.ad, self.bd, self.cd, self.dd, self.unit = sampled_filter(spec, substep)
-        self.size = 6 * self.order
+        self.size = self.channels * self.order
 
     def _start(self, state: Any, first: Any, wrench: Any) -> Any:
-        x = ca.reshape(state, self.order, 6)
+        x = ca.reshape(state, self.order, self.channels)
         return ca.if_else(first, ca.mtimes(ca.DM(self.unit), wrench.T), x)
 
     def reading(self, state: Any, first: Any, wrench: Any) -> Any:
-        """The filter's output (6,) at the sample whose wrench is ``wrench``."""
+        """The filter's output (channels,) at the sample whose signal is ``wrench``."""
         x = self._start(state, first, wrench)
         return ca.mtimes(ca.DM(self.cd).T, x).T + self.dd * wrench
 
     def advance(self, state: Any, first: Any, wrench: Any, interior: list[Any]) -> Any:
         """The state at the next sample: the sample's ``wrench`` fed, then the period's ``interior``
-        boundary values (each (6,), in order) but the next sample's."""
+        boundary values (each (channels,), in order) but the next sample's."""
         x = self._start(state, first, wrench)
         for value in [wrench, *interior]:
             x = ca.mtimes(ca.DM(self.ad), x) + ca.mtimes(ca.DM(self.bd), value.T)
         return ca.reshape(x, self.size, 1)
 
 
-def _with_filter(block: Block, spec: SensorSpec | None, substep: float) -> SensorFilter | None:
-    """Give ``block`` the bushing sensor's filter when ``spec`` has one: a state ``filter``, an input
-    ``first`` and an output ``signal`` (the reading the force channel takes, before its delay)."""
-    if spec is None or not spec.filter_order:
+LEG_SIGNALS = 36
+"""What the legs' channel carries per run: the 12 true axial forces (N), extensions (m) and rates (m/s)."""
+
+
+def _with_filter(block: Block, spec: SensorSpec | None, substep: float, legs: bool = False) -> SensorFilter | None:
+    """Give ``block`` the driving sensor's filter when ``spec`` has one: a state ``filter``, an input
+    ``first`` and an output ``signal`` (the reading the force channel takes, before its delay). With
+    ``legs`` the driving channel is the legs' (:data:`LEG_SIGNALS` signals, the leg-force observer's
+    input): ``signal`` is there, filtered or not."""
+    channels = LEG_SIGNALS if legs else 6
+    filt = SensorFilter(spec, substep, channels) if spec is not None and spec.filter_order else None
+    if filt is None and not legs:
         return None
-    filt = SensorFilter(spec, substep)
-    block.states = type(block).states + (("filter", filt.size),)
-    block.inputs = type(block).inputs + (("first", 1),)
-    block.outputs = type(block).outputs + (("signal", 6),)
-    block.feedthrough = type(block).feedthrough | {"first"}
+    block.states = type(block).states + ((("filter", filt.size),) if filt else ())
+    block.inputs = type(block).inputs + ((("first", 1),) if filt else ())
+    block.outputs = type(block).outputs + (("signal", channels),)
+    block.feedthrough = type(block).feedthrough | ({"first"} if filt else set())
     return filt
+
+
+def _signal(block: Any, x: dict[str, Any], u: dict[str, Any], raw: Any) -> Any:
+    """The channel's signal at the sample: ``raw`` through the block's filter, if it has one."""
+    return raw if block.filter is None else block.filter.reading(x["filter"], u["first"], raw)
 
 
 class RigidDrivePlantBlock(Block):
     """The rigid-drive plant (module docstring). States: the cylinders ``xg`` (24: [l, l'] per leg),
     the previous poses ``guess`` (12, FK's warm start), the carried masses ``mass`` (2, kg). Inputs: the
-    servo commands ``u``, the output disturbance ``leg_step`` and ``free`` (12: 0 for a jammed drive)."""
+    servo commands ``u``, the output disturbance ``leg_step`` and ``free`` (12: 0 for a jammed drive).
+
+    With ``legs`` (the leg-force observer drives the admittance) its ``signal`` is what the legs'
+    channel carries: the true axial forces (:func:`verify.rigid_observation.leg_forces_function`, with
+    two more states: the leg rates a period before ``before`` (12) and the workpiece's mass ``load``
+    (1, kg)), the extensions and the rates, through the legs' sensor filter."""
 
     name = "plant"
     states = (("xg", 24), ("guess", 12), ("mass", 2))
@@ -106,11 +126,20 @@ class RigidDrivePlantBlock(Block):
     post = (("held", 12),)
     feedthrough = frozenset({"leg_step"})
 
-    def __init__(self, model: Any, sensor_filter: bool = True) -> None:
-        self.model, self.geometry = model, model.geometry
+    def __init__(self, model: Any, sensor_filter: bool = True, legs: bool = False) -> None:
+        self.model, self.geometry, self.legs = model, model.geometry, legs
         self.cyl_a, self.cyl_b = (np.asarray(m, dtype=float) for m in model.cylinder)
         # rigid drives feed the sensor's filter once a period (no substeps inside it)
-        self.filter = _with_filter(self, model.bushing_sensor if sensor_filter else None, model.period)
+        spec = model.leg_sensor if legs else model.bushing_sensor
+        self.filter = _with_filter(self, spec if sensor_filter else None, model.period, legs)
+        if legs:
+            self.states = self.states + (("before", 12), ("load", 1))
+
+    @cached_property
+    def leg_forces(self) -> ca.Function:
+        """The true axial leg forces (:func:`verify.rigid_observation.leg_forces_function`)."""
+        m = self.model
+        return leg_forces_function(m.geometry, m.workpiece, m.masses, m.period, m.secondary_geometry)
 
     @cached_property
     def observation(self) -> ca.Function:
@@ -126,8 +155,10 @@ class RigidDrivePlantBlock(Block):
                                                                                rate, x["mass"])
         out = {"actual": actual, "rate": rate, "p2": poses[6:], "workpiece": workpiece, "f_mea": f_mea,
                "force": force, "residual": residual, "same_mode": same_mode, "_poses": poses}
-        if self.filter is not None:
-            out["signal"] = self.filter.reading(x["filter"], u["first"], f_mea)
+        out["_sensed"] = (ca.vertcat(self.leg_forces(poses, rate, x["before"], f_mea, x["load"]), actual, rate)
+                          if self.legs else f_mea)
+        if "signal" in dict(self.outputs):
+            out["signal"] = _signal(self, x, u, out["_sensed"])
         return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
@@ -143,8 +174,10 @@ class RigidDrivePlantBlock(Block):
         xg_next = ca.vertcat(ca.fmin(ca.fmax(position, low), high), speed)
         out = {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"],
                "held": ca.fmax(below, above).T}
+        if self.legs:
+            out.update({"before": y["rate"], "load": x["load"]})
         if self.filter is not None:
-            out["filter"] = self.filter.advance(x["filter"], u["first"], y["f_mea"], [])
+            out["filter"] = self.filter.advance(x["filter"], u["first"], y["_sensed"], [])
         return out
 
 
@@ -153,7 +186,9 @@ class MultibodyPlantBlock(Block):
     :class:`models.pose_dynamics.AssemblyStepper`'s: ``x`` (24: q1, q2, v1, v2), the motor sides
     ``motor`` (24), the servo's load feedforward ``ff`` (12, N), the workpiece mass ``load`` (1, kg),
     the step operator ``op`` (zero at the start: computed in the first period).
-    MX: the substeps stay calls of one generated step."""
+    MX: the substeps stay calls of one generated step. With ``legs`` its ``signal`` is what the legs'
+    channel carries (the servo forces, the extensions and the rates), through the legs' sensor filter
+    fed at every substep boundary."""
 
     name = "plant"
     states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1), ("op", OPERATOR_SIZE))
@@ -162,10 +197,11 @@ class MultibodyPlantBlock(Block):
     post = (("held", 12),)
     symbols = ca.MX
 
-    def __init__(self, model: Any, sensor_filter: bool = True) -> None:
-        self.model, self.geometry = model, model.geometry
+    def __init__(self, model: Any, sensor_filter: bool = True, legs: bool = False) -> None:
+        self.model, self.geometry, self.legs = model, model.geometry, legs
         # fed at every substep boundary, as the numpy loop feeds it
-        self.filter = _with_filter(self, model.bushing_sensor if sensor_filter else None, model.period / model.substeps)
+        spec = model.leg_sensor if legs else model.bushing_sensor
+        self.filter = _with_filter(self, spec if sensor_filter else None, model.period / model.substeps, legs)
 
     @cached_property
     def functions(self) -> tuple[ca.Function, ca.Function]:
@@ -177,9 +213,10 @@ class MultibodyPlantBlock(Block):
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         ext, rate, wrench, workpiece, servo = self.functions[1](x["x"], x["motor"], x["ff"], x["load"])
         out = {"actual": ext, "rate": rate, "p2": x["x"][6:12], "workpiece": workpiece, "f_mea": wrench,
-               "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2)}
-        if self.filter is not None:
-            out["signal"] = self.filter.reading(x["filter"], u["first"], wrench)
+               "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2),
+               "_sensed": ca.vertcat(servo, ext, rate) if self.legs else wrench}
+        if "signal" in dict(self.outputs):
+            out["signal"] = _signal(self, x, u, out["_sensed"])
         return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
@@ -187,9 +224,11 @@ class MultibodyPlantBlock(Block):
         nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], low, high,
                                                     x["ff"], x["load"], x["op"])
         out = {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held}
-        if self.filter is not None:       # the wrench at the period's inner substep boundaries: 42 numbers each
-            inner = [rest[0][42 * j:42 * j + 6] for j in range(self.model.substeps - 1)]
-            out["filter"] = self.filter.advance(x["filter"], u["first"], y["f_mea"], inner)
+        if self.filter is not None:       # the signal at the period's inner substep boundaries: of 42 numbers
+            # each (wrench 6, servo forces, extensions, rates 12 each), the wrench or the legs' 36
+            at, width = (6, 36) if self.legs else (0, 6)
+            inner = [rest[0][42 * j + at:42 * j + at + width] for j in range(self.model.substeps - 1)]
+            out["filter"] = self.filter.advance(x["filter"], u["first"], y["_sensed"], inner)
         return out
 
 
