@@ -1,8 +1,12 @@
 """Cost of the leg-force observer per control step, against the rest of the rigid-drive loop step.
 
-Times ``LegForceObserver.update`` alone (median over samples of a recorded run), and one headline
-run segment with the admittance driven by the legs vs by the bushing (the legs run also computes the
-plant's true leg forces by inverse dynamics, two calls per step).
+Times ``LegForceObserver.update`` alone (median over samples of a recorded run), one headline
+run segment with the admittance driven by the legs vs by the bushing on the numpy loop (the legs run
+also computes the plant's true leg forces by inverse dynamics, two calls per step), and an
+observer-driven ``simulate`` as ``hexalign simulate --condition 6`` runs it (condition 6 over its 4 s,
+the run with admittance driven by the legs with the design's force noise and the run without) on
+both plants: the compiled engine (the period map with the observer block) against the numpy loop,
+which ran it before, in the same process (one warm-up call each first).
 
 Run: ``.venv/bin/python benchmarks/observer.py [--seconds 1.0] [--repeats 3]``
 """
@@ -44,9 +48,10 @@ def main() -> None:
     base = run_specs(build_plan(design), [6], 1)[0]
     cut = dataclasses.replace(base, workpiece_path=base.workpiece_path[:n], asynchrony=base.asynchrony[:n], drift=None)
     legs = dataclasses.replace(cut, label="legs", force_source="legs", sensor_noise=0.01, sensor_seed=1)
-    # both on the numpy loop (the observer-driven run has no compiled chain): like for like
+    # both on the numpy loop: like for like
     t_bushing, _ = median_time(lambda: simulate(model, [cut], engine="numpy"), args.repeats)
-    t_legs, recs = median_time(lambda: simulate(model, [legs]), args.repeats)
+    t_legs, recs = median_time(lambda: simulate(model, [legs], engine="numpy"), args.repeats)
+    engines = _engines(design, model, args.repeats)
     # the observer alone on inputs of that run: extensions from the commanded path, forces from ID
     g, wp = build_cell(design).geometry, build_cell(design).workpiece
     dyn = StewartDynamics(g, build_cell(design).masses)
@@ -86,10 +91,36 @@ dynamics of both loaded platforms (the "true" leg forces, two calls): four close
 The observer alone takes {t_obs / 1e-3:.2f}x the 1 ms control period: it
 {'fits a 1 kHz loop on this machine' if t_obs < 1e-3 else 'does not fit a 1 kHz loop on this machine'}
 ({'within' if t_obs <= 0.5e-3 else 'above'} the 0.5 ms budget that leaves half the period to the rest of the controller).
+
+An observer-driven `simulate` of condition 6 (4 s; the run with admittance driven by the legs, 1 % force
+noise, the legs' channel of the design, and the run without), compiled engine against the numpy loop in
+the same process, medians of {args.repeats}:
+
+| plant | numpy loop | compiled | numpy / compiled | engine of the runs |
+|---|---|---|---|---|
+{engines}
 """
     print(body)
     if not args.no_record:
         record("observer", body)
+
+
+def _engines(design, model, repeats: int) -> str:
+    """The table rows of an observer-driven condition 6 on both plants, compiled against the numpy loop."""
+    ad = design.admittance
+    specs = run_specs(build_plan(design), [6], 1)
+    runs = [dataclasses.replace(specs[0], force_source="legs", sensor_noise=ad.leg_force_noise_fraction,
+                                sensor_seed=ad.leg_force_noise_seed), specs[1]]
+    rows = []
+    for fidelity in ("rigid-drive", "multibody"):
+        times = {}
+        for engine in ("numpy", "compiled"):
+            simulate(model, runs, fidelity, engine=engine)          # the warm-up: the chain loaded, caches filled
+            times[engine], records = median_time(lambda: simulate(model, runs, fidelity, engine=engine), repeats)
+        used = ", ".join(r.info["engine"] for r in records)
+        rows.append(f"| {fidelity} | {times['numpy']:.2f} s | {times['compiled']:.2f} s | "
+                    f"{times['numpy'] / times['compiled']:.1f}x | {used} |")
+    return "\n".join(rows)
 
 
 def _rot(pose):
