@@ -346,6 +346,9 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
     if not refusal and model.bushing_sensor.filter_order:
         refusal = ("a filtered bushing channel: the plant FMU shows the bushing wrench itself, not the sensor's "
                    "filtered reading")
+    if not refusal and design.admittance.force_source == "legs":
+        refusal = ("the leg-force observer drives the admittance: the exported controller reads the bushing wrench, "
+                   "not the legs' forces")
     if refusal:
         raise ExportError(f"{design.source}: the period map does not cover this design yet ({refusal}), so "
                           "there is no exported controller that is the simulated one")

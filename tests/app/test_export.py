@@ -233,3 +233,16 @@ def test_a_filtered_bushing_channel_is_refused_before_the_certificate(tmp_path, 
     assert main(["export", str(variant), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "filtered bushing channel" in err and "Traceback" not in err and not (tmp_path / "out").exists()
+
+
+def test_an_observer_driven_design_is_refused_before_the_certificate(tmp_path, capsys, design):
+    """The map runs the leg-force observer, but the exported controller reads the bushing wrench: such a
+    design is refused (exit 2, saying so), nothing written."""
+    text = Path(design.source).read_text()
+    assert text.count('force_source = "bushing"') == 1
+    variant = tmp_path / "observed.toml"
+    variant.write_text(text.replace('force_source = "bushing"', 'force_source = "legs"'))
+    assert main(["export", str(variant), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "leg-force observer drives the admittance" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
