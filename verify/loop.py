@@ -225,7 +225,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     if redo:
         again = _noted(_simulate_reference(model, [runs[i] for i in redo], fidelity),
                        "an event the chain does not model (an FK miss, a protective stop's trip, a state that is "
-                       "not finite): the numpy loop redid the run")
+                       "not finite, a leg force reading the observer's monitor refuses): the numpy loop redid the run")
         for i, rec in zip(redo, again):
             records[i] = rec
     return records

@@ -84,3 +84,17 @@ def test_a_trip_of_an_observer_driven_run_goes_to_the_reference(model, runs):
     auto = simulate(low, runs[:1])
     assert auto[0].info["engine"] == "numpy" and auto[0].info["protective_stop"] is not None
     _same(auto, simulate(low, runs[:1], engine="numpy"), 1e-10)
+
+
+def test_a_force_reading_the_monitor_refuses_goes_to_the_reference(model, runs):
+    """A legs' channel of 6 samples of delay repeats its first reading while its line fills, and the legs'
+    force monitor of the reference refuses it as frozen once the commands move (the admittance then reads
+    the bushing): the chain flags the same samples and hands the run back."""
+    delayed = dataclasses.replace(model, leg_sensor=dataclasses.replace(model.leg_sensor, delay_samples=6))
+    noiseless = [dataclasses.replace(runs[0], workpiece_path=runs[0].workpiece_path[:200],
+                                     asynchrony=runs[0].asynchrony[:200], sensor_noise=0.0)]
+    reference = simulate(delayed, noiseless, engine="numpy")
+    assert reference[0].info["faults_detected"][0]["detected_at_s"] == pytest.approx(0.005)
+    auto = simulate(delayed, noiseless)
+    assert auto[0].info["engine"] == "numpy" and "observer's monitor refuses" in auto[0].info["engine_reason"]
+    _same(auto, reference, 1e-10)
