@@ -11,11 +11,28 @@ from pathlib import Path
 BENCHMARKS = Path(__file__).resolve().parent.parent / "BENCHMARKS.md"
 
 
+def commit() -> str:
+    """The checkout's short commit, with "+ uncommitted changes" when tracked files other than
+    BENCHMARKS.md differ from it ("unknown commit" outside a git checkout)."""
+    import subprocess
+
+    root = BENCHMARKS.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
+                              text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                ":!BENCHMARKS.md"], cwd=root, capture_output=True, text=True,
+                               check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown commit"
+    return f"commit {head}" + (" + uncommitted changes" if dirty else "")
+
+
 def machine() -> str:
     import numpy as np
 
     return (f"{platform.machine()}, Python {sys.version.split()[0]}, numpy {np.__version__}, "
-            f"{datetime.now(timezone.utc):%Y-%m-%d}")
+            f"{commit()}, {datetime.now(timezone.utc):%Y-%m-%d}")
 
 
 def median_time(fn, repeats: int):
