@@ -11,10 +11,10 @@ import argparse
 import statistics
 import time
 
+# hexalign first: it sets BLAS threads to 1 before numpy loads, as in the CLI users run
+from hexalign import load_design
 import numpy as np
 
-
-from hexalign import load_design
 from hexalign.models.dynamics import (DualAssembly, StewartDynamics, implicit_step,
                              static_actuator_forces)
 from hexalign.design.cell import build_cell

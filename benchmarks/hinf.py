@@ -12,10 +12,11 @@ import time
 import warnings
 
 
+# hexalign first: it sets BLAS threads to 1 before numpy loads, as in the CLI users run
+from hexalign import load_design
 import control as ct
 import numpy as np
 
-from hexalign import load_design
 from record import machine, record
 from hexalign.synthesis.hinf import HinfError, closed_loop, hinf_norm, mixed_sensitivity
 from hexalign.synthesis.structured import hinfstruct

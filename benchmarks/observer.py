@@ -16,9 +16,10 @@ import sys
 import time
 
 
+# hexalign first: it sets BLAS threads to 1 before numpy loads, as in the CLI users run
+from hexalign import synthesize
 import numpy as np
 
-from hexalign import synthesize
 from hexalign import load_design
 from hexalign.models.dynamics import StewartDynamics
 from hexalign.models.observer import LegForceObserver
