@@ -50,7 +50,7 @@ Command: `.venv/bin/python benchmarks/campaign.py --seeds {args.seeds}` ({machin
 
 | what | wall | throughput |
 |---|---|---|
-| `hexalign reproduce` (paper's design, 8 seeds: identification, H∞, certificates, 144-run campaign, figures, report) | {t_repro:.1f} s | |
+| `hexalign reproduce` (paper's design, 8 seeds: kinematics, identification, H∞, certificates on both plants, stability map, campaigns on both plants, fixed-structure H∞, observer, certified tuning, delay study, admittance modes, figures, report) | {t_repro:.1f} s | |
 | Monte-Carlo, {args.seeds} seeds × 9 conditions × with/without, Dask LocalCluster 1 worker | {rates[1][1]:.1f} s | {rates[1][0]:.2f} runs/s |
 | the same, 2 workers | {rates[2][1]:.1f} s | {rates[2][0]:.2f} runs/s |
 
