@@ -10,8 +10,10 @@ on the draw: the mean and the worst over the seeds are reported, never a picked 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -137,6 +139,57 @@ def _simulate_chunk(args: tuple[LoopModel, list[RunSpec], str]) -> list[RunRecor
     return simulate(model, specs, fidelity)
 
 
+PIECES_PER_THREAD = 4
+"""Pieces of a compiled batch per thread (:func:`_simulate_pieces`): enough that the threads' last pieces
+end close together, few enough that each piece's planning is a batch (a piece of the nine-condition
+campaign is one seed's 18 runs on two threads)."""
+
+
+def _pieces(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
+    """``specs`` in contiguous pieces of about equal size, :data:`PIECES_PER_THREAD` per worker (a run's
+    order kept: :func:`run_specs` lists a seed's runs together, so a piece shares its draws)."""
+    count = min(len(specs), max(1, workers) * PIECES_PER_THREAD)
+    edges = [len(specs) * i // count for i in range(count + 1)]        # sizes differ by at most one
+    return [specs[lo:hi] for lo, hi in zip(edges, edges[1:])]
+
+
+def _simulate_pieces(model: LoopModel, specs: list[RunSpec], workers: int,
+                     progress: Callable[[str], None] | None, fidelity: str) -> list[RunRecord]:
+    """Runs the compiled chain covers, in pieces (:func:`_pieces`), each piece planned, chained and
+    checked by one call of :func:`verify.loop.simulate` on one of ``workers`` threads. The chain runs in C
+    without the GIL, so one thread's planning and checks (Python) overlap the other's chain, and only
+    the pieces in flight hold the chain's output arrays (the 144-run campaign: two pieces of 18 runs,
+    not 144 runs at once). The first piece runs alone (on ``workers`` threads of the chain's own) so that
+    every cache the engine keeps in a plain dict (period maps, FK functions, the chain) is built before
+    the threads share it; a piece whose runs need a map the first did not build runs with it. Each
+    run is independent of the others in its batch, so the records are those of one call with every
+    run (their ``wall_time`` counts from their piece's start)."""
+    from .compiled_loop import observed  # noqa: PLC0415 (it builds on verify.loop)
+
+    pieces = _pieces(specs, workers)
+    done, lock = 0, threading.Lock()
+
+    def piece(runs: list[RunSpec], threads: int = 1) -> list[RunRecord]:
+        nonlocal done
+        out = simulate(model, runs, fidelity, threads=threads)
+        with lock:
+            done += len(runs)
+            if progress:
+                progress(f"{done}/{len(specs)} runs")
+        return out
+
+    built = {observed(r) for r in pieces[0]}
+    first, rest = pieces[0], pieces[1:]
+    if any(observed(r) not in built for p in rest for r in p):   # a map the first piece does not build
+        first, rest = specs, []
+    records = piece(first, threads=workers)
+    if rest:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for out in pool.map(piece, rest):
+                records += out
+    return records
+
+
 def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
                   progress: Callable[[str], None] | None = None,
                   fidelity: str = "rigid-drive", engine: str = "auto") -> list[RunRecord]:
@@ -150,10 +203,7 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
             progress(f"{len(specs)}/{len(specs)} runs")
         return out
     if compiled_covers(model, specs, fidelity):
-        out = simulate(model, specs, fidelity, threads=workers)
-        if progress:
-            progress(f"{len(specs)}/{len(specs)} runs")
-        return out
+        return _simulate_pieces(model, specs, workers, progress, fidelity)
     if workers <= 1 or len(specs) < 2:
         out = simulate(model, specs, fidelity)
         if progress:
