@@ -45,7 +45,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import control as ct
-import cvxpy as cp
 import numpy as np
 import scipy.linalg as sla
 import slycot
@@ -53,7 +52,6 @@ import slycot
 from ..models.errors import HexalignError
 from .bilinear import is_stable, to_continuous, to_discrete
 from .norms import hinf_norm
-from .sdp import solve_clarabel
 from .plant import Partition, check_assumptions, mixed_sensitivity_plant, partition
 
 __all__ = ["HinfError", "HinfResult", "hinf_synthesis", "mixed_sensitivity", "closed_loop",
@@ -273,6 +271,8 @@ def _scale(p: Partition) -> tuple[_Scaled, dict[str, Any]]:
 
 def _solve(problem: cp.Problem) -> str:
     """Tight settings first, then Clarabel's defaults; the last status."""
+    import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
+    from .sdp import solve_clarabel  # noqa: PLC0415 (it imports cvxpy)
     status = "not run"
     for settings in (_TIGHT, {}):
         status = solve_clarabel(problem, settings)
@@ -283,6 +283,7 @@ def _solve(problem: cp.Problem) -> str:
 
 def _projected_lmis(p: Partition, r, s, g):
     """The two projected matrices of Gahinet-Apkarian (affine in r, s, g; numpy or cvxpy)."""
+    import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
     nw, nz = p.B1.shape[1], p.C1.shape[0]
     stack = cp.bmat if isinstance(r, cp.Expression) else np.block
     lr = stack([[p.A @ r + r @ p.A.T, r @ p.C1.T, p.B1],
@@ -303,6 +304,7 @@ def _projected_lmis(p: Partition, r, s, g):
 
 def _ga_problem(p: Partition, gamma: float | None):
     """Projected LMIs in (R, S); minimise gamma (``gamma=None``) or test a fixed gamma."""
+    import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
     n = p.n
     r = cp.Variable((n, n), symmetric=True)
     s = cp.Variable((n, n), symmetric=True)
@@ -315,6 +317,7 @@ def _ga_problem(p: Partition, gamma: float | None):
 
 def _ga_estimate(p: Partition) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
     """gamma minimising the projected LMIs, whatever the solver's confidence (an estimate only)."""
+    from .sdp import solve_clarabel  # noqa: PLC0415 (it imports cvxpy)
     prob, r, s, g = _ga_problem(p, None)
     for settings in (_TIGHT, {}):
         solve_clarabel(prob, settings)
@@ -338,12 +341,17 @@ class _FixedGamma:
     Parameter (the LMIs are affine in it), so each new gamma costs only Clarabel's solve."""
 
     def __init__(self, p: Partition):
+        import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
+
         self.p = p
         self.gamma = cp.Parameter(nonneg=True)
         self.problem, self.r, self.s, _ = _ga_problem(p, self.gamma)
 
     def feasible(self, gamma: float) -> bool:
         """gamma is achievable: the LMIs solve to ``optimal`` and pass the numpy re-check."""
+        import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
+        from .sdp import solve_clarabel  # noqa: PLC0415 (it imports cvxpy)
+
         self.gamma.value = gamma
         return (solve_clarabel(self.problem, {}) == cp.OPTIMAL
                 and _ga_recheck(self.p, self.r.value, self.s.value, gamma))
@@ -566,6 +574,7 @@ def _bisect(fixed: dict[str, _FixedGamma], lo: float, hi: float, name: str) -> t
 
 def _controller_lmi(p: Partition, gamma: float) -> tuple[np.ndarray, ...]:
     """Scherer's LMI at fixed gamma, H2-centred; returns (AK, BK, CK, DK) for p."""
+    import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
     n, nw, nz = p.n, p.B1.shape[1], p.C1.shape[0]
     nu, ny = p.B2.shape[1], p.C2.shape[0]
     x = cp.Variable((n, n), symmetric=True)
@@ -670,6 +679,7 @@ _JUST_ABOVE = (1e-6, 3e-6, 1e-5)
 def _lmi_route(P: ct.StateSpace, nmeas: int, ncon: int, relaxation: float, gamma_tol: float):
     """gamma_opt by the LMIs and, on a regular problem, by SLICOT's central controller's verified closed
     loop, whichever is less; the controller candidates at the relaxed level."""
+    import cvxpy as cp  # noqa: PLC0415 (cvxpy loads only when an LMI is solved: a cached controller needs none)
     p = partition(P, nmeas, ncon)
     violations = check_assumptions(p).violations
     stabilizable = [v for v in violations if "stabilizable" in v or "detectable" in v]

@@ -116,6 +116,14 @@ def test_help_imports_no_heavy_stack():
     assert out.stdout.strip() == "[]"
 
 
+def test_campaign_modules_import_no_lmi_solver():
+    """`hexalign simulate` and `campaign` with a cached controller solve no LMI: cvxpy is not imported."""
+    probe = ("import sys, hexalign.simulation, hexalign.position, hexalign.controller_cache; "
+             "print('cvxpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 def test_public_names_resolve_and_unknown_names_fail():
     for name in hexalign.__all__:
         assert getattr(hexalign, name) is not None
