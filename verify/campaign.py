@@ -13,7 +13,6 @@ import sys
 import threading
 import time
 from collections import Counter
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -21,7 +20,7 @@ import numpy as np
 
 from ..models.errors import HexalignError
 from .disturbance import asynchrony, drift_schedule, leg_step
-from .pools import process_pool
+from .pools import process_pool, threads_after_first
 from .fidelities import PLANTS
 from .loop import LoopModel, RunRecord, RunSpec, compiled_covers, simulate
 from .files import POSE_AXES, WRENCH_AXES, JsonResult, keyed
@@ -179,15 +178,10 @@ def _simulate_pieces(model: LoopModel, specs: list[RunSpec], workers: int,
         return out
 
     built = {observed(r) for r in pieces[0]}
-    first, rest = pieces[0], pieces[1:]
-    if any(observed(r) not in built for p in rest for r in p):   # a map the first piece does not build
-        first, rest = specs, []
-    records = piece(first, threads=workers)
-    if rest:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            for out in pool.map(piece, rest):
-                records += out
-    return records
+    if any(observed(r) not in built for p in pieces[1:] for r in p):   # a map the first piece does not build
+        pieces = [specs]
+    jobs = [(pieces[0], workers)] + [(p, 1) for p in pieces[1:]]
+    return [rec for out in threads_after_first(lambda job: piece(*job), jobs, workers) for rec in out]
 
 
 def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,

@@ -27,7 +27,8 @@ from ..models.errors import HexalignError
 from .campaign import CampaignPlan, run_specs
 from .scheduling import run_tasks
 from .store import RECORD_GLOB, check_records, open_store, record_path, store_key
-from .loop import LoopModel, simulate
+from .loop import LoopModel, compiled_covers, simulate
+from .pools import threads_after_first
 from .metrics import COMPONENTS, final_leg_error, final_pose_error, mean_abs_internal
 
 __all__ = ["MonteCarloError", "seed_task", "run_monte_carlo", "read_store", "statistics"]
@@ -42,11 +43,11 @@ FIDELITY = "rigid-drive"
 
 
 def seed_task(plan: CampaignPlan, model: LoopModel, conditions: list[int], seed: int,
-              key: str | None = None) -> list[dict[str, Any]]:
+              key: str | None = None, threads: int = 1) -> list[dict[str, Any]]:
     """Records (one per condition) of one disturbance seed, each carrying the store's ``key``; pure
-    function of its arguments."""
+    function of its arguments (``threads``: of the compiled chain, :func:`verify.loop.simulate`)."""
     specs = run_specs(plan, conditions, 1, seed_offset=seed)
-    by = {r.label: r for r in simulate(model, specs, FIDELITY)}
+    by = {r.label: r for r in simulate(model, specs, FIDELITY, threads=threads)}
     out = []
     for cid in conditions:
         w, wo = by[f"c{cid}/adm/s{seed}"], by[f"c{cid}/none/s{seed}"]
@@ -86,7 +87,9 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
     seeds : int
         Disturbance draws 0 .. seeds-1 (each added to the design's seeds).
     processes : int
-        Local processes, when neither ``workers`` nor ``scheduler`` is given.
+        Local processes, when neither ``workers`` nor ``scheduler`` is given; where the compiled chain
+        covers the runs, threads of this process instead (the chain runs in C without the GIL: a
+        process would add its start-up, imports and chain load, to a task of one or two seconds).
     workers : int, optional
         Start a Dask ``LocalCluster`` with this many single-threaded workers.
     scheduler : str, optional
@@ -125,8 +128,15 @@ def run_monte_carlo(plan: CampaignPlan, model: LoopModel, seeds: int, store: str
         if progress:
             progress(f"{finished}/{seeds} seeds")
 
-    run_tasks(seed_task, [(plan, model, conditions, s, key.key) for s in todo], write, processes, workers,
-              scheduler, MonteCarloError)
+    jobs = [(plan, model, conditions, s, key.key) for s in todo]
+    local = workers is None and scheduler is None and processes > 1
+    if local and todo and compiled_covers(model, run_specs(plan, conditions, 1, seed_offset=todo[0]), FIDELITY):
+        # the first seed alone, on the chain's own threads (it builds the engine's caches), the others a seed a thread
+        threaded = [job + (processes if i == 0 else 1,) for i, job in enumerate(jobs)]
+        for records in threads_after_first(lambda job: seed_task(*job), threaded, processes):
+            write(records)
+    else:
+        run_tasks(seed_task, jobs, write, processes, workers, scheduler, MonteCarloError)
     records = [r for r in read_store(store) if r["seed"] < seeds and r["condition"] in conditions]
     return {"schema": "hexalign.montecarlo/1", "seeds": seeds, "records": len(records), "store": str(store),
             "design": key.manifest()["design"], "key": key.key, "conditions": statistics(records, conditions)}

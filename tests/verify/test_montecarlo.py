@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from hexalign.cli import main
@@ -94,6 +95,20 @@ def test_dask_local_cluster_matches_local(tmp_path, design, controller, referenc
     run_monte_carlo(build_plan(design), loop_model(build_cell(design), controller), 3, store, conditions=[6], workers=2,
                     design=design)
     assert read_store(store) == read_store(reference[0])
+
+
+def test_local_threads_match_serial(tmp_path, design, controller, reference):
+    """Two local workers on the compiled chain are threads of this process: the same records as one."""
+    store, messages = tmp_path / "threads", []
+    run_monte_carlo(build_plan(design), loop_model(build_cell(design), controller), 3, store, conditions=[6],
+                    processes=2, design=design, progress=messages.append)
+    got, want = read_store(store), read_store(reference[0])
+    assert [(r["seed"], r["condition"]) for r in got] == [(r["seed"], r["condition"]) for r in want]
+    for a, b in zip(got, want):
+        for name in ("final_error_mm", "suppression_percent", "internal_force_mean_abs_with",
+                     "internal_force_mean_abs_without", "leg_error_final_max_mm"):
+            np.testing.assert_allclose(a[name], b[name], rtol=1e-9, atol=1e-12, err_msg=name)
+    assert messages[-1] == "3/3 seeds"
 
 
 def test_bad_requests(tmp_path, capsys):
