@@ -139,17 +139,25 @@ def _simulate_chunk(args: tuple[LoopModel, list[RunSpec], str]) -> list[RunRecor
 
 
 PIECES_PER_THREAD = 4
-"""Pieces of a compiled batch per thread (:func:`_simulate_pieces`): enough that the threads' last pieces
-end close together, few enough that each piece's planning is a batch (a piece of the nine-condition
-campaign is one seed's 18 runs on two threads)."""
+"""Pieces of a compiled batch per thread after the first (:func:`_pieces`): enough that the threads' last
+pieces end close together, few enough that each piece's planning is a batch."""
+
+MIN_PIECE = 8
+"""Fewest runs in a piece: a batch too small to give every thread a piece this size runs as one call."""
 
 
 def _pieces(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
-    """``specs`` in contiguous pieces of about equal size, :data:`PIECES_PER_THREAD` per worker (a run's
-    order kept: :func:`run_specs` lists a seed's runs together, so a piece shares its draws)."""
-    count = min(len(specs), max(1, workers) * PIECES_PER_THREAD)
-    edges = [len(specs) * i // count for i in range(count + 1)]        # sizes differ by at most one
-    return [specs[lo:hi] for lo, hi in zip(edges, edges[1:])]
+    """``specs`` in contiguous pieces, order kept: a first piece of ``workers`` runs (it runs alone, one
+    run a thread of the chain) and the rest in pieces of about equal size (at most one run apart),
+    :data:`PIECES_PER_THREAD` a worker, none smaller than :data:`MIN_PIECE`; ``[specs]`` when the rest
+    cannot give every worker such a piece (a ``simulate`` of two runs, a one-seed campaign)."""
+    workers = max(1, workers)
+    first, rest = specs[:workers], specs[workers:]
+    count = min(workers * PIECES_PER_THREAD, len(rest) // MIN_PIECE)
+    if count < workers:
+        return [specs]
+    edges = [len(rest) * i // count for i in range(count + 1)]
+    return [first] + [rest[lo:hi] for lo, hi in zip(edges, edges[1:])]
 
 
 def _simulate_pieces(model: LoopModel, specs: list[RunSpec], workers: int,
@@ -157,8 +165,8 @@ def _simulate_pieces(model: LoopModel, specs: list[RunSpec], workers: int,
     """Runs the compiled chain covers, in pieces (:func:`_pieces`), each piece planned, chained and
     checked by one call of :func:`verify.loop.simulate` on one of ``workers`` threads. The chain runs in C
     without the GIL, so one thread's planning and checks (Python) overlap the other's chain, and only
-    the pieces in flight hold the chain's output arrays (the 144-run campaign: two pieces of 18 runs,
-    not 144 runs at once). The first piece runs alone (on ``workers`` threads of the chain's own) so that
+    the pieces in flight hold the chain's output arrays (the 144-run campaign: two pieces of about 18
+    runs, not 144 runs at once). The first piece runs alone (on ``workers`` threads of the chain's own) so that
     every cache the engine keeps in a plain dict (period maps, FK functions, the chain) is built before
     the threads share it; a piece whose runs need a map the first did not build runs with it. Each
     run is independent of the others in its batch, so the records are those of one call with every

@@ -9,25 +9,30 @@ import pytest
 
 from hexalign.design.cell import build_cell
 from hexalign.plan import build_plan
-from hexalign.verify.campaign import PIECES_PER_THREAD, _pieces, run_specs, simulate_runs
+from hexalign.verify.campaign import MIN_PIECE, PIECES_PER_THREAD, _pieces, run_specs, simulate_runs
 from hexalign.verify.loop import compiled_covers, simulate
 from hexalign.verify.model import loop_model
 
 
 @pytest.fixture(scope="module")
 def short_specs(design):
-    """Three seeds of two conditions, with and without admittance: 12 runs of 0.2 s."""
+    """Four seeds of three conditions, with and without admittance: 24 runs of 0.2 s (on two workers: a
+    first piece of two runs, then two of eleven)."""
     return [dataclasses.replace(s, workpiece_path=s.workpiece_path[:200], asynchrony=s.asynchrony[:200])
-            for s in run_specs(build_plan(design), [2, 6], 3)]
+            for s in run_specs(build_plan(design), [2, 6, 9], 4)]
 
 
-@pytest.mark.parametrize("count, workers", [(1, 2), (7, 1), (12, 2), (144, 2), (13, 3)])
-def test_pieces_cover_the_runs_in_order(count, workers):
+@pytest.mark.parametrize("count, workers, expected", [(1, 2, 1), (2, 2, 1), (17, 2, 1), (18, 2, 3), (40, 2, 5),
+                                                     (144, 2, 9), (13, 1, 2), (144, 3, 13)])
+def test_pieces_cover_the_runs_in_order(count, workers, expected):
     specs = list(range(count))
     pieces = _pieces(specs, workers)
     assert [s for p in pieces for s in p] == specs                    # each run once, in order
-    assert len(pieces) == min(count, workers * PIECES_PER_THREAD)
-    assert max(map(len, pieces)) - min(map(len, pieces)) <= 1
+    assert len(pieces) == expected
+    if expected > 1:
+        rest = pieces[1:]
+        assert len(pieces[0]) == workers and len(rest) <= workers * PIECES_PER_THREAD
+        assert min(map(len, rest)) >= MIN_PIECE and max(map(len, rest)) - min(map(len, rest)) <= 1
 
 
 def test_threaded_pieces_are_the_one_call(design, controller, short_specs):
@@ -44,4 +49,4 @@ def test_threaded_pieces_are_the_one_call(design, controller, short_specs):
             x, y = getattr(a, name), getattr(b, name)
             np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-12 * np.abs(y).max(), err_msg=f"{a.label} {name}")
     assert messages[-1] == f"{len(short_specs)}/{len(short_specs)} runs"
-    assert len(messages) == len(_pieces(short_specs, 2))
+    assert len(messages) == len(_pieces(short_specs, 2)) == 3
