@@ -148,7 +148,9 @@ def _parser() -> argparse.ArgumentParser:
     _add_design(p, positional=True)
     p.add_argument("--conditions", default=None, help="comma-separated ids (default: all)")
     p.add_argument("--seeds", type=int, default=None, help="disturbance draws (default: the design's)")
-    p.add_argument("--processes", type=int, default=2, help="local processes (default 2)")
+    p.add_argument("--processes", type=int, default=2,
+                   help="local workers (default 2): threads of this process where the compiled chain runs the "
+                        "loop, else processes")
     p.add_argument("--fidelity", choices=SIMULATED, default=None)
     p.add_argument("--monte-carlo", type=int, default=None, metavar="N",
                    help="Monte-Carlo: N seeds, statistics, resumable store in --out")
