@@ -198,8 +198,8 @@ def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
     """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept. Runs the
     compiled chain covers stay in this process, on ``workers`` threads, in pieces (:func:`_simulate_pieces`;
     the chain runs in C without the GIL; a process pool would only add its start-up and the records'
-    pickling). An
-    ``engine`` other than ``auto`` (:data:`verify.loop.ENGINES`) runs every spec on it in this process."""
+    pickling). An ``engine`` other than ``auto`` (:data:`verify.loop.ENGINES`) runs every spec on it in
+    this process."""
     if engine != "auto":
         out = simulate(model, specs, fidelity, engine=engine)
         if progress:
