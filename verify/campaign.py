@@ -10,6 +10,7 @@ on the draw: the mean and the worst over the seeds are reported, never a picked 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -19,7 +20,7 @@ import numpy as np
 
 from ..models.errors import HexalignError
 from .disturbance import asynchrony, drift_schedule, leg_step
-from .pools import process_pool
+from .pools import process_pool, threads_after_first
 from .fidelities import PLANTS
 from .loop import LoopModel, RunRecord, RunSpec, compiled_covers, simulate
 from .files import POSE_AXES, WRENCH_AXES, JsonResult, keyed
@@ -137,23 +138,75 @@ def _simulate_chunk(args: tuple[LoopModel, list[RunSpec], str]) -> list[RunRecor
     return simulate(model, specs, fidelity)
 
 
+PIECES_PER_THREAD = 4
+"""Pieces of a compiled batch per thread after the first (:func:`_pieces`): enough that the threads' last
+pieces end close together, few enough that each piece's planning is a batch."""
+
+MIN_PIECE = 8
+"""Fewest runs in a piece: a batch too small to give every thread a piece this size runs as one call."""
+
+
+def _pieces(specs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
+    """``specs`` in contiguous pieces, order kept: a first piece of ``workers`` runs (it runs alone, one
+    run a thread of the chain) and the rest in pieces of about equal size (at most one run apart),
+    :data:`PIECES_PER_THREAD` a worker, none smaller than :data:`MIN_PIECE`; ``[specs]`` when the rest
+    cannot give every worker such a piece (a ``simulate`` of two runs, a one-seed campaign)."""
+    workers = max(1, workers)
+    first, rest = specs[:workers], specs[workers:]
+    count = min(workers * PIECES_PER_THREAD, len(rest) // MIN_PIECE)
+    if count < workers:
+        return [specs]
+    edges = [len(rest) * i // count for i in range(count + 1)]
+    return [first] + [rest[lo:hi] for lo, hi in zip(edges, edges[1:])]
+
+
+def _simulate_pieces(model: LoopModel, specs: list[RunSpec], workers: int,
+                     progress: Callable[[str], None] | None, fidelity: str) -> list[RunRecord]:
+    """Runs the compiled chain covers, in pieces (:func:`_pieces`), each piece planned, chained and
+    checked by one call of :func:`verify.loop.simulate` on one of ``workers`` threads. The chain runs in C
+    without the GIL, so one thread's planning and checks (Python) overlap the other's chain, and only
+    the pieces in flight hold the chain's output arrays (the 144-run campaign: two pieces of about 18
+    runs, not 144 runs at once). The first piece runs alone (on ``workers`` threads of the chain's own) so that
+    every cache the engine keeps in a plain dict (period maps, FK functions, the chain) is built before
+    the threads share it; a piece whose runs need a map the first did not build runs with it. Each
+    run is independent of the others in its batch, so the records are those of one call with every
+    run (their ``wall_time`` counts from their piece's start)."""
+    from .compiled_loop import observed  # noqa: PLC0415 (it builds on verify.loop)
+
+    pieces = _pieces(specs, workers)
+    done, lock = 0, threading.Lock()
+
+    def piece(runs: list[RunSpec], threads: int = 1) -> list[RunRecord]:
+        nonlocal done
+        out = simulate(model, runs, fidelity, threads=threads)
+        with lock:
+            done += len(runs)
+            if progress:
+                progress(f"{done}/{len(specs)} runs")
+        return out
+
+    built = {observed(r) for r in pieces[0]}
+    if any(observed(r) not in built for p in pieces[1:] for r in p):   # a map the first piece does not build
+        pieces = [specs]
+    jobs = [(pieces[0], workers)] + [(p, 1) for p in pieces[1:]]
+    return [rec for out in threads_after_first(lambda job: piece(*job), jobs, workers) for rec in out]
+
+
 def simulate_runs(model: LoopModel, specs: list[RunSpec], workers: int = 1,
                   progress: Callable[[str], None] | None = None,
                   fidelity: str = "rigid-drive", engine: str = "auto") -> list[RunRecord]:
     """Simulate ``specs`` in ``workers`` local processes (batches split evenly); order kept. Runs the
-    compiled chain covers stay in this process, on ``workers`` threads (the chain runs in C
-    without the GIL; a process pool would only add its start-up and the records' pickling). An
-    ``engine`` other than ``auto`` (:data:`verify.loop.ENGINES`) runs every spec on it in this process."""
+    compiled chain covers stay in this process, on ``workers`` threads, in pieces (:func:`_simulate_pieces`;
+    the chain runs in C without the GIL; a process pool would only add its start-up and the records'
+    pickling). An ``engine`` other than ``auto`` (:data:`verify.loop.ENGINES`) runs every spec on it in
+    this process."""
     if engine != "auto":
         out = simulate(model, specs, fidelity, engine=engine)
         if progress:
             progress(f"{len(specs)}/{len(specs)} runs")
         return out
     if compiled_covers(model, specs, fidelity):
-        out = simulate(model, specs, fidelity, threads=workers)
-        if progress:
-            progress(f"{len(specs)}/{len(specs)} runs")
-        return out
+        return _simulate_pieces(model, specs, workers, progress, fidelity)
     if workers <= 1 or len(specs) < 2:
         out = simulate(model, specs, fidelity)
         if progress:
