@@ -232,22 +232,11 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
 
 
 def channel_refusal(model: LoopModel, runs: list[RunSpec]) -> str:
-    """Why the period map does not cover the runs' sensor channels ("" when it does): noise, faults of
-    the legs' channels, a jammed cylinder and a run's own faults run in the numpy loop, which has the
-    legs' monitors (:mod:`verify.leg_faults`)."""
-    if model.bushing_sensor.noisy or model.leg_sensor.noisy:
-        return "sensor noise (it is drawn in the numpy loop)"
-    if any(isinstance(f, LegChannelFault) for f in model.faults):
-        return "faults of the legs' channels (their monitor runs in the numpy loop)"
-    if any(isinstance(f, SensorFault) and f.duration > BLIND_LIMIT for f in model.faults):
-        return (f"a bushing fault longer than {BLIND_LIMIT * 1e3:g} ms (the stop of a run blind to its force runs in "
-                "the numpy loop)")
-    if any(isinstance(f, LegJam) for f in model.faults):
-        # a jammed drive reads exactly like a stuck length reading: the legs' length monitor refuses it
-        # and the controller reads the cylinder model, which the chain does not model
-        return "a jammed cylinder (the legs' length monitor, which sees it, runs in the numpy loop)"
-    if any(r.faults for r in runs):
-        return "runs with faults of their own (a fault campaign's scenarios run in the numpy loop)"
+    """Why the period map does not cover the runs' sensor channels ("" when it does): a jammed cylinder
+    runs in the numpy loop (the protective stop it calls for is the reference's, and the map's drives
+    are jammed by the design's faults only, the same in every run)."""
+    if any(isinstance(f, LegJam) for f in model.faults) or any(isinstance(f, LegJam) for r in runs for f in r.faults):
+        return "a jammed cylinder (the protective stop it calls for runs in the numpy loop)"
     return ""
 
 
