@@ -399,11 +399,11 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         if faults not in tabled:
             tabled[faults] = fault_inputs(faults, time)
         out = dict(tabled[faults])
-        if legs:        # nor are the bushing's faults
-            out["dropout"], out["stuck"] = np.zeros(n), np.zeros(n)
+        out.update(noise_inputs(model.bushing_sensor, model.leg_sensor, run.sensor_seed, n, legs))
+        if legs:        # nor are the bushing's faults and noise (the map's injection sits on the observer's estimate)
+            out["dropout"], out["stuck"], out["bushing_noise"] = np.zeros(n), np.zeros(n), np.zeros((n, 6))
         else:           # nor the legs' force channels' theirs
             del out["force_dropout"], out["force_stuck"]
-        out.update(noise_inputs(model.bushing_sensor, model.leg_sensor, run.sensor_seed, n, legs))
         return out
     state0 = np.zeros((nr, chain.state_size))
     for name, value in plant0.items():
