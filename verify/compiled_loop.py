@@ -13,16 +13,21 @@ this path when its model and spec have nothing the chain does not model: the rig
 plant, the bushing or the leg-force observer as the force source (the observer-driven runs of a batch
 through a map of their own: the legs' channel with its filter and delay, the observer, the runs'
 multiplicative force noise drawn outside it as an input sequence), filtered and delayed channels,
-every stroke policy; both admittance modes, the wrench prediction, the channel's injected faults (one
-at a time) with the monitor that holds the compensation, and jammed drives. Each
+every stroke policy; both admittance modes, the wrench prediction, the sensors' noise and the faults
+of every channel, the design's and each run's own (one at a time per channel and leg; noise drawn and
+faults tabulated outside the map as the reference draws and injects them, :mod:`verify.fault_inputs`),
+the bushing channel's monitor that holds the compensation, the legs' length monitor whose prediction
+the controllers read where it refuses a reading (:class:`verify.blocks.LegLengthMonitorBlock`; its
+detections rebuilt from the per-period flags the chain exposes), and jammed drives. Each
 platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
 so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, or whose protective stop
 would have tripped (it moves the plans' time, which the chain takes as inputs), is run again by
 the reference loop (which stops, reports or reacts as it always does); so is an observer-driven run
 whose observer's FK missed or whose force reading the legs' monitor would have refused (the reference
-then drives the admittance from the bushing). So every record is the one the reference would have
-made, to round-off.
+then drives the admittance from the bushing), and a run with admittance whose driving reading was
+refused for longer than :data:`verify.leg_faults.BLIND_LIMIT` (the reference's protective stop trips
+it). So every record is the one the reference would have made, to round-off.
 """
 
 from __future__ import annotations

@@ -85,5 +85,5 @@ def overlap_refusal(faults: tuple[object, ...]) -> str:
         group = sorted(group, key=lambda f: f.start)
         if any(b.start < a.start + a.duration for a, b in zip(group, group[1:])):
             where = "the bushing channel" if key == "bushing" else f"one leg's {key[0]} channel"
-            return f"faults of {where} whose windows overlap (the map injects one at a time)"
+            return f"sensor faults whose windows overlap (of {where}: the map injects one at a time)"
     return ""

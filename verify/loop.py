@@ -53,9 +53,8 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog, stroke_message
-from .faults import MOTION_RESOLUTION, ChannelMonitor, LegJam, SensorFault, fault_entry, inject, jammed_drives
+from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
 from .leg_faults import BLIND_LIMIT, ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
-from ..models.faults import LegChannelFault
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
@@ -192,7 +191,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_refusal, simulate_compiled  # noqa: PLC0415 (it builds on this module)
 
-    refusal = compiled_refusal(model, runs, fidelity) or channel_refusal(model, runs)
+    refusal = compiled_refusal(model, runs, fidelity)
     if engine in ("compiled", "casadi") and refusal:
         raise LoopError(f"engine {engine!r} does not cover these runs: {refusal}; use engine 'auto' or 'numpy'")
     own_blocks = [b.name for b in model.drive_blocks]
@@ -231,15 +230,6 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     return records
 
 
-def channel_refusal(model: LoopModel, runs: list[RunSpec]) -> str:
-    """Why the period map does not cover the runs' sensor channels ("" when it does): a jammed cylinder
-    runs in the numpy loop (the protective stop it calls for is the reference's, and the map's drives
-    are jammed by the design's faults only, the same in every run)."""
-    if any(isinstance(f, LegJam) for f in model.faults) or any(isinstance(f, LegJam) for r in runs for f in r.faults):
-        return "a jammed cylinder (the protective stop it calls for runs in the numpy loop)"
-    return ""
-
-
 def _noted(records: list[RunRecord], reason: str) -> list[RunRecord]:
     """The records with ``info["engine_reason"]``: why the numpy loop ran them."""
     for rec in records:
@@ -253,7 +243,7 @@ def compiled_covers(model: LoopModel, runs: list[RunSpec], fidelity: str) -> boo
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_eligible  # noqa: PLC0415 (it builds on this module)
 
-    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity) and not channel_refusal(model, runs)
+    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity)
 
 
 def _distinct(arrays: list[np.ndarray]) -> list[int]:
