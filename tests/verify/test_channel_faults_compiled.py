@@ -24,7 +24,10 @@ FAULTS = [LegChannelFault("leg_length_dropout", START, "secondary", 2, 0.05),
           LegChannelFault("leg_length_drift", START, "secondary", 5, 0.05, 5e-3),
           LegChannelFault("leg_force_dropout", START, "secondary", 1, 0.05),
           LegChannelFault("leg_force_stuck", START, "primary", 6, 0.05),
-          SensorFault("force_sensor_stuck", START, 0.05)]
+          SensorFault("force_sensor_stuck", START, 0.05),
+          # a slow drift (10 um/s from 0.05 s: 1 um over the monitor's anchoring span of 0.1 s), whose
+          # detection depends on when the prediction is anchored
+          LegChannelFault("leg_length_drift", 0.05, "secondary", 3, 0.37, 1e-5)]
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +50,9 @@ def _noisy(model, length_m=1e-6, force_n=20.0):
 
 def _specs(spec):
     """A fault-free run, and one run per fault of :data:`FAULTS` as its own (force faults: observer-driven)."""
-    faulty = [dataclasses.replace(spec, label=f.kind, faults=(f,), force_source="legs"
+    faulty = [dataclasses.replace(spec, label=f"{f.kind} {i}", faults=(f,), force_source="legs"
                                   if isinstance(f, LegChannelFault) and f.channel == "force" else "bushing")
-              for f in FAULTS]
+              for i, f in enumerate(FAULTS)]
     return [dataclasses.replace(spec, label="clean")] + faulty
 
 
@@ -78,12 +81,13 @@ def test_the_legs_channel_faults_run_compiled_as_the_reference(model, short, noi
     # while its leg moves) go back to the reference (the admittance then reads the bushing); every other
     # run is the chain's
     engines = {r.label: r.info["engine"] for r in compiled}
-    assert (engines.pop("leg_force_dropout"), engines.pop("leg_force_stuck")) == ("numpy", "numpy")
+    assert (engines.pop("leg_force_dropout 3"), engines.pop("leg_force_stuck 4")) == ("numpy", "numpy")
     assert set(engines.values()) == {"compiled"}, engines
     _same(compiled, reference)
-    detected = {r.label: [(e.get("channel"), e.get("leg")) for e in r.info["faults_detected"]] for r in compiled}
-    assert detected["clean"] == []
-    assert detected["leg_length_drift"] == [("leg_length", 5)] and detected["leg_length_stuck"] == [("leg_length", 4)]
+    detected = [[(e.get("channel"), e.get("leg")) for e in r.info["faults_detected"]] for r in compiled]
+    assert detected[0] == []                                 # the clean run
+    assert detected[1:4] == [[("leg_length", 2)], [("leg_length", 4)], [("leg_length", 5)]]
+    assert detected[-1] == [("leg_length", 3)]
 
 
 def test_noise_is_the_reference_draw_in_the_chain(model, short):
