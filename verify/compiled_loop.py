@@ -114,6 +114,11 @@ _OBSERVER_EXPOSED = ["observer.wrench", "observer.resultant", "observer.residual
 the observer's checks, and the bushing deviation z (the protective stop's prediction over the delay)."""
 
 
+_READINGS_KEPT = ("monitor.last", "faults.held", "lengths.last", "lengths_read.held", "observer.forces",
+                  "observer.force_held")
+"""The map's states that keep a reading (NaN in a dropout), not a dynamic state of the loop."""
+
+
 def _exposed(model: LoopModel, legs: bool = False) -> list[str]:
     """The chain's outputs for ``model`` (:data:`_EXPOSED`, with :data:`_STROKE_EXPOSED` where its policy needs
     them, and :data:`_OBSERVER_EXPOSED` for the observer-driven runs' chain)."""
@@ -465,9 +470,15 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     watched_delayed = (np.array([run.admittance for run in runs]) & (delay > 0)
                        & (model.internal_force_limit is not None))
     guarded = model.internal_force_limit is not None
+    # the dynamic states must end finite; the last readings a monitor keeps and the values a stuck fault
+    # latched may end NaN (a dropout until the run's end), as the reference's do
+    dynamic = np.ones(chain.state_size, bool)
+    for name in _READINGS_KEPT:
+        if name in pmap.layout:
+            dynamic[pmap.layout[name]] = False
     for r, run in enumerate(runs):
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
-              and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
+              and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r, dynamic]))
               and not np.any(out["trip"][r] > 0.5)
               and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit))
               and not (legs and (np.any(out["refused"][r] > 0.5)
