@@ -87,7 +87,8 @@ def test_the_legs_channel_faults_run_compiled_as_the_reference(model, short, noi
     detected = [[(e.get("channel"), e.get("leg")) for e in r.info["faults_detected"]] for r in compiled]
     assert detected[0] == []                                 # the clean run
     assert detected[1:4] == [[("leg_length", 2)], [("leg_length", 4)], [("leg_length", 5)]]
-    assert detected[-1] == [("leg_length", 3)]
+    # the slow drift's bias, 3.7 um by the end, passes the threshold without noise (2 um), not with (11.9 um)
+    assert detected[-1] == ([] if noisy else [("leg_length", 3)])
 
 
 def test_noise_is_the_reference_draw_in_the_chain(model, short):
