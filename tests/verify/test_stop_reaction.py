@@ -55,6 +55,9 @@ def test_a_jammed_primary_leg_is_relieved_after_the_trip(primary_jam):
     ramp = round(model.protective_stop_time / model.period)
     assert force[k_trip + ramp:].max() <= 1.5 * TRIP_N
     assert force[k_trip:].max() < 3 * TRIP_N                    # never the 5.5x of the secondary on its plan
+    # the jammed leg's departure is followed at once (not low-passed, as the legs' small departures are):
+    # from the trip on the force never exceeds what the jam itself put there (low-passed, it grew to 2.9x)
+    assert force[k_trip + 1:].max() <= 1.01 * force[k_trip]
     assert force[-50:].max() < 0.25 * TRIP_N                   # at rest the secondary sits where the part is
 
 
