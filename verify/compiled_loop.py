@@ -13,16 +13,21 @@ this path when its model and spec have nothing the chain does not model: the rig
 plant, the bushing or the leg-force observer as the force source (the observer-driven runs of a batch
 through a map of their own: the legs' channel with its filter and delay, the observer, the runs'
 multiplicative force noise drawn outside it as an input sequence), filtered and delayed channels,
-every stroke policy; both admittance modes, the wrench prediction, the channel's injected faults (one
-at a time) with the monitor that holds the compensation, and jammed drives. Each
+every stroke policy; both admittance modes, the wrench prediction, the sensors' noise and the faults
+of every channel, the design's and each run's own (one at a time per channel and leg; noise drawn and
+faults tabulated outside the map as the reference draws and injects them, :mod:`verify.fault_inputs`),
+the bushing channel's monitor that holds the compensation, the legs' length monitor whose prediction
+the controllers read where it refuses a reading (:class:`verify.blocks.LegLengthMonitorBlock`; its
+detections rebuilt from the per-period flags the chain exposes), and jammed drives. Each
 platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
 so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, or whose protective stop
 would have tripped (it moves the plans' time, which the chain takes as inputs), is run again by
 the reference loop (which stops, reports or reacts as it always does); so is an observer-driven run
 whose observer's FK missed or whose force reading the legs' monitor would have refused (the reference
-then drives the admittance from the bushing). So every record is the one the reference would have
-made, to round-off.
+then drives the admittance from the bushing), and a run with admittance whose driving reading was
+refused for longer than :data:`verify.leg_faults.BLIND_LIMIT` (the reference's protective stop trips
+it). So every record is the one the reference would have made, to round-off.
 """
 
 from __future__ import annotations
@@ -45,9 +50,11 @@ from .endstops import END_STOP, EndStopLog, stroke_message
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from ..models.symbolic_kinematics import FK_TOLERANCE
-from .blocks import (ChannelMonitorBlock, LegForceObserverBlock, MultibodyPlantBlock, RigidDrivePlantBlock,
-                     coefficients_of_gains)
-from .faults import FROZEN_SAMPLES, SensorFault, fault_entry, jammed_drives
+from .blocks import (ChannelMonitorBlock, LegForceObserverBlock, LegLengthMonitorBlock, MultibodyPlantBlock,
+                     RigidDrivePlantBlock, coefficients_of_gains)
+from .faults import FROZEN_SAMPLES, fault_entry, jammed_drives
+from .fault_inputs import fault_inputs, noise_inputs, overlap_refusal
+from .leg_faults import BLIND_LIMIT, LENGTH_WHY, length_events, residual_threshold
 from .period import LoopDefinition, loop_map
 from .blocks.base import Block
 from .wire import PeriodMap
@@ -79,9 +86,10 @@ def compiled_refusal(model: LoopModel, runs: list[RunSpec], fidelity: str = "rig
         return f"the {fidelity} plant has no compiled step"
     if fidelity == "multibody" and (model.actuator is None or model.masses is None):
         return "the loop model has no servo or masses for the multibody plant"
-    sensor_faults = sorted((f for f in model.faults if isinstance(f, SensorFault)), key=lambda f: f.start)
-    if any(b.start < a.start + a.duration for a, b in zip(sensor_faults, sensor_faults[1:])):
-        return "sensor faults whose windows overlap (the chain injects one at a time)"
+    for run in runs:
+        refusal = overlap_refusal(tuple(model.faults) + tuple(run.faults))
+        if refusal:
+            return refusal
     return ""
 
 
@@ -92,7 +100,7 @@ def observed(run: RunSpec) -> bool:
 
 _EXPOSED = ["plant.workpiece", "controllers.err", "plant.f_mea", "synced.f_in", "admittance.position", "plant.force",
             "plant.p2", "commands.cmd_raw", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
-            "monitor.finite", "monitor.trip"]
+            "monitor.finite", "monitor.trip", "lengths.flags"]
 """The chain's outputs per period, as ``block.port`` of the period map."""
 
 _STROKE_EXPOSED = ["commands.cmd", "plant.actual"]
@@ -104,6 +112,11 @@ _OBSERVER_EXPOSED = ["observer.wrench", "observer.resultant", "observer.residual
                      "observer.refused", "deviation.z"]
 """Exposed too by the chain of the observer-driven runs: the estimate and the resultant (the records'),
 the observer's checks, and the bushing deviation z (the protective stop's prediction over the delay)."""
+
+
+_READINGS_KEPT = ("monitor.last", "faults.held", "lengths.last", "lengths_read.held", "observer.forces",
+                  "observer.force_held")
+"""The map's states that keep a reading (NaN in a dropout), not a dynamic state of the loop."""
 
 
 def _exposed(model: LoopModel, legs: bool = False) -> list[str]:
@@ -138,7 +151,9 @@ def period_map(model: LoopModel, fidelity: str, legs: bool = False) -> PeriodMap
     key = chain_key(model, fidelity, legs)
     if key not in _MAPS:
         monitor = ChannelMonitorBlock(model.period, model.internal_force_limit)
-        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model, legs=legs), definition(model, legs), monitor)
+        lengths = LegLengthMonitorBlock(model.cylinder, residual_threshold(model.leg_sensor.second_noise, fidelity))
+        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model, legs=legs),
+                              dataclasses.replace(definition(model, legs), length_monitor=lengths), monitor)
     return _MAPS[key]
 
 
@@ -218,12 +233,13 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False) 
     from ..models import sensors, symbolic_kinematics  # noqa: PLC0415
     from ..synthesis import admittance, compensation  # noqa: PLC0415
     from . import faults, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
-    from .blocks import admittance as admittance_block, base, channel, control, plants  # noqa: PLC0415
+    from . import leg_faults  # noqa: PLC0415
+    from .blocks import admittance as admittance_block, base, channel, control, legs as legs_block, plants  # noqa: PLC0415
     from .blocks import observer as observer_block  # noqa: PLC0415
 
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
-               admittance_block, admittance, compensation, observer, observer_block, sensors)
+               admittance_block, admittance, compensation, observer, observer_block, sensors, leg_faults, legs_block)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
     return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs))
 
@@ -242,6 +258,30 @@ def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[di
             events[-1]["cleared_at_s"] = k * period
         before = bool(ok)
     return events
+
+
+def _length_detections(flags: np.ndarray, period: float) -> list[dict[str, Any]]:
+    """The length monitor's detections (as :class:`verify.leg_faults.LegLengthMonitor` records them) from
+    the per-sample flags (N, 3) of :class:`verify.blocks.LegLengthMonitorBlock`: the legs invalid, of those
+    the non-finite and the frozen, 12 bits each."""
+    log = length_events(1, period)
+    bits = flags.astype(np.int64)
+    legs = np.arange(12)
+    for k in np.flatnonzero(np.diff(bits[:, 0], prepend=0) != 0):       # the samples where the invalid legs change
+        invalid, nonfinite, frozen = (((bits[k, j] >> legs) & 1).astype(bool) for j in range(3))
+        why = np.where(nonfinite, LENGTH_WHY[0], np.where(frozen, LENGTH_WHY[1], LENGTH_WHY[2]))
+        log.record(int(k), invalid[None], why[None])
+    return log.events[0]
+
+
+def _blind_too_long(valid: np.ndarray, period: float) -> bool:
+    """Whether the driving reading's validity (N,) bool has a run of refused samples longer than
+    :data:`verify.leg_faults.BLIND_LIMIT` (the reference's protective stop then trips: docs/readings.md §39)."""
+    blind = longest = 0
+    for ok in valid:
+        blind = 0 if ok else blind + 1
+        longest = max(longest, blind)
+    return longest * period > BLIND_LIMIT + 1e-9
 
 
 def multibody_initial_state(model: LoopModel, p1: np.ndarray, p2: np.ndarray, load_mass: np.ndarray) -> dict[str, np.ndarray]:
@@ -351,19 +391,30 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
             plant0["plant.load"] = np.array([[r.load_mass] for r in runs])
     else:
         plant0 = multibody_initial_state(model, plan["p1"], plan["p2"], np.array([r.load_mass for r in runs]))
-    # what the faults do at each sample (the same for every run: the design's [[faults]])
+    # what the faults do at each sample: the jams (the design's), and per run its channels' faults (the
+    # design's [[faults]] and its own) and noise, tabulated as the reference injects and draws them
     time = np.arange(n) * model.period
-    dropout, stuck, free = np.zeros(n), np.zeros(n), np.ones((n, 12))
+    free = np.ones((n, 12))
     for k, t in enumerate(time):
-        for i, fault in enumerate(model.faults):
-            if isinstance(fault, SensorFault) and fault.active(t):
-                dropout[k], stuck[k] = (1.0, stuck[k]) if fault.kind == "force_sensor_dropout" else (dropout[k], i + 1.0)
         jammed = jammed_drives(model.faults, t)
         if jammed is not None:
             free[k, jammed] = 0.0
     judged = (np.arange(n) > model.bushing_sensor.delay_samples).astype(float)
-    if legs:        # the observer-driven runs do not read the bushing: its faults and its monitor are not theirs
-        dropout, stuck, judged = np.zeros(n), np.zeros(n), np.zeros(n)
+    if legs:        # the observer-driven runs do not read the bushing: its monitor is not theirs
+        judged = np.zeros(n)
+    tabled: dict[tuple, dict[str, np.ndarray]] = {}
+
+    def channel_inputs(run: RunSpec) -> dict[str, np.ndarray]:
+        faults = tuple(model.faults) + tuple(run.faults)
+        if faults not in tabled:
+            tabled[faults] = fault_inputs(faults, time)
+        out = dict(tabled[faults])
+        out.update(noise_inputs(model.bushing_sensor, model.leg_sensor, run.sensor_seed, n, legs))
+        if legs:        # nor are the bushing's faults and noise (the map's injection sits on the observer's estimate)
+            out["dropout"], out["stuck"], out["bushing_noise"] = np.zeros(n), np.zeros(n), np.zeros((n, 6))
+        else:           # nor the legs' force channels' theirs
+            del out["force_dropout"], out["force_stuck"]
+        return out
     state0 = np.zeros((nr, chain.state_size))
     for name, value in plant0.items():
         state0[:, pmap.layout[name]] = value
@@ -383,7 +434,8 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
             if run.leg_step is not None:
                 seq[i, :, at["leg_step"]] = run.leg_step
             seq[i, 0, at["first"]] = 1.0
-            seq[i, :, at["dropout"]], seq[i, :, at["stuck"]] = dropout[:, None], stuck[:, None]
+            for name, value in channel_inputs(run).items():
+                seq[i, :, at[name]] = value.reshape(n, -1)
             seq[i, :, at["free"]], seq[i, :, at["judged"]] = free, judged[:, None]
             seq[i, :, at["on"]] = float(run.admittance)
             steps, table, primary = tables[r]          # each period's block: the schedule's factors there
@@ -417,14 +469,23 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
                       for run in runs])
     watched_delayed = (np.array([run.admittance for run in runs]) & (delay > 0)
                        & (model.internal_force_limit is not None))
-    injected = [fault_entry(f) for f in model.faults]
+    guarded = model.internal_force_limit is not None
+    # the dynamic states must end finite; the last readings a monitor keeps and the values a stuck fault
+    # latched may end NaN (a dropout until the run's end), as the reference's do
+    dynamic = np.ones(chain.state_size, bool)
+    for name in _READINGS_KEPT:
+        if name in pmap.layout:
+            dynamic[pmap.layout[name]] = False
     for r, run in enumerate(runs):
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
-              and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r]))
+              and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r, dynamic]))
               and not np.any(out["trip"][r] > 0.5)
               and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit))
               and not (legs and (np.any(out["refused"][r] > 0.5)
-                                 or _stop_would_trip(model, estimate[r], out["z"][r], int(delay[r])))))
+                                 or _stop_would_trip(model, estimate[r], out["z"][r], int(delay[r]))))
+              # a run blind to its force longer than BLIND_LIMIT: the reference's protective stop trips it
+              and not (guarded and run.admittance and not legs
+                       and _blind_too_long(out["valid"][r, :, 0] > 0.5, model.period)))
         strokes = _stroke_events(g, out["cmd"][r], out["actual"][r] + (0.0 if run.leg_step is None else run.leg_step),
                                  time, run.label) if model.stroke_overrun != END_STOP else (0, "")
         # stroke_overrun = "stop": a run that leaves the window is the reference's to stop (its error names
@@ -443,8 +504,9 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
              "stroke_events": log.periods(0) if model.stroke_overrun == END_STOP else strokes[0],
              "first_stroke_event": strokes[1], "end_stops": log.entries(0),
              "force_source": "legs" if legs else "bushing",
-             "faults_injected": injected,
-             "faults_detected": _detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period),
+             "faults_injected": [fault_entry(f) for f in tuple(model.faults) + tuple(run.faults)],
+             "faults_detected": (_detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period)
+                                 + _length_detections(out["flags"][r], model.period)),
              "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},

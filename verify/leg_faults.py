@@ -33,8 +33,8 @@ from ..models.faults import LegChannelFault, SensorFault
 from ..synthesis.compensation import CylinderBank
 from .faults import FROZEN_SAMPLES, MOTION_RESOLUTION
 
-__all__ = ["BLIND_LIMIT", "ANCHOR_SAMPLES", "RESIDUAL_FLOOR", "NOISE_SIGMAS", "ChannelNoise", "inject_legs", "LegLengthMonitor",
-           "LegForceMonitor", "residual_threshold"]
+__all__ = ["BLIND_LIMIT", "ANCHOR_SAMPLES", "RESIDUAL_FLOOR", "NOISE_SIGMAS", "LENGTH_WHY", "ChannelNoise", "inject_legs",
+           "LegLengthMonitor", "LegForceMonitor", "residual_threshold", "noise_generator", "length_events"]
 
 BLIND_LIMIT = 0.1
 """s: the longest a run with admittance goes on with its driving force reading refused (the
@@ -78,7 +78,7 @@ class ChannelNoise:
     def __init__(self, seeds: list[int], stds: np.ndarray, stream: int) -> None:
         self.stds = np.asarray(stds, dtype=float)
         self.on = bool(np.any(self.stds > 0))
-        self._rngs = [np.random.default_rng([int(s), 39, stream]) for s in seeds] if self.on else []
+        self._rngs = [noise_generator(s, stream) for s in seeds] if self.on else []
 
     def add(self, reading: np.ndarray, runs: list[int] | None = None) -> np.ndarray:
         """``reading`` (R', m) of the runs ``runs`` (default all) with this sample's noise (a copy)."""
@@ -87,6 +87,12 @@ class ChannelNoise:
         idx = range(len(self._rngs)) if runs is None else runs
         draws = np.stack([self._rngs[r].standard_normal(self.stds.size) for r in idx])
         return reading + draws * self.stds
+
+
+def noise_generator(seed: int, stream: int) -> np.random.Generator:
+    """The generator of a run's noise on one channel (``stream``: 0 the bushing's, 1 the legs' lengths,
+    2 the legs' forces), from the run's ``seed``."""
+    return np.random.default_rng([int(seed), 39, stream])
 
 
 def inject_legs(faults: list[tuple[object, ...]], channel: str, t: float, reading: np.ndarray,
@@ -149,6 +155,17 @@ class _LegEvents:
         self.invalid = invalid
 
 
+LENGTH_WHY = ("non-finite (dropout)", f"frozen ({FROZEN_SAMPLES} equal samples while it moves)",
+              "departs from the cylinder model's prediction")
+"""Why the length monitor refuses a reading, as its detections word it: not finite, frozen, departed."""
+
+
+def length_events(runs: int, period: float) -> _LegEvents:
+    """The record of the length monitor's detections of ``runs`` runs (``record`` it sample by sample)."""
+    return _LegEvents(runs, period, "length", "the leg's controller reads the cylinder model's prediction from "
+                                              "the last good reading")
+
+
 def _leg_name(leg: int) -> str:
     return f"{'primary' if leg < 6 else 'secondary'} leg {leg % 6 + 1}"
 
@@ -192,8 +209,7 @@ class LegLengthMonitor:
         self.bank = CylinderBank.of(cylinder, 12)
         self.threshold = np.where(watched, residual_threshold(noise, fidelity), np.inf)[:, None]
         self._frozen = _Frozen(runs)
-        self._log = _LegEvents(runs, period, "length", "the leg's controller reads the cylinder model's "
-                                                       "prediction from the last good reading")
+        self._log = length_events(runs, period)
         self.estimate: np.ndarray | None = None      # (R, 12, 2) G(z) from the last good reading
         self._anchor: np.ndarray | None = None       # (R, 12, 2) G(z) from the last anchoring
         self._age = 0
@@ -223,9 +239,7 @@ class LegLengthMonitor:
         self._calm = np.where(self._suspect & finite & ~frozen & ~departed, self._calm + 1, 0)
         self._suspect &= self._calm < ANCHOR_SAMPLES
         invalid = judged & (~finite | frozen | departed | self._suspect)
-        why = np.where(~finite, "non-finite (dropout)",
-                       np.where(frozen, f"frozen ({FROZEN_SAMPLES} equal samples while it moves)",
-                                "departs from the cylinder model's prediction"))
+        why = np.where(~finite, LENGTH_WHY[0], np.where(frozen, LENGTH_WHY[1], LENGTH_WHY[2]))
         self._log.record(k, invalid, why)
         self.largest_departure = np.maximum(self.largest_departure, np.where(invalid, 0.0, departure).max(axis=1))
         # a valid reading that changed re-anchors the prediction's extension (a repeat of a frozen one

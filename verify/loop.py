@@ -53,9 +53,8 @@ from ..models.observer import LegForceObserver, ObserverError
 from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog, stroke_message
-from .faults import MOTION_RESOLUTION, ChannelMonitor, LegJam, SensorFault, fault_entry, inject, jammed_drives
+from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
 from .leg_faults import BLIND_LIMIT, ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
-from ..models.faults import LegChannelFault
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
@@ -192,7 +191,7 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_refusal, simulate_compiled  # noqa: PLC0415 (it builds on this module)
 
-    refusal = compiled_refusal(model, runs, fidelity) or channel_refusal(model, runs)
+    refusal = compiled_refusal(model, runs, fidelity)
     if engine in ("compiled", "casadi") and refusal:
         raise LoopError(f"engine {engine!r} does not cover these runs: {refusal}; use engine 'auto' or 'numpy'")
     own_blocks = [b.name for b in model.drive_blocks]
@@ -231,26 +230,6 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     return records
 
 
-def channel_refusal(model: LoopModel, runs: list[RunSpec]) -> str:
-    """Why the period map does not cover the runs' sensor channels ("" when it does): noise, faults of
-    the legs' channels, a jammed cylinder and a run's own faults run in the numpy loop, which has the
-    legs' monitors (:mod:`verify.leg_faults`)."""
-    if model.bushing_sensor.noisy or model.leg_sensor.noisy:
-        return "sensor noise (it is drawn in the numpy loop)"
-    if any(isinstance(f, LegChannelFault) for f in model.faults):
-        return "faults of the legs' channels (their monitor runs in the numpy loop)"
-    if any(isinstance(f, SensorFault) and f.duration > BLIND_LIMIT for f in model.faults):
-        return (f"a bushing fault longer than {BLIND_LIMIT * 1e3:g} ms (the stop of a run blind to its force runs in "
-                "the numpy loop)")
-    if any(isinstance(f, LegJam) for f in model.faults):
-        # a jammed drive reads exactly like a stuck length reading: the legs' length monitor refuses it
-        # and the controller reads the cylinder model, which the chain does not model
-        return "a jammed cylinder (the legs' length monitor, which sees it, runs in the numpy loop)"
-    if any(r.faults for r in runs):
-        return "runs with faults of their own (a fault campaign's scenarios run in the numpy loop)"
-    return ""
-
-
 def _noted(records: list[RunRecord], reason: str) -> list[RunRecord]:
     """The records with ``info["engine_reason"]``: why the numpy loop ran them."""
     for rec in records:
@@ -264,7 +243,7 @@ def compiled_covers(model: LoopModel, runs: list[RunSpec], fidelity: str) -> boo
     from ..models.batched import default_backend  # noqa: PLC0415
     from .compiled_loop import compiled_eligible  # noqa: PLC0415 (it builds on this module)
 
-    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity) and not channel_refusal(model, runs)
+    return default_backend() != "vm" and compiled_eligible(model, runs, fidelity)
 
 
 def _distinct(arrays: list[np.ndarray]) -> list[int]:

@@ -33,7 +33,7 @@ from ..models.kinematics import inverse_kinematics, pose_jacobian
 from ..models.gains import AdmittanceGains, drifted_gains
 from ..synthesis.compensation import bushing_map, primary_bushing_map
 from .blocks import (Admittance, BushingDeviation, ChannelMonitorBlock, FaultInjection, ForceChannel,
-                     GeneralisedForce, LegCommands,
+                     GeneralisedForce, LegCommands, LegReadings,
                      LinearObserverBlock, PositionControllers, SampledPlantBlock, SyncedWrench, WrenchPrediction,
                      coefficients_of_gains)
 from .blocks.base import Block
@@ -74,6 +74,12 @@ class LoopDefinition:
     stroke_limit : bool
         The legs' commands limited to the stroke window (the drives' software limit, ``stroke_overrun
         = "end-stop"``).
+    length_monitor : Block or None
+        The legs' length monitor (:class:`verify.blocks.LegLengthMonitorBlock`, the engines' map): the
+        extension readings (:class:`verify.blocks.LegReadings`, with the sensor's noise and the injected
+        faults as inputs) judged, the controllers reading its ``seen``; with it the bushing channel's
+        noise is an input too. None: the controllers read the extensions (the certificates' and the
+        exported controller's map).
     drive_blocks : tuple of Block
         A user's blocks between the (predicted) drive and the admittances, in order: each has an input
         ``wrench`` (6) and an output ``wrench`` (6), N and N m in the bushing frame (e.g. a force
@@ -91,6 +97,7 @@ class LoopDefinition:
     extra_delay: int = 0
     drive_blocks: tuple[Block, ...] = ()
     stroke_limit: bool = True
+    length_monitor: Block | None = None
 
     @property
     def shared(self) -> bool:
@@ -124,10 +131,10 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     first sample), ``sync`` (F_sync, 6), ``coefficients`` (36: the secondary's admittance block this
     period), ``on`` (1: the run has admittance) and, shared, ``primary_coefficients`` (36).
     """
-    legs = d.observer is not None
+    legs, reads = d.observer is not None, d.length_monitor is not None
     blocks: list[Block] = [plant,
-                           _shared_block(fingerprint("controllers", d.controller),
-                                         lambda: PositionControllers(d.controller)),
+                           _shared_block(fingerprint("controllers", d.controller, reads),
+                                         lambda: PositionControllers(d.controller, reads)),
                            _shared_block("admittance", Admittance),
                            _shared_block(f"channel/{d.channel_delay}/{36 if legs else 6}",
                                          lambda: ForceChannel(d.channel_delay, 36 if legs else 6))]
@@ -147,7 +154,9 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
                _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),
                _shared_block("force", GeneralisedForce)]
     if monitor is not None:
-        blocks += [_shared_block("faults", FaultInjection), monitor]
+        blocks += [_shared_block(f"faults/{reads}", lambda: FaultInjection(reads)), monitor]
+    if reads:
+        blocks += [_shared_block("lengths_read", LegReadings), d.length_monitor]
     plant_inputs = dict(plant.inputs)
     c = {"commands.l1_plan": "in.l1_plan", "commands.p1_plan": "in.p1_plan", "commands.p2_plan": "in.p2_plan",
          "controllers.leg_step": "in.leg_step", "channel.first": "in.first", "synced.sync": "in.sync",
@@ -187,6 +196,14 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
                   "monitor.reading": "faults.injected", "monitor.cmd": "commands.cmd", "monitor.rate": "admittance.rate",
                   "monitor.on": "in.on", "monitor.judged": "in.judged", "monitor.sync": "in.sync",
                   "synced.reading": "monitor.masked"})
+        if reads:
+            c["faults.noise"] = "in.bushing_noise"
+    if reads:
+        c.update({"lengths_read.actual": "plant.actual", "lengths_read.leg_step": "in.leg_step",
+                  "lengths_read.noise": "in.length_noise", "lengths_read.dropout": "in.length_dropout",
+                  "lengths_read.stuck": "in.length_stuck", "lengths_read.bias": "in.length_bias",
+                  "lengths.reading": "lengths_read.reading", "lengths.u": "controllers.u", "lengths.cmd": "commands.cmd",
+                  "lengths.stopped": "plant.stopped", "lengths.on": "in.on", "controllers.seen": "lengths.seen"})
     return wire(blocks, c)
 
 

@@ -97,8 +97,9 @@ def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
 @pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
 def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, design, fidelity):
     """The channel's dropout and stuck reading (the monitor holds the compensation, its detections
-    reported) in the compiled map, against the numpy loop. A jammed drive goes to the numpy loop: it
-    reads like a stuck length reading, which the legs' length monitor there refuses (docs/readings.md §39)."""
+    reported) in the compiled map, against the numpy loop. A jammed drive reads like a stuck length
+    reading, which the legs' length monitor refuses (docs/readings.md §39), in the map too: the run
+    without admittance stays compiled, the one with goes to the numpy loop when the jam trips its stop."""
     specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:1200], asynchrony=s.asynchrony[:1200])
              for s in run_specs(build_plan(design), [6], 1)]
     # (each within verify.leg_faults.BLIND_LIMIT: a longer one stops the run, in the numpy loop)
@@ -107,7 +108,7 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     faulty = dataclasses.replace(model, faults=faults)
     compiled = simulate(faulty, specs, fidelity)
     reference = simulate(faulty, specs, fidelity, engine="numpy")
-    assert [r.info["engine"] for r in compiled] == ["numpy", "numpy"]
+    assert [r.info["engine"] for r in compiled] == ["numpy", "compiled"]
     assert compiled[0].info["protective_stop"] is not None                   # the jam trips the run with admittance
     # the jam drives FK far from its warm start: both FKs stop within their 1e-12 m leg-length tolerance,
     # which a pose resolves to ~1e-11 (cond(J) ~ 10)

@@ -94,7 +94,7 @@ def test_noise_reaches_the_readings_and_raises_no_alarm(short):
     noisy = simulate(_noisy(model, length_m=2e-6, force_n=50.0), specs)
     for q, n in zip(quiet, noisy):
         assert n.info["faults_detected"] == [] and n.info["protective_stop"] is None
-        assert n.info["engine"] == "numpy"          # noise is drawn in the numpy loop only
+        assert n.info["engine"] == "compiled"       # the noise is drawn outside the chain and fed to it
         # the noise is in what the loop read: the commanded compensation moved by it
         assert np.abs(n.compensation - q.compensation).max() > 0
 

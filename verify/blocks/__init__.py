@@ -7,11 +7,12 @@ from .base import Block, LinearBlock, Linearisation
 from .channel import (BushingDeviation, ChannelMonitorBlock, FaultInjection, ForceChannel, GeneralisedForce,
                       SyncedWrench, WrenchPrediction)
 from .control import LegCommands, PositionControllers
+from .legs import LegLengthMonitorBlock, LegReadings
 from .measured import MeasuredPlantBlock
 from .observer import LegForceObserverBlock, LinearObserverBlock
 from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
 
 __all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
            "Linearisation", "BushingDeviation", "ChannelMonitorBlock", "FaultInjection", "ForceChannel", "GeneralisedForce", "SyncedWrench",
-           "WrenchPrediction", "LegCommands", "PositionControllers", "LegForceObserverBlock", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
+           "WrenchPrediction", "LegCommands", "LegLengthMonitorBlock", "LegReadings", "PositionControllers", "LegForceObserverBlock", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
            "RigidDrivePlantBlock", "SampledPlantBlock"]

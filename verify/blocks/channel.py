@@ -118,20 +118,27 @@ class GeneralisedForce(Block):
 class FaultInjection(Block):
     """The injected faults of the bushing channel (:mod:`verify.faults`): inputs the ``reading`` (6),
     ``dropout`` (1: the reading is NaN) and ``stuck`` (1: the index + 1 of the active stuck fault, 0:
-    none); output ``injected`` (6). State: the value a stuck fault holds (6), latched at its first
-    active sample, and which fault latched it (1)."""
+    none) and, with ``noise``, the sensor's ``noise`` this period (6, drawn outside the map,
+    :class:`verify.leg_faults.ChannelNoise`; added before the faults); output ``injected`` (6). State:
+    the value a stuck fault holds (6), latched at its first active sample, and which fault latched it (1)."""
 
     name = "faults"
-    inputs = (("reading", 6), ("dropout", 1), ("stuck", 1))
     outputs = (("injected", 6),)
     states = (("held", 6), ("held_id", 1))
-    feedthrough = frozenset(n for n, _ in inputs)
+
+    def __init__(self, noise: bool = False) -> None:
+        self.noise = noise
+        self.inputs = (("reading", 6), ("dropout", 1), ("stuck", 1)) + ((("noise", 6),) if noise else ())
+        self.feedthrough = frozenset(n for n, _ in self.inputs)
+
+    def _reading(self, u: dict[str, Any]) -> Any:
+        return u["reading"] + u["noise"] if self.noise else u["reading"]
 
     def _held(self, x: dict[str, Any], u: dict[str, Any]) -> Any:
-        return ca.if_else(u["stuck"] == x["held_id"], x["held"], u["reading"])
+        return ca.if_else(u["stuck"] == x["held_id"], x["held"], self._reading(u))
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
-        stuck = ca.if_else(u["stuck"] > 0, self._held(x, u), u["reading"])
+        stuck = ca.if_else(u["stuck"] > 0, self._held(x, u), self._reading(u))
         return {"injected": ca.if_else(u["dropout"], ca.DM.nan(6, 1), stuck)}
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:

@@ -70,26 +70,33 @@ class PositionControllers(Block):
     """Twelve copies of the discrete per-leg controller u = K(z) e, e = cmd - (actual + leg_step).
 
     States ``x`` (12 nk): controller j's states at ``j nk .. (j + 1) nk``. Inputs: ``cmd`` (12), the
-    drives' ``actual`` extensions (12) and the output disturbance ``leg_step`` (12), m. Outputs: the
-    errors ``err`` (12) and the servo commands ``u`` (12), m.
+    drives' ``actual`` extensions (12) and the output disturbance ``leg_step`` (12), m; with ``reads``,
+    also ``seen`` (12, m): the extensions as the legs' length channels and their monitor hand them
+    over (:class:`verify.blocks.LegLengthMonitorBlock`), from which the controllers then work,
+    e = cmd - seen. Outputs: the true errors ``err`` (12) and the servo commands ``u`` (12), m.
     """
 
     name = "controllers"
-    inputs = (("cmd", 12), ("actual", 12), ("leg_step", 12))
     outputs = (("err", 12), ("u", 12))
-    feedthrough = frozenset({"cmd", "actual", "leg_step"})
 
-    def __init__(self, controller: tuple[np.ndarray, ...]) -> None:
+    def __init__(self, controller: tuple[np.ndarray, ...], reads: bool = False) -> None:
         self.a, self.b, self.c, self.d = (np.asarray(m, dtype=float) for m in controller)
         self.order = self.a.shape[0]
         self.states = (("x", 12 * self.order),)
+        self.inputs = (("cmd", 12), ("actual", 12), ("leg_step", 12)) + ((("seen", 12),) if reads else ())
+        self.feedthrough = frozenset(n for n, _ in self.inputs)
+        self.reads = reads
+
+    def _error(self, u: dict[str, Any]) -> Any:
+        """The error the controllers work from."""
+        return u["cmd"] - u["seen"] if self.reads else u["cmd"] - (u["actual"] + u["leg_step"])
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         err = u["cmd"] - (u["actual"] + u["leg_step"])
         xk = ca.reshape(x["x"], self.order, 12)
-        return {"err": err, "u": ca.mtimes(ca.DM(self.c), xk).T + self.d[0, 0] * err}
+        return {"err": err, "u": ca.mtimes(ca.DM(self.c), xk).T + self.d[0, 0] * self._error(u)}
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         xk = ca.reshape(x["x"], self.order, 12)
-        nxt = ca.mtimes(ca.DM(self.a), xk) + ca.mtimes(ca.DM(self.b), y["err"].T)
+        nxt = ca.mtimes(ca.DM(self.a), xk) + ca.mtimes(ca.DM(self.b), self._error(u).T)
         return {"x": ca.reshape(nxt, 12 * self.order, 1)}

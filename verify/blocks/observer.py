@@ -20,6 +20,7 @@ import numpy as np
 from ...models.observer import observer_function
 from ..faults import FROZEN_SAMPLES, MOTION_RESOLUTION
 from .base import Block, Linearisation
+from .legs import latched_faults
 
 if TYPE_CHECKING:
     from ...models.dynamics import Masses
@@ -35,7 +36,10 @@ class LegForceObserverBlock(Block):
     Inputs: ``reading`` (36: the legs' forces, N, extensions, m, and rates, m/s, as the channel hands
     them over), ``leg_step`` (12, m: the output disturbance, added to the extensions read, as the
     reference loop does), ``noise`` (12: the factor ``1 + sigma n`` of each force reading this period,
-    drawn outside the map), ``first`` (1 at the first sample) and ``cmd`` (12, m: the commands sent).
+    drawn outside the map), ``first`` (1 at the first sample), ``cmd`` (12, m: the commands sent), and
+    what the legs' force channels add: ``force_noise`` (12, N, drawn outside the map,
+    :class:`verify.leg_faults.ChannelNoise`) and the injected faults ``force_dropout`` (1/0 per leg) and
+    ``force_stuck`` (per leg the index + 1 of the run's active stuck fault; :func:`verify.blocks.legs.latched_faults`).
     Outputs: ``wrench`` (6: the estimate of F_mea, N and N m in the bushing frame), ``resultant`` (6:
     the sum of both platforms' wrenches on the workpiece, world axes), the FK checks ``residual`` (2, m)
     and ``same_mode`` (2), and ``refused`` (1: a force reading the legs' force monitor
@@ -58,11 +62,12 @@ class LegForceObserverBlock(Block):
     """
 
     name = "observer"
-    inputs = (("reading", 36), ("leg_step", 12), ("noise", 12), ("first", 1), ("cmd", 12))
+    inputs = (("reading", 36), ("leg_step", 12), ("noise", 12), ("first", 1), ("cmd", 12), ("force_noise", 12),
+              ("force_dropout", 12), ("force_stuck", 12))
     outputs = (("wrench", 6), ("resultant", 6), ("residual", 2), ("same_mode", 2), ("refused", 1))
     states = (("guess", 12), ("last_rate", 12), ("sent", 24), ("count", 1), ("forces", 12), ("repeats", 12),
-              ("started", 1))
-    feedthrough = frozenset({"reading", "leg_step", "noise", "first"})
+              ("started", 1), ("force_held", 12), ("force_held_id", 12))
+    feedthrough = frozenset({"reading", "leg_step", "noise", "first", "force_noise", "force_dropout", "force_stuck"})
 
     def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, workpiece: WorkpieceGeometry,
                  masses: Masses, period: float) -> None:
@@ -71,7 +76,9 @@ class LegForceObserverBlock(Block):
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         reading, first = u["reading"], u["first"]
-        forces = reading[:12] * u["noise"]
+        # the force readings: the run's multiplicative noise, the channel's additive noise, then the faults
+        forces, held, held_id = latched_faults(reading[:12] * u["noise"] + u["force_noise"], x["force_held"],
+                                               x["force_held_id"], u["force_dropout"], u["force_stuck"], 0.0)
         guess = ca.if_else(first, ca.DM(self.home), x["guess"])
         poses, residual, same_mode, pose_rate, wrench, resultant = self.function(
             guess, reading[12:24] + u["leg_step"], reading[24:], forces, x["last_rate"], 1 - first)
@@ -82,7 +89,8 @@ class LegForceObserverBlock(Block):
         repeats = ca.if_else(same * moving, x["repeats"] + 1, 0)
         refused = ca.mmax((1 - finite) + moving * (repeats >= FROZEN_SAMPLES - 1)) > 0
         return {"wrench": wrench, "resultant": resultant, "residual": residual, "same_mode": same_mode,
-                "refused": refused, "_poses": poses, "_pose_rate": pose_rate, "_forces": forces, "_repeats": repeats}
+                "refused": refused, "_poses": poses, "_pose_rate": pose_rate, "_forces": forces, "_repeats": repeats,
+                "_held": held, "_held_id": held_id}
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         poses = y["_poses"]
@@ -91,7 +99,7 @@ class LegForceObserverBlock(Block):
                                for i in range(12)])
         return {"guess": wrapped, "last_rate": y["_pose_rate"], "sent": ca.vertcat(u["cmd"], x["sent"][:12]),
                 "count": ca.fmin(x["count"] + 1, 2), "forces": y["_forces"], "repeats": y["_repeats"],
-                "started": ca.DM.ones(1)}
+                "started": ca.DM.ones(1), "force_held": y["_held"], "force_held_id": y["_held_id"]}
 
 
 class LinearObserverBlock(Block):

@@ -33,6 +33,9 @@ PLANT_OUTPUTS = (("actual", 12), ("rate", 12), ("p2", 6), ("workpiece", 6), ("f_
 """What a time-domain plant block shows: extensions (m) and rates (m/s) of the 12 drives, the
 secondary's pose and the workpiece pose (m, rad), the bushing wrench (N, N m), the legs' forces (N),
 and the checks of its pose solution (FK residual, m; assembly mode kept, 1 or 0)."""
+STOPPED = (("stopped", 12),)
+"""Shown too by the time-domain plants: the drives that ended the last period held on an end stop (1/0;
+the state ``stopped`` keeps the period's ``held``), which the legs' length monitor does not judge."""
 
 
 def _stops(model: Any) -> tuple[float, float]:
@@ -120,9 +123,9 @@ class RigidDrivePlantBlock(Block):
     (1, kg)), the extensions and the rates, through the legs' sensor filter."""
 
     name = "plant"
-    states = (("xg", 24), ("guess", 12), ("mass", 2))
+    states = (("xg", 24), ("guess", 12), ("mass", 2), ("stopped", 12))
     inputs = (("u", 12), ("leg_step", 12), ("free", 12))
-    outputs = PLANT_OUTPUTS
+    outputs = PLANT_OUTPUTS + STOPPED
     post = (("held", 12),)
     feedthrough = frozenset({"leg_step"})
 
@@ -154,7 +157,7 @@ class RigidDrivePlantBlock(Block):
         poses, residual, same_mode, workpiece, f_mea, force = self.observation(x["guess"], actual + u["leg_step"],
                                                                                rate, x["mass"])
         out = {"actual": actual, "rate": rate, "p2": poses[6:], "workpiece": workpiece, "f_mea": f_mea,
-               "force": force, "residual": residual, "same_mode": same_mode, "_poses": poses}
+               "force": force, "residual": residual, "same_mode": same_mode, "stopped": x["stopped"], "_poses": poses}
         out["_sensed"] = (ca.vertcat(self.leg_forces(poses, rate, x["before"], f_mea, x["load"]), actual, rate)
                           if self.legs else f_mea)
         if "signal" in dict(self.outputs):
@@ -172,8 +175,9 @@ class RigidDrivePlantBlock(Block):
         below, above = position < low, position > high
         speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
         xg_next = ca.vertcat(ca.fmin(ca.fmax(position, low), high), speed)
-        out = {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"],
-               "held": ca.fmax(below, above).T}
+        held = ca.fmax(below, above).T
+        out = {"xg": ca.reshape(xg_next, 24, 1), "guess": y["_poses"], "mass": x["mass"], "held": held,
+               "stopped": held}
         if self.legs:
             out.update({"before": y["rate"], "load": x["load"]})
         if self.filter is not None:
@@ -191,9 +195,9 @@ class MultibodyPlantBlock(Block):
     fed at every substep boundary."""
 
     name = "plant"
-    states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1), ("op", OPERATOR_SIZE))
+    states = (("x", 24), ("motor", 24), ("ff", 12), ("load", 1), ("op", OPERATOR_SIZE), ("stopped", 12))
     inputs = (("u", 12), ("leg_step", 12), ("free", 12))
-    outputs = PLANT_OUTPUTS
+    outputs = PLANT_OUTPUTS + STOPPED
     post = (("held", 12),)
     symbols = ca.MX
 
@@ -215,7 +219,7 @@ class MultibodyPlantBlock(Block):
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         ext, rate, wrench, workpiece, servo = self.functions[1](x["x"], x["motor"], x["ff"], x["load"])
         out = {"actual": ext, "rate": rate, "p2": x["x"][6:12], "workpiece": workpiece, "f_mea": wrench,
-               "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2),
+               "force": servo, "residual": ca.MX.zeros(2), "same_mode": ca.MX.ones(2), "stopped": x["stopped"],
                "_sensed": ca.vertcat(servo, ext, rate) if self.legs else wrench}
         if "signal" in dict(self.outputs):
             out["signal"] = _signal(self, x, u, out["_sensed"])
@@ -225,7 +229,8 @@ class MultibodyPlantBlock(Block):
         low, high = _stops(self.model)
         nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], low, high,
                                                     x["ff"], x["load"], x["op"])
-        out = {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held}
+        out = {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held,
+               "stopped": held}
         if self.filter is not None:       # the signal at the period's inner substep boundaries: of 42 numbers
             # each (wrench 6, servo forces, extensions, rates 12 each), the wrench or the legs' 36
             at, width = (6, 36) if self.legs else (0, 6)
