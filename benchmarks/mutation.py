@@ -364,7 +364,7 @@ MUTANTS = (
            ("tests/verify/test_engines.py", "-k", "prediction"),
            "the compiled map drops the wrench prediction on a delayed channel"),
     Mutant("chain-drops-faults", "verify/compiled_loop.py",
-           "        for i, fault in enumerate(model.faults):\n", "        for i, fault in enumerate(()):\n",
+           "            tabled[faults] = fault_inputs(faults, time)", "            tabled[faults] = fault_inputs((), time)",
            ("tests/verify/test_engines.py", "-k", "dropout or jammed"),
            "the compiled map never injects the channel's faults (the monitor sees a clean reading)"),
     Mutant("suppression-judged-unsigned", "verify/metrics.py",
