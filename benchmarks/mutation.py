@@ -470,6 +470,18 @@ MUTANTS = (
            'reading[:12] * u["noise"] + u["force_noise"]', 'reading[:12] * u["noise"] + 0 * u["force_noise"]',
            ("tests/verify/test_channel_faults_compiled.py", "-k", "noise"),
            "the compiled observer reads the legs' forces without the force channel's additive noise"),
+    Mutant("chain-length-watched-ignored", "verify/compiled_loop.py",
+           'seq[i, :, at["watched"]] = float(watched[r])', 'seq[i, :, at["watched"]] = float(run.admittance)',
+           ("tests/verify/test_channel_faults_compiled.py", "-k", "unwatched"),
+           "the compiled length monitor judges a physics probe's departure (length_watched not honoured)"),
+    Mutant("reference-length-watched-ignored", "verify/loop.py",
+           "                               departure_watched(runs))", "                               use_adm)",
+           ("tests/verify/test_channel_faults_compiled.py", "-k", "unwatched"),
+           "the reference's length monitor judges a physics probe's departure (length_watched not honoured)"),
+    Mutant("length-watched-dropped", "verify/leg_faults.py",
+           "bool(run.admittance and run.length_watched)", "bool(run.admittance)",
+           ("tests/verify/test_channel_faults_compiled.py", "-k", "unwatched"),
+           "no engine honours length_watched (a growing mode's legs are handed the model's prediction)"),
 )
 
 def suite_options() -> list[str]:

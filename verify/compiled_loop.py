@@ -54,7 +54,7 @@ from .blocks import (ChannelMonitorBlock, LegForceObserverBlock, LegLengthMonito
                      RigidDrivePlantBlock, coefficients_of_gains)
 from .faults import FROZEN_SAMPLES, fault_entry, jammed_drives
 from .fault_inputs import fault_inputs, noise_inputs, overlap_refusal
-from .leg_faults import BLIND_LIMIT, LENGTH_WHY, length_events, residual_threshold
+from .leg_faults import BLIND_LIMIT, LENGTH_WHY, departure_watched, length_events, residual_threshold
 from .period import LoopDefinition, loop_map
 from .blocks.base import Block
 from .wire import PeriodMap
@@ -399,6 +399,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         jammed = jammed_drives(model.faults, t)
         if jammed is not None:
             free[k, jammed] = 0.0
+    watched = departure_watched(runs)          # the length monitor's, as the reference's
     judged = (np.arange(n) > model.bushing_sensor.delay_samples).astype(float)
     if legs:        # the observer-driven runs do not read the bushing: its monitor is not theirs
         judged = np.zeros(n)
@@ -438,6 +439,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
                 seq[i, :, at[name]] = value.reshape(n, -1)
             seq[i, :, at["free"]], seq[i, :, at["judged"]] = free, judged[:, None]
             seq[i, :, at["on"]] = float(run.admittance)
+            seq[i, :, at["watched"]] = float(watched[r])
             steps, table, primary = tables[r]          # each period's block: the schedule's factors there
             which = np.searchsorted(steps, np.arange(n), side="right") - 1
             seq[i, :, at["coefficients"]] = table[which]

@@ -34,7 +34,7 @@ from ..synthesis.compensation import CylinderBank
 from .faults import FROZEN_SAMPLES, MOTION_RESOLUTION
 
 __all__ = ["BLIND_LIMIT", "ANCHOR_SAMPLES", "RESIDUAL_FLOOR", "NOISE_SIGMAS", "LENGTH_WHY", "ChannelNoise", "inject_legs",
-           "LegLengthMonitor", "LegForceMonitor", "residual_threshold", "noise_generator", "length_events"]
+           "LegLengthMonitor", "LegForceMonitor", "residual_threshold", "departure_watched", "noise_generator", "length_events"]
 
 BLIND_LIMIT = 0.1
 """s: the longest a run with admittance goes on with its driving force reading refused (the
@@ -52,6 +52,12 @@ NOISE_SIGMAS = 7.0
 """Standard deviations of the difference of two noisy readings added to the threshold: at 7 a
 Gaussian difference passes it with probability 3e-12 per leg and sample (about 1e-4 false alarms over
 the 144-run study's 7e6 leg-samples)."""
+
+
+def departure_watched(runs: list) -> np.ndarray:
+    """The runs (R,) bool whose length readings' departure from G(z) the length monitor judges, in both
+    engines: those with admittance whose ``length_watched`` is set (:class:`verify.model.RunSpec`)."""
+    return np.array([bool(run.admittance and run.length_watched) for run in runs], dtype=bool)
 
 
 def residual_threshold(noise: float, fidelity: str = "rigid-drive") -> float:

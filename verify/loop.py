@@ -54,7 +54,8 @@ from ..models.sensors import SensorChannels
 from ..synthesis.compensation import AdmittanceBank, AdmittanceBlock, ControllerBank, bushing_map, primary_bushing_map
 from .endstops import END_STOP, EndStopLog, stroke_message
 from .faults import MOTION_RESOLUTION, ChannelMonitor, fault_entry, inject, jammed_drives
-from .leg_faults import BLIND_LIMIT, ChannelNoise, LegForceMonitor, LegLengthMonitor, inject_bushing, inject_legs, moving_legs
+from .leg_faults import (BLIND_LIMIT, ChannelNoise, LegForceMonitor, LegLengthMonitor, departure_watched, inject_bushing,
+                         inject_legs, moving_legs)
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from .protective import PathClock, at_path_time
@@ -345,7 +346,8 @@ def _simulate_reference(model: LoopModel, runs: list[RunSpec], fidelity: str) ->
     bushing_noise = ChannelNoise(seeds, np.repeat([model.bushing_sensor.noise, model.bushing_sensor.second_noise], 3), 0)
     length_noise = ChannelNoise(seeds, np.full(12, model.leg_sensor.second_noise), 1)
     force_noise = ChannelNoise(seeds, np.full(12, model.leg_sensor.noise), 2)
-    lengths = LegLengthMonitor(nr, model.period, model.cylinder, model.leg_sensor.second_noise, fidelity, use_adm)
+    lengths = LegLengthMonitor(nr, model.period, model.cylinder, model.leg_sensor.second_noise, fidelity,
+                               departure_watched(runs))
     forces = LegForceMonitor(nr, model.period, legs_runs)
     length_held: dict = {}
     force_held: dict = {}

@@ -99,7 +99,11 @@ class RunSpec:
     with Gaussian noise of ``sensor_noise`` times its reading drawn from ``sensor_seed`` (which also
     seeds the channels' noise of the model's sensors). ``faults``: faults of the sensor channels
     injected into this run only (:class:`SensorFault`, :class:`LegChannelFault`; a fault campaign's
-    scenario), beside the model's, which every run has.
+    scenario), beside the model's, which every run has. ``length_watched``: whether the legs' length
+    monitor judges the run's readings' departure from G(z) (with admittance only; False: a probe of the
+    loop's own physics, e.g. a growing mode, whose legs leave G(z) by design and must not be handed the
+    model's prediction; non-finite and frozen readings are refused all the same). Both engines read it
+    through :func:`verify.leg_faults.departure_watched`.
     """
 
     label: str
@@ -113,6 +117,7 @@ class RunSpec:
     sensor_noise: float = 0.0
     sensor_seed: int = 0
     faults: tuple[SensorFault | LegChannelFault, ...] = ()
+    length_watched: bool = True
 
     def __post_init__(self) -> None:
         if any(not isinstance(f, (SensorFault, LegChannelFault)) for f in self.faults):

@@ -129,7 +129,8 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     External inputs: ``l1_plan``, ``p1_plan``, ``p2_plan`` (6 each: the primary's planned commands and
     pose, the secondary's planned pose through its own legs), ``leg_step`` (12), ``first`` (1 at the
     first sample), ``sync`` (F_sync, 6), ``coefficients`` (36: the secondary's admittance block this
-    period), ``on`` (1: the run has admittance) and, shared, ``primary_coefficients`` (36).
+    period), ``on`` (1: the run has admittance), shared, ``primary_coefficients`` (36), and with the
+    length monitor ``watched`` (1: the departure of the legs' readings judged) beside the readings' noise and faults.
     """
     legs, reads = d.observer is not None, d.length_monitor is not None
     blocks: list[Block] = [plant,
@@ -203,7 +204,7 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
                   "lengths_read.noise": "in.length_noise", "lengths_read.dropout": "in.length_dropout",
                   "lengths_read.stuck": "in.length_stuck", "lengths_read.bias": "in.length_bias",
                   "lengths.reading": "lengths_read.reading", "lengths.u": "controllers.u", "lengths.cmd": "commands.cmd",
-                  "lengths.stopped": "plant.stopped", "lengths.on": "in.on", "controllers.seen": "lengths.seen"})
+                  "lengths.stopped": "plant.stopped", "lengths.watched": "in.watched", "controllers.seen": "lengths.seen"})
     return wire(blocks, c)
 
 

@@ -32,7 +32,9 @@ def _observed(design, order=2, corner=250.0, delay=1):
 
 def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at_rest=True):
     """Nonlinear multibody run at rest with a measurement step on secondary leg 3 (minus the run
-    without it, when ``at_rest``), and the linearised loop's prediction of the same step."""
+    without it, when ``at_rest``), and the linearised loop's prediction of the same step. A probe of the
+    loop's physics: the length monitor does not judge its legs' departure from G(z) (``length_watched``),
+    which a growing mode's legs pass by design."""
     legs_source = design.admittance.force_source == "legs"
     mb = MultibodyCell(_with_screw(design, stiffness), controller, None)
     home = mb.cell.workpiece.home_pose
@@ -43,8 +45,9 @@ def _probe(design, controller, load, stiffness, seconds, substeps, step=1e-6, at
     legs = np.zeros((n, 12))
     legs[5:, 8] = step
     source = "legs" if legs_source else "bushing"
-    runs = [RunSpec("step", path, np.zeros((n, 6)), True, mb.masses[load], leg_step=legs, force_source=source)]
-    runs += [RunSpec("rest", path, np.zeros((n, 6)), True, mb.masses[load], force_source=source)] if at_rest else []
+    probe = {"force_source": source, "length_watched": False}
+    runs = [RunSpec("step", path, np.zeros((n, 6)), True, mb.masses[load], leg_step=legs, **probe)]
+    runs += [RunSpec("rest", path, np.zeros((n, 6)), True, mb.masses[load], **probe)] if at_rest else []
     records = simulate(model, runs, "multibody")
     signal = "compensation" if legs_source else "bushing_wrench"
     nonlinear = getattr(records[0], signal) - (getattr(records[1], signal) if at_rest else 0.0)

@@ -119,3 +119,23 @@ def test_a_run_blind_longer_than_the_limit_goes_to_the_reference(model, short):
     assert [r.info["engine"] for r in compiled] == ["compiled"] * 3
     assert all(r.info["protective_stop"] is None for r in compiled)
     _same(compiled, simulate(model, specs, engine="numpy"))
+
+
+def test_an_unwatched_run_is_not_judged_on_its_departure_in_either_engine(model, short):
+    """``length_watched=False`` (a physics probe): a 50 um step of secondary leg 2's reading from 0.2 s
+    (25x the rigid plant's 2 um threshold) is refused as a departure from G(z) in the watched run, at
+    its first sample, and not in the unwatched one, whose controller reads it; a dropout of primary leg
+    4 is refused in both. Each engine as the other."""
+    step = np.zeros((SAMPLES, 12))
+    step[200:, 7] = 5e-5
+    drop = LegChannelFault("leg_length_dropout", START, "primary", 4, 0.05)
+    specs = [dataclasses.replace(short, label=f"watched {w}", leg_step=step, faults=(drop,), length_watched=w)
+             for w in (True, False)]
+    compiled = simulate(model, specs, engine="compiled")
+    _same(compiled, simulate(model, specs, engine="numpy"))
+    found = [[(e["leg"], e["platform"], e["detected"].split(": ")[1], e["detected_at_s"]) for e in r.info["faults_detected"]]
+             for r in compiled]
+    dropout = (4, "primary", "non-finite (dropout)", pytest.approx(START))
+    assert found[0] == [(2, "secondary", "departs from the cylinder model's prediction", pytest.approx(0.2)), dropout]
+    assert found[1] == [dropout]
+    assert np.abs(compiled[0].leg_error[:, 7] - compiled[1].leg_error[:, 7]).max() > 1e-5

@@ -75,7 +75,8 @@ class LegLengthMonitorBlock(Block):
     Inputs: the ``reading`` (12, m), the servo commands ``u`` (12, m: the predictions move on under
     them), the commands sent ``cmd`` (12, m: a leg moves when its command changed between the last
     two periods), ``stopped`` (12: the drive ended the last period on an end stop: not judged, its
-    prediction at rest) and ``on`` (1: the run has admittance; only then is the departure judged).
+    prediction at rest) and ``watched`` (1: the departure is judged, :func:`verify.leg_faults.departure_watched`:
+    the run has admittance and is not a physics probe).
     Outputs: ``seen`` (12, m: the reading where valid, else the prediction: what the controllers read)
     and ``flags`` (3: the legs invalid, of those the non-finite and the frozen, each as 12 bits, leg j
     worth 2**j). States: the prediction from the last good reading ``estimate`` and from the last
@@ -93,11 +94,11 @@ class LegLengthMonitorBlock(Block):
     """
 
     name = "lengths"
-    inputs = (("reading", 12), ("u", 12), ("cmd", 12), ("stopped", 12), ("on", 1))
+    inputs = (("reading", 12), ("u", 12), ("cmd", 12), ("stopped", 12), ("watched", 1))
     outputs = (("seen", 12), ("flags", 3))
     states = (("estimate", 24), ("anchor", 24), ("age", 1), ("last", 12), ("repeats", 12), ("started", 1),
               ("suspect", 12), ("calm", 12), ("sent", 24), ("count", 1))
-    feedthrough = frozenset({"reading", "stopped", "on"})
+    feedthrough = frozenset({"reading", "stopped", "watched"})
 
     def __init__(self, cylinder: tuple[np.ndarray, ...], threshold: float) -> None:
         self.a, self.b = (np.asarray(m, float) for m in cylinder[:2])
@@ -117,7 +118,7 @@ class LegLengthMonitorBlock(Block):
         frozen = moving * (repeats >= FROZEN_SAMPLES - 1)
         judged = 1 - u["stopped"]
         departure = ca.if_else(judged * finite, ca.fabs(reading - anchor[0, :].T), ca.DM.zeros(12, 1))
-        departed = u["on"] * (departure > self.threshold)
+        departed = u["watched"] * (departure > self.threshold)
         # a reading refused for departing is readmitted after ANCHOR_SAMPLES samples within the threshold
         suspect = ca.fmax(x["suspect"], judged * departed)
         calm = ca.if_else(suspect * finite * (1 - frozen) * (1 - departed), x["calm"] + 1, 0)
