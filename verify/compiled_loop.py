@@ -18,7 +18,10 @@ of every channel, the design's and each run's own (one at a time per channel and
 faults tabulated outside the map as the reference draws and injects them, :mod:`verify.fault_inputs`),
 the bushing channel's monitor that holds the compensation, the legs' length monitor whose prediction
 the controllers read where it refuses a reading (:class:`verify.blocks.LegLengthMonitorBlock`; its
-detections rebuilt from the per-period flags the chain exposes), and jammed drives. Each
+detections rebuilt from the per-period flags the chain exposes), and jammed drives. Rigid-drive runs
+with no noise, no fault of the legs' length channels and no jam run on the map without the length
+monitor, which the reference's monitor provably never refuses there (:mod:`verify.unmonitored`; a run
+whose premises failed, a frozen reading or a watched leg on a stop, runs again on the map with it). Each
 platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
 so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
 missed its tolerance or left its assembly mode, whose state is not finite, or whose protective stop
@@ -55,6 +58,7 @@ from .blocks import (ChannelMonitorBlock, LegForceObserverBlock, LegLengthMonito
 from .faults import FROZEN_SAMPLES, fault_entry, jammed_drives
 from .fault_inputs import fault_inputs, noise_inputs, overlap_refusal
 from .leg_faults import BLIND_LIMIT, LENGTH_WHY, departure_watched, length_events, residual_threshold
+from .unmonitored import monitor_idle, premises_hold
 from .period import LoopDefinition, loop_map
 from .blocks.base import Block
 from .wire import PeriodMap
@@ -100,8 +104,11 @@ def observed(run: RunSpec) -> bool:
 
 _EXPOSED = ["plant.workpiece", "controllers.err", "plant.f_mea", "synced.f_in", "admittance.position", "plant.force",
             "plant.p2", "commands.cmd_raw", "plant.held", "plant.residual", "plant.same_mode", "monitor.valid",
-            "monitor.finite", "monitor.trip", "lengths.flags"]
+            "monitor.finite", "monitor.trip"]
 """The chain's outputs per period, as ``block.port`` of the period map."""
+
+_LENGTHS_EXPOSED = ["lengths.flags"]
+"""Exposed too by the map with the length monitor: its per-period flags (the detections)."""
 
 _STROKE_EXPOSED = ["commands.cmd", "plant.actual"]
 """Exposed too under the ``stop`` and ``record`` stroke policies: the commands and extensions their
@@ -119,11 +126,13 @@ _READINGS_KEPT = ("monitor.last", "faults.held", "lengths.last", "lengths_read.h
 """The map's states that keep a reading (NaN in a dropout), not a dynamic state of the loop."""
 
 
-def _exposed(model: LoopModel, legs: bool = False) -> list[str]:
+def _exposed(model: LoopModel, legs: bool = False, lengths: bool = True) -> list[str]:
     """The chain's outputs for ``model`` (:data:`_EXPOSED`, with :data:`_STROKE_EXPOSED` where its policy needs
-    them, and :data:`_OBSERVER_EXPOSED` for the observer-driven runs' chain)."""
-    return (_EXPOSED + (_STROKE_EXPOSED if model.stroke_overrun != END_STOP else [])
-            + (_OBSERVER_EXPOSED if legs else []))
+    them, and :data:`_OBSERVER_EXPOSED` for the observer-driven runs' chain); with ``lengths`` the length
+    monitor's flags, without the extensions the check of :func:`verify.unmonitored.premises_hold` reads."""
+    stroke = model.stroke_overrun != END_STOP
+    return (_EXPOSED + (_STROKE_EXPOSED if stroke else []) + (_OBSERVER_EXPOSED if legs else [])
+            + (_LENGTHS_EXPOSED if lengths else [] if stroke else ["plant.actual"]))
 
 _PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": MultibodyPlantBlock}
 
@@ -144,25 +153,29 @@ def definition(model: LoopModel, legs: bool = False) -> LoopDefinition:
 _MAPS: dict[str, PeriodMap] = {}
 
 
-def period_map(model: LoopModel, fidelity: str, legs: bool = False) -> PeriodMap:
+def period_map(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> PeriodMap:
     """The period map the chain runs on ``fidelity``: :func:`verify.period.loop_map` around the
     plant's block, with the event flags (one per :func:`chain_key`; the plant's functions are built
-    only when the step is written); with ``legs``, of the runs the leg-force observer drives."""
-    key = chain_key(model, fidelity, legs)
+    only when the step is written); with ``legs``, of the runs the leg-force observer drives; without
+    ``lengths``, without the legs' length monitor and their readings' noise and faults (the controllers
+    read the extensions: :mod:`verify.unmonitored` says when)."""
+    key = chain_key(model, fidelity, legs, lengths)
     if key not in _MAPS:
         monitor = ChannelMonitorBlock(model.period, model.internal_force_limit)
-        lengths = LegLengthMonitorBlock(model.cylinder, residual_threshold(model.leg_sensor.second_noise, fidelity))
+        judge = (LegLengthMonitorBlock(model.cylinder, residual_threshold(model.leg_sensor.second_noise, fidelity))
+                 if lengths else None)
         _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model, legs=legs),
-                              dataclasses.replace(definition(model, legs), length_monitor=lengths), monitor)
+                              dataclasses.replace(definition(model, legs), length_monitor=judge), monitor)
     return _MAPS[key]
 
 
-def _period_function(model: LoopModel, fidelity: str, legs: bool = False) -> ca.Function:
+def _period_function(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> ca.Function:
     """One period of one run on ``fidelity``: (state, inputs of the period) -> (state, outputs of the
     period). SX (inlined) on rigid drives, MX on multibody (its substeps stay calls of one generated step)."""
     sym = ca.SX if fidelity == "rigid-drive" else ca.MX
-    name = f"hx_loop_period_{fidelity.replace('-', '_')}{'_legs' if legs else ''}"
-    return period_map(model, fidelity, legs).function(name, _exposed(model, legs), _CSE if sym is ca.SX else {}, sym)
+    name = f"hx_loop_period_{fidelity.replace('-', '_')}{'_legs' if legs else ''}{'' if lengths else '_unmonitored'}"
+    return period_map(model, fidelity, legs, lengths).function(name, _exposed(model, legs, lengths),
+                                                               _CSE if sym is ca.SX else {}, sym)
 
 
 INPUT_FIELDS = frozenset({"gains", "faults"})
@@ -171,15 +184,17 @@ drift schedule are built from ``gains`` for every run; the faults' effect at eac
 inputs): the only fields left out of its key."""
 
 
-def chain_key(model: LoopModel, fidelity: str, legs: bool = False) -> str:
-    """The key of ``model``'s chain on ``fidelity`` (with ``legs``: of the observer-driven runs): a
+def chain_key(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> str:
+    """The key of ``model``'s chain on ``fidelity`` (with ``legs``: of the observer-driven runs; without
+    ``lengths``: of the map without the length monitor): a
     fingerprint of every field of the model (:func:`models.fingerprint.fingerprint`, recursively
     through its dataclasses) but :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the
     key by construction."""
     fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model) if f.name not in INPUT_FIELDS}
     # a user's blocks: their parameters (fields) and the code of their classes
     sources = [inspect.getsource(type(b)) for b in model.drive_blocks if isinstance(b, Block)]
-    return fingerprint("chain", fidelity, fields, sources, *(("legs",) if legs else ()))
+    return fingerprint("chain", fidelity, fields, sources, *(("legs",) if legs else ()),
+                       *(() if lengths else ("unmonitored",)))
 
 
 class VirtualMachineChain:
@@ -208,25 +223,25 @@ class VirtualMachineChain:
 _VM_CACHE: dict[str, VirtualMachineChain] = {}
 
 
-def _vm_chain(model: LoopModel, fidelity: str, legs: bool = False) -> VirtualMachineChain:
+def _vm_chain(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> VirtualMachineChain:
     """The period map of ``model`` on ``fidelity`` in CasADi's virtual machine, built once per key."""
-    key = chain_key(model, fidelity, legs)
+    key = chain_key(model, fidelity, legs, lengths)
     with _CACHE_LOCK:
         if key not in _VM_CACHE:
-            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity, legs))
+            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity, legs, lengths))
         return _VM_CACHE[key]
 
 
-def _chain(model: LoopModel, fidelity: str, legs: bool = False) -> ChainedFunction:
+def _chain(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> ChainedFunction:
     """The compiled chain of ``model`` on ``fidelity``, built once per :func:`chain_key`."""
-    key = chain_key(model, fidelity, legs)
+    key = chain_key(model, fidelity, legs, lengths)
     with _CACHE_LOCK:                        # one build per key, whichever thread asks first
         if key not in _CACHE:
-            _CACHE[key] = _build_chain(model, fidelity, key, legs)
+            _CACHE[key] = _build_chain(model, fidelity, key, legs, lengths)
         return _CACHE[key]
 
 
-def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False) -> ChainedFunction:
+def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False, lengths: bool = True) -> ChainedFunction:
     """The chain looked up on disk by ``key`` and the source of the code that writes it, else built."""
     # the step is fixed by these parameters and by the code that writes it
     from ..models import actuator as actuator_model, dynamics, geometry, observer, pose_dynamics  # noqa: PLC0415
@@ -241,7 +256,7 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False) 
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
                admittance_block, admittance, compensation, observer, observer_block, sensors, leg_faults, legs_block)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
-    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs))
+    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs, lengths))
 
 
 def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[dict[str, Any]]:
@@ -330,13 +345,17 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         which = [r for r, run in enumerate(runs) if observed(run) == legs]
         if not which:
             continue
-        part = {k: (v if k == "time" else v[which] if k in ("p1", "p2") else v[:, which]) for k, v in plan.items()}
-        got, again = _simulate_group(model, [runs[r] for r in which], part, threads, start, fidelity, machine, legs,
-                                     len(runs))
+        got, again = _simulate_group(model, [runs[r] for r in which], _plan_of(plan, which), threads, start, fidelity,
+                                     machine, legs, len(runs))
         for i, r in enumerate(which):
             records[r] = got[i]
         redo += [which[i] for i in again]
     return records, sorted(redo)
+
+
+def _plan_of(plan: dict[str, np.ndarray], which: list[int]) -> dict[str, np.ndarray]:
+    """The plans of the runs ``which`` (indices into the plan's runs)."""
+    return {k: (v if k == "time" else v[which] if k in ("p1", "p2") else v[:, which]) for k, v in plan.items()}
 
 
 def _observer_noise(run: RunSpec, n: int) -> np.ndarray:
@@ -357,12 +376,17 @@ def _stop_would_trip(model: LoopModel, estimate: np.ndarray, z: np.ndarray, dela
 
 
 def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray], threads: int, start: float,
-                    fidelity: str, machine: str, legs: bool, batch: int) -> tuple[list[Any], list[int]]:
+                    fidelity: str, machine: str, legs: bool, batch: int,
+                    lengths: bool | None = None) -> tuple[list[Any], list[int]]:
     """:func:`simulate_compiled` of runs that share a map (all driven by the bushing, or all by the
-    observer: ``legs``); ``batch`` the size of the whole batch (the records' ``info``)."""
+    observer: ``legs``); ``batch`` the size of the whole batch (the records' ``info``). ``lengths``: the
+    map with the length monitor (default: unless :func:`verify.unmonitored.monitor_idle`; the runs of the
+    map without it whose premises did not hold are run again with it)."""
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
-    chain = _chain(model, fidelity, legs) if machine == "compiled" else _vm_chain(model, fidelity, legs)
-    pmap = period_map(model, fidelity, legs)  # its layout only (the step itself is the cached chain)
+    if lengths is None:
+        lengths = not monitor_idle(model, runs, fidelity, legs)
+    chain = (_chain if machine == "compiled" else _vm_chain)(model, fidelity, legs, lengths)
+    pmap = period_map(model, fidelity, legs, lengths)  # its layout only (the step itself is the cached chain)
     blocks: dict[tuple, np.ndarray] = {}
 
     def coefficients(gains: Any, f: np.ndarray) -> np.ndarray:
@@ -415,6 +439,9 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
             out["dropout"], out["stuck"], out["bushing_noise"] = np.zeros(n), np.zeros(n), np.zeros((n, 6))
         else:           # nor the legs' force channels' theirs
             del out["force_dropout"], out["force_stuck"]
+        if not lengths:  # no noise, no length fault (monitor_idle): the map without the monitor reads none
+            for name in ("bushing_noise", "length_noise", "length_dropout", "length_stuck", "length_bias"):
+                del out[name]
         return out
     state0 = np.zeros((nr, chain.state_size))
     for name, value in plant0.items():
@@ -439,7 +466,8 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
                 seq[i, :, at[name]] = value.reshape(n, -1)
             seq[i, :, at["free"]], seq[i, :, at["judged"]] = free, judged[:, None]
             seq[i, :, at["on"]] = float(run.admittance)
-            seq[i, :, at["watched"]] = float(watched[r])
+            if lengths:
+                seq[i, :, at["watched"]] = float(watched[r])
             steps, table, primary = tables[r]          # each period's block: the schedule's factors there
             which = np.searchsorted(steps, np.arange(n), side="right") - 1
             seq[i, :, at["coefficients"]] = table[which]
@@ -456,7 +484,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     else:
         for lo in starts:
             chunk(lo)
-    out = {name: flat[..., where] for name, where in pmap.output_layout(_exposed(model, legs)).items()}
+    out = {name: flat[..., where] for name, where in pmap.output_layout(_exposed(model, legs, lengths)).items()}
     if legs:        # the observer's own checks beside the plant's
         estimate = out.pop("observer.wrench") - plan["f_sync"].transpose(1, 0, 2)    # as the reference records it
         for check in ("residual", "same_mode"):
@@ -464,7 +492,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     out = {name.split(".", 1)[1]: value for name, value in out.items()}
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
-    records, redo = [None] * nr, []
+    records, redo, monitored = [None] * nr, [], []
     # the reference loop trips on the reading predicted over the channel's delay (docs/readings.md §38), which
     # the chain does not model: a guarded run with a delayed channel whose true force passes the limit is redone
     delay = np.array([(model.leg_sensor if run.force_source == "legs" else model.bushing_sensor).delay_samples
@@ -495,6 +523,9 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         if not ok or (model.stroke_overrun == "stop" and strokes[0]):
             redo.append(r)
             continue
+        if not lengths and not _premises(model, out, r, run):
+            monitored.append(r)         # the length monitor might have refused: the map with it decides
+            continue
         log = EndStopLog(1, g.stroke_min, g.stroke_max)
         if model.stroke_overrun == END_STOP:
             log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
@@ -508,9 +539,28 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
              "force_source": "legs" if legs else "bushing",
              "faults_injected": [fault_entry(f) for f in tuple(model.faults) + tuple(run.faults)],
              "faults_detected": (_detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period)
-                                 + _length_detections(out["flags"][r], model.period)),
+                                 + (_length_detections(out["flags"][r], model.period) if lengths else [])),
              "protective_stop": None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},
             estimate[r].copy() if legs else None, out["resultant"][r].copy() if legs else None, out["p2"][r].copy())
+    if monitored:
+        got, again = _simulate_group(model, [runs[r] for r in monitored], _plan_of(plan, monitored), threads, start,
+                                     fidelity, machine, legs, batch, lengths=True)
+        for i, r in enumerate(monitored):
+            records[r] = got[i]
+        redo = sorted(redo + [monitored[i] for i in again])
     return records, redo
+
+
+def _premises(model: LoopModel, out: dict[str, np.ndarray], r: int, run: RunSpec) -> bool:
+    """:func:`verify.unmonitored.premises_hold` of run ``r`` of the map without the length monitor, from its
+    exposed outputs: the readings the extensions plus the run's leg step, the commands sent (under the
+    end-stop policy the raw ones limited to the stroke window, as :class:`verify.blocks.LegCommands` limits them)."""
+    reading = out["actual"][r] + (0.0 if run.leg_step is None else run.leg_step)
+    if "cmd" in out:
+        cmd = out["cmd"][r]
+    else:
+        g2 = model.geometries[1]
+        cmd = np.fmin(np.fmax(out["cmd_raw"][r], g2.stroke_min), g2.stroke_max)
+    return premises_hold(out["held"][r], reading, cmd, bool(departure_watched([run])[0]))

@@ -1,7 +1,10 @@
 """Sensor noise, the runs' own faults and the legs' channel faults on the compiled engine against the
 numpy reference loop (verify.loop._simulate_reference, written separately: ChannelNoise, inject_legs,
 LegLengthMonitor): condition 6 cut short, one run per fault kind, with and without noise; records and
-``faults_detected`` equal (times exactly, values to round-off)."""
+``faults_detected`` equal (times exactly, values to round-off). And the rigid-drive map without the
+length monitor (verify.unmonitored): when it is taken, the reference's own monitor seeing no departure
+there (the argument of that module's docstring, measured), its frozen rule against the reference's,
+and a watched run held on a stop run again with the monitor."""
 
 from __future__ import annotations
 
@@ -13,9 +16,13 @@ import pytest
 from hexalign.design.cell import build_cell
 from hexalign.models.faults import LegChannelFault, SensorFault
 from hexalign.plan import build_plan
+from hexalign.verify import leg_faults, loop
 from hexalign.verify.campaign import run_specs
+from hexalign.verify.faults import LegJam
+from hexalign.verify.leg_faults import _Frozen, moving_legs
 from hexalign.verify.loop import simulate
 from hexalign.verify.model import loop_model
+from hexalign.verify.unmonitored import frozen_anywhere, monitor_idle, premises_hold
 
 START, SAMPLES = 0.3, 420          # the fault's start (s, the legs moving) and the run's length
 
@@ -58,7 +65,7 @@ def _specs(spec):
 
 def _same(compiled, reference):
     """Poses, lengths and compensation to 1e-12 (m, rad), wrenches to 1e-9 of the run's peak; every
-    reported event equal (times exactly)."""
+    reported event equal (times exactly; the end stops' overshoot to 1e-9)."""
     for a, b in zip(compiled, reference):
         assert a.label == b.label
         for name in ("workpiece_pose", "secondary_pose", "leg_error", "compensation"):
@@ -66,9 +73,11 @@ def _same(compiled, reference):
         for name in ("internal_force", "bushing_wrench"):
             x, y = getattr(a, name), getattr(b, name)
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-9 * np.abs(y).max(), err_msg=f"{a.label} {name}")
-        for key in ("force_source", "stroke_events", "end_stops", "faults_injected", "faults_detected",
-                    "protective_stop"):
+        for key in ("force_source", "stroke_events", "faults_injected", "faults_detected", "protective_stop"):
             assert a.info[key] == b.info[key], (a.label, key)
+        # how far a command went beyond the stop, mm: to round-off (times and counts exactly)
+        assert a.info["end_stops"] == [{k: pytest.approx(v, rel=1e-9) if isinstance(v, float) and "beyond" in k else v
+                                        for k, v in entry.items()} for entry in b.info["end_stops"]], a.label
 
 
 @pytest.mark.parametrize("noisy", [False, True], ids=["ideal", "noisy"])
@@ -139,3 +148,99 @@ def test_an_unwatched_run_is_not_judged_on_its_departure_in_either_engine(model,
     assert found[0] == [(2, "secondary", "departs from the cylinder model's prediction", pytest.approx(0.2)), dropout]
     assert found[1] == [dropout]
     assert np.abs(compiled[0].leg_error[:, 7] - compiled[1].leg_error[:, 7]).max() > 1e-5
+
+
+def _cut(spec, n, **changes):
+    return dataclasses.replace(spec, workpiece_path=spec.workpiece_path[:n], asynchrony=spec.asynchrony[:n], **changes)
+
+
+def test_frozen_anywhere_is_the_reference_monitors_rule():
+    """Random readings and commands with repeats of 3 to 5 samples planted, some while the command
+    stands still: the vectorised rule says frozen exactly when the reference's counter (verify.leg_faults._Frozen,
+    fed sample by sample as the numpy loop feeds it) flags a leg."""
+    rng = np.random.default_rng(7)
+    verdicts = []
+    for _ in range(150):
+        n = 40
+        reading = np.cumsum(rng.normal(0, 1e-6, (n, 12)), axis=0)
+        cmd = np.cumsum(rng.normal(0, 1e-6, (n, 12)) * (rng.random((n, 12)) < 0.8), axis=0)
+        for _ in range(3):
+            k, leg, length = rng.integers(1, n - 6), rng.integers(12), rng.integers(3, 6)
+            reading[k:k + length, leg] = reading[k - 1, leg]
+            if rng.random() < 0.3:
+                cmd[k - 2:k + length, leg] = cmd[k - 3, leg]
+        frozen, sent, flagged = _Frozen(1), [None, None], False
+        for k in range(n):
+            moving = moving_legs(*sent) if sent[1] is not None else np.zeros((1, 12), bool)
+            flagged |= bool(frozen.update(reading[k][None], moving).any())
+            sent = [cmd[k][None], sent[0]]
+        verdicts.append(flagged)
+        assert frozen_anywhere(reading, cmd) == flagged
+    assert 20 < sum(verdicts) < 130                                # both verdicts exercised
+    # a leg held on a stop once: the argument fails for a watched run (its rate is not G(z)'s after), not
+    # for one judged on non-finite and frozen readings only
+    held, still = np.zeros((n, 12)), np.cumsum(np.ones((n, 12)), axis=0) * 1e-6
+    held[5, 2] = 1.0
+    assert not premises_hold(held, still, still, True) and premises_hold(held, still, still, False)
+    assert premises_hold(0 * held, still, still, True)
+    stuck = still.copy()
+    stuck[10:20, 0] = stuck[9, 0]                              # repeated while its command moves: frozen
+    assert not premises_hold(0 * held, stuck, still, False)
+
+
+def test_which_runs_may_leave_the_monitor_out(model, design):
+    spec = _cut(run_specs(build_plan(design), [6], 1, admittance=(True,))[0], 50)
+    step = np.zeros((50, 12))
+    step[10:, 3] = 1e-6
+    assert monitor_idle(model, [spec], "rigid-drive", False)
+    assert monitor_idle(model, [dataclasses.replace(spec, faults=(SensorFault("force_sensor_dropout", 0.01, 0.01),))],
+                        "rigid-drive", False)                       # the bushing's channel: not the monitor's
+    assert monitor_idle(model, [dataclasses.replace(spec, leg_step=step, length_watched=False)], "rigid-drive", False)
+    assert not monitor_idle(model, [spec], "multibody", False)
+    assert not monitor_idle(model, [spec], "rigid-drive", True)
+    assert not monitor_idle(model, [spec, dataclasses.replace(spec, leg_step=step)], "rigid-drive", False)
+    assert not monitor_idle(model, [dataclasses.replace(spec, faults=(
+        LegChannelFault("leg_length_drift", 0.01, "primary", 1, 0.01, 1e-3),))], "rigid-drive", False)
+    assert not monitor_idle(dataclasses.replace(model, faults=(LegJam(0.01, "primary", 1, 0.01),)), [spec],
+                            "rigid-drive", False)
+    noisy = dataclasses.replace(model, leg_sensor=dataclasses.replace(model.leg_sensor, second_noise=1e-7))
+    assert not monitor_idle(noisy, [spec], "rigid-drive", False)
+
+
+def test_the_references_monitor_sees_no_departure_where_the_map_leaves_it_out(model, design, monkeypatch):
+    """Condition 6 over 0.6 s, with and without admittance: the reference's length monitor (the real
+    one, its instance kept) finds the readings' largest departure from G(z) below 1e-12 m (its threshold:
+    2e-6 m) and refuses nothing; the compiled chain, without the monitor, makes the reference's records."""
+    specs = [_cut(s, 600) for s in run_specs(build_plan(design), [6], 1)]
+    assert monitor_idle(model, specs, "rigid-drive", False)
+    seen = []
+
+    class Kept(leg_faults.LegLengthMonitor):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            seen.append(self)
+
+    monkeypatch.setattr(loop, "LegLengthMonitor", Kept)
+    reference = simulate(model, specs, engine="numpy")
+    (monitor,) = seen
+    assert np.all(monitor.largest_departure <= 1e-12) and monitor.events == [[], []]
+    compiled = simulate(model, specs, engine="compiled")
+    assert [r.info["engine"] for r in compiled] == ["compiled"] * 2
+    _same(compiled, reference)
+
+
+def test_a_watched_run_held_on_a_stop_is_run_again_with_the_monitor(model, design):
+    """The retracted end raised to +1 mm: condition 1's run with admittance rests on it, and after
+    leaving it the reference's monitor refuses readings for departing (the plant's rate was not G(z)'s);
+    the run without admittance touches it too. In CasADi's virtual machine (no compiler), the records are
+    the reference's, departures and all."""
+    raise_end = lambda g: None if g is None else dataclasses.replace(g, stroke_min=1e-3)
+    narrow = dataclasses.replace(model, geometry=raise_end(model.geometry),
+                                 secondary_geometry=raise_end(model.secondary_geometry))
+    specs = [_cut(s, 1000, drift=None) for s in run_specs(build_plan(design), [1], 1)]
+    reference = simulate(narrow, specs, engine="numpy")
+    departed = [e for e in reference[0].info["faults_detected"] if "departs" in e["detected"]]
+    assert departed and all(r.info["stroke_events"] > 100 for r in reference)
+    machine = simulate(narrow, specs, engine="casadi")
+    assert [r.info["engine"] for r in machine] == ["casadi"] * 2
+    _same(machine, reference)
