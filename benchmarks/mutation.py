@@ -482,6 +482,18 @@ MUTANTS = (
            "bool(run.admittance and run.length_watched)", "bool(run.admittance)",
            ("tests/verify/test_channel_faults_compiled.py", "-k", "unwatched"),
            "no engine honours length_watched (a growing mode's legs are handed the model's prediction)"),
+    Mutant("unmonitored-stop-premise-dropped", "verify/unmonitored.py",
+           "return not (watched and np.any(held > 0.5)) and", "return not (False and np.any(held > 0.5)) and",
+           ("tests/verify/test_channel_faults_compiled.py", "-k", "frozen"),
+           "a watched run held on a stop keeps the map without the length monitor (its departure after is unjudged)"),
+    Mutant("unmonitored-frozen-rule-off-by-one", "verify/unmonitored.py",
+           "    run = FROZEN_SAMPLES - 1\n", "    run = FROZEN_SAMPLES\n",
+           ("tests/verify/test_channel_faults_compiled.py", "-k", "frozen"),
+           "the check after the map without the monitor calls a reading frozen a sample later than the reference"),
+    Mutant("unmonitored-ignores-length-faults", "verify/unmonitored.py",
+           'isinstance(f, LegChannelFault) and f.channel == "length"', 'isinstance(f, LegChannelFault) and f.channel == "lengths"',
+           ("tests/verify/test_channel_faults_compiled.py", "-k", "which_runs or ideal"),
+           "a run with a length fault takes the map without the monitor (the fault is never injected)"),
 )
 
 def suite_options() -> list[str]:
