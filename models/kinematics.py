@@ -21,6 +21,7 @@ import numpy as np
 from .batched import BatchedFunction, default_backend
 from .errors import KinematicsError
 from .geometry import StewartGeometry, cross, euler_rate_matrix, rotation_zyx
+from . import symbolic_kinematics
 from .symbolic_kinematics import lengths as symbolic_lengths
 
 __all__ = [
@@ -221,8 +222,10 @@ class _FKFunctions:
     """
 
     def __init__(self, geometry: StewartGeometry, backend: str | None = None) -> None:
-        # looked up by the geometry and this module's source before the expressions are built
-        key = geometry.cache_key() + Path(__file__).read_bytes()
+        # looked up by the geometry and the source of the expressions (this module's and the symbolic
+        # kinematics it builds on) before the expressions are built
+        key = (geometry.cache_key() + Path(__file__).read_bytes()
+               + Path(symbolic_kinematics.__file__).read_bytes())
         self.newton, self.broyden_init, self.broyden, self.det = BatchedFunction.build_cached(
             key, lambda: self._functions(geometry), backend)
 

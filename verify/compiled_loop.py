@@ -215,7 +215,7 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False) 
     """The chain looked up on disk by ``key`` and the source of the code that writes it, else built."""
     # the step is fixed by these parameters and by the code that writes it
     from ..models import actuator as actuator_model, dynamics, geometry, observer, pose_dynamics  # noqa: PLC0415
-    from ..models import sensors, symbolic_kinematics  # noqa: PLC0415
+    from ..models import fingerprint as fingerprints, matrix_exponential, sensors, symbolic_kinematics  # noqa: PLC0415
     from ..synthesis import admittance, compensation  # noqa: PLC0415
     from . import faults, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
     from .blocks import admittance as admittance_block, base, channel, control, plants  # noqa: PLC0415
@@ -223,7 +223,8 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False) 
 
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
-               admittance_block, admittance, compensation, observer, observer_block, sensors)
+               admittance_block, admittance, compensation, observer, observer_block, sensors, matrix_exponential,
+               fingerprints)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
     return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs))
 

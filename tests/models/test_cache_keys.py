@@ -161,3 +161,64 @@ def test_two_processes_compiling_the_same_code_at_once(tmp_path):
     assert lines[0][2] == lines[1][2]
     left = sorted(p.name for p in (tmp_path / "casadi").iterdir())
     assert len(left) == 1 and left[0].startswith("hx_") and left[0].endswith(".so")
+
+
+def _sources_run_by(call) -> set[Path]:
+    """The repository's source files whose code runs in ``call()`` (a profile of every Python call)."""
+    seen: set[str] = set()
+
+    def watch(frame, event, _arg):
+        if event == "call":
+            seen.add(frame.f_code.co_filename)
+
+    sys.setprofile(watch)
+    try:
+        call()
+    finally:
+        sys.setprofile(None)
+    ours = (REPO / d for d in ("models", "verify", "synthesis", "design", "hexalign"))
+    roots = [r.resolve() for r in ours]
+    return {Path(f).resolve() for f in seen
+            if f.endswith(".py") and any(Path(f).resolve().is_relative_to(r) for r in roots)}
+
+
+def _key_of(monkeypatch, owner, attribute, build):
+    """The key ``build()`` hands to ``owner.attribute`` (a cached build), and the builder it hands with it."""
+    caught = {}
+
+    def capture(*args):
+        key, builder = args[-2:] if len(args) >= 2 and callable(args[-1]) else (args[-3], args[-2])
+        caught.update(key=key, builder=builder)
+        raise _Caught
+
+    monkeypatch.setattr(owner, attribute, capture)
+    with pytest.raises(_Caught):
+        build()
+    monkeypatch.undo()
+    return caught["key"], caught["builder"]
+
+
+class _Caught(Exception):
+    """Raised by the patched cache to stop a build once its key is known."""
+
+
+@pytest.mark.parametrize("fidelity, legs", [("rigid-drive", False), ("multibody", False), ("rigid-drive", True)])
+def test_the_chains_key_holds_the_source_of_every_module_that_writes_it(model, fidelity, legs, monkeypatch):
+    # the chain is found on disk by its key: a module that writes part of the step but is not in the key
+    # would let a changed step reuse stale compiled code without a word
+    from hexalign.verify import compiled_loop
+
+    key, builder = _key_of(monkeypatch, batched.ChainedFunction, "cached",
+                           lambda: compiled_loop._build_chain(model, fidelity, compiled_loop.chain_key(model, fidelity, legs), legs))
+    covered = {REPO / "models" / "batched.py"}          # the cache entry's digest adds its own source
+    missing = [str(p.relative_to(REPO)) for p in sorted(_sources_run_by(builder) - covered) if p.read_bytes() not in key]
+    assert not missing, f"the {fidelity} chain's key lacks the source of {missing}"
+
+
+def test_the_fk_functions_key_holds_the_source_of_every_module_that_writes_them(geometry, monkeypatch):
+    from hexalign.models import kinematics
+
+    key, builder = _key_of(monkeypatch, batched.BatchedFunction, "build_cached",
+                           lambda: kinematics._FKFunctions(geometry, "vm"))
+    missing = [str(p.relative_to(REPO)) for p in sorted(_sources_run_by(builder)) if p.read_bytes() not in key]
+    assert not missing, f"the FK functions' key lacks the source of {missing}"
