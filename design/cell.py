@@ -10,6 +10,7 @@ the loop model of a cell is :func:`verify.model.loop_model`, its rigid-drive cer
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,7 @@ from ..models.gains import AdmittanceGains
 from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
 from .spec import ActuatorSpec, Design, SensorsSpec, platform_geometry, stewart_geometry, workpiece_geometry
 
-__all__ = ["Cell", "build_cell", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains", "primary_gains"]
+__all__ = ["Cell", "build_cell", "cell_of", "stewart_geometry", "workpiece_geometry", "masses", "admittance_gains", "primary_gains"]
 
 
 def masses(design: Design) -> Masses:
@@ -109,6 +110,11 @@ class Cell(TwoPlatforms):
     prediction_horizon: int | None = None
     secondary_geometry: StewartGeometry | None = None
 
+    def with_gains(self, gains: AdmittanceGains | None) -> Cell:
+        """This cell with other admittance gains of the secondary (``None``: this cell): the cell
+        :func:`build_cell` makes of the design with those gains."""
+        return self if gains is None else dataclasses.replace(self, gains=gains)
+
     @property
     def home_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """The primary's and the secondary's {P} in their own {B} at the workpiece's home (6,) each."""
@@ -138,3 +144,9 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 design.simulation.stop_time, primary_gains(design),
                 design.admittance.delay_compensation == "wrench-prediction", design.admittance.prediction_horizon,
                 platform_geometry(design, "secondary")[0])
+
+
+def cell_of(design: Design, cell: Cell | None = None) -> Cell:
+    """``cell`` when the caller built it (a command builds its cell once and hands it down), else the
+    cell of ``design``: the convenience of the public functions called with a design alone."""
+    return build_cell(design) if cell is None else cell

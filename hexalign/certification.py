@@ -20,7 +20,7 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from .design.cell import build_cell
+from .design.cell import Cell, cell_of
 from .design.spec import Design
 from .position import discrete_controller
 from .synthesis.admittance import AdmittanceGains
@@ -196,7 +196,7 @@ class CertificationResult(JsonResult):
 def certify(design: Design, controller: ct.StateSpace | None = None, drift: float | None = None,
             along: int = 5, max_drift: bool = True, delay: bool = False,
             gains: AdmittanceGains | None = None, fidelity: str = "multibody",
-            delay_limit: int = 40, drive_blocks: tuple = ()) -> CertificationResult:
+            delay_limit: int = 40, drive_blocks: tuple = (), cell: Cell | None = None) -> CertificationResult:
     """Certificates of the compensation loop of ``design`` on a plant fidelity.
 
     Parameters
@@ -227,6 +227,9 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         Lyapunov functions, along the motions the nominal certificate).
     drive_blocks : tuple of verify.blocks.Block
         A user's blocks between the drive and the admittances (:class:`verify.period.LoopDefinition`).
+    cell : Cell, optional
+        The cell of ``design`` as the calling command built it (:func:`design.cell.build_cell`); built
+        from ``design`` when omitted.
 
     Raises
     ------
@@ -241,19 +244,19 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         raise CertificationError(f"certify: along must be >= 1, got {along}")
     if delay_limit < 0:
         raise CertificationError(f"certify: delay_limit must be >= 0, got {delay_limit}")
-    controller = discrete_controller(design, controller)
+    controller = discrete_controller(design) if controller is None else controller
     drift = design.disturbances.drift.fraction if drift is None else drift
+    cell = cell_of(design, cell).with_gains(gains)
     if fidelity == "multibody":
-        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None, gains,
-                                  MultibodyCell(design, controller, gains, drive_blocks))
+        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None,
+                                  MultibodyCell(design, controller, drive_blocks=drive_blocks, cell=cell))
     if wired_rigid_drive(design, drive_blocks):
         if design.sensors.bushing.filter_order:
             raise CertificationError(f"certify: {design.source}: the bushing sensor's filter "
                                      f"({design.sensors.bushing.describe()}) is not in the rigid-drive loop model: "
                                      "certify on the multibody linearisation (--fidelity multibody, the default)")
-        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None, gains,
-                                  RigidDriveCell(design, controller, gains, drive_blocks))
-    cell = build_cell(design, gains)
+        return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None,
+                                  RigidDriveCell(design, controller, drive_blocks=drive_blocks, cell=cell))
     gains = cell.gains
     parts = cell_loop_parts(cell, controller)
     nominal = certify_loop(parts, 0.0, steps=10)
@@ -337,13 +340,16 @@ def _describe(asm: DualAssembly, lin: Any) -> Any:
 
 
 class MultibodyCell:
-    """Linearisations of a design's cell per load, sampled and ready to close (cached per pose)."""
+    """Linearisations of a design's cell per load, sampled and ready to close (cached per pose).
+
+    ``cell``: the design's cell as the caller built it (else built from ``design``); ``gains`` replace
+    its secondary's admittance gains."""
 
     fidelity = "multibody"
 
-    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None,
-                 drive_blocks: tuple = ()) -> None:
-        self.cell = build_cell(design, gains)
+    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None = None,
+                 drive_blocks: tuple = (), cell: Cell | None = None) -> None:
+        self.cell = cell_of(design, cell).with_gains(gains)
         self.drive_blocks = tuple(drive_blocks)
         # each platform alone (its own geometry), for the drives' static feedforward
         self.single, self.second = (StewartDynamics(g, self.cell.masses) for g in self.cell.geometries)
@@ -396,9 +402,9 @@ class RigidDriveCell:
 
     fidelity = "rigid-drive"
 
-    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None,
-                 drive_blocks: tuple = ()) -> None:
-        self.cell = build_cell(design, gains)
+    def __init__(self, design: Design, controller: ct.StateSpace, gains: AdmittanceGains | None = None,
+                 drive_blocks: tuple = (), cell: Cell | None = None) -> None:
+        self.cell = cell_of(design, cell).with_gains(gains)
         self.model = loop_model(self.cell, canonical_controller(controller))
         self.masses = loads_used(design)
         self.drive_blocks = tuple(drive_blocks)
@@ -427,9 +433,9 @@ def wired_rigid_drive(design: Design, drive_blocks: tuple = ()) -> bool:
 
 
 def _load_delay_margin(args: tuple[Any, ...]) -> tuple[int, int, Certificate | None]:
-    design, matrices, dt, load, limit = args
+    design, cell, matrices, dt, load, limit = args
     # python-control systems do not pickle: a worker rebuilds the controller from its matrices
-    mb = MultibodyCell(design, ct.ss(*matrices, dt), None)
+    mb = MultibodyCell(design, ct.ss(*matrices, dt), cell=cell)
     return max_multibody_delay(mb.parts(load, mb.cell.workpiece.home_pose, "at home")[0], 0.0, limit=limit)
 
 
@@ -468,12 +474,14 @@ class DelayMargin:
 
 
 def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit: int = 40,
-                 workers: int = 1) -> DelayMargin:
+                 workers: int = 1, cell: Cell | None = None) -> DelayMargin:
     """The multibody delay margin of ``design`` alone (no other certificate): the most extra samples of
     wrench delay certified at every delay up to it, at home, nominal gains, every load of the design
     (the least of them), with the stable boundary it is measured against; the loads on ``workers``
     processes. A wrench prediction without ``prediction_horizon_samples`` is told each delay of the
-    search; with a horizon the extra delay is unknown to it (:func:`max_multibody_delay`).
+    search; with a horizon the extra delay is unknown to it (:func:`max_multibody_delay`). ``cell``: the
+    design's cell as the caller built it (else built from ``design``); the controller is synthesised
+    from the design when omitted.
 
     Returns
     -------
@@ -482,9 +490,10 @@ def delay_margin(design: Design, controller: ct.StateSpace | None = None, limit:
     if limit < 0:
         raise CertificationError(f"delay_margin: limit must be >= 0, got {limit}")
     start = time.perf_counter()
-    controller = discrete_controller(design, controller)
+    controller = discrete_controller(design) if controller is None else controller
+    cell = cell_of(design, cell)
     matrices = tuple(np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D))
-    jobs = [(design, matrices, controller.dt, load, limit) for load in loads_used(design)]
+    jobs = [(design, cell, matrices, controller.dt, load, limit) for load in loads_used(design)]
     if workers > 1 and len(jobs) > 1:
         with process_pool(min(workers, len(jobs))) as pool:
             margins = list(pool.map(_load_delay_margin, jobs))
@@ -530,11 +539,9 @@ def switching_rate(design: Design, drift: float) -> SwitchingRate:
 
 
 def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, along: int, max_drift: bool,
-                       delay_limit: int | None, gains: AdmittanceGains | None,
-                       mb: "MultibodyCell | RigidDriveCell | None" = None) -> CertificationResult:
+                       delay_limit: int | None, mb: MultibodyCell | RigidDriveCell) -> CertificationResult:
     """The Lyapunov route of the certificates, over every load and along the motions, on the plant of
-    ``mb`` (default: the multibody cell)."""
-    mb = mb or MultibodyCell(design, controller, gains)
+    ``mb``."""
     wp = mb.cell.workpiece
     rate = switching_rate(design, drift)
     loads, home_parts = [], []

@@ -260,9 +260,9 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
 
     from .validation import validate_design  # noqa: PLC0415
 
-    cell = build_cell(design)
+    cell = build_cell(design)                # built once: the study and the lines below share it
     geometry = cell.geometry
-    study = kinematic_study(design)
+    study = kinematic_study(design, cell)
     found = validate_design(design)
     import numpy as np  # noqa: PLC0415
 
@@ -667,6 +667,8 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
 def _cmd_tune(args: argparse.Namespace, design: Any) -> int:
     from .models.errors import HexalignError  # noqa: PLC0415
     from .synthesis.tuning import AXES  # noqa: PLC0415
+    from .design.cell import build_cell  # noqa: PLC0415
+    from .position import discrete_controller  # noqa: PLC0415
     from .tuning import file_units, tune  # noqa: PLC0415
 
     if args.seeds is not None and args.seeds < 1:
@@ -687,9 +689,10 @@ def _cmd_tune(args: argparse.Namespace, design: Any) -> int:
     def progress(message: str) -> None:
         print(f"[{time.perf_counter() - started:6.1f} s] {message}", file=sys.stderr, flush=True)
 
-    res = tune(design, None, out, seeds=args.seeds, modulus_margin=args.modulus_margin,
+    # the command synthesises the controller and builds the cell once; tune hands both down
+    res = tune(design, discrete_controller(design), out, seeds=args.seeds, modulus_margin=args.modulus_margin,
                max_evaluations=args.max_evaluations, workers=args.processes,
-               min_delay=args.min_delay_samples, progress=progress)
+               min_delay=args.min_delay_samples, progress=progress, cell=build_cell(design))
     lines = [f"{'ACCEPTED' if res.accepted else 'NOT ACCEPTED'}" + (f": {res.reason}" if res.reason else ""),
              "  gains (design-file units): key: start -> tuned"]
     before, after = file_units(res.gains_start), file_units(res.gains)

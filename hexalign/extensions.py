@@ -12,7 +12,7 @@ import numpy as np
 
 from .design.spec import Design
 from .tuning import TuneResult, tune
-from .design.cell import admittance_gains, build_cell
+from .design.cell import Cell, admittance_gains
 from .plan import build_plan
 from .models.dynamics import STANDARD_GRAVITY
 from .synthesis.admittance import AdmittanceGains
@@ -46,7 +46,7 @@ def _observer_entries(legs: RunRecord, bushing: RunRecord, none: RunRecord, peri
             "final_pose_error": {k: pose_keyed(final_pose_error(r)) for k, r in runs.items()}}
 
 
-def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple[dict[str, Any], RunRecord]:
+def observer_study(design: Design, cell: Cell, controller: Any, condition: int = 6) -> tuple[dict[str, Any], RunRecord]:
     """One condition (seed 0), admittance driven by the leg-force observer, by the bushing, and none, on
     the rigid-drive plant and again on the multibody plant (the legs' force channels filtered and delayed as ``[sensors.legs]`` says), and the multibody
     certificate of the observer-driven loop."""
@@ -58,7 +58,7 @@ def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple
     legs = dataclasses.replace(specs[0], label="legs", force_source="legs", sensor_noise=noise,
                                sensor_seed=ad.leg_force_noise_seed)
     bushing = dataclasses.replace(specs[0], force_source="bushing")
-    model = loop_model(build_cell(design), controller)
+    model = loop_model(cell, controller)
     start = time.perf_counter()
     rec_legs, rec_bushing, rec_none = simulate(model, [legs, bushing, specs[1]])
     wall = time.perf_counter() - start
@@ -67,7 +67,7 @@ def observer_study(design: Design, controller: Any, condition: int = 6) -> tuple
     mb_legs, mb_bushing, mb_none = simulate(model, [legs, bushing, specs[1]], "multibody")
     mb_wall = time.perf_counter() - start
     observed = dataclasses.replace(design, admittance=dataclasses.replace(ad, force_source="legs"))
-    cert = certify(observed, controller, along=1, max_drift=False)
+    cert = certify(observed, controller, along=1, max_drift=False, cell=cell)     # the force source is not in the cell
     return {
         "condition": condition, "noise_fraction": noise, "band_hz": OBSERVER_BAND_HZ,
         "leg_sensor": design.sensors.legs.describe(),
@@ -94,14 +94,14 @@ def _robust_delay(args: tuple[Any, ...]) -> dict[str, Any]:
             "wall_s": time.perf_counter() - start}
 
 
-def delay_study(design: Design, controller: Any, gains: dict[str, AdmittanceGains],
+def delay_study(design: Design, cell: Cell, controller: Any, gains: dict[str, AdmittanceGains],
                 limit: int = 30, workers: int = 2) -> dict[str, Any]:
     """Largest wrench delay (samples) certified robust to the design's drift, for each gain set (at home),
     the gain sets on ``workers`` processes.
 
     Robust only: the drift is part of the spec, and each delay costs one certificate (seconds).
     """
-    cell, drift = build_cell(design), design.disturbances.drift.fraction
+    drift = design.disturbances.drift.fraction
     matrices = tuple(np.asarray(m) for m in (controller.A, controller.B, controller.C, controller.D))
     jobs = [(cell, matrices, controller.dt, g, drift, limit) for g in gains.values()]
     if workers > 1 and len(jobs) > 1:
@@ -114,21 +114,22 @@ def delay_study(design: Design, controller: Any, gains: dict[str, AdmittanceGain
     return out
 
 
-def run_extensions(design: Design, controller: Any, out_dir: Path, seeds: int | None, workers: int,
+def run_extensions(design: Design, cell: Cell, controller: Any, out_dir: Path, seeds: int | None, workers: int,
                    say: Callable[[str], None], delay_limit: int = 30
                    ) -> tuple[dict[str, Any], TuneResult, dict[str, Any], RunRecord]:
     """The three studies: observer (dict), tuning, delay margins (dict), and the observer run's record.
 
-    The tuned design file is written into ``out_dir`` when the tuning is accepted.
+    The tuned design file is written into ``out_dir`` when the tuning is accepted. ``cell`` and
+    ``controller``: the design's, as the command built them.
     """
     say("leg-force observer on the headline condition (legs vs bushing)")
-    obs, rec = observer_study(design, controller)
+    obs, rec = observer_study(design, cell, controller)
     say("certified tuning of the admittance gains (hexalign tune)")
     tuned = tune(design, controller, out_dir / f"{design.name}_tuned.toml", seeds=seeds, workers=workers,
-                 delay_limit=delay_limit,
+                 delay_limit=delay_limit, cell=cell,
                  progress=lambda m: say(f"  tune: {m}"))
     say("delay margins of the paper's and the tuned gains")
     gains = {"design": admittance_gains(design)}
     if tuned.accepted:
         gains["tuned"] = tuned.gains
-    return obs, tuned, delay_study(design, controller, gains, limit=delay_limit, workers=workers), rec
+    return obs, tuned, delay_study(design, cell, controller, gains, limit=delay_limit, workers=workers), rec

@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .certification import DelayMargin, certify, delay_margin
+from .design.cell import Cell, build_cell, cell_of
 from .design.spec import Design
 from .simulation import campaign as run_campaign
 from .verify.campaign import CampaignSummary
@@ -219,7 +220,7 @@ def comparison_verdict(ps_margin: int, ps_limit: int, shared_margin: int, shared
 
 def mode_study(design: Design, controller: Any, seeds: int | None = None, workers: int = 2,
                base: tuple[CampaignSummary, Any] | None = None, along: int = 3, delay_limit: int = 40,
-               say: Callable[[str], None] = lambda _m: None) -> ModeStudy:
+               say: Callable[[str], None] = lambda _m: None, cell: Cell | None = None) -> ModeStudy:
     """Compare the two admittance modes of ``design`` (needs ``[admittance.shared]``).
 
     Parameters
@@ -239,6 +240,9 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
     delay_limit : int
         Where the primary-secondary delay-margin search stops (samples); the shared ones stop at twice
         the primary-secondary margin.
+    cell : Cell, optional
+        The cell of ``design`` as the calling command built it (built when omitted); each other twin's
+        cell is built once here and handed to its campaign, certificate and delay margin.
 
     Returns
     -------
@@ -253,26 +257,38 @@ def mode_study(design: Design, controller: Any, seeds: int | None = None, worker
                                 "is no shared twin to compare")
     start = time.perf_counter()
     own = (design.admittance.mode, design.admittance.delay_compensation)
+    cells = {own: cell_of(design, cell)}
+
+    def twin_of(mode: str, compensation: str) -> tuple[Design, Cell]:
+        """The twin design and its cell, built once."""
+        twin = mode_twin(design, mode, compensation)
+        if (mode, compensation) not in cells:
+            cells[mode, compensation] = build_cell(twin)
+        return twin, cells[mode, compensation]
+
+    def margin(mode: str, compensation: str, limit: int) -> DelayMargin:
+        twin, twin_cell = twin_of(mode, compensation)
+        return delay_margin(twin, controller, limit, workers, cell=twin_cell)
+
     twins: dict[str, TwinStudy] = {}
     for name, (mode, compensation) in MODE_TWINS.items():
-        twin = mode_twin(design, mode, compensation)
+        twin, twin_cell = twin_of(mode, compensation)
         if base is not None and own == (mode, compensation):
             summary, cert = base
         else:
             say(f"  modes: nine-condition campaign, {name}")
-            summary = run_campaign(twin, seeds=seeds, workers=workers, controller=controller)
+            summary = run_campaign(twin, seeds=seeds, workers=workers, controller=controller, cell=twin_cell)
             say(f"  modes: multibody certificates, {name}")
-            cert = certify(twin, controller, along=along, max_drift=False)
+            cert = certify(twin, controller, along=along, max_drift=False, cell=twin_cell)
         twins[name] = _twin_study(mode, compensation, summary, cert)
     say("  modes: delay margins on the multibody linearisation")
-    ps_margin = delay_margin(mode_twin(design, *MODE_TWINS["primary-secondary"]), controller, delay_limit, workers)
+    ps_margin = margin(*MODE_TWINS["primary-secondary"], delay_limit)
     limit = max(2 * ps_margin.certified_samples, 1)
     ps = dataclasses.replace(twins["primary-secondary"], delay_margin=ps_margin)
-    sh = dataclasses.replace(twins["shared"], delay_margin=delay_margin(mode_twin(design, *MODE_TWINS["shared"]),
-                                                                        controller, limit, workers))
-    bare = delay_margin(mode_twin(design, "shared", "none"), controller, delay_limit, workers)
+    sh = dataclasses.replace(twins["shared"], delay_margin=margin(*MODE_TWINS["shared"], limit))
+    bare = margin("shared", "none", delay_limit)
     say("  modes: the prediction alone, on the primary-secondary mode")
-    alone = delay_margin(mode_twin(design, "primary-secondary", "wrench-prediction"), controller, limit, workers)
+    alone = margin("primary-secondary", "wrench-prediction", limit)
     acceptance = dataclasses.replace(comparison_verdict(
         ps_margin.certified_samples, delay_limit, sh.delay_margin.certified_samples, limit,
         ps.suppression_worst_percent, sh.suppression_worst_percent, ps.certified and sh.certified),

@@ -26,7 +26,7 @@ from .design.spec import Design
 from .extensions import run_extensions
 from .modes import mode_study
 from .models.actuator import identify_actuator, step_response
-from .design.cell import build_cell
+from .design.cell import Cell, build_cell, cell_of
 from .plan import build_plan
 from .problem import position_problem
 from .models.errors import HexalignError
@@ -98,15 +98,16 @@ def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[di
              "wall_s": wall, "paths_in_batch": int(n_paths)} for s in range(n_paths)]
 
 
-def kinematic_study(design: Design) -> dict[str, Any]:
-    """Kinematics of every target of ``design`` (see the module docstring).
+def kinematic_study(design: Design, cell: Cell | None = None) -> dict[str, Any]:
+    """Kinematics of every target of ``design`` (see the module docstring), on ``cell`` (the design's, as
+    the calling command built it; built when omitted).
 
     Returns
     -------
     dict
         JSON-ready, lengths in mm and angles in degrees.
     """
-    cell = build_cell(design)
+    cell = cell_of(design, cell)
     geometry, workpiece = cell.geometry, cell.workpiece      # each platform with its own legs below
     sim = design.simulation
     targets, paths = {}, []
@@ -173,7 +174,7 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
+def figure_runs(design: Design, cell: Cell, controller: Any) -> dict[str, Any]:
     """The runs behind Figs. 7 and 8 of the report (condition 6, seed 0).
 
     Fig. 7: each platform on its plan (no asynchrony, no admittance), with and without the
@@ -187,7 +188,7 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
     fig7 = [dataclasses.replace(plain, label="fig7/no step", asynchrony=plain.asynchrony * 0),
             dataclasses.replace(stepped, label="fig7/step", asynchrony=stepped.asynchrony * 0)]
     fig8 = run_specs(plan, [cond], 1)
-    model = loop_model(build_cell(design), controller)
+    model = loop_model(cell, controller)
     records = simulate(model, fig7 + fig8)
     on_multibody = {r.label: r for r in simulate(model, fig8, "multibody")}
     by = {r.label: r for r in records}
@@ -200,9 +201,8 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
             "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"]), "fig8_multibody": (on_multibody[f"c{cond}/adm/s0"], on_multibody[f"c{cond}/none/s0"])}
 
 
-def _cell_figure(design: Design) -> bytes:
+def _cell_figure(design: Design, cell: Cell) -> bytes:
     """The cell in 3-D at home and at each target."""
-    cell = build_cell(design)
     poses = {"home": cell.workpiece.home_pose} | {name: t.pose for name, t in design.targets.items()}
     return cell_3d(cell.geometries, cell.workpiece, poses)
 
@@ -258,8 +258,9 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     out = prepare_output_dir(out_dir)
     start = time.perf_counter()
     say = progress or (lambda _message: None)
+    cell = build_cell(design)               # built once, handed to every step below
     say("kinematic study of the targets")
-    kinematics = kinematic_study(design)
+    kinematics = kinematic_study(design, cell)
     say("re-identifying the electric cylinder from a simulated step")
     identification = actuator_identification(design)
     say("H-infinity synthesis (LMI, Riccati cross-check) and discretisation")
@@ -267,24 +268,25 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     controller = position.discrete
     say("stability certificates on the multibody cell (every load; nominal, robust, passivity, along the motion, "
         "max drift) and on rigid drives")
-    certification = certify(design, controller)
-    rigid_certification = certify(design, controller, fidelity="rigid-drive")
+    certification = certify(design, controller, cell=cell)
+    rigid_certification = certify(design, controller, fidelity="rigid-drive", cell=cell)
     say("stability map over the servo-screw stiffness")
-    smap = stability_map(design, controller=controller)
+    smap = stability_map(design, controller=controller, cell=cell)
     say("nine-condition campaign on rigid drives")
-    campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
+    campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller, cell=cell)
     say("nine-condition campaign on the multibody plant")
-    multibody = run_campaign(design, seeds=seeds, workers=workers, controller=controller, fidelity="multibody")
+    multibody = run_campaign(design, seeds=seeds, workers=workers, controller=controller, fidelity="multibody",
+                             cell=cell)
     say("fixed-structure H-infinity: a per-leg PID against the full-order controller")
-    structured, pid_controller = pid_study(design, position)
-    observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
+    structured, pid_controller = pid_study(design, position, cell=cell)
+    observer, tuning, delay, observer_record = run_extensions(design, cell, controller, out, seeds, workers, say,
                                                               delay_limit)
     say("admittance modes side by side: primary-secondary and shared impedance (campaign, multibody certificates, "
         "delay margins)")
     modes = mode_study(design, controller, seeds, workers, base=(campaign, certification), delay_limit=delay_limit,
-                       say=say)
+                       say=say, cell=cell)
     say("figure runs and report")
-    figs = figure_runs(design, controller)
+    figs = figure_runs(design, cell, controller)
     G, W1, W2, W3 = position_problem(design)
     freq = frequency_data(G, position.controller,
                           position.gamma_opt, W1, W2, W3)
@@ -299,7 +301,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         "workpiece_forces_multibody.png": workpiece_and_forces(*figs["fig8_multibody"]),
         "observer.png": observer_vs_bushing(observer_record),
         "stability_map.png": stability_map_figure(smap.to_dict()["points"]),
-        "cell.png": _cell_figure(design),
+        "cell.png": _cell_figure(design, cell),
         "suppression.png": suppression_per_cell(campaign.to_dict()["conditions"], design.acceptance.suppression * 100),
         "step_response.png": step_response_figure(*_step_responses(design, {"H-infinity, full order": controller,
                                                                      "PID (hinfstruct)": pid_controller}),

@@ -111,20 +111,21 @@ class SynthesisResult(JsonResult):
         return out
 
 
-def discrete_controller(design: Design, controller: ct.StateSpace | None = None) -> ct.StateSpace:
-    """``controller`` when given, else the design's discrete controller by the LMI method on the design's
-    route: from the cache of synthesised controllers (:mod:`hexalign.controller_cache`, re-checked on
-    reading) when it holds this problem's, else synthesised (the delivered route only: no cross-check
-    and no comparison of routes, which :func:`synthesize` adds) and kept there. It is the controller
+def discrete_controller(design: Design) -> ct.StateSpace:
+    """Synthesise the design's discrete controller (LMI, on the design's route): from the cache of
+    synthesised controllers (:mod:`hexalign.controller_cache`, re-checked on reading) when it holds
+    this problem's, else synthesised (the delivered route only: no cross-check and no comparison of
+    routes, which :func:`synthesize` adds) and kept there. It is the controller
     ``synthesize(design).discrete`` delivers.
+
+    A command calls it once and hands the controller down; the public functions that take an optional
+    ``controller`` call it only when none was given.
 
     Raises
     ------
     HinfError, WeightError
         When the weights or the synthesis fail (the message says why).
     """
-    if controller is not None:
-        return controller
     G, W1, W2, W3 = position_problem(design)
     period = design.simulation.control_period
     key = controller_cache.cache_key(G, W1, W2, W3, period, design.position_route, "lmi")

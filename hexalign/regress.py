@@ -70,12 +70,14 @@ def key_numbers(design: Design, seeds: int = 1, conditions: list[int] | None = N
     if position.cross_check is not None:
         out["gamma/riccati"] = position.cross_check.gamma_opt
     controller = position.discrete
-    parts = cell_loop_parts(build_cell(design), controller)
+    cell = build_cell(design)                # built once: the certificate's loop and both campaigns
+    parts = cell_loop_parts(cell, controller)
     for kind, drift in (("nominal", 0.0), ("robust", design.disturbances.drift.fraction)):
         cert = certify(parts, drift, grid=1)
         out[f"decay_rate/{kind}"] = cert.decay_rate if cert.certified else float("nan")
     for fidelity, tag in (("rigid-drive", ""), ("multibody", "multibody/")):
-        camp = campaign(design, conditions, seeds=seeds, fidelity=fidelity, workers=workers, controller=controller)
+        camp = campaign(design, conditions, seeds=seeds, fidelity=fidelity, workers=workers, controller=controller,
+                        cell=cell)
         for c in camp.conditions:
             for axis, value in zip(POSE_AXES[:3], c.final_error[:3] * 1e3):
                 out[f"final_error_mm/{tag}c{c.id}/{axis}"] = float(value)

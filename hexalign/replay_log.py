@@ -179,7 +179,8 @@ def replay(design: Design, log: str | Path, fidelity: str | None = None, conditi
             if np.max(np.abs(first - home[have])) > 1e-6:
                 warnings.append(f"run {label!r}: its first measured lengths are up to "
                                 f"{np.max(np.abs(first - home[have])) * 1e3:.4g} mm from home; the model starts at home")
-    model = loop_model(cell, discrete_controller(design, controller))     # the log is usable: synthesise
+    # the log is usable: the controller given, else the design's synthesised
+    model = loop_model(cell, discrete_controller(design) if controller is None else controller)
     by_length: dict[int, list[str]] = {}
     for label in labels:                  # runs of one length advance together
         by_length.setdefault(commands[label].shape[0], []).append(label)

@@ -11,7 +11,7 @@ from typing import Any, Callable
 import control as ct
 import numpy as np
 
-from .design.cell import build_cell
+from .design.cell import Cell, cell_of
 from .plan import build_plan
 from .design.spec import Design
 from .position import discrete_controller
@@ -95,8 +95,15 @@ def _fidelity(design: Design, fidelity: str | None) -> str:
     return chosen
 
 
+def _model(design: Design, controller: ct.StateSpace | None, cell: Cell | None) -> Any:
+    """The loop model of the design's cell and controller as the caller made them (the controller
+    synthesised, the cell built, when not given)."""
+    return loop_model(cell_of(design, cell), discrete_controller(design) if controller is None else controller)
+
+
 def simulate(design: Design, condition: int, fidelity: str | None = None, admittance: bool = True, seed: int = 0,
-             controller: ct.StateSpace | None = None, workers: int | None = None) -> SimulationResult:
+             controller: ct.StateSpace | None = None, workers: int | None = None,
+             cell: Cell | None = None) -> SimulationResult:
     """One condition of the design's Table 5 in the primary-secondary loop (4 s at the control rate).
 
     Parameters
@@ -115,10 +122,12 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     workers : int, optional
         Processes, or threads of the compiled chain (default: 2 where the compiled chain covers the runs
         and on multibody-pinocchio, else 1).
+    cell : Cell, optional
+        The design's cell as the calling command built it; built from ``design`` when omitted.
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
-    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    model = _model(design, controller, cell)
     plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
     specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
@@ -145,13 +154,17 @@ def trace_metadata(design: Design, fidelity: str, what: str) -> dict[str, str]:
 
 def campaign(design: Design, conditions: list[int] | None = None, seeds: int | None = None,
              fidelity: str | None = None, workers: int = 2, controller: ct.StateSpace | None = None,
-             progress: Callable[[str], None] | None = None, trace: str | Path | None = None) -> CampaignSummary:
+             progress: Callable[[str], None] | None = None, trace: str | Path | None = None,
+             cell: Cell | None = None) -> CampaignSummary:
     """The working conditions (default: all), with and without admittance, over ``seeds`` draws.
 
     Parameters
     ----------
     trace : str or Path, optional
         Also write every run's time series there (``.parquet`` or ``.csv``; :func:`write_traces`).
+    controller, cell : optional
+        The design's discrete controller and cell as the calling command made them (synthesised and
+        built from ``design`` when omitted).
 
     Returns
     -------
@@ -162,7 +175,7 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
         raise CampaignError(f"workers must be >= 1, got {workers}")
     if trace is not None:
         check_trace_path(trace)
-    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    model = _model(design, controller, cell)
     plan = build_plan(design)
 
     def write(records: list[RunRecord], specs: list) -> None:
@@ -175,7 +188,7 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
 
 def fault_campaign(design: Design, count: int, seed: int | None = None, fidelity: str | None = None,
                    workers: int = 2, controller: ct.StateSpace | None = None,
-                   progress: Callable[[str], None] | None = None) -> Any:
+                   progress: Callable[[str], None] | None = None, cell: Cell | None = None) -> Any:
     """``count`` random fault scenarios (:func:`verify.fault_campaign.run_fault_campaign`) of the design,
     drawn from ``seed`` (default: the design's asynchrony seed), on ``fidelity`` (default the design's).
 
@@ -190,7 +203,7 @@ def fault_campaign(design: Design, count: int, seed: int | None = None, fidelity
         raise CampaignError(f"workers must be >= 1, got {workers}")
     if fidelity is not None and fidelity not in SIMULATED:
         raise CampaignError(f"fidelity must be one of {', '.join(repr(k) for k in SIMULATED)}, got {fidelity!r}")
-    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    model = _model(design, controller, cell)
     plan = build_plan(design)
     return run_fault_campaign(model, plan, count, plan.asynchrony.seed if seed is None else seed, fidelity, workers,
                               progress)

@@ -17,6 +17,7 @@ import control as ct
 from .certification import loads_used, MultibodyCell
 from .design.spec import Design
 from .position import discrete_controller
+from .design.cell import Cell, cell_of
 from .synthesis.certificate import blend_from_home
 from .synthesis.multibody_certificate import certify_multibody
 from .verify.files import JsonResult
@@ -57,18 +58,20 @@ class StabilityMap(JsonResult):
 
 
 def stability_map(design: Design, stiffnesses: tuple[float, ...] = DEFAULT_STIFFNESSES,
-                  controller: ct.StateSpace | None = None, along: int = 2) -> StabilityMap:
+                  controller: ct.StateSpace | None = None, along: int = 2, cell: Cell | None = None) -> StabilityMap:
     """The nominal multibody certificate of ``design`` at each servo-screw stiffness (N/m) and load.
 
-    Poses: home and ``along`` samples (>= 1, home included) of each target motion.
+    Poses: home and ``along`` samples (>= 1, home included) of each target motion. ``controller`` and
+    ``cell``: the design's, as the calling command made them (synthesised and built when omitted).
     """
-    controller = discrete_controller(design, controller)
+    controller = discrete_controller(design) if controller is None else controller
+    cell = cell_of(design, cell)
     points: list[MapPoint] = []
     poses = 0
     for stiffness in stiffnesses:
         varied = dataclasses.replace(design, actuator=dataclasses.replace(design.actuator,
                                                                           servo_stiffness=float(stiffness)))
-        mb = MultibodyCell(varied, controller, None)
+        mb = MultibodyCell(varied, controller, cell=dataclasses.replace(cell, actuator=varied.actuator))
         wp = mb.cell.workpiece
         path = [wp.home_pose] + [pose for t in design.targets.values()
                                  for pose in blend_from_home(wp, t.pose, along)[1:]]

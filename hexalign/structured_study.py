@@ -10,6 +10,7 @@ import control as ct
 import numpy as np
 
 from .problem import position_problem
+from .design.cell import Cell
 from .design.spec import Design
 from .position import SynthesisResult
 from .synthesis.plant import mixed_sensitivity_plant
@@ -20,12 +21,14 @@ from .verify.files import WRENCH_AXES, keyed
 __all__ = ["pid_study"]
 
 
-def _loop_entry(design: Design, sampled: DiscreteController, gamma: float, condition: int) -> dict[str, Any]:
+def _loop_entry(design: Design, sampled: DiscreteController, gamma: float, condition: int,
+                cell: Cell | None) -> dict[str, Any]:
     from .simulation import campaign  # noqa: PLC0415
 
     G = position_problem(design)[0]
     recovery, final = output_step_recovery(sampled, G, design.disturbances.step.size, design.acceptance.leg_length)
-    cond = campaign(design, [condition], seeds=1, workers=1, controller=sampled.controller).condition(condition)
+    cond = campaign(design, [condition], seeds=1, workers=1, controller=sampled.controller,
+                    cell=cell).condition(condition)
     return {"gamma": gamma, "order": int(sampled.controller.nstates), "gain_margin": sampled.gain_margin,
             "phase_margin_deg": sampled.phase_margin_deg, "delay_margin_ms": sampled.delay_margin * 1e3,
             "step_recovery_ms": recovery * 1e3, "step_final_error_mm": final * 1e3,
@@ -33,10 +36,11 @@ def _loop_entry(design: Design, sampled: DiscreteController, gamma: float, condi
             "final_position_error_max_mm": float(np.abs(cond.final_error[:3]).max() * 1e3)}
 
 
-def pid_study(design: Design, position: SynthesisResult, condition: int = 6) -> tuple[dict[str, Any], ct.StateSpace]:
+def pid_study(design: Design, position: SynthesisResult, condition: int = 6,
+              cell: Cell | None = None) -> tuple[dict[str, Any], ct.StateSpace]:
     """The PID and the full-order controller on the same problem (the design's route: continuous, or
-    ZOH-sampled at the control period) and in the same loop (condition ``condition``, seed 0); and the
-    PID at the control period."""
+    ZOH-sampled at the control period) and in the same loop (condition ``condition``, seed 0, in
+    ``cell``: the design's as the command built it, else built); and the PID at the control period."""
     G, W1, W2, W3 = position_problem(design)
     period = design.simulation.control_period
     P = mixed_sensitivity_plant(G, W1, W2, W3)
@@ -47,6 +51,6 @@ def pid_study(design: Design, position: SynthesisResult, condition: int = 6) -> 
     sampled = discretize(pid.controller, period, G)
     return {"condition": condition, "parameters": pid.parameters, "lower_bound": pid.lower_bound,
             "certified_gamma": pid.certificate.gamma, "certificate_holds": pid.certificate.holds,
-            "pid": _loop_entry(design, sampled, pid.gamma, condition),
-            "full_order": _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition)}, \
+            "pid": _loop_entry(design, sampled, pid.gamma, condition, cell),
+            "full_order": _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition, cell)}, \
         sampled.controller

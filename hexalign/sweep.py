@@ -115,7 +115,8 @@ def variant_task(raw: dict[str, Any], source: str, base_sha256: str, overrides: 
         found, synthesis = _checked(design)
         record["gamma"] = found["gamma"]
         step = "certificate"
-        cert = certify(design, synthesis.discrete, along=options["along"], max_drift=False,
+        cell = build_cell(design)           # the variant's cell, built once for its certificate and campaign
+        cert = certify(design, synthesis.discrete, along=options["along"], max_drift=False, cell=cell,
                        delay=options["delay_limit"] > 0, fidelity=options["certificate"],
                        delay_limit=options["delay_limit"])
         record.update({"certified": bool(cert.certified), "verdict": cert.verdict, "decay_rate": cert.decay_rate,
@@ -123,7 +124,7 @@ def variant_task(raw: dict[str, Any], source: str, base_sha256: str, overrides: 
                        "stable_delay_samples": cert.stable_delay_samples, "certificate_reason": cert.reason})
         step = "campaign"
         runs: list[Any] = []
-        summary = run_campaign(loop_model(build_cell(design), synthesis.discrete), build_plan(design),
+        summary = run_campaign(loop_model(cell, synthesis.discrete), build_plan(design),
                                options["conditions"], options["seeds"], 1, options["fidelity"],
                                records_to=lambda records, specs: runs.extend(records), engine=options["engine"])
         record.update(_campaign_metrics(summary, runs))

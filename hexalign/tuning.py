@@ -27,7 +27,7 @@ from .certification import CertificationResult, certify
 from .position import discrete_controller
 from .simulation import campaign as run_campaign
 from .synthesis.tuning import AXES, TuningError, TuningResult, axis_loops, tune_gains
-from .design.cell import admittance_gains, build_cell
+from .design.cell import Cell, admittance_gains, cell_of
 from .plan import build_plan
 from .verify.campaign import CampaignSummary, disturbance_draw
 from .verify.files import JsonResult, atomic_write_text, keyed
@@ -159,7 +159,8 @@ class TuneResult(JsonResult):
 
 def tune(design: Design, controller: Any = None, out_path: str | Path | None = None, seeds: int | None = None,
          modulus_margin: float = 0.5, max_evaluations: int = 150, workers: int = 2, min_delay: int = 5,
-         delay_limit: int = 40, progress: Callable[[str], None] | None = None) -> TuneResult:
+         delay_limit: int = 40, progress: Callable[[str], None] | None = None,
+         cell: Cell | None = None) -> TuneResult:
     """Tune, certify, validate and (when all holds and ``out_path`` is given) write the design.
 
     Parameters
@@ -186,6 +187,9 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
         0 skips it).
     progress : callable, optional
         ``progress(message)`` at each step.
+    cell : Cell, optional
+        The design's cell as the calling command built it (built from ``design`` when omitted); the
+        tuned loop is this cell with the tuned gains.
 
     Raises
     ------
@@ -205,7 +209,7 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
                           "(mode = \"primary-secondary\") and certify the shared design (hexalign certify, either "
                           "fidelity)")
     begun = time.perf_counter()
-    controller = discrete_controller(design, controller)
+    controller = discrete_controller(design) if controller is None else controller
     say = progress or (lambda _m: None)
     sim = design.simulation
     seeds = sim.seeds if seeds is None else seeds
@@ -219,17 +223,18 @@ def tune(design: Design, controller: Any = None, out_path: str | Path | None = N
         f"{design.disturbances.drift.fraction:g} drift")
     result = tune_gains(loops, start, asynchrony, design.disturbances.drift.fraction, modulus_margin,
                         max_evaluations=max_evaluations, min_delay=min_delay, progress=say)
-    tuned = with_gains(design, result.gains)
+    tuned, tuned_cell = with_gains(design, result.gains), cell_of(design, cell).with_gains(result.gains)
     say("certificates of the tuned gains (nominal, robust, passivity, along the motions, the delay margin)")
     # the delay margin as hexalign certify finds it (multibody, nominal, every load): one number for this loop
-    certs = certify(tuned, controller, max_drift=False, delay=delay_limit > 0, delay_limit=delay_limit)
+    certs = certify(tuned, controller, max_drift=False, delay=delay_limit > 0, delay_limit=delay_limit,
+                    cell=tuned_cell)
     if min_delay > 0:
         say(f"delay certificates of the tuned gains (robust, 1 .. {min_delay} samples)")
-    parts = cell_loop_parts(build_cell(tuned), controller)
+    parts = cell_loop_parts(tuned_cell, controller)
     certified_delay, delay_cert = (max_certified_delay(parts, design.disturbances.drift.fraction, limit=min_delay)
                                    if min_delay > 0 else (0, None))
     say("validation: the nine conditions on the nonlinear loop with the tuned gains")
-    campaign = run_campaign(tuned, controller=controller, seeds=seeds, workers=workers)
+    campaign = run_campaign(tuned, controller=controller, seeds=seeds, workers=workers, cell=tuned_cell)
     cells = campaign.suppression_cells() * 100
     worst_cells = campaign.suppression_cells(worst=True) * 100
     spec = design.acceptance.suppression * 100

@@ -117,16 +117,16 @@ _CERTIFICATES: dict[str, Any] = {}
 formats, what or folder) does not certify it again."""
 
 
-def _certificate(design: Design, controller: Any, certify: Any) -> Any:
-    """The multibody certificate of ``design`` with ``controller`` and its delay margin, as ``hexalign
-    certify`` gives it (computed once per process for the same design contents and controller)."""
+def _certificate(design: Design, controller: Any, certify: Any, cell: Any) -> Any:
+    """The multibody certificate of ``design`` (its ``cell``) with ``controller`` and its delay margin, as
+    ``hexalign certify`` gives it (computed once per process for the same design contents and controller)."""
     from ..models.fingerprint import fingerprint  # noqa: PLC0415
 
     key = fingerprint("export-certificate", design.design_sha256,
                       [np.asarray(m, float) for m in (controller.A, controller.B, controller.C, controller.D)],
                       float(controller.dt))
     if key not in _CERTIFICATES:
-        _CERTIFICATES[key] = certify(design, controller, delay=True)
+        _CERTIFICATES[key] = certify(design, controller, delay=True, cell=cell)
     return _CERTIFICATES[key]
 
 
@@ -337,7 +337,8 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
 
     _, synthesis = validated_synthesis(design)
     ctrl = controller if controller is not None else synthesis.discrete
-    model = loop_model(build_cell(design), ctrl)
+    cell = build_cell(design)               # built once: the loop model and the certificate share it
+    model = loop_model(cell, ctrl)
     from ..verify.compiled_loop import compiled_refusal  # noqa: PLC0415
     from ..verify.campaign import run_specs  # noqa: PLC0415
 
@@ -352,7 +353,7 @@ def _export(design: Design, out: Path, staging: Path, what: tuple[str, ...], for
     if refusal:
         raise ExportError(f"{design.source}: the period map does not cover this design yet ({refusal}), so "
                           "there is no exported controller that is the simulated one")
-    cert_result = certificate if certificate is not None else _certificate(design, ctrl, certify)
+    cert_result = certificate if certificate is not None else _certificate(design, ctrl, certify, cell)
     cert = _certificate_summary(cert_result)
     if not cert["certified"] and not uncertified:
         raise ExportError(f"{design.source}: the {cert['fidelity']} certificate does not hold ({cert['verdict']}"

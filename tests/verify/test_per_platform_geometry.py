@@ -319,7 +319,7 @@ def test_check_reports_each_platforms_own_legs(both, capsys, monkeypatch):
     design, (fixed1, moving1), (fixed2, moving2) = both
     studies = []
     real_study = hexalign.pipeline.kinematic_study
-    monkeypatch.setattr(hexalign.pipeline, "kinematic_study", lambda d: studies.append(real_study(d)) or studies[-1])
+    monkeypatch.setattr(hexalign.pipeline, "kinematic_study", lambda d, c=None: studies.append(real_study(d, c)) or studies[-1])
     assert main(["check", str(design.source)]) == 0
     out = capsys.readouterr()
     assert "calibrates the primary and secondary" in out.out and "its own legs" in out.out
