@@ -274,11 +274,10 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
              f"{home}, stroke window "
              f"[{geometry.stroke_min * 1e3:g}, {geometry.stroke_max * 1e3:g}] mm, "
              f"{len(design.conditions)} conditions"]
-    for name, entry in study["targets"].items():
-        for label in ("primary", "secondary"):
-            e = entry[label]
-            lines.append(f"  target {name:<10} {label:<9} max extension {e['max_extension_mm']:8.3f} mm, "
-                         f"margin {e['min_stroke_margin_mm']:7.3f} mm, cond J {e['jacobian_condition']:6.1f}")
+    for name, entry in study.targets.items():
+        for label, e in entry.platforms:
+            lines.append(f"  target {name:<10} {label:<9} max extension {e.max_extension * 1e3:8.3f} mm, "
+                         f"margin {e.min_stroke_margin * 1e3:7.3f} mm, cond J {e.jacobian_condition:6.1f}")
     cross = "" if found["cross_check_gamma"] is None else f" (Riccati {found['cross_check_gamma']:.6g})"
     lines.append(f"position controller: gamma {found['gamma']:.6g}{cross}, sampled loop stable; "
                  "cylinder re-identified from its step")
@@ -289,7 +288,7 @@ def _cmd_check(args: argparse.Namespace, design: Any) -> int:
     if design.calibration:
         lines.append(f"calibration: {_calibration_note(design)}")
     admittance = {"mode": ad.mode, "delay_compensation": ad.delay_compensation, "shared_gains": ad.primary is not None}
-    _emit({"valid": True, "design_sha256": design.design_sha256, **study, "validation": found, "admittance": admittance}, args.json, lines, "hexalign.check/1")
+    _emit({"valid": True, "design_sha256": design.design_sha256, **study.to_dict(), "validation": found, "admittance": admittance}, args.json, lines, "hexalign.check/1")
     return 0
 
 
@@ -615,11 +614,10 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
     r = reproduce(design, args.out, seeds=args.seeds, workers=args.processes, progress=progress,
                   delay_limit=args.delay_limit)
     print(f"wrote {', '.join(str(f) for f in r.files)} ({r.wall:.1f} s)")
-    for name, entry in r.kinematics["targets"].items():
-        fails = sum(entry[p]["tracking"][m]["failures"] for p in ("primary", "secondary")
-                    for m in ("newton", "broyden"))
-        print(f"  {name:<10} primary max extension {entry['primary']['max_extension_mm']:8.3f} mm, "
-              f"secondary {entry['secondary']['max_extension_mm']:8.3f} mm, FK tracking failures {fails}")
+    for name, entry in r.kinematics.targets.items():
+        fails = entry.primary.tracking_failures + entry.secondary.tracking_failures
+        print(f"  {name:<10} primary max extension {entry.primary.max_extension * 1e3:8.3f} mm, "
+              f"secondary {entry.secondary.max_extension * 1e3:8.3f} mm, FK tracking failures {fails}")
     pos = r.position
     print(f"  H-infinity: gamma_opt {pos.gamma_opt:.6f} ({pos.method}), step recovery "
           f"{pos.recovery_time * 1e3:.0f} ms, phase margin {pos.sampled.phase_margin_deg:.1f} deg")
@@ -638,17 +636,16 @@ def _cmd_reproduce(args: argparse.Namespace, design: Any) -> int:
         print(f"  acceptance (Table 1, {plant.fidelity}): "
               f"{'all cells within spec' if not missed else f'conditions {missed} miss a cell'}")
     obs, tun = r.observer, r.tuning
-    print(f"  leg-force observer (condition {obs['condition']}): tracking error below {obs['band_hz']:g} Hz "
-          f"{_fmt(list(obs['tracking_error_band_percent'].values()), 2)} %, raw "
-          f"{_fmt(list(obs['tracking_error_percent'].values()), 2)} %; on multibody below "
-          f"{obs['band_hz']:g} Hz {_fmt(list(obs['multibody']['tracking_error_band_percent'].values()), 2)} %, "
-          f"certified: {obs['certificate_multibody']['certified']}")
+    print(f"  leg-force observer (condition {obs.condition}): tracking error below {obs.band_hz:g} Hz "
+          f"{_fmt(obs.rigid.tracking_error_band * 100, 2)} %, raw "
+          f"{_fmt(obs.rigid.tracking_error * 100, 2)} %; on multibody below "
+          f"{obs.band_hz:g} Hz {_fmt(obs.multibody.tracking_error_band * 100, 2)} %, "
+          f"certified: {obs.certificate.certified}")
     print(f"  tuned gains: {'accepted' if tun.accepted else 'NOT accepted: ' + tun.reason}; lowest cell "
           f"{tun.campaign.suppression_cells().min() * 100:.2f} % (design {camp.suppression_cells().min() * 100:.2f} %)"
           + (f", written to {tun.written}" if tun.written else ""))
     print("  robust delay margin (rigid-drive): " + ", ".join(
-        f"{k} {v['robust_samples']} samples certified, {v['stable_samples']} stable" for k, v in r.delay.items()
-        if isinstance(v, dict)))
+        f"{k} {v.robust_samples} samples certified, {v.stable_samples} stable" for k, v in r.delay.rows))
     md = r.modes
     if md is not None and md.available:
         ps, sh, acc = md.primary_secondary, md.shared, md.acceptance

@@ -32,8 +32,10 @@ from .problem import position_problem
 from .models.errors import HexalignError
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
-from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
+from .outputs import atomic_write_text, prepare_output_dir
 from .structured_study import pid_study
+from .studies import (ConditionEntry, CylinderIdentification, FigureRunsSummary, FkSolve, FkTracking,
+                      KinematicStudy, PlatformKinematics, TargetKinematics)
 from .position import synthesize
 from .report.figures import (cell_3d, leg_tracking, loop_shapes, observer_vs_bushing, stability_map_figure,
                              step_response_figure, suppression_per_cell, workpiece_and_forces)
@@ -49,33 +51,30 @@ from .verify.model import loop_model
 
 __all__ = ["kinematic_study", "actuator_identification", "reproduce", "ReproduceError", "ReproduceResult", "package_versions"]
 
-_PLATFORMS = ("primary", "secondary")
 
-
-def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray) -> dict[str, Any]:
-    lengths = inverse_kinematics(geometry, pose)
-    stroke = stroke_check(geometry, lengths)
-    out: dict[str, Any] = {
-        **pose_keyed(pose),
-        "leg_lengths_mm": (lengths * 1e3).tolist(),
-        "extension_mm": (stroke.extension * 1e3).tolist(),
-        "max_extension_mm": float(stroke.extension.max() * 1e3),
-        "min_stroke_margin_mm": float(stroke.min_margin * 1e3),
-        "within_stroke": bool(stroke.within),
-        "jacobian_condition": float(condition_number(geometry, pose)),
-    }
+def _fk_solves(geometry: StewartGeometry, pose: np.ndarray, lengths: np.ndarray) -> tuple[FkSolve, FkSolve]:
+    """FK of ``lengths`` from home by Newton and by inverse Broyden, against ``pose``."""
+    out = []
     for method in ("newton", "broyden"):
         fk = forward_kinematics(geometry, lengths, method=method)
-        out[f"fk_{method}"] = {
-            "converged": bool(fk.converged),
-            "iterations": int(fk.iterations),
-            "residual_mm": float(fk.residual * 1e3),
-            **pose_keyed(fk.pose - pose, "pose_error_"),
-        }
-    return out
+        out.append(FkSolve(bool(fk.converged), int(fk.iterations), float(fk.residual), fk.pose - pose))
+    return out[0], out[1]
 
 
-def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[dict[str, Any]]:
+def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray, path: np.ndarray,
+                        tracking: tuple[FkTracking, FkTracking]) -> PlatformKinematics:
+    """One platform at a target (``pose``) and along its planned ``path`` (N, 6), with the FK ``tracking``
+    of that path (Newton, Broyden)."""
+    lengths = inverse_kinematics(geometry, pose)
+    stroke = stroke_check(geometry, lengths)
+    path_stroke = stroke_check(geometry, inverse_kinematics(geometry, path))
+    return PlatformKinematics(pose, lengths, stroke.extension, float(stroke.extension.max()), float(stroke.min_margin),
+                              bool(stroke.within), float(condition_number(geometry, pose)),
+                              *_fk_solves(geometry, pose, lengths), bool(np.all(path_stroke.within)),
+                              float(path_stroke.min_margin.min()), *tracking)
+
+
+def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[FkTracking]:
     """FK along S sampled pose paths (S, N, 6), each solve warm-started from the previous solution
     of its own path. The S paths advance in lockstep, one batched FK call per sample (the answers
     are those of S separate sequential trackings; ``wall_s`` is the batch's, shared by all S)."""
@@ -93,58 +92,47 @@ def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[di
         worst_error = np.maximum(worst_error, np.max(np.abs(fk.pose - paths[:, k]), axis=1))
         guess = fk.pose
     wall = time.perf_counter() - start
-    return [{"samples": int(n), "failures": int(failures[s]), "mean_iterations": float(iterations[:, s].mean()),
-             "max_iterations": int(iterations[:, s].max()), "max_pose_error": float(worst_error[s]),
-             "wall_s": wall, "paths_in_batch": int(n_paths)} for s in range(n_paths)]
+    return [FkTracking(int(n), int(failures[s]), float(iterations[:, s].mean()), int(iterations[:, s].max()),
+                       float(worst_error[s]), wall, int(n_paths)) for s in range(n_paths)]
 
 
-def kinematic_study(design: Design, cell: Cell | None = None) -> dict[str, Any]:
+def kinematic_study(design: Design, cell: Cell | None = None) -> KinematicStudy:
     """Kinematics of every target of ``design`` (see the module docstring), on ``cell`` (the design's, as
     the calling command built it; built when omitted).
 
     Returns
     -------
-    dict
-        JSON-ready, lengths in mm and angles in degrees.
+    KinematicStudy
+        SI inside; its ``to_dict()`` is JSON-ready, lengths in mm and angles in degrees.
     """
     cell = cell_of(design, cell)
     geometry, workpiece = cell.geometry, cell.workpiece      # each platform with its own legs below
     sim = design.simulation
-    targets, paths = {}, []
-    for name, target in design.targets.items():
-        poses = workpiece.platform_poses(target.pose)
-        entry: dict[str, Any] = pose_keyed(target.pose, "workpiece_")
+    poses, paths = [], []       # per target and platform (primary, secondary alternate)
+    for target in design.targets.values():
         trajectory = rest_to_rest(workpiece.home_pose, target.pose, sim.motion_time, sim.duration,
                                   sim.control_period)
-        path = workpiece.platform_poses(trajectory.position)
-        for label, own, pose, along in zip(_PLATFORMS, cell.geometries, poses, path):
-            entry[label] = _platform_at_target(own, pose)
-            path_stroke = stroke_check(own, inverse_kinematics(own, along))
-            entry[label]["trajectory_within_stroke"] = bool(np.all(path_stroke.within))
-            entry[label]["trajectory_min_stroke_margin_mm"] = float(path_stroke.min_margin.min() * 1e3)
-            entry[label]["tracking"] = {}
-            paths.append((entry[label]["tracking"], along))
-        targets[name] = entry
-    # paths alternate primary, secondary: one batch when both platforms are alike, else one each
+        poses += list(workpiece.platform_poses(target.pose))
+        paths += list(workpiece.platform_poses(trajectory.position))
+    # one batch when both platforms are alike, else one each
     same = cell.geometry.cache_key() == cell.secondary_geometry.cache_key()
-    batches = [(geometry, paths)] if same else [(own, paths[i::2]) for i, own in enumerate(cell.geometries)]
+    batches = ([(geometry, list(range(len(paths))))] if same else
+               [(own, list(range(i, len(paths), 2))) for i, own in enumerate(cell.geometries)])
+    tracked: dict[str, dict[int, FkTracking]] = {"newton": {}, "broyden": {}}
     for method in ("newton", "broyden"):
         for own, mine in batches:
-            for (tracking, _), found in zip(mine, _track(own, np.stack([p for _, p in mine]), method)):
-                tracking[method] = found
-    return {
-        "design": design.name,
-        "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),         # the primary's
-        "home_leg_length_secondary_mm": (cell.secondary_geometry.home_lengths * 1e3).tolist(),
-        "stroke_window_mm": [geometry.stroke_min * 1e3, geometry.stroke_max * 1e3],
-        "control_period_s": sim.control_period,
-        "targets": targets,
-        "conditions": [{"id": c.id, "load": c.load, "mass_kg": c.mass, "target": c.target.name}
-                       for c in design.conditions],
-    }
+            tracked[method].update(zip(mine, _track(own, np.stack([paths[i] for i in mine]), method)))
+    targets = {}
+    for t, (name, target) in enumerate(design.targets.items()):
+        primary, secondary = (_platform_at_target(own, poses[i], paths[i], (tracked["newton"][i], tracked["broyden"][i]))
+                              for own, i in zip(cell.geometries, (2 * t, 2 * t + 1)))
+        targets[name] = TargetKinematics(np.asarray(target.pose), primary, secondary)
+    return KinematicStudy(design.name, geometry.home_lengths, cell.secondary_geometry.home_lengths,
+                          (geometry.stroke_min, geometry.stroke_max), sim.control_period, targets,
+                          tuple(ConditionEntry(c.id, c.load, c.mass, c.target.name) for c in design.conditions))
 
 
-def actuator_identification(design: Design) -> dict[str, Any]:
+def actuator_identification(design: Design) -> CylinderIdentification:
     """Re-identify eq. (16) from a simulated step of the design's cylinder (seeded noise)."""
     a = design.actuator
     # the record spans 15 time constants of the slowest pole (at least 20 ms, the paper's cylinder's)
@@ -154,9 +142,9 @@ def actuator_identification(design: Design) -> dict[str, Any]:
     rng = np.random.default_rng(a.identification_seed)
     y = step_response(a, t, size) + rng.normal(size=t.size) * a.identification_noise_fraction * size
     fit = identify_actuator(t, np.full(t.size, size), y)
-    return {"identified": fit, "design": {"a1": a.a1 / a.a0, "a2": a.a2 / a.a0, "b0": a.b0 / a.a0},
-            "relative_error": {k: fit[k] / (getattr(a, k) / a.a0) - 1 for k in ("a1", "a2", "b0")},
-            "noise_fraction": a.identification_noise_fraction, "samples": int(t.size)}
+    return CylinderIdentification(fit, {"a1": a.a1 / a.a0, "a2": a.a2 / a.a0, "b0": a.b0 / a.a0},
+                                  {k: fit[k] / (getattr(a, k) / a.a0) - 1 for k in ("a1", "a2", "b0")},
+                                  a.identification_noise_fraction, int(t.size))
 
 
 def package_versions() -> dict[str, str]:
@@ -310,7 +298,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     result = ReproduceResult(
         {"name": design.name, "source": str(design.source), "sha256": design.sha256}, package_versions(),
         kinematics, identification, position, certification, campaign, observer, tuning, delay,
-        {"condition": figs["condition"], "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]},
+        FigureRunsSummary(figs["condition"], figs["step_recovery_in_loop_s"]),
         time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap,
         structured=structured, multibody_campaign=multibody, modes=modes)
     files = [atomic_write_text(out / "results.json", result.to_json())]

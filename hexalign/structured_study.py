@@ -4,8 +4,6 @@ sampled loop's margins, the leg step, and the headline condition's suppression i
 
 from __future__ import annotations
 
-from typing import Any
-
 import control as ct
 import numpy as np
 
@@ -16,28 +14,26 @@ from .position import SynthesisResult
 from .synthesis.plant import mixed_sensitivity_plant
 from .synthesis.position_loop import DiscreteController, discretize, output_step_recovery
 from .synthesis.structured import hinfstruct
-from .verify.files import WRENCH_AXES, keyed
+from .studies import LoopEntry, PidStudy
 
 __all__ = ["pid_study"]
 
 
 def _loop_entry(design: Design, sampled: DiscreteController, gamma: float, condition: int,
-                cell: Cell | None) -> dict[str, Any]:
+                cell: Cell | None) -> LoopEntry:
     from .simulation import campaign  # noqa: PLC0415
 
     G = position_problem(design)[0]
     recovery, final = output_step_recovery(sampled, G, design.disturbances.step.size, design.acceptance.leg_length)
     cond = campaign(design, [condition], seeds=1, workers=1, controller=sampled.controller,
                     cell=cell).condition(condition)
-    return {"gamma": gamma, "order": int(sampled.controller.nstates), "gain_margin": sampled.gain_margin,
-            "phase_margin_deg": sampled.phase_margin_deg, "delay_margin_ms": sampled.delay_margin * 1e3,
-            "step_recovery_ms": recovery * 1e3, "step_final_error_mm": final * 1e3,
-            "suppression_percent": keyed(WRENCH_AXES, cond.suppression, 100.0),
-            "final_position_error_max_mm": float(np.abs(cond.final_error[:3]).max() * 1e3)}
+    return LoopEntry(gamma, int(sampled.controller.nstates), sampled.gain_margin, sampled.phase_margin_deg,
+                     sampled.delay_margin * 1e3, recovery * 1e3, final * 1e3, cond.suppression,
+                     float(np.abs(cond.final_error[:3]).max() * 1e3))
 
 
 def pid_study(design: Design, position: SynthesisResult, condition: int = 6,
-              cell: Cell | None = None) -> tuple[dict[str, Any], ct.StateSpace]:
+              cell: Cell | None = None) -> tuple[PidStudy, ct.StateSpace]:
     """The PID and the full-order controller on the same problem (the design's route: continuous, or
     ZOH-sampled at the control period) and in the same loop (condition ``condition``, seed 0, in
     ``cell``: the design's as the command built it, else built); and the PID at the control period."""
@@ -49,8 +45,7 @@ def pid_study(design: Design, position: SynthesisResult, condition: int = 6,
         P = ct.c2d(P, period, method="zoh")
     pid = hinfstruct(P, 1, 1, "pid", lower_bound=position.gamma_opt)
     sampled = discretize(pid.controller, period, G)
-    return {"condition": condition, "parameters": pid.parameters, "lower_bound": pid.lower_bound,
-            "certified_gamma": pid.certificate.gamma, "certificate_holds": pid.certificate.holds,
-            "pid": _loop_entry(design, sampled, pid.gamma, condition, cell),
-            "full_order": _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition, cell)}, \
+    return PidStudy(condition, pid.parameters, pid.lower_bound, pid.certificate.gamma, pid.certificate.holds,
+                    _loop_entry(design, sampled, pid.gamma, condition, cell),
+                    _loop_entry(design, position.sampled, position.hinf.closed_loop_norm, condition, cell)), \
         sampled.controller

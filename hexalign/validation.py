@@ -60,4 +60,4 @@ def validated_synthesis(design: Design) -> tuple[dict[str, Any], Any]:
                           f"re-identified from its simulated step: {exc}") from None
     return {"gamma": float(synthesis.hinf.gamma_opt), "cross_check_gamma": None if synthesis.cross_check is None
             else float(synthesis.cross_check.gamma_opt),
-            "identified_cylinder": identification["identified"]}, synthesis
+            "identified_cylinder": identification.identified}, synthesis

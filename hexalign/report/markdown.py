@@ -16,6 +16,7 @@ from ..design.spec import Design
 from ..modes import ModeStudy
 from ..results import ReproduceResult
 from ..stability import StabilityMap
+from ..studies import DelayStudy, KinematicStudy, ObserverStudy, PidStudy
 from ..synthesis.tuning import AXES
 from ..tuning import TuneResult, file_units
 from ..verify.campaign import CampaignSummary
@@ -25,16 +26,13 @@ from .summary import GREEK as _GREEK, reference_provenance, summary_lines
 
 __all__ = ["report_markdown"]
 
-_PLATFORMS = ("primary", "secondary")
-
-
 def _mark(ok: bool) -> str:
     return "" if ok else " ✗"
 
 
-def _kinematics(kin: dict[str, Any]) -> list[str]:
-    legs = {"primary": kin["home_leg_length_mm"],
-            "secondary": kin.get("home_leg_length_secondary_mm", kin["home_leg_length_mm"])}
+def _kinematics(kin: KinematicStudy) -> list[str]:
+    legs = {"primary": (kin.home_leg_lengths * 1e3).tolist(),
+            "secondary": (kin.home_leg_lengths_secondary * 1e3).tolist()}
     spans = {k: (min(v), max(v)) for k, v in legs.items()}
     if len({round(x, 6) for v in spans.values() for x in v}) == 1:
         home = f"Home leg length: {legs['primary'][0]:.3f} mm (all twelve legs)"
@@ -42,20 +40,17 @@ def _kinematics(kin: dict[str, Any]) -> list[str]:
         home = "Home leg lengths: " + ", ".join(f"{k} {lo:.3f} .. {hi:.3f} mm" for k, (lo, hi) in spans.items())
     lines = ["## Kinematics", "",
              f"{home}; stroke window "
-             f"[{kin['stroke_window_mm'][0]:.1f}, {kin['stroke_window_mm'][1]:.1f}] mm about home.", "",
+             f"[{kin.stroke_window[0] * 1e3:.1f}, {kin.stroke_window[1] * 1e3:.1f}] mm about home.", "",
              "| target | platform | max extension (mm) | min margin (mm) | cond J | FK Newton it. | "
              "FK Broyden it. | tracking failures | tracking max error (m) |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for name, entry in kin["targets"].items():
-        for label in _PLATFORMS:
-            e = entry[label]
-            tr = e["tracking"]
+    for name, entry in kin.targets.items():
+        for label, e in entry.platforms:
             lines.append(
-                f"| {name} | {label} | {e['max_extension_mm']:.3f} | {e['min_stroke_margin_mm']:.3f} | "
-                f"{e['jacobian_condition']:.1f} | {e['fk_newton']['iterations']} | "
-                f"{e['fk_broyden']['iterations']} | "
-                f"{tr['newton']['failures'] + tr['broyden']['failures']} | "
-                f"{max(tr['newton']['max_pose_error'], tr['broyden']['max_pose_error']):.2e} |")
+                f"| {name} | {label} | {e.max_extension * 1e3:.3f} | {e.min_stroke_margin * 1e3:.3f} | "
+                f"{e.jacobian_condition:.1f} | {e.fk_newton.iterations} | {e.fk_broyden.iterations} | "
+                f"{e.tracking_failures} | "
+                f"{max(e.tracking_newton.max_pose_error, e.tracking_broyden.max_pose_error):.2e} |")
     return lines + ["", "Tracking: FK of the planned trajectory at the control period, each solve "
                     "warm-started from the previous one (Newton and inverse Broyden), tolerance 1e-12 m.", "",
                     "![The cell in 3-D: both platforms and the workpiece at home and at each target](cell.png)", ""]
@@ -274,7 +269,7 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         f"| {design.disturbances.step.size * 1e3:g} mm output step back within "
         f"{design.acceptance.leg_length * 1e3:g} mm after | {pos.recovery_time * 1e3:.0f} ms{paper} |",
         f"| the same step on leg {design.disturbances.step.leg} in the closed loop (condition "
-        f"{r.figure_runs['condition']}) | {r.figure_runs['step_recovery_in_loop_s'] * 1e3:.0f} ms |",
+        f"{r.figure_runs.condition}) | {r.figure_runs.step_recovery_in_loop_s * 1e3:.0f} ms |",
         "",
         "![Loop shapes: S, T, KS against gamma/|W|](loop_shapes.png)",
         "",
@@ -291,31 +286,31 @@ def _position(design: Design, r: ReproduceResult) -> list[str]:
         "multibody plant, whose nine-condition campaign stands beside the rigid-drive one in Tables 6 and 7.", ""]
 
 
-def _observer(obs: dict[str, Any]) -> list[str]:
-    def row(label: str, key: str, where: dict[str, Any] = obs) -> str:
-        return f"| {label} | " + " | ".join(f"{where[key][c]:.2f}" for c in WRENCH_AXES) + " |"
+def _observer(obs: ObserverStudy) -> list[str]:
+    def row(label: str, fractions: np.ndarray) -> str:
+        return f"| {label} | " + " | ".join(f"{v * 100:.2f}" for v in fractions) + " |"
 
-    mb, cert = obs["multibody"], obs["certificate_multibody"]
-    verdict = (f"certified (decay rate {cert['decay_rate']:.6f} per sample, every load, nominal and robust)"
-               if cert["certified"] else f"NOT certified: {cert['reason']}")
+    rb, mb, cert = obs.rigid, obs.multibody, obs.certificate
+    verdict = (f"certified (decay rate {cert.decay_rate:.6f} per sample, every load, nominal and robust)"
+               if cert.certified else f"NOT certified: {cert.reason}")
 
     return ["### Internal force from the legs' own force sensors", "",
-            f"Condition {obs['condition']}, seed 0: the admittance is driven by the leg-force observer "
-            f"(12 axial forces with {obs['noise_fraction']:.0%} Gaussian noise of the reading; platform and leg "
+            f"Condition {obs.condition}, seed 0: the admittance is driven by the leg-force observer "
+            f"(12 axial forces with {obs.noise_fraction:.0%} Gaussian noise of the reading; platform and leg "
             "dynamics removed by closed-chain inverse dynamics; the split of the two platforms' wrenches uses the "
             "plant's own load share, see models/coupling.py) instead of the bushing reading. Tracking error = "
             "RMS(estimate − bushing F_in) / RMS(bushing F_in); the band-limited one compares both below "
-            f"{obs['band_hz']:g} Hz (zero-phase low-pass), where the admittance acts.", "",
+            f"{obs.band_hz:g} Hz (zero-phase low-pass), where the admittance acts.", "",
             "| | " + " | ".join(WRENCH_AXES) + " |", "|---|" + "---|" * 6,
-            row("tracking error, raw (%)", "tracking_error_percent"),
-            row(f"tracking error below {obs['band_hz']:g} Hz (%)", "tracking_error_band_percent"),
-            row("suppression, legs-driven (%)", "suppression_legs_percent"),
-            row("suppression, bushing-driven (%)", "suppression_bushing_percent"),
-            row("multibody: tracking error, raw (%)", "tracking_error_percent", mb),
-            row(f"multibody: tracking error below {obs['band_hz']:g} Hz (%)", "tracking_error_band_percent", mb),
-            row("multibody: suppression, legs-driven (%)", "suppression_legs_percent", mb),
-            row("multibody: suppression, bushing-driven (%)", "suppression_bushing_percent", mb), "",
-            f"The leg force channels: {obs['leg_sensor']} (`[sensors.legs]`); the observer's own kinematics "
+            row("tracking error, raw (%)", rb.tracking_error),
+            row(f"tracking error below {obs.band_hz:g} Hz (%)", rb.tracking_error_band),
+            row("suppression, legs-driven (%)", rb.suppression_legs),
+            row("suppression, bushing-driven (%)", rb.suppression_bushing),
+            row("multibody: tracking error, raw (%)", mb.tracking_error),
+            row(f"multibody: tracking error below {obs.band_hz:g} Hz (%)", mb.tracking_error_band),
+            row("multibody: suppression, legs-driven (%)", mb.suppression_legs),
+            row("multibody: suppression, bushing-driven (%)", mb.suppression_bushing), "",
+            f"The leg force channels: {obs.leg_sensor} (`[sensors.legs]`); the observer's own kinematics "
             "(leg extensions and rates) pass through a copy of the same channel, so the inverse dynamics it "
             "removes is that of the instant its forces were sampled. On the rigid-drive plant the channel is fed "
             "once per period; on the multibody plant at every substep, so the filter sees the servo screws' fast "
@@ -323,7 +318,7 @@ def _observer(obs: dict[str, Any]) -> list[str]:
             f"against the instantaneous bushing force. The observer-driven loop on the multibody linearisation "
             f"(the filter, the delays and the observer linearised in it): {verdict}.", "",
             f"Mean resultant of the two platforms' wrenches on the workpiece (should be its weight "
-            f"{obs['expected_weight_N']:.1f} N up): Fz {obs['resultant_mean'][2]:.1f} N. "
+            f"{obs.expected_weight_N:.1f} N up): Fz {obs.resultant_mean[2]:.1f} N. "
             "The raw moment error is the sensors' noise floor: 1 % of legs that carry kilonewtons of force is "
             "several N m on moments of tens of N m; the admittance filters it (suppression is unchanged).", "",
             "![Internal force: bushing reading and the leg-force observer](observer.png)", ""]
@@ -364,22 +359,18 @@ def _tuning(tun: TuneResult, design_cells: np.ndarray) -> list[str]:
     return lines
 
 
-def _delay(design: Design, dl: dict[str, Any]) -> list[str]:
+def _delay(design: Design, dl: DelayStudy) -> list[str]:
     lines = ["### Delay margin of the admittance loop", "",
-             f"Most extra samples ({dl['period_s'] * 1e3:g} ms each) of wrench-measurement delay for which the "
+             f"Most extra samples ({dl.period_s * 1e3:g} ms each) of wrench-measurement delay for which the "
              "LMI certificate holds at every delay up to it (state augmentation, numpy re-check), at home; the "
-             f"search stops at {dl['limit']}.", "",
+             f"search stops at {dl.limit}.", "",
              f"| gains | certified delay, robust to ±{design.disturbances.drift.fraction:g} drift "
              "| stable up to (eigenvalues) | first failure |",
              "|---|---|---|---|"]
-    for name in ("design", "tuned"):
-        if name in dl:
-            row = dl[name]
-            first = (f"{row.get('first_failure_verdict', '')}: {row['first_failure']}" if row["first_failure"]
-                     else "")
-            stable = f"{row['stable_samples']} samples" if "stable_samples" in row else ""
-            lines.append(f"| {name} | {row['robust_samples']} samples "
-                         f"({row['robust_samples'] * dl['period_s'] * 1e3:g} ms) | {stable} | {first} |")
+    for name, row in dl.rows:
+        first = f"{row.first_failure_verdict}: {row.first_failure}" if row.first_failure else ""
+        lines.append(f"| {name} | {row.robust_samples} samples "
+                     f"({row.robust_samples * dl.period_s * 1e3:g} ms) | {row.stable_samples} samples | {first} |")
     return lines + ["", "The tuned gains buy suppression with speed: their admittance loop is faster and tolerates "
                     "less delay; `hexalign tune --min-delay-samples` sets the delay it must keep.", ""]
 
@@ -452,25 +443,24 @@ def _modes(design: Design, md: ModeStudy | None) -> list[str]:
     return lines
 
 
-def _structured(st: dict[str, Any] | None) -> list[str]:
+def _structured(st: PidStudy | None) -> list[str]:
     """The per-leg PID of fixed-structure H-infinity beside the full-order controller."""
-    if not st:
+    if st is None:
         return []
-    p = st["parameters"]
+    p = st.parameters
     lines = ["### A per-leg PID by fixed-structure H-infinity", "",
              f"`hexalign.synthesis.structured.hinfstruct` tunes K(s) = kp + ki/s + kd s/(tau s + 1) on the same "
              f"mixed-sensitivity problem: kp = {p['kp']:.4g}, ki = {p['ki']:.4g} 1/s, kd = {p['kd']:.3g} s, "
-             f"tau = {p['tau']:.3g} s. Its norm is certified by a bounded-real LMI at {st['certified_gamma']:.6f} "
-             f"({'holds' if st['certificate_holds'] else 'FAILS'}); no controller of any order does better than "
-             f"{st['lower_bound']:.6f}. Condition {st['condition']}, seed 0, in the loop:", "",
+             f"tau = {p['tau']:.3g} s. Its norm is certified by a bounded-real LMI at {st.certified_gamma:.6f} "
+             f"({'holds' if st.certificate_holds else 'FAILS'}); no controller of any order does better than "
+             f"{st.lower_bound:.6f}. Condition {st.condition}, seed 0, in the loop:", "",
              "| controller | order | gamma | gain margin | phase margin (deg) | delay margin (ms) | 10 mm step in "
              "spec after (ms) | lowest suppression (%) | final position error max (mm) |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for label, key in (("PID", "pid"), ("full order", "full_order")):
-        e = st[key]
-        lines.append(f"| {label} | {e['order']} | {e['gamma']:.6f} | {e['gain_margin']:.2f} | "
-                     f"{e['phase_margin_deg']:.1f} | {e['delay_margin_ms']:.2f} | {e['step_recovery_ms']:.0f} | "
-                     f"{min(e['suppression_percent'].values()):.2f} | {e['final_position_error_max_mm']:.4f} |")
+    for label, e in (("PID", st.pid), ("full order", st.full_order)):
+        lines.append(f"| {label} | {e.order} | {e.gamma:.6f} | {e.gain_margin:.2f} | "
+                     f"{e.phase_margin_deg:.1f} | {e.delay_margin_ms:.2f} | {e.step_recovery_ms:.0f} | "
+                     f"{min(e.suppression) * 100:.2f} | {e.final_position_error_max_mm:.4f} |")
     return lines + [""]
 
 
@@ -485,9 +475,9 @@ def report_markdown(design: Design, r: ReproduceResult) -> str:
     lines += _certificates(r.certification, r.rigid_certification, r.stability_map)
     lines += _campaign(design, r.campaign, r.multibody_campaign)
     lines += ["## Electric cylinder (eq. 16), re-identified from a simulated step", "",
-              f"{ident['samples']} samples, {ident['noise_fraction']:.0%} noise: "
-              + ", ".join(f"{k} = {ident['identified'][k]:.6g} (design {ident['design'][k]:.6g}, "
-                          f"{ident['relative_error'][k]:+.2%})" for k in ("a1", "a2", "b0")), ""]
+              f"{ident.samples} samples, {ident.noise_fraction:.0%} noise: "
+              + ", ".join(f"{k} = {ident.identified[k]:.6g} (design {ident.design[k]:.6g}, "
+                          f"{ident.relative_error[k]:+.2%})" for k in ("a1", "a2", "b0")), ""]
     lines += _position(design, r)
     lines += ["## Beyond the paper", ""]
     lines += _observer(r.observer)

@@ -122,12 +122,10 @@ def _delays(r: ReproduceResult) -> dict[str, str]:
         out["multibody"] = f"{dm.certified_samples}{limit} certified, {dm.stable_samples} stable (nominal)"
     elif r.certification.max_delay_samples is not None:
         out["multibody"] = f"{r.certification.max_delay_samples} certified (nominal)"
-    if "design" in r.delay:
-        d = r.delay["design"]["robust_samples"]
-        limit = " (search limit)" if d >= r.delay["limit"] else ""
-        stable = r.delay["design"].get("stable_samples")
-        out["rigid-drive"] = f"{d}{limit} certified (robust to drift)" + (f", {stable} stable" if stable is not None
-                                                                          else "")
+    if r.delay.design is not None:
+        d = r.delay.design.robust_samples
+        limit = " (search limit)" if d >= r.delay.limit else ""
+        out["rigid-drive"] = f"{d}{limit} certified (robust to drift), {r.delay.design.stable_samples} stable"
     return out
 
 

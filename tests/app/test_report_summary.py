@@ -16,6 +16,7 @@ from hexalign.report.markdown import _campaign, report_markdown
 from hexalign.report.summary import failed_cells, reference_provenance, summary_lines, verdict_word
 from hexalign.report.tables import align_tables
 from hexalign.results import ReproduceResult
+from hexalign.studies import DelayStudy
 from hexalign.synthesis.certificate import Certificate
 
 SPECS = Path(hexalign.load_design().source).parent
@@ -87,7 +88,7 @@ def test_report_says_the_reference_was_measured_on_another_design(design, tmp_pa
     # beside the reference numbers, before them
     assert near.index("measured on another design") < near.index("Reference (Yu et al.")
     assert "measured on this design" in "\n".join(_campaign(design, camp))
-    result = ReproduceResult({}, {}, {}, {}, None, _result(_cert()), camp, {}, None, {"limit": 6}, {}, 0.0,
+    result = ReproduceResult({}, {}, {}, {}, None, _result(_cert()), camp, {}, None, DelayStudy(6, 1e-3), {}, 0.0,
                              rigid_certification=_result(_cert(), fidelity="rigid-drive"))
     summary = "\n".join(summary_lines(changed, result))
     assert summary.startswith("## Summary") and "measured on another design" in summary
@@ -102,7 +103,7 @@ def test_summary_lists_table1_per_condition_and_plant(design, campaign_condition
     multibody = dataclasses.replace(camp, conditions=(failing,), fidelity="multibody")
     assert failed_cells(failing) == ["ψ", "Fy"]
     unstable = _cert(False, 1.01, "unstable", "gain set (1, 1, 1) is unstable")
-    result = ReproduceResult({}, {}, {}, {}, None, _result(unstable), camp, {}, None, {"limit": 6}, {}, 0.0,
+    result = ReproduceResult({}, {}, {}, {}, None, _result(unstable), camp, {}, None, DelayStudy(6, 1e-3), {}, 0.0,
                              multibody_campaign=multibody)
     summary = "\n".join(summary_lines(design, result))
     assert "**Verdict: NOT ACCEPTED.**" in summary and "**not stable**" in summary

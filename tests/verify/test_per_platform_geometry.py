@@ -324,7 +324,7 @@ def test_check_reports_each_platforms_own_legs(both, capsys, monkeypatch):
     out = capsys.readouterr()
     assert "calibrates the primary and secondary" in out.out and "its own legs" in out.out
     assert "warning" not in out.err
-    (study,) = studies
+    (study,) = [s.to_dict() for s in studies]          # the typed study, as its JSON
     for name, target in design.targets.items():
         p1, p2 = build_cell(design).workpiece.platform_poses(target.pose)
         entry = study["targets"][name]
