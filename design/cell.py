@@ -146,7 +146,33 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 platform_geometry(design, "secondary")[0])
 
 
+def _gains_equal(a: AdmittanceGains | None, b: AdmittanceGains | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("mass", "damping", "stiffness"))
+
+
 def cell_of(design: Design, cell: Cell | None = None) -> Cell:
     """``cell`` when the caller built it (a command builds its cell once and hands it down), else the
-    cell of ``design``: the convenience of the public functions called with a design alone."""
-    return build_cell(design) if cell is None else cell
+    cell of ``design``: the convenience of the public functions called with a design alone.
+
+    Raises
+    ------
+    ValueError
+        When ``cell`` is not the design's (its file, period, cylinder, admittance gains or mode differ):
+        a certificate or a run of it would be labelled with the wrong design.
+    """
+    if cell is None:
+        return build_cell(design)
+    ad = design.admittance
+    checks = {"source": cell.source == str(design.source), "period": cell.period == design.simulation.control_period,
+              "actuator": cell.actuator == design.actuator,
+              "gains": _gains_equal(cell.gains, admittance_gains(design)),
+              "primary_gains": _gains_equal(cell.primary_gains, primary_gains(design)),
+              "wrench_prediction": cell.wrench_prediction == (ad.delay_compensation == "wrench-prediction"),
+              "prediction_horizon": cell.prediction_horizon == ad.prediction_horizon}
+    wrong = [name for name, ok in checks.items() if not ok]
+    if wrong:
+        raise ValueError(f"cell: the cell handed down is not the cell of {design.source} ({', '.join(wrong)} "
+                         "differ); pass the design's own cell (design.cell.build_cell(design)) or none")
+    return cell

@@ -244,9 +244,9 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         raise CertificationError(f"certify: along must be >= 1, got {along}")
     if delay_limit < 0:
         raise CertificationError(f"certify: delay_limit must be >= 0, got {delay_limit}")
+    cell = cell_of(design, cell).with_gains(gains)
     controller = discrete_controller(design) if controller is None else controller
     drift = design.disturbances.drift.fraction if drift is None else drift
-    cell = cell_of(design, cell).with_gains(gains)
     if fidelity == "multibody":
         return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None,
                                   MultibodyCell(design, controller, drive_blocks=drive_blocks, cell=cell))

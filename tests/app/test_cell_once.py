@@ -6,8 +6,10 @@ import sys
 
 import pytest
 
+import hexalign
 import hexalign.design.cell as cell_module
 from hexalign.cli import main
+from hexalign.modes import mode_twin
 
 
 @pytest.fixture
@@ -37,3 +39,11 @@ def test_simulate_builds_the_cell_once(builds, capsys):
     assert main(["simulate", "--condition", "3", "--fidelity", "rigid-drive", "--no-admittance"]) == 0
     assert "condition 3" in capsys.readouterr().out
     assert len(builds) == 1, builds
+
+
+def test_a_cell_of_another_design_is_refused(design):
+    """A cell handed down must be the design's: the shared twin's certificate is not run on the paper
+    mode's cell (it would be labelled shared and cover the primary-secondary loop)."""
+    shared = mode_twin(design, "shared", "wrench-prediction")
+    with pytest.raises(ValueError, match="primary_gains, wrench_prediction differ"):
+        hexalign.certify(shared, cell=cell_module.build_cell(design))
