@@ -91,7 +91,7 @@ def _synthesis_request(design):
 def _identification(design):
     from hexalign.pipeline import actuator_identification  # noqa: PLC0415
 
-    return _plain(actuator_identification(design)["identified"])
+    return _plain(actuator_identification(design).identified)
 
 
 def _shared_twin(design):
