@@ -167,7 +167,8 @@ def figure_runs(design: Design, cell: Cell, controller: Any) -> dict[str, Any]:
 
     Fig. 7: each platform on its plan (no asynchrony, no admittance), with and without the
     leg step of ``[disturbances.step]``. Fig. 8: the disturbed headline run with and without
-    admittance, on both plants (``fig8`` rigid-drive, ``fig8_multibody``).
+    admittance, on both plants (``fig8`` rigid-drive, ``fig8_multibody``). In ``cell`` (the design's, as
+    :func:`reproduce` built it) with the discrete ``controller``.
     """
     cond = 6 if any(c.id == 6 for c in design.conditions) else design.conditions[0].id
     plan = build_plan(design)

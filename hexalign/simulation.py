@@ -190,7 +190,8 @@ def fault_campaign(design: Design, count: int, seed: int | None = None, fidelity
                    workers: int = 2, controller: ct.StateSpace | None = None,
                    progress: Callable[[str], None] | None = None, cell: Cell | None = None) -> Any:
     """``count`` random fault scenarios (:func:`verify.fault_campaign.run_fault_campaign`) of the design,
-    drawn from ``seed`` (default: the design's asynchrony seed), on ``fidelity`` (default the design's).
+    drawn from ``seed`` (default: the design's asynchrony seed), on ``fidelity`` (default the design's), in
+    ``cell`` with ``controller`` (the design's, built and synthesised when omitted).
 
     Returns
     -------
