@@ -125,12 +125,12 @@ def discrete_controller(design: Design, controller: ct.StateSpace | None = None)
     """
     if controller is not None:
         return controller
+    cached = controller_cache.lookup(design)
+    if cached is not None:
+        return ct.ss(cached.A, cached.B, cached.C, cached.D, cached.dt)
     G, W1, W2, W3 = position_problem(design)
     period = design.simulation.control_period
     key = controller_cache.cache_key(G, W1, W2, W3, period, design.position_route, "lmi")
-    cached = controller_cache.load(key, G, W1, W2, W3)
-    if cached is not None:
-        return cached
     sampling = {"dt": period} if design.position_route == "at-control-rate" else {}
     sampled = discretize(mixed_sensitivity(G, W1, W2, W3, method="lmi", **sampling), period, G)
     _keep(key, sampled.controller, G, W1, W2, W3)

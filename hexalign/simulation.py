@@ -6,15 +6,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
-import control as ct
 import numpy as np
 
 from .design.cell import build_cell
 from .plan import build_plan
 from .design.spec import Design
-from .position import discrete_controller
+from . import controller_cache
 from .traces import TraceWriter, Traces, build_traces, check_trace_path, trace_columns
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
@@ -24,7 +23,11 @@ from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
 from .verify.model import loop_model
 
-__all__ = ["SimulationResult", "simulate", "campaign", "fault_campaign", "write_traces", "trace_metadata", "FIDELITIES"]
+if TYPE_CHECKING:
+    import control as ct
+
+__all__ = ["SimulationResult", "simulate", "campaign", "fault_campaign", "write_traces", "trace_metadata", "FIDELITIES",
+           "delivered_controller"]
 
 FIDELITIES = SIMULATED
 """Plants a run can be simulated on: ``multibody`` in pose coordinates (compiled), and the Pinocchio
@@ -88,6 +91,26 @@ class SimulationResult(JsonResult):
         return out
 
 
+def delivered_controller(design: Design, controller: Any = None) -> Any:
+    """What the loop runs: ``controller`` when given, else the design's discrete controller from the
+    cache as matrices (:func:`hexalign.controller_cache.lookup`, re-checked; python-control is not
+    imported), else :func:`hexalign.position.discrete_controller` (synthesised and kept).
+
+    Returns
+    -------
+    control.StateSpace or controller_cache.ControllerMatrices
+        Either has ``A, B, C, D`` and ``dt`` (s).
+    """
+    if controller is not None:
+        return controller
+    cached = controller_cache.lookup(design)
+    if cached is not None:
+        return cached
+    from .position import discrete_controller  # noqa: PLC0415  (python-control, the synthesis)
+
+    return discrete_controller(design)
+
+
 def _fidelity(design: Design, fidelity: str | None) -> str:
     chosen = fidelity or design.simulation.fidelity
     if chosen not in FIDELITIES:
@@ -118,7 +141,7 @@ def simulate(design: Design, condition: int, fidelity: str | None = None, admitt
     """
     cond = design.condition(condition)
     fidelity = _fidelity(design, fidelity)
-    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    model = loop_model(build_cell(design), delivered_controller(design, controller))
     plan = build_plan(design)
     modes = (True, False) if admittance else (False,)
     specs = run_specs(plan, [cond.id], 1, admittance=modes, seed_offset=seed)
@@ -162,7 +185,7 @@ def campaign(design: Design, conditions: list[int] | None = None, seeds: int | N
         raise CampaignError(f"workers must be >= 1, got {workers}")
     if trace is not None:
         check_trace_path(trace)
-    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    model = loop_model(build_cell(design), delivered_controller(design, controller))
     plan = build_plan(design)
 
     def write(records: list[RunRecord], specs: list) -> None:
@@ -190,7 +213,7 @@ def fault_campaign(design: Design, count: int, seed: int | None = None, fidelity
         raise CampaignError(f"workers must be >= 1, got {workers}")
     if fidelity is not None and fidelity not in SIMULATED:
         raise CampaignError(f"fidelity must be one of {', '.join(repr(k) for k in SIMULATED)}, got {fidelity!r}")
-    model = loop_model(build_cell(design), discrete_controller(design, controller))
+    model = loop_model(build_cell(design), delivered_controller(design, controller))
     plan = build_plan(design)
     return run_fault_campaign(model, plan, count, plan.asynchrony.seed if seed is None else seed, fidelity, workers,
                               progress)

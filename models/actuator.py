@@ -7,33 +7,54 @@ the absolute leg length.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
 
 from .errors import HexalignError
+from .zoh import zoh
 
-__all__ = ["cylinder_transfer_function", "cylinder_discrete", "natural_frequency_damping",
-           "cylinder_physical_discrete", "servo_force",
+if TYPE_CHECKING:
+    import control as ct
+
+__all__ = ["cylinder_coefficients", "cylinder_transfer_function", "cylinder_discrete", "natural_frequency_damping",
+           "cylinder_physical_discrete", "cylinder_physical_zoh", "servo_force",
            "step_response", "identify_actuator", "IdentificationError"]
+
+
+def cylinder_coefficients(actuator: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Numerator ``[b0]`` and denominator ``[a0, a1, a2]`` of G(s) (descending powers of s, s in rad/s)."""
+    return (np.array([actuator.b0], dtype=float),
+            np.array([actuator.a0, actuator.a1, actuator.a2], dtype=float))
 
 
 def cylinder_transfer_function(actuator: Any) -> ct.TransferFunction:
     """G(s) of eq. (16) from an actuator spec with ``a0, a1, a2, b0`` (s in rad/s)."""
-    return ct.tf([actuator.b0], [actuator.a0, actuator.a1, actuator.a2])
+    import control as ct  # noqa: PLC0415  (python-control and matplotlib: only where an LTI object is asked for)
+
+    return ct.tf(*cylinder_coefficients(actuator))
 
 
 def cylinder_discrete(actuator: Any, period: float) -> ct.TransferFunction:
     """G(s) discretised exactly for a zero-order-hold input at ``period`` s."""
+    import control as ct  # noqa: PLC0415
+
     return ct.c2d(cylinder_transfer_function(actuator), period, method="zoh")
+
+
+def cylinder_physical_zoh(actuator: Any, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A_d (2, 2), B_d (2, 1)) of G(s) ZOH-sampled at ``period`` s in physical coordinates, state
+    ``[extension (m), extension rate (m/s)]`` (numpy only: what the loop steps)."""
+    a = np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]])
+    b = np.array([[0.0], [actuator.b0 / actuator.a0]])
+    return zoh(a, b, period)
 
 
 def cylinder_physical_discrete(actuator: Any, period: float) -> ct.StateSpace:
     """ZOH G(s) in physical coordinates: state and outputs ``[extension, extension rate]``."""
-    a = np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]])
-    b = np.array([[0.0], [actuator.b0 / actuator.a0]])
-    return ct.c2d(ct.ss(a, b, np.eye(2), np.zeros((2, 1))), period, method="zoh")
+    import control as ct  # noqa: PLC0415
+
+    return ct.ss(*cylinder_physical_zoh(actuator, period), np.eye(2), np.zeros((2, 1)), period)
 
 
 def servo_force(actuator: Any, motor: np.ndarray, leg: np.ndarray, leg_rate: np.ndarray) -> np.ndarray:
@@ -60,6 +81,8 @@ class IdentificationError(HexalignError, ValueError):
 
 def step_response(actuator: Any, time: np.ndarray, amplitude: float = 1.0) -> np.ndarray:
     """Exact step response (N,) of G(s) at the sample times, for a step of ``amplitude`` at t = 0."""
+    import control as ct  # noqa: PLC0415
+
     _, y = ct.step_response(cylinder_transfer_function(actuator) * amplitude, T=np.asarray(time, dtype=float))
     return np.squeeze(y)
 

@@ -230,12 +230,12 @@ class AssemblyStepper:
                  bushing_stiffness: np.ndarray, bushing_damping: np.ndarray, period: float, substeps: int,
                  refresh_tolerance: float = REFRESH_TOLERANCE, gravity: float = STANDARD_GRAVITY,
                  backend: str | None = None, secondary_geometry: StewartGeometry | None = None) -> None:
-        from .actuator import cylinder_physical_discrete  # noqa: PLC0415
+        from .actuator import cylinder_physical_zoh  # noqa: PLC0415
 
         stiff, damp = float(actuator.servo_stiffness), float(actuator.servo_damping)
         step = period / substeps
-        cylinder = cylinder_physical_discrete(actuator, step)
-        motor_a, motor_b = np.asarray(cylinder.A, dtype=float), np.asarray(cylinder.B, dtype=float)[:, 0]
+        motor_a, motor_b = cylinder_physical_zoh(actuator, step)
+        motor_b = motor_b[:, 0]
         continuous = (np.array([[0.0, 1.0], [-actuator.a2 / actuator.a0, -actuator.a1 / actuator.a0]]),
                       np.array([0.0, actuator.b0 / actuator.a0]))
         second = geometry if secondary_geometry is None else secondary_geometry

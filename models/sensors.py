@@ -19,7 +19,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.signal as sig
 
 from .errors import HexalignError
 
@@ -97,6 +96,8 @@ def analog_filter(spec: SensorSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     n = spec.filter_order
     if n == 0:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0))
+    import scipy.signal as sig  # noqa: PLC0415  (1.4 s of imports: only where a filter is built)
+
     z, p, k = sig.butter(n, 2 * np.pi * spec.corner, analog=True, output="zpk")
     a, b, c, d = sig.zpk2ss(z, p, k)
     # scale the states to the corner so that A is O(w_c) entrywise (zpk2ss leaves w_c^n in B or C)
@@ -120,6 +121,8 @@ def sampled_filter(spec: SensorSpec, substep: float) -> tuple[np.ndarray, np.nda
     """:func:`analog_filter` fed values ``substep`` s apart with a first-order hold (one channel):
     ``out = cd x + dd y``, ``x+ = Ad x + bd y``. Returns Ad (n, n), bd (n,), cd (n,), dd and the steady
     state per unit input (n,), ``(I - Ad)^-1 bd`` (the output is the input at DC). n = ``filter_order`` > 0."""
+    import scipy.signal as sig  # noqa: PLC0415
+
     a, b, c = analog_filter(spec)
     ad, bd, cd, dd, _ = sig.cont2discrete((a, b, c, np.zeros((1, 1))), substep, method="foh")
     return ad, bd[:, 0], cd[0], float(dd[0, 0]), np.linalg.solve(np.eye(a.shape[0]) - ad, bd[:, 0])

@@ -23,13 +23,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control as ct
 import numpy as np
 
 from ..models.geometry import euler_rate_matrix, rotation_zyx
-from .admittance import AdmittanceGains, admittance_axes_discrete
+from .admittance import AdmittanceGains, admittance_axes_zoh
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["AdmittanceBlock", "AdmittanceBank", "ControllerBank", "CylinderBank", "BushingBlock", "WrenchDelay", "SampledLoop",
            "sampled_loop", "bushing_map", "primary_bushing_map", "PrimaryCompliance"]
@@ -46,13 +48,24 @@ class AdmittanceBlock:
 
     Attributes
     ----------
-    system : control.StateSpace
-        :func:`synthesis.admittance.admittance_axes_discrete` (``control.c2d``, ZOH): state and
-        outputs ``[q_c (n); q_c' (n)]`` (m or rad, m/s or rad/s), input the generalised force F
-        (n,) in N or N m, ``dt`` the control period in s.
+    a, b : ndarray (2n, 2n), (2n, n)
+        :func:`synthesis.admittance.admittance_axes_zoh` (ZOH): state ``[q_c (n); q_c' (n)]`` (m or
+        rad, m/s or rad/s), input the generalised force F (n,) in N or N m.
+    period : float
+        The control period, s.
     """
 
-    system: ct.StateSpace
+    a: np.ndarray
+    b: np.ndarray
+    period: float
+
+    @property
+    def system(self) -> ct.StateSpace:
+        """The block as python-control's :func:`synthesis.admittance.admittance_axes_discrete` gives it:
+        outputs ``[q_c; q_c']``, ``dt`` the period."""
+        import control as ct  # noqa: PLC0415
+
+        return ct.ss(self.a, self.b, np.eye(self.b.shape[0]), np.zeros(self.b.shape), self.period)
 
     @classmethod
     def discretise(cls, mass: Any, damping: Any, stiffness: Any, period: float) -> "AdmittanceBlock":
@@ -63,7 +76,7 @@ class AdmittanceBlock:
         AdmittanceError
             A period that is not > 0.
         """
-        return cls(admittance_axes_discrete(mass, damping, stiffness, period))
+        return cls(*admittance_axes_zoh(mass, damping, stiffness, period), float(period))
 
     @classmethod
     def from_gains(cls, gains: AdmittanceGains, period: float) -> "AdmittanceBlock":
@@ -73,17 +86,7 @@ class AdmittanceBlock:
     @property
     def axes(self) -> int:
         """Number n of pose axes."""
-        return self.system.ninputs
-
-    @property
-    def a(self) -> np.ndarray:
-        """State matrix (2n, 2n)."""
-        return np.asarray(self.system.A)
-
-    @property
-    def b(self) -> np.ndarray:
-        """Input matrix (2n, n)."""
-        return np.asarray(self.system.B)
+        return self.b.shape[1]
 
     def frequency_response(self, z: np.ndarray) -> np.ndarray:
         """q_c / F at the points ``z`` (W,) of the z-plane, one axis only (n = 1): (W,)."""

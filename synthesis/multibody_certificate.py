@@ -44,6 +44,7 @@ import scipy.linalg as sla
 from ..models.linear_assembly import AssemblyLinearisation
 from ..models.observer import LinearObserver
 from ..models.sensors import SensorSpec, filter_bank
+from ..models.zoh import zoh
 from .admittance import AdmittanceGains
 from ..models.gains import drifted_gains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
@@ -52,15 +53,6 @@ from .switching import SwitchingRate, certify_switching
 
 __all__ = ["MultibodyLoopParts", "SampledLoopFamily", "multibody_loop", "drifted_gains", "certify_multibody", "max_multibody_delay",
            "zoh", "slowest_mode", "mode_text"]
-
-
-def zoh(a: np.ndarray, b: np.ndarray, period: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold sampling of x' = A x + B u at ``period`` s (one matrix exponential)."""
-    n, m = b.shape
-    block = np.zeros((n + m, n + m))
-    block[:n, :n], block[:n, n:] = a * period, b * period
-    e = sla.expm(block)
-    return e[:n, :n], e[:n, n:]
 
 
 @dataclass(frozen=True)

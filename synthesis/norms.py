@@ -18,15 +18,17 @@ A discrete system is mapped onto its bilinear continuous equivalent (the same no
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING, Callable
 
-import control as ct
 import numpy as np
 import scipy.linalg as sla
-import slycot
 
-from .bilinear import is_stable, to_continuous
+from .bilinear import Matrices, is_stable, to_continuous
 
-__all__ = ["hinf_norm", "hinf_norm_peak", "RELATIVE_GAP"]
+if TYPE_CHECKING:
+    import control as ct
+
+__all__ = ["hinf_norm", "hinf_norm_peak", "matrices_hinf_norm_peak", "RELATIVE_GAP"]
 
 # the returned norm is a verified upper bound, within this (relative) of a singular value the system reaches
 RELATIVE_GAP = 5e-10
@@ -58,12 +60,12 @@ def _crossings(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, gamma
     return np.unique(np.round(np.abs(imaginary.imag), 12))
 
 
-def _continuous(sys: ct.StateSpace) -> tuple[np.ndarray, ...]:
-    """(A, B, C, D) of ``sys``, or of its bilinear continuous equivalent when discrete, with A balanced
-    (a diagonal similarity: the frequency responses are then evaluated accurately)."""
-    a, b, c, d = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    if sys.dt:
-        a, b, c, d = to_continuous((a, b, c, d), sys.dt)
+def _continuous(matrices: Matrices, dt: float) -> tuple[np.ndarray, ...]:
+    """(A, B, C, D) of the system, or of its bilinear continuous equivalent when discrete (``dt`` > 0),
+    with A balanced (a diagonal similarity: the frequency responses are then evaluated accurately)."""
+    a, b, c, d = matrices
+    if dt:
+        a, b, c, d = to_continuous((a, b, c, d), dt)
     _, (scale, _) = sla.matrix_balance(a, permute=False, separate=True)
     return a * scale[None, :] / scale[:, None], b / scale[:, None], c * scale[None, :], d
 
@@ -83,22 +85,39 @@ def hinf_norm_peak(sys: ct.StateSpace) -> tuple[float, float]:
         rad/s where it is reached (inf: at infinite frequency, or Nyquist for a discrete system);
         nan for an unstable system.
     """
+    import control as ct  # noqa: PLC0415  (python-control and slycot: only for ab13dd's starting point)
+    import slycot  # noqa: PLC0415
+
     sys = ct.ss(sys)
-    dt = float(sys.dt or 0.0)
-    d0 = np.asarray(sys.D, dtype=float)
+
+    def ab13dd_frequency() -> float:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return float(ct.linfnorm(sys)[1])
+        except (slycot.exceptions.SlycotError, ValueError, ArithmeticError):
+            return float("nan")             # only a starting point: the grid and the iteration remain
+
+    return matrices_hinf_norm_peak(tuple(np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D)),
+                                   float(sys.dt or 0.0), ab13dd_frequency)
+
+
+def matrices_hinf_norm_peak(matrices: Matrices, dt: float = 0.0,
+                            start: Callable[[], float] | None = None) -> tuple[float, float]:
+    """:func:`hinf_norm_peak` of the system ``(A, B, C, D)`` (continuous for ``dt`` = 0, else discrete
+    at ``dt`` s), in numpy only; ``start()``, when given, proposes a frequency (rad/s, nan: none) the
+    lower bound starts from besides its grid (:func:`hinf_norm_peak` passes ab13dd's). The
+    Boyd-Balakrishnan iteration makes the result an upper bound within :data:`RELATIVE_GAP` of a
+    reached singular value whatever the start: a start only saves iterations."""
+    a0, _, _, d0 = matrices
     if d0.size == 0:
         return 0.0, 0.0
-    if sys.nstates == 0:
+    if a0.shape[0] == 0:
         return float(np.linalg.svd(np.atleast_2d(d0), compute_uv=False)[0]), 0.0
-    if not is_stable(np.linalg.eigvals(np.asarray(sys.A)), dt):
+    if not is_stable(np.linalg.eigvals(a0), dt):
         return float("inf"), float("nan")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            _, ab13dd_frequency = ct.linfnorm(sys)
-    except (slycot.exceptions.SlycotError, ValueError, ArithmeticError):
-        ab13dd_frequency = float("nan")             # only a starting point: the grid and the iteration remain
-    a, b, c, d = _continuous(sys)
+    ab13dd_frequency = start() if start is not None else float("nan")
+    a, b, c, d = _continuous(matrices, dt)
     # the peak frequency of the continuous equivalent: w_c = (2 / T) tan(w_d T / 2)
     to_continuous = (lambda w: 2.0 / dt * np.tan(min(w * dt, np.pi * (1 - 1e-12)) / 2.0)) if dt else (lambda w: w)
     poles = np.abs(np.linalg.eigvals(a))

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..models.actuator import cylinder_physical_discrete
+from ..models.actuator import cylinder_physical_zoh
 from ..models.dynamics import Masses
 from ..models.gains import AdmittanceGains
 from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
@@ -79,9 +79,8 @@ class LoopModel(TwoPlatforms):
         ``prediction_horizon`` samples (None: the driving channel's delay);
         ``geometry``, ``secondary_geometry``: the primary's and the secondary's (None: the primary's).
         """
-        cyl = cylinder_physical_discrete(actuator, period)
         ctrl = tuple(np.asarray(m, dtype=float) for m in (controller.A, controller.B, controller.C, controller.D))
-        return cls(geometry, workpiece, ctrl, (np.asarray(cyl.A), np.asarray(cyl.B)), gains,
+        return cls(geometry, workpiece, ctrl, cylinder_physical_zoh(actuator, period), gains,
                    np.asarray(bushing_stiffness), np.asarray(bushing_damping), period, masses.platform, clearance,
                    stroke_overrun, actuator, masses, substeps, bushing_sensor, leg_sensor, tuple(faults),
                    internal_force_limit, protective_stop_time, primary_gains, wrench_prediction, prediction_horizon,

@@ -15,7 +15,7 @@ from typing import Protocol
 import numpy as np
 import pinocchio as pin
 
-from ..models.actuator import cylinder_physical_discrete, servo_force
+from ..models.actuator import cylinder_physical_zoh, servo_force
 from ..models.coupling import bushing_wrench, rotation_vector, transport
 from ..models.dynamics import STANDARD_GRAVITY, implicit_step
 from ..models.errors import HexalignError
@@ -280,8 +280,7 @@ class MultibodyPlant:
                                                            secondary=second))
             self.motor.append(np.zeros((12, 2)))
         sub = model.period / model.substeps
-        cyl = cylinder_physical_discrete(model.actuator, sub)
-        self._am, self._bm = np.asarray(cyl.A), np.asarray(cyl.B)
+        self._am, self._bm = cylinder_physical_zoh(model.actuator, sub)
         # the sensors' filters need the signals between the samples too (an unfiltered channel's are zeros)
         self._interior_bushing = bool(model.bushing_sensor.filter_order)
         self.record_interior = bool(self._interior_bushing or model.leg_sensor.filter_order)
