@@ -146,7 +146,7 @@ MUTANTS = (
            ("tests/app/test_controller_cache.py",),
            "a controller changed on disk is served (the re-check of its norm left out)"),
     Mutant("controller-cache-key-without-weights", "hexalign/controller_cache.py",
-           "[_matrices(x) for x in (G, W1, W2, W3)]", "[_matrices(x) for x in (G,)]",
+           "[_coefficients(x) for x in (G, W1, W2, W3)]", "[_coefficients(x) for x in (G,)]",
            ("tests/app/test_controller_cache.py",),
            "the stored controller is served for a design with other weights"),
     Mutant("pose-dynamics-operator-at-home", "models/pose_dynamics.py",
