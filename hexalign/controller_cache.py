@@ -202,5 +202,5 @@ def load(key: str, G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None) 
     """:func:`load_matrices` of python-control transfer functions, as a python-control StateSpace."""
     import control as ct  # noqa: PLC0415
 
-    found = load_matrices(key, [_coefficients(x) for x in (G, W1, W2, W3)])
+    found = load_matrices(key, [_coefficients(system) for system in (G, W1, W2, W3)])
     return None if found is None else ct.ss(found.A, found.B, found.C, found.D, found.dt)
