@@ -232,15 +232,14 @@ def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[di
     """The monitor's detections (as :class:`verify.faults.ChannelMonitor` records them) from the
     per-sample validity (N,) and finiteness (N,) of the reading."""
     events: list[dict[str, Any]] = []
-    before = True
-    for k, ok in enumerate(valid):
-        if before and not ok:
+    valid = np.asarray(valid, dtype=bool)
+    for k in np.flatnonzero(valid != np.concatenate([[True], valid[:-1]])).tolist():   # where it changes
+        if not valid[k]:
             what = "non-finite reading (dropout)" if not finite[k] else f"frozen reading ({FROZEN_SAMPLES} equal samples)"
             events.append({"detected": what, "detected_at_s": k * period, "cleared_at_s": None,
                            "reaction": "admittance compensation held"})
-        elif ok and not before:
+        else:
             events[-1]["cleared_at_s"] = k * period
-        before = bool(ok)
     return events
 
 
@@ -290,7 +289,8 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         which = [r for r, run in enumerate(runs) if observed(run) == legs]
         if not which:
             continue
-        part = {k: (v if k == "time" else v[which] if k in ("p1", "p2") else v[:, which]) for k, v in plan.items()}
+        part = plan if len(which) == len(runs) else {      # the group's runs (no copy when it is all of them)
+            k: (v if k == "time" else v[which] if k in ("p1", "p2") else v[:, which]) for k, v in plan.items()}
         got, again = _simulate_group(model, [runs[r] for r in which], part, threads, start, fidelity, machine, legs,
                                      len(runs))
         for i, r in enumerate(which):
