@@ -23,10 +23,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pinocchio as pin
 
 from .actuator import servo_force
+from .lazy import lazy_module
 from .geometry import StewartGeometry, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx, rotation_zyx
+
+pin = lazy_module("pinocchio")   # imported where a Pinocchio model is built: not on a rigid-drive run's path
 
 __all__ = ["STANDARD_GRAVITY", "StewartDynamics", "DualAssembly", "Masses", "SimulationResult", "static_actuator_forces",
            "rk4_step", "implicit_step"]

@@ -13,7 +13,6 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 
 from ..models.actuator import cylinder_physical_zoh, servo_force
 from ..models.coupling import bushing_wrench, rotation_vector, transport
@@ -22,12 +21,15 @@ from ..models.errors import HexalignError
 from ..models.geometry import (StewartGeometry, cross, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx,
                                pose_to_transform, rotation_zyx)
 from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
+from ..models.lazy import lazy_module
 from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
 from .endstops import END_STOP, hold_at_stops
 from .model import LoopModel, RunSpec
 from ..models.symbolic_kinematics import FK_TOLERANCE
 from .rigid_observation import RigidObservation
+
+pin = lazy_module("pinocchio")   # the Pinocchio assembly's plant only
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "relative_pose"]
 

@@ -1,5 +1,6 @@
 """The path of `hexalign simulate` and `campaign` with a cached controller: it imports neither
-scipy.signal nor python-control nor matplotlib (about 2 s of a warm command's start), and what it
+scipy.signal nor python-control nor matplotlib (about 2 s of a warm command's start), nor, on the
+design's rigid drives, Pinocchio (0.1-0.2 s), and what it
 computes instead of python-control is python-control's: the controller's re-check on numpy matrices
 (hexalign.controller_cache.lookup) and the ZOH samplings of the cylinder and the admittance."""
 
@@ -14,7 +15,7 @@ import pytest
 from hexalign import controller_cache
 from hexalign.problem import position_coefficients, position_problem
 
-HEAVY = ("scipy.signal", "control", "matplotlib")
+HEAVY = ("scipy.signal", "control", "matplotlib", "pinocchio")
 
 
 def test_simulate_and_campaign_with_a_cached_controller_import_no_lti_or_plotting_stack(design, controller):
