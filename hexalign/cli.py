@@ -519,7 +519,7 @@ def _cmd_campaign(args: argparse.Namespace, design: Any) -> int:
         from .design.cell import build_cell  # noqa: PLC0415
         from .plan import build_plan  # noqa: PLC0415
         from .outputs import prepare_output_dir  # noqa: PLC0415
-        from .position import discrete_controller  # noqa: PLC0415
+        from .simulation import delivered_controller as discrete_controller  # noqa: PLC0415
         from .verify.model import loop_model  # noqa: PLC0415
         from .verify.montecarlo import run_monte_carlo  # noqa: PLC0415
 

@@ -3,7 +3,7 @@
 Every command that simulates, certifies, tunes or exports needs the design's discrete position
 controller; synthesising it (LMIs with Clarabel) is most of a short command's time. The cache keeps
 the delivered discrete controller under a key made of everything the synthesis reads: the cylinder
-G(s) and the weights (their state-space matrices), the control period, the route and the method,
+G(s) and the weights (their transfer functions' coefficients), the control period, the route and the method,
 the source of the synthesis code and the versions of the numerical libraries. A change to any of
 them is another key, so a stored controller is never served for another problem.
 
@@ -58,8 +58,9 @@ _LIBRARIES = ("numpy", "scipy", "control", "cvxpy", "clarabel", "slycot")
 
 
 def _sources_digest() -> str:
-    """sha256 of the synthesis code's sources (every module of the synthesis stage and the two
-    app modules that build the problem and deliver the controller)."""
+    """sha256 of the synthesis code's sources (every module of the synthesis stage, the two app
+    modules that build the problem and deliver the controller, this one, and models/actuator.py, which
+    writes G's coefficients)."""
     here = Path(__file__).resolve().parent
     files = sorted(Path(_synthesis_module.__file__).resolve().parent.glob("*.py"))
     files += [here / "problem.py", here / "position.py", Path(__file__).resolve(),
