@@ -26,14 +26,16 @@ from .design.spec import Design
 from .extensions import run_extensions
 from .modes import mode_study
 from .models.actuator import identify_actuator, step_response
-from .design.cell import build_cell
+from .design.cell import Cell, build_cell, cell_of
 from .plan import build_plan
 from .problem import position_problem
 from .models.errors import HexalignError
 from .models.geometry import StewartGeometry
 from .models.kinematics import condition_number, forward_kinematics, inverse_kinematics, stroke_check
-from .outputs import atomic_write_text, pose_keyed, prepare_output_dir
+from .outputs import atomic_write_text, prepare_output_dir
 from .structured_study import pid_study
+from .studies import (ConditionEntry, CylinderIdentification, FigureRunsSummary, FkSolve, FkTracking,
+                      KinematicStudy, PlatformKinematics, TargetKinematics)
 from .position import synthesize
 from .report.figures import (cell_3d, leg_tracking, loop_shapes, observer_vs_bushing, stability_map_figure,
                              step_response_figure, suppression_per_cell, workpiece_and_forces)
@@ -49,33 +51,30 @@ from .verify.model import loop_model
 
 __all__ = ["kinematic_study", "actuator_identification", "reproduce", "ReproduceError", "ReproduceResult", "package_versions"]
 
-_PLATFORMS = ("primary", "secondary")
 
-
-def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray) -> dict[str, Any]:
-    lengths = inverse_kinematics(geometry, pose)
-    stroke = stroke_check(geometry, lengths)
-    out: dict[str, Any] = {
-        **pose_keyed(pose),
-        "leg_lengths_mm": (lengths * 1e3).tolist(),
-        "extension_mm": (stroke.extension * 1e3).tolist(),
-        "max_extension_mm": float(stroke.extension.max() * 1e3),
-        "min_stroke_margin_mm": float(stroke.min_margin * 1e3),
-        "within_stroke": bool(stroke.within),
-        "jacobian_condition": float(condition_number(geometry, pose)),
-    }
+def _fk_solves(geometry: StewartGeometry, pose: np.ndarray, lengths: np.ndarray) -> tuple[FkSolve, FkSolve]:
+    """FK of ``lengths`` from home by Newton and by inverse Broyden, against ``pose``."""
+    out = []
     for method in ("newton", "broyden"):
         fk = forward_kinematics(geometry, lengths, method=method)
-        out[f"fk_{method}"] = {
-            "converged": bool(fk.converged),
-            "iterations": int(fk.iterations),
-            "residual_mm": float(fk.residual * 1e3),
-            **pose_keyed(fk.pose - pose, "pose_error_"),
-        }
-    return out
+        out.append(FkSolve(bool(fk.converged), int(fk.iterations), float(fk.residual), fk.pose - pose))
+    return out[0], out[1]
 
 
-def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[dict[str, Any]]:
+def _platform_at_target(geometry: StewartGeometry, pose: np.ndarray, path: np.ndarray,
+                        tracking: tuple[FkTracking, FkTracking]) -> PlatformKinematics:
+    """One platform at a target (``pose``) and along its planned ``path`` (N, 6), with the FK ``tracking``
+    of that path (Newton, Broyden)."""
+    lengths = inverse_kinematics(geometry, pose)
+    stroke = stroke_check(geometry, lengths)
+    path_stroke = stroke_check(geometry, inverse_kinematics(geometry, path))
+    return PlatformKinematics(pose, lengths, stroke.extension, float(stroke.extension.max()), float(stroke.min_margin),
+                              bool(stroke.within), float(condition_number(geometry, pose)),
+                              *_fk_solves(geometry, pose, lengths), bool(np.all(path_stroke.within)),
+                              float(path_stroke.min_margin.min()), *tracking)
+
+
+def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[FkTracking]:
     """FK along S sampled pose paths (S, N, 6), each solve warm-started from the previous solution
     of its own path. The S paths advance in lockstep, one batched FK call per sample (the answers
     are those of S separate sequential trackings; ``wall_s`` is the batch's, shared by all S)."""
@@ -93,57 +92,47 @@ def _track(geometry: StewartGeometry, paths: np.ndarray, method: str) -> list[di
         worst_error = np.maximum(worst_error, np.max(np.abs(fk.pose - paths[:, k]), axis=1))
         guess = fk.pose
     wall = time.perf_counter() - start
-    return [{"samples": int(n), "failures": int(failures[s]), "mean_iterations": float(iterations[:, s].mean()),
-             "max_iterations": int(iterations[:, s].max()), "max_pose_error": float(worst_error[s]),
-             "wall_s": wall, "paths_in_batch": int(n_paths)} for s in range(n_paths)]
+    return [FkTracking(int(n), int(failures[s]), float(iterations[:, s].mean()), int(iterations[:, s].max()),
+                       float(worst_error[s]), wall, int(n_paths)) for s in range(n_paths)]
 
 
-def kinematic_study(design: Design) -> dict[str, Any]:
-    """Kinematics of every target of ``design`` (see the module docstring).
+def kinematic_study(design: Design, cell: Cell | None = None) -> KinematicStudy:
+    """Kinematics of every target of ``design`` (see the module docstring), on ``cell`` (the design's, as
+    the calling command built it; built when omitted).
 
     Returns
     -------
-    dict
-        JSON-ready, lengths in mm and angles in degrees.
+    KinematicStudy
+        SI inside; its ``to_dict()`` is JSON-ready, lengths in mm and angles in degrees.
     """
-    cell = build_cell(design)
+    cell = cell_of(design, cell)
     geometry, workpiece = cell.geometry, cell.workpiece      # each platform with its own legs below
     sim = design.simulation
-    targets, paths = {}, []
-    for name, target in design.targets.items():
-        poses = workpiece.platform_poses(target.pose)
-        entry: dict[str, Any] = pose_keyed(target.pose, "workpiece_")
+    poses, paths = [], []       # per target and platform (primary, secondary alternate)
+    for target in design.targets.values():
         trajectory = rest_to_rest(workpiece.home_pose, target.pose, sim.motion_time, sim.duration,
                                   sim.control_period)
-        path = workpiece.platform_poses(trajectory.position)
-        for label, own, pose, along in zip(_PLATFORMS, cell.geometries, poses, path):
-            entry[label] = _platform_at_target(own, pose)
-            path_stroke = stroke_check(own, inverse_kinematics(own, along))
-            entry[label]["trajectory_within_stroke"] = bool(np.all(path_stroke.within))
-            entry[label]["trajectory_min_stroke_margin_mm"] = float(path_stroke.min_margin.min() * 1e3)
-            entry[label]["tracking"] = {}
-            paths.append((entry[label]["tracking"], along))
-        targets[name] = entry
-    # paths alternate primary, secondary: one batch when both platforms are alike, else one each
+        poses += list(workpiece.platform_poses(target.pose))
+        paths += list(workpiece.platform_poses(trajectory.position))
+    # one batch when both platforms are alike, else one each
     same = cell.geometry.cache_key() == cell.secondary_geometry.cache_key()
-    batches = [(geometry, paths)] if same else [(own, paths[i::2]) for i, own in enumerate(cell.geometries)]
+    batches = ([(geometry, list(range(len(paths))))] if same else
+               [(own, list(range(i, len(paths), 2))) for i, own in enumerate(cell.geometries)])
+    tracked: dict[str, dict[int, FkTracking]] = {"newton": {}, "broyden": {}}
     for method in ("newton", "broyden"):
         for own, mine in batches:
-            for (tracking, _), found in zip(mine, _track(own, np.stack([p for _, p in mine]), method)):
-                tracking[method] = found
-    return {
-        "design": design.name,
-        "home_leg_length_mm": (geometry.home_lengths * 1e3).tolist(),         # the primary's
-        "home_leg_length_secondary_mm": (cell.secondary_geometry.home_lengths * 1e3).tolist(),
-        "stroke_window_mm": [geometry.stroke_min * 1e3, geometry.stroke_max * 1e3],
-        "control_period_s": sim.control_period,
-        "targets": targets,
-        "conditions": [{"id": c.id, "load": c.load, "mass_kg": c.mass, "target": c.target.name}
-                       for c in design.conditions],
-    }
+            tracked[method].update(zip(mine, _track(own, np.stack([paths[i] for i in mine]), method)))
+    targets = {}
+    for t, (name, target) in enumerate(design.targets.items()):
+        primary, secondary = (_platform_at_target(own, poses[i], paths[i], (tracked["newton"][i], tracked["broyden"][i]))
+                              for own, i in zip(cell.geometries, (2 * t, 2 * t + 1)))
+        targets[name] = TargetKinematics(np.asarray(target.pose), primary, secondary)
+    return KinematicStudy(design.name, geometry.home_lengths, cell.secondary_geometry.home_lengths,
+                          (geometry.stroke_min, geometry.stroke_max), sim.control_period, targets,
+                          tuple(ConditionEntry(c.id, c.load, c.mass, c.target.name) for c in design.conditions))
 
 
-def actuator_identification(design: Design) -> dict[str, Any]:
+def actuator_identification(design: Design) -> CylinderIdentification:
     """Re-identify eq. (16) from a simulated step of the design's cylinder (seeded noise)."""
     a = design.actuator
     # the record spans 15 time constants of the slowest pole (at least 20 ms, the paper's cylinder's)
@@ -153,9 +142,9 @@ def actuator_identification(design: Design) -> dict[str, Any]:
     rng = np.random.default_rng(a.identification_seed)
     y = step_response(a, t, size) + rng.normal(size=t.size) * a.identification_noise_fraction * size
     fit = identify_actuator(t, np.full(t.size, size), y)
-    return {"identified": fit, "design": {"a1": a.a1 / a.a0, "a2": a.a2 / a.a0, "b0": a.b0 / a.a0},
-            "relative_error": {k: fit[k] / (getattr(a, k) / a.a0) - 1 for k in ("a1", "a2", "b0")},
-            "noise_fraction": a.identification_noise_fraction, "samples": int(t.size)}
+    return CylinderIdentification(fit, {"a1": a.a1 / a.a0, "a2": a.a2 / a.a0, "b0": a.b0 / a.a0},
+                                  {k: fit[k] / (getattr(a, k) / a.a0) - 1 for k in ("a1", "a2", "b0")},
+                                  a.identification_noise_fraction, int(t.size))
 
 
 def package_versions() -> dict[str, str]:
@@ -173,12 +162,13 @@ def package_versions() -> dict[str, str]:
     return out
 
 
-def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
+def figure_runs(design: Design, cell: Cell, controller: Any) -> dict[str, Any]:
     """The runs behind Figs. 7 and 8 of the report (condition 6, seed 0).
 
     Fig. 7: each platform on its plan (no asynchrony, no admittance), with and without the
     leg step of ``[disturbances.step]``. Fig. 8: the disturbed headline run with and without
-    admittance, on both plants (``fig8`` rigid-drive, ``fig8_multibody``).
+    admittance, on both plants (``fig8`` rigid-drive, ``fig8_multibody``). In ``cell`` (the design's, as
+    :func:`reproduce` built it) with the discrete ``controller``.
     """
     cond = 6 if any(c.id == 6 for c in design.conditions) else design.conditions[0].id
     plan = build_plan(design)
@@ -187,7 +177,7 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
     fig7 = [dataclasses.replace(plain, label="fig7/no step", asynchrony=plain.asynchrony * 0),
             dataclasses.replace(stepped, label="fig7/step", asynchrony=stepped.asynchrony * 0)]
     fig8 = run_specs(plan, [cond], 1)
-    model = loop_model(build_cell(design), controller)
+    model = loop_model(cell, controller)
     records = simulate(model, fig7 + fig8)
     on_multibody = {r.label: r for r in simulate(model, fig8, "multibody")}
     by = {r.label: r for r in records}
@@ -200,9 +190,8 @@ def figure_runs(design: Design, controller: Any) -> dict[str, Any]:
             "fig8": (by[f"c{cond}/adm/s0"], by[f"c{cond}/none/s0"]), "fig8_multibody": (on_multibody[f"c{cond}/adm/s0"], on_multibody[f"c{cond}/none/s0"])}
 
 
-def _cell_figure(design: Design) -> bytes:
+def _cell_figure(design: Design, cell: Cell) -> bytes:
     """The cell in 3-D at home and at each target."""
-    cell = build_cell(design)
     poses = {"home": cell.workpiece.home_pose} | {name: t.pose for name, t in design.targets.items()}
     return cell_3d(cell.geometries, cell.workpiece, poses)
 
@@ -258,8 +247,9 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     out = prepare_output_dir(out_dir)
     start = time.perf_counter()
     say = progress or (lambda _message: None)
+    cell = build_cell(design)               # built once, handed to every step below
     say("kinematic study of the targets")
-    kinematics = kinematic_study(design)
+    kinematics = kinematic_study(design, cell)
     say("re-identifying the electric cylinder from a simulated step")
     identification = actuator_identification(design)
     say("H-infinity synthesis (LMI, Riccati cross-check) and discretisation")
@@ -267,24 +257,25 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     controller = position.discrete
     say("stability certificates on the multibody cell (every load; nominal, robust, passivity, along the motion, "
         "max drift) and on rigid drives")
-    certification = certify(design, controller)
-    rigid_certification = certify(design, controller, fidelity="rigid-drive")
+    certification = certify(design, controller, cell=cell)
+    rigid_certification = certify(design, controller, fidelity="rigid-drive", cell=cell)
     say("stability map over the servo-screw stiffness")
-    smap = stability_map(design, controller=controller)
+    smap = stability_map(design, controller=controller, cell=cell)
     say("nine-condition campaign on rigid drives")
-    campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller)
+    campaign = run_campaign(design, seeds=seeds, workers=workers, controller=controller, cell=cell)
     say("nine-condition campaign on the multibody plant")
-    multibody = run_campaign(design, seeds=seeds, workers=workers, controller=controller, fidelity="multibody")
+    multibody = run_campaign(design, seeds=seeds, workers=workers, controller=controller, fidelity="multibody",
+                             cell=cell)
     say("fixed-structure H-infinity: a per-leg PID against the full-order controller")
-    structured, pid_controller = pid_study(design, position)
-    observer, tuning, delay, observer_record = run_extensions(design, controller, out, seeds, workers, say,
+    structured, pid_controller = pid_study(design, position, cell=cell)
+    observer, tuning, delay, observer_record = run_extensions(design, cell, controller, out, seeds, workers, say,
                                                               delay_limit)
     say("admittance modes side by side: primary-secondary and shared impedance (campaign, multibody certificates, "
         "delay margins)")
     modes = mode_study(design, controller, seeds, workers, base=(campaign, certification), delay_limit=delay_limit,
-                       say=say)
+                       say=say, cell=cell)
     say("figure runs and report")
-    figs = figure_runs(design, controller)
+    figs = figure_runs(design, cell, controller)
     G, W1, W2, W3 = position_problem(design)
     freq = frequency_data(G, position.controller,
                           position.gamma_opt, W1, W2, W3)
@@ -299,7 +290,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
         "workpiece_forces_multibody.png": workpiece_and_forces(*figs["fig8_multibody"]),
         "observer.png": observer_vs_bushing(observer_record),
         "stability_map.png": stability_map_figure(smap.to_dict()["points"]),
-        "cell.png": _cell_figure(design),
+        "cell.png": _cell_figure(design, cell),
         "suppression.png": suppression_per_cell(campaign.to_dict()["conditions"], design.acceptance.suppression * 100),
         "step_response.png": step_response_figure(*_step_responses(design, {"H-infinity, full order": controller,
                                                                      "PID (hinfstruct)": pid_controller}),
@@ -308,7 +299,7 @@ def reproduce(design: Design, out_dir: str | Path = "out", seeds: int | None = N
     result = ReproduceResult(
         {"name": design.name, "source": str(design.source), "sha256": design.sha256}, package_versions(),
         kinematics, identification, position, certification, campaign, observer, tuning, delay,
-        {"condition": figs["condition"], "step_recovery_in_loop_s": figs["step_recovery_in_loop_s"]},
+        FigureRunsSummary(figs["condition"], figs["step_recovery_in_loop_s"]),
         time.perf_counter() - start, out, rigid_certification=rigid_certification, stability_map=smap,
         structured=structured, multibody_campaign=multibody, modes=modes)
     files = [atomic_write_text(out / "results.json", result.to_json())]
