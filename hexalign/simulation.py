@@ -6,15 +6,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
-import control as ct
 import numpy as np
 
 from .design.cell import Cell, cell_of
 from .plan import build_plan
 from .design.spec import Design
-from .position import discrete_controller
+from . import controller_cache
 from .traces import TraceWriter, Traces, build_traces, check_trace_path, trace_columns
 from .verify.campaign import (CampaignError, CampaignSummary, ConditionSummary, RunSummary, run_campaign, run_specs,
                               simulate_runs, summarize_condition)
@@ -24,7 +23,11 @@ from .verify.loop import RunRecord, compiled_covers
 from .verify.metrics import tracking_error
 from .verify.model import loop_model
 
-__all__ = ["SimulationResult", "simulate", "campaign", "fault_campaign", "write_traces", "trace_metadata", "FIDELITIES"]
+if TYPE_CHECKING:
+    import control as ct
+
+__all__ = ["SimulationResult", "simulate", "campaign", "fault_campaign", "write_traces", "trace_metadata", "FIDELITIES",
+           "delivered_controller"]
 
 FIDELITIES = SIMULATED
 """Plants a run can be simulated on: ``multibody`` in pose coordinates (compiled), and the Pinocchio
@@ -88,6 +91,26 @@ class SimulationResult(JsonResult):
         return out
 
 
+def delivered_controller(design: Design, controller: Any = None) -> Any:
+    """What the loop runs: ``controller`` when given, else the design's discrete controller from the
+    cache as matrices (:func:`hexalign.controller_cache.lookup`, re-checked; python-control is not
+    imported), else :func:`hexalign.position.discrete_controller` (synthesised and kept).
+
+    Returns
+    -------
+    control.StateSpace or controller_cache.ControllerMatrices
+        Either has ``A, B, C, D`` and ``dt`` (s).
+    """
+    if controller is not None:
+        return controller
+    cached = controller_cache.lookup(design)
+    if cached is not None:
+        return cached
+    from .position import discrete_controller  # noqa: PLC0415  (python-control, the synthesis)
+
+    return discrete_controller(design)
+
+
 def _fidelity(design: Design, fidelity: str | None) -> str:
     chosen = fidelity or design.simulation.fidelity
     if chosen not in FIDELITIES:
@@ -98,7 +121,7 @@ def _fidelity(design: Design, fidelity: str | None) -> str:
 def _model(design: Design, controller: ct.StateSpace | None, cell: Cell | None) -> Any:
     """The loop model of the design's cell and controller as the caller made them (the controller
     synthesised, the cell built, when not given)."""
-    return loop_model(cell_of(design, cell), discrete_controller(design) if controller is None else controller)
+    return loop_model(cell_of(design, cell), delivered_controller(design, controller))
 
 
 def simulate(design: Design, condition: int, fidelity: str | None = None, admittance: bool = True, seed: int = 0,

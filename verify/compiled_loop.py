@@ -246,6 +246,7 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False, 
     # the step is fixed by these parameters and by the code that writes it
     from ..models import actuator as actuator_model, dynamics, geometry, observer, pose_dynamics  # noqa: PLC0415
     from ..models import fingerprint as fingerprints, matrix_exponential, sensors, symbolic_kinematics  # noqa: PLC0415
+    from ..models import zoh  # noqa: PLC0415  (the ZOH samplings of the cylinder and the admittance)
     from ..synthesis import admittance, compensation  # noqa: PLC0415
     from . import faults, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
     from . import leg_faults  # noqa: PLC0415
@@ -255,7 +256,7 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False, 
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
                admittance_block, admittance, compensation, observer, observer_block, sensors, leg_faults, legs_block,
-               matrix_exponential, fingerprints)
+               matrix_exponential, fingerprints, zoh)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
     return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs, lengths))
 
@@ -264,15 +265,14 @@ def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[di
     """The monitor's detections (as :class:`verify.faults.ChannelMonitor` records them) from the
     per-sample validity (N,) and finiteness (N,) of the reading."""
     events: list[dict[str, Any]] = []
-    before = True
-    for k, ok in enumerate(valid):
-        if before and not ok:
+    valid = np.asarray(valid, dtype=bool)
+    for k in np.flatnonzero(valid != np.concatenate([[True], valid[:-1]])).tolist():   # where it changes
+        if not valid[k]:
             what = "non-finite reading (dropout)" if not finite[k] else f"frozen reading ({FROZEN_SAMPLES} equal samples)"
             events.append({"detected": what, "detected_at_s": k * period, "cleared_at_s": None,
                            "reaction": "admittance compensation held"})
-        elif ok and not before:
+        else:
             events[-1]["cleared_at_s"] = k * period
-        before = bool(ok)
     return events
 
 
@@ -346,8 +346,9 @@ def simulate_compiled(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.
         which = [r for r, run in enumerate(runs) if observed(run) == legs]
         if not which:
             continue
-        got, again = _simulate_group(model, [runs[r] for r in which], _plan_of(plan, which), threads, start, fidelity,
-                                     machine, legs, len(runs))
+        part = plan if len(which) == len(runs) else _plan_of(plan, which)     # no copy when it is every run
+        got, again = _simulate_group(model, [runs[r] for r in which], part, threads, start, fidelity, machine, legs,
+                                     len(runs))
         for i, r in enumerate(which):
             records[r] = got[i]
         redo += [which[i] for i in again]

@@ -13,21 +13,23 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 
-from ..models.actuator import cylinder_physical_discrete, servo_force
+from ..models.actuator import cylinder_physical_zoh, servo_force
 from ..models.coupling import bushing_wrench, rotation_vector, transport
 from ..models.dynamics import STANDARD_GRAVITY, implicit_step
 from ..models.errors import HexalignError
 from ..models.geometry import (StewartGeometry, cross, euler_rate_matrix, euler_rate_matrix_dot, euler_zyx,
                                pose_to_transform, rotation_zyx)
 from ..models.kinematics import forward_kinematics, jacobian, pose_jacobian
+from ..models.lazy import lazy_module
 from ..synthesis.compensation import CylinderBank
 from .disturbance import clearance_offset
 from .endstops import END_STOP, hold_at_stops
 from .model import LoopModel, RunSpec
 from ..models.symbolic_kinematics import FK_TOLERANCE
 from .rigid_observation import RigidObservation
+
+pin = lazy_module("pinocchio")   # the Pinocchio assembly's plant only
 
 __all__ = ["LoopError", "Plant", "RigidDrivePlant", "MultibodyPlant", "relative_pose"]
 
@@ -280,8 +282,7 @@ class MultibodyPlant:
                                                            secondary=second))
             self.motor.append(np.zeros((12, 2)))
         sub = model.period / model.substeps
-        cyl = cylinder_physical_discrete(model.actuator, sub)
-        self._am, self._bm = np.asarray(cyl.A), np.asarray(cyl.B)
+        self._am, self._bm = cylinder_physical_zoh(model.actuator, sub)
         # the sensors' filters need the signals between the samples too (an unfiltered channel's are zeros)
         self._interior_bushing = bool(model.bushing_sensor.filter_order)
         self.record_interior = bool(self._interior_bushing or model.leg_sensor.filter_order)
