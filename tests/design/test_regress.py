@@ -20,9 +20,12 @@ def test_paper_design_matches_its_baseline(capsys):
 
 
 def test_a_changed_design_is_reported(tmp_path, capsys):
-    # a softer bushing changes the internal forces and the suppression cells
-    text = BASELINE.read_text().replace("stiffness_translation_N_per_mm = [3.5e4, 3.5e4, 3.5e4]",
-                                        "stiffness_translation_N_per_mm = [1.0e4, 1.0e4, 1.0e4]")
+    # half the translational admittance damping changes the suppression cells, not the position loop;
+    # the gains are inputs of the compiled loop, not its code, so the runs reuse the paper design's
+    # libraries (a changed bushing would compile two more)
+    old = "damping_translation_N_s_per_mm = [2.5e3, 2.5e3, 2.5e3]"
+    assert BASELINE.read_text().count(old) == 1
+    text = BASELINE.read_text().replace(old, "damping_translation_N_s_per_mm = [1.25e3, 1.25e3, 1.25e3]")
     design = tmp_path / "soft.toml"
     design.write_text(text)
     assert main(["regress", str(design), "--baseline", str(STORED), "--json"]) == 1
