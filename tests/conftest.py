@@ -15,6 +15,11 @@ import pytest
 REPO_CACHE = Path(__file__).resolve().parents[1] / ".cache"
 TEST_CACHE_DIR = Path(os.environ.get("HEXALIGN_TEST_CACHE_DIR") or REPO_CACHE / "hexalign")
 os.environ["HEXALIGN_CACHE_DIR"] = str(TEST_CACHE_DIR)
+# the suite's generated C is built at -O1 unless $HEXALIGN_OPT names a level (HEXALIGN_OPT=-O2 make test
+# builds what a user's run builds): a fresh clone compiles about 45 libraries, and -O1 compiles them in
+# about 2/3 of -O2's time while the chains run as fast and give the same bits on x86-64 (no -ffast-math;
+# the baseline ISA has no FMA to contract into): BENCHMARKS.md, "The suite and the main job from a fresh clone"
+os.environ.setdefault("HEXALIGN_OPT", "-O1")
 # matplotlib's configuration and font cache (the report's figures) stay in the repository too, not in
 # ~/.config/matplotlib and ~/.cache/matplotlib
 os.environ.setdefault("MPLCONFIGDIR", str(REPO_CACHE / "matplotlib"))
