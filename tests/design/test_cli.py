@@ -63,8 +63,10 @@ def test_check_json_reports_targets(capsys):
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce") / "out"
     # the delay study capped at 6 samples (each further delay costs a larger certificate; the margin
-    # itself is tested in tests/synthesis against the stability boundary)
-    assert main(["reproduce", "--out", str(out), "--seeds", "1", "--delay-limit", "6"]) == 0
+    # itself is tested in tests/synthesis against the stability boundary); in one process: the suite's
+    # workers already fill the cores, and the pools' start-up cost about a tenth of the run's CPU, for the
+    # same results.json (BENCHMARKS.md, the suite35 pass)
+    assert main(["reproduce", "--out", str(out), "--seeds", "1", "--delay-limit", "6", "--processes", "1"]) == 0
     return out
 
 
