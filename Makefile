@@ -6,10 +6,13 @@ STAMP  := $(VENV)/.hexalign-installed
 
 .PHONY: reproduce test bench clean
 
+# compileall: the editable install leaves the sources uncompiled, and where PYTHONDONTWRITEBYTECODE is set
+# (CI, this project's machines) every command would compile them again (~0.15 s of each command's start-up)
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
+	$(BIN)/python -m compileall -q hexalign design models synthesis verify
 	touch $(STAMP)
 
 reproduce: $(STAMP)
