@@ -17,6 +17,7 @@ import numpy as np
 
 from ..models.dynamics import Masses
 from ..models.faults import LegChannelFault, LegJam, SensorFault
+from ..models.fingerprint import fingerprint
 from ..models.gains import AdmittanceGains
 from ..models.geometry import StewartGeometry, TwoPlatforms, WorkpieceGeometry
 from .spec import ActuatorSpec, Design, SensorsSpec, platform_geometry, stewart_geometry, workpiece_geometry
@@ -135,6 +136,11 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
     """The cell of ``design`` (``gains``: other admittance gains than the design's, the secondary's):
     each platform with its calibrated legs when the design has ``[calibration.<platform>]``, else
     the symmetric layout (:func:`design.spec.platform_geometry`; the reading offsets stay out)."""
+    return _assemble(design, gains)
+
+
+def _assemble(design: Design, gains: AdmittanceGains | None) -> Cell:
+    """The fields of :func:`build_cell`'s cell, read from ``design`` (about 0.3 ms)."""
     return Cell(platform_geometry(design, "primary")[0], workpiece_geometry(design), masses(design),
                 gains if gains is not None else admittance_gains(design), design.actuator,
                 np.asarray(design.bushing.stiffness), np.asarray(design.bushing.damping),
@@ -146,12 +152,6 @@ def build_cell(design: Design, gains: AdmittanceGains | None = None) -> Cell:
                 platform_geometry(design, "secondary")[0])
 
 
-def _gains_equal(a: AdmittanceGains | None, b: AdmittanceGains | None) -> bool:
-    if a is None or b is None:
-        return a is b
-    return all(np.array_equal(getattr(a, k), getattr(b, k)) for k in ("mass", "damping", "stiffness"))
-
-
 def cell_of(design: Design, cell: Cell | None = None) -> Cell:
     """``cell`` when the caller built it (a command builds its cell once and hands it down), else the
     cell of ``design``: the convenience of the public functions called with a design alone.
@@ -159,19 +159,16 @@ def cell_of(design: Design, cell: Cell | None = None) -> Cell:
     Raises
     ------
     ValueError
-        When ``cell`` is not the design's (its file, period, cylinder, admittance gains or mode differ):
-        a certificate or a run of it would be labelled with the wrong design.
+        When ``cell`` is not the design's (any field differs from the cell :func:`build_cell` makes of
+        ``design``: geometry, loads, gains, bushing, sensors, faults, mode...): a certificate or a run of it
+        would be labelled with the wrong design.
     """
     if cell is None:
         return build_cell(design)
-    ad = design.admittance
-    checks = {"source": cell.source == str(design.source), "period": cell.period == design.simulation.control_period,
-              "actuator": cell.actuator == design.actuator,
-              "gains": _gains_equal(cell.gains, admittance_gains(design)),
-              "primary_gains": _gains_equal(cell.primary_gains, primary_gains(design)),
-              "wrench_prediction": cell.wrench_prediction == (ad.delay_compensation == "wrench-prediction"),
-              "prediction_horizon": cell.prediction_horizon == ad.prediction_horizon}
-    wrong = [name for name, ok in checks.items() if not ok]
+    # every field against the cell the design gives (assembled to compare, not handed on: ~0.3 ms)
+    expected = _assemble(design, None)
+    wrong = [f.name for f in dataclasses.fields(Cell)
+             if fingerprint(getattr(cell, f.name)) != fingerprint(getattr(expected, f.name))]
     if wrong:
         raise ValueError(f"cell: the cell handed down is not the cell of {design.source} ({', '.join(wrong)} "
                          "differ); pass the design's own cell (design.cell.build_cell(design)) or none")

@@ -47,3 +47,20 @@ def test_a_cell_of_another_design_is_refused(design):
     shared = mode_twin(design, "shared", "wrench-prediction")
     with pytest.raises(ValueError, match="primary_gains, wrench_prediction differ"):
         hexalign.certify(shared, cell=cell_module.build_cell(design))
+
+
+def test_a_cell_of_the_same_file_with_other_physics_is_refused(design):
+    """The same design file with another bushing or another sensor channel (a variant built in a script):
+    every field of the handed-down cell is compared, not only the file, the gains and the mode."""
+    import dataclasses
+
+    from hexalign.design.spec import SensorsSpec
+    from hexalign.models.sensors import SensorSpec
+
+    stiffer = dataclasses.replace(design, bushing=dataclasses.replace(
+        design.bushing, stiffness=2.0 * design.bushing.stiffness))
+    filtered = dataclasses.replace(design, sensors=SensorsSpec(bushing=SensorSpec(2, 300.0, 1)))
+    for variant, field in ((stiffer, "bushing_stiffness"), (filtered, "sensors")):
+        with pytest.raises(ValueError, match=field):
+            cell_module.cell_of(variant, cell_module.build_cell(design))
+    assert cell_module.cell_of(design, cell_module.build_cell(design)) is not None
