@@ -244,19 +244,20 @@ def certify(design: Design, controller: ct.StateSpace | None = None, drift: floa
         raise CertificationError(f"certify: along must be >= 1, got {along}")
     if delay_limit < 0:
         raise CertificationError(f"certify: delay_limit must be >= 0, got {delay_limit}")
-    cell = cell_of(design, cell).with_gains(gains)
+    own = cell_of(design, cell)                  # the design's cell; the loop cells below take the gains
+    cell = own.with_gains(gains)
     controller = discrete_controller(design) if controller is None else controller
     drift = design.disturbances.drift.fraction if drift is None else drift
     if fidelity == "multibody":
         return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None,
-                                  MultibodyCell(design, controller, drive_blocks=drive_blocks, cell=cell))
+                                  MultibodyCell(design, controller, gains, drive_blocks=drive_blocks, cell=own))
     if wired_rigid_drive(design, drive_blocks):
         if design.sensors.bushing.filter_order:
             raise CertificationError(f"certify: {design.source}: the bushing sensor's filter "
                                      f"({design.sensors.bushing.describe()}) is not in the rigid-drive loop model: "
                                      "certify on the multibody linearisation (--fidelity multibody, the default)")
         return _certify_multibody(design, controller, drift, along, max_drift, delay_limit if delay else None,
-                                  RigidDriveCell(design, controller, drive_blocks=drive_blocks, cell=cell))
+                                  RigidDriveCell(design, controller, gains, drive_blocks=drive_blocks, cell=own))
     gains = cell.gains
     parts = cell_loop_parts(cell, controller)
     nominal = certify_loop(parts, 0.0, steps=10)
