@@ -24,10 +24,12 @@ __all__ = ["FkSolve", "FkTracking", "PlatformKinematics", "TargetKinematics", "C
 
 
 class _Part:
-    """``to_json()`` of a part's ``to_dict()``."""
+    """``to_json()`` of a part's ``to_dict()``; ``to_dict()`` is the fields as they are (a part whose JSON
+    renames or converts them overrides it)."""
 
     def to_dict(self) -> dict[str, Any]:
-        raise NotImplementedError
+        """The fields as plain data (dataclasses.asdict)."""
+        return asdict(self)
 
     def to_json(self) -> str:
         """:meth:`to_dict` as indented JSON text."""
@@ -83,9 +85,6 @@ class FkTracking(_Part):
     max_pose_error: float
     wall_s: float
     paths_in_batch: int
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -165,9 +164,6 @@ class ConditionEntry(_Part):
     mass_kg: float
     target: str
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 @dataclass(frozen=True)
 class KinematicStudy(_Part):
@@ -229,9 +225,6 @@ class CylinderIdentification(_Part):
     noise_fraction: float
     samples: int
 
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
 
 @dataclass(frozen=True)
 class FigureRunsSummary(_Part):
@@ -240,9 +233,6 @@ class FigureRunsSummary(_Part):
 
     condition: int
     step_recovery_in_loop_s: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 # -- the leg-force observer ------------------------------------------------------------------------
@@ -294,9 +284,6 @@ class ObserverCertificate(_Part):
     decay_rate: float | None
     reason: str
     covers: str
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -362,9 +349,6 @@ class DelayRow(_Part):
     first_failure: str
     first_failure_verdict: str
     wall_s: float
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)

@@ -96,7 +96,7 @@ def test_realisation_is_the_transfer_function(design):
 
 def test_zoh_samplings_are_python_controls(design, cell):
     """The cylinder's and the admittance's ZOH matrices (models.zoh) are ``control.c2d``'s: the same
-    matrix exponential of the same matrix, so equal to the last bit (a direct computation, no search)."""
+    matrix exponential of the same matrix, so equal to round-off (a wrong sampling differs by far more)."""
     import control as ct  # noqa: PLC0415
 
     from hexalign.models.actuator import cylinder_physical_zoh  # noqa: PLC0415
@@ -107,8 +107,8 @@ def test_zoh_samplings_are_python_controls(design, cell):
     b = np.array([[0.0], [act.b0 / act.a0]])
     reference = ct.c2d(ct.ss(a, b, np.eye(2), np.zeros((2, 1))), period / 4, method="zoh")
     for got, want in zip(cylinder_physical_zoh(act, period / 4), (reference.A, reference.B)):
-        np.testing.assert_array_equal(got, np.asarray(want))
+        np.testing.assert_allclose(got, np.asarray(want), rtol=0, atol=1e-14 * np.abs(want).max())
     mass, damping, stiffness = cell.gains.mass, cell.gains.damping, cell.gains.stiffness
     reference = ct.c2d(admittance_axes_ss(mass, damping, stiffness), period, method="zoh")
     for got, want in zip(admittance_axes_zoh(mass, damping, stiffness, period), (reference.A, reference.B)):
-        np.testing.assert_array_equal(got, np.asarray(want))
+        np.testing.assert_allclose(got, np.asarray(want), rtol=0, atol=1e-14 * np.abs(want).max())

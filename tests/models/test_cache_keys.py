@@ -186,8 +186,7 @@ def _key_of(monkeypatch, owner, attribute, build):
     """The key ``build()`` hands to ``owner.attribute`` (a cached build), and the builder it hands with it."""
     caught = {}
 
-    def capture(*args):
-        key, builder = args[-2:] if len(args) >= 2 and callable(args[-1]) else (args[-3], args[-2])
+    def capture(key, builder, *_backend):
         caught.update(key=key, builder=builder)
         raise _Caught
 
