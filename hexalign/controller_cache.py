@@ -10,7 +10,9 @@ them is another key, so a stored controller is never served for another problem.
 What is read back is checked again, as a solver's result is: the ZOH-sampled generalized plant
 closed by it must be stable (spectral radius below 1: the sampled loop of the cylinder and the
 controller is stable) and its H-infinity norm must equal the norm stored with it to
-:data:`NORM_RTOL`. A file that fails either, or cannot be read, is ignored (and replaced by the next
+:data:`NORM_RTOL`; its period must be the one asked for (the key holds the period, but the file's own
+``dt`` is what the re-check samples at, so a file edited to another period could pass its own re-check). A file
+that fails any of these, or cannot be read, is ignored (and replaced by the next
 synthesis). Files live in ``$HEXALIGN_CACHE_DIR/controllers`` (default
 ``~/.cache/hexalign/controllers``), written under a temporary name and renamed.
 
@@ -46,13 +48,16 @@ if TYPE_CHECKING:
 
     from .design.spec import Design
 
-__all__ = ["NORM_RTOL", "SCHEMA", "ControllerMatrices", "cache_key", "problem_key", "load", "load_matrices",
+__all__ = ["NORM_RTOL", "PERIOD_RTOL", "SCHEMA", "ControllerMatrices", "cache_key", "problem_key", "load", "load_matrices",
            "lookup", "store", "sampled_norm"]
 
 SCHEMA = "hexalign.controller-cache/2"
 NORM_RTOL = 1e-6
 """Relative agreement asked of the recomputed closed-loop norm with the stored one (the norm's own
 bisection gap is far smaller)."""
+PERIOD_RTOL = 1e-12
+"""Relative agreement asked of the stored controller's period with the period asked for (a JSON float
+round-trips exactly; this is a margin for the division that produced the design's period)."""
 
 _LIBRARIES = ("numpy", "scipy", "control", "cvxpy", "clarabel", "slycot")
 
@@ -169,10 +174,10 @@ def store(key: str, controller: ct.StateSpace, norm: float) -> None:
         Path(part).unlink(missing_ok=True)
 
 
-def load_matrices(key: str, problem: Sequence[Coefficients | None]) -> ControllerMatrices | None:
+def load_matrices(key: str, problem: Sequence[Coefficients | None], period: float) -> ControllerMatrices | None:
     """The controller stored under ``key`` for ``problem`` = (G, W1, W2, W3) as (numerator, denominator)
-    pairs (W2, W3 may be None), re-checked on numpy matrices (module docstring), or None (none stored,
-    unreadable, or failing a check)."""
+    pairs (W2, W3 may be None) at the control ``period`` (s), re-checked on numpy matrices (module
+    docstring), or None (none stored, unreadable, at another period, or failing a check)."""
     path = _folder() / f"{key}.json"
     try:
         payload = json.loads(path.read_text())
@@ -180,6 +185,8 @@ def load_matrices(key: str, problem: Sequence[Coefficients | None]) -> Controlle
             return None
         matrices = [np.array(payload[name], dtype=float).reshape(np.shape(payload[name])) for name in "ABCD"]
         controller = ControllerMatrices(*matrices, float(payload["dt"]))
+        if not abs(controller.dt - float(period)) <= PERIOD_RTOL * abs(float(period)):
+            return None
         stored = float(payload["norm"])
         rho, norm = sampled_closed_loop(problem, matrices, controller.dt)
     except (OSError, ValueError, KeyError, TypeError, np.linalg.LinAlgError):
@@ -196,12 +203,13 @@ def lookup(design: Design, method: str = "lmi") -> ControllerMatrices | None:
     re-checked (:func:`load_matrices`), or None; python-control is not imported."""
     problem = position_coefficients(design)
     key = problem_key(*problem, design.simulation.control_period, design.position_route, method)
-    return load_matrices(key, problem)
+    return load_matrices(key, problem, design.simulation.control_period)
 
 
-def load(key: str, G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None) -> ct.StateSpace | None:
-    """:func:`load_matrices` of python-control transfer functions, as a python-control StateSpace."""
+def load(key: str, G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None, period: float) -> ct.StateSpace | None:
+    """:func:`load_matrices` of python-control transfer functions at the control ``period`` (s), as a
+    python-control StateSpace."""
     import control as ct  # noqa: PLC0415
 
-    found = load_matrices(key, [_coefficients(system) for system in (G, W1, W2, W3)])
+    found = load_matrices(key, [_coefficients(system) for system in (G, W1, W2, W3)], period)
     return None if found is None else ct.ss(found.A, found.B, found.C, found.D, found.dt)

@@ -61,7 +61,7 @@ def _tampered(design, controller, tmp_path, monkeypatch, edit):
     (tmp_path / "controllers").mkdir()
     (tmp_path / "controllers" / source.name).write_text(json.dumps(payload))
     G, W1, W2, W3 = position_problem(design)
-    return controller_cache.load(_key(design), G, W1, W2, W3)
+    return controller_cache.load(_key(design), G, W1, W2, W3, design.simulation.control_period)
 
 
 def test_the_untouched_copy_is_read_back(design, controller, tmp_path, monkeypatch):
@@ -98,4 +98,21 @@ def test_a_damaged_file_is_ignored_and_the_command_synthesises(design, controlle
     (tmp_path / "controllers").mkdir()
     (tmp_path / "controllers" / f"{_key(design)}.json").write_text('{"schema": "hexalign.controller-cache/1", "A": [')
     G, W1, W2, W3 = position_problem(design)
-    assert controller_cache.load(_key(design), G, W1, W2, W3) is None
+    assert controller_cache.load(_key(design), G, W1, W2, W3, design.simulation.control_period) is None
+
+
+def test_a_file_edited_to_another_period_is_refused(design, controller, tmp_path, monkeypatch):
+    """The stored file with its ``dt`` halved and its norm made that of the loop sampled at the halved
+    period (so the file passes its own re-check: a controller kept under the wrong key would) is not served
+    for the design's period."""
+    from hexalign.problem import position_coefficients
+    from hexalign.synthesis.sampled_problem import sampled_closed_loop
+
+    half = 0.5 * design.simulation.control_period
+    matrices = [np.asarray(getattr(controller, name), float) for name in "ABCD"]
+    rho, norm = sampled_closed_loop(position_coefficients(design), matrices, half)
+    assert rho < 1.0 and np.isfinite(norm)           # the edit is one the re-check alone would let through
+
+    def halve(p):
+        p["dt"], p["norm"] = half, float(norm)
+    assert _tampered(design, controller, tmp_path, monkeypatch, halve) is None
