@@ -37,8 +37,8 @@ from .models.observer import linearise_observer
 from .models.sensors import SensorSpec
 from .synthesis.realisation import canonical_controller
 from .synthesis.compensation import PrimaryCompliance, bushing_map, primary_bushing_map
-from .synthesis.multibody_certificate import (MultibodyLoopParts, SampledLoopFamily, certify_multibody,
-                                             max_multibody_delay)
+from .synthesis.multibody_certificate import MultibodyLoopParts, SampledLoopFamily, max_multibody_delay
+from .certificate_cache import certify_multibody          # searched once, then read back and re-checked (§46)
 from .synthesis.switching import SwitchingRate
 from .verify.disturbance import drift_rate
 from .verify.files import POSE_AXES, JsonResult, keyed
@@ -437,7 +437,8 @@ def _load_delay_margin(args: tuple[Any, ...]) -> tuple[int, int, Certificate | N
     design, cell, matrices, dt, load, limit = args
     # python-control systems do not pickle: a worker rebuilds the controller from its matrices
     mb = MultibodyCell(design, ct.ss(*matrices, dt), cell=cell)
-    return max_multibody_delay(mb.parts(load, mb.cell.workpiece.home_pose, "at home")[0], 0.0, limit=limit)
+    return max_multibody_delay(mb.parts(load, mb.cell.workpiece.home_pose, "at home")[0], 0.0, limit=limit,
+                               certify=certify_multibody)
 
 
 @dataclass(frozen=True)
@@ -575,7 +576,7 @@ def _certify_multibody(design: Design, controller: ct.StateSpace, drift: float, 
                                                  for p in home_parts)) if max_drift else None
     found_delay = stable_delay = None
     if delay_limit is not None:
-        margins = [max_multibody_delay(p, 0.0, limit=delay_limit)[:2] for p in home_parts]
+        margins = [max_multibody_delay(p, 0.0, limit=delay_limit, certify=certify_multibody)[:2] for p in home_parts]
         found_delay, stable_delay = min(m[0] for m in margins), min(m[1] for m in margins)
     reasons = [f"load '{v.load}' ({v.mass:g} kg) {c.kind}: {c.reason}" for v in loads
                for c in (v.nominal, v.robust) if not c.certified]

@@ -49,9 +49,10 @@ from .admittance import AdmittanceGains
 from ..models.gains import drifted_gains
 from .certificate import Certificate, scaled_lyapunov_check, spectral_radius, vertex_loops
 from .compensation import AdmittanceBlock, ControllerBank, PrimaryCompliance, WrenchDelay
-from .switching import SwitchingRate, certify_switching
+from .switching import SwitchingRate, certify_switching, recheck_switching
 
-__all__ = ["MultibodyLoopParts", "SampledLoopFamily", "multibody_loop", "drifted_gains", "certify_multibody", "max_multibody_delay",
+__all__ = ["MultibodyLoopParts", "SampledLoopFamily", "MultibodyProofs", "multibody_loop", "drifted_gains",
+           "certify_multibody", "prove_multibody", "max_multibody_delay",
            "zoh", "slowest_mode", "mode_text"]
 
 
@@ -412,33 +413,104 @@ def _passes(mats: list[np.ndarray], p: np.ndarray, rho: float) -> bool:
     return bool(pmin > 0 and worst < 0)
 
 
-def _vertex_proofs(in_t: list[np.ndarray], radii: list[float],
-                   steps: int) -> tuple[list[float], list[int], list[float], list[float], int | None]:
+def _vertex_proofs(in_t: list[np.ndarray], radii: list[float], steps: int
+                   ) -> tuple[list[float], list[int], list[float], list[float], int | None, list[np.ndarray]]:
     """Each gain set's Lyapunov proof in the given coordinates, the slowest first (bisected); another one
     proven at that rate already does not change the certificate's rate (the largest of them), so it is
     bisected only when it fails there. Returns the rates, the gain sets' indices in that order, the
-    margins, the min eigenvalues of P, and the index of the first gain set with no proof (None: all)."""
+    margins, the min eigenvalues of P, the index of the first gain set with no proof (None: all), and
+    the gain sets' P (in the order of ``in_t``; complete only when all are proven)."""
     rates: list[float] = []
     order: list[int] = []
     margins: list[float] = []
     pmins: list[float] = []
+    functions: list[np.ndarray] = [np.empty((0, 0))] * len(in_t)
     for i in np.argsort(radii)[::-1]:
         found = _attempt(in_t[i], max(rates)) if rates else None
         found = found or _tightest_rate(in_t[i], radii[i], steps)
         if found is None:
-            return rates, order, margins, pmins, int(i)
-        rho, _, m, pmin = found
+            return rates, order, margins, pmins, int(i), functions
+        rho, functions[i], m, pmin = found
         rates.append(rho)
         order.append(int(i))
         margins += m
         pmins.append(pmin)
-    return rates, order, margins, pmins, None
+    return rates, order, margins, pmins, None, functions
+
+
+@dataclass(frozen=True)
+class MultibodyProofs:
+    """What a certified :func:`certify_multibody` result rests on, to be re-checked without the searches.
+
+    Attributes
+    ----------
+    scale : ndarray (n,)
+        The coordinates' diagonal scales (powers of two: ``diag(1/s) A diag(s)`` is exact).
+    rates : tuple of float
+        Per gain set (the vertex factors' order) the decay rate its Lyapunov function proves.
+    functions : tuple of ndarray (n, n)
+        Per gain set its P, in the scaled coordinates.
+    radii : tuple of float
+        Per gain set the spectral radius the search computed (reported; each is below its proven rate).
+    switching : dict or None
+        The switching claim (:func:`synthesis.switching.certify_switching`'s dict), when examined.
+    switching_functions : tuple of ndarray (n, n)
+        What the switching claim rests on: the common P, or each grid gain set's P_i.
+    grid_radii : tuple of float
+        The grid gain sets' spectral radii the search computed (reported; below the proven rates).
+    """
+
+    scale: np.ndarray
+    rates: tuple[float, ...]
+    functions: tuple[np.ndarray, ...]
+    radii: tuple[float, ...]
+    switching: dict[str, Any] | None = None
+    switching_functions: tuple[np.ndarray, ...] = ()
+    grid_radii: tuple[float, ...] = ()
+
+
+def _powers_of_two(scale: np.ndarray, n: int) -> bool:
+    """Whether ``scale`` is n positive finite powers of two (a similarity by it is exact)."""
+    scale = np.asarray(scale, dtype=float)
+    return bool(scale.shape == (n,) and np.all(np.isfinite(scale)) and np.all(scale > 0)
+                and np.all(np.frexp(scale)[0] == 0.5))
+
+
+def _recheck_vertices(in_t: list[np.ndarray], radii: list[float], proofs: MultibodyProofs
+                      ) -> tuple[list[float], list[int], list[float], list[float]] | None:
+    """The stored gain sets' proofs re-checked (:func:`synthesis.certificate.scaled_lyapunov_check`, the
+    search's own test) in the search's order: (rates, order, margins, min eig P) as :func:`_vertex_proofs`
+    gives them, or None when one fails."""
+    if not len(proofs.rates) == len(proofs.functions) == len(in_t) == len(radii):
+        return None
+    rates, order, margins, pmins = [], [], [], []
+    for i in np.argsort(radii)[::-1]:
+        rho, p = float(proofs.rates[i]), proofs.functions[i]
+        if not (radii[i] < rho < 1) or p.shape != in_t[i].shape:
+            return None
+        pmin, worst = scaled_lyapunov_check([in_t[i]], p, rho)
+        if not (pmin > 0 and worst < 0):
+            return None
+        rates.append(rho)
+        order.append(int(i))
+        margins.append(worst)
+        pmins.append(pmin)
+    return rates, order, margins, pmins
 
 
 def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
                       describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
                       steps: int = 14, switching: SwitchingRate | None = None,
                       require_switching: bool = False) -> Certificate:
+    """The certificate of :func:`prove_multibody` (searched, not read from evidence)."""
+    return prove_multibody(parts, drift, kind, describe, grid, steps, switching, require_switching)[0]
+
+
+def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
+                    describe: Callable[[np.ndarray], str] | None = None, grid: int = 3,
+                    steps: int = 14, switching: SwitchingRate | None = None,
+                    require_switching: bool = False, proofs: MultibodyProofs | None = None
+                    ) -> tuple[Certificate | None, MultibodyProofs | None]:
     """Certify the sampled multibody loop at the nominal gains (``drift=0``) or at every M, D, K
     drift vertex.
 
@@ -466,9 +538,23 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
     require_switching : bool
         The certificate holds only when the switching is proven (else "not proven"). False: the frozen
         gain sets' proofs decide, and the switching proof is stated beside them.
+    proofs : MultibodyProofs, optional
+        Stored evidence of a certified result: instead of the searches (coordinates, rate bisections,
+        switching), each stored Lyapunov function is re-checked on the loop matrices built now, by the
+        same numpy tests the searches pass; the switching claim's mu is recomputed from its functions.
+
+    Returns
+    -------
+    certificate : Certificate or None
+        None only with ``proofs`` that do not re-check (the caller searches afresh).
+    evidence : MultibodyProofs or None
+        What a certified result rests on (None when not certified, or when the switching was examined
+        and not proven: a negative result has no evidence to re-check).
     """
     start = time.perf_counter()
-    factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift)
+    # with stored proofs the spectral radii are the search's (a proof at rate rho bounds each below rho)
+    factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift, radii=proofs is None)
+    radii = [float(r) for r in proofs.radii] if proofs is not None else radii
     kind = kind or ("nominal" if drift == 0 else "robust")
     plant = parts.plant_name
     claim = (f"the nominal sampled loop on the linearised {plant} plant is exponentially stable with the "
@@ -482,24 +568,34 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
                            time.perf_counter() - start, extra or {})
 
     worst = int(np.argmax(radii))
+    if proofs is not None and (radii[worst] >= 1 or not _powers_of_two(proofs.scale, mats[0].shape[0])):
+        return None, None
     if radii[worst] >= 1:
         z, vec = slowest_mode(mats[worst])
         where = f"; {describe(vec[:parts.plant_states])}" if describe is not None else ""
         return verdict(False, f"gain set (M, D, K factors) {factors[worst]} is unstable: "
-                              f"{mode_text(z, parts.period)}{where}", status="unstable")
+                              f"{mode_text(z, parts.period)}{where}", status="unstable"), None
     # one set of coordinates (the nominal loop's balancing, exact) for every gain set: one round of the
     # Stein rescaling, and only when a gain set fails in them, the rescaling repeated until it settles
     for rounds in (1, 3):
-        scale = _coordinates(mats[0], float(radii[0]), rounds)
+        scale = np.asarray(proofs.scale, dtype=float) if proofs is not None else \
+            _coordinates(mats[0], float(radii[0]), rounds)
         in_t = [a * scale[None, :] / scale[:, None] for a in mats]
-        rates, order, margins, pmins, failed = _vertex_proofs(in_t, radii, steps)
+        if proofs is not None:
+            stored = _recheck_vertices(in_t, radii, proofs)
+            if stored is None:
+                return None, None
+            (rates, order, margins, pmins), failed = stored, None
+            functions = list(proofs.functions)
+            break
+        rates, order, margins, pmins, failed, functions = _vertex_proofs(in_t, radii, steps)
         if failed is None:
             break
     if failed is not None:
         z, _ = slowest_mode(mats[failed])
         return verdict(False, f"gain set {factors[failed]}: no Lyapunov function passes the numpy re-check below "
                               f"rate 1 although the spectral radius is {radii[failed]:.9f} (a numerical limit: "
-                              f"{mode_text(z, parts.period)})", status="recheck_failed")
+                              f"{mode_text(z, parts.period)})", status="recheck_failed"), None
     # per gain set (in the order of ``factors``): the rate it is proven at
     vertex_rates = [rates[order.index(i)] for i in range(len(factors))]
     extra: dict[str, Any] = {"states": int(mats[0].shape[0]), "spectral_radius": float(max(radii)),
@@ -510,19 +606,31 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
         grid_factors = list(itertools.product(levels, repeat=3))
         grid_factors += [] if grid % 2 else [(1.0, 1.0, 1.0)]       # the schedule starts at the nominal gains
         inner = [parts.matrix(parts.gains.scaled(*g)) for g in grid_factors]
-        inner_radii = [spectral_radius(a) for a in inner]
+        inner_radii = [spectral_radius(a) for a in inner] if proofs is None else [float(r) for r in proofs.grid_radii]
+        if len(inner_radii) != len(inner):
+            return None, None
         checked = len(inner)
         extra["grid_spectral_radius"] = float(max(inner_radii))
         if max(inner_radii) >= 1:
+            if proofs is not None:
+                return None, None
             text += f"; a gain set inside the box is unstable (checked at {checked})"
             return verdict(False, f"a gain set inside the drift box is unstable (spectral radius "
-                                  f"{max(inner_radii):.9f})", status="unstable", checked=checked, extra=extra, text=text)
+                                  f"{max(inner_radii):.9f})", status="unstable", checked=checked, extra=extra,
+                           text=text), None
         # the switching proof over every vertex and the grid's interior gain sets, each with its own proof
         # (or one common to all), in the nominal loop's coordinates
         nominal = min(range(checked), key=lambda i: sum(abs(f - 1) for f in grid_factors[i]))
-        switched, _ = certify_switching([a * scale[None, :] / scale[:, None] for a in inner], grid_factors, nominal,
-                                     float(max(inner_radii)), switching or SwitchingRate(2 * drift), _lyapunov,
-                                     _passes)
+        scaled_inner = [a * scale[None, :] / scale[:, None] for a in inner]
+        rate = switching or SwitchingRate(2 * drift)
+        if proofs is None:
+            switched, switch_functions = certify_switching(scaled_inner, grid_factors, nominal,
+                                                           float(max(inner_radii)), rate, _lyapunov, _passes)
+        else:
+            switched, switch_functions = proofs.switching, list(proofs.switching_functions)
+            if switched is None or not recheck_switching(scaled_inner, grid_factors, rate, switched,
+                                                         switch_functions, _passes, inner_radii):
+                return None, None
         extra["switching"] = switched
         where = (f"the {len(grid_factors)} gain sets of a {grid}-point grid over the box (vertices and nominal included)"
                  if grid % 2 else "the box's 8 vertices and the nominal gains" if grid == 2 else
@@ -531,12 +639,17 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
                  "them is not in the proof)")
         if require_switching and not switched["certified"]:
             return verdict(False, switched["text"], max(rates), margins, min(pmins), "switching_not_proven", checked,
-                           extra, text)
-    return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text)
+                           extra, text), None
+        evidence = MultibodyProofs(scale, tuple(vertex_rates), tuple(functions), tuple(radii), switched,
+                                   tuple(switch_functions), tuple(inner_radii)) if switched["certified"] else None
+    else:
+        evidence = MultibodyProofs(scale, tuple(vertex_rates), tuple(functions), tuple(radii))
+    return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text), evidence
 
 
 def max_multibody_delay(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0,
-                        limit: int = 50) -> tuple[int, int, Certificate | None]:
+                        limit: int = 50, certify: Callable[..., Certificate] | None = None
+                        ) -> tuple[int, int, Certificate | None]:
     """Largest extra wrench delay d (<= ``limit``) certified at every delay 0..d, the largest delay
     for which the loop is stable (spectral radius < 1, every delay up to it), and the first failing
     certificate.
@@ -548,7 +661,7 @@ def max_multibody_delay(parts: MultibodyLoopParts | SampledLoopFamily, drift: fl
     for d in range(limit + 1):
         delayed = replace(parts, delay=d)
         if failing is None:
-            cert = certify_multibody(delayed, drift, grid=1, steps=0)
+            cert = certify(delayed, drift, grid=1, steps=0)
             if cert.certified:
                 certified = d
             else:

@@ -27,7 +27,7 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["SwitchingRate", "common_rate", "mode_change", "certify_switching"]
+__all__ = ["SwitchingRate", "common_rate", "mode_change", "certify_switching", "recheck_switching"]
 
 
 @dataclass(frozen=True)
@@ -178,3 +178,44 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
                      f"dwells {rate.dwell:g}), with at most mu^(N0/2) = {best['mu'] ** (rate.chatter / 2):.3g} of "
                      "transient growth from the jumps"))
     return out, functions
+
+
+def recheck_switching(mats: list[np.ndarray], factors: list[tuple[float, float, float]], rate: SwitchingRate,
+                      claim: dict[str, Any], functions: list[np.ndarray],
+                      check: Callable[[list[np.ndarray], np.ndarray, float], bool],
+                      radii: list[float] | None = None, rtol: float = 1e-9) -> bool:
+    """Whether a stored certified switching claim (:func:`certify_switching`'s dict and functions) holds for
+    ``mats`` (the loop at the gain sets ``factors``, in the proof's coordinates) switched at ``rate``.
+
+    A common quadratic claim: its one P passes ``check`` at the claimed rate for every matrix. An average
+    dwell time claim: each P_i passes ``check`` at the mode rate for its own matrix, mu is recomputed from
+    the P_i (:func:`mode_change`) and must equal the stored one to ``rtol`` (the text reports it), and the
+    dwell it needs must be shorter than the schedule's, giving the stored rate to ``rtol``. What the claim
+    reports of the search (``common_rate``, the best a common candidate reached) is not re-checked;
+    ``radii`` (reported spectral radii of ``mats``) must lie below the rate each function proves.
+    """
+    radius = max(radii) if radii else 0.0
+    try:
+        if (not claim["certified"] or claim["gain_sets"] != [list(map(float, f)) for f in factors]
+                or claim["dwell_samples"] != rate.dwell or claim["chatter"] != rate.chatter
+                or claim["largest_step"] != rate.largest_step):
+            return False
+        if any(p.shape != mats[0].shape for p in functions):
+            return False
+        if claim["kind"] == "common quadratic":
+            rho = float(claim["decay_rate"])
+            return len(functions) == 1 and radius < rho <= 1.0 and check(mats, functions[0], rho)
+        if claim["kind"] != "average dwell time" or len(functions) != len(mats) or rate.dwell is None:
+            return False
+        rho = float(claim["mode_rate"])
+        if not (radius < rho < 1) or not all(check([a], p, rho) for a, p in zip(mats, functions)):
+            return False
+        mu = mode_change(functions)
+        need = float(np.log(mu) / (-2 * np.log(rho)))
+        if not rate.dwell > need:
+            return False
+        effective = float(rho * mu ** (1 / (2 * rate.dwell)))
+        return bool(abs(mu - claim["mu"]) <= rtol * mu and abs(effective - claim["decay_rate"]) <= rtol * effective
+                    and abs(need - claim["required_dwell_samples"]) <= rtol * max(need, 1.0))
+    except (KeyError, TypeError, ValueError, np.linalg.LinAlgError):
+        return False

@@ -1,0 +1,186 @@
+"""Multibody-route certificates kept between commands, re-checked on reading (docs/readings.md §46).
+
+A multibody certificate (:func:`synthesis.multibody_certificate.certify_multibody`: the whole cell at
+each load and pose, and the rigid-drive loop wired by the period map) is mostly searches: the Stein
+rescaling of the coordinates, the bisection of each gain set's decay rate, the switching proof's
+candidates. Building the loop matrices is a small part of it (§46 has the profile). So the cache
+works per solve: each certified call keeps its evidence (the coordinates' power-of-two scales, each
+gain set's rate and Lyapunov matrix P, the switching claim and the functions it rests on) under a key
+made of the loop it certified and the call's options (:class:`CallOptions`), the sources of the
+code that certifies and the numerical libraries' versions.
+
+On reading, the loop matrices are built from the design now and every stored P is re-checked on them
+with the search's own numpy tests (:func:`synthesis.certificate.scaled_lyapunov_check`: P > 0 and
+the decay inequality at every vertex; the switching's mu recomputed): a file that does not re-check,
+cannot be read, or belongs to another key is ignored and overwritten by the fresh certificate. Only
+certified results are stored: a refusal has no evidence to re-check, so it is always computed afresh.
+Files live in ``$HEXALIGN_CACHE_DIR/certificates`` (default ``~/.cache/hexalign/certificates``),
+written under a temporary name and renamed; an empty ``HEXALIGN_CACHE_DIR`` folder bypasses them,
+as it does the controller cache.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .models.fingerprint import fingerprint
+from .synthesis import multibody_certificate as _multibody_module
+from .synthesis import switching as _switching_module
+from .synthesis import certificate as _certificate_module
+from .synthesis.admittance import AdmittanceGains
+from .synthesis.certificate import Certificate
+from .synthesis.multibody_certificate import MultibodyLoopParts, MultibodyProofs, SampledLoopFamily, prove_multibody
+from .synthesis.switching import SwitchingRate
+
+__all__ = ["SCHEMA", "CallOptions", "certify_multibody", "call_key", "load", "store"]
+
+SCHEMA = "hexalign.certificate-cache/1"
+_LIBRARIES = ("numpy", "scipy")
+
+
+@dataclass(frozen=True)
+class CallOptions:
+    """Everything a multibody certificate call depends on beside its loop matrix (a key field each).
+
+    Attributes
+    ----------
+    drift : float
+        delta of the drift box.
+    kind : str or None
+    grid : int
+    steps : int
+    switching : SwitchingRate or None
+    require_switching : bool
+    gains : AdmittanceGains
+        The nominal gains (the box is around them), SI.
+    period : float
+        s.
+    plant_name : str
+    plant_states : int
+    delay : int
+        Extra samples of wrench delay.
+    prediction_horizon : int or None
+    """
+
+    drift: float
+    kind: str | None
+    grid: int
+    steps: int
+    switching: SwitchingRate | None
+    require_switching: bool
+    gains: AdmittanceGains
+    period: float
+    plant_name: str
+    plant_states: int
+    delay: int
+    prediction_horizon: int | None
+
+
+@functools.lru_cache(maxsize=1)
+def _sources_digest() -> str:
+    """sha256 of the certifying code: the multibody certificate, the switching proofs, the certificate
+    helpers (the re-check, the vertices) and this module."""
+    h = hashlib.sha256()
+    for module in (_multibody_module, _switching_module, _certificate_module):
+        path = Path(module.__file__).resolve()
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    h.update(Path(__file__).resolve().read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> tuple[str, ...]:
+    out = []
+    for name in _LIBRARIES:
+        try:
+            out.append(f"{name}={metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            out.append(f"{name}=absent")
+    return tuple(out)
+
+
+def call_key(nominal: np.ndarray, options: CallOptions) -> str:
+    """The key (64 hex digits) of a certificate call: the nominal loop matrix (dtype, shape, bytes), every
+    field of ``options``, the certifying sources and the library versions."""
+    return fingerprint(SCHEMA, np.asarray(nominal, dtype=float), options, _sources_digest(), _versions())
+
+
+def _folder() -> Path:
+    root = os.environ.get("HEXALIGN_CACHE_DIR") or Path.home() / ".cache" / "hexalign"
+    return Path(root) / "certificates"
+
+
+def store(key: str, proofs: MultibodyProofs) -> None:
+    """Keep ``proofs`` under ``key`` (an .npz: the arrays and a JSON header). A folder that cannot be
+    written leaves nothing behind and raises nothing (the cache is an optimisation)."""
+    folder = _folder()
+    header = {"schema": SCHEMA, "key": key, "rates": [float(r) for r in proofs.rates],
+              "radii": [float(r) for r in proofs.radii], "grid_radii": [float(r) for r in proofs.grid_radii],
+              "switching": proofs.switching}
+    arrays = {"scale": np.asarray(proofs.scale, dtype=float),
+              "functions": np.array(proofs.functions, dtype=float),
+              "switching_functions": np.array(proofs.switching_functions, dtype=float).reshape(
+                  (len(proofs.switching_functions), *np.shape(proofs.functions[0]))),
+              "header": np.array(json.dumps(header))}
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        descriptor, part = tempfile.mkstemp(dir=folder, prefix=f".{key[:16]}.", suffix=".part")
+    except OSError:
+        return
+    try:
+        with os.fdopen(descriptor, "wb") as handle:
+            np.savez(handle, **arrays)
+        os.replace(part, folder / f"{key}.npz")
+    except (OSError, TypeError, ValueError):
+        Path(part).unlink(missing_ok=True)
+
+
+def load(key: str) -> MultibodyProofs | None:
+    """The evidence stored under ``key``, as read (not yet re-checked), or None (none, unreadable, another
+    schema or key)."""
+    path = _folder() / f"{key}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data["header"]))
+            if header.get("schema") != SCHEMA or header.get("key") != key:
+                return None
+            functions = tuple(np.array(p, dtype=float) for p in data["functions"])
+            switching = tuple(np.array(p, dtype=float) for p in data["switching_functions"])
+            return MultibodyProofs(np.array(data["scale"], dtype=float), tuple(float(r) for r in header["rates"]),
+                                   functions, tuple(float(r) for r in header["radii"]), header["switching"],
+                                   switching, tuple(float(r) for r in header["grid_radii"]))
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError):
+        return None
+
+
+def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float = 0.0, kind: str | None = None,
+                      describe: Callable[[np.ndarray], str] | None = None, grid: int = 3, steps: int = 14,
+                      switching: SwitchingRate | None = None, require_switching: bool = False) -> Certificate:
+    """:func:`synthesis.multibody_certificate.certify_multibody`, served from the cache when stored evidence
+    re-checks on the loop built now (module docstring), else computed and, when certified, stored."""
+    options = CallOptions(float(drift), kind, int(grid), int(steps), switching, bool(require_switching), parts.gains,
+                          float(parts.period), parts.plant_name, int(parts.plant_states), int(parts.delay),
+                          parts.prediction_horizon)
+    key = call_key(parts.matrix(), options)
+    args: tuple[Any, ...] = (parts, drift, kind, describe, grid, steps, switching, require_switching)
+    stored = load(key)
+    if stored is not None:
+        served, _ = prove_multibody(*args, proofs=stored)
+        if served is not None:
+            return served
+    cert, proofs = prove_multibody(*args)
+    if proofs is not None:
+        store(key, proofs)
+    return cert
+

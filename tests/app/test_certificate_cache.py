@@ -1,0 +1,183 @@
+"""The cache of multibody certificates (hexalign.certificate_cache): a served certificate is the searched
+one, its stored Lyapunov matrices prove the loop by a second route, a tampered or foreign entry is
+re-checked away and replaced, and every field of the call is in the key."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hexalign import certificate_cache
+from hexalign.certification import MultibodyCell, switching_rate
+from hexalign.synthesis.multibody_certificate import MultibodyProofs, certify_multibody, multibody_loop
+from hexalign.synthesis.switching import SwitchingRate
+
+DRIFT = 0.05
+
+
+@pytest.fixture(scope="module")
+def home(design, controller):
+    """The whole cell's sampled loop at home with the design's first load (the period map's Jacobian)."""
+    mb = MultibodyCell(design, controller)
+    load = next(iter(mb.masses))
+    return mb.parts(load, mb.cell.workpiece.home_pose, "at home")[0]
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """An empty cache folder, and a record of each certificate call: searched or read back."""
+    monkeypatch.setenv("HEXALIGN_CACHE_DIR", str(tmp_path))
+    calls: list[str] = []
+    real = certificate_cache.prove_multibody
+
+    def recorded(*args, proofs=None, **kwargs):
+        out = real(*args, proofs=proofs, **kwargs)
+        calls.append("searched" if proofs is None else "served" if out[0] is not None else "refused")
+        return out
+
+    monkeypatch.setattr(certificate_cache, "prove_multibody", recorded)
+    return calls
+
+
+def _robust(parts, design, steps=0):
+    return dict(drift=DRIFT, grid=2, steps=steps, switching=switching_rate(design, DRIFT))
+
+
+def _key(parts, design, **call):
+    options = certificate_cache.CallOptions(
+        call["drift"], None, call["grid"], call["steps"], call["switching"], False, parts.gains, parts.period,
+        parts.plant_name, parts.plant_states, parts.delay, parts.prediction_horizon)
+    return certificate_cache.call_key(parts.matrix(), options)
+
+
+def _same(a, b):
+    """Two certificates equal in every property but their wall time."""
+    assert (a.kind, a.certified, a.verdict, a.claim, a.reason, a.solver_status) == \
+        (b.kind, b.certified, b.verdict, b.claim, b.reason, b.solver_status)
+    assert a.decay_rate == pytest.approx(b.decay_rate, rel=1e-12)
+    np.testing.assert_allclose(a.vertex_spectral_radii, b.vertex_spectral_radii, rtol=1e-12)
+    np.testing.assert_allclose(a.lmi_margins, b.lmi_margins, rtol=1e-9)
+    assert a.p_min_eig == pytest.approx(b.p_min_eig, rel=1e-9)
+    assert a.extra.keys() == b.extra.keys() and a.extra["vertex_rates"] == pytest.approx(b.extra["vertex_rates"])
+    if "switching" in a.extra:
+        sa, sb = a.extra["switching"], b.extra["switching"]
+        assert (sa["kind"], sa["certified"], sa["text"]) == (sb["kind"], sb["certified"], sb["text"])
+        assert sa["decay_rate"] == pytest.approx(sb["decay_rate"], rel=1e-9)
+
+
+def test_a_served_certificate_is_the_searched_one_and_its_evidence_proves_the_loop(home, design, cache):
+    """Searched once and stored; asked again, the certificate is read back (no search) with the same
+    properties; and the stored P of every drift vertex proves decay at its stored rate on the loop matrix
+    written out by hand (multibody_loop, the oracle of the period map's Jacobian), by plain eigenvalues."""
+    call = _robust(home, design)
+    fresh = certificate_cache.certify_multibody(home, **call)
+    assert fresh.certified and fresh.extra["switching"]["certified"]
+    again = certificate_cache.certify_multibody(home, **call)
+    assert cache == ["searched", "served"]
+    _same(again, fresh)
+    _same(again, certify_multibody(home, **call))
+    proofs = certificate_cache.load(_key(home, design, **call))
+    assert len(proofs.functions) == 8
+    s = proofs.scale
+    for factors, p, rho in zip(vertex_factors(DRIFT), proofs.functions, proofs.rates):
+        a = multibody_loop(home, home.gains.scaled(*factors)) * s[None, :] / s[:, None]
+        d = 1 / np.sqrt(np.diag(p))
+        assert np.linalg.eigvalsh(p * d[:, None] * d[None, :]).min() > 1e-9
+        m = (a.T @ p @ a - rho**2 * p) * d[:, None] * d[None, :]
+        assert np.linalg.eigvalsh((m + m.T) / 2).max() < 0
+        assert rho < 1
+
+
+def vertex_factors(delta):
+    """The eight corners of the M, D, K box in the order of itertools.product((-1, 1), repeat=3)."""
+    return [(1 + delta * i, 1 + delta * j, 1 + delta * k) for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]
+
+
+@pytest.mark.parametrize("edit", ["vertex P", "switching P", "scale", "rates"])
+def test_tampered_evidence_is_rejected_recomputed_and_replaced(home, design, cache, edit):
+    """A stored P made indefinite, a switching function spoiled, scales that are not powers of two, or
+    rates below the loop's spectral radius: the re-check refuses the entry, the certificate is searched
+    afresh (equal to the search) and the file holds valid evidence again."""
+    call = _robust(home, design)
+    fresh = certificate_cache.certify_multibody(home, **call)
+    key = _key(home, design, **call)
+    good = certificate_cache.load(key)
+    functions, switching = list(good.functions), list(good.switching_functions)
+    if edit == "vertex P":
+        functions[3] = functions[3] - 2 * np.linalg.eigvalsh(functions[3]).max() * np.eye(functions[3].shape[0])
+    if edit == "switching P":
+        switching[-1] = switching[-1] * np.linspace(0.5, 2.0, switching[-1].shape[0])[:, None]
+    bad = dataclasses.replace(
+        good, functions=tuple(functions), switching_functions=tuple(switching),
+        scale=good.scale * 1.3 if edit == "scale" else good.scale,
+        rates=tuple(0.5 * r for r in good.rates) if edit == "rates" else good.rates)
+    certificate_cache.store(key, bad)
+    again = certificate_cache.certify_multibody(home, **call)
+    assert cache == ["searched", "refused", "searched"]
+    _same(again, fresh)
+    restored = certificate_cache.load(key)
+    for p, q in zip(restored.functions + restored.switching_functions, good.functions + good.switching_functions):
+        np.testing.assert_allclose(p, q, rtol=1e-9, atol=0)
+
+
+def test_another_loops_evidence_is_not_served(home, design, cache):
+    """The evidence of the loop with twice the admittance's stiffness, filed under the design's key, does
+    not re-check on the design's loop: refused and searched afresh."""
+    call = dict(drift=0.0, grid=1, steps=14, switching=None)
+    stiffer = dataclasses.replace(home, gains=home.gains.scaled(1.0, 1.0, 2.0))
+    certificate_cache.certify_multibody(stiffer, **call)
+    foreign = certificate_cache.load(_key(stiffer, design, **call))
+    certificate_cache.store(_key(home, design, **call), foreign)
+    served = certificate_cache.certify_multibody(home, **call)
+    assert cache == ["searched", "refused", "searched"]
+    _same(served, certify_multibody(home, **call))
+
+
+def test_a_yes_no_answer_is_not_served_as_the_tightest_rate(home, design, cache):
+    """steps is in the key: the first rate that passes (steps=0) is a valid proof but not the bisected
+    rate, so a call asking for the bisection searches it instead of reading the yes/no entry."""
+    quick = certificate_cache.certify_multibody(home, 0.0, grid=1, steps=0)
+    tight = certificate_cache.certify_multibody(home, 0.0, grid=1, steps=14)
+    assert cache == ["searched", "searched"]
+    assert tight.decay_rate < quick.decay_rate
+    _same(tight, certify_multibody(home, 0.0, grid=1, steps=14))
+
+
+def test_corrupt_and_foreign_files_are_ignored(home, design, cache, tmp_path):
+    """Garbage, an empty file and another schema's file under the key: no crash, searched afresh."""
+    call = dict(drift=0.0, grid=1, steps=0, switching=None)
+    key = _key(home, design, **call)
+    folder = tmp_path / "certificates"
+    folder.mkdir()
+    for content in (b"not an npz", b""):
+        (folder / f"{key}.npz").write_bytes(content)
+        assert certificate_cache.certify_multibody(home, **call).certified
+    good = certificate_cache.load(key)
+    np.savez(folder / f"{key}.npz", scale=good.scale, functions=np.array(good.functions),
+             switching_functions=np.zeros((0, 1, 1)), header=np.array('{"schema": "other/1", "key": "%s"}' % key))
+    assert certificate_cache.load(key) is None
+    assert certificate_cache.certify_multibody(home, **call).certified
+    assert cache == ["searched", "searched", "searched"]
+
+
+def test_every_field_of_a_call_is_in_the_key(home):
+    """Each field of CallOptions (listed from the dataclass, so a field added later is in this test) and
+    the loop matrix change the key."""
+    base = certificate_cache.CallOptions(DRIFT, None, 2, 0, SwitchingRate(0.1, 400.0, 2), False, home.gains,
+                                         home.period, home.plant_name, home.plant_states, 0, None)
+    other = {"drift": 0.1, "kind": "robust", "grid": 3, "steps": 14, "switching": SwitchingRate(0.1, 200.0, 2),
+             "require_switching": True, "gains": home.gains.scaled(1.0, 1.1, 1.0), "period": 2 * home.period,
+             "plant_name": "rigid-drive", "plant_states": home.plant_states + 1, "delay": 1,
+             "prediction_horizon": 2}
+    names = [f.name for f in dataclasses.fields(certificate_cache.CallOptions)]
+    assert sorted(names) == sorted(other)
+    a = home.matrix()
+    keys = {certificate_cache.call_key(a, base)}
+    for name in names:
+        keys.add(certificate_cache.call_key(a, dataclasses.replace(base, **{name: other[name]})))
+    b = a.copy()
+    b[0, 0] = np.nextafter(b[0, 0], 2.0)
+    keys.add(certificate_cache.call_key(b, base))
+    assert len(keys) == len(names) + 2
