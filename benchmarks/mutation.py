@@ -502,6 +502,16 @@ MUTANTS = (
            'isinstance(f, LegChannelFault) and f.channel == "length"', 'isinstance(f, LegChannelFault) and f.channel == "lengths"',
            ("tests/verify/test_channel_faults_compiled.py", "-k", "which_runs or ideal"),
            "a run with a length fault takes the map without the monitor (the fault is never injected)"),
+    Mutant("certificate-cache-trusts-evidence", "synthesis/multibody_certificate.py",
+           "        pmin, worst = scaled_lyapunov_check([in_t[i]], p, rho)\n        if not (pmin > 0 and worst < 0):",
+           "        pmin, worst = 1.0, -1.0\n        if not (pmin > 0 and worst < 0):",
+           ("tests/app/test_certificate_cache.py", "-k", "tampered"),
+           "a stored certificate's Lyapunov matrices are served without the numpy re-check"),
+    Mutant("certificate-key-drops-steps", "hexalign/certificate_cache.py",
+           "options = CallOptions(float(drift), kind, int(grid), int(steps), switching,",
+           "options = CallOptions(float(drift), kind, int(grid), 14, switching,",
+           ("tests/app/test_certificate_cache.py", "-k", "yes_no"),
+           "the certificate cache's key leaves out the bisection steps: a yes/no proof is served as the tightest rate"),
 )
 
 def suite_options() -> list[str]:

@@ -656,7 +656,10 @@ def max_multibody_delay(parts: MultibodyLoopParts | SampledLoopFamily, drift: fl
 
     With a wrench prediction and no fixed ``prediction_horizon`` the prediction's horizon follows each
     delay of the search (a delay it knows); with a fixed horizon the extra delay is unknown to it.
+    ``certify``: what certifies each delay (default :func:`certify_multibody`; the application passes its
+    cached one, :func:`hexalign.certificate_cache.certify_multibody`).
     """
+    certify = certify or certify_multibody
     certified, stable, failing = -1, -1, None
     for d in range(limit + 1):
         delayed = replace(parts, delay=d)

@@ -27,7 +27,7 @@ from typing import Any, Callable
 import numpy as np
 import scipy.linalg as sla
 
-__all__ = ["SwitchingRate", "common_rate", "mode_change", "certify_switching", "recheck_switching"]
+__all__ = ["SwitchingRate", "common_rate", "mode_change", "bounded_by", "certify_switching", "recheck_switching"]
 
 
 @dataclass(frozen=True)
@@ -76,18 +76,53 @@ def mode_change(ps: list[np.ndarray]) -> float:
     and raised by a bound of its rounding, ``100 n eps cond(P_i)`` relative, so the mu returned is not
     below the true one (mu only ever makes the dwell needed longer).
     """
-    n = ps[0].shape[0]
-    eps = np.finfo(float).eps
     stack = np.array(ps)
-    mu = 1.0
+    return max([1.0] + [_exceedance(i, stack) for i in range(len(ps))])
+
+
+def _exceedance(i: int, stack: np.ndarray) -> float:
+    """max over j != i of ``lambda_max(P_j, P_i)``, raised by its rounding bound (:func:`mode_change`)."""
+    pi, n = stack[i], stack.shape[1]
+    eig_i = np.linalg.eigvalsh(pi)
+    slack = 1 + 100 * n * np.finfo(float).eps * eig_i.max() / eig_i.min()
+    w = sla.solve_triangular(np.linalg.cholesky(pi), np.eye(n), lower=True)     # L_i^-1
+    pencil = w @ np.delete(stack, i, axis=0) @ w.T                               # L_i^-1 P_j L_i^-T
+    return float(np.linalg.eigvalsh((pencil + pencil.transpose(0, 2, 1)) / 2)[:, -1].max() * slack)
+
+
+def _dominates(mu: float, pi: np.ndarray, pj: np.ndarray) -> bool:
+    """Whether ``mu P_i - P_j`` is positive definite, proven by one Cholesky factorisation: after the exact
+    congruence by powers of two near ``diag(P_i)^-1/2``, the matrix is shifted down by c, twice a bound of
+    the rounding of forming it (2.01 eps (|mu P_i| + |P_j|), Frobenius) and of the factorisation
+    (``gamma_(n+1) / (1 - gamma_(n+1))`` times its trace, Higham Thm 10.3 with Cauchy-Schwarz); a completed
+    factorisation of the shifted matrix then leaves at least c / 2 of its smallest eigenvalue. False when
+    it does not complete (the caller falls back to the eigenvalues)."""
+    n = pi.shape[0]
+    eps = np.finfo(float).eps
+    gamma = (n + 1) * eps / (1 - (n + 1) * eps)
+    d = 2.0 ** -np.round(0.5 * np.log2(np.diag(pi)))
+    if not (np.all(np.isfinite(d)) and np.all(np.diag(pi) > 0)):
+        return False
+    a, b = mu * (pi * d[:, None] * d[None, :]), pj * d[:, None] * d[None, :]
+    s = a - b
+    c = 2 * (gamma / (1 - gamma) * float(np.abs(np.diag(s)).sum()) + 2.01 * eps * float(np.linalg.norm(np.abs(a) + np.abs(b)))
+             + eps * float(np.abs(np.diag(s)).max()))
+    try:
+        np.linalg.cholesky(s - c * np.eye(n))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def bounded_by(mu: float, ps: list[np.ndarray]) -> bool:
+    """Whether ``P_j <= mu P_i`` for every ordered pair i != j (a stored :func:`mode_change` re-checked):
+    each pair by one Cholesky factorisation with its rounding bound (:func:`_dominates`), and a row whose
+    pair is too close to call by :func:`mode_change`'s eigenvalues, which must not exceed ``mu``."""
+    stack = np.array(ps)
     for i, pi in enumerate(ps):
-        eig_i = np.linalg.eigvalsh(pi)
-        slack = 1 + 100 * n * eps * eig_i.max() / eig_i.min()
-        w = sla.solve_triangular(np.linalg.cholesky(pi), np.eye(n), lower=True)     # L_i^-1
-        others = np.delete(stack, i, axis=0)
-        pencil = w @ others @ w.T                                                    # L_i^-1 P_j L_i^-T
-        mu = max(mu, float(np.linalg.eigvalsh((pencil + pencil.transpose(0, 2, 1)) / 2)[:, -1].max() * slack))
-    return mu
+        if not all(_dominates(mu, pi, pj) for j, pj in enumerate(ps) if j != i) and not _exceedance(i, stack) <= mu:
+            return False
+    return True
 
 
 def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, float]], nominal: int,
@@ -189,8 +224,8 @@ def recheck_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
 
     A common quadratic claim: its one P passes ``check`` at the claimed rate for every matrix. An average
     dwell time claim: each P_i passes ``check`` at the mode rate for its own matrix, mu is recomputed from
-    the P_i (:func:`mode_change`) and must equal the stored one to ``rtol`` (the text reports it), and the
-    dwell it needs must be shorter than the schedule's, giving the stored rate to ``rtol``. What the claim
+    the stored mu must bound every pair of P_i (:func:`bounded_by`), and the dwell it needs must be shorter
+    than the schedule's, giving the stored rate and dwell to ``rtol``. What the claim
     reports of the search (``common_rate``, the best a common candidate reached) is not re-checked;
     ``radii`` (reported spectral radii of ``mats``) must lie below the rate each function proves.
     """
@@ -210,12 +245,14 @@ def recheck_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
         rho = float(claim["mode_rate"])
         if not (radius < rho < 1) or not all(check([a], p, rho) for a, p in zip(mats, functions)):
             return False
-        mu = mode_change(functions)
+        mu = float(claim["mu"])
+        if not (mu >= 1 and bounded_by(mu, functions)):
+            return False
         need = float(np.log(mu) / (-2 * np.log(rho)))
         if not rate.dwell > need:
             return False
         effective = float(rho * mu ** (1 / (2 * rate.dwell)))
-        return bool(abs(mu - claim["mu"]) <= rtol * mu and abs(effective - claim["decay_rate"]) <= rtol * effective
+        return bool(abs(effective - claim["decay_rate"]) <= rtol * effective
                     and abs(need - claim["required_dwell_samples"]) <= rtol * max(need, 1.0))
     except (KeyError, TypeError, ValueError, np.linalg.LinAlgError):
         return False

@@ -181,3 +181,22 @@ def test_every_field_of_a_call_is_in_the_key(home):
     b[0, 0] = np.nextafter(b[0, 0], 2.0)
     keys.add(certificate_cache.call_key(b, base))
     assert len(keys) == len(names) + 2
+
+
+def test_a_stored_mu_is_re_checked_as_a_bound_of_every_pair(home, design, cache):
+    """The dwell-time claim's mu, re-checked by Cholesky factorisations with their rounding bounds, holds
+    for the stored functions; a mu just below the largest generalised eigenvalue (scipy's eigh of the
+    pencil, another route) does not."""
+    import scipy.linalg as sla
+
+    from hexalign.synthesis.switching import bounded_by, mode_change
+
+    call = _robust(home, design)
+    certificate_cache.certify_multibody(home, **call)
+    proofs = certificate_cache.load(_key(home, design, **call))
+    assert proofs.switching["kind"] == "average dwell time"
+    ps = list(proofs.switching_functions)
+    largest = max(float(sla.eigh(pj, pi, eigvals_only=True)[-1])
+                  for i, pi in enumerate(ps) for j, pj in enumerate(ps) if i != j)
+    assert bounded_by(proofs.switching["mu"], ps) and bounded_by(mode_change(ps), ps)
+    assert not bounded_by(largest * (1 - 1e-6), ps)
