@@ -24,15 +24,13 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from .cache_files import cache_folder, library_versions, write_atomically
 from .models.fingerprint import fingerprint
 from .synthesis import multibody_certificate as _multibody_module
 from .synthesis import switching as _switching_module
@@ -101,13 +99,7 @@ def _sources_digest() -> str:
 
 @functools.lru_cache(maxsize=1)
 def _versions() -> tuple[str, ...]:
-    out = []
-    for name in _LIBRARIES:
-        try:
-            out.append(f"{name}={metadata.version(name)}")
-        except metadata.PackageNotFoundError:
-            out.append(f"{name}=absent")
-    return tuple(out)
+    return tuple(library_versions(_LIBRARIES))
 
 
 def call_key(nominal: np.ndarray, options: CallOptions) -> str:
@@ -117,14 +109,12 @@ def call_key(nominal: np.ndarray, options: CallOptions) -> str:
 
 
 def _folder() -> Path:
-    root = os.environ.get("HEXALIGN_CACHE_DIR") or Path.home() / ".cache" / "hexalign"
-    return Path(root) / "certificates"
+    return cache_folder("certificates")
 
 
 def store(key: str, proofs: MultibodyProofs) -> None:
     """Keep ``proofs`` under ``key`` (an .npz: the arrays and a JSON header). A folder that cannot be
     written leaves nothing behind and raises nothing (the cache is an optimisation)."""
-    folder = _folder()
     header = {"schema": SCHEMA, "key": key, "rates": [float(r) for r in proofs.rates],
               "radii": [float(r) for r in proofs.radii], "grid_radii": [float(r) for r in proofs.grid_radii],
               "switching": proofs.switching}
@@ -133,17 +123,7 @@ def store(key: str, proofs: MultibodyProofs) -> None:
               "switching_functions": np.array(proofs.switching_functions, dtype=float).reshape(
                   (len(proofs.switching_functions), *np.shape(proofs.functions[0]))),
               "header": np.array(json.dumps(header))}
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        descriptor, part = tempfile.mkstemp(dir=folder, prefix=f".{key[:16]}.", suffix=".part")
-    except OSError:
-        return
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            np.savez(handle, **arrays)
-        os.replace(part, folder / f"{key}.npz")
-    except (OSError, TypeError, ValueError):
-        Path(part).unlink(missing_ok=True)
+    write_atomically(_folder(), f"{key}.npz", lambda handle: np.savez(handle, **arrays))
 
 
 def load(key: str) -> MultibodyProofs | None:

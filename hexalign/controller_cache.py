@@ -26,15 +26,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from .cache_files import cache_folder, library_versions, write_atomically
 from .models import actuator as _actuator_module
 from .models.fingerprint import fingerprint
 from .problem import position_coefficients
@@ -73,13 +71,7 @@ def _sources_digest() -> str:
 
 
 def _versions() -> list[str]:
-    out = []
-    for name in _LIBRARIES:
-        try:
-            out.append(f"{name}={metadata.version(name)}")
-        except metadata.PackageNotFoundError:
-            out.append(f"{name}=absent")
-    return out
+    return library_versions(_LIBRARIES)
 
 
 @dataclass(frozen=True)
@@ -131,8 +123,7 @@ def cache_key(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None, perio
 
 
 def _folder() -> Path:
-    root = os.environ.get("HEXALIGN_CACHE_DIR") or Path.home() / ".cache" / "hexalign"
-    return Path(root) / "controllers"
+    return cache_folder("controllers")
 
 
 def sampled_norm(G: ct.LTI, W1: ct.LTI, W2: ct.LTI | None, W3: ct.LTI | None, controller: ct.StateSpace) -> float:
@@ -153,20 +144,9 @@ def store(key: str, controller: ct.StateSpace, norm: float) -> None:
     """Keep ``controller`` (discrete, python-control) and its :func:`sampled_norm` under ``key``.
     A folder that cannot be written leaves nothing behind and raises nothing (the cache is an
     optimisation)."""
-    folder = _folder()
     payload = {"schema": SCHEMA, "key": key, "dt": float(controller.dt), "norm": float(norm),
                **{name: np.asarray(getattr(controller, name), float).tolist() for name in "ABCD"}}
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        descriptor, part = tempfile.mkstemp(dir=folder, prefix=f".{key[:16]}.", suffix=".part")
-    except OSError:
-        return
-    try:
-        with os.fdopen(descriptor, "w") as handle:
-            json.dump(payload, handle)
-        os.replace(part, folder / f"{key}.json")
-    except OSError:
-        Path(part).unlink(missing_ok=True)
+    write_atomically(_folder(), f"{key}.json", lambda handle: handle.write(json.dumps(payload).encode()))
 
 
 def load_matrices(key: str, problem: Sequence[Coefficients | None]) -> ControllerMatrices | None:
