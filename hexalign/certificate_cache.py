@@ -156,7 +156,10 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
     args: tuple[Any, ...] = (parts, drift, kind, describe, grid, steps, switching, require_switching)
     stored = load(key)
     if stored is not None:
-        served, _ = prove_multibody(*args, proofs=stored)
+        try:
+            served, _ = prove_multibody(*args, proofs=stored)
+        except (ValueError, TypeError, KeyError, IndexError, np.linalg.LinAlgError):
+            served = None                      # evidence that cannot even be re-checked: searched afresh
         if served is not None:
             return served
     cert, proofs = prove_multibody(*args)

@@ -486,7 +486,7 @@ def _recheck_vertices(in_t: list[np.ndarray], radii: list[float], proofs: Multib
     rates, order, margins, pmins = [], [], [], []
     for i in np.argsort(radii)[::-1]:
         rho, p = float(proofs.rates[i]), proofs.functions[i]
-        if not (radii[i] < rho < 1) or p.shape != in_t[i].shape:
+        if not (radii[i] < rho < 1) or p.shape != in_t[i].shape or not np.all(np.isfinite(p)):
             return None
         pmin, worst = scaled_lyapunov_check([in_t[i]], p, rho)
         if not (pmin > 0 and worst < 0):
@@ -541,7 +541,8 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
     proofs : MultibodyProofs, optional
         Stored evidence of a certified result: instead of the searches (coordinates, rate bisections,
         switching), each stored Lyapunov function is re-checked on the loop matrices built now, by the
-        same numpy tests the searches pass; the switching claim's mu is recomputed from its functions.
+        same numpy tests the searches pass; the switching claim's mu is re-checked as a bound of every pair
+        of its functions (:func:`synthesis.switching.bounded_by`).
 
     Returns
     -------
@@ -555,6 +556,8 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
     # with stored proofs the spectral radii are the search's (a proof at rate rho bounds each below rho)
     factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift, radii=proofs is None)
     radii = [float(r) for r in proofs.radii] if proofs is not None else radii
+    if len(radii) != len(mats):
+        return None, None
     kind = kind or ("nominal" if drift == 0 else "robust")
     plant = parts.plant_name
     claim = (f"the nominal sampled loop on the linearised {plant} plant is exponentially stable with the "

@@ -235,7 +235,7 @@ def recheck_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
                 or claim["dwell_samples"] != rate.dwell or claim["chatter"] != rate.chatter
                 or claim["largest_step"] != rate.largest_step):
             return False
-        if any(p.shape != mats[0].shape for p in functions):
+        if any(p.shape != mats[0].shape or not np.all(np.isfinite(p)) for p in functions):
             return False
         if claim["kind"] == "common quadratic":
             rho = float(claim["decay_rate"])

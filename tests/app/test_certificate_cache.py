@@ -33,7 +33,11 @@ def cache(tmp_path, monkeypatch):
     real = certificate_cache.prove_multibody
 
     def recorded(*args, proofs=None, **kwargs):
-        out = real(*args, proofs=proofs, **kwargs)
+        try:
+            out = real(*args, proofs=proofs, **kwargs)
+        except Exception:
+            calls.append("raised")            # the cache must take it as a refusal
+            raise
         calls.append("searched" if proofs is None else "served" if out[0] is not None else "refused")
         return out
 
@@ -95,10 +99,11 @@ def vertex_factors(delta):
     return [(1 + delta * i, 1 + delta * j, 1 + delta * k) for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]
 
 
-@pytest.mark.parametrize("edit", ["vertex P", "switching P", "scale", "rates"])
+@pytest.mark.parametrize("edit", ["vertex P", "switching P", "scale", "rates", "radii", "non-finite P"])
 def test_tampered_evidence_is_rejected_recomputed_and_replaced(home, design, cache, edit):
-    """A stored P made indefinite, a switching function spoiled, scales that are not powers of two, or
-    rates below the loop's spectral radius: the re-check refuses the entry, the certificate is searched
+    """A stored P made indefinite or infinite, a switching function spoiled, scales that are not powers of
+    two, rates below the loop's spectral radius, or radii missing one gain set: the re-check refuses the
+    entry (no crash), the certificate is searched
     afresh (equal to the search) and the file holds valid evidence again."""
     call = _robust(home, design)
     fresh = certificate_cache.certify_multibody(home, **call)
@@ -109,10 +114,13 @@ def test_tampered_evidence_is_rejected_recomputed_and_replaced(home, design, cac
         functions[3] = functions[3] - 2 * np.linalg.eigvalsh(functions[3]).max() * np.eye(functions[3].shape[0])
     if edit == "switching P":
         switching[-1] = switching[-1] * np.linspace(0.5, 2.0, switching[-1].shape[0])[:, None]
+    if edit == "non-finite P":
+        functions[0] = np.full_like(functions[0], np.inf)
     bad = dataclasses.replace(
         good, functions=tuple(functions), switching_functions=tuple(switching),
         scale=good.scale * 1.3 if edit == "scale" else good.scale,
-        rates=tuple(0.5 * r for r in good.rates) if edit == "rates" else good.rates)
+        rates=tuple(0.5 * r for r in good.rates) if edit == "rates" else good.rates,
+        radii=good.radii[:-1] if edit == "radii" else good.radii)
     certificate_cache.store(key, bad)
     again = certificate_cache.certify_multibody(home, **call)
     assert cache == ["searched", "refused", "searched"]
