@@ -30,7 +30,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .cache_files import cache_folder, library_versions, write_atomically
+from .cache_files import cache_folder, library_versions, prune_oldest, size_limit, write_atomically
 from .models.fingerprint import fingerprint
 from .synthesis import multibody_certificate as _multibody_module
 from .synthesis import switching as _switching_module
@@ -43,6 +43,10 @@ from .synthesis.switching import SwitchingRate
 __all__ = ["SCHEMA", "CallOptions", "certify_multibody", "call_key", "load", "store"]
 
 SCHEMA = "hexalign.certificate-cache/1"
+LIMIT_VARIABLE, DEFAULT_LIMIT_MIB = "HEXALIGN_CERTIFICATE_CACHE_MIB", 1024
+"""The certificates folder is kept under ``$HEXALIGN_CERTIFICATE_CACHE_MIB`` MiB (default 1 GiB: a full
+``certify`` of the shipped design stores about 120 MB of Lyapunov matrices), the least recently served
+files deleted first."""
 _LIBRARIES = ("numpy", "scipy")
 
 
@@ -124,6 +128,14 @@ def store(key: str, proofs: MultibodyProofs) -> None:
                   (len(proofs.switching_functions), *np.shape(proofs.functions[0]))),
               "header": np.array(json.dumps(header))}
     write_atomically(_folder(), f"{key}.npz", lambda handle: np.savez(handle, **arrays))
+    prune_oldest(_folder(), size_limit(LIMIT_VARIABLE, DEFAULT_LIMIT_MIB), "*.npz")
+
+
+def _touch(key: str) -> None:
+    try:
+        (_folder() / f"{key}.npz").touch()
+    except OSError:
+        pass
 
 
 def load(key: str) -> MultibodyProofs | None:
@@ -161,6 +173,7 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
         except (ValueError, TypeError, KeyError, IndexError, np.linalg.LinAlgError):
             served = None                      # evidence that cannot even be re-checked: searched afresh
         if served is not None:
+            _touch(key)                        # recently served: the last to be pruned
             return served
     cert, proofs = prove_multibody(*args)
     if proofs is not None:

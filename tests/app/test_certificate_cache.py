@@ -208,3 +208,23 @@ def test_a_stored_mu_is_re_checked_as_a_bound_of_every_pair(home, design, cache)
                   for i, pi in enumerate(ps) for j, pj in enumerate(ps) if i != j)
     assert bounded_by(proofs.switching["mu"], ps) and bounded_by(mode_change(ps), ps)
     assert not bounded_by(largest * (1 - 1e-6), ps)
+
+
+def test_the_folder_is_kept_under_its_limit_least_recently_used_first(tmp_path, monkeypatch):
+    """Five 1000-byte files, modified at t = 1..5 s: under a 2500-byte limit the three oldest go and the
+    two newest stay; a limit that is not a positive number leaves the default."""
+    import os
+
+    from hexalign.cache_files import prune_oldest, size_limit
+
+    for i in range(5):
+        path = tmp_path / f"{i}.npz"
+        path.write_bytes(b"x" * 1000)
+        os.utime(path, (i + 1.0, i + 1.0))
+    (tmp_path / "other.json").write_bytes(b"y" * 5000)          # not the pattern's: never counted or removed
+    prune_oldest(tmp_path, 2500, "*.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["3.npz", "4.npz", "other.json"]
+    monkeypatch.setenv("HX_TEST_LIMIT", "-3")
+    assert size_limit("HX_TEST_LIMIT", 7) == 7 * 2 ** 20
+    monkeypatch.setenv("HX_TEST_LIMIT", "0.5")
+    assert size_limit("HX_TEST_LIMIT", 7) == 2 ** 19
