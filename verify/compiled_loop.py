@@ -36,6 +36,7 @@ it). So every record is the one the reference would have made, to round-off.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import sys
 import threading
@@ -61,6 +62,7 @@ from .leg_faults import BLIND_LIMIT, LENGTH_WHY, departure_watched, length_event
 from .unmonitored import monitor_idle, premises_hold
 from .period import LoopDefinition, loop_map
 from .blocks.base import Block
+from .chain_parameters import parameter_values, skeleton
 from .wire import PeriodMap
 from .reduced_plant import static_servo_forces
 
@@ -134,12 +136,14 @@ def _exposed(model: LoopModel, legs: bool = False, lengths: bool = True) -> list
     return (_EXPOSED + (_STROKE_EXPOSED if stroke else []) + (_OBSERVER_EXPOSED if legs else [])
             + (_LENGTHS_EXPOSED if lengths else [] if stroke else ["plant.actual"]))
 
-_PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": MultibodyPlantBlock}
+_PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": functools.partial(MultibodyPlantBlock, parametric=True)}
+"""The plant blocks of the chain, reading the model's parameters as inputs (:mod:`verify.chain_parameters`)."""
 
 
-def definition(model: LoopModel, legs: bool = False) -> LoopDefinition:
+def definition(model: LoopModel, legs: bool = False, parameters: bool = False) -> LoopDefinition:
     """The loop's wiring of ``model`` (:class:`verify.period.LoopDefinition`), the bushing channel driving,
-    or with ``legs`` the legs' channel through the leg-force observer (:class:`verify.blocks.LegForceObserverBlock`)."""
+    or with ``legs`` the legs' channel through the leg-force observer (:class:`verify.blocks.LegForceObserverBlock`);
+    with ``parameters`` the stroke window and the prediction's stiffness as the map's inputs (the chain's)."""
     g1, g2 = model.geometries
     observer = LegForceObserverBlock(g1, g2, model.workpiece, model.masses, model.period) if legs else None
     return LoopDefinition(model.geometry, model.secondary_geometry, tuple(model.controller),
@@ -147,7 +151,7 @@ def definition(model: LoopModel, legs: bool = False) -> LoopDefinition:
                           model.workpiece.bushing_attachment if model.shared else None,
                           np.asarray(model.bushing_stiffness, float) if model.wrench_prediction else None,
                           model.prediction_horizon, observer, drive_blocks=tuple(model.drive_blocks),
-                          stroke_limit=model.stroke_overrun == END_STOP)
+                          stroke_limit=model.stroke_overrun == END_STOP, parameters=parameters)
 
 
 _MAPS: dict[str, PeriodMap] = {}
@@ -158,14 +162,17 @@ def period_map(model: LoopModel, fidelity: str, legs: bool = False, lengths: boo
     plant's block, with the event flags (one per :func:`chain_key`; the plant's functions are built
     only when the step is written); with ``legs``, of the runs the leg-force observer drives; without
     ``lengths``, without the legs' length monitor and their readings' noise and faults (the controllers
-    read the extensions: :mod:`verify.unmonitored` says when)."""
+    read the extensions: :mod:`verify.unmonitored` says when). Written from the model's
+    :func:`verify.chain_parameters.skeleton`: its parameters are the map's inputs (NaN in the code)."""
     key = chain_key(model, fidelity, legs, lengths)
     if key not in _MAPS:
-        monitor = ChannelMonitorBlock(model.period, model.internal_force_limit)
-        judge = (LegLengthMonitorBlock(model.cylinder, residual_threshold(model.leg_sensor.second_noise, fidelity))
-                 if lengths else None)
-        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model, legs=legs),
-                              dataclasses.replace(definition(model, legs), length_monitor=judge), monitor)
+        skel = skeleton(model, fidelity)
+        monitor = ChannelMonitorBlock(skel.period, skel.internal_force_limit, parametric=True)
+        judge = (LegLengthMonitorBlock(skel.cylinder, residual_threshold(skel.leg_sensor.second_noise, fidelity),
+                                       parametric=True) if lengths else None)
+        _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](skel, legs=legs),
+                              dataclasses.replace(definition(skel, legs, parameters=True), length_monitor=judge),
+                              monitor)
     return _MAPS[key]
 
 
@@ -181,16 +188,17 @@ def _period_function(model: LoopModel, fidelity: str, legs: bool = False, length
 INPUT_FIELDS = frozenset({"gains", "faults"})
 """The :class:`LoopModel` fields the chain reads as inputs, not as code (the admittance blocks of the
 drift schedule are built from ``gains`` for every run; the faults' effect at each sample is a table of
-inputs): the only fields left out of its key."""
+inputs): left out of its key, with the parameters of :mod:`verify.chain_parameters` (at NaN in it)."""
 
 
 def chain_key(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> str:
     """The key of ``model``'s chain on ``fidelity`` (with ``legs``: of the observer-driven runs; without
     ``lengths``: of the map without the length monitor): a
     fingerprint of every field of the model (:func:`models.fingerprint.fingerprint`, recursively
-    through its dataclasses) but :data:`INPUT_FIELDS`. A field added to :class:`LoopModel` is in the
-    key by construction."""
-    fields = {f.name: getattr(model, f.name) for f in dataclasses.fields(model) if f.name not in INPUT_FIELDS}
+    through its dataclasses) but :data:`INPUT_FIELDS`, the parameters at NaN (:func:`verify.chain_parameters.skeleton`,
+    which the chain is written from). A field added to :class:`LoopModel` is in the key by construction."""
+    skel = skeleton(model, fidelity)
+    fields = {f.name: getattr(skel, f.name) for f in dataclasses.fields(skel) if f.name not in INPUT_FIELDS}
     # a user's blocks: their parameters (fields) and the code of their classes
     sources = [inspect.getsource(type(b)) for b in model.drive_blocks if isinstance(b, Block)]
     return fingerprint("chain", fidelity, fields, sources, *(("legs",) if legs else ()),
@@ -249,13 +257,14 @@ def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False, 
     from ..models import zoh  # noqa: PLC0415  (the ZOH samplings of the cylinder and the admittance)
     from ..synthesis import admittance, compensation  # noqa: PLC0415
     from . import faults, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
-    from . import leg_faults  # noqa: PLC0415
+    from . import chain_parameters, leg_faults  # noqa: PLC0415
     from .blocks import admittance as admittance_block, base, channel, control, legs as legs_block, plants  # noqa: PLC0415
     from .blocks import observer as observer_block  # noqa: PLC0415
 
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
                admittance_block, admittance, compensation, observer, observer_block, sensors, leg_faults, legs_block,
+               chain_parameters,
                matrix_exponential, fingerprints, zoh)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
     return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs, lengths))
@@ -452,6 +461,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     final = np.empty((nr, chain.state_size))
     size = min(_CHUNK, -(-nr // max(threads, 1)))     # every thread gets work, at most _CHUNK runs a chunk
     at = pmap.input_layout
+    parameters = {k: v for k, v in parameter_values(model, fidelity).items() if k in at}   # the model's, every period
 
     def chunk(lo: int) -> None:              # the inputs a chunk of runs at a time (memory)
         hi = min(nr, lo + size)
@@ -477,6 +487,8 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
                 seq[i, :, at["primary_coefficients"]] = primary[which]
             if legs:
                 seq[i, :, at["noise"]] = _observer_noise(run, n)
+            for name, value in parameters.items():
+                seq[i, :, at[name]] = value
         flat[lo:hi], final[lo:hi] = chain(state0[lo:hi], seq)
 
     starts = range(0, nr, size)

@@ -84,6 +84,10 @@ class LoopDefinition:
         A user's blocks between the (predicted) drive and the admittances, in order: each has an input
         ``wrench`` (6) and an output ``wrench`` (6), N and N m in the bushing frame (e.g. a force
         filter in front of the admittance; ``examples/custom_admittance_law.py``).
+    parameters : bool
+        The commands' stroke window and the prediction's stiffness read as the map's inputs ``stroke``
+        and ``prediction_stiffness`` (the compiled engine's map, filled from the model for each run:
+        :mod:`verify.chain_parameters`), not written into its code (the certificates' maps).
     """
 
     primary: StewartGeometry
@@ -98,6 +102,7 @@ class LoopDefinition:
     drive_blocks: tuple[Block, ...] = ()
     stroke_limit: bool = True
     length_monitor: Block | None = None
+    parameters: bool = False
 
     @property
     def shared(self) -> bool:
@@ -130,7 +135,8 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     pose, the secondary's planned pose through its own legs), ``leg_step`` (12), ``first`` (1 at the
     first sample), ``sync`` (F_sync, 6), ``coefficients`` (36: the secondary's admittance block this
     period), ``on`` (1: the run has admittance), shared, ``primary_coefficients`` (36), and with the
-    length monitor ``watched`` (1: the departure of the legs' readings judged) beside the readings' noise and faults.
+    length monitor ``watched`` (1: the departure of the legs' readings judged) beside the readings' noise and faults;
+    and each block's parameters (:attr:`verify.blocks.Block.parameters`) by their names.
     """
     legs, reads = d.observer is not None, d.length_monitor is not None
     blocks: list[Block] = [plant,
@@ -146,10 +152,12 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     if d.shared:
         blocks.append(_shared_block("primary", lambda: Admittance("primary", -1.0)))
     horizon = d.prediction_horizon
-    blocks.append(_shared_block(fingerprint("prediction", d.prediction, horizon),
-                                lambda: WrenchPrediction(d.prediction, horizon)))
-    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment, d.stroke_limit),
-                                lambda: LegCommands(d.primary, d.secondary, d.attachment, d.stroke_limit)))
+    blocks.append(_shared_block(fingerprint("prediction", d.prediction, horizon, d.parameters),
+                                lambda: WrenchPrediction(d.prediction, horizon, d.parameters)))
+    blocks.append(_shared_block(fingerprint("commands", d.primary, d.secondary, d.attachment, d.stroke_limit,
+                                            d.parameters),
+                                lambda: LegCommands(d.primary, d.secondary, d.attachment, d.stroke_limit,
+                                                    d.parameters)))
     blocks += list(d.drive_blocks)
     blocks += [_shared_block("synced", SyncedWrench),
                _shared_block(f"deviation/{d.shared}", lambda: BushingDeviation(d.shared)),
@@ -205,6 +213,9 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
                   "lengths_read.stuck": "in.length_stuck", "lengths_read.bias": "in.length_bias",
                   "lengths.reading": "lengths_read.reading", "lengths.u": "controllers.u", "lengths.cmd": "commands.cmd",
                   "lengths.stopped": "plant.stopped", "lengths.watched": "in.watched", "controllers.seen": "lengths.seen"})
+    for b in blocks:                         # the model's parameters a block reads: inputs of the map, by name
+        for name in b.parameters:
+            c.setdefault(f"{b.name}.{name}", f"in.{name}")
     return wire(blocks, c)
 
 

@@ -59,13 +59,20 @@ class RigidObservation:
 
 def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry, clearance: float,
                          k_b: np.ndarray, d_b: np.ndarray,
-                         secondary_geometry: StewartGeometry | None = None) -> ca.Function:
+                         secondary_geometry: StewartGeometry | None = None, parametric: bool = False) -> ca.Function:
     """The observation of one run as a CasADi (SX) function: (previous poses (12), extensions (12),
     rates (12), carried masses (2)) -> (poses (12), FK residuals (2), same assembly mode (2),
     workpiece pose (6), F_mea (6), quasi-static leg forces (12)); see :class:`RigidObservation`.
-    ``geometry``: the primary's; ``secondary_geometry``: the secondary's (default: the primary's)."""
+    ``geometry``: the primary's; ``secondary_geometry``: the secondary's (default: the primary's). With
+    ``parametric`` the clearance (1, m) and the bushing's stiffness and damping (6 each) are three more
+    inputs of the function (after the masses; ``clearance``, ``k_b``, ``d_b`` unused), not constants."""
     geometries = (geometry, geometry if secondary_geometry is None else secondary_geometry)
     guess, ext, rate, mass = ca.SX.sym("guess", 12), ca.SX.sym("ext", 12), ca.SX.sym("rate", 12), ca.SX.sym("m", 2)
+    extra = [ca.SX.sym("clearance"), ca.SX.sym("k_b", 6), ca.SX.sym("d_b", 6)] if parametric else []
+    if parametric:
+        clearance, k_b, d_b = extra
+    else:
+        k_b, d_b = ca.DM(k_b), ca.DM(d_b)
     home = ca.DM(np.concatenate([g.home_lengths for g in geometries]))
     poses, residual, same_mode, force = [], [], [], []
     weight = [ca.vertcat(0, 0, mass[i] * STANDARD_GRAVITY, 0, 0, 0) for i in range(2)]
@@ -90,8 +97,8 @@ def observation_function(geometry: StewartGeometry, workpiece: WorkpieceGeometry
     v_att = tw1[:3] + ca.cross(tw1[3:], arm)
     dv = tw2[:3] - v_att - ca.cross(tw1[3:], p2[:3] - attachment)
     twist = ca.vertcat(ca.mtimes(rot1.T, dv), ca.mtimes(rot1.T, tw2[3:] - tw1[3:]))
-    wrench = -ca.DM(k_b) * delta - ca.DM(d_b) * twist
-    return ca.Function("hx_rigid_observe", [guess, ext, rate, mass],
+    wrench = -k_b * delta - d_b * twist
+    return ca.Function("hx_rigid_observe", [guess, ext, rate, mass, *extra],
                        [ca.vertcat(p1, p2), ca.vertcat(*residual), ca.vertcat(*same_mode),
                         ca.vertcat(centre, p1[3:]), wrench, force], {"cse": True})
 

@@ -17,6 +17,7 @@ import pytest
 from hexalign.design.cell import build_cell
 from hexalign.models import batched
 from hexalign.models.fingerprint import fingerprint
+from hexalign.verify.chain_parameters import parameter_fields
 from hexalign.verify.compiled_loop import INPUT_FIELDS, chain_key
 from hexalign.verify.model import loop_model
 
@@ -64,23 +65,33 @@ def test_every_field_of_the_loop_model_changes_the_chain_key(model, fidelity):
     assert len(names) >= 23                       # the fields of LoopModel today; new ones are covered too
     left_out = [n for n in names if n not in INPUT_FIELDS and chain_key(_with(model, n, _other(getattr(model, n))),
                                                                          fidelity) == base]
-    assert left_out == []
+    # the chain's parameters (verify.chain_parameters) are left out too, and nothing else
+    assert left_out == [n for n in names if n in parameter_fields(fidelity)]
     # the inputs of the chain (the admittance gains) share one build
     assert chain_key(_with(model, "gains", _other(model.gains)), fidelity) == base
     assert chain_key(model, "multibody" if fidelity == "rigid-drive" else "rigid-drive") != base
 
 
-def test_the_fields_left_out_of_the_key_do_not_change_the_generated_code(model):
-    """What :data:`INPUT_FIELDS` leaves out must not reach the generated C (else stale code is reused)."""
-    from hexalign.verify.compiled_loop import _period_function  # noqa: PLC0415
+@pytest.mark.parametrize("fidelity", ["rigid-drive", "multibody"])
+def test_the_fields_left_out_of_the_key_do_not_change_the_generated_code(model, fidelity):
+    """What :data:`INPUT_FIELDS` and the chain's parameters leave out must not reach the generated C (else
+    stale code is reused): the source of the step is the same, the model's own period map asked afresh."""
+    from hexalign.verify import compiled_loop  # noqa: PLC0415
 
     def source(m):
-        return batched._source([], (_period_function(m, "rigid-drive"),))
+        compiled_loop._MAPS.clear()           # written again from this model, not found by its key
+        return batched._source([], (compiled_loop._period_function(m, fidelity),))
 
     base = source(model)
-    assert source(_with(model, "clearance", model.clearance + 1e-5)) != base      # the check can see a change
-    for name in INPUT_FIELDS:
-        assert source(_with(model, name, _other(getattr(model, name)))) == base, name
+    assert source(_with(model, "period", model.period * 1.001)) != base      # the check can see a change
+    for name in sorted(INPUT_FIELDS) + list(parameter_fields(fidelity)):
+        outer, _, inner = name.partition(".")
+        if inner:
+            part = model.geometry if getattr(model, outer) is None else getattr(model, outer)  # None: the primary's
+            changed = _with(model, outer, _with(part, inner, _other(getattr(part, inner))))
+        else:
+            changed = _with(model, name, _other(getattr(model, name)))
+        assert source(changed) == base, name
 
 
 def test_nested_fields_are_in_the_key(model):

@@ -25,7 +25,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["Block", "LinearBlock", "Ports", "Linearisation", "split"]
+__all__ = ["Block", "LinearBlock", "Ports", "Linearisation", "split", "with_parameters"]
 
 _MEMO = 16
 """Operating points whose linearisation a block remembers."""
@@ -41,6 +41,14 @@ def split(vector: Any, ports: Ports) -> dict[str, Any]:
         parts[name] = vector[at:at + n]
         at += n
     return parts
+
+
+def with_parameters(block: Block, ports: Ports) -> None:
+    """Give ``block`` the parameter inputs ``ports`` (read at the sample: feedthrough), beside its class's
+    inputs (a block that reads a value of the model as an input instead of a constant in its code)."""
+    block.inputs = tuple(block.inputs) + tuple(ports)
+    block.feedthrough = frozenset(block.feedthrough) | {n for n, _ in ports}
+    block.parameters = frozenset(block.parameters) | {n for n, _ in ports}
 
 
 def size(ports: Ports) -> int:
@@ -80,6 +88,9 @@ class Block:
     outputs: Ports = ()
     post: Ports = ()
     feedthrough: frozenset[str] = frozenset()
+    parameters: frozenset[str] = frozenset()
+    """The inputs that are parameters of the model (constant over a run; :func:`verify.period.loop_map`
+    wires each to the map's input of the same name, which the compiled engine fills from the model)."""
     symbols: Any = ca.SX
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from ..faults import FROZEN_SAMPLES, MOTION_RESOLUTION
-from .base import Block
+from .base import Block, with_parameters
 from .control import bushing_map_sym
 
 __all__ = ["ForceChannel", "SyncedWrench", "BushingDeviation", "GeneralisedForce", "WrenchPrediction",
@@ -86,16 +86,19 @@ class WrenchPrediction(Block):
     outputs = (("predicted", 6),)
     feedthrough = frozenset({"drive", "z"})
 
-    def __init__(self, stiffness: np.ndarray | None, horizon: int) -> None:
+    def __init__(self, stiffness: np.ndarray | None, horizon: int, parametric: bool = False) -> None:
         self.horizon = int(horizon) if stiffness is not None else 0
         self.stiffness = None if stiffness is None else np.asarray(stiffness, float)
         self.states = (("line", 6 * self.horizon),)
+        if parametric and self.horizon:    # the stiffness an input ``prediction_stiffness`` (6), not ``stiffness``
+            with_parameters(self, (("prediction_stiffness", 6),))
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         if not self.horizon:
             return {"predicted": u["drive"]}
         oldest = x["line"][6 * (self.horizon - 1):]
-        return {"predicted": u["drive"] - ca.DM(self.stiffness) * (u["z"] - oldest)}
+        stiffness = u["prediction_stiffness"] if self.parameters else ca.DM(self.stiffness)
+        return {"predicted": u["drive"] - stiffness * (u["z"] - oldest)}
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
         if not self.horizon:
@@ -162,9 +165,11 @@ class ChannelMonitorBlock(Block):
     states = (("last", 6), ("started", 1), ("cmd_last", 12), ("repeats", 1))
     feedthrough = frozenset(n for n, _ in inputs)
 
-    def __init__(self, period: float, limit: float | None) -> None:
+    def __init__(self, period: float, limit: float | None, parametric: bool = False) -> None:
         self.period = float(period)
         self.limit = np.inf if limit is None else float(limit)
+        if parametric:            # the limit an input ``force_limit`` (1, N; inf: none), not ``limit``
+            with_parameters(self, (("force_limit", 1),))
 
     def _judge(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         reading = u["reading"]
@@ -176,7 +181,8 @@ class ChannelMonitorBlock(Block):
         repeats = ca.if_else(same * moving, x["repeats"] + 1, 0)
         valid = finite * (1 - moving * (repeats >= FROZEN_SAMPLES - 1))
         masked = ca.if_else(valid, reading, ca.DM.zeros(6, 1))
-        trip = u["on"] * valid * (ca.norm_2(masked[:3] - u["sync"][:3]) > self.limit)
+        limit = u["force_limit"] if "force_limit" in self.parameters else self.limit
+        trip = u["on"] * valid * (ca.norm_2(masked[:3] - u["sync"][:3]) > limit)
         return {"valid": valid, "finite": finite, "masked": masked, "trip": trip, "_repeats": repeats}
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:

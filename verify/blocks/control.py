@@ -11,7 +11,7 @@ import numpy as np
 
 from ...models.geometry import StewartGeometry
 from ...models.symbolic_kinematics import euler_rate, lengths, rotation
-from .base import Block
+from .base import Block, with_parameters
 
 __all__ = ["LegCommands", "PositionControllers", "bushing_map_sym", "primary_bushing_map_sym"]
 
@@ -46,12 +46,14 @@ class LegCommands(Block):
     outputs = (("cmd_raw", 12), ("cmd", 12))
 
     def __init__(self, primary: StewartGeometry, secondary: StewartGeometry, attachment: np.ndarray | None,
-                 limit: bool = True) -> None:
+                 limit: bool = True, parametric: bool = False) -> None:
         self.primary, self.secondary, self.limit = primary, secondary, limit
         self.attachment = None if attachment is None else np.asarray(attachment, float)
         shared = self.attachment is not None
         self.inputs = (("l1_plan", 6), ("p1_plan", 6), ("p2_plan", 6), ("q_c", 6)) + ((("w", 6),) if shared else ())
         self.feedthrough = frozenset(n for n, _ in self.inputs)
+        if parametric and limit:   # the window an input ``stroke`` (2: min, max, m), not the secondary's
+            with_parameters(self, (("stroke", 2),))
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         g1, g2 = self.primary, self.secondary
@@ -62,7 +64,8 @@ class LegCommands(Block):
             l1 = lengths(g1, u["p1_plan"] - ca.solve(t1, u["w"])) - ca.DM(g1.home_lengths)
         l2 = lengths(g2, u["p2_plan"] + u["q_c"]) - ca.DM(g2.home_lengths)
         raw = ca.vertcat(l1, l2)
-        cmd = ca.fmin(ca.fmax(raw, g2.stroke_min), g2.stroke_max) if self.limit else raw
+        low, high = (u["stroke"][0], u["stroke"][1]) if self.parameters else (g2.stroke_min, g2.stroke_max)
+        cmd = ca.fmin(ca.fmax(raw, low), high) if self.limit else raw
         return {"cmd_raw": raw, "cmd": cmd}
 
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..faults import FROZEN_SAMPLES, MOTION_RESOLUTION
 from ..leg_faults import ANCHOR_SAMPLES
-from .base import Block
+from .base import Block, with_parameters
 
 __all__ = ["LegReadings", "LegLengthMonitorBlock", "latched_faults"]
 
@@ -100,9 +100,11 @@ class LegLengthMonitorBlock(Block):
               ("suspect", 12), ("calm", 12), ("sent", 24), ("count", 1))
     feedthrough = frozenset({"reading", "stopped", "watched"})
 
-    def __init__(self, cylinder: tuple[np.ndarray, ...], threshold: float) -> None:
+    def __init__(self, cylinder: tuple[np.ndarray, ...], threshold: float, parametric: bool = False) -> None:
         self.a, self.b = (np.asarray(m, float) for m in cylinder[:2])
         self.threshold = float(threshold)
+        if parametric:            # the threshold an input ``length_threshold`` (1, m), not ``threshold``
+            with_parameters(self, (("length_threshold", 1),))
 
     def _judge(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         reading, started = u["reading"], x["started"]
@@ -118,7 +120,8 @@ class LegLengthMonitorBlock(Block):
         frozen = moving * (repeats >= FROZEN_SAMPLES - 1)
         judged = 1 - u["stopped"]
         departure = ca.if_else(judged * finite, ca.fabs(reading - anchor[0, :].T), ca.DM.zeros(12, 1))
-        departed = u["watched"] * (departure > self.threshold)
+        threshold = u["length_threshold"] if self.parameters else self.threshold
+        departed = u["watched"] * (departure > threshold)
         # a reading refused for departing is readmitted after ANCHOR_SAMPLES samples within the threshold
         suspect = ca.fmax(x["suspect"], judged * departed)
         calm = ca.if_else(suspect * finite * (1 - frozen) * (1 - departed), x["calm"] + 1, 0)

@@ -23,7 +23,7 @@ from ...models.pose_dynamics import OPERATOR_SIZE, AssemblyStepper
 from ...models.sensors import SensorSpec, sampled_filter
 from ..endstops import END_STOP
 from ..rigid_observation import leg_forces_function, observation_function
-from .base import Block, LinearBlock
+from .base import Block, LinearBlock, with_parameters
 
 __all__ = ["RigidDrivePlantBlock", "MultibodyPlantBlock", "SampledPlantBlock", "SensorFilter", "PLANT_OUTPUTS",
            "LEG_SIGNALS"]
@@ -36,6 +36,18 @@ and the checks of its pose solution (FK residual, m; assembly mode kept, 1 or 0)
 STOPPED = (("stopped", 12),)
 """Shown too by the time-domain plants: the drives that ended the last period held on an end stop (1/0;
 the state ``stopped`` keeps the period's ``held``), which the legs' length monitor does not judge."""
+
+
+RIGID_PARAMETERS = (("stops", 2), ("clearance", 1), ("bushing", 12))
+"""The rigid-drive plant's parameter inputs: its hard stops (min, max, m: :func:`plant_stops`), the
+U-joints' clearance (m) and the bushing's stiffness and damping (6 each, N/m, N m/rad; N s/m, N m s/rad)."""
+MULTIBODY_PARAMETERS = (("stops", 2),)
+"""The multibody plant block's parameter inputs when it takes them: its hard stops (:func:`plant_stops`)."""
+
+
+def plant_stops(model: Any) -> np.ndarray:
+    """The drives' hard stops (2,), m, as a plant block's ``stops`` input: :func:`_stops` of ``model``."""
+    return np.array(_stops(model), float)
 
 
 def _stops(model: Any) -> tuple[float, float]:
@@ -137,6 +149,8 @@ class RigidDrivePlantBlock(Block):
         self.filter = _with_filter(self, spec if sensor_filter else None, model.period, legs)
         if legs:
             self.states = self.states + (("before", 12), ("load", 1))
+        # the stops, the clearance and the bushing read as inputs (the model's values are not in the code)
+        with_parameters(self, RIGID_PARAMETERS)
 
     @cached_property
     def leg_forces(self) -> ca.Function:
@@ -149,13 +163,13 @@ class RigidDrivePlantBlock(Block):
         """The observation of :mod:`verify.rigid_observation` (built when the step is first written)."""
         m = self.model
         return observation_function(m.geometry, m.workpiece, m.clearance, np.asarray(m.bushing_stiffness, float),
-                                    np.asarray(m.bushing_damping, float), m.secondary_geometry)
+                                    np.asarray(m.bushing_damping, float), m.secondary_geometry, parametric=True)
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
         xg = ca.reshape(x["xg"], 2, 12)                   # column j: [l, l'] of leg j
         actual, rate = xg[0, :].T, xg[1, :].T
-        poses, residual, same_mode, workpiece, f_mea, force = self.observation(x["guess"], actual + u["leg_step"],
-                                                                               rate, x["mass"])
+        poses, residual, same_mode, workpiece, f_mea, force = self.observation(
+            x["guess"], actual + u["leg_step"], rate, x["mass"], u["clearance"], u["bushing"][:6], u["bushing"][6:])
         out = {"actual": actual, "rate": rate, "p2": poses[6:], "workpiece": workpiece, "f_mea": f_mea,
                "force": force, "residual": residual, "same_mode": same_mode, "stopped": x["stopped"], "_poses": poses}
         out["_sensed"] = (ca.vertcat(self.leg_forces(poses, rate, x["before"], f_mea, x["load"]), actual, rate)
@@ -171,7 +185,7 @@ class RigidDrivePlantBlock(Block):
         position = ca.if_else(free, xg_next[0, :], before[0, :])
         speed = ca.if_else(free, xg_next[1, :], ca.DM.zeros(1, 12))
         # the hard stops (verify.endstops.hold_at_stops), where the stroke window is a physical limit
-        low, high = _stops(self.model)
+        low, high = u["stops"][0], u["stops"][1]
         below, above = position < low, position > high
         speed = ca.if_else(below, ca.fmax(speed, 0), ca.if_else(above, ca.fmin(speed, 0), speed))
         xg_next = ca.vertcat(ca.fmin(ca.fmax(position, low), high), speed)
@@ -201,11 +215,13 @@ class MultibodyPlantBlock(Block):
     post = (("held", 12),)
     symbols = ca.MX
 
-    def __init__(self, model: Any, sensor_filter: bool = True, legs: bool = False) -> None:
+    def __init__(self, model: Any, sensor_filter: bool = True, legs: bool = False, parametric: bool = False) -> None:
         self.model, self.geometry, self.legs = model, model.geometry, legs
         # fed at every substep boundary, as the numpy loop feeds it
         spec = model.leg_sensor if legs else model.bushing_sensor
         self.filter = _with_filter(self, spec if sensor_filter else None, model.period / model.substeps, legs)
+        if parametric:            # the stops an input ``stops`` (the model's not in the code)
+            with_parameters(self, MULTIBODY_PARAMETERS)
 
     @cached_property
     def functions(self) -> tuple[ca.Function, ca.Function]:
@@ -226,7 +242,7 @@ class MultibodyPlantBlock(Block):
         return out
 
     def update(self, x: dict[str, Any], u: dict[str, Any], y: dict[str, Any]) -> dict[str, Any]:
-        low, high = _stops(self.model)
+        low, high = (u["stops"][0], u["stops"][1]) if self.parameters else _stops(self.model)
         nxt, motor, held, *rest = self.functions[0](x["x"], x["motor"], u["u"], u["free"], low, high,
                                                     x["ff"], x["load"], x["op"])
         out = {"x": nxt, "motor": motor, "ff": x["ff"], "load": x["load"], "op": rest[-1], "held": held,
