@@ -294,6 +294,12 @@ MUTANTS = (
            "return LoopDefinition(model.geometry, model.geometry, tuple(model.controller),",
            ("tests/verify/test_per_platform_geometry.py", "-k", "bushing_relaxed"),
            "the compiled chain commands a calibrated secondary by the primary's legs"),
+    Mutant("chain-parameters-of-the-first-model", "verify/compiled_loop.py",
+           "parameters = {k: v for k, v in parameter_values(model, fidelity).items() if k in at}",
+           'parameters = {k: v for k, v in parameter_values(pmap.__dict__.setdefault("_first", model), fidelity).items()'
+           " if k in at}",
+           ("tests/verify/test_chain_parameters.py",),
+           "a shared chain runs every model on the parameters of the first model that asked for it"),
     Mutant("map-primary-pushed-by-the-wrench", "verify/period.py",
            'lambda: Admittance("primary", -1.0)', 'lambda: Admittance("primary", 1.0)',
            ("tests/verify/test_period_map.py", "-k", "hand_written"),
