@@ -18,6 +18,7 @@ from it).
 from __future__ import annotations
 
 import copy
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -31,15 +32,18 @@ PARAMETER_FIELDS = {
     "rigid-drive": ("internal_force_limit", "protective_stop_time", "clearance", "bushing_stiffness",
                     "bushing_damping", "geometry.stroke_min", "geometry.stroke_max", "secondary_geometry.stroke_min",
                     "secondary_geometry.stroke_max", "bushing_sensor.noise", "bushing_sensor.second_noise",
-                    "leg_sensor.noise", "leg_sensor.second_noise"),
+                    "leg_sensor.noise", "leg_sensor.second_noise", "primary_gains.mass", "primary_gains.damping",
+                    "primary_gains.stiffness"),
     "multibody": ("internal_force_limit", "protective_stop_time", "geometry.stroke_min", "geometry.stroke_max",
                   "secondary_geometry.stroke_min", "secondary_geometry.stroke_max", "bushing_sensor.noise",
-                  "bushing_sensor.second_noise", "leg_sensor.noise", "leg_sensor.second_noise"),
+                  "bushing_sensor.second_noise", "leg_sensor.noise", "leg_sensor.second_noise", "primary_gains.mass",
+                  "primary_gains.damping", "primary_gains.stiffness"),
 }
 """Per plant, the :class:`LoopModel` fields (``outer.inner`` inside a field's dataclass) out of the chain's
 code: read by the map as inputs (:func:`parameter_values`), or not read by the map at all (the
-protective stop's time, the sensors' noise: drawn outside the chain; the residual threshold the noise
-sets is an input)."""
+protective stop's time, the sensors' noise: drawn outside the chain, the residual threshold the noise
+sets an input; the primary's admittance gains in shared impedance: their blocks are inputs already,
+``primary_coefficients``, and only whether there are any shapes the map)."""
 
 
 def parameter_fields(fidelity: str) -> tuple[str, ...]:
@@ -85,17 +89,16 @@ def _replaced(obj: Any, values: dict[str, Any]) -> Any:
 
 def skeleton(model: Any, fidelity: str) -> Any:
     """``model`` with every field of :func:`parameter_fields` on ``fidelity`` at NaN (a force limit of None
-    too: whether there is a protective stop does not change the code; a secondary geometry of None stays
-    None): what the chain is keyed on and written from."""
+    too: whether there is a protective stop does not change the code; a secondary geometry or primary
+    gains of None stay None): what the chain is keyed on and written from."""
     outer: dict[str, Any] = {}
     inner: dict[str, dict[str, Any]] = {}
     for name in parameter_fields(fidelity):
         head, _, tail = name.partition(".")
-        if tail:
-            inner.setdefault(head, {})[tail] = _at_nan(getattr(getattr(model, head) or model.geometry, tail))
-        else:
+        if not tail:
             outer[name] = _at_nan(getattr(model, name))
+        elif dataclasses.is_dataclass(getattr(model, head)):      # None (no geometry of its own, no primary gains) stays
+            inner.setdefault(head, {})[tail] = _at_nan(getattr(getattr(model, head), tail))
     for head, values in inner.items():
-        if getattr(model, head) is not None:
-            outer[head] = _replaced(getattr(model, head), values)
+        outer[head] = _replaced(getattr(model, head), values)
     return _replaced(model, outer)

@@ -87,11 +87,30 @@ def test_the_fields_left_out_of_the_key_do_not_change_the_generated_code(model, 
     for name in sorted(INPUT_FIELDS) + list(parameter_fields(fidelity)):
         outer, _, inner = name.partition(".")
         if inner:
-            part = model.geometry if getattr(model, outer) is None else getattr(model, outer)  # None: the primary's
+            part = getattr(model, outer)
+            if part is None and outer != "secondary_geometry":
+                continue                        # no primary gains here: the shared model's test below
+            part = model.geometry if part is None else part       # a secondary geometry of None: the primary's
             changed = _with(model, outer, _with(part, inner, _other(getattr(part, inner))))
         else:
             changed = _with(model, name, _other(getattr(model, name)))
         assert source(changed) == base, name
+
+
+def test_the_primary_gains_change_the_code_only_by_being_there(model):
+    """Shared impedance: the primary's gains are inputs of the chain (its admittance blocks), so two
+    shared models with other primary gains share the code, which differs from the primary-secondary one."""
+    from hexalign.verify import compiled_loop  # noqa: PLC0415
+
+    def source(m):
+        compiled_loop._MAPS.clear()
+        return batched._source([], (compiled_loop._period_function(m, "rigid-drive"),))
+
+    shared = _with(model, "primary_gains", model.gains)
+    assert source(shared) != source(model)
+    assert source(_with(shared, "primary_gains", model.gains.scaled(2.0, 3.0, 0.5))) == source(shared)
+    assert chain_key(_with(shared, "primary_gains", model.gains.scaled(2.0, 3.0, 0.5)), "rigid-drive") \
+        == chain_key(shared, "rigid-drive") != chain_key(model, "rigid-drive")
 
 
 def test_nested_fields_are_in_the_key(model):

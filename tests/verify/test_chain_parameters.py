@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from hexalign.design.cell import build_cell
+from hexalign.modes import mode_twin
 from hexalign.plan import build_plan
 from hexalign.verify import compiled_loop, plants
 from hexalign.verify.campaign import run_specs
@@ -96,3 +97,25 @@ def test_models_differing_in_parameters_share_one_chain_and_each_runs_as_the_ref
     if fidelity == "rigid-drive":           # and the stiffer bushing carries another internal force
         with_adm = [records[name][0] for name in ("paper", "variant")]
         assert np.abs(with_adm[0].internal_force - with_adm[1].internal_force).max() > 1.0
+
+
+def test_shared_impedance_with_other_primary_gains_and_bushing_shares_the_chain(design, controller, specs,
+                                                                               monkeypatch):
+    """The shared twin with the wrench prediction: the primary's gains (inputs already, as admittance blocks)
+    and the bushing (the rigid plant's and the prediction's stiffness) changed; one build, each as the
+    numpy loop."""
+    shared = loop_model(build_cell(mode_twin(design, "shared", "wrench-prediction")), controller)
+    other = dataclasses.replace(shared, primary_gains=shared.primary_gains.scaled(0.5, 2.0, 1.5),
+                                bushing_stiffness=1.5 * shared.bushing_stiffness)
+    built: list[str] = []
+    build = compiled_loop._build_chain
+    monkeypatch.setattr(compiled_loop, "_CACHE", {})
+    monkeypatch.setattr(compiled_loop, "_build_chain", lambda m, fid, key, *a: built.append(key) or build(m, fid, key, *a))
+    monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
+    runs = specs[:1]                                                # the run with admittance
+    compiled = [simulate(m, runs, engine="compiled")[0] for m in (shared, other)]
+    assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
+    for m, record in zip((shared, other), compiled):
+        _same([record], simulate(m, runs, engine="numpy"), 1e-10)
+    assert len(built) == 1, built
+    assert np.abs(compiled[0].compensation - compiled[1].compensation).max() > 1e-7
