@@ -101,10 +101,11 @@ def test_models_differing_in_parameters_share_one_chain_and_each_runs_as_the_ref
 
 def test_shared_impedance_with_other_primary_gains_and_bushing_shares_the_chain(design, controller, specs,
                                                                                monkeypatch):
-    """The shared twin with the wrench prediction: the primary's gains (inputs already, as admittance blocks)
-    and the bushing (the rigid plant's and the prediction's stiffness) changed; one build, each as the
-    numpy loop."""
+    """The shared twin with the wrench prediction over a channel delayed by 2 samples: the primary's gains
+    (inputs already, as admittance blocks) and the bushing (the rigid plant's and the prediction's
+    stiffness) changed; one build, each as the numpy loop."""
     shared = loop_model(build_cell(mode_twin(design, "shared", "wrench-prediction")), controller)
+    shared = dataclasses.replace(shared, bushing_sensor=dataclasses.replace(shared.bushing_sensor, delay_samples=2))
     other = dataclasses.replace(shared, primary_gains=shared.primary_gains.scaled(0.5, 2.0, 1.5),
                                 bushing_stiffness=1.5 * shared.bushing_stiffness)
     built: list[str] = []
