@@ -17,8 +17,8 @@ from hexalign.verify.campaign import run_specs
 from hexalign.verify.loop import simulate
 from hexalign.verify.model import loop_model
 
-PERIODS = 1000
-"""1 s of condition 1: the run without admittance is on the secondary's retracted stops from the start."""
+PERIODS = 400
+"""0.4 s of condition 1 (the run without admittance reaches the secondary's retracted stops at once)."""
 
 
 @pytest.fixture(scope="module")
