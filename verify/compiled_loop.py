@@ -53,11 +53,12 @@ from .endstops import END_STOP, EndStopLog, stroke_message
 from .model import LoopModel, RunSpec
 from .record import RunRecord
 from ..models.symbolic_kinematics import FK_TOLERANCE
-from .blocks import (ChannelMonitorBlock, LegForceObserverBlock, LegLengthMonitorBlock, MultibodyPlantBlock,
-                     RigidDrivePlantBlock, coefficients_of_gains)
+from .blocks import (ChannelMonitorBlock, FollowPrimary, LegForceObserverBlock, LegLengthMonitorBlock,
+                     MultibodyPlantBlock, RigidDrivePlantBlock, coefficients_of_gains)
 from .faults import FROZEN_SAMPLES, fault_entry, jammed_drives
 from .fault_inputs import fault_inputs, noise_inputs, overlap_refusal
 from .leg_faults import BLIND_LIMIT, LENGTH_WHY, departure_watched, length_events, residual_threshold
+from .protective import REACTION, blind_reason, force_reason
 from .unmonitored import monitor_idle, premises_hold
 from .period import LoopDefinition, loop_map
 from .blocks.base import Block
@@ -121,25 +122,35 @@ _OBSERVER_EXPOSED = ["observer.wrench", "observer.resultant", "observer.residual
 the observer's checks, and the bushing deviation z (the protective stop's prediction over the delay)."""
 
 
+_STOP_EXPOSED = ["followed.sent_raw", "follower.fk_residual", "follower.fk_mode", "synced.drive"]
+"""Exposed too by the map of the runs that trip (the second pass, docs/readings.md §48): the commands sent
+before the limit, the follower's FK checks and the drive the protective stop judges."""
+
 _READINGS_KEPT = ("monitor.last", "faults.held", "lengths.last", "lengths_read.held", "observer.forces",
                   "observer.force_held")
 """The map's states that keep a reading (NaN in a dropout), not a dynamic state of the loop."""
 
 
-def _exposed(model: LoopModel, legs: bool = False, lengths: bool = True) -> list[str]:
+def _exposed(model: LoopModel, legs: bool = False, lengths: bool = True, stop: bool = False) -> list[str]:
     """The chain's outputs for ``model`` (:data:`_EXPOSED`, with :data:`_STROKE_EXPOSED` where its policy needs
     them, and :data:`_OBSERVER_EXPOSED` for the observer-driven runs' chain); with ``lengths`` the length
-    monitor's flags, without the extensions the check of :func:`verify.unmonitored.premises_hold` reads."""
+    monitor's flags, without the extensions the check of :func:`verify.unmonitored.premises_hold` reads;
+    with ``stop`` (the map of the runs that trip) :data:`_STOP_EXPOSED`. The bushing-driven runs of a
+    guarded model with a delayed channel show the drive and z, from which the trip's prediction over the
+    delay is judged (:func:`_first_trip`)."""
     stroke = model.stroke_overrun != END_STOP
+    delayed = (not legs and model.internal_force_limit is not None and model.bushing_sensor.delay_samples > 0)
     return (_EXPOSED + (_STROKE_EXPOSED if stroke else []) + (_OBSERVER_EXPOSED if legs else [])
-            + (_LENGTHS_EXPOSED if lengths else [] if stroke else ["plant.actual"]))
+            + (_LENGTHS_EXPOSED if lengths else [] if stroke else ["plant.actual"])
+            + (_STOP_EXPOSED if stop else ["synced.drive"] if delayed else []) + (["deviation.z"] if delayed else []))
 
 _PLANT_BLOCKS = {"rigid-drive": RigidDrivePlantBlock, "multibody": MultibodyPlantBlock}
 
 
-def definition(model: LoopModel, legs: bool = False) -> LoopDefinition:
+def definition(model: LoopModel, legs: bool = False, stop: bool = False) -> LoopDefinition:
     """The loop's wiring of ``model`` (:class:`verify.period.LoopDefinition`), the bushing channel driving,
-    or with ``legs`` the legs' channel through the leg-force observer (:class:`verify.blocks.LegForceObserverBlock`)."""
+    or with ``legs`` the legs' channel through the leg-force observer (:class:`verify.blocks.LegForceObserverBlock`);
+    with ``stop``, the protective stop's reaction (the follower, :class:`verify.blocks.FollowPrimary`)."""
     g1, g2 = model.geometries
     observer = LegForceObserverBlock(g1, g2, model.workpiece, model.masses, model.period) if legs else None
     return LoopDefinition(model.geometry, model.secondary_geometry, tuple(model.controller),
@@ -147,35 +158,41 @@ def definition(model: LoopModel, legs: bool = False) -> LoopDefinition:
                           model.workpiece.bushing_attachment if model.shared else None,
                           np.asarray(model.bushing_stiffness, float) if model.wrench_prediction else None,
                           model.prediction_horizon, observer, drive_blocks=tuple(model.drive_blocks),
-                          stroke_limit=model.stroke_overrun == END_STOP)
+                          stroke_limit=model.stroke_overrun == END_STOP,
+                          follower=FollowPrimary(g1, model.workpiece, np.asarray(model.bushing_stiffness, float),
+                                                 model.cylinder, model.period) if stop else None)
 
 
 _MAPS: dict[str, PeriodMap] = {}
 
 
-def period_map(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> PeriodMap:
+def period_map(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True,
+               stop: bool = False) -> PeriodMap:
     """The period map the chain runs on ``fidelity``: :func:`verify.period.loop_map` around the
     plant's block, with the event flags (one per :func:`chain_key`; the plant's functions are built
     only when the step is written); with ``legs``, of the runs the leg-force observer drives; without
     ``lengths``, without the legs' length monitor and their readings' noise and faults (the controllers
-    read the extensions: :mod:`verify.unmonitored` says when)."""
-    key = chain_key(model, fidelity, legs, lengths)
+    read the extensions: :mod:`verify.unmonitored` says when); with ``stop`` (and ``lengths``), of the runs
+    that trip, the protective stop's reaction in it (docs/readings.md §48)."""
+    key = chain_key(model, fidelity, legs, lengths, stop)
     if key not in _MAPS:
         monitor = ChannelMonitorBlock(model.period, model.internal_force_limit)
         judge = (LegLengthMonitorBlock(model.cylinder, residual_threshold(model.leg_sensor.second_noise, fidelity))
                  if lengths else None)
         _MAPS[key] = loop_map(_PLANT_BLOCKS[fidelity](model, legs=legs),
-                              dataclasses.replace(definition(model, legs), length_monitor=judge), monitor)
+                              dataclasses.replace(definition(model, legs, stop), length_monitor=judge), monitor)
     return _MAPS[key]
 
 
-def _period_function(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> ca.Function:
+def _period_function(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True,
+                     stop: bool = False) -> ca.Function:
     """One period of one run on ``fidelity``: (state, inputs of the period) -> (state, outputs of the
     period). SX (inlined) on rigid drives, MX on multibody (its substeps stay calls of one generated step)."""
     sym = ca.SX if fidelity == "rigid-drive" else ca.MX
-    name = f"hx_loop_period_{fidelity.replace('-', '_')}{'_legs' if legs else ''}{'' if lengths else '_unmonitored'}"
-    return period_map(model, fidelity, legs, lengths).function(name, _exposed(model, legs, lengths),
-                                                               _CSE if sym is ca.SX else {}, sym)
+    name = (f"hx_loop_period_{fidelity.replace('-', '_')}{'_legs' if legs else ''}{'' if lengths else '_unmonitored'}"
+            f"{'_stop' if stop else ''}")
+    return period_map(model, fidelity, legs, lengths, stop).function(name, _exposed(model, legs, lengths, stop),
+                                                                     _CSE if sym is ca.SX else {}, sym)
 
 
 INPUT_FIELDS = frozenset({"gains", "faults"})
@@ -184,7 +201,7 @@ drift schedule are built from ``gains`` for every run; the faults' effect at eac
 inputs): the only fields left out of its key."""
 
 
-def chain_key(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> str:
+def chain_key(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True, stop: bool = False) -> str:
     """The key of ``model``'s chain on ``fidelity`` (with ``legs``: of the observer-driven runs; without
     ``lengths``: of the map without the length monitor): a
     fingerprint of every field of the model (:func:`models.fingerprint.fingerprint`, recursively
@@ -194,7 +211,7 @@ def chain_key(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool
     # a user's blocks: their parameters (fields) and the code of their classes
     sources = [inspect.getsource(type(b)) for b in model.drive_blocks if isinstance(b, Block)]
     return fingerprint("chain", fidelity, fields, sources, *(("legs",) if legs else ()),
-                       *(() if lengths else ("unmonitored",)))
+                       *(() if lengths else ("unmonitored",)), *(("stop",) if stop else ()))
 
 
 class VirtualMachineChain:
@@ -223,42 +240,45 @@ class VirtualMachineChain:
 _VM_CACHE: dict[str, VirtualMachineChain] = {}
 
 
-def _vm_chain(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> VirtualMachineChain:
+def _vm_chain(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True,
+              stop: bool = False) -> VirtualMachineChain:
     """The period map of ``model`` on ``fidelity`` in CasADi's virtual machine, built once per key."""
-    key = chain_key(model, fidelity, legs, lengths)
+    key = chain_key(model, fidelity, legs, lengths, stop)
     with _CACHE_LOCK:
         if key not in _VM_CACHE:
-            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity, legs, lengths))
+            _VM_CACHE[key] = VirtualMachineChain(_period_function(model, fidelity, legs, lengths, stop))
         return _VM_CACHE[key]
 
 
-def _chain(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True) -> ChainedFunction:
+def _chain(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True,
+           stop: bool = False) -> ChainedFunction:
     """The compiled chain of ``model`` on ``fidelity``, built once per :func:`chain_key`."""
-    key = chain_key(model, fidelity, legs, lengths)
+    key = chain_key(model, fidelity, legs, lengths, stop)
     with _CACHE_LOCK:                        # one build per key, whichever thread asks first
         if key not in _CACHE:
-            _CACHE[key] = _build_chain(model, fidelity, key, legs, lengths)
+            _CACHE[key] = _build_chain(model, fidelity, key, legs, lengths, stop)
         return _CACHE[key]
 
 
-def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False, lengths: bool = True) -> ChainedFunction:
+def _build_chain(model: LoopModel, fidelity: str, key: str, legs: bool = False, lengths: bool = True,
+                 stop: bool = False) -> ChainedFunction:
     """The chain looked up on disk by ``key`` and the source of the code that writes it, else built."""
     # the step is fixed by these parameters and by the code that writes it
     from ..models import actuator as actuator_model, dynamics, geometry, observer, pose_dynamics  # noqa: PLC0415
     from ..models import fingerprint as fingerprints, matrix_exponential, sensors, symbolic_kinematics  # noqa: PLC0415
     from ..models import zoh  # noqa: PLC0415  (the ZOH samplings of the cylinder and the admittance)
     from ..synthesis import admittance, compensation  # noqa: PLC0415
-    from . import faults, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
+    from . import faults, follow, period, reduced_plant, rigid_observation, wire  # noqa: PLC0415
     from . import leg_faults  # noqa: PLC0415
     from .blocks import admittance as admittance_block, base, channel, control, legs as legs_block, plants  # noqa: PLC0415
-    from .blocks import observer as observer_block  # noqa: PLC0415
+    from .blocks import observer as observer_block, stop as stop_block  # noqa: PLC0415
 
     modules = (sys.modules[__name__], rigid_observation, reduced_plant, pose_dynamics, symbolic_kinematics,
                dynamics, actuator_model, geometry, faults, period, wire, base, channel, control, plants,
                admittance_block, admittance, compensation, observer, observer_block, sensors, leg_faults, legs_block,
-               matrix_exponential, fingerprints, zoh)
+               matrix_exponential, fingerprints, zoh, follow, stop_block)
     code = b"".join(Path(m.__file__).read_bytes() for m in modules)
-    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs, lengths))
+    return ChainedFunction.cached(key.encode() + code, lambda: _period_function(model, fidelity, legs, lengths, stop))
 
 
 def _detections(valid: np.ndarray, finite: np.ndarray, period: float) -> list[dict[str, Any]]:
@@ -288,16 +308,6 @@ def _length_detections(flags: np.ndarray, period: float) -> list[dict[str, Any]]
         why = np.where(nonfinite, LENGTH_WHY[0], np.where(frozen, LENGTH_WHY[1], LENGTH_WHY[2]))
         log.record(int(k), invalid[None], why[None])
     return log.events[0]
-
-
-def _blind_too_long(valid: np.ndarray, period: float) -> bool:
-    """Whether the driving reading's validity (N,) bool has a run of refused samples longer than
-    :data:`verify.leg_faults.BLIND_LIMIT` (the reference's protective stop then trips: docs/readings.md §39)."""
-    blind = longest = 0
-    for ok in valid:
-        blind = 0 if ok else blind + 1
-        longest = max(longest, blind)
-    return longest * period > BLIND_LIMIT + 1e-9
 
 
 def multibody_initial_state(model: LoopModel, p1: np.ndarray, p2: np.ndarray, load_mass: np.ndarray) -> dict[str, np.ndarray]:
@@ -366,29 +376,111 @@ def _observer_noise(run: RunSpec, n: int) -> np.ndarray:
     return 1.0 + run.sensor_noise * np.random.default_rng(run.sensor_seed).standard_normal((n, 12))
 
 
+def _judged(model: LoopModel, drive: np.ndarray, z: np.ndarray, delay: int) -> np.ndarray:
+    """What the reference's protective stop judges: the ``drive`` (N, 6, reading - F_sync) predicted over
+    the channel's ``delay`` (samples) by the bushing deviation ``z`` (N, 6) the compensation commanded
+    (docs/readings.md §38; z = 0 before the first sample)."""
+    before = np.concatenate([np.zeros((delay, 6)), z])[:z.shape[0]]
+    return drive - np.asarray(model.bushing_stiffness, float) * (z - before)
+
+
 def _stop_would_trip(model: LoopModel, estimate: np.ndarray, z: np.ndarray, delay: int) -> bool:
     """Whether the reference's protective stop trips an observer-driven run on its drive ``estimate``
-    (N, 6: estimate - F_sync) predicted over the legs' channel ``delay`` (samples) by the bushing
-    deviation ``z`` (N, 6) the compensation commanded (docs/readings.md §38; z = 0 before the first sample)."""
+    (N, 6: estimate - F_sync) predicted over the legs' channel ``delay`` (samples) (:func:`_judged`)."""
     if model.internal_force_limit is None:
         return False
-    before = np.concatenate([np.zeros((delay, 6)), z])[:z.shape[0]]
-    judged = estimate - np.asarray(model.bushing_stiffness, float) * (z - before)
+    judged = _judged(model, estimate, z, delay)
     return bool(np.any(np.linalg.norm(judged[:, :3], axis=1) > model.internal_force_limit))
+
+
+def _first_trip(model: LoopModel, out: dict[str, np.ndarray], r: int, delay: int) -> tuple[int, str] | None:
+    """The sample at which the reference's protective stop trips bushing-driven run ``r`` with admittance,
+    and why (the reason only where the map showed the drive, else ""); None when it does not trip. It
+    trips at the first sample whose valid reading (predicted over the channel's ``delay``) has a force
+    above the limit, or whose reading has been refused for longer than :data:`verify.leg_faults.BLIND_LIMIT`
+    (docs/readings.md §39), the force judged first."""
+    limit = model.internal_force_limit
+    valid = out["valid"][r, :, 0] > 0.5
+    if "drive" in out:
+        z = out["z"][r] if delay else None
+        magnitude = np.linalg.norm((out["drive"][r] if z is None else _judged(model, out["drive"][r], z, delay))[:, :3],
+                                   axis=1)
+        over = valid & (magnitude > limit)
+    else:
+        magnitude, over = None, out["trip"][r, :, 0] > 0.5
+    samples = np.arange(valid.size)
+    blind = samples - np.maximum.accumulate(np.where(valid, samples, -1))      # samples refused so far
+    blind_over = blind * model.period > BLIND_LIMIT + 1e-9
+    firsts = [int(np.argmax(f)) if np.any(f) else valid.size for f in (over, blind_over)]
+    k = min(firsts)
+    if k == valid.size:
+        return None
+    if firsts[0] == k:
+        return k, "" if magnitude is None else force_reason(magnitude[k], limit)
+    return k, blind_reason(blind[k] * model.period)
+
+
+def _path_clock(n: int, trip: int, period: float, stop_time: float) -> tuple[np.ndarray, int | None]:
+    """The path time (N,), samples, of a run that trips at sample ``trip``: the clock's rate ramps from 1
+    to 0 over ``stop_time`` s from the period after the trip (:class:`verify.protective.PathClock`, whose
+    steps this repeats operation for operation), and the sample at whose end it came to rest (None)."""
+    ramp = period / stop_time if stop_time > 0 else np.inf
+    tau, at, rate, rest = np.empty(n), 0.0, 1.0, None
+    for k in range(n):
+        tau[k] = at
+        at += rate
+        if k >= trip:
+            moving = rate > 0
+            rate = max(rate - ramp, 0.0)
+            if moving and rate == 0 and rest is None:
+                rest = k
+    return tau, rest
+
+
+def _along_clock(table: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """One run's plan ``table`` (N, d) at the path times ``tau`` (N,), samples, linear between samples."""
+    n = table.shape[0]
+    low = np.clip(np.floor(tau).astype(int), 0, n - 1)
+    high = np.minimum(low + 1, n - 1)
+    frac = (np.clip(tau, 0, n - 1) - low)[:, None]
+    return table[low] + frac * (table[high] - table[low])
+
+
+_CLOCKED = ("l1_cmd", "p2_cmd_plan", "f_sync", "p1_plan")
+"""The plans read at the path time (the primary's commands and pose, the secondary's pose, F_sync)."""
+
+
+def _stopping_plan(model: LoopModel, plan: dict[str, np.ndarray], trips: list[tuple[int, int]]
+                   ) -> tuple[dict[str, np.ndarray], list[int | None]]:
+    """The plans of the runs that trip, ``trips`` (run index into ``plan``, trip sample), each tabulated
+    along its path clock (:func:`_path_clock`), and the samples at whose end each clock came to rest."""
+    part = _plan_of(plan, [r for r, _ in trips])
+    n, rests = plan["time"].shape[0], []
+    for i, (r, k) in enumerate(trips):
+        tau, rest = _path_clock(n, k, model.period, model.protective_stop_time)
+        rests.append(rest)
+        for name in _CLOCKED:
+            part[name][:, i] = _along_clock(plan[name][:, r], tau)
+    return part, rests
 
 
 def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.ndarray], threads: int, start: float,
                     fidelity: str, machine: str, legs: bool, batch: int,
-                    lengths: bool | None = None) -> tuple[list[Any], list[int]]:
+                    lengths: bool | None = None,
+                    trips: list[tuple[int, int | None]] | None = None) -> tuple[list[Any], list[int]]:
     """:func:`simulate_compiled` of runs that share a map (all driven by the bushing, or all by the
     observer: ``legs``); ``batch`` the size of the whole batch (the records' ``info``). ``lengths``: the
     map with the length monitor (default: unless :func:`verify.unmonitored.monitor_idle`; the runs of the
-    map without it whose premises did not hold are run again with it)."""
+    map without it whose premises did not hold are run again with it). The bushing-driven runs whose
+    protective stop trips (:func:`_first_trip`) are run again, the second pass, with ``trips`` (per run:
+    its trip sample and the sample its path clock came to rest at) on the map with the stop's reaction,
+    ``plan`` tabulated along their path clocks (:func:`_stopping_plan`; docs/readings.md §48)."""
     n, nr, g = runs[0].workpiece_path.shape[0], len(runs), model.geometry
+    stop = trips is not None
     if lengths is None:
         lengths = not monitor_idle(model, runs, fidelity, legs)
-    chain = (_chain if machine == "compiled" else _vm_chain)(model, fidelity, legs, lengths)
-    pmap = period_map(model, fidelity, legs, lengths)  # its layout only (the step itself is the cached chain)
+    chain = (_chain if machine == "compiled" else _vm_chain)(model, fidelity, legs, lengths, stop)
+    pmap = period_map(model, fidelity, legs, lengths, stop)  # its layout only (the step itself is the cached chain)
     blocks: dict[tuple, np.ndarray] = {}
 
     def coefficients(gains: Any, f: np.ndarray) -> np.ndarray:
@@ -477,6 +569,9 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
                 seq[i, :, at["primary_coefficients"]] = primary[which]
             if legs:
                 seq[i, :, at["noise"]] = _observer_noise(run, n)
+            if stop:                                    # the trip's sample on: stopping; at it: tripped
+                seq[i, trips[r][0]:, at["stopping"]] = 1.0
+                seq[i, trips[r][0], at["tripped"]] = 1.0
         flat[lo:hi], final[lo:hi] = chain(state0[lo:hi], seq)
 
     starts = range(0, nr, size)
@@ -486,7 +581,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     else:
         for lo in starts:
             chunk(lo)
-    out = {name: flat[..., where] for name, where in pmap.output_layout(_exposed(model, legs, lengths)).items()}
+    out = {name: flat[..., where] for name, where in pmap.output_layout(_exposed(model, legs, lengths, stop)).items()}
     if legs:        # the observer's own checks beside the plant's
         estimate = out.pop("observer.wrench") - plan["f_sync"].transpose(1, 0, 2)    # as the reference records it
         for check in ("residual", "same_mode"):
@@ -494,7 +589,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     out = {name.split(".", 1)[1]: value for name, value in out.items()}
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
-    records, redo, monitored = [None] * nr, [], []
+    records, redo, monitored, tripping = [None] * nr, [], [], []
     # the reference loop trips on the reading predicted over the channel's delay (docs/readings.md §38), which
     # the chain does not model: a guarded run with a delayed channel whose true force passes the limit is redone
     delay = np.array([(model.leg_sensor if run.force_source == "legs" else model.bushing_sensor).delay_samples
@@ -509,15 +604,24 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         if name in pmap.layout:
             dynamic[pmap.layout[name]] = False
     for r, run in enumerate(runs):
+        # a bushing-driven run whose protective stop trips (on its force or blind to it, docs/readings.md §39)
+        # runs again on the map with the stop's reaction, along its path clock (docs/readings.md §48)
+        trip = _first_trip(model, out, r, int(delay[r])) if guarded and run.admittance and not legs else None
+        if trip is not None and not stop and model.stroke_overrun == END_STOP:
+            tripping.append((r, trip[0]))
+            continue
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
               and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r, dynamic]))
-              and not np.any(out["trip"][r] > 0.5)
-              and not (watched_delayed[r] and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit))
+              and not (legs and watched_delayed[r]
+                       and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit))
               and not (legs and (np.any(out["refused"][r] > 0.5)
-                                 or _stop_would_trip(model, estimate[r], out["z"][r], int(delay[r]))))
-              # a run blind to its force longer than BLIND_LIMIT: the reference's protective stop trips it
-              and not (guarded and run.admittance and not legs
-                       and _blind_too_long(out["valid"][r, :, 0] > 0.5, model.period)))
+                                 or _stop_would_trip(model, estimate[r], out["z"][r], int(delay[r])))))
+        if stop:        # the second pass trips where the first did, and the follower's FK met its tolerance
+            after = slice(trips[r][0], None)
+            ok = ok and (trip is not None and trip[0] == trips[r][0]
+                         and np.all(out["fk_residual"][r, after] <= FK_TOLERANCE) and np.all(out["fk_mode"][r, after] > 0.5))
+        else:
+            ok = ok and trip is None
         strokes = _stroke_events(g, out["cmd"][r], out["actual"][r] + (0.0 if run.leg_step is None else run.leg_step),
                                  time, run.label) if model.stroke_overrun != END_STOP else (0, "")
         # stroke_overrun = "stop": a run that leaves the window is the reference's to stop (its error names
@@ -529,7 +633,11 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
             monitored.append(r)         # the length monitor might have refused: the map with it decides
             continue
         log = EndStopLog(1, g.stroke_min, g.stroke_max)
-        if model.stroke_overrun == END_STOP:
+        if stop:        # at the trip's sample the commands before the follower are limited too (the reference's)
+            k = trips[r][0]
+            log.replay(0, np.insert(time, k, time[k]), np.insert(out["sent_raw"][r], k, out["cmd_raw"][r, k], axis=0),
+                       np.insert(out["held"][r] > 0.5, k, False, axis=0))
+        elif model.stroke_overrun == END_STOP:
             log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
         f_in = out["f_in"][r]
         records[r] = RunRecord(                # copies: a kept record does not hold the whole batch
@@ -542,7 +650,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
              "faults_injected": [fault_entry(f) for f in tuple(model.faults) + tuple(run.faults)],
              "faults_detected": (_detections(out["valid"][r, :, 0] > 0.5, out["finite"][r, :, 0] > 0.5, model.period)
                                  + (_length_detections(out["flags"][r], model.period) if lengths else [])),
-             "protective_stop": None,
+             "protective_stop": _stop_entry(model, trip[0], trip[1], trips[r][1]) if stop else None,
              "internal_force_peak_N": float(np.max(np.linalg.norm(f_in[:, :3], axis=1))),
              "internal_force_limit_N": model.internal_force_limit},
             estimate[r].copy() if legs else None, out["resultant"][r].copy() if legs else None, out["p2"][r].copy())
@@ -552,7 +660,22 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         for i, r in enumerate(monitored):
             records[r] = got[i]
         redo = sorted(redo + [monitored[i] for i in again])
+    if tripping:        # the second pass: the map with the stop's reaction, the plans along the path clocks
+        part, rests = _stopping_plan(model, plan, tripping)
+        got, again = _simulate_group(model, [runs[r] for r, _ in tripping], part, threads, start, fidelity, machine,
+                                     legs, batch, lengths=True, trips=[(k, rest) for (_, k), rest in zip(tripping, rests)])
+        for i, (r, _) in enumerate(tripping):
+            records[r] = got[i]
+        redo = sorted(redo + [tripping[i][0] for i in again])
     return records, redo
+
+
+def _stop_entry(model: LoopModel, trip: int, reason: str, rest: int | None) -> dict[str, Any]:
+    """The record's ``protective_stop`` of a run that tripped at sample ``trip`` for ``reason``, its path
+    clock at rest at the end of sample ``rest`` (None: still moving at the run's end), as the reference's
+    :class:`verify.protective.PathClock` writes it."""
+    return {"tripped_at_s": trip * model.period, "reason": reason, "path_time_s": float(trip * model.period),
+            "at_rest_at_s": None if rest is None else (rest + 1) * model.period, "reaction": REACTION}
 
 
 def _premises(model: LoopModel, out: dict[str, np.ndarray], r: int, run: RunSpec) -> bool:

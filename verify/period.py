@@ -32,8 +32,8 @@ from ..models.geometry import StewartGeometry
 from ..models.kinematics import inverse_kinematics, pose_jacobian
 from ..models.gains import AdmittanceGains, drifted_gains
 from ..synthesis.compensation import bushing_map, primary_bushing_map
-from .blocks import (Admittance, BushingDeviation, ChannelMonitorBlock, FaultInjection, ForceChannel,
-                     GeneralisedForce, LegCommands, LegReadings,
+from .blocks import (Admittance, BushingDeviation, ChannelMonitorBlock, FaultInjection, FollowedCommands,
+                     ForceChannel, GeneralisedForce, LegCommands, LegReadings, ProtectiveStop,
                      LinearObserverBlock, PositionControllers, SampledPlantBlock, SyncedWrench, WrenchPrediction,
                      coefficients_of_gains)
 from .blocks.base import Block
@@ -80,6 +80,12 @@ class LoopDefinition:
         faults as inputs) judged, the controllers reading its ``seen``; with it the bushing channel's
         noise is an input too. None: the controllers read the extensions (the certificates' and the
         exported controller's map).
+    follower : Block or None
+        The protective stop's reaction (:class:`verify.blocks.FollowPrimary`, the engines' map of runs that
+        trip; needs ``length_monitor`` and the time-domain monitor): with it the map takes ``stopping``
+        and ``tripped`` as inputs, the admittances are held and q_c dropped from the trip on
+        (:class:`verify.blocks.ProtectiveStop`) and the secondary's commands follow the primary
+        (:class:`verify.blocks.FollowedCommands`; docs/readings.md §48).
     drive_blocks : tuple of Block
         A user's blocks between the (predicted) drive and the admittances, in order: each has an input
         ``wrench`` (6) and an output ``wrench`` (6), N and N m in the bushing frame (e.g. a force
@@ -98,6 +104,7 @@ class LoopDefinition:
     drive_blocks: tuple[Block, ...] = ()
     stroke_limit: bool = True
     length_monitor: Block | None = None
+    follower: Block | None = None
 
     @property
     def shared(self) -> bool:
@@ -158,6 +165,11 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
         blocks += [_shared_block(f"faults/{reads}", lambda: FaultInjection(reads)), monitor]
     if reads:
         blocks += [_shared_block("lengths_read", LegReadings), d.length_monitor]
+    if d.follower is not None:
+        blocks += [_shared_block("stop", ProtectiveStop), d.follower,
+                   _shared_block(fingerprint("followed", d.secondary, d.stroke_limit),
+                                 lambda: FollowedCommands(d.secondary, d.secondary.stroke_min, d.secondary.stroke_max,
+                                                          d.stroke_limit))]
     plant_inputs = dict(plant.inputs)
     c = {"commands.l1_plan": "in.l1_plan", "commands.p1_plan": "in.p1_plan", "commands.p2_plan": "in.p2_plan",
          "controllers.leg_step": "in.leg_step", "channel.first": "in.first", "synced.sync": "in.sync",
@@ -205,7 +217,28 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
                   "lengths_read.stuck": "in.length_stuck", "lengths_read.bias": "in.length_bias",
                   "lengths.reading": "lengths_read.reading", "lengths.u": "controllers.u", "lengths.cmd": "commands.cmd",
                   "lengths.stopped": "plant.stopped", "lengths.watched": "in.watched", "controllers.seen": "lengths.seen"})
+    if d.follower is not None:
+        _wire_stop(c, legs, d.shared)
     return wire(blocks, c)
+
+
+def _wire_stop(c: dict[str, str], legs: bool, shared: bool) -> None:
+    """The connections of the protective stop's reaction (:attr:`LoopDefinition.follower`) into ``c``:
+    the admittances held and q_c dropped from the trip on, the drives, the length monitor and the
+    observer taking the followed commands, the channel's monitor judging the commands before the trip."""
+    c.update({"stop.stopping": "in.stopping", "stop.tripped": "in.tripped", "stop.valid": "monitor.valid",
+              "stop.on": "in.on", "admittance.on": "stop.compensating", "admittance.adapting": "stop.adapting",
+              "follower.stopping": "in.stopping", "follower.tripped": "in.tripped", "follower.actual": "plant.actual",
+              "follower.leg_step": "in.leg_step", "follower.reading": "lengths_read.reading",
+              "follower.seen": "lengths.seen", "follower.anchor": "lengths.estimate", "follower.u": "controllers.u",
+              "follower.sync": "in.sync", "follower.p1_plan": "in.p1_plan",
+              "followed.cmd_raw": "commands.cmd_raw", "followed.target": "follower.target",
+              "followed.stopping": "in.stopping", "followed.tripped": "in.tripped",
+              "controllers.cmd": "followed.sent", "lengths.cmd": "followed.sent", "monitor.cmd": "followed.judged"})
+    if legs and "observer.cmd" in c:
+        c["observer.cmd"] = "followed.sent"
+    if shared:
+        c["primary.adapting"] = "stop.adapting"
 
 
 class MultibodyLoopMatrix:

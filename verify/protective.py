@@ -15,7 +15,20 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["PathClock", "at_path_time"]
+__all__ = ["PathClock", "at_path_time", "force_reason", "blind_reason", "REACTION"]
+
+REACTION = "the primary stopped on its path, the secondary following its measured pose"
+"""What a protective stop's record says was done."""
+
+
+def force_reason(magnitude: float, limit: float) -> str:
+    """Why a run tripped on its internal force of ``magnitude`` N above ``limit`` N."""
+    return f"internal force |F_in| {magnitude:.4g} N above the limit {limit:.4g} N"
+
+
+def blind_reason(seconds: float) -> str:
+    """Why a run tripped with its force reading refused for ``seconds`` s (docs/readings.md §39)."""
+    return f"the force reading refused for {seconds * 1e3:.0f} ms: the internal force is not seen"
 
 
 def at_path_time(plan: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -58,23 +71,21 @@ class PathClock:
         if self.limit is None:
             return
         magnitude = np.linalg.norm(internal_force[:, :3], axis=1)
-        self._trip(k, valid & (magnitude > self.limit),
-                   lambda r: f"internal force |F_in| {magnitude[r]:.4g} N above the limit {self.limit:.4g} N")
+        self._trip(k, valid & (magnitude > self.limit), lambda r: force_reason(magnitude[r], self.limit))
 
     def blind(self, k: int, runs: np.ndarray, seconds: np.ndarray) -> None:
         """Trip the ``runs`` (R,) bool whose force reading has been refused for ``seconds`` (R,) s: the
         stop cannot see the force they carry (docs/readings.md §39)."""
         if self.limit is None:
             return
-        self._trip(k, runs, lambda r: f"the force reading refused for {seconds[r] * 1e3:.0f} ms: the internal "
-                                      "force is not seen")
+        self._trip(k, runs, lambda r: blind_reason(seconds[r]))
 
     def _trip(self, k: int, which: np.ndarray, reason) -> None:
         trip = self.watched & ~self.stopping & which
         for r in np.flatnonzero(trip):
             self.stops[r] = {"tripped_at_s": k * self.period, "reason": reason(r),
                              "path_time_s": float(self.tau[r] * self.period), "at_rest_at_s": None,
-                             "reaction": "the primary stopped on its path, the secondary following its measured pose"}
+                             "reaction": REACTION}
         self.stopping |= trip
 
     def advance(self, k: int) -> None:

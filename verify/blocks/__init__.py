@@ -11,8 +11,9 @@ from .legs import LegLengthMonitorBlock, LegReadings
 from .measured import MeasuredPlantBlock
 from .observer import LegForceObserverBlock, LinearObserverBlock
 from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
+from .stop import FollowedCommands, FollowPrimary, ProtectiveStop
 
 __all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
            "Linearisation", "BushingDeviation", "ChannelMonitorBlock", "FaultInjection", "ForceChannel", "GeneralisedForce", "SyncedWrench",
            "WrenchPrediction", "LegCommands", "LegLengthMonitorBlock", "LegReadings", "PositionControllers", "LegForceObserverBlock", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
-           "RigidDrivePlantBlock", "SampledPlantBlock"]
+           "RigidDrivePlantBlock", "SampledPlantBlock", "FollowedCommands", "FollowPrimary", "ProtectiveStop"]

@@ -77,9 +77,10 @@ class LegLengthMonitorBlock(Block):
     two periods), ``stopped`` (12: the drive ended the last period on an end stop: not judged, its
     prediction at rest) and ``watched`` (1: the departure is judged, :func:`verify.leg_faults.departure_watched`:
     the run has admittance and is not a physics probe).
-    Outputs: ``seen`` (12, m: the reading where valid, else the prediction: what the controllers read)
-    and ``flags`` (3: the legs invalid, of those the non-finite and the frozen, each as 12 bits, leg j
-    worth 2**j). States: the prediction from the last good reading ``estimate`` and from the last
+    Outputs: ``seen`` (12, m: the reading where valid, else the prediction: what the controllers read),
+    ``flags`` (3: the legs invalid, of those the non-finite and the frozen, each as 12 bits, leg j
+    worth 2**j) and ``estimate`` (24: the prediction from the last good reading after this sample's
+    judgement, [l, l'] leg by leg: where the protective stop's follower anchors G(z), docs/readings.md §48). States: the prediction from the last good reading ``estimate`` and from the last
     anchoring ``anchor`` (24 each, [l, l'] leg by leg), the samples since the last anchoring ``age``
     (1), the frozen check's ``last`` reading, ``repeats`` and ``started`` (12, 12, 1), the readmission's
     ``suspect`` and ``calm`` (12 each), and the commands of the last two periods ``sent`` (24) with how
@@ -95,7 +96,7 @@ class LegLengthMonitorBlock(Block):
 
     name = "lengths"
     inputs = (("reading", 12), ("u", 12), ("cmd", 12), ("stopped", 12), ("watched", 1))
-    outputs = (("seen", 12), ("flags", 3))
+    outputs = (("seen", 12), ("flags", 3), ("estimate", 24))
     states = (("estimate", 24), ("anchor", 24), ("age", 1), ("last", 12), ("repeats", 12), ("started", 1),
               ("suspect", 12), ("calm", 12), ("sent", 24), ("count", 1))
     feedthrough = frozenset({"reading", "stopped", "watched"})
@@ -134,7 +135,7 @@ class LegLengthMonitorBlock(Block):
         anchor = ca.if_else(ca.repmat(again, 2, 1), estimate, anchor)
         seen = ca.if_else(invalid, estimate[0, :].T, reading)
         flags = ca.vertcat(_bits(invalid), _bits(invalid * (1 - finite)), _bits(invalid * finite * frozen))
-        return {"seen": seen, "flags": flags, "_estimate": estimate, "_anchor": anchor,
+        return {"seen": seen, "flags": flags, "estimate": ca.reshape(estimate, 24, 1), "_estimate": estimate, "_anchor": anchor,
                 "_age": ca.if_else(due, 0, age), "_repeats": repeats, "_suspect": suspect, "_calm": calm}
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
