@@ -33,7 +33,7 @@ from ..models.kinematics import inverse_kinematics, pose_jacobian
 from ..models.gains import AdmittanceGains, drifted_gains
 from ..synthesis.compensation import bushing_map, primary_bushing_map
 from .blocks import (Admittance, BushingDeviation, ChannelMonitorBlock, FaultInjection, FollowedCommands,
-                     ForceChannel, GeneralisedForce, LegCommands, LegReadings, ProtectiveStop,
+                     ForceChannel, GeneralisedForce, LegCommands, LegReadings, ProtectiveStop, StopHold,
                      LinearObserverBlock, PositionControllers, SampledPlantBlock, SyncedWrench, WrenchPrediction,
                      coefficients_of_gains)
 from .blocks.base import Block
@@ -84,7 +84,7 @@ class LoopDefinition:
         The protective stop's reaction (:class:`verify.blocks.FollowPrimary`, the engines' map of runs that
         trip; needs ``length_monitor`` and the time-domain monitor): with it the map takes ``stopping``
         and ``tripped`` as inputs, the admittances are held and q_c dropped from the trip on
-        (:class:`verify.blocks.ProtectiveStop`) and the secondary's commands follow the primary
+        (:class:`verify.blocks.ProtectiveStop`, :class:`verify.blocks.StopHold`) and the secondary's commands follow the primary
         (:class:`verify.blocks.FollowedCommands`; docs/readings.md §48).
     drive_blocks : tuple of Block
         A user's blocks between the (predicted) drive and the admittances, in order: each has an input
@@ -166,7 +166,7 @@ def loop_map(plant: Block, d: LoopDefinition, monitor: ChannelMonitorBlock | Non
     if reads:
         blocks += [_shared_block("lengths_read", LegReadings), d.length_monitor]
     if d.follower is not None:
-        blocks += [_shared_block("stop", ProtectiveStop), d.follower,
+        blocks += [_shared_block("stop", ProtectiveStop), _shared_block("hold", StopHold), d.follower,
                    _shared_block(fingerprint("followed", d.secondary, d.stroke_limit),
                                  lambda: FollowedCommands(d.secondary, d.secondary.stroke_min, d.secondary.stroke_max,
                                                           d.stroke_limit))]
@@ -226,8 +226,9 @@ def _wire_stop(c: dict[str, str], legs: bool, shared: bool) -> None:
     """The connections of the protective stop's reaction (:attr:`LoopDefinition.follower`) into ``c``:
     the admittances held and q_c dropped from the trip on, the drives, the length monitor and the
     observer taking the followed commands, the channel's monitor judging the commands before the trip."""
-    c.update({"stop.stopping": "in.stopping", "stop.tripped": "in.tripped", "stop.valid": "monitor.valid",
-              "stop.on": "in.on", "admittance.on": "stop.compensating", "admittance.adapting": "stop.adapting",
+    c.update({"stop.stopping": "in.stopping", "stop.tripped": "in.tripped", "stop.on": "in.on",
+              "hold.valid": "monitor.valid", "hold.stopping": "in.stopping",
+              "admittance.on": "stop.compensating", "admittance.adapting": "hold.adapting",
               "follower.stopping": "in.stopping", "follower.tripped": "in.tripped", "follower.actual": "plant.actual",
               "follower.leg_step": "in.leg_step", "follower.reading": "lengths_read.reading",
               "follower.seen": "lengths.seen", "follower.anchor": "lengths.estimate", "follower.u": "controllers.u",
@@ -238,7 +239,7 @@ def _wire_stop(c: dict[str, str], legs: bool, shared: bool) -> None:
     if legs and "observer.cmd" in c:
         c["observer.cmd"] = "followed.sent"
     if shared:
-        c["primary.adapting"] = "stop.adapting"
+        c["primary.adapting"] = "hold.adapting"
 
 
 class MultibodyLoopMatrix:

@@ -69,15 +69,16 @@ def test_a_delayed_bushing_channel(model, design):
     assert np.abs(plain[0].compensation - simulate(delayed, specs, engine="compiled")[0].compensation).max() > 1e-7
 
 
-def test_a_protective_stop_is_left_to_the_reference(model, design):
-    """A limit the run with admittance passes: its chain is discarded and the reference loop redoes it
-    (with its protective stop); the run without admittance keeps its compiled record."""
+def test_a_protective_stop_runs_compiled_as_the_reference(model, design):
+    """A limit the run with admittance passes: the chain runs it again from the trip along the path
+    clock's ramp, the secondary following the primary (docs/readings.md §48); the record is the
+    reference's, every channel, and says the compiled engine made it."""
     specs = run_specs(build_plan(design), [6], 1)
     low_limit = dataclasses.replace(model, internal_force_limit=2.0e4)
     auto = simulate(low_limit, specs)
-    assert [r.info["engine"] for r in auto] == ["numpy", "compiled"]
-    assert auto[0].info["protective_stop"] is not None
-    _same(auto, simulate(low_limit, specs, engine="numpy"))
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert auto[0].info["protective_stop"] is not None and auto[1].info["protective_stop"] is None
+    _same(auto, simulate(low_limit, specs, engine="numpy"), pose_atol=1e-11)
 
 
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):

@@ -11,9 +11,10 @@ from .legs import LegLengthMonitorBlock, LegReadings
 from .measured import MeasuredPlantBlock
 from .observer import LegForceObserverBlock, LinearObserverBlock
 from .plants import MultibodyPlantBlock, RigidDrivePlantBlock, SampledPlantBlock
-from .stop import FollowedCommands, FollowPrimary, ProtectiveStop
+from .stop import FollowedCommands, FollowPrimary, ProtectiveStop, StopHold
 
 __all__ = ["Admittance", "admittance_coefficients", "coefficients_of_gains", "Block", "LinearBlock",
            "Linearisation", "BushingDeviation", "ChannelMonitorBlock", "FaultInjection", "ForceChannel", "GeneralisedForce", "SyncedWrench",
            "WrenchPrediction", "LegCommands", "LegLengthMonitorBlock", "LegReadings", "PositionControllers", "LegForceObserverBlock", "LinearObserverBlock", "MeasuredPlantBlock", "MultibodyPlantBlock",
-           "RigidDrivePlantBlock", "SampledPlantBlock", "FollowedCommands", "FollowPrimary", "ProtectiveStop"]
+           "RigidDrivePlantBlock", "SampledPlantBlock", "FollowedCommands", "FollowPrimary", "ProtectiveStop",
+           "StopHold"]

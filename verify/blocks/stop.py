@@ -6,8 +6,8 @@ sample the map flags, :mod:`verify.compiled_loop`), and so is the path clock's r
 plans' time: the map then takes ``stopping`` (1 from the trip's sample on) and ``tripped`` (1 at that
 sample only) as inputs, beside the plans tabulated along the ramp. The blocks:
 
-- :class:`ProtectiveStop`: the admittances adapt only while the reading is valid and the run is not
-  stopping; the secondary's compensation q_c is dropped after the trip's sample;
+- :class:`ProtectiveStop`, :class:`StopHold`: the secondary's compensation q_c is dropped after the
+  trip's sample; the admittances adapt only while the reading is valid and the run is not stopping;
 - :class:`FollowPrimary`: the pose the secondary follows (the law of :class:`verify.follow.FollowPrimary`,
   written separately there as the reference): the primary's extensions as
   :class:`verify.follow.FollowedExtensions` takes them (the cylinder model G(z) anchored at the trip to
@@ -31,7 +31,7 @@ from ...models.symbolic_kinematics import lengths, rotation, warm_newton
 from ..follow import FAST_DEPARTURE, FOLLOW_CORNER
 from .base import Block
 
-__all__ = ["ProtectiveStop", "FollowPrimary", "FollowedCommands", "FOLLOW_ITERATIONS"]
+__all__ = ["ProtectiveStop", "StopHold", "FollowPrimary", "FollowedCommands", "FOLLOW_ITERATIONS"]
 
 FOLLOW_ITERATIONS = 6
 """Newton iterations of the follower's FK per sample: at the trip it starts from the primary's planned
@@ -40,20 +40,32 @@ iterate within half of the FK tolerance is kept, so the extra iterations cost no
 
 
 class ProtectiveStop(Block):
-    """What the trip changes in the admittances. Inputs: ``stopping`` (1 from the trip's sample on),
-    ``tripped`` (1 at the trip's sample), the monitor's ``valid`` (1) and ``on`` (1: the run has
-    admittance). Outputs: ``adapting`` (valid and not stopping: the compensation is held, position kept
-    and rate zeroed, from the trip's sample on) and ``compensating`` (on, but 0 after the trip's sample:
-    q_c dropped)."""
+    """What the trip changes in the secondary's compensation. Inputs: ``stopping`` (1 from the trip's
+    sample on), ``tripped`` (1 at the trip's sample) and ``on`` (1: the run has admittance). Output:
+    ``compensating`` (on, but 0 after the trip's sample: q_c dropped)."""
 
     name = "stop"
-    inputs = (("stopping", 1), ("tripped", 1), ("valid", 1), ("on", 1))
-    outputs = (("adapting", 1), ("compensating", 1))
+    inputs = (("stopping", 1), ("tripped", 1), ("on", 1))
+    outputs = (("compensating", 1),)
     feedthrough = frozenset(n for n, _ in inputs)
 
     def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
-        return {"adapting": u["valid"] * (1 - u["stopping"]),
-                "compensating": u["on"] * (1 - u["stopping"] + u["tripped"])}
+        return {"compensating": u["on"] * (1 - u["stopping"] + u["tripped"])}
+
+
+class StopHold(Block):
+    """What the trip changes in the admittances' adaptation (a block apart from :class:`ProtectiveStop`:
+    the reading's validity depends on the commands, which depend on q_c). Inputs: the monitor's ``valid``
+    (1) and ``stopping`` (1). Output: ``adapting`` (valid and not stopping: the compensation is held,
+    position kept and rate zeroed, from the trip's sample on)."""
+
+    name = "hold"
+    inputs = (("valid", 1), ("stopping", 1))
+    outputs = (("adapting", 1),)
+    feedthrough = frozenset(n for n, _ in inputs)
+
+    def output(self, x: dict[str, Any], u: dict[str, Any]) -> dict[str, Any]:
+        return {"adapting": u["valid"] * (1 - u["stopping"])}
 
 
 def _rotation_of_vector(v: Any) -> Any:
