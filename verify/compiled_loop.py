@@ -384,27 +384,21 @@ def _judged(model: LoopModel, drive: np.ndarray, z: np.ndarray, delay: int) -> n
     return drive - np.asarray(model.bushing_stiffness, float) * (z - before)
 
 
-def _stop_would_trip(model: LoopModel, estimate: np.ndarray, z: np.ndarray, delay: int) -> bool:
-    """Whether the reference's protective stop trips an observer-driven run on its drive ``estimate``
-    (N, 6: estimate - F_sync) predicted over the legs' channel ``delay`` (samples) (:func:`_judged`)."""
-    if model.internal_force_limit is None:
-        return False
-    judged = _judged(model, estimate, z, delay)
-    return bool(np.any(np.linalg.norm(judged[:, :3], axis=1) > model.internal_force_limit))
-
-
-def _first_trip(model: LoopModel, out: dict[str, np.ndarray], r: int, delay: int) -> tuple[int, str] | None:
-    """The sample at which the reference's protective stop trips bushing-driven run ``r`` with admittance,
-    and why (the reason only where the map showed the drive, else ""); None when it does not trip. It
-    trips at the first sample whose valid reading (predicted over the channel's ``delay``) has a force
-    above the limit, or whose reading has been refused for longer than :data:`verify.leg_faults.BLIND_LIMIT`
-    (docs/readings.md §39), the force judged first."""
+def _first_trip(model: LoopModel, out: dict[str, np.ndarray], r: int, delay: int,
+                drive: np.ndarray | None = None) -> tuple[int, str] | None:
+    """The sample at which the reference's protective stop trips run ``r`` with admittance, and why (the
+    reason only where the map showed the drive, else ""); None when it does not trip. It trips at the
+    first sample whose valid reading (predicted over the channel's ``delay``) has a force above the
+    limit, or, driven by the bushing, whose reading has been refused for longer than
+    :data:`verify.leg_faults.BLIND_LIMIT` (docs/readings.md §39), the force judged first. ``drive`` (N, 6):
+    an observer-driven run's (estimate - F_sync; its reading always valid to the stop, and never blind:
+    a refused leg force sends the run to the reference)."""
     limit = model.internal_force_limit
-    valid = out["valid"][r, :, 0] > 0.5
-    if "drive" in out:
-        z = out["z"][r] if delay else None
-        magnitude = np.linalg.norm((out["drive"][r] if z is None else _judged(model, out["drive"][r], z, delay))[:, :3],
-                                   axis=1)
+    legs = drive is not None
+    valid = np.ones(out["valid"].shape[1], bool) if legs else out["valid"][r, :, 0] > 0.5
+    if legs or "drive" in out:
+        drive = out["drive"][r] if drive is None else drive
+        magnitude = np.linalg.norm((_judged(model, drive, out["z"][r], delay) if delay else drive)[:, :3], axis=1)
         over = valid & (magnitude > limit)
     else:
         magnitude, over = None, out["trip"][r, :, 0] > 0.5
@@ -590,12 +584,9 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     out["q_c"] = out.pop("position")
     wall = _time.perf_counter() - start
     records, redo, monitored, tripping = [None] * nr, [], [], []
-    # the reference loop trips on the reading predicted over the channel's delay (docs/readings.md §38), which
-    # the chain does not model: a guarded run with a delayed channel whose true force passes the limit is redone
+    # the reference loop trips on the reading predicted over the channel's delay (docs/readings.md §38)
     delay = np.array([(model.leg_sensor if run.force_source == "legs" else model.bushing_sensor).delay_samples
                       for run in runs])
-    watched_delayed = (np.array([run.admittance for run in runs]) & (delay > 0)
-                       & (model.internal_force_limit is not None))
     guarded = model.internal_force_limit is not None
     # the dynamic states must end finite; the last readings a monitor keeps and the values a stuck fault
     # latched may end NaN (a dropout until the run's end), as the reference's do
@@ -604,18 +595,17 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         if name in pmap.layout:
             dynamic[pmap.layout[name]] = False
     for r, run in enumerate(runs):
-        # a bushing-driven run whose protective stop trips (on its force or blind to it, docs/readings.md §39)
-        # runs again on the map with the stop's reaction, along its path clock (docs/readings.md §48)
-        trip = _first_trip(model, out, r, int(delay[r])) if guarded and run.admittance and not legs else None
+        # a run whose protective stop trips (on its force, or blind to it: docs/readings.md §39) runs again on
+        # the map with the stop's reaction, along its path clock (docs/readings.md §48)
+        trip = (_first_trip(model, out, r, int(delay[r]), estimate[r] if legs else None)
+                if guarded and run.admittance else None)
         if trip is not None and not stop and model.stroke_overrun == END_STOP:
             tripping.append((r, trip[0]))
             continue
         ok = (np.all(out["residual"][r] <= FK_TOLERANCE) and np.all(out["same_mode"][r] > 0.5)
               and np.all(np.isfinite(flat[r])) and np.all(np.isfinite(final[r, dynamic]))
-              and not (legs and watched_delayed[r]
-                       and np.any(np.linalg.norm(out["f_in"][r][:, :3], axis=1) > model.internal_force_limit))
-              and not (legs and (np.any(out["refused"][r] > 0.5)
-                                 or _stop_would_trip(model, estimate[r], out["z"][r], int(delay[r])))))
+              # a leg force the observer's monitor refuses: the reference drives the admittance from the bushing
+              and not (legs and np.any(out["refused"][r] > 0.5)))
         if stop:        # the second pass trips where the first did, and the follower's FK met its tolerance
             after = slice(trips[r][0], None)
             ok = ok and (trip is not None and trip[0] == trips[r][0]

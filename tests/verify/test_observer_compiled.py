@@ -77,12 +77,13 @@ def test_the_force_noise_is_the_reference_draw(model, runs):
     _same(compiled[1:], simulate(model, [other], engine="numpy"), 1e-10)
 
 
-def test_a_trip_of_an_observer_driven_run_goes_to_the_reference(model, runs):
-    """A protective-stop limit the observer-driven run's estimate passes: the chain hands it back and the
-    numpy loop redoes it with its stop; the record is the reference's."""
+def test_a_trip_of_an_observer_driven_run_runs_compiled_as_the_reference(model, runs):
+    """A protective-stop limit the observer-driven run's estimate passes (judged over the legs' channel's
+    delay): the chain runs it again from the trip along the path clock, the secondary following the
+    primary (docs/readings.md §48); the record is the reference's and the compiled engine's."""
     low = dataclasses.replace(model, internal_force_limit=4.0e3)
     auto = simulate(low, runs[:1])
-    assert auto[0].info["engine"] == "numpy" and auto[0].info["protective_stop"] is not None
+    assert auto[0].info["engine"] == "compiled" and auto[0].info["protective_stop"] is not None
     _same(auto, simulate(low, runs[:1], engine="numpy"), 1e-10)
 
 
