@@ -11,7 +11,7 @@ import pytest
 from hexalign.design.cell import build_cell
 from hexalign.plan import build_plan
 from hexalign.verify import plants
-from hexalign.verify.campaign import run_specs
+from hexalign.verify.campaign import RunSummary, run_specs
 from hexalign.verify.faults import LegJam, SensorFault
 from hexalign.verify.loop import LoopError, simulate
 from hexalign.verify.model import loop_model
@@ -69,16 +69,42 @@ def test_a_delayed_bushing_channel(model, design):
     assert np.abs(plain[0].compensation - simulate(delayed, specs, engine="compiled")[0].compensation).max() > 1e-7
 
 
-def test_a_protective_stop_runs_compiled_as_the_reference(model, design):
-    """A limit the run with admittance passes: the chain runs it again from the trip along the path
-    clock's ramp, the secondary following the primary (docs/readings.md §48); the record is the
-    reference's, every channel, and says the compiled engine made it."""
-    specs = run_specs(build_plan(design), [6], 1)
-    low_limit = dataclasses.replace(model, internal_force_limit=2.0e4)
+def _cut(design, samples):
+    return [dataclasses.replace(s, workpiece_path=s.workpiece_path[:samples], asynchrony=s.asynchrony[:samples])
+            for s in run_specs(build_plan(design), [6], 1)]
+
+
+@pytest.mark.parametrize("delay", [0, 2])
+def test_a_protective_stop_runs_compiled_as_the_reference(model, design, delay):
+    """A limit the run with admittance passes (judged, with a delayed channel, on the reading predicted
+    over the delay): the chain runs it again from the trip along the path clock's ramp, the secondary
+    following the primary (docs/readings.md §48); the record is the reference's, every channel, and says
+    the compiled engine made it. The trip's sample, its reason and the clock's rest are the reference's."""
+    specs = _cut(design, 900)
+    low_limit = dataclasses.replace(model, internal_force_limit=1.2e4,
+                                    bushing_sensor=dataclasses.replace(model.bushing_sensor, delay_samples=delay))
     auto = simulate(low_limit, specs)
+    reference = simulate(low_limit, specs, engine="numpy")
     assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
-    assert auto[0].info["protective_stop"] is not None and auto[1].info["protective_stop"] is None
-    _same(auto, simulate(low_limit, specs, engine="numpy"), pose_atol=1e-11)
+    assert reference[0].info["protective_stop"] is not None and auto[1].info["protective_stop"] is None
+    assert RunSummary.of(auto[0], True)._payload()["engine"] == "compiled"        # what a run's JSON says
+    _same(auto, reference, pose_atol=1e-11)
+    # the stop matters: the run's compensation and the secondary's poses after the trip are not the free run's
+    free = simulate(model, specs[:1])[0]
+    after = int(round(reference[0].info["protective_stop"]["tripped_at_s"] / model.period)) + 1
+    assert np.abs(auto[0].compensation[after:]).max() == 0.0 < np.abs(free.compensation[after:]).max()
+
+
+def test_a_run_blind_to_its_force_too_long_runs_compiled_as_the_reference(model, design):
+    """A dropout of the bushing channel longer than verify.leg_faults.BLIND_LIMIT: the stop trips blind
+    (docs/readings.md §39) in the compiled run as in the reference's, and the records agree."""
+    specs = _cut(design, 700)
+    blind = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 0.3, 0.15),))
+    auto = simulate(blind, specs)
+    reference = simulate(blind, specs, engine="numpy")
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert reference[0].info["protective_stop"]["reason"].startswith("the force reading refused")
+    _same(auto, reference)
 
 
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
@@ -99,8 +125,8 @@ def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
 def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, design, fidelity):
     """The channel's dropout and stuck reading (the monitor holds the compensation, its detections
     reported) in the compiled map, against the numpy loop. A jammed drive reads like a stuck length
-    reading, which the legs' length monitor refuses (docs/readings.md §39), in the map too: the run
-    without admittance stays compiled, the one with goes to the numpy loop when the jam trips its stop."""
+    reading, which the legs' length monitor refuses (docs/readings.md §39), in the map too; the jam trips
+    the stop of the run with admittance, which the chain runs again with the stop's reaction (§48)."""
     specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:1200], asynchrony=s.asynchrony[:1200])
              for s in run_specs(build_plan(design), [6], 1)]
     # (each within verify.leg_faults.BLIND_LIMIT: a longer one stops the run, in the numpy loop)
@@ -109,7 +135,7 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     faulty = dataclasses.replace(model, faults=faults)
     compiled = simulate(faulty, specs, fidelity)
     reference = simulate(faulty, specs, fidelity, engine="numpy")
-    assert [r.info["engine"] for r in compiled] == ["numpy", "compiled"]
+    assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
     assert compiled[0].info["protective_stop"] is not None                   # the jam trips the run with admittance
     # the jam drives FK far from its warm start: both FKs stop within their 1e-12 m leg-length tolerance,
     # which a pose resolves to ~1e-11 (cond(J) ~ 10)
