@@ -23,14 +23,17 @@ with no noise, no fault of the legs' length channels and no jam run on the map w
 monitor, which the reference's monitor provably never refuses there (:mod:`verify.unmonitored`; a run
 whose premises failed, a frozen reading or a watched leg on a stop, runs again on the map with it). Each
 platform has its own geometry in the chain (the design's calibrated legs, :class:`verify.model.LoopModel`),
-so a calibrated cell runs here too. The event-driven parts of the loop are then checked after the chain: a run whose FK
-missed its tolerance or left its assembly mode, whose state is not finite, or whose protective stop
-would have tripped (it moves the plans' time, which the chain takes as inputs), is run again by
-the reference loop (which stops, reports or reacts as it always does); so is an observer-driven run
-whose observer's FK missed or whose force reading the legs' monitor would have refused (the reference
-then drives the admittance from the bushing), and a run with admittance whose driving reading was
-refused for longer than :data:`verify.leg_faults.BLIND_LIMIT` (the reference's protective stop trips
-it). So every record is the one the reference would have made, to round-off.
+so a calibrated cell runs here too. A run whose protective stop trips (on its force, judged over the channel's delay, or blind to it longer
+than :data:`verify.leg_faults.BLIND_LIMIT`; bushing- or observer-driven) runs in two passes
+(docs/readings.md §48): the chain finds the trip's sample, then runs the run again on the map with the
+stop's reaction (:mod:`verify.blocks.stop`: the admittances held, q_c dropped, the secondary following
+the primary), its plans tabulated along the path clock's ramp. The event-driven parts of the loop are
+then checked after the chain: a run whose FK (the plant's, the observer's or the follower's) missed its
+tolerance or left its assembly mode, whose state is not finite, whose second pass did not trip where
+the first did, or that trips under the ``record`` or ``stop`` stroke policy, is run again by the
+reference loop (which stops, reports or reacts as it always does); so is an observer-driven run whose
+force reading the legs' monitor would have refused (the reference then drives the admittance from the
+bushing). So every record is the one the reference would have made, to round-off.
 """
 
 from __future__ import annotations

@@ -172,8 +172,8 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
     (``rigid-drive``, ``multibody`` or ``multibody-pinocchio``) turns controller outputs into leg
     motion, poses and the bushing wrench. ``engine`` (:data:`ENGINES`): ``auto`` runs the compiled period
     map where :func:`verify.compiled_loop.compiled_refusal` finds nothing it does not cover (each record
-    of the numpy loop says why in ``info["engine_reason"]``); a run whose map meets an event (an FK
-    failure, a protective stop, a frozen reading) is redone by the reference loop, so the records are
+    of the numpy loop says why in ``info["engine_reason"]``); a run whose map meets an event it does not
+    model (an FK failure, a state not finite, a refused leg force) is redone by the reference loop, so the records are
     the reference's in every case. ``threads``:
     how many threads step the compiled chain's chunks of runs.
 
@@ -220,12 +220,13 @@ def simulate(model: LoopModel, runs: list[RunSpec], fidelity: str = "rigid-drive
         return _noted(_simulate_reference(model, runs, fidelity), f"no C compiler: {exc}")
     if redo and own_blocks:
         raise LoopError(f"run '{runs[redo[0]].label}' meets an event the period map does not model (an FK miss, a "
-                        "protective stop's trip, a state that is not finite), which the numpy "
+                        "state that is not finite, a trip under the record or stop stroke policy), which the numpy "
                         f"loop would take over, but it cannot run the loop's own blocks ({', '.join(own_blocks)})")
     if redo:
         again = _noted(_simulate_reference(model, [runs[i] for i in redo], fidelity),
-                       "an event the chain does not model (an FK miss, a protective stop's trip, a state that is "
-                       "not finite, a leg force reading the observer's monitor refuses): the numpy loop redid the run")
+                       "an event the chain does not model (an FK miss, a state that is not finite, a leg force "
+                       "reading the observer's monitor refuses, a protective stop's trip under the record or stop "
+                       "stroke policy): the numpy loop redid the run")
         for i, rec in zip(redo, again):
             records[i] = rec
     return records

@@ -113,14 +113,17 @@ def test_noise_is_the_reference_draw_in_the_chain(model, short):
         assert np.abs(n.compensation - q.compensation).max() > 0
 
 
-def test_a_run_blind_longer_than_the_limit_goes_to_the_reference(model, short):
-    """A bushing dropout of 0.15 s (> BLIND_LIMIT, over before the run ends) trips the protective stop: the
-    run is the reference's. One of 0.05 s does not; nor does a dropout still on at the run's end (the
-    readings the monitors keep end NaN, the loop's states finite)."""
+def test_a_run_blind_longer_than_the_limit_trips_compiled_as_the_reference(model, short):
+    """A bushing dropout of 0.15 s (> BLIND_LIMIT, over before the run ends) trips the protective stop
+    (docs/readings.md §39): the chain runs it again with the stop's reaction (§48), and the record is the
+    reference's. One of 0.05 s does not trip; nor does a dropout still on at the run's end (the readings
+    the monitors keep end NaN, the loop's states finite)."""
     spec = dataclasses.replace(short, faults=(SensorFault("force_sensor_dropout", 0.2, 0.15),))
     (rec,) = simulate(model, [spec], engine="auto")
-    assert rec.info["engine"] == "numpy" and rec.info["protective_stop"] is not None
-    assert rec.info["protective_stop"]["tripped_at_s"] == pytest.approx(0.2 + 0.1, abs=1.5e-3)   # BLIND_LIMIT 0.1 s on
+    (ref,) = simulate(model, [spec], engine="numpy")
+    assert rec.info["engine"] == "compiled" and rec.info["protective_stop"] is not None
+    assert ref.info["protective_stop"]["tripped_at_s"] == pytest.approx(0.2 + 0.1, abs=1.5e-3)   # BLIND_LIMIT 0.1 s on
+    _same([rec], [ref])
     ends = [SensorFault("force_sensor_dropout", START, 0.05), SensorFault("force_sensor_dropout", 0.39, 0.05),
             LegChannelFault("leg_length_dropout", 0.39, "secondary", 2, 0.05)]
     specs = [dataclasses.replace(spec, label=str(f), faults=(f,)) for f in ends]

@@ -95,18 +95,6 @@ def test_a_protective_stop_runs_compiled_as_the_reference(model, design, delay):
     assert np.abs(auto[0].compensation[after:]).max() == 0.0 < np.abs(free.compensation[after:]).max()
 
 
-def test_a_run_blind_to_its_force_too_long_runs_compiled_as_the_reference(model, design):
-    """A dropout of the bushing channel longer than verify.leg_faults.BLIND_LIMIT: the stop trips blind
-    (docs/readings.md §39) in the compiled run as in the reference's, and the records agree."""
-    specs = _cut(design, 700)
-    blind = dataclasses.replace(model, faults=(SensorFault("force_sensor_dropout", 0.3, 0.15),))
-    auto = simulate(blind, specs)
-    reference = simulate(blind, specs, engine="numpy")
-    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
-    assert reference[0].info["protective_stop"]["reason"].startswith("the force reading refused")
-    _same(auto, reference)
-
-
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
     specs = run_specs(build_plan(design), [6], 1)
     overlapping = (SensorFault("force_sensor_dropout", 1.0, 0.1), SensorFault("force_sensor_stuck", 1.05, 0.1))
