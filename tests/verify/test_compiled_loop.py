@@ -95,6 +95,20 @@ def test_a_protective_stop_runs_compiled_as_the_reference(model, design, delay):
     assert np.abs(auto[0].compensation[after:]).max() == 0.0 < np.abs(free.compensation[after:]).max()
 
 
+def test_a_jammed_primary_leg_is_followed_compiled_as_the_reference(model, design):
+    """A primary leg jammed at 0.5 s: the trip, then the secondary follows the primary whose jammed leg
+    departs from G(z) by millimetres (passed at once, beyond FAST_DEPARTURE), in the chain as in the
+    reference. The follower's FK (here and there) stops within its 1e-12 m leg-length tolerance from
+    different iterates: poses to 1e-12 m, and through the bushing's stiffness the forces to 1e-9."""
+    specs = _cut(design, 700)
+    jammed = dataclasses.replace(model, faults=(LegJam(0.5, "primary", 3),))
+    auto = simulate(jammed, specs)
+    reference = simulate(jammed, specs, engine="numpy")
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert reference[0].info["protective_stop"] is not None
+    _same(auto, reference, pose_atol=1e-12, force_rtol=1e-9, length_atol=1e-11)
+
+
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
     specs = run_specs(build_plan(design), [6], 1)
     overlapping = (SensorFault("force_sensor_dropout", 1.0, 0.1), SensorFault("force_sensor_stuck", 1.05, 0.1))
