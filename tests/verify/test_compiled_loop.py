@@ -95,6 +95,20 @@ def test_a_protective_stop_runs_compiled_as_the_reference(model, design, delay):
     assert np.abs(auto[0].compensation[after:]).max() == 0.0 < np.abs(free.compensation[after:]).max()
 
 
+def test_a_shared_impedance_trip_runs_compiled_as_the_reference(design, controller):
+    """Shared impedance: after the trip the secondary's compensation is dropped but the primary keeps its
+    yield, both admittances held from the trip's sample on; in the chain as in the reference."""
+    shared = dataclasses.replace(design, admittance=dataclasses.replace(design.admittance, mode="shared"))
+    model = dataclasses.replace(loop_model(build_cell(shared), controller), internal_force_limit=1.0e4)
+    specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:900], asynchrony=s.asynchrony[:900])
+             for s in run_specs(build_plan(shared), [6], 1)]
+    auto = simulate(model, specs)
+    reference = simulate(model, specs, engine="numpy")
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert reference[0].info["protective_stop"] is not None
+    _same(auto, reference)
+
+
 def test_a_jammed_primary_leg_is_followed_compiled_as_the_reference(model, design):
     """A primary leg jammed at 0.5 s: the trip, then the secondary follows the primary whose jammed leg
     departs from G(z) by millimetres (passed at once, beyond FAST_DEPARTURE), in the chain as in the
