@@ -11,7 +11,7 @@ import pytest
 from hexalign.design.cell import build_cell
 from hexalign.plan import build_plan
 from hexalign.verify import plants
-from hexalign.verify.campaign import run_specs
+from hexalign.verify.campaign import RunSummary, run_specs
 from hexalign.verify.faults import LegJam, SensorFault
 from hexalign.verify.loop import LoopError, simulate
 from hexalign.verify.model import loop_model
@@ -69,15 +69,58 @@ def test_a_delayed_bushing_channel(model, design):
     assert np.abs(plain[0].compensation - simulate(delayed, specs, engine="compiled")[0].compensation).max() > 1e-7
 
 
-def test_a_protective_stop_is_left_to_the_reference(model, design):
-    """A limit the run with admittance passes: its chain is discarded and the reference loop redoes it
-    (with its protective stop); the run without admittance keeps its compiled record."""
-    specs = run_specs(build_plan(design), [6], 1)
-    low_limit = dataclasses.replace(model, internal_force_limit=2.0e4)
+def _cut(design, samples):
+    return [dataclasses.replace(s, workpiece_path=s.workpiece_path[:samples], asynchrony=s.asynchrony[:samples])
+            for s in run_specs(build_plan(design), [6], 1)]
+
+
+@pytest.mark.parametrize("delay", [0, 2])
+def test_a_protective_stop_runs_compiled_as_the_reference(model, design, delay):
+    """A limit the run with admittance passes (judged, with a delayed channel, on the reading predicted
+    over the delay): the chain runs it again from the trip along the path clock's ramp, the secondary
+    following the primary (docs/readings.md §48); the record is the reference's, every channel, and says
+    the compiled engine made it. The trip's sample, its reason and the clock's rest are the reference's."""
+    specs = _cut(design, 900)
+    low_limit = dataclasses.replace(model, internal_force_limit=1.2e4,
+                                    bushing_sensor=dataclasses.replace(model.bushing_sensor, delay_samples=delay))
     auto = simulate(low_limit, specs)
-    assert [r.info["engine"] for r in auto] == ["numpy", "compiled"]
-    assert auto[0].info["protective_stop"] is not None
-    _same(auto, simulate(low_limit, specs, engine="numpy"))
+    reference = simulate(low_limit, specs, engine="numpy")
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert reference[0].info["protective_stop"] is not None and auto[1].info["protective_stop"] is None
+    assert RunSummary.of(auto[0], True)._payload()["engine"] == "compiled"        # what a run's JSON says
+    _same(auto, reference, pose_atol=1e-11)
+    # the stop matters: the run's compensation and the secondary's poses after the trip are not the free run's
+    free = simulate(model, specs[:1])[0]
+    after = int(round(reference[0].info["protective_stop"]["tripped_at_s"] / model.period)) + 1
+    assert np.abs(auto[0].compensation[after:]).max() == 0.0 < np.abs(free.compensation[after:]).max()
+
+
+def test_a_shared_impedance_trip_runs_compiled_as_the_reference(design, controller):
+    """Shared impedance: after the trip the secondary's compensation is dropped but the primary keeps its
+    yield, both admittances held from the trip's sample on; in the chain as in the reference."""
+    shared = dataclasses.replace(design, admittance=dataclasses.replace(design.admittance, mode="shared"))
+    model = dataclasses.replace(loop_model(build_cell(shared), controller), internal_force_limit=1.0e4)
+    specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:900], asynchrony=s.asynchrony[:900])
+             for s in run_specs(build_plan(shared), [6], 1)]
+    auto = simulate(model, specs)
+    reference = simulate(model, specs, engine="numpy")
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert reference[0].info["protective_stop"] is not None
+    _same(auto, reference)
+
+
+def test_a_jammed_primary_leg_is_followed_compiled_as_the_reference(model, design):
+    """A primary leg jammed at 0.5 s: the trip, then the secondary follows the primary whose jammed leg
+    departs from G(z) by millimetres (passed at once, beyond FAST_DEPARTURE), in the chain as in the
+    reference. The follower's FK (here and there) stops within its 1e-12 m leg-length tolerance from
+    different iterates: poses to 1e-12 m, and through the bushing's stiffness the forces to 1e-9."""
+    specs = _cut(design, 700)
+    jammed = dataclasses.replace(model, faults=(LegJam(0.5, "primary", 3),))
+    auto = simulate(jammed, specs)
+    reference = simulate(jammed, specs, engine="numpy")
+    assert [r.info["engine"] for r in auto] == ["compiled", "compiled"]
+    assert reference[0].info["protective_stop"] is not None
+    _same(auto, reference, pose_atol=1e-12, force_rtol=1e-9, length_atol=1e-11)
 
 
 def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
@@ -98,8 +141,8 @@ def test_what_the_chain_does_not_cover_is_refused_or_referred(model, design):
 def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, design, fidelity):
     """The channel's dropout and stuck reading (the monitor holds the compensation, its detections
     reported) in the compiled map, against the numpy loop. A jammed drive reads like a stuck length
-    reading, which the legs' length monitor refuses (docs/readings.md §39), in the map too: the run
-    without admittance stays compiled, the one with goes to the numpy loop when the jam trips its stop."""
+    reading, which the legs' length monitor refuses (docs/readings.md §39), in the map too; the jam trips
+    the stop of the run with admittance, which the chain runs again with the stop's reaction (§48)."""
     specs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:1200], asynchrony=s.asynchrony[:1200])
              for s in run_specs(build_plan(design), [6], 1)]
     # (each within verify.leg_faults.BLIND_LIMIT: a longer one stops the run, in the numpy loop)
@@ -108,7 +151,7 @@ def test_faults_the_monitor_and_a_jam_run_compiled_as_the_reference(model, desig
     faulty = dataclasses.replace(model, faults=faults)
     compiled = simulate(faulty, specs, fidelity)
     reference = simulate(faulty, specs, fidelity, engine="numpy")
-    assert [r.info["engine"] for r in compiled] == ["numpy", "compiled"]
+    assert [r.info["engine"] for r in compiled] == ["compiled", "compiled"]
     assert compiled[0].info["protective_stop"] is not None                   # the jam trips the run with admittance
     # the jam drives FK far from its warm start: both FKs stop within their 1e-12 m leg-length tolerance,
     # which a pose resolves to ~1e-11 (cond(J) ~ 10)
