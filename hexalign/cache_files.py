@@ -3,6 +3,7 @@ keys, and the write under a temporary name that leaves nothing half-written."""
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from importlib import metadata
@@ -54,7 +55,7 @@ def size_limit(variable: str, default_mib: float) -> int:
         mib = float(os.environ.get(variable, ""))
     except ValueError:
         mib = default_mib
-    return int((mib if mib > 0 else default_mib) * 2 ** 20)
+    return int((mib if math.isfinite(mib) and mib > 0 else default_mib) * 2 ** 20)
 
 
 def prune_oldest(folder: Path, limit: int, pattern: str = "*") -> None:

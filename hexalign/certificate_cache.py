@@ -24,6 +24,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -132,8 +133,10 @@ def store(key: str, proofs: MultibodyProofs) -> None:
 
 
 def _touch(key: str) -> None:
+    """Mark the file of ``key`` recently served (its modification time now); a file pruned meanwhile by
+    another process is not re-created."""
     try:
-        (_folder() / f"{key}.npz").touch()
+        os.utime(_folder() / f"{key}.npz")
     except OSError:
         pass
 
@@ -152,7 +155,7 @@ def load(key: str) -> MultibodyProofs | None:
             return MultibodyProofs(np.array(data["scale"], dtype=float), tuple(float(r) for r in header["rates"]),
                                    functions, tuple(float(r) for r in header["radii"]), header["switching"],
                                    switching, tuple(float(r) for r in header["grid_radii"]))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, EOFError):
+    except Exception:  # noqa: BLE001  (a damaged file is ignored whatever it raises: zipfile, zlib, json, numpy)
         return None
 
 
@@ -170,8 +173,8 @@ def certify_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: floa
     if stored is not None:
         try:
             served, _ = prove_multibody(*args, proofs=stored)
-        except (ValueError, TypeError, KeyError, IndexError, np.linalg.LinAlgError):
-            served = None                      # evidence that cannot even be re-checked: searched afresh
+        except Exception:  # noqa: BLE001  (evidence that cannot even be re-checked: searched afresh)
+            served = None
         if served is not None:
             _touch(key)                        # recently served: the last to be pruned
             return served

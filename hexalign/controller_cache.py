@@ -169,7 +169,7 @@ def load_matrices(key: str, problem: Sequence[Coefficients | None], period: floa
             return None
         stored = float(payload["norm"])
         rho, norm = sampled_closed_loop(problem, matrices, controller.dt)
-    except (OSError, ValueError, KeyError, TypeError, np.linalg.LinAlgError):
+    except Exception:  # noqa: BLE001  (a damaged file is ignored whatever it raises)
         return None
     if not rho < 1.0:                                       # the sampled loop is unstable
         return None

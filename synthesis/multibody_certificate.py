@@ -476,6 +476,19 @@ def _powers_of_two(scale: np.ndarray, n: int) -> bool:
                 and np.all(np.frexp(scale)[0] == 0.5))
 
 
+def _similar(a: np.ndarray, scale: np.ndarray) -> np.ndarray | None:
+    """``diag(1/scale) A diag(scale)`` (n, n) for powers of two ``scale`` (n,), or None when that similarity
+    would not be exact: each entry is scaled by one power of two (``ldexp``), which is exact unless the
+    result overflows or leaves the normal range (a nonzero entry rounded towards or to zero). A proof in
+    coordinates that rounded would be a proof of another matrix."""
+    _, exponents = np.frexp(np.asarray(scale, dtype=float))
+    scaled = np.ldexp(a, exponents[None, :] - exponents[:, None])
+    nonzero = a != 0
+    if not (np.all(np.isfinite(scaled)) and np.all(np.abs(scaled[nonzero]) >= np.finfo(float).tiny)):
+        return None
+    return scaled
+
+
 def _recheck_vertices(in_t: list[np.ndarray], radii: list[float], proofs: MultibodyProofs
                       ) -> tuple[list[float], list[int], list[float], list[float]] | None:
     """The stored gain sets' proofs re-checked (:func:`synthesis.certificate.scaled_lyapunov_check`, the
@@ -553,11 +566,9 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
         and not proven: a negative result has no evidence to re-check).
     """
     start = time.perf_counter()
-    # with stored proofs the spectral radii are the search's (a proof at rate rho bounds each below rho)
-    factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift, radii=proofs is None)
-    radii = [float(r) for r in proofs.radii] if proofs is not None else radii
-    if len(radii) != len(mats):
-        return None, None
+    # the spectral radii are computed in either case: what the certificate reports of the loop is the loop's
+    # built now, never a stored number (a proof at rate rho only bounds each below rho)
+    factors, mats, radii = vertex_loops(parts.matrix, parts.gains, drift)
     kind = kind or ("nominal" if drift == 0 else "robust")
     plant = parts.plant_name
     claim = (f"the nominal sampled loop on the linearised {plant} plant is exponentially stable with the "
@@ -583,7 +594,12 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
     for rounds in (1, 3):
         scale = np.asarray(proofs.scale, dtype=float) if proofs is not None else \
             _coordinates(mats[0], float(radii[0]), rounds)
-        in_t = [a * scale[None, :] / scale[:, None] for a in mats]
+        in_t = [_similar(a, scale) for a in mats]
+        if any(a is None for a in in_t):         # a change of coordinates that would round: no proof of A
+            if proofs is not None:
+                return None, None
+            return verdict(False, "the Lyapunov coordinates' scales would round the loop matrix (a similarity by "
+                                  "them must be exact)", status="recheck_failed"), None
         if proofs is not None:
             stored = _recheck_vertices(in_t, radii, proofs)
             if stored is None:
@@ -609,9 +625,7 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
         grid_factors = list(itertools.product(levels, repeat=3))
         grid_factors += [] if grid % 2 else [(1.0, 1.0, 1.0)]       # the schedule starts at the nominal gains
         inner = [parts.matrix(parts.gains.scaled(*g)) for g in grid_factors]
-        inner_radii = [spectral_radius(a) for a in inner] if proofs is None else [float(r) for r in proofs.grid_radii]
-        if len(inner_radii) != len(inner):
-            return None, None
+        inner_radii = [spectral_radius(a) for a in inner]
         checked = len(inner)
         extra["grid_spectral_radius"] = float(max(inner_radii))
         if max(inner_radii) >= 1:
@@ -624,15 +638,22 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
         # the switching proof over every vertex and the grid's interior gain sets, each with its own proof
         # (or one common to all), in the nominal loop's coordinates
         nominal = min(range(checked), key=lambda i: sum(abs(f - 1) for f in grid_factors[i]))
-        scaled_inner = [a * scale[None, :] / scale[:, None] for a in inner]
+        scaled_inner = [_similar(a, scale) for a in inner]
+        if any(a is None for a in scaled_inner):
+            if proofs is not None:
+                return None, None
+            return verdict(False, "the Lyapunov coordinates' scales would round a grid gain set's loop matrix",
+                           status="recheck_failed", checked=checked, extra=extra), None
         rate = switching or SwitchingRate(2 * drift)
         if proofs is None:
             switched, switch_functions = certify_switching(scaled_inner, grid_factors, nominal,
                                                            float(max(inner_radii)), rate, _lyapunov, _passes)
         else:
-            switched, switch_functions = proofs.switching, list(proofs.switching_functions)
-            if switched is None or not recheck_switching(scaled_inner, grid_factors, rate, switched,
-                                                         switch_functions, _passes, inner_radii):
+            switch_functions = list(proofs.switching_functions)
+            switched = (None if proofs.switching is None else
+                        recheck_switching(scaled_inner, grid_factors, rate, proofs.switching, switch_functions,
+                                          _passes, inner_radii))
+            if switched is None:
                 return None, None
         extra["switching"] = switched
         where = (f"the {len(grid_factors)} gain sets of a {grid}-point grid over the box (vertices and nominal included)"

@@ -174,9 +174,7 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
         out["common_rate"] = common if out["common_rate"] is None else min(out["common_rate"], common)
         proven = min(1.0, common * (1 + 1e-9))
         if common < 1 and check(mats, p0, proven):
-            out.update(certified=True, kind="common quadratic", decay_rate=proven,
-                       text=(f"switching: a common quadratic Lyapunov function for all {len(mats)} gain sets "
-                             f"(rate {proven:.6f} per sample): stable under arbitrary switching, at any rate"))
+            out.update(certified=True, kind="common quadratic", decay_rate=proven, text=_common_text(len(mats), proven))
             return out, [p0]
     best: dict[str, Any] | None = None
     for gap in (0.5, 0.25, 0.05):           # a dwell time: tighter rates keep the functions closer (smaller mu)
@@ -192,67 +190,96 @@ def certify_switching(mats: list[np.ndarray], factors: list[tuple[float, float, 
             functions = ps
         if effective is not None:
             break
-    common = out["common_rate"]
-    no_common = ("no common quadratic Lyapunov function was found (the nominal loop's gives "
-                 + (f"rate {common:.3f} at best" if common is not None else "none") + ")")
+    no_common = _no_common(out["common_rate"])
     if best is None:
         out["text"] = (f"switching: not proven: {no_common}, and the frozen gain sets' Lyapunov functions did not "
                        "pass the re-check at a common rate")
         return out, []
     out.update(best)
-    dwell = (f"each of the {len(mats)} gain sets has its own (rate {best['mode_rate']:.6f}), and none exceeds "
-             f"another by more than mu = {best['mu']:.4g}, so an average dwell of "
-             f"{best['required_dwell_samples']:.1f} samples suffices")
     if best["decay_rate"] is None:
-        out["text"] = (f"switching: not proven at the schedule's rate ({rate.describe()}): {no_common}; {dwell}, "
-                       "which the schedule does not keep")
+        out["text"] = (f"switching: not proven at the schedule's rate ({rate.describe()}): {no_common}; "
+                       f"{_dwell_text(len(mats), best)}, which the schedule does not keep")
         return out, []
-    out.update(certified=True, kind="average dwell time",
-               text=(f"switching: stable under the drift schedule's switching ({rate.describe()}) at rate "
-                     f"{best['decay_rate']:.6f} per sample (average dwell time: {no_common}; {dwell}; the schedule "
-                     f"dwells {rate.dwell:g}), with at most mu^(N0/2) = {best['mu'] ** (rate.chatter / 2):.3g} of "
-                     "transient growth from the jumps"))
+    out.update(certified=True, kind="average dwell time", text=_dwell_claim(len(mats), rate, best, out["common_rate"]))
     return out, functions
+
+
+def _common_text(gain_sets: int, proven: float) -> str:
+    return (f"switching: a common quadratic Lyapunov function for all {gain_sets} gain sets "
+            f"(rate {proven:.6f} per sample): stable under arbitrary switching, at any rate")
+
+
+def _no_common(common: float | None) -> str:
+    return ("no common quadratic Lyapunov function was found (the nominal loop's gives "
+            + (f"rate {common:.3f} at best" if common is not None else "none") + ")")
+
+
+def _dwell_text(gain_sets: int, best: dict[str, Any]) -> str:
+    return (f"each of the {gain_sets} gain sets has its own (rate {best['mode_rate']:.6f}), and none exceeds "
+            f"another by more than mu = {best['mu']:.4g}, so an average dwell of "
+            f"{best['required_dwell_samples']:.1f} samples suffices")
+
+
+def _dwell_claim(gain_sets: int, rate: SwitchingRate, best: dict[str, Any], common: float | None) -> str:
+    return (f"switching: stable under the drift schedule's switching ({rate.describe()}) at rate "
+            f"{best['decay_rate']:.6f} per sample (average dwell time: {_no_common(common)}; "
+            f"{_dwell_text(gain_sets, best)}; the schedule dwells {rate.dwell:g}), with at most "
+            f"mu^(N0/2) = {best['mu'] ** (rate.chatter / 2):.3g} of transient growth from the jumps")
 
 
 def recheck_switching(mats: list[np.ndarray], factors: list[tuple[float, float, float]], rate: SwitchingRate,
                       claim: dict[str, Any], functions: list[np.ndarray],
                       check: Callable[[list[np.ndarray], np.ndarray, float], bool],
-                      radii: list[float] | None = None, rtol: float = 1e-9) -> bool:
-    """Whether a stored certified switching claim (:func:`certify_switching`'s dict and functions) holds for
-    ``mats`` (the loop at the gain sets ``factors``, in the proof's coordinates) switched at ``rate``.
+                      radii: list[float] | None = None) -> dict[str, Any] | None:
+    """A stored certified switching claim (:func:`certify_switching`'s dict and functions) re-checked for
+    ``mats`` (the loop at the gain sets ``factors``, in the proof's coordinates) switched at ``rate``: the
+    claim rebuilt from the numbers that re-check (its text and rates written here, as the search writes
+    them, never read from the store), or None.
 
     A common quadratic claim: its one P passes ``check`` at the claimed rate for every matrix. An average
-    dwell time claim: each P_i passes ``check`` at the mode rate for its own matrix, mu is recomputed from
-    the stored mu must bound every pair of P_i (:func:`bounded_by`), and the dwell it needs must be shorter
-    than the schedule's, giving the stored rate and dwell to ``rtol``. What the claim
-    reports of the search (``common_rate``, the best a common candidate reached) is not re-checked;
-    ``radii`` (reported spectral radii of ``mats``) must lie below the rate each function proves.
+    dwell time claim: each P_i passes ``check`` at the mode rate for its own matrix, the stored mu must bound
+    every pair of P_i (:func:`bounded_by`), and the dwell it needs (recomputed) must be shorter than the
+    schedule's; the rate under the switching is recomputed from them. What the claim reports of the search
+    (``common_rate``, the best rate a common candidate reached, in the text of a dwell claim) is carried over,
+    not re-checked (a finite number or None). ``radii`` (the spectral radii of ``mats``) must lie below the
+    rate each function proves.
     """
     radius = max(radii) if radii else 0.0
+    out: dict[str, Any] = {"certified": True, "kind": "none", "decay_rate": None, "mode_rate": None, "mu": None,
+                           "required_dwell_samples": None, "dwell_samples": rate.dwell, "chatter": rate.chatter,
+                           "largest_step": rate.largest_step, "common_rate": None,
+                           "gain_sets": [list(map(float, f)) for f in factors]}
     try:
-        if (not claim["certified"] or claim["gain_sets"] != [list(map(float, f)) for f in factors]
+        if (claim["certified"] is not True or claim["gain_sets"] != out["gain_sets"]
                 or claim["dwell_samples"] != rate.dwell or claim["chatter"] != rate.chatter
                 or claim["largest_step"] != rate.largest_step):
-            return False
+            return None
         if any(p.shape != mats[0].shape or not np.all(np.isfinite(p)) for p in functions):
-            return False
+            return None
+        common = claim["common_rate"]
+        out["common_rate"] = None if common is None else float(common)
+        if out["common_rate"] is not None and not np.isfinite(out["common_rate"]):
+            return None
         if claim["kind"] == "common quadratic":
             rho = float(claim["decay_rate"])
-            return len(functions) == 1 and radius < rho <= 1.0 and check(mats, functions[0], rho)
+            if not (len(functions) == 1 and radius < rho <= 1.0 and check(mats, functions[0], rho)):
+                return None
+            out.update(kind="common quadratic", decay_rate=rho, text=_common_text(len(mats), rho))
+            return out
         if claim["kind"] != "average dwell time" or len(functions) != len(mats) or rate.dwell is None:
-            return False
+            return None
         rho = float(claim["mode_rate"])
         if not (radius < rho < 1) or not all(check([a], p, rho) for a, p in zip(mats, functions)):
-            return False
+            return None
         mu = float(claim["mu"])
-        if not (mu >= 1 and bounded_by(mu, functions)):
-            return False
+        if not (np.isfinite(mu) and mu >= 1 and bounded_by(mu, functions)):
+            return None
         need = float(np.log(mu) / (-2 * np.log(rho)))
         if not rate.dwell > need:
-            return False
-        effective = float(rho * mu ** (1 / (2 * rate.dwell)))
-        return bool(abs(effective - claim["decay_rate"]) <= rtol * effective
-                    and abs(need - claim["required_dwell_samples"]) <= rtol * max(need, 1.0))
+            return None
+        best = {"mode_rate": rho, "mu": mu, "required_dwell_samples": need,
+                "decay_rate": float(rho * mu ** (1 / (2 * rate.dwell)))}
+        out.update(best, kind="average dwell time", text=_dwell_claim(len(mats), rate, best, out["common_rate"]))
+        return out
     except (KeyError, TypeError, ValueError, np.linalg.LinAlgError):
-        return False
+        return None

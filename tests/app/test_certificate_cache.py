@@ -99,10 +99,10 @@ def vertex_factors(delta):
     return [(1 + delta * i, 1 + delta * j, 1 + delta * k) for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]
 
 
-@pytest.mark.parametrize("edit", ["vertex P", "switching P", "scale", "rates", "radii", "non-finite P"])
+@pytest.mark.parametrize("edit", ["vertex P", "switching P", "scale", "rates", "non-finite P"])
 def test_tampered_evidence_is_rejected_recomputed_and_replaced(home, design, cache, edit):
     """A stored P made indefinite or infinite, a switching function spoiled, scales that are not powers of
-    two, rates below the loop's spectral radius, or radii missing one gain set: the re-check refuses the
+    two, or rates below the loop's spectral radius: the re-check refuses the
     entry (no crash), the certificate is searched
     afresh (equal to the search) and the file holds valid evidence again."""
     call = _robust(home, design)
@@ -119,8 +119,7 @@ def test_tampered_evidence_is_rejected_recomputed_and_replaced(home, design, cac
     bad = dataclasses.replace(
         good, functions=tuple(functions), switching_functions=tuple(switching),
         scale=good.scale * 1.3 if edit == "scale" else good.scale,
-        rates=tuple(0.5 * r for r in good.rates) if edit == "rates" else good.rates,
-        radii=good.radii[:-1] if edit == "radii" else good.radii)
+        rates=tuple(0.5 * r for r in good.rates) if edit == "rates" else good.rates)
     certificate_cache.store(key, bad)
     again = certificate_cache.certify_multibody(home, **call)
     assert cache == ["searched", "refused", "searched"]
@@ -162,12 +161,18 @@ def test_corrupt_and_foreign_files_are_ignored(home, design, cache, tmp_path):
     for content in (b"not an npz", b""):
         (folder / f"{key}.npz").write_bytes(content)
         assert certificate_cache.certify_multibody(home, **call).certified
+    whole = (folder / f"{key}.npz").read_bytes()        # a real entry now, truncated or with one bit flipped
+    flipped = bytearray(whole)
+    flipped[len(whole) // 3] ^= 0x10
+    for content in (whole[:-10], bytes(flipped)):
+        (folder / f"{key}.npz").write_bytes(content)
+        assert certificate_cache.certify_multibody(home, **call).certified
     good = certificate_cache.load(key)
     np.savez(folder / f"{key}.npz", scale=good.scale, functions=np.array(good.functions),
              switching_functions=np.zeros((0, 1, 1)), header=np.array('{"schema": "other/1", "key": "%s"}' % key))
     assert certificate_cache.load(key) is None
     assert certificate_cache.certify_multibody(home, **call).certified
-    assert cache == ["searched", "searched", "searched"]
+    assert cache == ["searched", "searched", "searched", "searched", "searched"]
 
 
 def test_every_field_of_a_call_is_in_the_key(home):
@@ -228,3 +233,38 @@ def test_the_folder_is_kept_under_its_limit_least_recently_used_first(tmp_path, 
     assert size_limit("HX_TEST_LIMIT", 7) == 7 * 2 ** 20
     monkeypatch.setenv("HX_TEST_LIMIT", "0.5")
     assert size_limit("HX_TEST_LIMIT", 7) == 2 ** 19
+
+
+def test_what_is_reported_is_computed_now_not_read_from_the_store(home, design, cache):
+    """Stored spectral radii halved and a switching claim with another text and rate: the evidence still
+    proves the loop, so it is served, but what the certificate reports (the spectral radii, the switching
+    claim's text and rates) is the loop's and the re-checked numbers', equal to a fresh search's."""
+    call = _robust(home, design)
+    fresh = certificate_cache.certify_multibody(home, **call)
+    key = _key(home, design, **call)
+    good = certificate_cache.load(key)
+    claim = dict(good.switching, text="switching: TAMPERED", decay_rate=0.5 * good.switching["decay_rate"])
+    certificate_cache.store(key, dataclasses.replace(good, radii=tuple(0.5 * r for r in good.radii),
+                                                     grid_radii=tuple(0.5 * r for r in good.grid_radii),
+                                                     switching=claim))
+    served = certificate_cache.certify_multibody(home, **call)
+    assert cache[-1] in ("served", "searched")
+    _same(served, fresh)
+    assert "TAMPERED" not in served.claim
+    assert served.extra["grid_spectral_radius"] == pytest.approx(fresh.extra["grid_spectral_radius"], rel=1e-12)
+
+
+def test_a_change_of_coordinates_that_would_round_is_no_proof():
+    """The similarity diag(1/s) A diag(s) by powers of two is exact unless an entry leaves the normal range:
+    1e-300 scaled by 2^-30 is subnormal (rounded), 4 scaled by 2^1023 overflows; both are refused (a proof in
+    those coordinates would be one of another matrix, as a stored scale of 2^-1074 made A = 0.3 ones(10, 10),
+    spectral radius 3, all zeros). In range, the result is a * s_j / s_i to the bit."""
+    from hexalign.synthesis.multibody_certificate import _similar
+
+    a = np.array([[0.5, 1e-300], [3.0, 0.25]])
+    assert _similar(a, np.array([1.0, 2.0 ** -30])) is None
+    assert _similar(np.array([[0.5, 4.0], [3.0, 0.25]]), np.array([1.0, 2.0 ** 1023])) is None
+    s = np.array([2.0 ** -3, 2.0 ** 7])
+    np.testing.assert_array_equal(_similar(a, s), a * s[None, :] / s[:, None])
+    attack = np.full((10, 10), 0.3)
+    np.testing.assert_array_equal(_similar(attack, np.full(10, 2.0 ** -1074)), attack)   # uniform: A itself
