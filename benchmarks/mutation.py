@@ -500,7 +500,7 @@ MUTANTS = (
            ("tests/verify/test_compiled_loop.py", "-k", "shared_impedance_trip"),
            "after a compiled protective stop the admittance keeps adapting (pushing the free legs against the jammed one)"),
     Mutant("chain-follower-planned-pose-sign", "verify/blocks/stop.py",
-           "    planned = -sync / ca.DM(np.asarray(stiffness, float))", "    planned = sync / ca.DM(np.asarray(stiffness, float))",
+           "    planned = -sync / k_b", "    planned = sync / k_b",
            ("tests/verify/test_stop_blocks.py",),
            "the compiled follower puts the planned relative pose -F_sync / K_b on the wrong side of the bushing"),
     Mutant("chain-follower-no-low-pass", "verify/blocks/stop.py",
