@@ -642,8 +642,14 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
         log = EndStopLog(1, g.stroke_min, g.stroke_max)
         if stop:        # at the trip's sample the commands before the follower are limited too (the reference's)
             k = trips[r][0]
-            log.replay(0, np.insert(time, k, time[k]), np.insert(out["sent_raw"][r], k, out["cmd_raw"][r, k], axis=0),
-                       np.insert(out["held"][r] > 0.5, k, False, axis=0))
+            held = out["held"][r] > 0.5
+            # the reference notes a drive held on a stop once a period: not again on the side the commands
+            # before the follower were already limited on at the trip's sample (EndStopLog.held)
+            before, followed = out["cmd_raw"][r, k], np.clip(out["sent_raw"][r, k], g.stroke_min, g.stroke_max)
+            held[k] &= ~np.where(followed <= 0.5 * (g.stroke_min + g.stroke_max),
+                                 before < g.stroke_min, before > g.stroke_max)
+            log.replay(0, np.insert(time, k, time[k]), np.insert(out["sent_raw"][r], k, before, axis=0),
+                       np.insert(held, k, False, axis=0))
         elif model.stroke_overrun == END_STOP:
             log.replay(0, time, out["cmd_raw"][r], out["held"][r] > 0.5)
         f_in = out["f_in"][r]

@@ -95,6 +95,28 @@ def test_a_protective_stop_runs_compiled_as_the_reference(model, design, delay):
     assert np.abs(auto[0].compensation[after:]).max() == 0.0 < np.abs(free.compensation[after:]).max()
 
 
+def test_a_trip_with_drives_held_on_a_stop_counts_their_periods_as_the_reference(model, design):
+    """A stroke window [0, 0.1] m that binds at the trip (a 0.4 mm leg step holds drives on the retracted stop,
+    their commands before the follower below the window, the followed ones inside it): the compiled run's
+    end-stop log counts each such period once, as the reference's (which notes a held drive once a period):
+    the same stroke events, and each touch's periods, first and last time (a review found one more period per
+    held leg: 901 periods in a 900-sample run)."""
+    specs = [dataclasses.replace(s, leg_step=np.full((900, 12), 4e-4)) for s in _cut(design, 900)][:1]
+    tight = dataclasses.replace(
+        model, internal_force_limit=1.2e4,
+        geometry=dataclasses.replace(model.geometry, stroke_min=0.0, stroke_max=0.1),
+        secondary_geometry=dataclasses.replace(model.secondary_geometry, stroke_min=0.0, stroke_max=0.1))
+    auto, = simulate(tight, specs)
+    reference, = simulate(tight, specs, engine="numpy")
+    assert auto.info["engine"] == "compiled" and reference.info["protective_stop"] is not None
+    assert auto.info["stroke_events"] == reference.info["stroke_events"] > 0
+    assert len(auto.info["end_stops"]) == len(reference.info["end_stops"])
+    for a, b in zip(auto.info["end_stops"], reference.info["end_stops"]):
+        assert {k: v for k, v in a.items() if k != "command_beyond_mm"} == \
+            {k: v for k, v in b.items() if k != "command_beyond_mm"}
+        assert a["command_beyond_mm"] == pytest.approx(b["command_beyond_mm"], rel=1e-9, abs=1e-9)
+
+
 def test_a_shared_impedance_trip_runs_compiled_as_the_reference(design, controller):
     """Shared impedance: after the trip the secondary's compensation is dropped but the primary keeps its
     yield, both admittances held from the trip's sample on; in the chain as in the reference."""
