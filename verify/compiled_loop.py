@@ -216,7 +216,8 @@ inputs): left out of its key, with the parameters of :mod:`verify.chain_paramete
 
 def chain_key(model: LoopModel, fidelity: str, legs: bool = False, lengths: bool = True, stop: bool = False) -> str:
     """The key of ``model``'s chain on ``fidelity`` (with ``legs``: of the observer-driven runs; without
-    ``lengths``: of the map without the length monitor): a
+    ``lengths``: of the map without the length monitor; with ``stop``: of the map with the protective stop's
+    reaction, the second pass of the runs that trip): a
     fingerprint of every field of the model (:func:`models.fingerprint.fingerprint`, recursively
     through its dataclasses) but :data:`INPUT_FIELDS`, the parameters at NaN (:func:`verify.chain_parameters.skeleton`,
     which the chain is written from). A field added to :class:`LoopModel` is in the key by construction."""
@@ -479,7 +480,7 @@ def _simulate_group(model: LoopModel, runs: list[RunSpec], plan: dict[str, np.nd
     """:func:`simulate_compiled` of runs that share a map (all driven by the bushing, or all by the
     observer: ``legs``); ``batch`` the size of the whole batch (the records' ``info``). ``lengths``: the
     map with the length monitor (default: unless :func:`verify.unmonitored.monitor_idle`; the runs of the
-    map without it whose premises did not hold are run again with it). The bushing-driven runs whose
+    map without it whose premises did not hold are run again with it). The runs (bushing- or observer-driven) whose
     protective stop trips (:func:`_first_trip`) are run again, the second pass, with ``trips`` (per run:
     its trip sample and the sample its path clock came to rest at) on the map with the stop's reaction,
     ``plan`` tabulated along their path clocks (:func:`_stopping_plan`; docs/readings.md §48)."""
