@@ -120,3 +120,37 @@ def test_shared_impedance_with_other_primary_gains_and_bushing_shares_the_chain(
         _same([record], simulate(m, runs, engine="numpy"), 1e-10)
     assert len(built) == 1, built
     assert np.abs(compiled[0].compensation - compiled[1].compensation).max() > 1e-7
+
+
+def test_tripping_models_differing_in_parameters_share_both_chains_and_each_trips_as_the_reference(
+        design, model, monkeypatch):
+    """Two guarded models on rigid drives that differ in the force limit, the bushing, the U-joints' clearance
+    and the stop's time, both tripping in condition 6: one chain of the first pass and one of the stop's map
+    serve both (two builds in all), and each run trips where the reference trips it and is its record, every
+    channel (a force limit, stroke window or bushing baked into the stop's map would give the second model the
+    first one's trip or follower)."""
+    runs = [dataclasses.replace(s, workpiece_path=s.workpiece_path[:900], asynchrony=s.asynchrony[:900])
+            for s in run_specs(build_plan(design), [6], 1)][:1]
+    first = dataclasses.replace(model, internal_force_limit=1.1e4, bushing_stiffness=1.5 * model.bushing_stiffness,
+                                bushing_damping=1.3 * model.bushing_damping, clearance=2.0 * model.clearance,
+                                protective_stop_time=0.05)
+    second = dataclasses.replace(model, internal_force_limit=1.3e4)
+    for stop in (False, True):
+        assert compiled_loop.chain_key(first, "rigid-drive", stop=stop) == \
+            compiled_loop.chain_key(second, "rigid-drive", stop=stop)
+    built: list[str] = []
+    build = compiled_loop._build_chain
+    monkeypatch.setattr(compiled_loop, "_CACHE", {})
+    monkeypatch.setattr(compiled_loop, "_build_chain", lambda m, fid, key, *a: built.append(key) or build(m, fid, key, *a))
+    monkeypatch.setattr(plants.RigidDrivePlant, "observe", plants.RigidDrivePlant.observe_reference)
+    trips = []
+    for m in (first, second):
+        compiled = simulate(m, runs, engine="compiled")
+        reference = simulate(m, runs, engine="numpy")
+        assert compiled[0].info["engine"] == "compiled"
+        stop = reference[0].info["protective_stop"]
+        assert stop is not None and compiled[0].info["protective_stop"] == stop
+        _same(compiled, reference, 1e-10)
+        trips.append(stop["tripped_at_s"])
+    assert len(built) == 2, built                       # the first pass's chain and the stop's map, once each
+    assert trips[0] != trips[1]                          # the limits matter
