@@ -43,7 +43,7 @@ from .synthesis.switching import SwitchingRate
 
 __all__ = ["SCHEMA", "CallOptions", "certify_multibody", "call_key", "load", "store"]
 
-SCHEMA = "hexalign.certificate-cache/1"
+SCHEMA = "hexalign.certificate-cache/2"
 LIMIT_VARIABLE, DEFAULT_LIMIT_MIB = "HEXALIGN_CERTIFICATE_CACHE_MIB", 1024
 """The certificates folder is kept under ``$HEXALIGN_CERTIFICATE_CACHE_MIB`` MiB (default 1 GiB: a full
 ``certify`` of the shipped design stores about 120 MB of Lyapunov matrices), the least recently served
@@ -121,7 +121,6 @@ def store(key: str, proofs: MultibodyProofs) -> None:
     """Keep ``proofs`` under ``key`` (an .npz: the arrays and a JSON header). A folder that cannot be
     written leaves nothing behind and raises nothing (the cache is an optimisation)."""
     header = {"schema": SCHEMA, "key": key, "rates": [float(r) for r in proofs.rates],
-              "radii": [float(r) for r in proofs.radii], "grid_radii": [float(r) for r in proofs.grid_radii],
               "switching": proofs.switching}
     arrays = {"scale": np.asarray(proofs.scale, dtype=float),
               "functions": np.array(proofs.functions, dtype=float),
@@ -153,8 +152,7 @@ def load(key: str) -> MultibodyProofs | None:
             functions = tuple(np.array(p, dtype=float) for p in data["functions"])
             switching = tuple(np.array(p, dtype=float) for p in data["switching_functions"])
             return MultibodyProofs(np.array(data["scale"], dtype=float), tuple(float(r) for r in header["rates"]),
-                                   functions, tuple(float(r) for r in header["radii"]), header["switching"],
-                                   switching, tuple(float(r) for r in header["grid_radii"]))
+                                   functions, header["switching"], switching)
     except Exception:  # noqa: BLE001  (a damaged file is ignored whatever it raises: zipfile, zlib, json, numpy)
         return None
 

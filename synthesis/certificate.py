@@ -189,13 +189,13 @@ def _vertex_factors(delta: float) -> list[tuple[float, float, float]]:
     return [tuple(1 + delta * s for s in signs) for signs in itertools.product((-1, 1), repeat=3)]
 
 
-def vertex_loops(loop: Any, gains: AdmittanceGains, drift: float, radii: bool = True
+def vertex_loops(loop: Any, gains: AdmittanceGains, drift: float
                  ) -> tuple[list[tuple[float, float, float]], list[np.ndarray], list[float]]:
     """The (M, D, K) factors of the drift box's vertices (the nominal alone at zero drift), the loop
-    matrices ``loop(gains)`` at them and their spectral radii (empty when ``radii`` is False)."""
+    matrices ``loop(gains)`` at them and their spectral radii."""
     factors = [(1.0, 1.0, 1.0)] if drift == 0 else _vertex_factors(drift)
     mats = [loop(gains.scaled(*f)) for f in factors]
-    return factors, mats, [spectral_radius(a) for a in mats] if radii else []
+    return factors, mats, [spectral_radius(a) for a in mats]
 
 
 VERDICTS = ("certified", "not stable", "not proven")

@@ -450,23 +450,19 @@ class MultibodyProofs:
         Per gain set (the vertex factors' order) the decay rate its Lyapunov function proves.
     functions : tuple of ndarray (n, n)
         Per gain set its P, in the scaled coordinates.
-    radii : tuple of float
-        Per gain set the spectral radius the search computed (reported; each is below its proven rate).
     switching : dict or None
         The switching claim (:func:`synthesis.switching.certify_switching`'s dict), when examined.
     switching_functions : tuple of ndarray (n, n)
         What the switching claim rests on: the common P, or each grid gain set's P_i.
-    grid_radii : tuple of float
-        The grid gain sets' spectral radii the search computed (reported; below the proven rates).
+
+    The spectral radii are not evidence: a served certificate computes them from the loop built now.
     """
 
     scale: np.ndarray
     rates: tuple[float, ...]
     functions: tuple[np.ndarray, ...]
-    radii: tuple[float, ...]
     switching: dict[str, Any] | None = None
     switching_functions: tuple[np.ndarray, ...] = ()
-    grid_radii: tuple[float, ...] = ()
 
 
 def _powers_of_two(scale: np.ndarray, n: int) -> bool:
@@ -664,10 +660,10 @@ def prove_multibody(parts: MultibodyLoopParts | SampledLoopFamily, drift: float 
         if require_switching and not switched["certified"]:
             return verdict(False, switched["text"], max(rates), margins, min(pmins), "switching_not_proven", checked,
                            extra, text), None
-        evidence = MultibodyProofs(scale, tuple(vertex_rates), tuple(functions), tuple(radii), switched,
-                                   tuple(switch_functions), tuple(inner_radii)) if switched["certified"] else None
+        evidence = MultibodyProofs(scale, tuple(vertex_rates), tuple(functions), switched,
+                                   tuple(switch_functions)) if switched["certified"] else None
     else:
-        evidence = MultibodyProofs(scale, tuple(vertex_rates), tuple(functions), tuple(radii))
+        evidence = MultibodyProofs(scale, tuple(vertex_rates), tuple(functions))
     return verdict(True, "", max(rates), margins, min(pmins), "lyapunov", checked, extra, text), evidence
 
 

@@ -236,17 +236,15 @@ def test_the_folder_is_kept_under_its_limit_least_recently_used_first(tmp_path, 
 
 
 def test_what_is_reported_is_computed_now_not_read_from_the_store(home, design, cache):
-    """Stored spectral radii halved and a switching claim with another text and rate: the evidence still
-    proves the loop, so it is served, but what the certificate reports (the spectral radii, the switching
+    """A switching claim stored with another text and rate: the evidence still proves the loop, so it is
+    served, but what the certificate reports (the spectral radii, which are not stored, and the switching
     claim's text and rates) is the loop's and the re-checked numbers', equal to a fresh search's."""
     call = _robust(home, design)
     fresh = certificate_cache.certify_multibody(home, **call)
     key = _key(home, design, **call)
     good = certificate_cache.load(key)
     claim = dict(good.switching, text="switching: TAMPERED", decay_rate=0.5 * good.switching["decay_rate"])
-    certificate_cache.store(key, dataclasses.replace(good, radii=tuple(0.5 * r for r in good.radii),
-                                                     grid_radii=tuple(0.5 * r for r in good.grid_radii),
-                                                     switching=claim))
+    certificate_cache.store(key, dataclasses.replace(good, switching=claim))
     served = certificate_cache.certify_multibody(home, **call)
     assert cache[-1] in ("served", "searched")
     _same(served, fresh)
